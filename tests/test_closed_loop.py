@@ -278,6 +278,22 @@ def test_path_geometry(proposed):
     assert path_geometry(DepthStepsScenario()) is None
 
 
-def test_time_mission_3d(gains):
-    seconds = time_mission_3d(repeats=3, gains=gains)
-    assert 0.0 < seconds < 1.0  # the 60 ms target is measured by study.benchmark, not asserted here
+def test_time_mission_3d(gains, monkeypatch):
+    """The benchmark helper times complete circle missions and returns their median.
+
+    The clock and the simulator are stand-ins: no wall time is compared here;
+    the 600 s mission's speed is ``mission_3d_600s_seconds`` of ``python -m study.benchmark``.
+    """
+    import types
+
+    import aurv_drake.simulation as simulation
+
+    runs = []
+    monkeypatch.setattr(simulation, "simulate", lambda scenario, controller: runs.append((scenario, controller)))
+    ticks = iter([0.0, 0.5, 1.0, 3.0, 10.0, 10.25])  # three runs of 0.5 s, 2 s and 0.25 s
+    monkeypatch.setattr(simulation, "_time", types.SimpleNamespace(perf_counter=lambda: next(ticks)))
+    assert time_mission_3d(repeats=3, gains=gains) == 0.5
+    assert len(runs) == 4  # one untimed warm-up, then the three timed runs
+    assert all(scenario == CircleScenario() and scenario.duration_s == 600.0 for scenario, _ in runs)
+    with pytest.raises(ValueError, match="repeats"):
+        time_mission_3d(repeats=0, gains=gains)
