@@ -111,6 +111,8 @@ __all__ = [
     "RobustDesign",
     "certify",
     "design_robust_gain",
+    "DesignProgram",
+    "design_program",
     "audit_printed_design",
     "guaranteed_cost_violation",
     "cascade_stable_yaw_gain_range",
@@ -606,15 +608,25 @@ _CSDP_STATUS = {0: "success", 1: "primal_infeasible", 2: "dual_infeasible", 3: "
                 6: "stuck_at_edge_of_dual_feasibility", 7: "lack_of_progress", 8: "singular", 9: "nan"}
 
 
-def _drake_solve(coefficients: list[list[np.ndarray]], cost: np.ndarray, solver: str):
-    """min cost^T z s.t. F0 + sum_k z_k F_k >= 0 for each F list; return (z, status, ok)."""
-    from pydrake.solvers import ClarabelSolver, CsdpSolver, MathematicalProgram, ScsSolver, SolverOptions
+def _drake_program(coefficients: list[list[np.ndarray]], cost: np.ndarray):
+    """The Drake program min cost^T z s.t. F0 + sum_k z_k F_k >= 0; return (prog, z, bindings).
+
+    ``bindings`` are the LMI constraint bindings, one per F list and in its
+    order (what :meth:`MathematicalProgramResult.GetDualSolution` takes).
+    """
+    from pydrake.solvers import MathematicalProgram
 
     prog = MathematicalProgram()
     z = prog.NewContinuousVariables(cost.size, "z")
     prog.AddLinearCost(cost, 0.0, z)
-    for F in coefficients:
-        prog.AddLinearMatrixInequalityConstraint(F, z)
+    bindings = [prog.AddLinearMatrixInequalityConstraint(F, z) for F in coefficients]
+    return prog, z, bindings
+
+
+def _drake_run(prog, solver: str):
+    """Solve a Drake program with ``solver``; return (result, status, ok)."""
+    from pydrake.solvers import ClarabelSolver, CsdpSolver, ScsSolver, SolverOptions
+
     options = SolverOptions()
     if solver == "clarabel":
         engine = ClarabelSolver()
@@ -640,16 +652,28 @@ def _drake_solve(coefficients: list[list[np.ndarray]], cost: np.ndarray, solver:
     if not result.is_success():
         ok = False
         status = f"{status} ({result.get_solution_result().name})"
+    return result, status, ok
+
+
+def _drake_solve(coefficients: list[list[np.ndarray]], cost: np.ndarray, solver: str):
+    """min cost^T z s.t. F0 + sum_k z_k F_k >= 0 for each F list; return (z, status, ok)."""
+    prog, z, _ = _drake_program(coefficients, cost)
+    result, status, ok = _drake_run(prog, solver)
     return (np.asarray(result.GetSolution(z)) if ok else None), status, ok
 
 
-def _solve_drake(problem: _Problem, solver: str):
-    """Guaranteed-cost LMI with Drake; return (X, Y, Z, status, ok)."""
+def _drake_cost(problem: _Problem) -> np.ndarray:
+    """Cost vector c of the Drake program: c^T z = tr Z."""
     N = _num_vars(problem)
     ns = problem.n * (problem.n + 1) // 2
     cost = np.zeros(N)
     cost[N - ns:] = _sym_basis(problem.n).trace(axis1=1, axis2=2)  # tr Z
-    z, status, ok = _drake_solve(_drake_lmi_coefficients(problem), cost, solver)
+    return cost
+
+
+def _solve_drake(problem: _Problem, solver: str):
+    """Guaranteed-cost LMI with Drake; return (X, Y, Z, status, ok)."""
+    z, status, ok = _drake_solve(_drake_lmi_coefficients(problem), _drake_cost(problem), solver)
     if not ok:
         return None, None, None, status, False
     X, Y, Z = _unpack(problem, z)
@@ -681,8 +705,12 @@ def _cvxpy_solve(program, solver: str):
     return status, status == cp.OPTIMAL
 
 
-def _solve_cvxpy(problem: _Problem, solver: str):
-    """Same program written in cvxpy's modelling language; return (X, Y, Z, status, ok)."""
+def _cvxpy_program(problem: _Problem):
+    """The guaranteed-cost program in cvxpy; return (program, X, Y, Z, constraints).
+
+    ``constraints`` are in the order of :func:`_psd_blocks`: X >= eps I, one
+    LMI per vertex, the Gram block [[Z, I], [I, X]] >= 0.
+    """
     import cvxpy as cp
 
     n = problem.n
@@ -700,7 +728,14 @@ def _solve_cvxpy(problem: _Problem, solver: str):
         ])
         constraints.append(0.5 * (M + M.T) << -eps * np.eye(2 * n + 1))
     constraints.append(cp.bmat([[Z, eye], [eye, X]]) >> 0)
-    status, ok = _cvxpy_solve(cp.Problem(cp.Minimize(cp.trace(Z)), constraints), solver)
+    return cp.Problem(cp.Minimize(cp.trace(Z)), constraints), X, Y, Z, constraints
+
+
+def _solve_cvxpy(problem: _Problem, solver: str):
+    """Same program written in cvxpy's modelling language; return (X, Y, Z, status, ok)."""
+    n = problem.n
+    program, X, Y, Z, _ = _cvxpy_program(problem)
+    status, ok = _cvxpy_solve(program, solver)
     if not ok:
         return None, None, None, status, False
     Xv = np.asarray(X.value)
@@ -926,6 +961,127 @@ def design_robust_gain(vertices, nominal=None, *, weights: DesignWeights | None 
                         solver=solver, seconds=seconds, cost_bound=float(np.trace(Z)),
                         solver_status=status, gain_scale=gain_scale, weights=weights,
                         margin=float(margin))
+
+
+# ---------------------------------------------------------------------------
+# The solved program itself (for solver-level tests)
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class DesignProgram:
+    r"""The guaranteed-cost program of :func:`design_robust_gain`, solved, with its duals.
+
+    An accessor for tests in the style of cvxpy's ``solver_test_helpers``
+    (primal feasibility, dual cone, complementarity, objective); the design
+    path itself uses none of it.  The program is built by the same code as
+    :func:`design_robust_gain`, so ``K`` and ``P`` are bit-identical to that
+    design's.
+
+    Every constraint is "the matrix ``slacks[j]`` is PSD", in the order of
+    ``labels``: ``"X >= eps I"``, ``"vertex 0"``, ... (the vertex LMI
+    :math:`-M_i - \epsilon I \succeq 0`), ``"gram"``
+    (:math:`[[Z, I], [I, X]] \succeq 0`).  ``duals[j]`` is the solver's dual
+    matrix of that constraint (same shape, symmetric): Drake's
+    ``result.GetDualSolution(binding)`` (the lower triangle by columns) made
+    symmetric, or cvxpy's ``constraint.dual_value``.  At an optimum each
+    dual is PSD and ``trace(duals[j] @ slacks[j]) = 0``.
+
+    Attributes
+    ----------
+    backend, solver, status : str
+    ok : bool
+        The solver reported an accurate optimum.
+    objective : float
+        Optimal value reported by the solver (Drake ``get_optimal_cost()``,
+        cvxpy ``problem.value``): tr Z.
+    X, Y, Z : ndarray
+        Decision matrices at the solution (Y = K X, shape (1, n)).
+    K, P : ndarray
+        Gain and Lyapunov matrix, computed exactly as :func:`design_robust_gain` does.
+    labels : tuple of str
+    slacks, duals : tuple of ndarray
+    constraints : tuple
+        Drake LMI bindings or cvxpy constraints, in ``labels`` order.
+    program : MathematicalProgram or cvxpy.Problem
+    lmi_coefficients : list of list of ndarray or None
+        Drake only: per constraint [F0, F1, ...], slack(z) = F0 + sum_k z_k F_k.
+    cost : ndarray or None
+        Drake only: c with objective c^T z.
+    z : ndarray or None
+        Drake only: the decision vector at the solution.
+    """
+
+    backend: str
+    solver: str
+    status: str
+    ok: bool
+    objective: float
+    X: np.ndarray
+    Y: np.ndarray
+    Z: np.ndarray
+    K: np.ndarray
+    P: np.ndarray
+    labels: tuple[str, ...]
+    slacks: tuple[np.ndarray, ...]
+    duals: tuple[np.ndarray, ...]
+    constraints: tuple
+    program: Any
+    lmi_coefficients: list | None = None
+    cost: np.ndarray | None = None
+    z: np.ndarray | None = None
+
+
+def design_program(vertices, nominal=None, *, weights: DesignWeights | None = None, variant: str = "optimal",
+                   backend: str = "drake", solver: str = "clarabel", margin: float = 1e-6) -> DesignProgram:
+    """Build and solve the program of :func:`design_robust_gain`; return it with its duals.
+
+    Same arguments as :func:`design_robust_gain`.  No certificate is checked
+    and nothing is raised on a failed solve (``ok`` is False then and the
+    arrays may be NaN); Drake's CSDP interface returns no duals (``duals`` is
+    then empty).
+    """
+    problem = _make_problem(vertices, nominal, weights, variant, backend, solver, margin)
+    n = problem.n
+    labels = ("X >= eps I", *(f"vertex {i}" for i in range(len(problem.pairs))), "gram")
+    if backend == "drake":
+        from pydrake.math import ToSymmetricMatrixFromLowerTriangularColumns
+
+        coefficients = _drake_lmi_coefficients(problem)
+        cost = _drake_cost(problem)
+        prog, variables, bindings = _drake_program(coefficients, cost)
+        result, status, ok = _drake_run(prog, solver)
+        z = np.asarray(result.GetSolution(variables), dtype=float)
+        X, Y, Z = _unpack(problem, z)
+        slacks = tuple(F[0] + np.tensordot(z, np.array(F[1:]), axes=1) for F in coefficients)
+        duals = () if solver == "csdp" else tuple(
+            np.asarray(ToSymmetricMatrixFromLowerTriangularColumns(result.GetDualSolution(b)), dtype=float)
+            for b in bindings)
+        objective = float(result.get_optimal_cost())
+        constraints, program, extra = tuple(bindings), prog, dict(lmi_coefficients=coefficients, cost=cost, z=z)
+    else:
+        program, Xv, Yv, Zv, cvx_constraints = _cvxpy_program(problem)
+        status, ok = _cvxpy_solve(program, solver)
+        nan = np.full((n, n), np.nan)
+        X = nan if Xv.value is None else 0.5 * (np.asarray(Xv.value) + np.asarray(Xv.value).T)
+        Y = np.full((1, n), np.nan) if Yv.value is None else np.asarray(Yv.value).reshape(1, n)
+        Z = nan if Zv.value is None else np.asarray(Zv.value)
+        slacks = tuple(np.asarray(c.args[0].value, dtype=float) if c.args[0].value is not None else None
+                       for c in cvx_constraints)
+        duals = tuple(np.asarray(c.dual_value, dtype=float) if c.dual_value is not None else None
+                      for c in cvx_constraints)
+        objective = float(program.value) if program.value is not None else math.nan
+        constraints, extra = tuple(cvx_constraints), {}
+    with np.errstate(all="ignore"):
+        try:
+            P = np.linalg.inv(X)
+        except np.linalg.LinAlgError:
+            P = np.full((n, n), np.nan)
+    P = 0.5 * (P + P.T)
+    K = (Y @ P).reshape(n)
+    return DesignProgram(backend=backend, solver=solver, status=status, ok=bool(ok), objective=objective, X=X,
+                         Y=Y, Z=Z, K=K, P=P, labels=labels, slacks=slacks, duals=duals, constraints=constraints,
+                         program=program, **extra)
 
 
 # ---------------------------------------------------------------------------

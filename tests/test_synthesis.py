@@ -8,9 +8,11 @@ Riccati solution), never on a status string.
 from __future__ import annotations
 
 import importlib.util
+import inspect
 import json
 import math
 import sys
+import types
 import warnings
 from pathlib import Path
 
@@ -96,6 +98,16 @@ def test_corrections_are_data():
         assert set(entry) == {"item", "paper", "ours", "reason"}
         assert all(isinstance(value, str) and value for value in entry.values())
     json.dumps(PAPER_CORRECTIONS)
+    by_item = {entry["item"]: entry for entry in PAPER_CORRECTIONS}
+    assert len(by_item) == len(PAPER_CORRECTIONS)  # one record per item
+    # The values say what the code does.
+    strict = by_item["Strictness"]
+    assert "default 1e-6" in strict["ours"]
+    assert inspect.signature(design_robust_gain).parameters["margin"].default == 1e-6
+    weights = by_item["Horizontal-plane weights"]
+    assert "119.9299" in weights["paper"] and "R = 1/0.4^2" in weights["ours"]
+    assert HORIZONTAL_WEIGHTS.state == (4.0, 4.0) and HORIZONTAL_WEIGHTS.input == pytest.approx(6.25, rel=1e-15)
+    assert "K = R^-1 G_0^T P" in by_item["Input matrix in the gain, eqs. (52)-(53)"]["ours"]
 
 
 def test_weights():
@@ -232,8 +244,16 @@ def test_to_dict_shape(designs):
     assert set(data) == {"K", "P", "solver", "seconds", "certificate"}
     assert set(data["certificate"]) == {"P_min_eig", "lyapunov_max_eig", "closed_loop_max_real"}
     assert len(data["K"]) == 3 and np.shape(data["P"]) == (3, 3)
-    assert data["solver"] == "clarabel" and data["seconds"] > 0
+    assert data["solver"] == "clarabel" and data["seconds"] == design.seconds
     assert len(data["certificate"]["lyapunov_max_eig"]) == 4
+    # Values: the design's own numbers, unchanged by the round trip.
+    assert data["K"] == design.K.tolist()
+    np.testing.assert_array_equal(data["P"], design.P)
+    certificate = design.certificate
+    assert data["certificate"]["P_min_eig"] == certificate.P_min_eig > 0
+    assert data["certificate"]["lyapunov_max_eig"] == list(certificate.lyapunov_max_eig)
+    assert data["certificate"]["closed_loop_max_real"] == list(certificate.closed_loop_max_real)
+    assert max(data["certificate"]["closed_loop_max_real"]) < 0
 
 
 def test_vertex_objects_accepted():
@@ -464,10 +484,164 @@ def test_synthesis_section_shape():
     json.dumps(section)  # "Infinity" for the unbounded cascade range
 
 
-def test_benchmark_helper():
+def test_benchmark_helper_times_the_design_it_names(monkeypatch):
+    """time_sdp returns the median of the designs' own ``seconds`` on the named stack.
+
+    No wall time is compared here: the stacks' speeds (and their ratio) are
+    keys of ``python -m study.benchmark``.
+    """
     spec = importlib.util.spec_from_file_location("bench_synthesis", ROOT / "benchmarks" / "bench_synthesis.py")
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    drake = bench.time_sdp("drake", repeats=3)
-    cvx = bench.time_sdp("cvxpy", repeats=3)
-    assert 0 < drake < cvx
+    calls = []
+    seconds = iter([9.0, 0.3, 0.1, 0.2])  # warm-up, then three timed designs
+
+    def fake_design(vertices, nominal, *, weights, backend, solver):
+        calls.append((len(vertices), weights, backend, solver))
+        return types.SimpleNamespace(seconds=next(seconds))
+
+    monkeypatch.setattr(bench, "design_robust_gain", fake_design)
+    assert bench.time_sdp("cvxpy", repeats=3) == 0.2
+    assert calls == [(4, VERTICAL_WEIGHTS, "cvxpy", "clarabel")] * 4
+    with pytest.raises(ValueError, match="repeats"):
+        bench.time_sdp("drake", repeats=0)
+
+
+# --------------------------------------------------------------------------- solver-level checks
+#
+# In the style of cvxpy's ``cvxpy/tests/solver_test_helpers.py``: for every
+# LMI design (plane x variant) on both stacks, check the solved program itself
+# rather than our certificate: primal feasibility of every constraint, dual
+# variables in the dual cone (the PSD cone is self-dual), complementary
+# slackness, stationarity of the Lagrangian, and the objective against the
+# other stack.  Tolerances (Clarabel, default settings):
+
+PRIMAL_TOL = 1e-8     # min eigenvalue of each PSD slack, absolute (the margin eps = 1e-6 is inside the slack)
+DUAL_CONE_TOL = 1e-8  # min eigenvalue of each dual matrix, relative to max(1, ||dual||_2)
+COMPLEMENTARITY_TOL = 1e-7  # |tr(dual @ slack)|, relative to max(1, |objective|) (Clarabel's gap tolerance is 1e-8)
+STATIONARITY_TOL = 1e-6     # max_k |c_k - sum_j tr(F_k^j dual_j)|, relative to max(1, ||c||)
+OBJECTIVE_RTOL = 1e-6       # Drake vs cvxpy optimal value
+DESIGN_KEYS = [(plane, variant) for plane in ("vertical", "horizontal") for variant in ("optimal", "structured")]
+
+
+@pytest.fixture(scope="module")
+def programs():
+    return {(plane, backend, variant): synthesis.design_program(
+                printed_vertices(plane), nominal(plane), weights=WEIGHTS[plane], variant=variant, backend=backend)
+            for plane, variant in DESIGN_KEYS for backend in ("drake", "cvxpy")}
+
+
+def vertex_lmi(plane, X, Y, H, G):
+    """M_i of the module docstring, written out again from (X, Y) and the plane's weights."""
+    weights = WEIGHTS[plane]
+    n = X.shape[0]
+    G = np.reshape(G, (n, 1))
+    Qh, Rh = np.sqrt(weights.Q), np.sqrt(weights.R)
+    return np.block([[H @ X + X @ H.T - G @ Y - Y.T @ G.T, X @ Qh, Y.T @ Rh],
+                     [Qh @ X, -np.eye(n), np.zeros((n, 1))],
+                     [Rh @ Y, np.zeros((1, n)), -np.eye(1)]])
+
+
+@pytest.mark.parametrize("backend", ["drake", "cvxpy"])
+@pytest.mark.parametrize("plane,variant", DESIGN_KEYS)
+def test_program_is_the_design(programs, designs, plane, variant, backend):
+    """The accessor solves the very program of design_robust_gain: same K, P bit for bit, on the named stack."""
+    program, design = programs[plane, backend, variant], designs[plane, backend, variant]
+    assert program.ok and program.backend == design.backend == backend
+    np.testing.assert_array_equal(program.K, design.K)
+    np.testing.assert_array_equal(program.P, design.P)
+    assert program.labels == ("X >= eps I", "vertex 0", "vertex 1", "vertex 2", "vertex 3", "gram")
+    assert len(program.slacks) == len(program.duals) == len(program.constraints) == 6
+    expected_type = "MathematicalProgram" if backend == "drake" else "Problem"
+    assert type(program.program).__name__ == expected_type
+
+
+@pytest.mark.parametrize("backend", ["drake", "cvxpy"])
+@pytest.mark.parametrize("plane,variant", DESIGN_KEYS)
+def test_primal_feasibility(programs, plane, variant, backend):
+    """Every vertex inequality M_i <= -eps I, X >= eps I and [[Z, I], [I, X]] >= 0, recomputed here."""
+    program = programs[plane, backend, variant]
+    X, Y, Z = program.X, program.Y, program.Z
+    eps = 1e-6
+    np.testing.assert_allclose(X, X.T, atol=1e-12)
+    assert np.linalg.eigvalsh(X).min() >= eps - PRIMAL_TOL
+    for i, (H, G) in enumerate(printed_vertices(plane)):
+        M = vertex_lmi(plane, X, Y, H, G)
+        assert np.linalg.eigvalsh(0.5 * (M + M.T)).max() <= -eps + PRIMAL_TOL, f"vertex {i}"
+        np.testing.assert_allclose(program.slacks[1 + i], -M - eps * np.eye(M.shape[0]), atol=1e-9)
+    n = X.shape[0]
+    gram = np.block([[Z, np.eye(n)], [np.eye(n), X]])
+    assert np.linalg.eigvalsh(0.5 * (gram + gram.T)).min() >= -PRIMAL_TOL
+    if variant == "structured":  # Y = rho G_0^T with rho > 0
+        G0 = nominal(plane)[1]
+        rho = float(Y[0] @ G0 / (G0 @ G0))
+        assert rho > 0
+        np.testing.assert_allclose(Y[0], rho * G0, rtol=1e-12, atol=1e-15)
+    for label, slack in zip(program.labels, program.slacks):
+        assert np.linalg.eigvalsh(0.5 * (slack + slack.T)).min() >= -PRIMAL_TOL, label
+
+
+@pytest.mark.parametrize("backend", ["drake", "cvxpy"])
+@pytest.mark.parametrize("plane,variant", DESIGN_KEYS)
+def test_duals_in_the_dual_cone(programs, plane, variant, backend):
+    """The dual of a PSD constraint is PSD (the cone is self-dual); at least one is nonzero."""
+    program = programs[plane, backend, variant]
+    for label, dual, slack in zip(program.labels, program.duals, program.slacks):
+        assert dual.shape == slack.shape, label
+        np.testing.assert_allclose(dual, dual.T, atol=1e-12, err_msg=label)
+        assert np.linalg.eigvalsh(dual).min() >= -DUAL_CONE_TOL * max(1.0, np.linalg.norm(dual, 2)), label
+    # The cost tr Z is bounded below only through the Gram block: its dual is the multiplier.
+    assert np.linalg.norm(program.duals[-1]) > 0.1
+
+
+@pytest.mark.parametrize("backend", ["drake", "cvxpy"])
+@pytest.mark.parametrize("plane,variant", DESIGN_KEYS)
+def test_complementary_slackness(programs, plane, variant, backend):
+    """trace(dual_j @ slack_j) = 0 for every PSD constraint."""
+    program = programs[plane, backend, variant]
+    for label, dual, slack in zip(program.labels, program.duals, program.slacks):
+        assert abs(np.trace(dual @ slack)) <= COMPLEMENTARITY_TOL * max(1.0, abs(program.objective)), label
+    # Their sum is the duality gap.
+    gap = sum(np.trace(dual @ slack) for dual, slack in zip(program.duals, program.slacks))
+    assert abs(gap) <= COMPLEMENTARITY_TOL * max(1.0, abs(program.objective))
+
+
+@pytest.mark.parametrize("backend", ["drake", "cvxpy"])
+@pytest.mark.parametrize("plane,variant", DESIGN_KEYS)
+def test_lagrangian_is_stationary(programs, plane, variant, backend):
+    """c_k = sum_j tr(F_k^j dual_j): the duals of *either* stack against Drake's coefficient maps.
+
+    The cvxpy constraints are written independently (modelling language), so
+    their duals satisfying the Drake program's dual equations ties the two
+    formulations together constraint by constraint.
+    """
+    drake = programs[plane, "drake", variant]
+    duals = programs[plane, backend, variant].duals
+    gradient = np.array([sum(np.trace(F[k + 1] @ dual) for F, dual in zip(drake.lmi_coefficients, duals))
+                         for k in range(drake.cost.size)])
+    assert np.abs(gradient - drake.cost).max() <= STATIONARITY_TOL * max(1.0, np.linalg.norm(drake.cost))
+
+
+@pytest.mark.parametrize("plane,variant", DESIGN_KEYS)
+def test_objective_equal_across_stacks(programs, designs, plane, variant):
+    drake, cvx = programs[plane, "drake", variant], programs[plane, "cvxpy", variant]
+    assert drake.objective == pytest.approx(cvx.objective, rel=OBJECTIVE_RTOL)
+    for program in (drake, cvx):
+        assert program.objective == pytest.approx(np.trace(program.Z), rel=1e-9)
+        assert program.objective == pytest.approx(designs[plane, program.backend, variant].cost_bound, rel=1e-12)
+    # Weak duality closes: the dual objective -sum_j tr(F_0^j dual_j) equals the primal one.
+    dual_objective = -sum(np.trace(F[0] @ dual) for F, dual in zip(drake.lmi_coefficients, drake.duals))
+    assert dual_objective == pytest.approx(drake.objective, rel=1e-6)
+
+
+def test_design_path_runs_on_the_named_stack(monkeypatch):
+    """backend="drake" solves with Drake, backend="cvxpy" with cvxpy (the two are never swapped)."""
+    H, G = nominal("vertical")
+    calls = []
+    real = {"drake": synthesis._drake_run, "cvxpy": synthesis._cvxpy_solve}
+    monkeypatch.setattr(synthesis, "_drake_run", lambda *a: calls.append("drake") or real["drake"](*a))
+    monkeypatch.setattr(synthesis, "_cvxpy_solve", lambda *a: calls.append("cvxpy") or real["cvxpy"](*a))
+    for backend in ("drake", "cvxpy"):
+        calls.clear()
+        design = design_robust_gain([(H, G)], weights=VERTICAL_WEIGHTS, backend=backend)
+        assert calls == [backend] and design.backend == backend
