@@ -3,7 +3,7 @@
 ``time_sdp(backend)`` is the median over ``repeats`` calls of
 :func:`aurv_drake.synthesis.design_robust_gain` (program build + Clarabel solve,
 the ``seconds`` the design reports) on the vertical plane's printed vertices.
-``main()`` prints ``{"sdp_drake_seconds": .., "sdp_cvxpy_seconds": ..}``.
+``main()`` prints ``{"sdp_drake_seconds": .., "sdp_cvxpy_seconds": .., "sdp_cvxpy_over_drake": ..}``.
 """
 
 from __future__ import annotations
@@ -58,8 +58,10 @@ def time_sdp(backend: str, repeats: int = 15, *, plane_data=None, solver: str = 
 
 
 def benchmark(repeats: int = 15) -> dict:
-    """``{"sdp_drake_seconds", "sdp_cvxpy_seconds"}``: medians of ``repeats`` solves each."""
-    return {"sdp_drake_seconds": time_sdp("drake", repeats), "sdp_cvxpy_seconds": time_sdp("cvxpy", repeats)}
+    """``{"sdp_drake_seconds", "sdp_cvxpy_seconds", "sdp_cvxpy_over_drake"}``: medians of ``repeats``
+    solves each and their ratio (> 1: the Drake stack is faster)."""
+    drake, cvx = time_sdp("drake", repeats), time_sdp("cvxpy", repeats)
+    return {"sdp_drake_seconds": drake, "sdp_cvxpy_seconds": cvx, "sdp_cvxpy_over_drake": cvx / drake}
 
 
 def main(argv=None) -> None:

@@ -12,7 +12,12 @@ Keys (seconds, median of the stated number of runs):
 * ``monte_carlo_1000_seconds``: 1,000 circle missions of 600 s over seeded
   draws of every hydrodynamic coefficient (batch numpy path), >= 3 runs;
 * ``sdp_drake_seconds``, ``sdp_cvxpy_seconds``: the optimal robust LMI of the
-  vertical plane (build + Clarabel solve) on each stack, >= 15 runs.
+  vertical plane (build + Clarabel solve) on each stack, >= 15 runs;
+* ``sdp_cvxpy_over_drake``: their ratio (> 1: the Drake stack is faster).
+
+Speed is measured here and only here: the unit tests assert no wall time
+(the mission's 60 ms target is ``mission_3d_600s_seconds``, the stacks'
+ordering ``sdp_cvxpy_over_drake``).
 """
 
 from __future__ import annotations
@@ -82,6 +87,7 @@ def main(argv=None) -> int:
         "sdp_drake_seconds": time_sdp("drake", max(15, repeats)),
         "sdp_cvxpy_seconds": time_sdp("cvxpy", max(15, repeats)),
     }
+    result["sdp_cvxpy_over_drake"] = result["sdp_cvxpy_seconds"] / result["sdp_drake_seconds"]
     print(json.dumps(result))
     return 0
 
