@@ -3,8 +3,6 @@ layout invariants, and the saved drawing."""
 
 from __future__ import annotations
 
-import importlib
-
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain
@@ -122,18 +120,12 @@ def test_errors(loop, tmp_path):
     assert len(diagram_graph(empty.Build()).systems) == 1
 
 
-def test_mission_diagram_when_available(tmp_path):
-    """Fig. 3 of the report: the 3D mission diagram, if aurv_drake.diagrams provides it."""
-    try:
-        diagrams = importlib.import_module("aurv_drake.diagrams")
-    except ModuleNotFoundError:
-        pytest.skip("aurv_drake.diagrams is not written yet")
-    builder = getattr(diagrams, "MakeCircle3DDiagram", None)
-    if builder is None:
-        pytest.skip("aurv_drake.diagrams has no MakeCircle3DDiagram")
-    from aurv_drake import paper
-    diagram, _ = builder(diagrams.gain_controllers({"vertical": paper.VERTICAL["K"],
-                                                    "horizontal": paper.HORIZONTAL["K"]}))
+def test_mission_diagram(tmp_path):
+    """Fig. 3 of the report: the 3D mission diagram of aurv_drake.diagrams (an import failure is an error)."""
+    from aurv_drake import diagrams, paper
+
+    diagram, _ = diagrams.MakeCircle3DDiagram(diagrams.gain_controllers({"vertical": paper.VERTICAL["K"],
+                                                                         "horizontal": paper.HORIZONTAL["K"]}))
     graph = layout_graph(diagram_graph(diagram))
     assert len(graph.systems) >= 3
     assert any(e.feedback for e in graph.edges)

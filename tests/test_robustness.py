@@ -253,4 +253,17 @@ def test_draws_cover_every_coefficient_and_are_paired():
         assert 0.9 <= ten[name].min() and ten[name].max() <= 1.1
     with pytest.raises(ValueError, match="percent"):
         factors_from_unit(unit, 100.0)
-    assert circle_3d_wiring  # the mission wiring the jobs use (import check)
+
+
+def test_circle_jobs_use_the_fig9_wiring(gains):
+    """The batch's circle jobs are wired by circle_3d_wiring: same blocks, wires and named series."""
+    from aurv_drake.diagrams import scenario_wiring
+
+    controller = gain_controllers(gains["proposed"])
+    scenario = CircleScenario(duration_s=10.0)
+    used, reference = scenario_wiring(scenario, controller), circle_3d_wiring(scenario, controller)
+    assert [b.name for b in used.wiring.blocks] == [b.name for b in reference.wiring.blocks]
+    assert used.wiring.connections == reference.wiring.connections
+    assert used.series == reference.series
+    assert {"vehicle", "guidance", "stern_servo", "rudder_servo"} <= {b.name for b in used.wiring.blocks}
+    assert ("stern_servo.fin_angle", "vehicle.stern_angle") in used.wiring.connections
