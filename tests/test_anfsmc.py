@@ -362,3 +362,11 @@ def test_assumption_records():
     for record in anfsmc.ANFSMC_ASSUMPTIONS:
         assert set(record) == {"item", "paper", "ours", "reason"}
         assert all(isinstance(value, str) and value for value in record.values())
+    # Values: the gains rows state the gains the controller uses (the defaults of AnfsmcGains).
+    by_item = {record["item"]: record for record in anfsmc.ANFSMC_ASSUMPTIONS}
+    for item, channel in (("ANFSMC pitch gains", GAINS.pitch), ("ANFSMC yaw gains", GAINS.yaw)):
+        ours = by_item[item]["ours"]
+        assert f"λ = {channel.surface_slope:.4g} 1/s" in ours, item
+        assert f"K = {channel.switching_gain:.4g} rad" in ours, item
+        assert f"τ_r = {channel.reference_filter_time:.4g} s" in ours, item
+        assert by_item[item]["paper"] == "not printed"

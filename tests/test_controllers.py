@@ -72,6 +72,12 @@ def test_fin_limits_validation():
         FinLimits(max_angle_rad=2.0)
     assert {r["item"] for r in FIN_ASSUMPTIONS} >= {"fin saturation |δs|, |δr|", "fin rate limit"}
     assert all(set(r) == {"item", "paper", "ours", "reason"} for r in FIN_ASSUMPTIONS)
+    # Values: the records state the defaults the servo uses.
+    by_item, limits = {r["item"]: r for r in FIN_ASSUMPTIONS}, FinLimits()
+    assert by_item["fin saturation |δs|, |δr|"]["ours"].startswith(f"{limits.max_angle_rad} rad")
+    assert by_item["fin rate limit"]["ours"].startswith(f"{limits.max_rate_rad_s} rad/s")
+    assert f"τ = {limits.time_constant_s} s" in by_item["fin servo dynamics"]["ours"]
+    assert by_item["fin saturation |δs|, |δr|"]["paper"] == "not stated"
 
 
 def test_fin_servo_saturates_command_and_rate():
