@@ -32,6 +32,7 @@ __all__ = [
     "PLANES",
     "PLANE_STATE_NAMES",
     "FinLimits",
+    "IDEAL_FINS",
     "FIN_ASSUMPTIONS",
     "state_feedback_block",
     "fin_actuator_block",
@@ -56,33 +57,87 @@ def plane_state_size(plane: str) -> int:
 
 @dataclass(frozen=True)
 class FinLimits:
-    """Fin servo limits (the paper states none; our choice, see :data:`FIN_ASSUMPTIONS`).
+    """Fin actuator model (the paper states none; our choice, see :data:`FIN_ASSUMPTIONS`).
 
-    The servo is first order with saturated command and rate:
-    δ̇ = clip((clip(δ_cmd, -δ_max, δ_max) - δ) / τ, -δ̇_max, δ̇_max).
+    Two kinds of actuator:
+
+    * a **servo** (``time_constant_s`` a number): first order with saturated
+      command and, if ``max_rate_rad_s`` is a number, saturated rate,
+      δ̇ = clip((clip(δ_cmd, -δ_max, δ_max) - δ) / τ, -δ̇_max, δ̇_max);
+    * the **ideal** actuator of the paper (``time_constant_s=None``, which
+      requires ``max_rate_rad_s=None``): the fin angle is the saturated
+      command, δ = clip(δ_cmd, -δ_max, δ_max), with no state.
 
     Parameters
     ----------
-    max_angle_rad : δ_max [rad], > 0.
-    max_rate_rad_s : δ̇_max [rad/s], > 0.
-    time_constant_s : τ [s], > 0.
+    max_angle_rad : δ_max [rad], in (0, π/2].
+    max_rate_rad_s : δ̇_max [rad/s], > 0, or ``None`` for no rate limit.
+    time_constant_s : τ [s], > 0, or ``None`` for the ideal actuator.
+
+    Raises
+    ------
+    ValueError
+        A value that is not a finite positive number (naming the field), or
+        an ideal actuator with a rate limit.
     """
 
     max_angle_rad: float = 0.4
-    max_rate_rad_s: float = 0.2
-    time_constant_s: float = 0.5
+    max_rate_rad_s: float | None = 0.2
+    time_constant_s: float | None = 0.5
 
     def __post_init__(self):
         for name in ("max_angle_rad", "max_rate_rad_s", "time_constant_s"):
             value = getattr(self, name)
+            if value is None and name != "max_angle_rad":
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise ValueError(f"FinLimits.{name} must be a number, got {value!r}")
+                raise ValueError(f"FinLimits.{name} must be a number"
+                                 + ("" if name == "max_angle_rad" else " or null") + f", got {value!r}")
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"FinLimits.{name} must be finite and > 0, got {value!r}")
             object.__setattr__(self, name, float(value))
         if self.max_angle_rad > math.pi / 2:
             raise ValueError(f"FinLimits.max_angle_rad must be <= π/2 rad, got {self.max_angle_rad!r}")
+        if self.time_constant_s is None and self.max_rate_rad_s is not None:
+            raise ValueError("FinLimits.max_rate_rad_s must be null for the ideal actuator "
+                             "(time_constant_s: null): an ideal fin has no rate")
 
+    @property
+    def ideal(self) -> bool:
+        """True for the ideal actuator (fin angle = saturated command)."""
+        return self.time_constant_s is None
+
+    def describe(self) -> str:
+        """One line, e.g. ``"ideal, |δ| <= 0.4 rad"`` or ``"servo τ = 0.5 s, |δ| <= 0.4 rad, |δ̇| <= 0.2 rad/s"``."""
+        if self.ideal:
+            return f"ideal (δ = clip(δ_cmd)), |δ| <= {self.max_angle_rad:g} rad"
+        rate = "no rate limit" if self.max_rate_rad_s is None else f"|δ̇| <= {self.max_rate_rad_s:g} rad/s"
+        return f"servo τ = {self.time_constant_s:g} s, |δ| <= {self.max_angle_rad:g} rad, {rate}"
+
+    def fin_rate(self, fin_command, fin_angle, time=None):
+        """The fin rate δ̇ [rad/s] at samples of a run.
+
+        Servo: the servo's own rate law evaluated at the samples (exact).
+        Ideal actuator: the fin angle has no state, so its rate is the
+        central difference of the sampled angle (``time`` required).
+        """
+        import numpy as _np
+
+        command = _np.asarray(fin_command, dtype=float)
+        angle = _np.asarray(fin_angle, dtype=float)
+        if self.ideal:
+            if time is None:
+                raise ValueError("FinLimits.fin_rate: the ideal actuator needs the sample times")
+            return _np.gradient(angle, _np.asarray(time, dtype=float))
+        target = _np.clip(command, -self.max_angle_rad, self.max_angle_rad)
+        rate = (target - angle) / self.time_constant_s
+        if self.max_rate_rad_s is not None:
+            rate = _np.clip(rate, -self.max_rate_rad_s, self.max_rate_rad_s)
+        return rate
+
+
+#: The actuator of the paper's stated conditions: ideal fins, only the saturation kept.
+IDEAL_FINS = FinLimits(max_angle_rad=0.4, max_rate_rad_s=None, time_constant_s=None)
 
 _DEFAULT_FINS = FinLimits()
 #: Assumption records for the fin limits (report's assumptions table).
@@ -152,24 +207,34 @@ def state_feedback_block(name: str, K, plane: str) -> Block:
 
 
 def fin_actuator_block(name: str, limits: FinLimits | None = None) -> Block:
-    """Fin servo: δ̇ = clip((clip(δ_cmd, ±δ_max) - δ)/τ, ±δ̇_max).
+    """Fin actuator: input ``fin_command`` (1, rad), output ``fin_angle`` (1, rad).
 
-    Input ``fin_command`` (1, rad), output ``fin_angle`` (1, rad, the servo
-    state; |δ| <= δ_max whenever it starts inside the limits).
+    Servo (``limits.time_constant_s`` a number): state ``fin_angle``,
+    δ̇ = clip((clip(δ_cmd, ±δ_max) - δ)/τ, ±δ̇_max) (no rate clip without a
+    rate limit); |δ| <= δ_max whenever it starts inside the limits.
+    Ideal (``limits.ideal``): no state, δ = clip(δ_cmd, ±δ_max) (feedthrough).
     """
     limits = limits or FinLimits()
     angle, rate, tau = limits.max_angle_rad, limits.max_rate_rad_s, limits.time_constant_s
 
+    if limits.ideal:
+        return Block(
+            name=name, inputs=(Port("fin_command", 1),), outputs=(Port("fin_angle", 1),),
+            outputs_fn=lambda t, x, inputs, ops: {"fin_angle": [ops.clip(inputs["fin_command"][0], -angle, angle)]},
+            feedthrough=True, description=f"ideal fin, |δ| <= {angle:g} rad (δ = clip(δ_cmd))")
+
     def derivatives(t, x, inputs, ops):
         target = ops.clip(inputs["fin_command"][0], -angle, angle)
-        return (ops.clip((target - x[0]) / tau, -rate, rate),)
+        servo = (target - x[0]) / tau
+        return (servo if rate is None else ops.clip(servo, -rate, rate),)
 
+    rate_text = "no rate limit" if rate is None else f"|δ̇| <= {rate:g} rad/s"
     return Block(
         name=name, inputs=(Port("fin_command", 1),), outputs=(Port("fin_angle", 1),),
         outputs_fn=lambda t, x, inputs, ops: {"fin_angle": [x[0]]},
         derivatives_fn=derivatives, state_names=("fin_angle",), initial_state=(0.0,),
         feedthrough=False,
-        description=f"fin servo τ = {tau:g} s, |δ| <= {angle:g} rad, |δ̇| <= {rate:g} rad/s")
+        description=f"fin servo τ = {tau:g} s, |δ| <= {angle:g} rad, {rate_text}")
 
 
 def selector_block(name: str, input_name: str, input_size: int,
