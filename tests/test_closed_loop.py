@@ -211,14 +211,20 @@ def test_circle_with_the_paper_gain_fails_with_realistic_fins(printed):
         simulate(CircleScenario(), printed)
 
 
-def test_circle_with_the_paper_gain_needs_a_high_heading_gain_and_a_huge_rudder(printed):
+def test_circle_with_the_paper_gain_works_with_ideal_fins_in_a_narrow_heading_gain_window(printed):
+    """Ideal fins (±0.4 rad) and K_ψ = 2: the printed K follows the circle; the servo, not the rudder, breaks it."""
     scenario = load_scenario(SCENARIO_DIR / "fig9_circle_3d_paper_gain_window.yaml")
+    assert scenario.fins.ideal and scenario.fins.max_angle_rad == 0.4
     run = simulate(scenario, printed)
     after = run.time >= scenario.transient_s
-    assert np.max(np.abs(run["cross_track_error"][after])) <= 0.5
-    assert np.max(np.abs(run["rudder_angle"])) > 1.0   # more than 57°: not a physical rudder
-    with pytest.raises(SimulationDiverged):  # same fins, K_ψ = 1: diverges
-        simulate(dataclasses.replace(scenario, heading_gain_per_s=1.0), printed)
+    assert abs(run["cross_track_error"][-1]) <= 0.1
+    assert np.max(np.abs(run["cross_track_error"][after])) <= 0.1
+    assert np.max(np.abs(run["rudder_angle"])) <= 0.4 + 1e-9          # within the physical travel
+    for heading_gain in (1.0, 3.0):                                  # outside the window: diverges
+        with pytest.raises(SimulationDiverged):
+            simulate(dataclasses.replace(scenario, heading_gain_per_s=heading_gain), printed)
+    with pytest.raises(SimulationDiverged):                          # same K_ψ behind the slow servo
+        simulate(dataclasses.replace(scenario, fins=FinLimits()), printed)
 
 
 def test_linear_path_following_loop(printed, proposed):
