@@ -609,8 +609,10 @@ def audit_html(report: ReportData) -> str:
                          "any K<sub>ψ</sub> > 0 (Theorem 2)", text,
                          "restricts K<sub>ψ</sub>" if interval else '<span class="beyond">no stable gain</span>'])
         if "paper_gain_max_uncertainty_percent" in section:
-            rows.append([name, "largest ±p % on the plane's two added-mass coefficients certified by a common "
-                               "Lyapunov function: printed K / our synthesis",
+            rows.append([name, "largest ±p % on the plane's two added-mass coefficients: printed K, every "
+                               "vertex closed loop Hurwitz (vertex eigenvalues only: necessary, not a "
+                               "certificate for the polytope) / our synthesis, LMI feasible (a common "
+                               "Lyapunov function certifies the whole polytope)",
                          f"±{_num(paper.UNCERTAINTY_PERCENT)} %",
                          f"{_num(section['paper_gain_max_uncertainty_percent'])} % / "
                          f"{_num(section.get('max_uncertainty_percent'))} %", ""])

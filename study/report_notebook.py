@@ -76,7 +76,8 @@ display(HTML(render.synthesis_html(report)))
 # <h2 id="audit">Audit of the paper's gains</h2>
 #
 # Does the printed design satisfy the paper's own conditions?  The checks below are
-# recomputed from the printed P, R and K on the printed vertices.
+# recomputed from the printed P, R and K on the polytope vertices computed from our model
+# (Tables 2 and 3 print them; ours match the printed entries to the printed precision).
 
 # %%
 display(HTML(render.audit_html(report)))
