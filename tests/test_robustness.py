@@ -260,10 +260,31 @@ def test_circle_jobs_use_the_fig9_wiring(gains):
     from aurv_drake.diagrams import scenario_wiring
 
     controller = gain_controllers(gains["proposed"])
-    scenario = CircleScenario(duration_s=10.0)
+    scenario = CircleScenario()
     used, reference = scenario_wiring(scenario, controller), circle_3d_wiring(scenario, controller)
     assert [b.name for b in used.wiring.blocks] == [b.name for b in reference.wiring.blocks]
     assert used.wiring.connections == reference.wiring.connections
     assert used.series == reference.series
     assert {"vehicle", "guidance", "stern_servo", "rudder_servo"} <= {b.name for b in used.wiring.blocks}
     assert ("stern_servo.fin_angle", "vehicle.stern_angle") in used.wiring.connections
+
+
+def test_step_settling_time_is_the_first_sample_inside_the_band_for_good():
+    """Exact sample-level settling times (the off-by-one mutation of tests/mutation_check.py).
+
+    The scenario and Monte Carlo tables report these times; a one-sample
+    shift (here 1 s) is below the closed-loop tests' tolerances.
+    """
+    from aurv_drake.metrics import settling_time, step_settling_times
+
+    t = np.arange(0.0, 30.0, 1.0)
+    error = np.zeros_like(t)
+    error[:10] = [3.0, -2.0, 1.5, 0.5, -2.0, 1.0, 0.2, -0.1, 0.0, 0.0]  # |e| = band counts as inside
+    error[10:20] = 0.5                                                   # inside from the step on
+    error[20:] = [0.0, 0.0, 4.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.5]    # outside at the last sample
+    assert step_settling_times(t, error, 1.0, [0.0, 10.0, 20.0]) == [5.0, 0.0, None]
+    assert step_settling_times(t, error, 1.0, [0.0, 10.0]) == [5.0, None]  # last interval runs to the end
+    assert step_settling_times(t, error, 1.0, [0.0, 10.0], end=20.0) == [5.0, 0.0]
+    assert settling_time(t[:20], error[:20], 1.0, [0.0, 10.0]) == 5.0
+    assert settling_time(t, error, 1.0, [0.0, 10.0, 20.0]) is None
+    assert step_settling_times(t, error, 2.5, [0.0, 20.0]) == [1.0, 23.0 - 20.0]

@@ -1,0 +1,218 @@
+"""Mutation check: the suite fails on each deliberate fault (issue 15).
+
+Run on demand (not collected by pytest: the file name does not match
+``test_*.py`` and the work happens under ``if __name__ == "__main__"``)::
+
+    python tests/mutation_check.py            # the relevant test files per mutation
+    python tests/mutation_check.py --suite    # the whole suite per mutation (slower)
+    python tests/mutation_check.py --only b   # some mutations
+
+For each mutation the repository is copied to a scratch directory
+(``shutil.copytree``, without ``.git``, ``.venv``, ``report``), one textual
+substitution is applied there (never in the working tree, never committed)
+and pytest runs in the copy with the copy first on ``PYTHONPATH`` (checked:
+``aurv_drake`` must import from the copy).  Every substitution names its
+anchor text and the script stops with an error if the anchor is not found
+exactly once, so a refactoring of the target cannot turn a mutation into a
+silent no-op.  A test "catches" a mutation if it fails with the mutation and
+passes on the unmutated copy (the baseline run), so failures from unrelated
+work in progress are not counted.
+
+Result of ``python tests/mutation_check.py`` (relevant files; the script
+prints every catching test, a selection is listed; ``+`` marks a test added
+for this check):
+
+===  ===========================================  ==========================================================
+id   mutation                                     caught by
+===  ===========================================  ==========================================================
+a    plant.py: ``+ p.Zw * u * w`` -> ``-``        test_model.py::test_vertical_derivatives_by_hand,
+                                                  test_model.py::test_nominal_linearization_matches_paper[vertical],
+                                                  test_model.py::test_vertices_match_paper[vertical],
+                                                  test_model.py::test_identification_reproduces_printed_values,
+                                                  test_closed_loop.py::test_depth_steps_settle_with_the_proposed_gain
+                                                  and 5 more closed-loop tests
+b    controllers.py ``state_feedback_block``:     test_controllers.py::test_state_feedback_is_minus_K_times_the_error
+     u = +K (x - x_ref)                           (both planes), test_controllers.py::test_state_feedback_batch_and_validation,
+                                                  test_closed_loop.py::test_an_unstable_loop_raises_instead_of_returning
+                                                  and 14 more closed-loop tests
+c    guidance.py ``desired_yaw_rate``:            test_guidance.py::test_desired_yaw_rate_wraps_the_error,
+     psi_E = wrap(psi_D - psi)                    test_guidance.py::test_heading_error_is_wrapped,
+                                                  test_guidance.py::test_heading_rate_feedforward_is_added,
+                                                  test_closed_loop.py::test_yaw_steps_settle and 12 more
+d    linearization.py ``VERTEX_ORDER``: first     test_model.py::test_vertices_match_paper[vertical],
+     two vertical vertices swapped                test_model.py::test_identification_reproduces_printed_values
+e    metrics.py settling time: last sample        test_robustness.py::test_step_settling_time_is_the_first_sample_inside_the_band_for_good +
+     outside the band instead of the first        (survived before: the closed-loop tests' tolerances exceed
+     inside for good                              one sample, test_metrics.py's synthetic series are too fine)
+f    synthesis.py ``design_robust_gain``: Drake   test_synthesis.py::test_design_path_runs_on_the_named_stack +,
+     and cvxpy solvers swapped                    test_synthesis.py::test_program_is_the_design (8 cases) +,
+                                                  test_synthesis.py::test_objective_equal_across_stacks (4) +,
+                                                  test_synthesis.py::test_failed_certificate_is_never_returned,
+                                                  test_synthesis.py::test_csdp_matches_clarabel
+===  ===========================================  ==========================================================
+
+Mutation e has two anchors (the settling-time code of ``aurv_drake.metrics``
+before and after its rewrite into ``_settle``); exactly one must match.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+IGNORED = (".git", ".venv", "report", "__pycache__", ".pytest_cache", "*.egg-info", ".hypothesis")
+
+
+@dataclass(frozen=True)
+class Mutation:
+    """One deliberate fault: replace ``anchor`` by ``replacement`` in ``path`` (exactly once).
+
+    ``alternatives`` are further (anchor, replacement) pairs for a target that
+    is being rewritten: exactly one of all the anchors must occur, exactly once.
+    """
+
+    key: str
+    description: str
+    path: str
+    anchor: str
+    replacement: str
+    tests: tuple[str, ...]  # the relevant test files
+    alternatives: tuple[tuple[str, str], ...] = ()
+
+
+MUTATIONS = (
+    Mutation("a", "plant: sign of the Z_w u w term flipped", "aurv_drake/plant.py",
+             "+ p.Zw * u * w", "- p.Zw * u * w",
+             ("tests/test_model.py", "tests/test_closed_loop.py")),
+    Mutation("b", "state feedback: u = +K (x - x_ref) instead of -K (x - x_ref)", "aurv_drake/controllers.py",
+             "command = command - coefficients[i] * (state[i] - reference[i])",
+             "command = command + coefficients[i] * (state[i] - reference[i])",
+             ("tests/test_controllers.py", "tests/test_closed_loop.py")),
+    Mutation("c", "yaw law: psi_E = wrap(psi_D - psi) instead of wrap(psi - psi_D)", "aurv_drake/guidance.py",
+             "heading_error = ops.wrap_angle(heading - desired_heading)",
+             "heading_error = ops.wrap_angle(desired_heading - heading)",
+             ("tests/test_guidance.py", "tests/test_closed_loop.py")),
+    Mutation("d", "vertex order: the first two vertical vertices swapped", "aurv_drake/linearization.py",
+             '"vertical": ((+1, -1), (+1, +1), (-1, -1), (-1, +1)),',
+             '"vertical": ((+1, +1), (+1, -1), (-1, -1), (-1, +1)),',
+             ("tests/test_model.py", "tests/test_synthesis.py")),
+    Mutation("e", "settling time: off by one sample (last sample outside the band, not the first inside)",
+             "aurv_drake/metrics.py",
+             "result.append(float(times[outside[-1] + 1] - start))",
+             "result.append(float(times[outside[-1]] - start))",
+             ("tests/test_metrics.py", "tests/test_robustness.py"),
+             alternatives=(("settled = times[np.minimum(last + 1, times.size - 1)] - start",
+                            "settled = times[np.minimum(last, times.size - 1)] - start"),)),
+    Mutation("f", "design_robust_gain: the Drake and cvxpy back ends silently swapped", "aurv_drake/synthesis.py",
+             'solve = _solve_drake if backend == "drake" else _solve_cvxpy',
+             'solve = _solve_cvxpy if backend == "drake" else _solve_drake',
+             ("tests/test_synthesis.py",)),
+)
+
+
+class AnchorError(RuntimeError):
+    """The text a mutation replaces is not in the file exactly once."""
+
+
+def copy_tree(destination: Path) -> Path:
+    """Copy the repository (without .git, .venv, report) to ``destination / "repo"``."""
+    target = destination / "repo"
+    shutil.copytree(ROOT, target, ignore=shutil.ignore_patterns(*IGNORED))
+    return target
+
+
+def apply(mutation: Mutation, tree: Path) -> tuple[str, str]:
+    """Apply one substitution in ``tree``; raise :class:`AnchorError` unless the anchor occurs once."""
+    path = tree / mutation.path
+    text = path.read_text()
+    pairs = ((mutation.anchor, mutation.replacement),) + mutation.alternatives
+    counts = [text.count(anchor) for anchor, _ in pairs]
+    if sorted(counts) != [0] * (len(pairs) - 1) + [1]:
+        found = ", ".join(f"{anchor!r}: {count}" for (anchor, _), count in zip(pairs, counts))
+        raise AnchorError(f"mutation {mutation.key} ({mutation.description}): in {mutation.path} exactly one "
+                          f"anchor must occur exactly once, found {found}; update the anchor")
+    anchor, replacement = pairs[counts.index(1)]
+    path.write_text(text.replace(anchor, replacement))
+    return anchor, replacement
+
+
+def _environment(tree: Path) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(tree)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    return env
+
+
+def check_imports_from(tree: Path) -> None:
+    """Fail loudly unless ``aurv_drake`` (and ``study``) import from the scratch copy."""
+    code = "import aurv_drake, study.benchmark; print(aurv_drake.__file__); print(study.benchmark.__file__)"
+    out = subprocess.run([sys.executable, "-c", code], cwd=tree, env=_environment(tree), capture_output=True,
+                         text=True, check=True).stdout.split()
+    for name in out:
+        if not Path(name).resolve().is_relative_to(tree.resolve()):
+            raise RuntimeError(f"{name} is not in the scratch copy {tree}: the mutations would not be tested")
+
+
+def run_pytest(tree: Path, tests: tuple[str, ...]) -> tuple[set[str], set[str], str]:
+    """Run pytest on ``tests`` in ``tree``; return (failed node ids, passed node ids, summary line)."""
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--tb=no", "-rA", *tests]
+    result = subprocess.run(command, cwd=tree, env=_environment(tree), capture_output=True, text=True)
+    failed = set(re.findall(r"^(?:FAILED|ERROR) (\S+)", result.stdout, flags=re.MULTILINE))
+    passed = set(re.findall(r"^PASSED (\S+)", result.stdout, flags=re.MULTILINE))
+    lines = [line for line in result.stdout.splitlines() if line.strip()]
+    summary = lines[-1] if lines else result.stderr[-500:]
+    if result.returncode not in (0, 1):  # 2: interrupted/collection error, 3-5: internal/usage/no tests
+        failed.add(f"<pytest exit code {result.returncode}: {summary}>")
+    return failed, passed, summary
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--suite", action="store_true", help="run the whole suite for every mutation")
+    parser.add_argument("--only", action="append", default=[], help="mutation ids to run (default: all)")
+    args = parser.parse_args(argv)
+    chosen = [m for m in MUTATIONS if not args.only or m.key in args.only]
+    if not chosen:
+        parser.error(f"no mutation among {args.only}; ids are {[m.key for m in MUTATIONS]}")
+    with tempfile.TemporaryDirectory(prefix="aurv-mutation-") as scratch:
+        base = copy_tree(Path(scratch) / "baseline")
+        check_imports_from(base)
+        applied = {}
+        for mutation in chosen:  # every anchor is checked before anything runs
+            applied[mutation.key] = apply(mutation, copy_tree(Path(scratch) / f"probe-{mutation.key}"))
+        files = sorted({f for m in chosen for f in m.tests}) if not args.suite else ["tests"]
+        print(f"baseline: {' '.join(files)}", flush=True)
+        base_failed, _, summary = run_pytest(base, tuple(files))
+        print(f"  {summary}")
+        for name in sorted(base_failed):
+            print(f"  fails without any mutation (not counted): {name}")
+        survivors = []
+        for mutation in chosen:
+            tree = Path(scratch) / f"probe-{mutation.key}" / "repo"
+            check_imports_from(tree)
+            tests = ("tests",) if args.suite else mutation.tests
+            failed, _, summary = run_pytest(tree, tests)
+            caught = sorted(failed - base_failed)
+            anchor, replacement = applied[mutation.key]
+            print(f"\n[{mutation.key}] {mutation.description}\n  {mutation.path}: {anchor!r} -> "
+                  f"{replacement!r}\n  {summary}")
+            if caught:
+                for name in caught:
+                    print(f"  caught by {name}")
+            else:
+                survivors.append(mutation.key)
+                print("  SURVIVED: no test that passes without the mutation fails with it")
+        print("\nall mutations caught" if not survivors else f"\nsurvivors: {', '.join(survivors)}")
+    return 1 if survivors else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
