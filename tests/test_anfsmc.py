@@ -223,6 +223,7 @@ def test_same_equations_on_every_scalar_type(factory, size):
 
 
 # ---------------------------------------------------------------- closed loops
+@pytest.mark.slow
 def test_depth_steps_closed_loop_stable_nominal_and_corners():
     controller = anfsmc_controller_factory()
     for label, parameters in tune_anfsmc.tuning_plants("vertical").items():
@@ -244,12 +245,15 @@ def test_heading_closed_loops_stable():
     assert np.max(np.abs(run["cross_track_error"][run["time"] > 100.0])) < 0.5
 
 
-@pytest.mark.parametrize("adaptation_rate, fast_servo", [(None, False), (2.0, True)])
-def test_adaptation_bounded_over_a_long_run(adaptation_rate, fast_servo):
-    """2000 s of a sinusoidal depth command on a perturbed plant: consequents stay in their box.
+@pytest.mark.slow
+@pytest.mark.parametrize("adaptation_rate, fast_servo, duration", [(None, False, 2000.0), (2.0, True, 600.0)])
+def test_adaptation_bounded_over_a_long_run(adaptation_rate, fast_servo, duration):
+    """A long sinusoidal depth command (150 s period) on a perturbed plant: consequents stay in their box.
 
-    With the tuned γ and the scenario's servo; and with γ 2000 times larger, which pushes consequents
-    onto the projection boundary (on a fast servo: with the 0.2 rad/s one such a γ destabilizes the
+    With the tuned γ and the scenario's servo over 2000 s (the consequents drift slowly, so the run is
+    long); and with γ 2000 times larger, which pushes consequents onto the projection boundary within
+    the first period and holds them there, over 600 s = 4 periods (on a fast servo, whose stiff
+    dynamics make this run the expensive one: with the 0.2 rad/s servo such a γ destabilizes the
     diving loop through the unmodelled servo lag, see the module docstring).
     """
     from aurv_drake.controllers import FinLimits
@@ -261,7 +265,7 @@ def test_adaptation_bounded_over_a_long_run(adaptation_rate, fast_servo):
                                                                              adaptation_rate=adaptation_rate)
     controller = anfsmc_controller_factory(AnfsmcGains(pitch=pitch))
     fins = FinLimits(max_rate_rad_s=5.0, time_constant_s=0.05) if fast_servo else FinLimits()
-    scenario = DepthSineScenario(duration_s=2000.0, sine_period_s=150.0, fins=fins)
+    scenario = DepthSineScenario(duration_s=duration, sine_period_s=150.0, fins=fins)
     parameters = P.scaled(Zwdot=1.1, Mqdot=0.9, Mw=1.2, Zw=0.8)
     result = simulate(scenario, controller, parameters=parameters, label="anfsmc")
     names = depth_sine_wiring(scenario, controller).wiring.state_names
@@ -273,7 +277,8 @@ def test_adaptation_bounded_over_a_long_run(adaptation_rate, fast_servo):
     if adaptation_rate is not None:  # the adaptation is exercised: consequents moved, some to the boundary
         assert np.max(np.abs(values[:, -1] - values[:, 0])) > 0.05
         assert np.max(np.abs(values)) > 0.99 * pitch.consequent_bound
-    late = result.time > 1000.0
+    assert result.time[-1] == pytest.approx(duration)
+    late = result.time > duration / 2
     assert np.sqrt(np.mean(result["depth_error"][late] ** 2)) < 1.0
     assert np.max(np.abs(result["stern_angle"])) <= 0.4 * (1.0 + 1e-6)
 

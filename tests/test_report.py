@@ -197,6 +197,7 @@ def test_strict_mode_lists_what_is_missing(tmp_path):
         ReportData.load(path, strict=False)
 
 
+@pytest.mark.slow
 def test_non_strict_render_shows_missing_parts(tmp_path):
     results = synthetic_results()
     del results["assumptions"]
@@ -207,6 +208,7 @@ def test_non_strict_render_shows_missing_parts(tmp_path):
     assert 'id="fig5a"' in page          # everything that is there is still drawn
 
 
+@pytest.mark.slow
 def test_page_has_every_element(rendered):
     page = rendered.read_text()
     for element_id in FIGURE_IDS:
@@ -228,6 +230,7 @@ def test_page_has_every_element(rendered):
     assert "(0.25, ∞)" in page
 
 
+@pytest.mark.slow
 def test_page_is_self_contained_and_clean(rendered):
     page = rendered.read_text()
     assert check_self_contained(page) == []
@@ -250,6 +253,7 @@ def test_check_self_contained_catches_external_resources():
     assert not check_self_contained('<img src="data:image/png;base64,AAAA"><a href="replay_fig9.html">r</a>')
 
 
+@pytest.mark.slow
 def test_replay_file(rendered):
     replay = rendered.with_name("replay_fig9.html")
     assert replay.exists()
@@ -289,6 +293,7 @@ def _console_messages(stderr: str) -> list[str]:
     return [line for line in stderr.splitlines() if ":CONSOLE" in line]
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install -y chromium)")
 def test_chromium_renders_without_console_errors(rendered, tmp_path):
     """Load index.html offline in headless Chromium: the DOM has every element,
@@ -305,6 +310,7 @@ def test_chromium_renders_without_console_errors(rendered, tmp_path):
     assert shot.exists() and shot.stat().st_size > 10_000
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install -y chromium)")
 def test_chromium_replay_has_no_script_errors(rendered, tmp_path):
     """The replay needs WebGL; headless Chromium provides it in software
@@ -350,6 +356,7 @@ def test_failed_run_is_reported_not_drawn(tmp_path):
     assert 'id="fig8a"' in section
 
 
+@pytest.mark.slow
 def test_command_line_and_saved_notebook(inputs, tmp_path):
     from study.render import main
     notebook = tmp_path / "report.ipynb"

@@ -121,6 +121,7 @@ def test_same_seed_same_numbers_regardless_of_processes(gains):
     assert not np.array_equal(first["results"][key]["depth_iae"], other["results"][key]["depth_iae"])
 
 
+@pytest.mark.slow
 def test_quick_section_schema(gains, tmp_path):
     section = robustness_section(gains, tmp_path, quick=True, seed=5, n=8)
     text = json.dumps(section, allow_nan=False)  # every number finite

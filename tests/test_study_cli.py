@@ -42,6 +42,7 @@ def test_benchmark_plant_run_reaches_600_s():
     assert np.all(np.isfinite(state))
 
 
+@pytest.mark.slow
 def test_reproduce_synthesis_section(tmp_path):
     assert reproduce.main(["--only", "synthesis", "--no-render", "--out", str(tmp_path)]) == 0
     synthesis = json.loads((tmp_path / "results.json").read_text())["synthesis"]
@@ -59,6 +60,7 @@ def test_reproduce_synthesis_section(tmp_path):
     assert synthesis["vertical"]["paper"]["common_lyapunov"] is True
 
 
+@pytest.mark.slow
 def test_reproduce_scenarios_section(tmp_path):
     assert reproduce.main(["--only", "synthesis", "--only", "scenarios", "--out", str(tmp_path)]) == 0
     results = json.loads((tmp_path / "results.json").read_text())
@@ -81,6 +83,7 @@ def _without_timings(node):
     return node
 
 
+@pytest.mark.slow
 def test_two_runs_give_identical_results_apart_from_timings(tmp_path):
     runs = []
     for name in ("a", "b"):
