@@ -26,8 +26,10 @@ fields of shape ``(batch,)``).  This module adds
   at their last valid state and flagged.
 * :class:`MissionMetrics`: an observer that accumulates the mission metrics
   on line at every step (no time series is stored, so memory does not grow
-  with the batch), with the same quadrature as :func:`metrics_from_series`
-  applied to a Drake run sampled on the same grid;
+  with the mission length) with :class:`aurv_drake.metrics.MissionStats`,
+  the same definitions :func:`metrics_from_series` applies to a Drake run
+  sampled on the same grid (and :func:`aurv_drake.metrics.scenario_metrics`
+  to a single mission);
 * :func:`run_batch_job` / :func:`run_batch_jobs`: picklable job specs, so
   independent chunks of a batch run in separate processes (the chunking is
   fixed by the job, never by the machine, so results do not depend on the
@@ -39,11 +41,13 @@ fields of shape ``(batch,)``).  This module adds
 * :func:`unit_draws` / :func:`factors_from_unit`: seeded uniform draws of
   every coefficient of :data:`~aurv_drake.parameters.HYDRODYNAMIC_COEFFICIENTS`.
 
-Metrics (per draw; units as named):
+Metrics (per draw; units as named), defined in :mod:`aurv_drake.metrics`
+(:data:`~aurv_drake.metrics.METRIC_DEFINITIONS`):
 
 * ``depth_iae`` ∫₀ᵀ |z - z_D| dt [m s] (true depth, not the measured one);
 * ``heading_iae`` ∫₀ᵀ |wrap(ψ - ψ_D)| dt [rad s];
-* ``cross_track_rms_m`` sqrt(∫ y_e² dt / (T - t_tr)) over t >= t_tr [m];
+* ``cross_track_rms_after_transient_m`` sqrt(∫ y_e² dt / (T - t_tr)) over t >= t_tr [m]
+  (the key ``cross_track_rms_m`` is the whole-run RMS of a single mission);
 * ``control_energy`` ∫₀ᵀ (δs² + δr²) dt [rad² s] of the applied fin angles;
 * ``window_depth_error_max_m`` max |z - z_D| over the check windows [m];
 * ``window_cross_track_max_m`` max |y_e| over t >= t_tr [m].
@@ -64,6 +68,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from aurv_drake.blocks import Wiring
+from aurv_drake.metrics import MISSION_METRIC_NAMES, MissionStats, mission_metrics
 from aurv_drake.ops import NUMPY
 from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS, InfanteParameters
 
@@ -87,9 +92,9 @@ __all__ = [
     "split_job",
 ]
 
-#: Per-draw metrics computed by :class:`MissionMetrics` (absent signals give NaN).
-METRIC_NAMES = ("depth_iae", "heading_iae", "cross_track_rms_m", "control_energy",
-                "window_depth_error_max_m", "window_cross_track_max_m")
+#: Per-draw metrics computed by :class:`MissionMetrics` (absent signals give NaN);
+#: defined in :mod:`aurv_drake.metrics`.
+METRIC_NAMES = MISSION_METRIC_NAMES
 
 _PLANT_NAMES = ("vertical_plant", "horizontal_plant", "vehicle")
 #: Right-hand-side evaluations per step of each fixed-step method.
@@ -362,6 +367,10 @@ def _signal_sources(series: Mapping[str, tuple[str, int]]) -> dict[str, tuple[st
 class MissionMetrics:
     """On-line accumulation of the mission metrics (module docstring) for a batch.
 
+    An adapter: it reads the signals from the block outputs at each
+    observation and feeds them to :class:`aurv_drake.metrics.MissionStats`,
+    where the metrics are defined.
+
     Parameters
     ----------
     series : mapping
@@ -372,112 +381,38 @@ class MissionMetrics:
     spec : MetricSpec
     batch : int
     step_s : float
-        Spacing of the observations (trapezoid weights), e.g. 0.5 s.
+        Spacing of the observations, e.g. 0.5 s (the observation times are
+        the ``t`` passed to :meth:`observe`).
     """
 
     def __init__(self, series: Mapping[str, tuple[str, int]], spec: MetricSpec, batch: int, step_s: float):
-        self._sources = _signal_sources(series)
+        self._sources = {name: source for name, source in _signal_sources(series).items() if source is not None}
         self._spec = spec
         self._h = float(step_s)
-        self._last = int(round(spec.duration_s / step_s))
-        zeros = lambda: np.zeros(batch)  # noqa: E731
-        self._sums = {name: zeros() for name in ("depth", "heading", "cross_sq", "energy")}
-        self._max = {"depth": np.zeros(batch), "cross": np.zeros(batch)}
-        self._cross_started = False
-
-    def _get(self, outputs, name):
-        source = self._sources[name]
-        if source is None:
-            return None
-        port, index = source
-        return np.asarray(outputs[port][index], dtype=float)
+        self._stats = MissionStats(self._sources, spec.transient_s, spec.depth_windows, (batch,))
+        self._batch = batch
 
     def observe(self, k, t, x, outputs, failed):
-        h = self._h
-        weight = h if 0 < k < self._last else 0.5 * h
-        depth, desired = self._get(outputs, "depth"), self._get(outputs, "desired_depth")
-        if depth is not None and desired is not None:
-            error = np.abs(depth - desired)
-            self._sums["depth"] += weight * error
-            for t0, t1 in self._spec.depth_windows:
-                if t0 - 1e-9 <= t <= t1 + 1e-9:
-                    np.maximum(self._max["depth"], error, out=self._max["depth"])
-        heading = self._get(outputs, "heading_error")
-        if heading is not None:
-            self._sums["heading"] += weight * np.abs(heading)
-        cross = self._get(outputs, "cross_track_error")
-        if cross is not None and t >= self._spec.transient_s - 1e-9:
-            cross_weight = 0.5 * h if (not self._cross_started or k == self._last) else h
-            self._cross_started = True
-            self._sums["cross_sq"] += cross_weight * cross * cross
-            np.maximum(self._max["cross"], np.abs(cross), out=self._max["cross"])
-        energy = 0.0
-        for name in ("stern_angle", "rudder_angle"):
-            fin = self._get(outputs, name)
-            if fin is not None:
-                energy = energy + fin * fin
-        self._sums["energy"] += weight * energy
+        signals = {}
+        for name, (port, index) in self._sources.items():
+            signals[name] = np.broadcast_to(np.asarray(outputs[port][index], dtype=float), (self._batch,))
+        self._stats.update(float(t), signals)
 
     def result(self) -> dict[str, np.ndarray]:
         """``{metric: (batch,) array}`` (NaN where the mission has no such signal)."""
-        spec = self._spec
-        nan = np.full_like(self._sums["depth"], np.nan)
-        has = {name: source is not None for name, source in self._sources.items()}
-        span = spec.duration_s - spec.transient_s
-        return {
-            "depth_iae": self._sums["depth"].copy() if has["depth"] and has["desired_depth"] else nan.copy(),
-            "heading_iae": self._sums["heading"].copy() if has["heading_error"] else nan.copy(),
-            "cross_track_rms_m": (np.sqrt(self._sums["cross_sq"] / span) if has["cross_track_error"]
-                                  else nan.copy()),
-            "control_energy": self._sums["energy"].copy(),
-            "window_depth_error_max_m": (self._max["depth"].copy()
-                                         if spec.depth_windows and has["depth"] and has["desired_depth"]
-                                         else nan.copy()),
-            "window_cross_track_max_m": self._max["cross"].copy() if has["cross_track_error"] else nan.copy(),
-        }
+        return self._stats.result()
 
 
-def metrics_from_series(time: np.ndarray, series: Mapping[str, np.ndarray], spec: MetricSpec) -> dict[str, float]:
-    """The metrics of :class:`MissionMetrics` from sampled time series of one run.
+def metrics_from_series(time: np.ndarray, series: Mapping[str, np.ndarray], spec: MetricSpec) -> dict:
+    """The metrics of :class:`MissionMetrics` from sampled time series of one run (or a batch).
 
     ``series`` holds the named signals of a
     :class:`~aurv_drake.simulation.SimulationResult` (``depth``,
-    ``desired_depth`` ...); ``time`` must be the uniform grid of the batch
-    (e.g. a Drake run logged every 0.5 s).  Same trapezoid rule and windows.
+    ``desired_depth`` ...), time on the last axis; ``time`` should be the
+    grid of the batch (e.g. a Drake run logged every 0.5 s).  Same
+    definitions (:func:`aurv_drake.metrics.mission_metrics`) and windows.
     """
-    time = np.asarray(time, dtype=float)
-    nan = float("nan")
-
-    def trapezoid(values, mask=None):
-        if mask is not None:
-            values, grid = values[mask], time[mask]
-        else:
-            grid = time
-        return float(np.trapezoid(values, grid)) if values.size > 1 else 0.0
-
-    result = dict.fromkeys(METRIC_NAMES, nan)
-    if "depth" in series and "desired_depth" in series:
-        error = np.abs(np.asarray(series["depth"]) - np.asarray(series["desired_depth"]))
-        result["depth_iae"] = trapezoid(error)
-        if spec.depth_windows:
-            mask = np.zeros(time.size, dtype=bool)
-            for t0, t1 in spec.depth_windows:
-                mask |= (time >= t0 - 1e-9) & (time <= t1 + 1e-9)
-            result["window_depth_error_max_m"] = float(error[mask].max())
-    if "heading_error" in series:
-        result["heading_iae"] = trapezoid(np.abs(np.asarray(series["heading_error"])))
-    if "cross_track_error" in series:
-        cross = np.asarray(series["cross_track_error"])
-        mask = time >= spec.transient_s - 1e-9
-        result["cross_track_rms_m"] = math.sqrt(trapezoid(cross * cross, mask)
-                                                / (spec.duration_s - spec.transient_s))
-        result["window_cross_track_max_m"] = float(np.abs(cross[mask]).max())
-    energy = np.zeros(time.size)
-    for name in ("stern_angle", "rudder_angle"):
-        if name in series:
-            energy = energy + np.asarray(series[name]) ** 2
-    result["control_energy"] = trapezoid(energy)
-    return result
+    return mission_metrics(time, series, spec.transient_s, spec.depth_windows)
 
 
 # ---------------------------------------------------------------- controllers

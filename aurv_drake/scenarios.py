@@ -209,7 +209,21 @@ _K_P_REASON = ("tanh(K_p z_e) leaves its linear range at |z_e| ≈ 1/K_p = 5 m; 
                "100 s); the depth loop (gain u θ_G K_p = 0.14 1/s) stays slower than the inner pitch loop")
 _K_PSI_REASON = ("yaw-error loop 2.5x faster than the guidance loop (U/χ = 0.2 1/s), rudder unsaturated on "
                  "the circle with the proposed gain; the linear yaw cascade with the paper's horizontal gain "
-                 "needs K_ψ > 0.21 1/s (its path-following loop is unstable at every K_ψ with this servo)")
+                 "needs K_ψ > 0.21 1/s.  With our assumed servo (τ = 0.5 s, 0.2 rad/s rate limit) the "
+                 "printed horizontal gain's path-following loop is unstable at every K_ψ; the failure is "
+                 "caused by that servo, not by a need for large rudder angles: with ±0.4 rad fins, a "
+                 "near-ideal servo (τ = 0.01 s, no rate limit) and K_ψ = 2 1/s it follows the circle (final "
+                 "cross-track about 0.05 m)")
+
+_STEP_TRANSIENT_REASON = ("counted from every step start: about twice the slowest measured settling time "
+                          "(about 30 s) of the 0.1 m / 0.01 rad bands, so the remaining 140 s of each 200 s "
+                          "step measure holding the command")
+
+
+def _check_transient(scenario) -> None:
+    if not scenario.transient_s < scenario.duration_s:
+        raise ScenarioError(f"{type(scenario).__name__}.transient_s = {scenario.transient_s!r} s must be "
+                            f"shorter than duration_s = {scenario.duration_s!r} s")
 
 
 @dataclass(frozen=True)
@@ -240,6 +254,10 @@ class DepthStepsScenario(_Common):
     settling_band_m: float = _field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                     item="Fig. 5 settling band",
                                     reason="2.5 % of the 4 m step, 5 % of the 2 m step")
+    transient_s: float = _field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
+                                item="Fig. 5 transient after each step, excluded from 'after transient' "
+                                     "metrics",
+                                reason=_STEP_TRANSIENT_REASON)
 
     def __post_init__(self):
         self._validate()
@@ -248,6 +266,7 @@ class DepthStepsScenario(_Common):
             PiecewiseConstantReference(self.depth_steps)
         except ValueError as error:
             raise ScenarioError(f"DepthStepsScenario.depth_steps: {error}") from None
+        _check_transient(self)
 
 
 @dataclass(frozen=True)
@@ -275,6 +294,18 @@ class DepthSineScenario(_Common):
                                        paper_value=NOT_STATED, item="θ_G (eq. 25)", reason=_THETA_G_REASON)
     depth_gain_per_m: float = _field(_K_P, "1/m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                      item="K_p (eq. 25)", reason=_K_P_REASON)
+    transient_s: float = _field(200.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
+                                item="Fig. 6 transient excluded from 'after transient' metrics",
+                                reason="one sine period: the descent from the surface and the start-up of the "
+                                       "periodic response; two periods remain")
+    settling_band_m: float = _field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
+                                    item="Fig. 6 settling band",
+                                    reason="as Fig. 5; absolute, so a phase lag of the sine counts as error "
+                                           "(5 % of the 2 m amplitude)")
+
+    def __post_init__(self):
+        self._validate()
+        _check_transient(self)
 
 
 @dataclass(frozen=True)
@@ -298,6 +329,10 @@ class YawStepsScenario(_Common):
                                        paper_value=NOT_STATED, item="K_ψ (eq. 29)", reason=_K_PSI_REASON)
     settling_band_rad: float = _field(0.01, "rad", lo=0.0, hi=1.0, lo_open=True, paper_value=NOT_STATED,
                                       item="Fig. 7 settling band", reason="about 0.6°, 5 % of the 0.2 rad steps")
+    transient_s: float = _field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
+                                item="Fig. 7 transient after each step, excluded from 'after transient' "
+                                     "metrics",
+                                reason=_STEP_TRANSIENT_REASON)
 
     def __post_init__(self):
         self._validate()
@@ -306,6 +341,7 @@ class YawStepsScenario(_Common):
             PiecewiseConstantReference(self.heading_steps)
         except ValueError as error:
             raise ScenarioError(f"YawStepsScenario.heading_steps: {error}") from None
+        _check_transient(self)
 
 
 @dataclass(frozen=True)
@@ -336,6 +372,10 @@ class SplineScenario(_Common):
     transient_s: float = _field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 8 transient excluded from 'after transient' metrics",
                                 reason="about 6 guidance time constants χ/U")
+
+    def __post_init__(self):
+        self._validate()
+        _check_transient(self)
 
 
 @dataclass(frozen=True)
@@ -369,6 +409,14 @@ class CircleScenario(_Common):
                                 item="Fig. 9 transient excluded from 'after transient' metrics",
                                 reason="the approach from the centre to the circle (100 m at 2 m/s) and "
                                        "its settling")
+    depth_settling_band_m: float = _field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
+                                          item="Fig. 9 depth settling band",
+                                          reason="as Fig. 5: the time to reach the desired depth is the time "
+                                                 "after which |z - z_D| stays within it")
+
+    def __post_init__(self):
+        self._validate()
+        _check_transient(self)
 
 
 SCENARIO_TYPES: dict[str, type] = {cls.name: cls for cls in (

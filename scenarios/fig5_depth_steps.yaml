@@ -32,3 +32,4 @@ initial_depth_m: 0.0
 approach_angle_rad: 0.35
 depth_gain_per_m: 0.2
 settling_band_m: 0.1
+transient_s: 60.0

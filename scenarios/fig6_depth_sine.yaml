@@ -24,3 +24,5 @@ sine_period_s: 200.0
 initial_depth_m: 0.0
 approach_angle_rad: 0.35
 depth_gain_per_m: 0.2
+transient_s: 200.0
+settling_band_m: 0.1

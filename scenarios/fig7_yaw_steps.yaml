@@ -31,3 +31,4 @@ heading_steps:
 initial_heading_rad: 0.0
 heading_gain_per_s: 0.5
 settling_band_rad: 0.01
+transient_s: 60.0

@@ -2,32 +2,44 @@
 
 Each :class:`Claim` is one sentence of the paper (quoted in ``paper``), our
 reading of it (``statement``), and one or more *checks* that measure it on
-the scenario metrics of ``results.json`` (``results["scenarios"][scenario]
-[controller][metric]``):
+the scenario metrics of one study condition (``results["scenarios"]
+[condition][scenario][controller][metric]``, condition ``"paper"`` or
+``"realistic"``):
 
 * :class:`Comparison` -- a metric of the subject controller (ours,
   ``"proposed"``) against another controller (``"anfsmc"``), expected
   ``"less"`` or ``"greater"``;
 * :class:`Threshold` -- a metric of the subject against a limit (a number, or
-  a value read from ``results["scenario_settings"]`` with a default).
+  a value read from ``results["scenario_settings"][scenario]`` with a default).
 
 Verdict logic (:func:`verdict`), from the outcomes of a claim's checks:
 
-* a check *passes* if the relation holds by more than :data:`TIE_TOLERANCE`
-  (relative), *ties* if the two values are within it, *fails* otherwise; a
-  threshold check passes or fails (no tie); a check whose metric is absent is
-  *missing*, and one involving a run recorded as failed
-  (``{"failed": true, "error": ...}``) is *run failed*;
+* a comparison *ties* if the two values a, b are within the tolerance
+  |a - b| <= max(abs_tol, :data:`TIE_TOLERANCE` · max(|a|, |b|)), with the
+  absolute tolerance of the quantity from :func:`abs_tolerance` (its units
+  and value are in the check's description); it *passes* if the relation
+  holds beyond the tolerance and *fails* otherwise; a threshold check passes
+  or fails (no tie); a check whose metric is absent is *missing*, and one
+  involving a run recorded as failed (``{"failed": true, "error": ...}``)
+  is *run failed*;
 * all checks pass -> ``"reproduced"``; all fail -> ``"not reproduced"``;
   any other mix (including ties) -> ``"partly reproduced"``; any missing
-  metric or failed run -> ``"not evaluated"`` (the report then names the
-  missing metric or the failed run; the published report has no missing
-  metric).
+  metric or failed run -> ``"not evaluated"``.
 
-The paper compares its controller; we have two realizations of it: our
-re-synthesized gain (``"proposed"``, the primary subject) and the paper's
-printed gain (``"paper_gain"``).  :func:`evaluate_claims` gives the verdict
-for the primary subject and, in ``verdicts``, for every subject.
+No verdict on *tracking* is decided by the initial transient: tracking
+checks read the after-transient metrics of :mod:`aurv_drake.metrics`
+(each scenario declares its ``transient_s``).  Claims that are about the
+transient itself (settling, the time to reach the desired depth) read times
+to reach a band.
+
+The paper compares its controller; we have realizations of it: our
+re-synthesized gain (``"proposed"``, the primary subject), the paper's
+printed gain (``"paper_gain"``) and the corrected laws
+(``"proposed_corrected"``).  :func:`evaluate_claims` gives the verdict for
+the primary subject and, in ``verdicts``, for every subject.
+:func:`evaluate_claims_on` does the same on a plain ``{scenario:
+{controller: metrics}}`` mapping (no I/O), and :func:`claim_verdicts` only
+the verdicts, fast enough to be called over a sensitivity grid.
 
 :data:`REQUIRED_METRICS` lists the scenario metrics the claims read.
 """
@@ -40,60 +52,132 @@ from typing import Any, Mapping, Sequence, Union
 
 __all__ = [
     "TIE_TOLERANCE",
+    "ERROR_TOLERANCE",
+    "INTEGRAL_TOLERANCE_SPAN_S",
     "VERDICTS",
     "NEVER",
     "FAILED",
+    "SUBJECTS",
     "Comparison",
     "Threshold",
     "Claim",
     "CLAIMS",
     "REQUIRED_METRICS",
+    "abs_tolerance",
+    "tolerance_text",
     "check_outcome",
     "verdict",
     "evaluate_claim",
     "evaluate_claims",
+    "evaluate_claims_on",
+    "claim_verdicts",
     "metric_label",
 ]
 
-#: Two values within this fraction of the larger magnitude are a tie.
+#: Two values within this fraction of the larger magnitude are a tie (besides the absolute tolerance).
 TIE_TOLERANCE = 0.01
+#: Absolute tie tolerance of a tracking error, per error unit: 5 mm of position, 1e-3 rad of heading.
+ERROR_TOLERANCE = {"m": 0.005, "rad": 1e-3}
+#: Integrals of the error (IAE, ISE) tie within the integral of the error tolerance held this long [s].
+INTEGRAL_TOLERANCE_SPAN_S = 100.0
 #: The possible verdicts, best first.
 VERDICTS = ("reproduced", "partly reproduced", "not reproduced", "not evaluated")
+#: Default subject controllers (realizations of the paper's method); the first gives ``verdict``.
+SUBJECTS = ("proposed", "paper_gain", "proposed_corrected")
 
 #: Unit of the tracking error of each scenario (metrics inherit it).
 _ERROR_UNIT = {
     "fig5_depth_steps": "m", "fig6_depth_sine": "m", "fig7_yaw_steps": "rad",
     "fig8_spline": "m", "fig9_circle_3d": "m",
 }
-_METRIC_TEXT = {
-    "iae": ("IAE of the tracking error", "{e}·s"),
-    "ise": ("ISE of the tracking error", "{e}²·s"),
-    "control_energy": ("control energy ∫δ² dt", "rad²·s"),
-    "rudder_energy": ("rudder energy ∫δr² dt", "rad²·s"),
-    "stern_energy": ("stern-plane energy ∫δs² dt", "rad²·s"),
-    "max_abs_error": ("largest |error|", "{e}"),
-    "final_abs_error": ("final |error|", "{e}"),
-    "settling_time_s": ("settling time", "s"),
-    "pitch_rate_rms": ("RMS pitch rate", "rad/s"),
-    "cross_track_rms_m": ("RMS cross-track error", "m"),
-    "final_cross_track_error_m": ("final |y-axis (cross-track) path error|", "m"),
-    "final_along_track_error_m": ("final |x-axis (along-track) path error|", "m"),
-    "depth_iae": ("IAE of the depth error", "m·s"),
-    "max_depth_error_after_transient_m": ("largest |depth error| after the transient", "m"),
-    "cross_track_rms_after_transient_m": ("RMS cross-track error after the transient", "m"),
-    "max_cross_track_after_transient_m": ("largest |cross-track error| after the transient", "m"),
-    "max_abs_fin_rad": ("largest |fin angle|", "rad"),
-    "final_depth_error_m": ("final |depth error|", "m"),
+
+# Absolute tie tolerances: "e" = the scenario's error tolerance (ERROR_TOLERANCE), "e·s" = e times
+# INTEGRAL_TOLERANCE_SPAN_S, "e²·s" = e² times it; a number is a fixed tolerance in the metric's unit.
+_E, _E_S, _E2_S = "e", "e·s", "e²·s"
+_SECOND = 1.0          # settling times [s]: two samples of the 0.5 s grid
+_RATE = 1e-4           # rates [rad/s]: 1e-3 rad in 10 s
+_FIN = 1e-3            # fin angles [rad]
+_ENERGY = _FIN ** 2 * INTEGRAL_TOLERANCE_SPAN_S   # ∫δ² dt [rad² s]: 1e-3 rad held for 100 s
+_POSITION = ERROR_TOLERANCE["m"]
+
+#: metric -> (readable name, unit ({e}: the scenario's error unit), absolute tie tolerance).
+_METRIC_TEXT: dict[str, tuple[str, str, Union[str, float]]] = {
+    "iae": ("IAE of the tracking error", "{e}·s", _E_S),
+    "ise": ("ISE of the tracking error", "{e}²·s", _E2_S),
+    "rms_error": ("RMS tracking error", "{e}", _E),
+    "iae_after_transient": ("IAE of the tracking error after the transient", "{e}·s", _E_S),
+    "ise_after_transient": ("ISE of the tracking error after the transient", "{e}²·s", _E2_S),
+    "rms_after_transient": ("RMS tracking error after the transient", "{e}", _E),
+    "max_abs_error_after_transient": ("largest |error| after the transient", "{e}", _E),
+    "control_energy": ("control energy ∫δ² dt", "rad²·s", _ENERGY),
+    "rudder_energy": ("rudder energy ∫δr² dt", "rad²·s", _ENERGY),
+    "stern_energy": ("stern-plane energy ∫δs² dt", "rad²·s", _ENERGY),
+    "max_abs_error": ("largest |error|", "{e}", _E),
+    "final_abs_error": ("final |error|", "{e}", _E),
+    "settling_time_s": ("settling time", "s", _SECOND),
+    "periodic_settling_time_s": ("end of the transient to the periodic steady state", "s", _SECOND),
+    "periodic_error_amplitude_m": ("periodic error amplitude (max |error| over the last period)", "m", _POSITION),
+    "pitch_rate_rms": ("RMS pitch rate", "rad/s", _RATE),
+    "pitch_rate_rms_after_transient": ("RMS pitch rate after the transient", "rad/s", _RATE),
+    "cross_track_rms_m": ("RMS cross-track error", "m", _POSITION),
+    "final_cross_track_error_m": ("final |y-axis (cross-track) path error|", "m", _POSITION),
+    "final_along_track_error_m": ("final |x-axis (along-track) path error|", "m", _POSITION),
+    "depth_iae": ("IAE of the depth error", "m·s", _POSITION * INTEGRAL_TOLERANCE_SPAN_S),
+    "depth_ise": ("ISE of the depth error", "m²·s", _POSITION ** 2 * INTEGRAL_TOLERANCE_SPAN_S),
+    "depth_rms_m": ("RMS depth error", "m", _POSITION),
+    "depth_iae_after_transient": ("IAE of the depth error after the transient", "m·s",
+                                  _POSITION * INTEGRAL_TOLERANCE_SPAN_S),
+    "depth_ise_after_transient": ("ISE of the depth error after the transient", "m²·s",
+                                  _POSITION ** 2 * INTEGRAL_TOLERANCE_SPAN_S),
+    "depth_rms_after_transient_m": ("RMS depth error after the transient", "m", _POSITION),
+    "max_depth_error_m": ("largest |depth error|", "m", _POSITION),
+    "depth_settling_time_s": ("time to reach and stay in the depth band", "s", _SECOND),
+    "max_depth_error_after_transient_m": ("largest |depth error| after the transient", "m", _POSITION),
+    "cross_track_rms_after_transient_m": ("RMS cross-track error after the transient", "m", _POSITION),
+    "max_cross_track_after_transient_m": ("largest |cross-track error| after the transient", "m", _POSITION),
+    "max_abs_fin_rad": ("largest |fin angle|", "rad", _FIN),
+    "final_depth_error_m": ("final |depth error|", "m", _POSITION),
+    "fin_rate_rms_after_transient_rad_s": ("RMS fin rate after the transient", "rad/s", _RATE),
+    "max_abs_fin_rate_after_transient_rad_s": ("largest |fin rate| after the transient", "rad/s", _RATE),
+    "fin_reversals_after_transient": ("fin direction reversals after the transient", "count", 0.0),
+    "worst_vertex_settling_time_s": ("settling time, worst of the four ±10 % vertices", "s", _SECOND),
+    "worst_vertex_final_abs_error": ("final |error|, worst of the four ±10 % vertices", "{e}", _E),
+    # Monte Carlo missions (aurv_drake.monte_carlo), for the report's robustness tables
+    "heading_iae": ("IAE of the heading error", "rad·s", ERROR_TOLERANCE["rad"] * INTEGRAL_TOLERANCE_SPAN_S),
+    "window_depth_error_max_m": ("largest |depth error| in the check windows", "m", _POSITION),
+    "window_cross_track_max_m": ("largest |cross-track error| after the transient", "m", _POSITION),
 }
 _CONTROLLER_TEXT = {"proposed": "proposed (our gain)", "paper_gain": "proposed (paper's gain)",
-                    "anfsmc": "ANFSMC", "lqr": "LQR"}
+                    "proposed_corrected": "proposed (corrected laws)", "anfsmc": "ANFSMC", "lqr": "LQR"}
 
 
 def metric_label(scenario: str, metric: str) -> str:
     """Readable name and unit of a scenario metric, e.g. ``"IAE of the tracking error [m·s]"``."""
-    text, unit = _METRIC_TEXT.get(metric, (metric.replace("_", " "), ""))
+    text, unit, _ = _METRIC_TEXT.get(metric, (metric.replace("_", " "), "", None))
     unit = unit.format(e=_ERROR_UNIT.get(scenario, ""))
     return f"{text} [{unit}]" if unit else text
+
+
+def abs_tolerance(scenario: str, metric: str) -> float:
+    """Absolute tie tolerance of ``metric`` in ``scenario`` (in the metric's unit; 0 if none is defined)."""
+    rule = _METRIC_TEXT.get(metric, (None, None, 0.0))[2]
+    if isinstance(rule, (int, float)):
+        return float(rule)
+    error = ERROR_TOLERANCE.get(_ERROR_UNIT.get(scenario, ""), 0.0)
+    if rule == _E:
+        return error
+    if rule == _E_S:
+        return error * INTEGRAL_TOLERANCE_SPAN_S
+    return error ** 2 * INTEGRAL_TOLERANCE_SPAN_S
+
+
+def tolerance_text(scenario: str, metric: str) -> str:
+    """The tie rule of a comparison, e.g. ``"tie if |Δ| ≤ max(0.005 m, 1 %)"``."""
+    text, unit, _ = _METRIC_TEXT.get(metric, ("", "", 0.0))
+    unit = unit.format(e=_ERROR_UNIT.get(scenario, ""))
+    unit = "" if unit == "count" else unit
+    return f"tie if |Δ| ≤ max({_fmt(abs_tolerance(scenario, metric))} {unit}".rstrip() + \
+        f", {TIE_TOLERANCE:.0%})"
 
 
 # ----------------------------------------------------------------------
@@ -113,7 +197,8 @@ class Comparison:
     def describe(self, subject: str = "proposed") -> str:
         sign = "<" if self.relation == "less" else ">"
         return (f"{_short(self.scenario)}: {metric_label(self.scenario, self.metric)}, "
-                f"{_CONTROLLER_TEXT.get(subject, subject)} {sign} {_CONTROLLER_TEXT.get(self.other, self.other)}")
+                f"{_CONTROLLER_TEXT.get(subject, subject)} {sign} {_CONTROLLER_TEXT.get(self.other, self.other)} "
+                f"({tolerance_text(self.scenario, self.metric)})")
 
 
 @dataclass(frozen=True)
@@ -121,8 +206,9 @@ class Threshold:
     """``metric`` of the subject is expected at most ``limit``.
 
     ``limit`` is a number, or ``(settings key, default)``: the value of
-    ``results["scenario_settings"][scenario][key]`` when recorded, else the
-    default.  A step schedule key (``"depth_steps"``) means its shortest step.
+    ``settings[scenario][key]`` (``results["scenario_settings"]``) when
+    recorded, else the default.  A step schedule key (``"depth_steps"``) means
+    its shortest step.
     """
 
     scenario: str
@@ -130,21 +216,19 @@ class Threshold:
     limit: Union[float, tuple[str, float]]
     limit_text: str = ""
 
-    def resolve_limit(self, results: Mapping) -> float:
+    def resolve_limit(self, settings: Mapping | None = None) -> float:
         if not isinstance(self.limit, tuple):
             return float(self.limit)
         key, default = self.limit
-        settings = (results.get("scenario_settings") or {}).get(self.scenario) or {}
-        value = settings.get(key, default)
+        value = ((settings or {}).get(self.scenario) or {}).get(key, default)
         if isinstance(value, (list, tuple)):          # a (start, end, value) schedule
             value = min(float(end) - float(start) for start, end, _ in value)
         return float(value)
 
-    def describe(self, subject: str = "proposed", results: Mapping | None = None) -> str:
-        limit = "" if results is None else f" = {_fmt(self.resolve_limit(results))}"
+    def describe(self, subject: str = "proposed", settings: Mapping | None = None) -> str:
         text = self.limit_text or "limit"
         return (f"{_short(self.scenario)}: {metric_label(self.scenario, self.metric)} of "
-                f"{_CONTROLLER_TEXT.get(subject, subject)} ≤ {text}{limit}")
+                f"{_CONTROLLER_TEXT.get(subject, subject)} ≤ {text} = {_fmt(self.resolve_limit(settings))}")
 
 
 Check = Union[Comparison, Threshold]
@@ -182,10 +266,25 @@ def _fmt(value) -> str:
 
 
 # ----------------------------------------------------------------------
+# Our limits for the claims the paper states without a number (the paper gives none).
+#: Fig. 5b "smooth control input", after the transient: RMS stern rate [rad/s] (2.5 % of the
+#: 0.2 rad/s servo rate limit we assume in the realistic condition).
+SMOOTH_FIN_RATE_RMS_RAD_S = 0.005
+#: ... largest stern rate [rad/s] (10 % of that rate limit).
+SMOOTH_MAX_FIN_RATE_RAD_S = 0.02
+#: ... direction reversals of the stern angle over the three steps (one per step: an overshoot may
+#: turn the fin back once; a chattering input reverses at every sample).
+SMOOTH_MAX_REVERSALS = 3
+#: Fig. 9a "tracks the desired circular path": RMS cross-track after the transient [m]
+#: (1 % of the 100 m radius, a tenth of the 10 m look-ahead distance).
+CIRCLE_CROSS_TRACK_RMS_M = 1.0
+
 _STEPS_DEPTH = Threshold("fig5_depth_steps", "settling_time_s", ("depth_steps", 200.0),
                          "the shortest step duration")
 _STEPS_YAW = Threshold("fig7_yaw_steps", "settling_time_s", ("heading_steps", 200.0),
                        "the shortest step duration")
+_BAND_DEPTH = ("settling_band_m", 0.1)
+_BAND_YAW = ("settling_band_rad", 0.01)
 
 #: Every qualitative claim of Section 5 and of the conclusion (Section 6).
 CLAIMS: tuple[Claim, ...] = (
@@ -194,38 +293,68 @@ CLAIMS: tuple[Claim, ...] = (
           "Figure 5d indicates the error signal. Less amount of time is consumed for the error signal "
           "to reach zero.",
           (_STEPS_DEPTH,
-           Threshold("fig5_depth_steps", "final_abs_error", ("settling_band_m", 0.1), "the settling band"))),
+           Threshold("fig5_depth_steps", "final_abs_error", _BAND_DEPTH, "the settling band"))),
+    Claim("fig5b_smooth_input", "5b",
+          "Once the depth is tracked, the stern-plane input is smooth: after the transient of every step "
+          f"its RMS rate is at most {SMOOTH_FIN_RATE_RMS_RAD_S:g} rad/s, its largest rate at most "
+          f"{SMOOTH_MAX_FIN_RATE_RAD_S:g} rad/s, and it reverses direction at most {SMOOTH_MAX_REVERSALS} "
+          "times (hysteresis 1e-3 rad) over the three steps (our limits; the paper gives none).",
+          "Once the desired depth can track, it leads to the smooth control input signal as shown in "
+          "Figure 5b.",
+          (Threshold("fig5_depth_steps", "fin_rate_rms_after_transient_rad_s", SMOOTH_FIN_RATE_RMS_RAD_S,
+                     "our smoothness limit (2.5 % of a 0.2 rad/s servo rate limit)"),
+           Threshold("fig5_depth_steps", "max_abs_fin_rate_after_transient_rad_s", SMOOTH_MAX_FIN_RATE_RAD_S,
+                     "our smoothness limit (10 % of a 0.2 rad/s servo rate limit)"),
+           Threshold("fig5_depth_steps", "fin_reversals_after_transient", SMOOTH_MAX_REVERSALS,
+                     "our limit, one per step"))),
+    Claim("fig5_robust_vertices", "5",
+          "At every vertex of the ±10 % polytope (C_Zẇ, C_Mq̇) the depth steps still settle within each "
+          "step, and the final depth error stays within the settling band.",
+          "Figure 5. Control of depth for ±10% uncertainty.",
+          (Threshold("fig5_depth_steps", "worst_vertex_settling_time_s", ("depth_steps", 200.0),
+                     "the shortest step duration"),
+           Threshold("fig5_depth_steps", "worst_vertex_final_abs_error", _BAND_DEPTH, "the settling band"))),
     Claim("fig6a_sine_tracking", "6a",
-          "The proposed controller tracks the sinusoidal depth better than ANFSMC.",
+          "After the transient, the proposed controller tracks the sinusoidal depth better than ANFSMC.",
           "As seen in Figure 6a, the performance of the proposed control algorithm possesses better "
           "compared to the ANFSMC.",
-          (Comparison("fig6_depth_sine", "iae"), Comparison("fig6_depth_sine", "max_abs_error"))),
+          (Comparison("fig6_depth_sine", "iae_after_transient"),
+           Comparison("fig6_depth_sine", "max_abs_error_after_transient"))),
     Claim("fig6b_sine_energy", "6b",
           "On the sine, the proposed controller uses more control energy than ANFSMC.",
           "Figure 6b indicates the amount of energy utilized in tracking the sine wave. It depicts that "
           "the energy consumption is more in the case of the proposed optimal state feedback controller.",
           (Comparison("fig6_depth_sine", "control_energy", "greater"),)),
     Claim("fig6_settling_time", "6",
-          "On the sine, the proposed controller settles faster than ANFSMC.",
+          "On the sine, the proposed controller settles faster than ANFSMC (settled: |error| stays within "
+          "the absolute settling band, the phase lag counting as error).",
           "However, the settling time is less for the case of the proposed optimal state feedback control "
           "when compared with the ANFSMC design.",
           (Comparison("fig6_depth_sine", "settling_time_s"),)),
     Claim("fig6c_pitch_rate", "6c",
-          "On the sine, the proposed controller needs a smaller pitch rate than ANFSMC.",
+          "On the sine, after the transient, the proposed controller needs a smaller pitch rate than ANFSMC.",
           "Figure 6c indicates an improved pitch rate by the proposed optimal state feedback control when "
           "compared with the ANFSMC control.",
-          (Comparison("fig6_depth_sine", "pitch_rate_rms"),)),
+          (Comparison("fig6_depth_sine", "pitch_rate_rms_after_transient"),)),
     Claim("fig7d_error_to_zero", "7d",
           "The yaw error settles to zero within each step of the heading schedule.",
           "Figure 7d indicates the error signal for an uncertainty of 10%. Less amount of time is "
           "consumed for the error signal to achieve zero value.",
           (_STEPS_YAW,
-           Threshold("fig7_yaw_steps", "final_abs_error", ("settling_band_rad", 0.02), "the settling band"))),
+           Threshold("fig7_yaw_steps", "final_abs_error", _BAND_YAW, "the settling band"))),
+    Claim("fig7_robust_vertices", "7",
+          "At every vertex of the ±10 % polytope (C_Yv̇, C_Nṙ) the heading steps still settle within each "
+          "step, and the final heading error stays within the settling band.",
+          "Figure 7. Control of yaw for ±10% uncertainty.",
+          (Threshold("fig7_yaw_steps", "worst_vertex_settling_time_s", ("heading_steps", 200.0),
+                     "the shortest step duration"),
+           Threshold("fig7_yaw_steps", "worst_vertex_final_abs_error", _BAND_YAW, "the settling band"))),
     Claim("fig8a_spline_tracking", "8a",
-          "The proposed controller follows the spline path better than ANFSMC.",
+          "After the transient, the proposed controller follows the spline path better than ANFSMC.",
           "It is observed from the figure that the tracking desired value using the proposed algorithm is "
           "better compared to ANFSMC.",
-          (Comparison("fig8_spline", "cross_track_rms_m"), Comparison("fig8_spline", "iae"))),
+          (Comparison("fig8_spline", "cross_track_rms_after_transient_m"),
+           Comparison("fig8_spline", "iae_after_transient"))),
     Claim("fig8b_spline_energy", "8b",
           "On the spline, the proposed controller uses less control energy than ANFSMC.",
           "From the figure, it is seen that less amount of energy is consumed by the proposed control to "
@@ -243,18 +372,29 @@ CLAIMS: tuple[Claim, ...] = (
           "Furthermore, the steady state errors in the x and y axes are more in the case of ANFSMC as "
           "shown in Figure 8c,d respectively.",
           (Comparison("fig8_spline", "final_cross_track_error_m"),)),
+    Claim("fig9a_follows_circle", "9a",
+          "The proposed controller follows the 3D circle and reaches the desired depth: after the "
+          f"transient its RMS cross-track error is at most {CIRCLE_CROSS_TRACK_RMS_M:g} m (our limit), and "
+          "its final depth error is within the depth band.",
+          "Referring to Figure 9a, it is observed that the proposed optimal state feedback control tracks "
+          "the desired circular path by achieving the desired depth.",
+          (Threshold("fig9_circle_3d", "cross_track_rms_after_transient_m", CIRCLE_CROSS_TRACK_RMS_M,
+                     "our limit (1 % of the radius, a tenth of the look-ahead distance)"),
+           Threshold("fig9_circle_3d", "final_depth_error_m", ("depth_settling_band_m", 0.1),
+                     "the depth band"))),
     Claim("fig9a_depth", "9a",
-          "On the 3D circle, ANFSMC takes longer than the proposed controller to reach and hold the "
-          "desired depth.",
+          "On the 3D circle, ANFSMC takes longer than the proposed controller to reach the desired depth "
+          "(to enter the depth band for good) and accumulates more depth error.",
           "While in the case of ANFSMC control, it is seen that the AURV is taking more time to reach the "
           "desired depth in tracking the desired circular path.",
-          (Comparison("fig9_circle_3d", "depth_iae"),
-           Comparison("fig9_circle_3d", "max_depth_error_after_transient_m"))),
+          (Comparison("fig9_circle_3d", "depth_settling_time_s"),
+           Comparison("fig9_circle_3d", "depth_iae"))),
     Claim("fig9a_path_deviation", "9a",
-          "On the 3D circle, ANFSMC deviates more from the path than the proposed controller.",
+          "On the 3D circle, after the approach transient, ANFSMC deviates more from the path than the "
+          "proposed controller.",
           "A deviation in tracking the desired 3D circular path can be observed in the case of ANFSMC "
           "control.",
-          (Comparison("fig9_circle_3d", "cross_track_rms_m"),)),
+          (Comparison("fig9_circle_3d", "cross_track_rms_after_transient_m"),)),
     Claim("fig9b_rudder", "9b",
           "On the 3D circle, the proposed controller's rudder activity is smaller than ANFSMC's.",
           "Figure 9b,c present the rudder and stern movement respectively. In both cases, the proposed "
@@ -272,12 +412,12 @@ CLAIMS: tuple[Claim, ...] = (
           (Comparison("fig6_depth_sine", "control_energy"), Comparison("fig8_spline", "control_energy"),
            Comparison("fig9_circle_3d", "control_energy"))),
     Claim("conclusion_error", "6, 8, 9",
-          "Across the compared missions, the proposed controller's tracking error is smaller than "
-          "ANFSMC's.",
+          "Across the compared missions, after the transient, the proposed controller's tracking error is "
+          "smaller than ANFSMC's.",
           "Besides, the error is minimum in the case of the proposed control algorithm as compared to the "
           "ANFSMC algorithm.",
-          (Comparison("fig6_depth_sine", "iae"), Comparison("fig8_spline", "iae"),
-           Comparison("fig9_circle_3d", "iae"))),
+          (Comparison("fig6_depth_sine", "iae_after_transient"), Comparison("fig8_spline", "iae_after_transient"),
+           Comparison("fig9_circle_3d", "iae_after_transient"))),
 )
 
 
@@ -317,10 +457,10 @@ class _FailedRun:
         self.error = error
 
 
-def _metric(results: Mapping, scenario: str, controller: str, metric: str):
+def _metric(scenarios: Mapping, scenario: str, controller: str, metric: str):
     """The metric value, ``None`` if absent, a :class:`_FailedRun` if the run failed
     (a JSON ``null`` is ``math.inf``: a time never reached)."""
-    entry = ((results.get("scenarios") or {}).get(scenario) or {}).get(controller)
+    entry = ((scenarios or {}).get(scenario) or {}).get(controller)
     if isinstance(entry, Mapping) and entry.get("failed"):
         return _FailedRun(str(entry.get("error", "")))
     if not isinstance(entry, Mapping) or metric not in entry:
@@ -331,8 +471,33 @@ def _metric(results: Mapping, scenario: str, controller: str, metric: str):
     return float(value)
 
 
-def check_outcome(check: Check, results: Mapping, subject: str = "proposed") -> dict:
-    """Evaluate one check.
+def _outcome(check: Check, scenarios: Mapping, settings: Mapping | None, subject: str):
+    """``(outcome, subject value, other value or limit)`` of one check (no text)."""
+    mine = _metric(scenarios, check.scenario, subject, check.metric)
+    if isinstance(check, Comparison):
+        theirs = _metric(scenarios, check.scenario, check.other, check.metric)
+        if mine is None or theirs is None:
+            return "missing", mine, theirs
+        if isinstance(mine, _FailedRun) or isinstance(theirs, _FailedRun):
+            return FAILED, mine, theirs
+        if math.isinf(mine) and math.isinf(theirs):
+            return "tie", mine, theirs
+        scale = max(abs(mine), abs(theirs))
+        tolerance = max(abs_tolerance(check.scenario, check.metric), TIE_TOLERANCE * scale)
+        if not math.isinf(scale) and abs(mine - theirs) <= tolerance:
+            return "tie", mine, theirs
+        return ("pass" if (mine < theirs) == (check.relation == "less") else "fail"), mine, theirs
+    limit = check.resolve_limit(settings)
+    if mine is None:
+        return "missing", mine, limit
+    if isinstance(mine, _FailedRun):
+        return FAILED, mine, limit
+    return ("pass" if mine <= limit else "fail"), mine, limit
+
+
+def check_outcome(check: Check, scenarios: Mapping, settings: Mapping | None = None,
+                  subject: str = "proposed") -> dict:
+    """Evaluate one check on ``scenarios`` = ``{scenario: {controller: metrics}}`` (one condition).
 
     Returns
     -------
@@ -340,35 +505,13 @@ def check_outcome(check: Check, results: Mapping, subject: str = "proposed") -> 
         ``{"check": description, "values": {label: value},
         "outcome": "pass" | "fail" | "tie" | "missing" | "run failed"}``.
     """
-    mine = _metric(results, check.scenario, subject, check.metric)
+    outcome, mine, other = _outcome(check, scenarios, settings, subject)
     label = f"{_short(check.scenario)} {check.metric}"
     if isinstance(check, Comparison):
-        theirs = _metric(results, check.scenario, check.other, check.metric)
-        values = {f"{label} {subject}": mine, f"{label} {check.other}": theirs}
-        if mine is None or theirs is None:
-            outcome = "missing"
-        elif isinstance(mine, _FailedRun) or isinstance(theirs, _FailedRun):
-            outcome = FAILED
-        elif math.isinf(mine) and math.isinf(theirs):
-            outcome = "tie"
-        else:
-            scale = max(abs(mine), abs(theirs))
-            if not math.isinf(scale) and abs(mine - theirs) <= TIE_TOLERANCE * scale:
-                outcome = "tie"
-            elif (mine < theirs) == (check.relation == "less"):
-                outcome = "pass"
-            else:
-                outcome = "fail"
+        values = {f"{label} {subject}": mine, f"{label} {check.other}": other}
         return {"check": check.describe(subject), "values": values, "outcome": outcome}
-    limit = check.resolve_limit(results)
-    values = {f"{label} {subject}": mine, f"{label} limit": limit}
-    if mine is None:
-        outcome = "missing"
-    elif isinstance(mine, _FailedRun):
-        outcome = FAILED
-    else:
-        outcome = "pass" if mine <= limit else "fail"
-    return {"check": check.describe(subject, results), "values": values, "outcome": outcome}
+    values = {f"{label} {subject}": mine, f"{label} limit": other}
+    return {"check": check.describe(subject, settings), "values": values, "outcome": outcome}
 
 
 def verdict(outcomes: Sequence[str]) -> str:
@@ -388,8 +531,9 @@ def verdict(outcomes: Sequence[str]) -> str:
     return "partly reproduced"
 
 
-def evaluate_claim(claim: Claim, results: Mapping, subjects: Sequence[str] = ("proposed", "paper_gain")) -> dict:
-    """One claim evaluated for each subject; the first subject gives ``verdict``.
+def evaluate_claim(claim: Claim, scenarios: Mapping, settings: Mapping | None = None,
+                   subjects: Sequence[str] = SUBJECTS) -> dict:
+    """One claim evaluated for each subject on ``scenarios`` (one condition); the first subject gives ``verdict``.
 
     Returns
     -------
@@ -398,16 +542,16 @@ def evaluate_claim(claim: Claim, results: Mapping, subjects: Sequence[str] = ("p
         "verdicts": {subject: verdict}, "checks": [check_outcome dicts of the first subject]}``.
         ``measured`` maps ``"<figure> <metric> <controller>"`` to the value:
         a float, :data:`NEVER` for a time never reached (JSON ``null`` in the
-        metrics), or ``None`` if the metric is absent.
+        metrics), :data:`FAILED` for a failed run, or ``None`` if the metric is absent.
     """
     if not subjects:
         raise ValueError("at least one subject controller is needed")
-    per_subject = {s: [check_outcome(c, results, s) for c in claim.checks] for s in subjects}
+    per_subject = {s: [check_outcome(c, scenarios, settings, s) for c in claim.checks] for s in subjects}
     measured: dict[str, Any] = {}
     for s in subjects:
         for outcome in per_subject[s]:
-            measured.update({k: _jsonable(v) for k, v in outcome["values"].items()})
             outcome["values"] = {k: _jsonable(v) for k, v in outcome["values"].items()}
+            measured.update(outcome["values"])
     primary = per_subject[subjects[0]]
     return {
         "id": claim.id,
@@ -422,15 +566,34 @@ def evaluate_claim(claim: Claim, results: Mapping, subjects: Sequence[str] = ("p
     }
 
 
-def evaluate_claims(results: Mapping, claims: Sequence[Claim] = CLAIMS,
-                    subjects: Sequence[str] = ("proposed", "paper_gain")) -> list[dict]:
-    """Evaluate every claim on ``results`` (the parsed ``results.json``).
+def evaluate_claims_on(scenarios: Mapping, settings: Mapping | None = None, claims: Sequence[Claim] = CLAIMS,
+                       subjects: Sequence[str] = SUBJECTS) -> list[dict]:
+    """Every claim on a plain ``{scenario: {controller: {metric: value}}}`` mapping (pure, no I/O).
+
+    ``settings`` is ``{scenario: scenario settings}`` (``results["scenario_settings"]``);
+    thresholds use their defaults where it is ``None`` or lacks a key.
+    """
+    return [evaluate_claim(claim, scenarios, settings, subjects) for claim in claims]
+
+
+def claim_verdicts(scenarios: Mapping, settings: Mapping | None = None, claims: Sequence[Claim] = CLAIMS,
+                   subject: str = "proposed") -> dict[str, str]:
+    """``{claim id: verdict}`` of one subject, without descriptions (for sensitivity grids)."""
+    return {claim.id: verdict([_outcome(c, scenarios, settings, subject)[0] for c in claim.checks])
+            for claim in claims}
+
+
+def evaluate_claims(results: Mapping, condition: str = "paper", claims: Sequence[Claim] = CLAIMS,
+                    subjects: Sequence[str] = SUBJECTS) -> list[dict]:
+    """Evaluate every claim on one condition of ``results`` (the parsed ``results.json``).
 
     Parameters
     ----------
     results : mapping
-        Needs ``results["scenarios"][scenario][controller][metric]``; reads
-        ``results["scenario_settings"]`` for thresholds when present.
+        Reads ``results["scenarios"][condition][scenario][controller][metric]``
+        and ``results["scenario_settings"][scenario]`` (thresholds) when present.
+    condition : str
+        ``"paper"`` (ideal fins) or ``"realistic"`` (servo).
     claims : sequence of Claim
         Default :data:`CLAIMS`.
     subjects : sequence of str
@@ -443,10 +606,11 @@ def evaluate_claims(results: Mapping, claims: Sequence[Claim] = CLAIMS,
 
     Examples
     --------
-    >>> results = {"scenarios": {"fig8_spline": {"proposed": {"control_energy": 1.0},
-    ...                                          "anfsmc": {"control_energy": 2.0}}}}
+    >>> results = {"scenarios": {"paper": {"fig8_spline": {"proposed": {"control_energy": 1.0},
+    ...                                                    "anfsmc": {"control_energy": 2.0}}}}}
     >>> claim = next(c for c in CLAIMS if c.id == "fig8b_spline_energy")
-    >>> evaluate_claims(results, [claim], subjects=("proposed",))[0]["verdict"]
+    >>> evaluate_claims(results, "paper", [claim], subjects=("proposed",))[0]["verdict"]
     'reproduced'
     """
-    return [evaluate_claim(claim, results, subjects) for claim in claims]
+    scenarios = (results.get("scenarios") or {}).get(condition) or {}
+    return evaluate_claims_on(scenarios, results.get("scenario_settings"), claims, subjects)

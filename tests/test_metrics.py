@@ -1,4 +1,4 @@
-"""Metrics: closed-form values on synthetic series, zero at rest, per-scenario keys."""
+"""Metrics: closed-form values on synthetic series, transient windows, batches, zero at rest."""
 
 from __future__ import annotations
 
@@ -10,18 +10,28 @@ import pytest
 
 from aurv_drake.metrics import (
     METRIC_DEFINITIONS,
+    REVERSAL_HYSTERESIS_RAD,
+    WindowedStats,
+    after_transient_intervals,
+    band_settling_time,
     control_energy,
+    direction_reversals,
     final_abs_error,
+    fin_rate_rms,
     iae,
     integral,
     ise,
     max_abs_error,
+    max_abs_fin_rate,
+    periodic_error_amplitude,
+    periodic_settling_time,
     rms,
     scenario_metrics,
     settling_time,
     step_settling_times,
+    window_mask,
 )
-from aurv_drake.scenarios import default_scenarios
+from aurv_drake.scenarios import DepthSineScenario, default_scenarios
 
 T = np.linspace(0.0, 10.0, 10001)
 
@@ -126,3 +136,218 @@ def test_periodic_settling_time_finds_end_of_transient():
     assert periodic_settling_time(t[:1000], error[:1000], 200.0) is None
     with pytest.raises(ValueError, match="period"):
         periodic_settling_time(t, error, 0.0)
+
+
+# ---------------------------------------------------------------- transient windows
+def test_after_transient_windows_of_the_default_scenarios():
+    scenarios = default_scenarios()
+    # Steps: counted from every step start, up to the next step.
+    assert after_transient_intervals(scenarios["fig5_depth_steps"]) == ((60.0, 200.0), (260.0, 400.0),
+                                                                        (460.0, math.inf))
+    assert after_transient_intervals(scenarios["fig7_yaw_steps"]) == ((60.0, 200.0), (260.0, 400.0),
+                                                                      (460.0, math.inf))
+    assert after_transient_intervals(scenarios["fig6_depth_sine"]) == ((200.0, math.inf),)
+    assert after_transient_intervals(scenarios["fig8_spline"]) == ((60.0, math.inf),)
+    assert after_transient_intervals(scenarios["fig9_circle_3d"]) == ((150.0, math.inf),)
+    t = np.arange(0.0, 600.5, 0.5)
+    mask = window_mask(t, after_transient_intervals(scenarios["fig5_depth_steps"]))
+    # [60, 200): 280 samples, [260, 400): 280, [460, 600]: 281.
+    assert mask.sum() == 841
+    assert mask[t == 60.0].all() and not mask[t == 200.0].any() and not mask[t == 259.5].any()
+    assert window_mask(t, ((0.0, 10.0),), closed=True).sum() == 21
+
+
+def test_windowed_integrals_do_not_bridge_the_gaps():
+    t = np.arange(0.0, 30.5, 0.5)
+    y = np.where((t >= 10.0) & (t < 20.0), 100.0, 2.0)      # large in the gap
+    window = ((0.0, 10.0), (20.0, math.inf))
+    # Both parts hold y = 2 on intervals of total length 9.5 + 10 = 19.5 s.
+    assert integral(t, y, window) == pytest.approx(2.0 * 19.5)
+    assert iae(t, -y, window) == pytest.approx(2.0 * 19.5)
+    assert ise(t, y, window) == pytest.approx(4.0 * 19.5)
+    assert rms(t, y, window=window) == pytest.approx(2.0)
+    assert max_abs_error(y, t, window=window) == 2.0
+    assert max_abs_error(y) == 100.0
+
+
+def test_streaming_equals_whole_series():
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 50.5, 0.5)
+    y = rng.normal(size=(4, t.size))
+    inside = window_mask(t, ((10.0, 30.0), (35.0, math.inf)))
+    whole = WindowedStats((4,), rates=True).update(t, y, inside)
+    stream = WindowedStats((4,), rates=True)
+    for k in range(t.size):
+        stream.update(t[k], y[:, k], inside[k])
+    for name in ("integral", "abs_integral", "square_integral", "max_abs", "rate_square_integral", "max_abs_rate"):
+        np.testing.assert_allclose(getattr(stream, name), getattr(whole, name), rtol=1e-12, err_msg=name)
+    assert stream.duration == pytest.approx(whole.duration) == pytest.approx(20.0 - 0.5 + 15.0)
+
+
+def test_batch_functions_equal_the_single_run_functions():
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 100.5, 0.5)
+    batch = np.cumsum(rng.normal(scale=0.01, size=(3, t.size)), axis=-1) + np.exp(-t / 10.0)
+    window = ((20.0, 60.0), (70.0, math.inf))
+    checks = {
+        "integral": lambda y: integral(t, y, window),
+        "iae": lambda y: iae(t, y, window),
+        "ise": lambda y: ise(t, y),
+        "rms": lambda y: rms(t, y, window=window),
+        "max": lambda y: max_abs_error(y, t, window=window),
+        "final": final_abs_error,
+        "energy": lambda y: control_energy(t, y, 2 * y),
+        "rate_rms": lambda y: fin_rate_rms(t, y, window=window),
+        "max_rate": lambda y: max_abs_fin_rate(t, y, window=window),
+        "reversals": lambda y: direction_reversals(t, y, window),
+        "band": lambda y: band_settling_time(t, y, 0.05),
+        "steps": lambda y: settling_time(t, y, 0.2, [0.0, 50.0]),
+        "amplitude": lambda y: periodic_error_amplitude(t, y, 20.0),
+        "periodic": lambda y: periodic_settling_time(t, y, 20.0),
+    }
+    for name, function in checks.items():
+        together = np.asarray(function(batch), dtype=float)
+        assert together.shape == (3,), name
+        for row in range(3):
+            single = function(batch[row])
+            single = math.nan if single is None else single
+            np.testing.assert_allclose(together[row], single, rtol=1e-12, err_msg=name)
+
+
+# ---------------------------------------------------------------- fin smoothness
+def test_fin_rate_of_a_sine_against_closed_forms():
+    a, omega = 0.1, 2 * math.pi / 20.0
+    t = np.arange(0.0, 200.0 + 1e-9, 0.01)
+    fin = a * np.sin(omega * t)
+    assert fin_rate_rms(t, fin) == pytest.approx(a * omega / math.sqrt(2), rel=1e-4)
+    assert max_abs_fin_rate(t, fin) == pytest.approx(a * omega, rel=1e-4)
+    # Two fins: rates add in quadrature (RMS), the maximum is the larger one.
+    assert fin_rate_rms(t, fin, fin) == pytest.approx(a * omega, rel=1e-4)
+    assert max_abs_fin_rate(t, fin, 3 * fin) == pytest.approx(3 * a * omega, rel=1e-4)
+    # Extremes at t = 5 + 10 k: 20 in [0, 200); the first one is a turn, not a reversal
+    # only if the motion started before it -- here it did (rising from 0), so 20 reversals.
+    assert direction_reversals(t, fin) == 20
+    assert direction_reversals(t, fin, ((100.0, math.inf),)) == 10
+
+
+def test_direction_reversals_hysteresis():
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 100.0, 0.5)
+    ramp = 0.001 * t                                  # monotone
+    noise = 0.4 * REVERSAL_HYSTERESIS_RAD * rng.uniform(-1, 1, t.size)
+    assert direction_reversals(t, ramp) == 0
+    assert direction_reversals(t, np.full_like(t, 0.05) + noise) == 0   # noise within the hysteresis
+    square = np.where((t // 10) % 2 == 0, 0.0, 2.5 * REVERSAL_HYSTERESIS_RAD)
+    assert direction_reversals(t, square) == 8        # 10 plateaus: 9 flips, the first sets the direction
+    assert direction_reversals(t, square + noise) == 8
+    assert direction_reversals(t, 0.8 * REVERSAL_HYSTERESIS_RAD / 2.5 * square / REVERSAL_HYSTERESIS_RAD) == 0
+    # Counted within each part of a window ([0, 45): 4 flips, [55, 100): 4 flips; each part's
+    # first flip sets its direction), never across the gap.
+    assert direction_reversals(t, square, ((0.0, 45.0), (55.0, math.inf))) == 6
+    with pytest.raises(ValueError, match="hysteresis"):
+        direction_reversals(t, square, hysteresis=0.0)
+
+
+# ---------------------------------------------------------------- settling
+def test_band_settling_time_is_the_first_sample_after_the_last_exit():
+    t = np.arange(0.0, 600.5, 0.5)
+    error = 3.0 * np.exp(-t / 20.0) + 0.05
+    # |e| <= 0.1 once 3 exp(-t/20) <= 0.05: t = 20 ln 60 = 81.887 s; the last sample outside is
+    # 81.5 s, so the error stays in the band from the 82.0 s sample on.
+    assert 20 * math.log(60) == pytest.approx(81.887, abs=1e-3)
+    assert band_settling_time(t, error, 0.1) == 82.0
+    assert band_settling_time(t, -error, 0.1) == 82.0
+    assert band_settling_time(t, error, 10.0) == 0.0                   # never outside
+    assert band_settling_time(t, error, 0.04) is None                  # the 0.05 offset stays outside
+    assert band_settling_time(t, error, 0.1, start=50.0) == 32.0
+
+
+def test_sine_settling_counts_the_phase_lag_as_error():
+    """A lagging sine response never settles in the absolute band, although its transient ends."""
+    t = np.arange(0.0, 600.5, 0.5)
+    period = 200.0
+    lagging = 0.3 * np.sin(2 * np.pi * t / period) + 3.0 * np.exp(-t / 20.0)   # 0.3 m periodic error
+    tight = 0.05 * np.sin(2 * np.pi * t / period) + 3.0 * np.exp(-t / 20.0)
+    assert periodic_settling_time(t, lagging, period) is not None              # end of the transient exists
+    # The run ends at a zero of the sine: |e| is inside the band from 589.5 s, which is not settled
+    # unless it holds for a whole period.
+    assert band_settling_time(t, lagging, 0.1) == 589.5
+    assert band_settling_time(t, lagging, 0.1, hold=period) is None            # it never settles
+    assert band_settling_time(t, tight, 0.1, hold=period) == band_settling_time(t, tight, 0.1) < 100.0
+    assert periodic_error_amplitude(t, lagging, period) == pytest.approx(0.3, abs=1e-9)  # sin(4.5π) = 1
+
+    def sine_result(error):
+        scenario = DepthSineScenario()
+        series = {"depth_error": error, "stern_angle": np.zeros_like(t), "pitch_rate": np.zeros_like(t)}
+        return SimpleNamespace(scenario=scenario, time=t, series=series)
+
+    lag_metrics, tight_metrics = scenario_metrics(sine_result(lagging)), scenario_metrics(sine_result(tight))
+    assert lag_metrics["settling_time_s"] is None
+    assert lag_metrics["periodic_settling_time_s"] == periodic_settling_time(t, lagging, period)
+    assert lag_metrics["periodic_error_amplitude_m"] == pytest.approx(0.3, abs=1e-9)
+    assert tight_metrics["settling_time_s"] == band_settling_time(t, tight, 0.1, hold=period)
+    # After one period the exponential has decayed: the after-transient statistics are the sine's.
+    assert lag_metrics["max_abs_error_after_transient"] == pytest.approx(0.3 + 3.0 * math.exp(-12.5), abs=1e-9)
+    assert lag_metrics["rms_after_transient"] == pytest.approx(0.3 / math.sqrt(2), rel=1e-3)
+    assert lag_metrics["iae_after_transient"] == pytest.approx(0.3 * 2 / math.pi * 400.0, rel=1e-3)
+
+
+# ---------------------------------------------------------------- transient-dominated series
+def _steps_result(error, fin=None):
+    scenario = default_scenarios()["fig5_depth_steps"]
+    t = np.arange(0.0, 600.5, 0.5)
+    series = {"depth_error": error(t), "stern_angle": np.zeros_like(t) if fin is None else fin(t),
+              "pitch_rate": np.zeros_like(t)}
+    return SimpleNamespace(scenario=scenario, time=t, series=series)
+
+
+def test_after_transient_statistics_separate_tracking_from_the_start():
+    """A: 4 m start error gone in 30 s, then 1 cm; B: starts at 0.5 m, keeps a 0.2 m offset.
+    Whole-run max and IAE say A is worse; every after-transient statistic says A tracks better."""
+    local = lambda t: t - 200.0 * np.minimum(np.floor(t / 200.0), 2.0)     # noqa: E731  time since the step
+    a = scenario_metrics(_steps_result(lambda t: 4.0 * np.exp(-local(t) / 5.0) + 0.01))
+    b = scenario_metrics(_steps_result(lambda t: 0.3 * np.exp(-local(t) / 5.0) + 0.2))
+    assert a["max_abs_error"] > b["max_abs_error"] and a["iae"] > 0.5 * b["iae"]
+    assert a["max_abs_error"] == pytest.approx(4.01)
+    assert a["max_abs_error_after_transient"] == pytest.approx(0.01 + 4.0 * math.exp(-12.0), rel=1e-6)
+    assert b["max_abs_error_after_transient"] == pytest.approx(0.2 + 0.3 * math.exp(-12.0), rel=1e-6)
+    assert a["rms_after_transient"] == pytest.approx(0.01, rel=1e-3)
+    assert b["rms_after_transient"] == pytest.approx(0.2, rel=1e-3)
+    # Window length: 139.5 + 139.5 + 140 s.
+    assert a["iae_after_transient"] == pytest.approx(0.01 * 419.0, rel=2e-3)
+    assert b["iae_after_transient"] == pytest.approx(0.2 * 419.0, rel=1e-3)
+
+
+def test_fin_smoothness_is_taken_after_the_transient():
+    # A fin that chatters (±5 mrad at every sample) for 30 s after each step, then holds.
+    local = lambda t: t - 200.0 * np.minimum(np.floor(t / 200.0), 2.0)     # noqa: E731
+    chatter = lambda t: np.where(local(t) < 30.0, 0.005 * (-1.0) ** np.arange(t.size), 0.02)  # noqa: E731
+    smooth = scenario_metrics(_steps_result(lambda t: 0 * t, chatter))
+    assert smooth["fin_reversals_after_transient"] == 0
+    assert smooth["fin_rate_rms_after_transient_rad_s"] == 0.0
+    assert smooth["max_abs_fin_rate_after_transient_rad_s"] == 0.0
+    # Chatter that lasts the whole run is seen: a reversal at every sample of the window.
+    always = scenario_metrics(_steps_result(lambda t: 0 * t, lambda t: 0.005 * (-1.0) ** np.arange(t.size)))
+    assert always["fin_reversals_after_transient"] == (280 - 2) + (280 - 2) + (281 - 2)
+    assert always["max_abs_fin_rate_after_transient_rad_s"] == pytest.approx(0.01 / 0.5)
+    assert always["fin_rate_rms_after_transient_rad_s"] == pytest.approx(0.02)
+
+
+def test_fig9_depth_settling_and_after_transient_depth_statistics():
+    result = _fake_result("fig9_circle_3d")
+    t = result.time
+    result.series["depth"] = 10.0 + np.where(t < 40.0, 0.5, 0.02)
+    metrics = scenario_metrics(result)
+    assert metrics["depth_settling_time_s"] == 40.0
+    assert metrics["max_depth_error_m"] == pytest.approx(0.5)
+    assert metrics["max_depth_error_after_transient_m"] == pytest.approx(0.02)
+    assert metrics["depth_rms_after_transient_m"] == pytest.approx(0.02)
+    assert metrics["depth_iae_after_transient"] == pytest.approx(0.02 * 450.0)
+    assert metrics["depth_iae"] == pytest.approx(0.5 * 39.5 + 0.5 * (0.5 + 0.02) * 0.5 + 0.02 * 560.0)
+
+
+def test_every_computed_key_is_documented_with_a_unit():
+    for name in sorted(default_scenarios()):
+        for key in scenario_metrics(_fake_result(name)):
+            unit, definition = METRIC_DEFINITIONS[key]
+            assert unit and definition, key

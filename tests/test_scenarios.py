@@ -121,6 +121,50 @@ def test_assumption_records():
     assert {r["item"]: r["ours"] for r in changed}["K_ψ (eq. 29)"] == "2.5 1/s"
 
 
+# ---------------------------------------------------------------- transient windows and bands
+@pytest.mark.parametrize("name, transient", [
+    ("fig5_depth_steps", 60.0), ("fig6_depth_sine", 200.0), ("fig7_yaw_steps", 60.0),
+    ("fig8_spline", 60.0), ("fig9_circle_3d", 150.0),
+])
+def test_every_scenario_declares_its_transient(name, transient):
+    cls = SCENARIO_TYPES[name]
+    assert cls().transient_s == transient
+    meta = {f.name: f.metadata for f in dataclasses.fields(cls)}["transient_s"]
+    assert meta["unit"] == "s" and meta["paper"] == "not stated" and meta["item"] and meta["reason"]
+    assert (meta["lo"], meta["hi"]) == (0.0, 1e5)
+    items = {r["item"]: r for r in assumptions({name: cls()})}
+    assert items[meta["item"]]["ours"] == f"{transient} s"
+    with pytest.raises(ScenarioError, match=rf"{cls.__name__}.transient_s = .* shorter than duration_s"):
+        cls(transient_s=cls().duration_s)
+    with pytest.raises(ScenarioError, match=rf"{cls.__name__}.transient_s = -1.0 s out of range"):
+        cls(transient_s=-1.0)
+
+
+def test_settling_bands():
+    assert SCENARIO_TYPES["fig6_depth_sine"]().settling_band_m == DepthStepsScenario().settling_band_m == 0.1
+    assert CircleScenario().depth_settling_band_m == 0.1
+    for cls, name in ((SCENARIO_TYPES["fig6_depth_sine"], "settling_band_m"), (CircleScenario, "depth_settling_band_m")):
+        meta = {f.name: f.metadata for f in dataclasses.fields(cls)}[name]
+        assert meta["unit"] == "m" and meta["paper"] == "not stated" and meta["reason"]
+        with pytest.raises(ScenarioError, match=rf"{cls.__name__}.{name} = 0.0 m out of range"):
+            cls(**{name: 0.0})
+
+
+@pytest.mark.parametrize("name", ["fig5_depth_steps", "fig6_depth_sine", "fig7_yaw_steps"])
+def test_example_files_list_the_transient_fields(name):
+    text = (SCENARIO_DIR / f"{name}.yaml").read_text()
+    assert text.startswith("# Fig. ")                          # the header comments are kept
+    body = "\n".join(line for line in text.splitlines() if not line.startswith("#")) + "\n"
+    assert body == dump_scenario(SCENARIO_TYPES[name]())       # every field, in order, as dumped
+    assert "transient_s:" in body
+
+
+def test_heading_gain_reason_names_the_servo_not_the_rudder_size():
+    reason = {f.name: f.metadata for f in dataclasses.fields(CircleScenario)}["heading_gain_per_s"]["reason"]
+    assert "huge" not in reason
+    assert "servo" in reason and "τ = 0.5 s" in reason and "0.2 rad/s" in reason and "0.01 s" in reason
+
+
 # ---------------------------------------------------------------- diagrams
 @pytest.mark.parametrize("make, plant, states", [
     (MakeDepthStepsDiagram, "vertical_plant", 5 + 1),
