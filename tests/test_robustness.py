@@ -121,8 +121,27 @@ def test_same_seed_same_numbers_regardless_of_processes(gains):
     assert not np.array_equal(first["results"][key]["depth_iae"], other["results"][key]["depth_iae"])
 
 
+def _shorter_quick_missions(monkeypatch):
+    """The quick section's missions at 60 s instead of 120 s (half the integration; the schema and the
+    values checked below do not depend on the horizon)."""
+    import study.robustness as robustness
+
+    quick_missions = robustness.mission_scenarios
+
+    def shorter(quick=False):
+        missions = quick_missions(quick)
+        if not quick:
+            return missions
+        circle, depth = missions["fig9_circle_3d"], missions["fig5_depth_steps"]
+        return {circle.name: replace(circle, duration_s=60.0, transient_s=30.0),
+                depth.name: replace(depth, duration_s=60.0, depth_steps=((0.0, 30.0, 4.0), (30.0, 60.0, 8.0)))}
+
+    monkeypatch.setattr(robustness, "mission_scenarios", shorter)
+
+
 @pytest.mark.slow
-def test_quick_section_schema(gains, tmp_path):
+def test_quick_section_schema(gains, tmp_path, monkeypatch):
+    _shorter_quick_missions(monkeypatch)
     section = robustness_section(gains, tmp_path, quick=True, seed=5, n=8)
     text = json.dumps(section, allow_nan=False)  # every number finite
     assert json.loads(text) == section
