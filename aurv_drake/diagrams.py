@@ -272,7 +272,7 @@ def spline_wiring(scenario: SplineScenario | None = None, controller: Controller
                                    initial_state=(0.0, 0.0, scenario.initial_heading_rad, x0, y0))
     guidance = serret_frenet_guidance_block(path, scenario.look_ahead_m, scenario.speed_m_s,
                                             scenario.initial_path_parameter)
-    feedforward = "guidance.path_heading_rate" if scenario.heading_rate_feedforward else None
+    feedforward = "guidance.desired_heading_rate" if scenario.heading_rate_feedforward else None
     blocks, connections = _horizontal_chain(
         scenario, _require(controller), "horizontal_plant.state", "horizontal_selector.plane_state",
         "guidance.desired_heading", feedforward)
@@ -303,7 +303,7 @@ def circle_3d_wiring(scenario: CircleScenario | None = None, controller: Control
     vertical_blocks, vertical_connections = _vertical_chain(
         scenario, controller, "plane_selector.vertical_state", "plane_selector.vertical_plane_state",
         ConstantReference(scenario.depth_m))
-    feedforward = "guidance.path_heading_rate" if scenario.heading_rate_feedforward else None
+    feedforward = "guidance.desired_heading_rate" if scenario.heading_rate_feedforward else None
     horizontal_blocks, horizontal_connections = _horizontal_chain(
         scenario, controller, "plane_selector.horizontal_state", "plane_selector.horizontal_plane_state",
         "guidance.desired_heading", feedforward)

@@ -9,7 +9,8 @@ its arguments and an :class:`~aurv_drake.ops.Ops`, and wrapped as a
   with ż = -w_v sin(θ - atan(w/u)) (eqs. 26-28) a pitch θ = θ_D gives
   ż = -w_v sin(θ_G tanh(K_p z_e)), which drives z_e to zero for θ_G < π/2;
 * yaw backstepping, Theorem 2, eq. (29): r_D = -K_ψ ψ_E, ψ_E = ψ - ψ_D
-  wrapped to (-π, π];
+  wrapped to (-π, π]; optionally corrected to r_D = ψ̇_D - K_ψ ψ_E (see
+  "The dropped ψ̇_D term" below);
 * path-following guidance, eqs. (35)-(36), for a :class:`~aurv_drake.paths.PlanarPath`
   with the path parameter c_a as the block's state.
 
@@ -46,6 +47,39 @@ not arc length (the quartic of Table 4) we integrate
 ċ_a = s_dot / |p'(c_a)|, which reduces to (36) for arc-length paths (the
 circle of Fig. 9, R k = 1).  0 < s_dot < 2U always (numerator in
 (0, 2Δ), denominator >= Δ).
+
+The dropped ψ̇_D term (Theorem 2)
+--------------------------------
+The proof of Theorem 2 differentiates (31), ψ_E = ψ_h - ψ_D, as
+ψ̇_E = r_h (32), i.e. it takes ψ̇_D = 0.  With the guidance (35) ψ_D moves
+(on the circle at the path rate ψ̇_t = p_e ċ_a, Section 5.2), so (32) is
+really ψ̇_E = r_h - ψ̇_D and, with ε_h = ψ_E²/2 (30) and the yaw rate taken
+as the virtual input r_h = r_D, the backstepping step that gives
+ε̇_h = -K_ψ ψ_E² is
+
+    r_D = ψ̇_D - K_ψ ψ_E                                   (29, corrected).
+
+Differentiating (35),
+
+    ψ̇_D = ψ̇_t - d/dt atan(v/u) - d/dt atan(y_f/t / Δ),
+
+with ψ̇_t = p_e(c_a) ċ_a (Section 5.2) and, for Δ = sqrt(χ² + x_f/t²),
+
+    d/dt atan(y_f/t / Δ) = (ẏ_f/t Δ - y_f/t Δ̇) / (Δ² + y_f/t²),
+    Δ̇ = x_f/t ẋ_f/t / Δ,
+
+where ẋ_f/t, ẏ_f/t are the Serret-Frenet kinematics (20) (derived from the
+definitions above, ċ_a |p'(c_a)| = s_dot of (36)):
+
+    ẋ_f/t =  u cos(ψ - ψ_t) - v sin(ψ - ψ_t) - s_dot + ψ̇_t y_f/t,
+    ẏ_f/t =  u sin(ψ - ψ_t) + v cos(ψ - ψ_t)         - ψ̇_t x_f/t.
+
+These depend on positions, v, ψ and ċ_a only, so the feed-forward is free
+of algebraic loops.  The sideslip-rate term d/dt atan(v/u) = u v̇ / (u² + v²)
+is left out: v̇ depends on the rudder angle at the same instant (eq. 17),
+so through the inner controller it would close an algebraic loop; it
+vanishes in every steady state (v constant).  :func:`desired_heading_rate`
+is this ψ̇_D without it, the guidance output ``desired_heading_rate``.
 """
 
 from __future__ import annotations
@@ -63,6 +97,9 @@ __all__ = [
     "path_frame_errors",
     "guidance_heading",
     "along_path_speed",
+    "path_frame_error_rates",
+    "look_ahead_angle_rate",
+    "desired_heading_rate",
     "depth_backstepping_block",
     "yaw_backstepping_block",
     "serret_frenet_guidance_block",
@@ -118,6 +155,55 @@ def along_path_speed(sway, speed, along_track, cross_track, look_ahead, ops: Ops
             / ops.sqrt(delta_squared + cross_track * cross_track))
 
 
+def path_frame_error_rates(sway, speed, heading, tangent, tangent_rate, along_track, cross_track,
+                           path_speed, ops: Ops):
+    """(ẋ_f/t, ẏ_f/t), the Serret-Frenet kinematics (20) [m/s].
+
+    ẋ_f/t =  u cos(ψ - ψ_t) - v sin(ψ - ψ_t) - s_dot + ψ̇_t y_f/t,
+    ẏ_f/t =  u sin(ψ - ψ_t) + v cos(ψ - ψ_t)         - ψ̇_t x_f/t,
+
+    the time derivatives of :func:`path_frame_errors` along the NED
+    kinematics (eqs. 10-11, corrected sign of eq. 11).
+
+    Parameters
+    ----------
+    sway : v [m/s].
+    speed : surge u [m/s].
+    heading : ψ [rad].
+    tangent : ψ_t(c_a) [rad].
+    tangent_rate : ψ̇_t = p_e(c_a) ċ_a [rad/s] (Section 5.2).
+    along_track, cross_track : x_f/t, y_f/t [m].
+    path_speed : s_dot = ċ_a |p'(c_a)| [m/s], the update law (36).
+    """
+    relative = heading - tangent
+    cos_r, sin_r = ops.cos(relative), ops.sin(relative)
+    along_rate = speed * cos_r - sway * sin_r - path_speed + tangent_rate * cross_track
+    cross_rate = speed * sin_r + sway * cos_r - tangent_rate * along_track
+    return along_rate, cross_rate
+
+
+def look_ahead_angle_rate(along_track, cross_track, along_rate, cross_rate, look_ahead, ops: Ops):
+    """d/dt atan(y_f/t / Δ), Δ = sqrt(χ² + x_f/t²), the look-ahead term of eq. (35) [rad/s].
+
+    = (ẏ_f/t Δ - y_f/t Δ̇) / (Δ² + y_f/t²), Δ̇ = x_f/t ẋ_f/t / Δ.
+    """
+    delta_squared = look_ahead * look_ahead + along_track * along_track
+    delta = ops.sqrt(delta_squared)
+    delta_rate = along_track * along_rate / delta
+    return (cross_rate * delta - cross_track * delta_rate) / (delta_squared + cross_track * cross_track)
+
+
+def desired_heading_rate(tangent_rate, along_track, cross_track, along_rate, cross_rate, look_ahead,
+                         ops: Ops):
+    """ψ̇_D of eq. (35) without the sideslip-rate term [rad/s] (module docstring).
+
+    ψ̇_D = ψ̇_t - d/dt atan(y_f/t / sqrt(χ² + x_f/t²)); the omitted
+    -d/dt atan(v/u) needs v̇, which is feedthrough from the rudder.
+    """
+    return tangent_rate - look_ahead_angle_rate(along_track, cross_track, along_rate, cross_rate,
+                                                look_ahead, ops)
+
+
 # ---------------------------------------------------------------- blocks
 def _positive(owner: str, name: str, value: float) -> float:
     value = float(value)
@@ -162,10 +248,12 @@ def yaw_backstepping_block(heading_gain: float, name: str = "yaw_backstepping",
 
     Inputs ``horizontal_state`` (5: v, r, ψ, x, y) and ``desired_heading``
     (1, ψ_D [rad]); with ``heading_rate_feedforward`` also
-    ``heading_rate_feedforward`` (1, [rad/s]) added to r_D -- not in the paper
-    (its proof of Theorem 2 takes ψ̇_D = 0), offered for the study of the
-    circle mission.  Outputs ``reference`` (2: [0, r_D]) and
-    ``heading_error`` (1, ψ_E = wrap(ψ - ψ_D) [rad]).
+    ``heading_rate_feedforward`` (1, ψ̇_D [rad/s]), added to r_D: the
+    corrected law r_D = ψ̇_D - K_ψ ψ_E of the module docstring (the paper's
+    proof of Theorem 2 takes ψ̇_D = 0, eq. 32).  The diagrams feed it the
+    guidance's ``desired_heading_rate`` (:func:`desired_heading_rate`).
+    Outputs ``reference`` (2: [0, r_D]) and ``heading_error``
+    (1, ψ_E = wrap(ψ - ψ_D) [rad]).
     """
     k_psi = _positive("yaw_backstepping_block", "heading_gain", heading_gain)
     inputs = (Port("horizontal_state", 5), Port("desired_heading", 1))
@@ -183,7 +271,7 @@ def yaw_backstepping_block(heading_gain: float, name: str = "yaw_backstepping",
         name=name, inputs=inputs, outputs=(Port("reference", 2), Port("heading_error", 1)),
         outputs_fn=outputs, feedthrough=True,
         description=f"yaw backstepping r_D = -K_ψ ψ_E, eq. (29) (K_ψ = {k_psi:g} 1/s"
-                    + (", + ψ̇_t feedforward" if heading_rate_feedforward else "") + ")")
+                    + (", + ψ̇_D feedforward: r_D = ψ̇_D - K_ψ ψ_E" if heading_rate_feedforward else "") + ")")
 
 
 def serret_frenet_guidance_block(path: PlanarPath, look_ahead: float, speed: float = SURGE_SPEED,
@@ -195,7 +283,10 @@ def serret_frenet_guidance_block(path: PlanarPath, look_ahead: float, speed: flo
     Outputs ``desired_heading`` (1, ψ_D, eq. 35), ``path_errors``
     (2: x_f/t, y_f/t [m]), ``path_parameter`` (1: c_a), ``path_point``
     (2: x_D, y_D [m]), ``path_tangent`` (2: ψ_t [rad], p_e [rad per unit c])
-    and ``path_heading_rate`` (1: ψ̇_t = p_e ċ_a [rad/s], Section 5.2).
+    ``path_heading_rate`` (1: ψ̇_t = p_e ċ_a [rad/s], Section 5.2) and
+    ``desired_heading_rate`` (1: ψ̇_D of eq. 35 without the sideslip-rate
+    term, :func:`desired_heading_rate` with ẋ_f/t, ẏ_f/t of eq. 20 from
+    :func:`path_frame_error_rates`) [rad/s].
     """
     chi = _positive("serret_frenet_guidance_block", "look_ahead", look_ahead)
     u = _positive("serret_frenet_guidance_block", "speed", speed)
@@ -205,27 +296,32 @@ def serret_frenet_guidance_block(path: PlanarPath, look_ahead: float, speed: flo
         state = inp["horizontal_state"]
         sway = state[0]
         along, cross, tangent = path_frame_errors(path, parameter, state[3], state[4], ops)
-        parameter_rate = (along_path_speed(sway, u, along, cross, chi, ops)
-                          / path.parametric_speed(parameter, ops))
-        return parameter, sway, along, cross, tangent, parameter_rate
+        path_speed = along_path_speed(sway, u, along, cross, chi, ops)
+        parameter_rate = path_speed / path.parametric_speed(parameter, ops)
+        return parameter, sway, along, cross, tangent, path_speed, parameter_rate
 
     def derivatives(t, x, inp, ops):
         return (terms(x, inp, ops)[-1],)
 
     def outputs(t, x, inp, ops):
-        parameter, sway, along, cross, tangent, parameter_rate = terms(x, inp, ops)
+        parameter, sway, along, cross, tangent, path_speed, parameter_rate = terms(x, inp, ops)
         heading = guidance_heading(tangent, sway, u, along, cross, chi, ops)
         x_path, y_path = path.position(parameter, ops)
         rate_per_parameter = path.heading_rate_per_parameter(parameter, ops)
+        tangent_rate = rate_per_parameter * parameter_rate
+        along_rate, cross_rate = path_frame_error_rates(
+            sway, u, inp["horizontal_state"][2], tangent, tangent_rate, along, cross, path_speed, ops)
+        heading_rate = desired_heading_rate(tangent_rate, along, cross, along_rate, cross_rate, chi, ops)
         return {"desired_heading": [heading], "path_errors": [along, cross],
                 "path_parameter": [parameter], "path_point": [x_path, y_path],
                 "path_tangent": [tangent, rate_per_parameter],
-                "path_heading_rate": [rate_per_parameter * parameter_rate]}
+                "path_heading_rate": [tangent_rate], "desired_heading_rate": [heading_rate]}
 
     return Block(
         name=name, inputs=(Port("horizontal_state", 5),),
         outputs=(Port("desired_heading", 1), Port("path_errors", 2), Port("path_parameter", 1),
-                 Port("path_point", 2), Port("path_tangent", 2), Port("path_heading_rate", 1)),
+                 Port("path_point", 2), Port("path_tangent", 2), Port("path_heading_rate", 1),
+                 Port("desired_heading_rate", 1)),
         outputs_fn=outputs, derivatives_fn=derivatives, state_names=("path_parameter",),
         initial_state=(float(initial_parameter),), feedthrough=True,
         description=f"Serret-Frenet guidance, ψ_D eq. (35), ċ_a eq. (36) / |p'(c_a)| "

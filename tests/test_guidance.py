@@ -14,9 +14,12 @@ from aurv_drake.blocks import BlockSystem
 from aurv_drake.guidance import (
     along_path_speed,
     depth_backstepping_block,
+    desired_heading_rate,
     desired_pitch,
     desired_yaw_rate,
     guidance_heading,
+    look_ahead_angle_rate,
+    path_frame_error_rates,
     path_frame_errors,
     reference_source_block,
     serret_frenet_guidance_block,
@@ -250,8 +253,80 @@ def test_guidance_block_is_scalar_generic():
     symbolic = block.outputs_fn(0.0, np.array([Expression(c_var)]),
                                 {"horizontal_state": np.array([Expression(v) for v in variables])}, DRAKE)
     environment = {**dict(zip(variables, state)), c_var: 17.0}
-    for port in ("desired_heading", "path_errors", "path_tangent"):
+    for port in ("desired_heading", "path_errors", "path_tangent", "path_heading_rate", "desired_heading_rate"):
         np.testing.assert_allclose(np.asarray(batch[port])[:, 0], numeric[port], rtol=1e-12)
         values = [e.Evaluate(environment) if isinstance(e, Expression) else float(e)
                   for e in symbolic[port]]
         np.testing.assert_allclose(values, numeric[port], rtol=1e-12)
+
+
+# ---------------------------------------------------------------- ψ̇_D of eq. (35), the corrected eq. (29)
+def _flow(path, c, state):
+    """(ċ_a, ẋ, ẏ) of the guidance update (36) and the NED kinematics (10)-(11) at constant u."""
+    v, _, psi, x, y = state
+    along, cross, _ = path_frame_errors(path, c, x, y, NUMPY)
+    c_dot = along_path_speed(v, U, along, cross, CHI, NUMPY) / path.parametric_speed(c, NUMPY)
+    return c_dot, U * math.cos(psi) - v * math.sin(psi), U * math.sin(psi) + v * math.cos(psi)
+
+
+@pytest.mark.parametrize("path, c, offset", [(CIRCLE, 40.0, (3.0, -7.0)), (CIRCLE, 300.0, (-12.0, 5.0)),
+                                             (QUARTIC, 20.0, (4.0, 6.0)), (QUARTIC, 55.0, (-2.0, -9.0))],
+                         ids=["circle-a", "circle-b", "quartic-turn", "quartic-b"])
+def test_desired_heading_rate_is_the_time_derivative_of_eq_35_at_constant_sway(path, c, offset):
+    """ψ̇_D output = d/dt [ψ_D + atan(v/u)] along the motion (central difference in time).
+
+    Holding v fixed removes exactly the sideslip-rate term the output leaves
+    out; everything else (ψ_t(c_a), x_f/t, y_f/t) moves with ċ_a, ẋ, ẏ.
+    """
+    block = serret_frenet_guidance_block(path, CHI)
+    xp, yp = path.position(c, NUMPY)
+    state = np.array([0.15, 0.03, path.tangent_angle(c, NUMPY) + 0.4, xp + offset[0], yp + offset[1]])
+    out = _outputs(block, {"horizontal_state": state}, x=[c], ops=NUMPY)
+    c_dot, x_dot, y_dot = _flow(path, c, state)
+    assert out["path_heading_rate"][0] == pytest.approx(path.heading_rate_per_parameter(c, NUMPY) * c_dot)
+
+    def heading_without_sideslip(h):
+        moved = state + h * np.array([0.0, 0.0, state[1], x_dot, y_dot])
+        return (_outputs(block, {"horizontal_state": moved}, x=[c + h * c_dot], ops=NUMPY)["desired_heading"][0]
+                + math.atan(state[0] / U))
+
+    h = 1e-5
+    expected = (heading_without_sideslip(h) - heading_without_sideslip(-h)) / (2 * h)
+    assert out["desired_heading_rate"][0] == pytest.approx(expected, rel=1e-6, abs=1e-9)
+    assert abs(out["desired_heading_rate"][0] - out["path_heading_rate"][0]) > 1e-3  # the look-ahead term
+
+
+def test_path_frame_error_rates_are_eq_20():
+    """(ẋ_f/t, ẏ_f/t) against a central difference of the errors along the motion, quartic path."""
+    c, state = 33.0, np.array([-0.2, 0.05, 1.1, 0.0, 0.0])
+    xp, yp = QUARTIC.position(c, NUMPY)
+    state[3:] = (xp - 5.0, yp + 8.0)
+    c_dot, x_dot, y_dot = _flow(QUARTIC, c, state)
+    along, cross, tangent = path_frame_errors(QUARTIC, c, state[3], state[4], NUMPY)
+    rates = path_frame_error_rates(state[0], U, state[2], tangent,
+                                   QUARTIC.heading_rate_per_parameter(c, NUMPY) * c_dot, along, cross,
+                                   c_dot * QUARTIC.parametric_speed(c, NUMPY), NUMPY)
+    h = 1e-6
+    ahead = path_frame_errors(QUARTIC, c + h * c_dot, state[3] + h * x_dot, state[4] + h * y_dot, NUMPY)
+    behind = path_frame_errors(QUARTIC, c - h * c_dot, state[3] - h * x_dot, state[4] - h * y_dot, NUMPY)
+    np.testing.assert_allclose(rates, [(ahead[0] - behind[0]) / (2 * h), (ahead[1] - behind[1]) / (2 * h)],
+                               rtol=1e-6, atol=1e-9)
+
+
+def test_desired_heading_rate_on_the_circle_with_zero_error_is_the_path_rate():
+    """On the path with the course along the tangent, ẏ_f/t = 0 and ψ̇_D = ψ̇_t = U / R."""
+    block = serret_frenet_guidance_block(CIRCLE, CHI)
+    c, v = 250.0, -0.07
+    x, y = CIRCLE.position(c, NUMPY)
+    state = [v, 0.02, CIRCLE.tangent_angle(c, NUMPY) - math.atan(v / U), x, y]
+    out = _outputs(block, {"horizontal_state": state}, x=[c], ops=NUMPY)
+    assert out["desired_heading_rate"][0] == pytest.approx(0.01 * math.hypot(U, v), rel=1e-9)
+    assert out["desired_heading_rate"][0] == pytest.approx(out["path_heading_rate"][0], rel=1e-9)
+
+
+def test_look_ahead_angle_rate_by_hand():
+    # atan(y / sqrt(χ² + x²)) with x = 3, y = 4, ẋ = 0.5, ẏ = -0.2, χ = 10.
+    delta = math.sqrt(109.0)
+    expected = (-0.2 * delta - 4.0 * (3.0 * 0.5 / delta)) / (109.0 + 16.0)
+    assert look_ahead_angle_rate(3.0, 4.0, 0.5, -0.2, 10.0, NUMPY) == pytest.approx(expected, rel=1e-12)
+    assert desired_heading_rate(0.02, 3.0, 4.0, 0.5, -0.2, 10.0, NUMPY) == pytest.approx(0.02 - expected, rel=1e-12)
