@@ -133,8 +133,11 @@ def _shorter_quick_missions(monkeypatch):
         if not quick:
             return missions
         circle, depth = missions["fig9_circle_3d"], missions["fig5_depth_steps"]
+        # Every transient inside the shorter run (depth steps may or may not carry one).
+        depth_transient = {"transient_s": 30.0} if hasattr(depth, "transient_s") else {}
         return {circle.name: replace(circle, duration_s=60.0, transient_s=30.0),
-                depth.name: replace(depth, duration_s=60.0, depth_steps=((0.0, 30.0, 4.0), (30.0, 60.0, 8.0)))}
+                depth.name: replace(depth, duration_s=60.0, depth_steps=((0.0, 30.0, 4.0), (30.0, 60.0, 8.0)),
+                                    **depth_transient)}
 
     monkeypatch.setattr(robustness, "mission_scenarios", shorter)
 
