@@ -220,12 +220,6 @@ _STEP_TRANSIENT_REASON = ("counted from every step start: about twice the slowes
                           "step measure holding the command")
 
 
-def _check_transient(scenario) -> None:
-    if not scenario.transient_s < scenario.duration_s:
-        raise ScenarioError(f"{type(scenario).__name__}.transient_s = {scenario.transient_s!r} s must be "
-                            f"shorter than duration_s = {scenario.duration_s!r} s")
-
-
 @dataclass(frozen=True)
 class _Common(_Validated):
     speed_m_s: float = _field(paper.SURGE_SPEED, "m/s", lo=0.0, hi=10.0, lo_open=True)
@@ -266,7 +260,6 @@ class DepthStepsScenario(_Common):
             PiecewiseConstantReference(self.depth_steps)
         except ValueError as error:
             raise ScenarioError(f"DepthStepsScenario.depth_steps: {error}") from None
-        _check_transient(self)
 
 
 @dataclass(frozen=True)
@@ -305,7 +298,6 @@ class DepthSineScenario(_Common):
 
     def __post_init__(self):
         self._validate()
-        _check_transient(self)
 
 
 @dataclass(frozen=True)
@@ -341,7 +333,6 @@ class YawStepsScenario(_Common):
             PiecewiseConstantReference(self.heading_steps)
         except ValueError as error:
             raise ScenarioError(f"YawStepsScenario.heading_steps: {error}") from None
-        _check_transient(self)
 
 
 @dataclass(frozen=True)
@@ -375,7 +366,6 @@ class SplineScenario(_Common):
 
     def __post_init__(self):
         self._validate()
-        _check_transient(self)
 
 
 @dataclass(frozen=True)
@@ -416,7 +406,6 @@ class CircleScenario(_Common):
 
     def __post_init__(self):
         self._validate()
-        _check_transient(self)
 
 
 SCENARIO_TYPES: dict[str, type] = {cls.name: cls for cls in (

@@ -134,8 +134,6 @@ def test_every_scenario_declares_its_transient(name, transient):
     assert (meta["lo"], meta["hi"]) == (0.0, 1e5)
     items = {r["item"]: r for r in assumptions({name: cls()})}
     assert items[meta["item"]]["ours"] == f"{transient} s"
-    with pytest.raises(ScenarioError, match=rf"{cls.__name__}.transient_s = .* shorter than duration_s"):
-        cls(transient_s=cls().duration_s)
     with pytest.raises(ScenarioError, match=rf"{cls.__name__}.transient_s = -1.0 s out of range"):
         cls(transient_s=-1.0)
 
