@@ -681,6 +681,9 @@ def scenario_metrics(result) -> dict:
     name = scenario.name
     fins = _fins(series)
     window = after_transient_intervals(scenario)
+    if window_mask(t, window).sum() < 2:
+        raise ValueError(f"{name}: fewer than two samples after the transient (transient_s = "
+                         f"{scenario.transient_s:g} s, run of {t[-1] - t[0]:g} s)")
     if name == "fig5_depth_steps":
         error = series["depth_error"]
         metrics = _basic(t, error, fins, window)

@@ -351,3 +351,12 @@ def test_every_computed_key_is_documented_with_a_unit():
         for key in scenario_metrics(_fake_result(name)):
             unit, definition = METRIC_DEFINITIONS[key]
             assert unit and definition, key
+
+
+def test_a_run_shorter_than_its_transient_is_an_error():
+    result = _fake_result("fig9_circle_3d")
+    keep = result.time <= 100.0
+    short = SimpleNamespace(scenario=result.scenario, time=result.time[keep],
+                            series={k: v[keep] for k, v in result.series.items()})
+    with pytest.raises(ValueError, match=r"fig9_circle_3d: fewer than two samples after the transient"):
+        scenario_metrics(short)
