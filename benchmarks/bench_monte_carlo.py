@@ -70,7 +70,7 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
         start = time.perf_counter()
         result = run_batch_jobs([_job(gains, count, seed, scenario)], processes=processes)[0]
         times.append(time.perf_counter() - start)
-        if result["cross_track_rms_m"].shape != (count,):
+        if result["cross_track_rms_after_transient_m"].shape != (count,):
             raise RuntimeError("the benchmark batch returned the wrong number of missions")
     return float(statistics.median(times))
 

@@ -109,11 +109,11 @@ CHUNKS = 2
 SETTLE_WINDOW_S = 20.0
 
 #: Metrics reported per controller (JSON key -> per-draw metric of aurv_drake.monte_carlo).
-REPORTED_METRICS = {"cross_track_rms_m": "cross_track_rms_m", "depth_iae": "depth_iae",
+REPORTED_METRICS = {"cross_track_rms_after_transient_m": "cross_track_rms_after_transient_m", "depth_iae": "depth_iae",
                     "control_energy": "control_energy"}
 #: Units and meaning of the reported metrics (for the report and the figures).
 METRIC_TEXT = {
-    "cross_track_rms_m": "cross-track RMS after the transient [m]",
+    "cross_track_rms_after_transient_m": "cross-track RMS after the transient [m]",
     "depth_iae": "depth IAE ∫|z - z_D| dt [m s]",
     "control_energy": "control energy ∫(δs² + δr²) dt [rad² s]",
     "heading_iae": "heading IAE ∫|ψ - ψ_D| dt [rad s]",
@@ -127,13 +127,13 @@ class SuccessBounds:
     Every run must complete: no |θ|, depth or |q|, |r| abort of
     :class:`~aurv_drake.scenarios.SafetyBounds`.  In addition:
 
-    * 3D circle: cross-track RMS after the transient <= ``cross_track_rms_m``
+    * 3D circle: cross-track RMS after the transient <= ``cross_track_rms_after_transient_m``
       and |z - z_D| <= ``circle_depth_error_m`` at every sample after it;
     * depth steps: |z - z_D| <= ``settled_depth_error_m`` over the last
       :data:`SETTLE_WINDOW_S` of every step (the step has settled).
     """
 
-    cross_track_rms_m: float = 2.0
+    cross_track_rms_after_transient_m: float = 2.0
     circle_depth_error_m: float = 0.5
     settled_depth_error_m: float = 0.2
 
@@ -141,7 +141,7 @@ class SuccessBounds:
         """JSON-ready statement of the bounds."""
         return {
             "all_missions": "completed: no abort on |pitch| <= 80 deg, -5 m <= depth <= 200 m, |q|, |r| <= 2 rad/s",
-            "fig9_circle_3d": f"cross-track RMS after the transient <= {self.cross_track_rms_m:g} m and "
+            "fig9_circle_3d": f"cross-track RMS after the transient <= {self.cross_track_rms_after_transient_m:g} m and "
                               f"max |depth error| after the transient <= {self.circle_depth_error_m:g} m",
             "fig5_depth_steps": f"max |depth error| over the last {SETTLE_WINDOW_S:g} s of every step "
                                 f"<= {self.settled_depth_error_m:g} m",
@@ -223,7 +223,7 @@ def _success(mission: str, draws: Mapping[str, np.ndarray], bounds: SuccessBound
     ok = ~np.asarray(draws["failed"], dtype=bool)
     with np.errstate(invalid="ignore"):
         if mission == "fig9_circle_3d":
-            ok &= draws["cross_track_rms_m"] <= bounds.cross_track_rms_m
+            ok &= draws["cross_track_rms_after_transient_m"] <= bounds.cross_track_rms_after_transient_m
             ok &= draws["window_depth_error_max_m"] <= bounds.circle_depth_error_m
         elif mission == "fig5_depth_steps":
             ok &= draws["window_depth_error_max_m"] <= bounds.settled_depth_error_m
@@ -610,7 +610,7 @@ def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None)
     -------
     dict
         ``{"cases": {name: {"description", "blocks", "controllers": {controller:
-        {"completed", "failure_time_s", "cross_track_rms_m", "depth_iae", "control_energy",
+        {"completed", "failure_time_s", "cross_track_rms_after_transient_m", "depth_iae", "control_energy",
         "max_depth_error_after_transient_m", "success"}}}}, "success_bounds", ...}``.
     """
 
@@ -633,7 +633,7 @@ def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None)
             entry["controllers"][controller] = {
                 "completed": not run["failed"],
                 "failure_time_s": None if not run["failed"] else float(run["failure_time"]),
-                "cross_track_rms_m": _finite_or_none(values.get("cross_track_rms_m", np.nan)),
+                "cross_track_rms_after_transient_m": _finite_or_none(values.get("cross_track_rms_after_transient_m", np.nan)),
                 "depth_iae": _finite_or_none(values.get("depth_iae", np.nan)),
                 "control_energy": _finite_or_none(values.get("control_energy", np.nan)),
                 "max_depth_error_after_transient_m": _finite_or_none(values.get("window_depth_error_max_m", np.nan)),
@@ -714,7 +714,7 @@ def sweep_figure(sweep: Mapping, path: Path) -> Path:
 
 
 def _mc_metrics(mission: str) -> list[str]:
-    return [k for k in REPORTED_METRICS if not (mission == "fig5_depth_steps" and k == "cross_track_rms_m")]
+    return [k for k in REPORTED_METRICS if not (mission == "fig5_depth_steps" and k == "cross_track_rms_after_transient_m")]
 
 
 def monte_carlo_figures(draws: Mapping, percents: Sequence[float], out_dir: Path) -> dict[str, str]:
@@ -785,7 +785,7 @@ def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
     controllers = [c for c in CONTROLLERS if c in next(iter(section["cases"].values()))["controllers"]]
     fig, axes = plt.subplots(2, 2, figsize=(12.0, 6.8), dpi=110)
     width = 0.8 / max(1, len(controllers))
-    for ax, metric in zip(axes.flat[:3], ("cross_track_rms_m", "depth_iae", "control_energy")):
+    for ax, metric in zip(axes.flat[:3], ("cross_track_rms_after_transient_m", "depth_iae", "control_energy")):
         for j, c in enumerate(controllers):
             values = [section["cases"][case]["controllers"][c][metric] for case in cases]
             heights = [np.nan if v is None else v for v in values]
@@ -849,7 +849,7 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
     -------
     dict
         ``{"sweep": {plane: ...}, "monte_carlo": {"seed", "cases": [{"mission", "p_percent",
-        "controllers": {name: {"n", "cross_track_rms_m": {"median", "p95"} or None,
+        "controllers": {name: {"n", "cross_track_rms_after_transient_m": {"median", "p95"} or None,
         "depth_iae", "control_energy", "success_fraction", ...}}}]}, "disturbances": {...},
         "figures": {name: file name}, "timings_s": {...}}``.
     """

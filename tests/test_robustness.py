@@ -41,7 +41,7 @@ from study.robustness import (
     simulate_wiring,
 )
 
-COMPARED = ("depth_iae", "cross_track_rms_m", "control_energy", "window_cross_track_max_m")
+COMPARED = ("depth_iae", "cross_track_rms_after_transient_m", "control_energy", "window_cross_track_max_m")
 
 
 @pytest.fixture(scope="module")
@@ -157,8 +157,8 @@ def test_quick_section_schema(gains, tmp_path, monkeypatch):
         assert list(case["controllers"]) == list(CONTROLLERS)
         for stats in case["controllers"].values():
             assert stats["n"] == 8 and 0.0 <= stats["success_fraction"] <= 1.0
-            for metric in ("cross_track_rms_m", "depth_iae", "control_energy"):
-                if metric == "cross_track_rms_m" and case["mission"] == "fig5_depth_steps":
+            for metric in ("cross_track_rms_after_transient_m", "depth_iae", "control_energy"):
+                if metric == "cross_track_rms_after_transient_m" and case["mission"] == "fig5_depth_steps":
                     assert stats[metric] is None  # does not apply
                 else:
                     assert set(stats[metric]) == {"median", "p95"}
