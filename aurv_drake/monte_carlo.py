@@ -472,8 +472,10 @@ class BatchJob:
     ----------
     scenario : a scenario dataclass of :mod:`aurv_drake.scenarios`
         Its wiring comes from :func:`aurv_drake.diagrams.scenario_wiring`.
-    controller : {"gains", "anfsmc"}
+    controller : {"gains", "corrected", "anfsmc"}
         ``"gains"``: :func:`aurv_drake.diagrams.gain_controllers` of ``gains``;
+        ``"corrected"``: :func:`aurv_drake.corrected.corrected_controllers` of
+        ``gains`` (one gain for all draws) with the corrected yaw law;
         ``"anfsmc"``: :func:`aurv_drake.anfsmc.anfsmc_controller_factory`
         (nominal model, tuned gains).
     factors : mapping
@@ -513,7 +515,22 @@ def _controller_of(job: BatchJob):
     if job.controller == "anfsmc":
         from aurv_drake.anfsmc import anfsmc_controller_factory
         return anfsmc_controller_factory()
-    raise ValueError(f"BatchJob.controller must be 'gains' or 'anfsmc', got {job.controller!r}")
+    if job.controller == "corrected":
+        if not job.gains:
+            raise ValueError("a 'corrected' job needs gains={plane: (n,) array}")
+        from aurv_drake.corrected import corrected_controllers
+
+        return corrected_controllers(job.gains)
+    raise ValueError(f"BatchJob.controller must be 'gains', 'corrected' or 'anfsmc', got {job.controller!r}")
+
+
+def _scenario_of(job: BatchJob):
+    """The job's scenario; the corrected laws also switch on the ψ̇_D feed-forward of the yaw law."""
+    if job.controller == "corrected":
+        from aurv_drake.corrected import corrected_scenario
+
+        return corrected_scenario(job.scenario)
+    return job.scenario
 
 
 def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
@@ -529,7 +546,7 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
     from aurv_drake.diagrams import scenario_wiring
 
     parameters = InfanteParameters().scaled(dict(job.factors))
-    loop = scenario_wiring(job.scenario, _controller_of(job), parameters)
+    loop = scenario_wiring(_scenario_of(job), _controller_of(job), parameters)
     batch = job.batch
     period = job.sample_period_s
     if job.step_s is None or job.method is None:
@@ -608,5 +625,5 @@ def run_batch_jobs(jobs: Sequence[BatchJob], *, chunks: int = 2, processes: int 
 
 def _cost(job: BatchJob) -> float:
     """Rough relative cost (for scheduling only)."""
-    per_draw = 12.0 if job.controller == "anfsmc" else 1.0
+    per_draw = {"anfsmc": 12.0, "corrected": 1.5}.get(job.controller, 1.0)
     return job.spec.duration_s * (50.0 + per_draw * job.batch)

@@ -97,7 +97,7 @@ __all__ = [
 #: Seed of the study's draws (the paper's article number).
 DEFAULT_SEED = 20230277
 #: Controllers of the Monte Carlo, in table order.
-CONTROLLERS = ("proposed", "paper_gain", "lqr", "anfsmc")
+CONTROLLERS = ("proposed", "proposed_corrected", "paper_gain", "lqr", "anfsmc")
 #: Uncertainty levels of the Monte Carlo [%].
 PERCENTS = (10.0, 20.0)
 #: Missions of the Monte Carlo (scenario names of :mod:`aurv_drake.scenarios`).
@@ -300,6 +300,10 @@ def monte_carlo_draws(gains: Mapping[str, Mapping[str, object]], *, n: int = 100
                                                axis=1) for plane in ("vertical", "horizontal")}
             jobs.append(BatchJob(scenario, "gains", factors, spec, gains=job_gains))
             layout.append((mission, [(c, percents[p]) for c, p in combos]))
+        if "proposed_corrected" in controllers:
+            factors = {name: np.concatenate([f[name] for f in factor_list]) for name in HYDRODYNAMIC_COEFFICIENTS}
+            jobs.append(BatchJob(scenario, "corrected", factors, spec, gains=dict(feedback["proposed"])))
+            layout.append((mission, [("proposed_corrected", p) for p in percents]))
         if "anfsmc" in controllers:
             factors = {name: np.concatenate([f[name] for f in factor_list]) for name in HYDRODYNAMIC_COEFFICIENTS}
             jobs.append(BatchJob(scenario, "anfsmc", factors, spec))
@@ -585,7 +589,10 @@ def _controller_specs(feedback: Mapping[str, Mapping[str, np.ndarray]]) -> dict:
     from aurv_drake.anfsmc import anfsmc_controller_factory
     from aurv_drake.diagrams import gain_controllers
 
+    from aurv_drake.corrected import corrected_controllers
+
     specs = {name: gain_controllers(feedback[name]) for name in ("proposed", "paper_gain", "lqr")}
+    specs["proposed_corrected"] = corrected_controllers(feedback["proposed"])
     specs["anfsmc"] = anfsmc_controller_factory()
     return specs
 
@@ -599,7 +606,12 @@ def disturbance_runs(gains, *, quick: bool = False, cases: Sequence[DisturbanceC
     for case in cases:
         runs[case.name] = {}
         for controller in controllers:
-            runs[case.name][controller] = simulate_wiring(disturbed_circle_wiring(case, specs[controller], scenario))
+            variant = scenario
+            if controller == "proposed_corrected":
+                from aurv_drake.corrected import corrected_scenario
+
+                variant = corrected_scenario(scenario)
+            runs[case.name][controller] = simulate_wiring(disturbed_circle_wiring(case, specs[controller], variant))
     return runs
 
 
