@@ -42,8 +42,10 @@ c    guidance.py ``desired_yaw_rate``:            test_guidance.py::test_desired
 d    linearization.py ``VERTEX_ORDER``: first     test_model.py::test_vertices_match_paper[vertical],
      two vertical vertices swapped                test_model.py::test_identification_reproduces_printed_values
 e    metrics.py settling time: last sample        test_robustness.py::test_step_settling_time_is_the_first_sample_inside_the_band_for_good +
-     outside the band instead of the first        (survived before: the closed-loop tests' tolerances exceed
-     inside for good                              one sample, test_metrics.py's synthetic series are too fine)
+     outside the band instead of the first        (it survived the first run: the closed-loop tests' tolerances
+     inside for good                              exceed one sample); since the metrics rewrite also
+                                                  test_metrics.py::test_band_settling_time_is_the_first_sample_after_the_last_exit
+                                                  and 2 more test_metrics.py tests
 f    synthesis.py ``design_robust_gain``: Drake   test_synthesis.py::test_design_path_runs_on_the_named_stack +,
      and cvxpy solvers swapped                    test_synthesis.py::test_program_is_the_design (8 cases) +,
                                                   test_synthesis.py::test_objective_equal_across_stacks (4) +,
