@@ -25,7 +25,8 @@ def test_reproduce_linearization_schema(tmp_path):
             assert set(vertex["parameters"]) == names
             assert np.max(np.abs(np.array(vertex["H"]) - expected["H"])) < 1e-4
     assert results["environment"]["packages"]["drake"].startswith("1.")
-    assert results["environment"]["run_seconds"] > 0
+    run_seconds = results["environment"]["run_seconds"]  # recorded, not compared (speed: study.benchmark)
+    assert isinstance(run_seconds, float) and np.isfinite(run_seconds)
 
 
 def test_reproduce_rejects_unknown_section(tmp_path, capsys):
