@@ -2,16 +2,19 @@
 
 Time-series format
 ------------------
-The study saves the simulated signals once, in ``report/timeseries.npz``
-(:func:`save_timeseries`), and the report draws every curve from that file
-(:func:`load_timeseries`).  Logically it is a nested mapping::
+The study saves the simulated signals once per study condition, in
+``report/timeseries.npz`` (condition ``paper``) and
+``report/timeseries_<condition>.npz`` (e.g. ``realistic``) with the same
+format (:func:`save_timeseries`), and the report draws every curve from
+those files (:func:`load_timeseries`).  Logically it is a nested mapping::
 
     {scenario: {controller: {signal: 1-D float array}}}
 
 * ``scenario`` is a scenario name (``"fig5_depth_steps"``, ``"fig6_depth_sine"``,
   ``"fig7_yaw_steps"``, ``"fig8_spline"``, ``"fig9_circle_3d"``);
-* ``controller`` is ``"proposed"`` (our gain), ``"paper_gain"`` (the paper's
-  printed gain), ``"anfsmc"``, ``"lqr"``, ...; the reserved entry ``"path"``
+* ``controller`` is ``"proposed"`` (our gain), ``"proposed_corrected"`` (the
+  corrected laws), ``"paper_gain"`` (the paper's printed gain), ``"anfsmc"``,
+  ``"lqr"``, ...; the reserved entry ``"path"``
   holds the desired geometric path (signals ``x``, ``y`` and, in 3D, ``z``,
   NED [m]) and has no time;
 * every controller entry has ``"t"`` [s], strictly increasing, and signals of
@@ -78,6 +81,7 @@ _META_KEY = "__meta__"
 #: Label, colour and line style of each controller in every figure.
 CONTROLLER_STYLES: dict[str, dict] = {
     "proposed": {"label": "proposed (our robust gain)", "color": "#1f5fa8", "linestyle": "-"},
+    "proposed_corrected": {"label": "proposed, corrected laws", "color": "#e07b00", "linestyle": "-"},
     "paper_gain": {"label": "same loops, paper's printed K", "color": "#2ca02c", "linestyle": "--"},
     "anfsmc": {"label": "ANFSMC [40]", "color": "#d62728", "linestyle": "-."},
     "lqr": {"label": "nominal LQR", "color": "#9467bd", "linestyle": ":"},
@@ -315,8 +319,9 @@ class FigureSpec:
         return f"fig{self.number}"
 
 
-_BOTH = ("proposed", "paper_gain")
-_ALL = ("proposed", "paper_gain", "anfsmc")
+#: Every figure draws every controller of the study (one colour each, :data:`CONTROLLER_STYLES`).
+_ALL = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
+_BOTH = _ALL
 _VERTICAL_PANELS = lambda a, b, c, d: (  # noqa: E731
     Panel("a", a, "time", "depth z [m]", "depth", "desired_depth"),
     Panel("b", b, "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG),
@@ -391,11 +396,13 @@ def _desired_path(runs: Mapping, controllers: Sequence[str], three_d: bool):
     return None
 
 
-def panel_figure(series: Mapping, figure: str, letter: str, *, size=(5.2, 3.1), dpi: int = 110):
+def panel_figure(series: Mapping, figure: str, letter: str, *, size=(5.2, 3.1), dpi: int = 110,
+                 title_note: str = ""):
     """A matplotlib Figure of one panel (``figure`` e.g. ``"fig5"``, ``letter`` ``"a"``).
 
     Controllers absent from ``series`` are skipped; raises ``KeyError`` if
-    the scenario or every controller is absent.
+    the scenario or every controller is absent.  ``title_note`` is appended
+    to the panel title (e.g. the study condition).
     """
     spec = FIGURES[figure]
     panel = next((p for p in spec.panels if p.letter == letter), None)
@@ -457,7 +464,7 @@ def panel_figure(series: Mapping, figure: str, letter: str, *, size=(5.2, 3.1), 
         span = max(high - low, MIN_DEPTH_SPAN * max(spans))
         middle = 0.5 * (low + high)
         axes.set_zlim(middle + span / 2, middle - span / 2)   # inverted: depth grows downwards
-    axes.set_title(f"({panel.letter}) {panel.title}", fontsize=10)
+    axes.set_title(f"({panel.letter}) {panel.title}" + (f" [{title_note}]" if title_note else ""), fontsize=10)
     axes.grid(True, linewidth=0.4, alpha=0.6)
     axes.legend(fontsize=7, loc="best", framealpha=0.8)
     fig.tight_layout()

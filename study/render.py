@@ -38,6 +38,7 @@ import numpy as np
 
 from aurv_drake import paper
 from study.claims import VERDICTS, metric_label
+from study.figures import CONTROLLER_STYLES
 
 __all__ = [
     "REQUIRED_SECTIONS",
@@ -50,6 +51,12 @@ __all__ = [
     "printed_tolerance",
     "compare_arrays",
     "header_html",
+    "findings_html",
+    "conditions_html",
+    "tuning_html",
+    "controllers_html",
+    "paper_gain_window_html",
+    "sensitivity_html",
     "fig3_html",
     "tables23_html",
     "linearization_html",
@@ -66,8 +73,13 @@ __all__ = [
 ]
 
 #: Top-level sections of results.json the published report needs.
-REQUIRED_SECTIONS = ("linearization", "synthesis", "scenarios", "scenario_settings", "claims",
-                     "assumptions", "robustness", "environment")
+REQUIRED_SECTIONS = ("linearization", "synthesis", "conditions", "tuning", "controllers", "scenarios",
+                     "scenario_settings", "paper_gain_window", "sensitivity", "claims", "assumptions",
+                     "robustness", "environment")
+#: The condition drawn first (timeseries.npz); the others are in timeseries_<condition>.npz.
+PRIMARY_CONDITION = "paper"
+#: Order of the controllers in tables.
+CONTROLLER_ORDER = ("proposed", "proposed_corrected", "paper_gain", "anfsmc", "lqr")
 #: The replay written beside index.html.
 REPLAY_FILE = "replay_fig9.html"
 #: The notebook twin of the report.
@@ -85,8 +97,8 @@ _PLANE_PRINTED = {"vertical": paper.VERTICAL, "horizontal": paper.HORIZONTAL}
 _PLANE_TABLE = {"vertical": ("table2", 2, paper.TABLE2), "horizontal": ("table3", 3, paper.TABLE3)}
 _COEFFICIENT_TEXT = {"Zwdot": "C<sub>Zẇ</sub>", "Mqdot": "C<sub>Mq̇</sub>", "Yvdot": "C<sub>Yv̇</sub>",
                      "Nrdot": "C<sub>Nṙ</sub>"}
-_CONTROLLER_TEXT = {"proposed": "proposed (our robust gain)", "paper_gain": "same loops, paper's printed K",
-                    "anfsmc": "ANFSMC [40]", "lqr": "nominal LQR"}
+#: Controller names on the page: the labels of the figures' legends (one name and colour per controller).
+_CONTROLLER_TEXT = {name: style["label"] for name, style in CONTROLLER_STYLES.items()}
 
 
 class ReportError(ValueError):
@@ -258,7 +270,8 @@ class ReportData:
     results : dict
         Parsed results.json.
     series : dict
-        Time series ``{scenario: {controller: {signal: array}}}`` (see :mod:`study.figures`).
+        Time series of the primary condition (``paper``, ``timeseries.npz``):
+        ``{scenario: {controller: {signal: array}}}`` (see :mod:`study.figures`).
     timeseries_meta : dict
     out_dir : Path
         Where index.html (and the replay) go.
@@ -266,6 +279,9 @@ class ReportData:
         If true (the published report), anything missing raises :class:`ReportError`.
     problems : list of str
         What is missing (non-strict only); shown at the top of the page.
+    condition_series : dict
+        ``{condition: series}`` for every study condition whose time series
+        were found (``timeseries_<condition>.npz`` beside ``timeseries.npz``).
     """
 
     results: dict
@@ -275,17 +291,19 @@ class ReportData:
     out_dir: Path
     strict: bool = True
     problems: list = field(default_factory=list)
+    condition_series: dict = field(default_factory=dict)
 
     @classmethod
     def load(cls, results_path, timeseries_path=None, out_dir=None, strict: bool = True) -> "ReportData":
-        """Load results.json and the time series (default: ``timeseries.npz`` beside it).
+        """Load results.json and the time series (default: ``timeseries.npz`` beside it,
+        ``timeseries_<condition>.npz`` for the other conditions).
 
         Raises
         ------
         ReportError
-            In strict mode, listing every missing section, scenario, metric,
-            claim verdict or time series; in any mode if results.json is not
-            valid JSON (NaN is refused).
+            In strict mode, listing every missing section, condition, scenario,
+            metric, claim verdict or time series; in any mode if results.json
+            is not valid JSON (NaN is refused).
         """
         from study.figures import FIGURES, load_timeseries, missing_signals
 
@@ -296,33 +314,58 @@ class ReportData:
             raise ReportError(f"cannot read {results_path}: {error}") from None
         timeseries_path = Path(timeseries_path) if timeseries_path else results_path.with_name("timeseries.npz")
         problems = [f"results.json has no {name!r} section" for name in REQUIRED_SECTIONS if name not in results]
-        series, meta = {}, {}
-        if timeseries_path.exists():
-            loaded = load_timeseries(timeseries_path)
-            series, meta = loaded.series, loaded.meta
-        else:
-            problems.append(f"no time series file {timeseries_path.name}")
-        scenarios = results.get("scenarios", {})
+        conditions = _conditions(results)
+        if PRIMARY_CONDITION not in conditions:
+            problems.append(f"results.json scenarios has no {PRIMARY_CONDITION!r} condition")
+        series_by_condition, meta = {}, {}
+        for condition in conditions:
+            path = timeseries_path if condition == PRIMARY_CONDITION else \
+                timeseries_path.with_name(f"timeseries_{condition}.npz")
+            if path.exists():
+                loaded = load_timeseries(path)
+                series_by_condition[condition] = loaded.series
+                if condition == PRIMARY_CONDITION or not meta:
+                    meta = loaded.meta
+            else:
+                problems.append(f"no time series file {path.name} (condition {condition})")
         failed = _failed_runs(results)
-        for key, spec in FIGURES.items():
-            for controller in spec.controllers:
-                if controller not in scenarios.get(spec.scenario, {}):
-                    problems.append(f"results.json scenarios.{spec.scenario} has no {controller!r} metrics")
-            if series:
-                problems += [f"time series lack {entry}" for entry in missing_signals(series, key)
-                             if "/".join(entry.split("/")[:2]) not in failed]
+        for condition in conditions:
+            scenarios = (results.get("scenarios") or {}).get(condition) or {}
+            series = series_by_condition.get(condition)
+            for key, spec in FIGURES.items():
+                for controller in spec.controllers:
+                    if controller not in scenarios.get(spec.scenario, {}):
+                        problems.append(f"results.json scenarios.{condition}.{spec.scenario} has no "
+                                        f"{controller!r} metrics")
+                if series:
+                    problems += [f"time series ({condition}) lack {entry}"
+                                 for entry in missing_signals(series, key)
+                                 if f"{condition}/" + "/".join(entry.split("/")[:2]) not in failed]
         for claim in results.get("claims", []):
-            outcomes = [c.get("outcome") for c in claim.get("checks", [])]
-            if "missing" in outcomes or (not outcomes and claim.get("verdict") not in VERDICTS[:3]):
-                problems.append(f"claim {claim.get('id')!r} lacks a metric ({claim.get('metric', '')})")
+            for condition, entry in (claim.get("conditions") or {"": claim}).items():
+                outcomes = [c.get("outcome") for c in entry.get("checks", [])]
+                if "missing" in outcomes or (not outcomes and entry.get("verdict") not in VERDICTS[:3]):
+                    problems.append(f"claim {claim.get('id')!r} lacks a metric"
+                                    + (f" under {condition}" if condition else "") + f" ({entry.get('metric', '')})")
+            if "headline" not in claim:
+                problems.append(f"claim {claim.get('id')!r} has no headline verdict (sensitivity)")
         out_dir = Path(out_dir) if out_dir else results_path.parent
         if strict and problems:
             raise ReportError("the report is incomplete:\n  " + "\n  ".join(problems))
-        return cls(results, results_path, series, meta, out_dir, strict, problems)
+        return cls(results, results_path, series_by_condition.get(PRIMARY_CONDITION, {}), meta, out_dir, strict,
+                   problems, series_by_condition)
 
     @property
     def synthetic(self) -> bool:
         return bool(self.results.get("synthetic") or self.timeseries_meta.get("synthetic"))
+
+    @property
+    def conditions(self) -> list[str]:
+        """The study conditions, primary first."""
+        return _conditions(self.results)
+
+    def series_for(self, condition: str) -> dict:
+        return self.condition_series.get(condition, {})
 
     def get(self, *keys, default=None):
         node: Any = self.results
@@ -333,14 +376,45 @@ class ReportData:
         return node
 
 
+def _conditions(results: Mapping) -> list[str]:
+    """Condition names (results.json "conditions", else the keys of "scenarios"), primary first."""
+    names = list(results.get("conditions") or {}) or list(results.get("scenarios") or {})
+    return sorted(names, key=lambda n: (n != PRIMARY_CONDITION, names.index(n)))
+
+
+def _condition_title(report: "ReportData", condition: str) -> str:
+    entry = report.get("conditions", condition, default={}) or {}
+    fins = entry.get("fins_text")
+    return f"{condition} condition" + (f" ({fins})" if fins else "")
+
+
 def _failed_runs(results: Mapping) -> dict[str, str]:
-    """``{"scenario/controller": error}`` of the runs results.json records as failed."""
+    """``{"condition/scenario/controller": error}`` of the runs results.json records as failed."""
     failed = {}
-    for scenario, runs in (results.get("scenarios") or {}).items():
-        for controller, metrics in (runs or {}).items():
-            if isinstance(metrics, Mapping) and metrics.get("failed"):
-                failed[f"{scenario}/{controller}"] = str(metrics.get("error", ""))
+    for condition, by_scenario in (results.get("scenarios") or {}).items():
+        for scenario, runs in (by_scenario or {}).items():
+            for controller, metrics in (runs or {}).items():
+                if isinstance(metrics, Mapping) and metrics.get("failed"):
+                    failed[f"{condition}/{scenario}/{controller}"] = str(metrics.get("error", ""))
     return failed
+
+
+def _ordered(controllers: Iterable[str]) -> list[str]:
+    controllers = list(controllers)
+    return [c for c in CONTROLLER_ORDER if c in controllers] + [c for c in controllers if c not in CONTROLLER_ORDER]
+
+
+#: Short controller names for narrow cells.
+_CONTROLLER_SHORT = {"proposed": "our gain", "proposed_corrected": "corrected laws", "paper_gain": "printed K",
+                     "anfsmc": "ANFSMC", "lqr": "LQR"}
+
+
+def _controller_html(controller: str, short: bool = False) -> str:
+    """A controller's name with its colour swatch (the colour of its curves)."""
+    colour = (CONTROLLER_STYLES.get(controller) or {}).get("color")
+    swatch = f'<span class="swatch" style="background:{colour}"></span>' if colour else ""
+    names = _CONTROLLER_SHORT if short else _CONTROLLER_TEXT
+    return swatch + _esc(names.get(controller, controller))
 
 
 def _refuse_constant(name: str):
@@ -384,21 +458,199 @@ def header_html(report: ReportData) -> str:
         facts.append(f"seed {_num(environment['seed'])}")
     claims = report.get("claims", default=[]) or []
     if claims:
-        counts = {v: sum(1 for c in claims if c.get("verdict") == v) for v in VERDICTS}
-        facts.append("claims: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n))
+        headlines: dict[str, int] = {}
+        for claim in claims:
+            headline = claim.get("headline") or claim.get("verdict", "")
+            headlines[headline] = headlines.get(headline, 0) + 1
+        facts.append(f"{len(claims)} claims, headline verdicts: "
+                     + ", ".join(f"{n} {_esc(h)}" for h, n in sorted(headlines.items(), key=lambda i: -i[1])))
     if facts:
         parts.append("<p>" + "; ".join(facts) + ".</p>")
     if (report.out_dir / REPLAY_FILE).exists():
         parts.append(f'<p>Interactive 3D replay of Fig. 9a: <a href="{REPLAY_FILE}">{REPLAY_FILE}</a> '
                      "(standalone Meshcat page beside this report).</p>")
-    contents = [("fig3", "Fig. 3 controller configuration"), ("linearization", "Linearization, Tables 2-3"),
+    contents = [("findings", "Findings"), ("conditions", "Study conditions"), ("tuning", "Tuning"),
+                ("fig3", "Fig. 3 controller configuration"), ("linearization", "Linearization, Tables 2-3"),
                 ("synthesis", "Gains P, Q, R, K"), ("audit", "Audit of the paper's gains"),
-                ("fig5", "Fig. 5"), ("fig6", "Fig. 6"), ("fig7", "Fig. 7"), ("fig8", "Fig. 8, Table 4"),
-                ("fig9", "Fig. 9"), ("claims", "Claims ledger"), ("robustness", "Robustness"),
+                ("controllers", "Controllers as run"), ("fig5", "Fig. 5"), ("fig6", "Fig. 6"),
+                ("fig7", "Fig. 7"), ("fig8", "Fig. 8, Table 4"), ("fig9", "Fig. 9"),
+                ("paper-gain-window", "Printed gain on the circle"), ("claims", "Claims ledger"),
+                ("sensitivity", "Sensitivity grid"), ("robustness", "Robustness"),
                 ("assumptions", "Assumptions"), ("environment", "Environment")]
     parts.append('<nav><b>Contents</b>: ' + " · ".join(f'<a href="#{i}">{_esc(t)}</a>' for i, t in contents)
                  + "</nav></header>")
     return "".join(parts)
+
+
+def _section(element_id: str, title: str, body: str) -> str:
+    return f'<section id="{_esc(element_id)}"><h2>{title}</h2>{body}</section>'
+
+
+def findings_html(report: ReportData) -> str:
+    """The findings summary (:func:`study.findings.findings`), every number read from results.json."""
+    from study.findings import findings
+
+    paragraphs = findings(report.results)
+    if not paragraphs:
+        return _section("findings", "Findings", _missing(report, "the claims and scenarios the findings summarize"))
+    items = "".join(f'<li id="finding-{_esc(p["topic"]).replace(" ", "-")}"><b>{_esc(p["topic"][:1].upper() + p["topic"][1:])}.</b> '
+                    f'{_esc(p["text"])}</li>' for p in paragraphs)
+    note = ('<p class="caption-note">Generated from results.json by <code>study.findings</code>: every number '
+            "below is read from this run (nothing is typed in); the sections that follow give the details.</p>")
+    return _section("findings", "Findings", note + f'<ul class="findings">{items}</ul>')
+
+
+def _fins_cell(value, unit: str, none_text: str) -> str:
+    return none_text if value is None else f"{_num(value)} {unit}"
+
+
+def conditions_html(report: ReportData) -> str:
+    """The study conditions (results.json "conditions") and their actuator models."""
+    conditions = report.get("conditions")
+    if not conditions:
+        return _section("conditions", "Study conditions", _missing(report, "conditions"))
+    rows = []
+    for name in _conditions(report.results):
+        entry = conditions.get(name, {})
+        fins = entry.get("fins", {}) or {}
+        series = "timeseries.npz" if name == PRIMARY_CONDITION else f"timeseries_{name}.npz"
+        rows.append([f"<b>{_esc(name)}</b>", _esc(entry.get("description", "")), _esc(entry.get("fins_text", "")),
+                     _fins_cell(fins.get("max_angle_rad"), "rad", "none"),
+                     _fins_cell(fins.get("time_constant_s"), "s", "none (ideal: fin = saturated command)"),
+                     _fins_cell(fins.get("max_rate_rad_s"), "rad/s", "none"), _esc(series)])
+    body = ('<p>Every scenario of Figs. 5-9 runs under each condition, for every controller; the paper states no '
+            "servo, rate limit or saturation, so the condition is a choice the paper leaves open. The figures show "
+            f"the {_esc(PRIMARY_CONDITION)} condition; the others are under each figure.</p>"
+            + _table(["condition", "description", "fins", "saturation |δ|", "servo time constant", "rate limit |δ̇|",
+                      "time series"], rows, "conditions-table",
+                     f"Study conditions ({len(rows)}), from results.json conditions."))
+    return _section("conditions", "Study conditions", body)
+
+
+def _parameters_html(parameters: Mapping | None) -> str:
+    if not parameters:
+        return "none"
+    return '<div class="left">' + "<br>".join(f"<code>{_esc(k)}</code> = {_num(v)}"
+                                              for k, v in parameters.items()) + "</div>"
+
+
+def tuning_html(report: ReportData) -> str:
+    """Equal-budget tuning (results.json "tuning"): budget, and per condition and controller the
+    evaluations, objective per plane (start and tuned) and tuned parameters."""
+    tuning = report.get("tuning")
+    if not tuning:
+        return _section("tuning", "Tuning", _missing(report, "tuning"))
+    parts = []
+    budget = tuning.get("_budget") or {}
+    if budget:
+        rows = [[_esc(k.replace("_", " ")), _value_html(v)] for k, v in budget.items()]
+        parts.append(_table(["entry", "value"], rows, "tuning-budget",
+                            "The tuning budget, the same for every controller (results.json tuning._budget).",
+                            "generic"))
+    for condition in _conditions(report.results):
+        by_controller = tuning.get(condition) or {}
+        if not by_controller:
+            parts.append(_missing(report, f"tuning.{condition}"))
+            continue
+        planes = sorted({p for e in by_controller.values() for p in (e.get("parameters") or {})},
+                        key=lambda p: (p != "vertical", p))
+        rows = []
+        for controller in _ordered(by_controller):
+            entry = by_controller[controller]
+            per_plane = entry.get("evaluations_per_plane") or {}
+            row = [_controller_html(controller),
+                   _num(entry.get("evaluations")) + (" (" + ", ".join(f"{_esc(p)} {_num(n)}" for p, n in
+                                                                      per_plane.items()) + ")" if per_plane else "")]
+            for plane in planes:
+                start = (entry.get("start_objective_per_plane") or {}).get(plane)
+                tuned = (entry.get("objective_per_plane") or {}).get(plane)
+                row.append(f"{_num(start)} → {_num(tuned)}")
+            row.append(_num(entry.get("objective")))
+            row += [_parameters_html((entry.get("parameters") or {}).get(plane)) for plane in planes]
+            row.append(_num(entry.get("seed")))
+            rows.append(row)
+        evaluations = {e.get("evaluations") for e in by_controller.values()}
+        equal = (f"every controller used {_num(next(iter(evaluations)))} evaluations" if len(evaluations) == 1
+                 else '<span class="beyond">the controllers used different numbers of evaluations</span>')
+        header = (["controller", "evaluations"] + [f"objective, {_esc(p)} (start → tuned)" for p in planes]
+                  + ["objective (sum)"] + [f"tuned parameters, {_esc(p)}" for p in planes] + ["seed"])
+        parts.append(f"<h3>{_esc(_condition_title(report, condition)).capitalize()}</h3>")
+        parts.append(_table(header, rows, f"tuning-{condition}",
+                            f"Tuning under the {_esc(condition)} condition: {equal}; objective smaller is better "
+                            "(start: the untuned design).", "metrics"))
+    return _section("tuning", "Tuning (equal budget for every controller)", "".join(parts))
+
+
+def _gain_html(values) -> str:
+    return "none" if values is None else _list(values)
+
+
+def controllers_html(report: ReportData) -> str:
+    """What each controller ran with in the scenarios (results.json "controllers")."""
+    controllers = report.get("controllers")
+    if not controllers:
+        return _section("controllers", "Controllers as run in the scenarios", _missing(report, "controllers"))
+    rows = []
+    notes = []
+    for condition in _conditions(report.results):
+        for controller in _ordered(controllers.get(condition) or {}):
+            entry = controllers[condition][controller]
+            gains = entry.get("gains") or {}
+            outer = entry.get("outer_gains") or {}
+            rows.append([_esc(condition), _controller_html(controller),
+                         _gain_html(gains.get("vertical")) if entry.get("gains") is not None else
+                         "its own law (no state-feedback K)",
+                         _gain_html(gains.get("horizontal")) if entry.get("gains") is not None else "",
+                         "<br>".join(f"<code>{_esc(k)}</code> = {_num(v)}" for k, v in outer.items()) or "none",
+                         _num(bool(entry.get("corrected_laws")))])
+            if controller == "proposed" and entry.get("gains"):
+                deltas = []
+                for plane in ("vertical", "horizontal"):
+                    design = report.get("synthesis", plane, "drake", "K")
+                    if design is not None and gains.get(plane) is not None:
+                        difference = compare_arrays(np.ravel(design), np.ravel(gains[plane]), 0.0)
+                        deltas.append(f"{plane} {_num(difference.max_abs_difference)}")
+                if deltas:
+                    notes.append(f"{_esc(condition)}: max |K<sub>run</sub> − K<sub>synthesis</sub>| = "
+                                 + ", ".join(deltas))
+    body = ("<p>The proposed controller's gains in the scenarios come from the LMI synthesis with the <i>tuned</i> "
+            "Q weights (see Tuning), so they differ from the default-weight design shown in the synthesis tables "
+            "above" + (" (" + "; ".join(notes) + ")" if notes else "") + ". The printed K is the paper's, "
+            "only its outer gains are tuned.</p>"
+            + _table(["condition", "controller", "K, vertical (w, q, θ)", "K, horizontal (v, r)", "outer gains",
+                      "corrected laws"], rows, "controllers-table",
+                     "Gains each controller ran with (results.json controllers).", "metrics left"))
+    return _section("controllers", "Controllers as run in the scenarios", body)
+
+
+def paper_gain_window_html(report: ReportData) -> str:
+    """The printed gain on the Fig. 9 circle over a range of yaw gains K_ψ, per condition."""
+    window = report.get("paper_gain_window")
+    if not window:
+        return _section("paper-gain-window", "The printed gain on the Fig. 9 circle", _missing(report,
+                                                                                           "paper_gain_window"))
+    rows = []
+    for row in window.get("rows", []):
+        if row.get("failed"):
+            outcome = f'<div class="left"><span class="beyond">failed: {_esc(row.get("error", ""))}</span></div>'
+            values = ["", "", ""]
+        else:
+            outcome = "completed"
+            values = [_num(row.get("final_cross_track_error_m")), _num(row.get("max_cross_track_after_transient_m")),
+                      _num(row.get("max_abs_rudder_rad"))]
+        rows.append([_esc(row.get("condition", "")), _num(row.get("heading_gain_per_s")), outcome] + values)
+    saturations = {name: (entry.get("fins") or {}).get("max_angle_rad")
+                   for name, entry in (report.get("conditions", default={}) or {}).items()}
+    shared = (f" Every condition has the same fin saturation, ±{_num(next(iter(saturations.values())))} rad, so a "
+              "difference between the conditions comes from the servo, not from the rudder's travel."
+              if len(set(saturations.values())) == 1 and None not in saturations.values() else "")
+    body = ("<p>The paper's printed K in both planes, with the yaw gain K<sub>ψ</sub> varied, under each "
+            f"condition.{shared}</p>"
+            + _table(["condition", "K<sub>ψ</sub> [1/s]", "run", "final cross-track [m]",
+                      "max cross-track after the transient [m]", "max |δr| [rad]"], rows, "paper-gain-window-table",
+                     "Printed gain on the Fig. 9 circle (results.json paper_gain_window"
+                     + (f"; {_esc(window['note'])}" if window.get("note") else "") + ").", "metrics"))
+    return _section("paper-gain-window", "The printed gain on the Fig. 9 circle", body)
 
 
 def fig3_html(report: ReportData, diagram=None) -> str:
@@ -633,12 +885,12 @@ def audit_html(report: ReportData) -> str:
                   "from (K, P) after each solve.")
 
 
-def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str) -> str:
-    runs = report.get("scenarios", scenario, default={}) or {}
+def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str,
+                            condition: str = PRIMARY_CONDITION) -> str:
+    runs = report.get("scenarios", condition, scenario, default={}) or {}
     if not runs:
-        return _missing(report, f"scenarios.{scenario}")
-    controllers = [c for c in ("proposed", "paper_gain", "anfsmc", "lqr") if c in runs] + \
-        [c for c in runs if c not in ("proposed", "paper_gain", "anfsmc", "lqr")]
+        return _missing(report, f"scenarios.{condition}.{scenario}")
+    controllers = _ordered(runs)
     metrics = []
     for controller in controllers:
         for metric, value in runs[controller].items():
@@ -657,37 +909,49 @@ def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str) 
                 value = "never" if "time" in metric else "undefined"
             cells.append(_num(value) if not isinstance(value, str) else _esc(value))
         rows.append(cells)
-    return _table(["metric"] + [_esc(_CONTROLLER_TEXT.get(c, c)) for c in controllers], rows, element_id,
-                  "Metrics of our runs (results.json scenarios." + _esc(scenario) + ").", "metrics")
+    table = _table(["metric"] + [_controller_html(c) for c in controllers], rows, element_id,
+                   f"Metrics of our runs, {_esc(_condition_title(report, condition))} (results.json "
+                   f"scenarios.{_esc(condition)}.{_esc(scenario)}; “after the transient” = after the scenario's "
+                   "transient window).", "metrics")
+    vertex_rows = []
+    for controller in controllers:
+        for run in runs[controller].get("vertex_runs") or []:
+            vertex_rows.append((controller, run))
+    if vertex_rows:
+        keys = [k for k in vertex_rows[0][1] if k != "vertex"]
+        vertex_rows = [[_controller_html(c), _esc(run.get("vertex", ""))]
+                       + [("never" if "time" in k else "undefined") if run.get(k) is None else _value_html(run[k])
+                          for k in keys] for c, run in vertex_rows]
+        table += _table(["controller", "vertex"] + [_esc(metric_label(scenario, k)) for k in keys], vertex_rows,
+                        f"{element_id}-vertices", f"The same scenario at each ±{_num(paper.UNCERTAINTY_PERCENT)} % "
+                        f"vertex of the plane's polytope ({_esc(condition)} condition).", "metrics")
+    return table
 
 
-def scenario_figure_html(report: ReportData, figure: str) -> str:
-    """A paper figure (Figs. 5-9): its panels from the time series and the metrics table."""
+def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix: str) -> str:
     from study.figures import FIGURES, figure_to_png, missing_signals, panel_figure
 
     spec = FIGURES[figure]
-    caption = spec.caption.format(p=_num(paper.UNCERTAINTY_PERCENT))
-    parts = [f'<section id="{spec.id}"><h2>Fig. {spec.number}: {_esc(caption)}</h2>']
-    compared = "; ".join(_CONTROLLER_TEXT[c] for c in spec.controllers)
-    parts.append(f"<p class='caption-note'><b>Paper's caption.</b> Figure {spec.number}. {_esc(caption)} "
-                 + " ".join(f"({p.letter}) {_esc(p.title)}," for p in spec.panels).rstrip(",")
-                 + f". <b>Ours</b>, from the saved time series: {_esc(compared)}.</p>")
+    series = report.series_for(condition)
     failed = {key: error for key, error in _failed_runs(report.results).items()
-              if key.startswith(spec.scenario + "/")}
+              if key.startswith(f"{condition}/{spec.scenario}/")}
+    parts = []
     for key, error in failed.items():
-        controller = key.split("/", 1)[1]
-        parts.append(f'<p class="failed"><b>{_esc(_CONTROLLER_TEXT.get(controller, controller))}: the run '
-                     f"failed</b> ({_esc(error)}); it is recorded as such and not drawn.</p>")
-    missing = missing_signals(report.series, figure) if report.series else [f"{spec.scenario} (no file)"]
-    missing = [m for m in missing if "/".join(m.split("/")[:2]) not in failed]
+        controller = key.split("/")[-1]
+        parts.append(f'<p class="failed"><b>{_controller_html(controller)}: the run failed</b> '
+                     f"({_esc(condition)} condition: {_esc(error)}); it is recorded as such and not drawn.</p>")
+    missing = missing_signals(series, figure) if series else [f"{spec.scenario} ({condition}: no file)"]
+    missing = [m for m in missing if f"{condition}/" + "/".join(m.split("/")[:2]) not in failed]
     if missing and report.strict:
-        raise ReportError(f"Fig. {spec.number}: missing time series {missing}")
+        raise ReportError(f"Fig. {spec.number} ({condition}): missing time series {missing}")
     parts.append('<div class="panels">')
+    note = "" if condition == PRIMARY_CONDITION else condition
     for panel in spec.panels:
-        element_id = f"{spec.id}{panel.letter}"
-        title = f"<b>Fig. {spec.number}{panel.letter}.</b> {_esc(panel.title)}"
+        element_id = f"{spec.id}{panel.letter}{suffix}"
+        title = (f"<b>Fig. {spec.number}{panel.letter}.</b> {_esc(panel.title)}"
+                 + (f" ({_esc(condition)} condition)" if note else ""))
         try:
-            png = figure_to_png(panel_figure(report.series, figure, panel.letter))
+            png = figure_to_png(panel_figure(series, figure, panel.letter, title_note=note))
         except KeyError as error:
             parts.append(f'<figure id="{element_id}"><figcaption>{title}</figcaption>'
                          + _missing(report, f"time series for {element_id} ({error})") + "</figure>")
@@ -695,8 +959,33 @@ def scenario_figure_html(report: ReportData, figure: str) -> str:
         parts.append(_figure(element_id, png, "image/png", title))
     parts.append("</div>")
     if missing:
-        parts.append(_missing(report, "time series " + ", ".join(missing)))
-    parts.append(_scenario_metrics_table(report, spec.scenario, f"metrics-{spec.id}"))
+        parts.append(_missing(report, f"time series ({condition}) " + ", ".join(missing)))
+    return "".join(parts)
+
+
+def scenario_figure_html(report: ReportData, figure: str) -> str:
+    """A paper figure (Figs. 5-9): its panels under the primary condition with every controller, its
+    metrics table, and the other conditions' panels and metrics in a collapsible block."""
+    from study.figures import FIGURES
+
+    spec = FIGURES[figure]
+    caption = spec.caption.format(p=_num(paper.UNCERTAINTY_PERCENT))
+    parts = [f'<section id="{spec.id}"><h2>Fig. {spec.number}: {_esc(caption)}</h2>']
+    compared = "; ".join(_CONTROLLER_TEXT.get(c, c) for c in spec.controllers)
+    parts.append(f"<p class='caption-note'><b>Paper's caption.</b> Figure {spec.number}. {_esc(caption)} "
+                 + " ".join(f"({p.letter}) {_esc(p.title)}," for p in spec.panels).rstrip(",")
+                 + f". <b>Ours</b>, from the saved time series of the {_esc(_condition_title(report, PRIMARY_CONDITION))}"
+                 f": {_esc(compared)}.</p>")
+    parts.append(_figure_panels_html(report, figure, PRIMARY_CONDITION, ""))
+    parts.append(_scenario_metrics_table(report, spec.scenario, f"metrics-{spec.id}", PRIMARY_CONDITION))
+    for condition in report.conditions:
+        if condition == PRIMARY_CONDITION:
+            continue
+        parts.append(f'<details id="{spec.id}-{_esc(condition)}"><summary>Fig. {spec.number} under the '
+                     f"{_esc(_condition_title(report, condition))}: panels and metrics</summary>"
+                     + _figure_panels_html(report, figure, condition, f"-{condition}")
+                     + _scenario_metrics_table(report, spec.scenario, f"metrics-{spec.id}-{condition}", condition)
+                     + "</details>")
     parts.append("</section>")
     return "".join(parts)
 
@@ -732,28 +1021,134 @@ def _measured_html(measured: Mapping) -> str:
     return "<ul class='measured'>" + "".join(items) + "</ul>"
 
 
+_VERDICT_CSS = {"reproduced": "ok", "partly reproduced": "partly", "not reproduced": "no"}
+
+
+def _verdict_html(verdict: str) -> str:
+    css = _VERDICT_CSS.get(verdict, "none")
+    if verdict.startswith("reproduced (depends"):
+        css = "partly"
+    elif verdict == "reproduced (robust)":
+        css = "ok"
+    elif verdict == "not reproduced (robust)":
+        css = "no"
+    return f'<span class="verdict {css}">{_esc(verdict)}</span>'
+
+
+def _grid_count(entry: Mapping) -> str:
+    """"k of N grid points" from a sensitivity entry (fraction reproduced, points)."""
+    points = entry.get("points")
+    fraction = entry.get("fraction_reproduced")
+    if points is None or fraction is None:
+        return "grid: absent"
+    return f"{int(round(fraction * points))} of {_num(points)} grid points reproduced"
+
+
+_OUTCOME_CSS = {"pass": "ok", "fail": "no", "tie": "partly"}
+
+
+def _checks_html(checks: Sequence[Mapping]) -> str:
+    items = []
+    for check in checks:
+        outcome = check.get("outcome", "")
+        values = "; ".join(f"{_esc(k)} = {_esc(v) if isinstance(v, str) else _num(v)}"
+                           for k, v in (check.get("values") or {}).items())
+        items.append(f'<li><span class="verdict {_OUTCOME_CSS.get(outcome, "none")}">{_esc(outcome)}</span> '
+                     f'{_esc(check.get("check", ""))}<br><small>{values}</small></li>')
+    return "<ul class='measured'>" + "".join(items) + "</ul>"
+
+
 def claims_html(report: ReportData) -> str:
-    """The claims ledger (results.json "claims", computed by :mod:`study.claims`)."""
+    """The claims ledger (results.json "claims", computed by :mod:`study.claims` and
+    :mod:`study.sensitivity`): per claim the headline verdict over the sensitivity grid, the
+    fraction of the grid reproduced, the flipping choices, every subject's base verdict under
+    each condition, and the checks with their values and tie tolerances."""
     claims = report.get("claims")
     if not claims:
         return _missing(report, "claims")
+    conditions = report.conditions
+    subjects = list(report.get("sensitivity", "subjects", default=[]) or []) or \
+        list((claims[0].get("verdicts") or {}).keys())
+    primary = subjects[0] if subjects else "proposed"
     rows = []
     for claim in claims:
-        verdict = claim.get("verdict", "")
-        css = {"reproduced": "ok", "partly reproduced": "partly", "not reproduced": "no"}.get(verdict, "none")
-        others = claim.get("verdicts", {})
-        extra = "".join(f"<br><small>{_esc(_CONTROLLER_TEXT.get(s, s))}: {_esc(v)}</small>"
-                        for s, v in others.items())
-        rows.append([_esc(claim.get("figure", "")),
+        headline = claim.get("headline") or claim.get("verdict", "")
+        sensitivity = claim.get("sensitivity") or {}
+        flips = (sensitivity.get(primary) or {}).get("flips") or []
+        flipping = claim.get("flipping_choices") or []
+        head = [_verdict_html(headline),
+                f"<small>{_controller_html(primary)}: "
+                f"{_grid_count(sensitivity.get(primary) or {'points': None})}</small>"]
+        head.append("<small>flipped by: " + (_esc(", ".join(flipping)) if flipping else "no choice of the grid")
+                    + "</small>")
+        if flips:
+            head.append("<small>" + "; ".join(f"{_esc(f.get('point', ''))}: {_esc(f.get('verdict', ''))} "
+                                              f"(base {_esc(f.get('base_verdict', ''))})" for f in flips)
+                        + "</small>")
+        per_subject = []
+        for subject in subjects:
+            cells = [_controller_html(subject, short=True)]
+            for condition in conditions:
+                verdict = (((claim.get("conditions") or {}).get(condition) or {}).get("verdicts") or {}).get(subject)
+                cells.append(_verdict_html(verdict) if verdict else "absent")
+            entry = sensitivity.get(subject) or {}
+            cells.append((_verdict_html(entry["headline"]) + f"<br><small>{_grid_count(entry)}</small>"
+                          + (f"; flipped by {_esc(', '.join(entry.get('flipping_choices') or []))}"
+                             if entry.get("flipping_choices") else "")) if entry.get("headline") else "absent")
+            per_subject.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+        subject_table = ('<table class="inner"><thead><tr><th>subject</th>'
+                         + "".join(f"<th>{_esc(c)}</th>" for c in conditions)
+                         + "<th>sensitivity grid</th></tr></thead><tbody>" + "".join(per_subject) + "</tbody></table>")
+        by_condition = claim.get("conditions") or {PRIMARY_CONDITION: claim}
+        checks = [_checks_html(by_condition.get(PRIMARY_CONDITION, claim).get("checks", []))]
+        for condition in conditions:
+            if condition != PRIMARY_CONDITION and condition in by_condition:
+                checks.append(f"<details><summary>checks under the {_esc(condition)} condition</summary>"
+                              + _checks_html(by_condition[condition].get("checks", [])) + "</details>")
+        rows.append([f'<span id="claim-{_esc(claim.get("id", ""))}">{_esc(claim.get("figure", ""))}</span>',
                      f"<q>{_esc(claim.get('paper', ''))}</q><br><i>Read as:</i> {_esc(claim.get('statement', ''))}",
-                     _esc(claim.get("metric", "")), _measured_html(claim.get("measured", {})),
-                     f'<span class="verdict {css}">{_esc(verdict)}</span>{extra}'])
-    return _table(["Fig.", "claim (paper) and our reading", "metric", "measured", "verdict"], rows,
-                  "claims-table", "Claims ledger: every qualitative claim of Section 5 and the conclusion, the "
-                  "metric that tests it, our measured values and the verdict computed from them "
-                  "(study.claims: all checks pass → reproduced, none → not reproduced, otherwise partly; "
-                  "a difference under 1 % is a tie). The verdict is for our gain; the paper's printed gain "
-                  "is judged separately below it.", "claims")
+                     "<br>".join(head), subject_table, "".join(checks)])
+    n_points = len(report.get("sensitivity", "grid", default=[]) or [])
+    return _table(["Fig.", "claim (paper) and our reading", "headline verdict (sensitivity grid)",
+                   "base verdict per subject and condition; headline per subject", f"checks ({_esc(PRIMARY_CONDITION)} condition)"], rows,
+                  "claims-table",
+                  f"Claims ledger ({len(claims)} claims): every qualitative claim of Section 5 and the conclusion, "
+                  "the checks that test it and their values. The headline verdict is that of "
+                  f"{_controller_html(primary)} over the {n_points} points of the sensitivity grid: "
+                  "“reproduced (robust)” if reproduced at every point, “not reproduced (robust)” at none, "
+                  "otherwise “reproduced (depends on …)”, naming the choices that change the verdict. Base "
+                  "verdicts (study.claims): all checks pass → reproduced, none → not reproduced, otherwise "
+                  "partly; ties use the absolute and relative tolerances printed in each check.", "claims")
+
+
+def sensitivity_html(report: ReportData) -> str:
+    """The sensitivity grid (results.json "sensitivity"): its points and, per point and subject,
+    how many claims are reproduced there."""
+    section = report.get("sensitivity")
+    if not section or not section.get("grid"):
+        return _section("sensitivity", "Sensitivity grid", _missing(report, "sensitivity.grid"))
+    grid = section["grid"]
+    subjects = list(section.get("subjects") or [])
+    per_claim = section.get("claims") or {}
+    rows = []
+    for index, point in enumerate(grid):
+        counts = []
+        for subject in subjects:
+            verdicts = [(entry.get(subject) or {}).get("verdicts") or [] for entry in per_claim.values()]
+            reproduced = sum(1 for v in verdicts if index < len(v) and v[index] == "reproduced")
+            counts.append(f"{reproduced} of {len(verdicts)}")
+        rows.append([_num(index + 1), _esc(point.get("label", "")), _esc(point.get("condition", "")),
+                     _esc(point.get("axis", "")), _esc(point.get("value", "")) or "—", _esc(point.get("actuator", "")),
+                     _num(point.get("saturation_rad")), _num(point.get("gain_scale")), _num(point.get("seed"))]
+                    + counts)
+    header = (["#", "point", "condition", "axis varied", "value", "actuator", "saturation [rad]",
+               "outer-gain scale", "tuning seed"] + [f"claims reproduced, {_controller_html(s)}" for s in subjects])
+    body = ("<p>The choices the paper leaves open, varied one at a time around each condition's base point; every "
+            "claim's verdict is recomputed at every point (the ledger's headline verdicts and flipping choices "
+            "come from this grid).</p>"
+            + _table(header, rows, "sensitivity-grid", f"Sensitivity grid ({len(grid)} points; results.json "
+                     "sensitivity.grid).", "metrics"))
+    return _section("sensitivity", "Sensitivity grid", body)
 
 
 def _flatten(node, prefix: str = "") -> list[tuple[str, Any]]:
@@ -1018,11 +1413,22 @@ figcaption{font-size:.88em;color:#333;margin-top:2px}
 .verdict{font-weight:600;white-space:nowrap}.verdict.ok{color:#1e7b34}.verdict.partly{color:#a66a00}
 .verdict.no{color:#b0281d}.verdict.none{color:#777}
 table.claims td{max-width:330px}table.claims q{font-style:italic;color:#333}
+table.claims>tbody>tr>td:nth-child(4){max-width:none;min-width:380px}
+table.claims>tbody>tr>td:nth-child(5){max-width:400px}table.claims>tbody>tr>td:nth-child(2){min-width:240px}
+table.claims>tbody>tr>td:nth-child(3){max-width:190px}
+table.inner{margin:0;font-size:.85em}table.inner td,table.inner th{padding:2px 4px}
+table.inner td .verdict{white-space:normal}
+table.left td{text-align:left!important}.left{text-align:left}
 ul.measured{margin:0;padding-left:1.1em;font-size:.92em}
 table.generic td:first-child{font-family:ui-monospace,monospace;font-size:.9em}
 .cell.border-box-sizing,.output_wrapper,.output,.output_area,.output_subarea{margin:0;padding:0}
 .text_cell_render{margin:0}.anchor-link{display:none}
 pre{white-space:pre-wrap;font-size:.85em;background:#f6f7f9;padding:6px}
+.swatch{display:inline-block;width:16px;height:4px;margin:0 4px 3px 0;vertical-align:middle}
+ul.findings{padding-left:1.2em}ul.findings li{margin:.35em 0}
+#findings{background:#f6f8fb;border:1px solid #d5dbe5;border-radius:4px;padding:2px 14px 8px}
+details{margin:.5em 0;border:1px solid #e0e4ea;border-radius:4px;padding:3px 8px}
+summary{cursor:pointer;font-weight:600;font-size:.95em}
 """
 
 
@@ -1053,7 +1459,7 @@ def _write_replay(report: ReportData) -> Path | None:
         return position, attitude
 
     others = {}
-    for controller in ("anfsmc", "paper_gain"):
+    for controller in ("proposed_corrected", "anfsmc", "paper_gain"):
         run = runs.get(controller)
         if run and all(k in run for k in needed) and np.array_equal(run["t"], main_run["t"]):
             others[controller] = track(run)
@@ -1068,7 +1474,8 @@ def _write_replay(report: ReportData) -> Path | None:
     position, attitude = track(main_run)
     title = "Fig. 9a replay: 3D circle" + (" (SYNTHETIC TEST DATA)" if report.synthetic else "")
     return write_replay(main_run["t"], position, attitude, path_xyz, report.out_dir / REPLAY_FILE,
-                        label="proposed", others=others, title=title)
+                        label="proposed", others=others, title=title,
+                        colours={c: s["color"] for c, s in CONTROLLER_STYLES.items() if s.get("color")})
 
 
 def _inject_parameters(notebook, parameters: Mapping[str, Any]) -> None:

@@ -28,6 +28,8 @@ import numpy as np
 __all__ = ["VehicleTrack", "write_replay", "ned_to_meshcat_position", "ned_to_meshcat_rotation"]
 
 _FLIP = np.diag([1.0, -1.0, -1.0])
+#: The desired path (black, as the dotted "desired" curve of the report's figures).
+_PATH_COLOUR = (0.05, 0.05, 0.05, 1.0)
 _COLOURS = ((0.90, 0.45, 0.10, 1.0), (0.55, 0.20, 0.70, 1.0), (0.15, 0.60, 0.25, 1.0), (0.80, 0.15, 0.15, 1.0))
 
 
@@ -62,6 +64,14 @@ def _check_series(name: str, values, n: int) -> np.ndarray:
     return array
 
 
+def _hex_rgba(text: str) -> tuple:
+    """``"#rrggbb"`` -> (r, g, b, 1) in [0, 1]."""
+    text = text.lstrip("#")
+    if len(text) != 6:
+        raise ValueError(f"colour {text!r} is not #rrggbb")
+    return tuple(int(text[i:i + 2], 16) / 255.0 for i in (0, 2, 4)) + (1.0,)
+
+
 def _resample(t: np.ndarray, values: np.ndarray, times: np.ndarray, angles: bool = False) -> np.ndarray:
     if angles:
         values = np.unwrap(values, axis=0)
@@ -69,7 +79,8 @@ def _resample(t: np.ndarray, values: np.ndarray, times: np.ndarray, angles: bool
 
 
 def write_replay(t, position, attitude, path_xyz, out_path, *, label: str = "proposed",
-                 others: Mapping[str, tuple] | None = None, frames_per_second: float = 10.0,
+                 others: Mapping[str, tuple] | None = None, colours: Mapping[str, str] | None = None,
+                 frames_per_second: float = 10.0,
                  vehicle_length_m: float = 4.4, vehicle_diameter_m: float = 1.1, vehicle_scale: float = 3.0,
                  title: str = "3D path following replay") -> Path:
     """Record a Meshcat animation of a mission and save it as standalone HTML.
@@ -91,6 +102,10 @@ def write_replay(t, position, attitude, path_xyz, out_path, *, label: str = "pro
     others : mapping, optional
         ``{label: (position, attitude)}`` of further vehicles on the same
         times ``t`` (e.g. ANFSMC), each drawn in its own colour.
+    colours : mapping, optional
+        ``{label: "#rrggbb"}``: the colour of each vehicle (e.g. the report's
+        :data:`study.figures.CONTROLLER_STYLES`, so a controller has one colour
+        everywhere); labels not given take the default palette.
     frames_per_second : float
         Animation frame rate; the motion is linearly interpolated onto it
         (10 Hz over 600 s is about 3 MB of HTML).
@@ -131,15 +146,18 @@ def write_replay(t, position, attitude, path_xyz, out_path, *, label: str = "pro
     if not np.all(np.isfinite(path_xyz)):
         raise ValueError("path_xyz contains non-finite values")
 
+    rgba = [_hex_rgba(colours[tr.label]) if colours and tr.label in colours else _COLOURS[i % len(_COLOURS)]
+            for i, tr in enumerate(tracks)]
+
     params = MeshcatParams()
     params.host = "localhost"
     meshcat = Meshcat(params)
     try:
-        meshcat.SetLine("/path/desired", ned_to_meshcat_position(path_xyz).T, 2.0, Rgba(0.10, 0.30, 0.85, 1.0))
+        meshcat.SetLine("/path/desired", ned_to_meshcat_position(path_xyz).T, 2.0, Rgba(*_PATH_COLOUR))
         frame_times = np.arange(t[0], t[-1] + 1e-9, 1.0 / frames_per_second)
         half = 0.5 * vehicle_scale
         for index, track in enumerate(tracks):
-            colour = Rgba(*_COLOURS[index % len(_COLOURS)])
+            colour = Rgba(*rgba[index])
             meshcat.SetLine(f"/trace/{track.label}", ned_to_meshcat_position(track.position).T, 1.0, colour)
             meshcat.SetObject(f"/vehicles/{track.label}",
                               Ellipsoid(half * vehicle_length_m, half * vehicle_diameter_m,
@@ -166,13 +184,13 @@ def write_replay(t, position, attitude, path_xyz, out_path, *, label: str = "pro
     finally:
         del meshcat
     def swatch(index: int) -> str:
-        r, g, b, _ = (int(255 * c) for c in _COLOURS[index % len(_COLOURS)])
+        r, g, b, _ = (int(255 * c) for c in rgba[index])
         return f'<span style="display:inline-block;width:18px;height:4px;background:rgb({r},{g},{b})"></span>'
 
     legend = ", ".join(f"{swatch(i)} {html.escape(tr.label)}" for i, tr in enumerate(tracks))
     caption = (f'<div style="position:fixed;top:8px;left:8px;z-index:10;background:rgba(255,255,255,0.85);'
                f'padding:6px 10px;font:13px sans-serif;border-radius:4px;max-width:45vw">'
-               f"<b>{html.escape(title)}</b><br>blue line: desired path; traces and hulls: "
+               f"<b>{html.escape(title)}</b><br>black line: desired path; traces and hulls: "
                f"{legend} (hull drawn ×{vehicle_scale:g}). NED shown with depth downwards. "
                f"Play the recording from Open Controls → Animations.</div>")
     page = page.replace("<body>", "<body>\n" + caption, 1)

@@ -44,6 +44,16 @@ from study import render
 
 report = render.ReportData.load(RESULTS_PATH, TIMESERIES_PATH or None, OUT_DIR or None, strict=STRICT)
 display(HTML(render.header_html(report)))
+display(HTML(render.findings_html(report)))
+
+# %% [markdown]
+# The study runs every scenario under named *conditions*: the paper's stated ones (ideal fins)
+# and a realistic fin servo.  Every controller is tuned with the same optimizer, budget,
+# objective and training manoeuvres, separately for each condition.
+
+# %%
+display(HTML(render.conditions_html(report)))
+display(HTML(render.tuning_html(report)))
 
 # %% [markdown]
 # ## Fig. 3: the controller configuration
@@ -85,9 +95,14 @@ display(HTML(render.audit_html(report)))
 # %% [markdown]
 # ## Simulations (Figs. 5-9)
 #
-# Each figure shows the paper's panels; where the paper compares its controller with
-# ANFSMC [40] (Figs. 6, 8, 9) so do we, and every figure adds the paper's printed gain as a
-# further curve.  The metrics under each figure feed the claims ledger.
+# Each figure shows the paper's panels under the paper's condition (ideal fins) with every
+# controller: our robust gain, the same gain with the corrected laws, the paper's printed gain
+# and ANFSMC [40] (the paper compares with it in Figs. 6, 8, 9).  The realistic condition's
+# panels and metrics are in the collapsible block under each figure.  The metrics feed the
+# claims ledger.  First, the gains each controller actually ran with.
+
+# %%
+display(HTML(render.controllers_html(report)))
 
 # %%
 display(HTML(render.scenario_figure_html(report, "fig5")))
@@ -104,12 +119,14 @@ display(HTML(render.table4_html(report)))
 
 # %%
 display(HTML(render.scenario_figure_html(report, "fig9")))
+display(HTML(render.paper_gain_window_html(report)))
 
 # %% [markdown]
 # <h2 id="claims">Claims ledger</h2>
 
 # %%
 display(HTML(render.claims_html(report)))
+display(HTML(render.sensitivity_html(report)))
 
 # %% [markdown]
 # <h2 id="robustness">Robustness beyond the paper</h2>

@@ -19,14 +19,15 @@ import numpy as np
 import pytest
 
 from aurv_drake import paper
-from study.claims import REQUIRED_METRICS, evaluate_claims
+from study.claims import REQUIRED_METRICS, SUBJECTS
 from study.figures import FIGURES, load_timeseries, missing_signals, save_timeseries, validate_timeseries
 from study.render import ReportData, ReportError, check_self_contained, printed_tolerance, render_report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 FIGURE_IDS = (["fig3"] + [f"fig{n}{p}" for n in (5, 6, 7, 8) for p in "abcd"] + ["fig9a", "fig9b", "fig9c"])
 TABLE_IDS = ("table2", "table3", "table4")
-CONTROLLERS = ("proposed", "paper_gain", "anfsmc")
+CONTROLLERS = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
+CONDITIONS = ("paper", "realistic")
 
 
 # ----------------------------------------------------------------------
@@ -62,23 +63,58 @@ def synthetic_results() -> dict:
         synthesis[plane] = {"drake": design, "cvxpy": dict(design, solver="CLARABEL", seconds=0.08),
                             "paper": audit, "max_uncertainty_percent": 42.0,
                             "paper_gain_max_uncertainty_percent": 12.5}
-    scenarios = {}
-    for scenario, metrics in REQUIRED_METRICS.items():
-        base = {"iae": 10.0, "ise": 5.0, "control_energy": 1.0, "max_abs_error": 2.0, "final_abs_error": 0.01,
-                "settling_time_s": 60.0}
-        scenarios[scenario] = {}
-        for k, controller in enumerate(CONTROLLERS):
-            values = {m: base.get(m, 1.0) * (1 + 0.3 * k) for m in set(metrics) | set(base)}
-            scenarios[scenario][controller] = values
-    scenarios["fig5_depth_steps"]["proposed"]["settling_time_s"] = None   # "never" is rendered
-    for spec in FIGURES.values():
-        for controller in spec.controllers:
-            scenarios.setdefault(spec.scenario, {}).setdefault(controller, {"iae": 1.0})
+    def condition_scenarios(scale: float) -> dict:
+        scenarios = {}
+        for scenario, metrics in REQUIRED_METRICS.items():
+            base = {"iae": 10.0, "ise": 5.0, "control_energy": 1.0, "max_abs_error": 2.0, "final_abs_error": 0.01,
+                    "settling_time_s": 60.0, "iae_after_transient": 4.0}
+            scenarios[scenario] = {}
+            for k, controller in enumerate(CONTROLLERS):
+                values = {m: base.get(m, 1.0) * (1 + 0.3 * k) * scale for m in set(metrics) | set(base)}
+                scenarios[scenario][controller] = dict(sorted(values.items()))
+        scenarios["fig5_depth_steps"]["proposed"]["settling_time_s"] = None   # "never" is rendered
+        scenarios["fig5_depth_steps"]["proposed"]["vertex_runs"] = [
+            {"vertex": f"vertex_{i}", "settling_time_s": 50.0 + i, "final_abs_error": 0.01} for i in range(1, 5)]
+        scenarios["fig9_circle_3d"]["proposed"]["final_cross_track_error_m"] = 1.25 * scale
+        scenarios["fig9_circle_3d"]["proposed_corrected"]["final_cross_track_error_m"] = 0.0375 * scale
+        for spec in FIGURES.values():
+            for controller in spec.controllers:
+                scenarios.setdefault(spec.scenario, {}).setdefault(controller, {"iae": 1.0})
+        return scenarios
+
+    fins = {"paper": {"max_angle_rad": 0.4, "max_rate_rad_s": None, "time_constant_s": None},
+            "realistic": {"max_angle_rad": 0.4, "max_rate_rad_s": 0.2, "time_constant_s": 0.5}}
+    conditions = {name: {"name": name, "description": f"fixture condition {name}", "fins": fins[name],
+                         "fins_text": f"fins of {name}"} for name in CONDITIONS}
+    scenarios = {"paper": condition_scenarios(1.0), "realistic": condition_scenarios(1.5)}
+    tuning = {"_budget": {"evaluations_per_plane": 17, "seeds": [1, 2, 3], "optimizer": "fixture optimizer",
+                          "training": "fixture training manoeuvres"}}
+    controllers = {}
+    for condition in CONDITIONS:
+        tuning[condition] = {c: {"evaluations": 34, "evaluations_per_plane": {"vertical": 17, "horizontal": 17},
+                                 "objective": 3.25 + k, "objective_per_plane": {"vertical": 1.0, "horizontal": 2.25 + k},
+                                 "start_objective_per_plane": {"vertical": 2.0, "horizontal": 4.5},
+                                 "parameters": {"vertical": {"q_w": 1.5, "depth_gain_per_m": 0.2},
+                                                "horizontal": {"heading_gain_per_s": 0.75 + k}}, "seed": 1}
+                             for k, c in enumerate(CONTROLLERS)}
+        controllers[condition] = {c: {"gains": None if c == "anfsmc" else
+                                      {"vertical": [-0.5, -0.25, -0.125], "horizontal": [1.5, -1.0]},
+                                      "outer_gains": {"depth_gain_per_m": 0.2, "heading_gain_per_s": 0.75},
+                                      "corrected_laws": c == "proposed_corrected"} for c in CONTROLLERS}
+    window = {"rows": [{"condition": "paper", "heading_gain_per_s": 2.0, "failed": False,
+                        "final_cross_track_error_m": 0.0539, "max_cross_track_after_transient_m": 0.0553,
+                        "max_abs_rudder_rad": 0.4},
+                       {"condition": "realistic", "heading_gain_per_s": 2.0, "failed": True,
+                        "error": "fixture divergence at t = 35 s"}], "note": "fixture window"}
     results = {
         "synthetic": True,
         "linearization": linearization,
         "synthesis": synthesis,
+        "conditions": conditions,
+        "tuning": tuning,
+        "controllers": controllers,
         "scenarios": scenarios,
+        "paper_gain_window": window,
         "scenario_settings": {"fig8_spline": {"x_coefficients": list(paper.TABLE4["p"]),
                                               "y_coefficients": list(paper.TABLE4["q"])},
                               "fig5_depth_steps": {"depth_steps": [list(s) for s in paper.DEPTH_STEPS],
@@ -98,8 +134,25 @@ def synthetic_results() -> dict:
         "environment": {"packages": {"drake": "1.51.1", "numpy": np.__version__},
                         "machine": {"platform": "test", "cpus": 2}, "run_seconds": 12.5},
     }
-    results["claims"] = evaluate_claims(results)
+    results["sensitivity"], results["claims"] = _sensitivity_and_claims(results)
     return results
+
+
+def _sensitivity_and_claims(results: dict) -> tuple[dict, list]:
+    """The sensitivity section and the ledger, built by the study's own functions on a small grid:
+    both base points and a saturation point whose metrics are the paper condition's, with ours doubled."""
+    from study.reproduce import claims_section
+    from study.sensitivity import GridPoint, sensitivity_section
+
+    points = [GridPoint("paper", "base", "", "ideal", 0.4, 1.0, 1),
+              GridPoint("realistic", "base", "", "servo", 0.4, 1.0, 1),
+              GridPoint("paper", "saturation", "0.3 rad", "ideal", 0.3, 1.0, 1)]
+    changed = json.loads(json.dumps(results["scenarios"]["paper"]))
+    for runs in changed.values():
+        runs["proposed"] = {k: (2 * v if isinstance(v, float) else v) for k, v in runs["proposed"].items()}
+    metrics = [results["scenarios"]["paper"], results["scenarios"]["realistic"], changed]
+    sensitivity = sensitivity_section(points, metrics, results["scenario_settings"], SUBJECTS)
+    return sensitivity, claims_section(None, dict(results, sensitivity=sensitivity))
 
 
 def synthetic_series() -> dict:
@@ -133,6 +186,7 @@ def inputs(tmp_path_factory):
     results_path = directory / "results.json"
     results_path.write_text(json.dumps(synthetic_results(), allow_nan=False))
     save_timeseries(directory / "timeseries.npz", synthetic_series(), synthetic=True, sample_rate_hz=2.0)
+    save_timeseries(directory / "timeseries_realistic.npz", synthetic_series(), synthetic=True, sample_rate_hz=2.0)
     from study.figures import ecdf_figure, figure_to_png
     (directory / "robustness_sweep.png").write_bytes(figure_to_png(ecdf_figure({"proposed": [1, 2, 3]}, "x")))
     return results_path
@@ -183,13 +237,16 @@ def test_printed_tolerance():
 def test_strict_mode_lists_what_is_missing(tmp_path):
     results = synthetic_results()
     del results["robustness"]
-    results["scenarios"]["fig6_depth_sine"].pop("anfsmc")
+    results["scenarios"]["realistic"]["fig6_depth_sine"].pop("anfsmc")
+    del results["claims"][0]["headline"]
     path = tmp_path / "results.json"
     path.write_text(json.dumps(results))
     with pytest.raises(ReportError) as error:
         ReportData.load(path)
     text = str(error.value)
-    assert "robustness" in text and "fig6_depth_sine has no 'anfsmc'" in text and "timeseries.npz" in text
+    assert "robustness" in text and "scenarios.realistic.fig6_depth_sine has no 'anfsmc'" in text
+    assert "timeseries.npz" in text and "timeseries_realistic.npz" in text
+    assert f"claim {results['claims'][0]['id']!r} has no headline verdict" in text
     loose = ReportData.load(path, strict=False)
     assert loose.problems
     path.write_text(json.dumps(results).replace("12.5", "NaN", 1))
@@ -216,6 +273,12 @@ def test_page_has_every_element(rendered):
         assert re.search(rf'<figure[^>]*\bid="{element_id}".*?<figcaption>', page, re.S), element_id
     for element_id in TABLE_IDS:
         assert re.search(rf'<table[^>]*\bid="{element_id}"', page), element_id
+    for element_id in FIGURE_IDS[1:]:      # every panel is drawn for the realistic condition too
+        assert re.search(rf'<figure[^>]*\bid="{element_id}-realistic"[^>]*>\s*<img', page), element_id
+    for element_id in ("findings", "conditions-table", "tuning-budget", "tuning-paper", "tuning-realistic",
+                       "controllers-table", "paper-gain-window-table", "sensitivity-grid", "metrics-fig5",
+                       "metrics-fig5-realistic", "metrics-fig9-realistic", "metrics-fig5-vertices", "fig9-realistic"):
+        assert f'id="{element_id}"' in page, element_id
     for element_id in ("claims-table", "audit-table", "assumptions-table", "environment-table", "robustness-mc-0",
                        "robustness-mc-0-cross_track_rms_m-ecdf", "robustness-mc-0-cross_track_rms_m-box",
                        "robustness-sweep", "robustness-disturbances", "robustness-figure-sweep"):
@@ -342,18 +405,20 @@ def test_timeseries_from_runs_skips_failed_runs():
 
 def test_failed_run_is_reported_not_drawn(tmp_path):
     results = synthetic_results()
-    results["scenarios"]["fig8_spline"]["anfsmc"] = {"failed": True, "error": "diverged at t = 12 s"}
-    results["claims"] = evaluate_claims(results)
+    results["scenarios"]["realistic"]["fig8_spline"]["anfsmc"] = {"failed": True, "error": "diverged at t = 12 s"}
+    results["sensitivity"], results["claims"] = _sensitivity_and_claims(results)
     series = synthetic_series()
-    del series["fig8_spline"]["anfsmc"]
     path = tmp_path / "results.json"
     path.write_text(json.dumps(results))
     save_timeseries(tmp_path / "timeseries.npz", series, synthetic=True)
+    del series["fig8_spline"]["anfsmc"]
+    save_timeseries(tmp_path / "timeseries_realistic.npz", series, synthetic=True)
     report = ReportData.load(path)               # strict: a recorded failure is not a gap
     from study.render import scenario_figure_html
     section = scenario_figure_html(report, "fig8")
-    assert "the run failed" in section and "diverged at t = 12 s" in section
-    assert 'id="fig8a"' in section
+    assert "the run failed" in section and "realistic condition: diverged at t = 12 s" in section
+    assert 'id="fig8a"' in section and 'id="fig8a-realistic"' in section
+    assert section.count("the run failed") == 1             # the paper condition's ANFSMC run is drawn
 
 
 @pytest.mark.slow
@@ -410,3 +475,138 @@ def test_auto_tables_pivot_cases_and_sweeps():
     page = _auto_tables(cases, "d", "disturbances")
     assert 'id="d"' in page and "<th>cross track rms m</th>" in page and "absent" in page
     assert "nominal" in page
+
+
+# ----------------------------------------------------------------------
+# Value checks of the sections built for the two conditions, tuning and the ledger
+def _element(page: str, element_id: str, tag: str) -> str:
+    """The HTML of the element with ``id`` (up to its closing tag; no nesting of the same tag)."""
+    start = page.index(f'id="{element_id}"')
+    start = page.rindex(f"<{tag}", 0, start)
+    return page[start:page.index(f"</{tag}>", start)]
+
+
+def _text(fragment: str) -> str:
+    import html
+    return " ".join(html.unescape(re.sub(r"<[^>]+>", " ", fragment)).split())
+
+
+def _report(inputs):
+    return ReportData.load(inputs)
+
+
+def test_findings_read_their_numbers_from_results(inputs):
+    from study.findings import findings
+    from study.render import findings_html
+    results = json.loads(inputs.read_text())
+    text = " ".join(p["text"] for p in findings(results))
+    # The Fig. 9 circle: the paper's laws vs the corrected laws, under both conditions (fixture values).
+    for value in ("1.25 m", "0.0375 m", "1.88 m"):       # realistic = 1.5 x paper
+        assert value in text, value
+    assert re.search(r"0\.056[23] m corrected", text)
+    assert "17 closed-loop evaluations per plane" in text and "fixture optimizer" in text
+    assert f"Of the paper's {len(results['claims'])} claims tested" in text
+    # Change the run: the summary follows (nothing is typed in).
+    results["scenarios"]["paper"]["fig9_circle_3d"]["proposed"]["final_cross_track_error_m"] = 7.77
+    results["tuning"]["_budget"]["evaluations_per_plane"] = 23
+    changed = " ".join(p["text"] for p in findings(results))
+    assert "7.77 m" in changed and "1.25 m" not in changed and "23 closed-loop evaluations" in changed
+    section = findings_html(_report(inputs))
+    assert section.startswith('<section id="findings">') and "0.0375 m" in section
+
+
+def test_findings_name_the_printed_gain_window_and_the_audit(inputs):
+    from study.findings import findings
+    results = json.loads(inputs.read_text())
+    by_topic = {p["topic"]: p["text"] for p in findings(results)}
+    window = by_topic["printed gain on the circle"]
+    assert "only for K_ψ = 2 1/s" in window and "0.0539 m" in window
+    assert "Under the realistic condition it diverges on the circle for every K_ψ tried (2 1/s)" in window
+    assert "servo, not the rudder's travel" in window
+    audit = by_topic["audit of the printed gains"]
+    assert "±42 %" in audit and "±12.5 %" in audit and "not a certificate" in audit
+
+
+def test_ledger_shows_every_headline_fraction_and_base_verdict(inputs):
+    from study.render import claims_html
+    results = json.loads(inputs.read_text())
+    page = claims_html(_report(inputs))
+    rows = page.split("<tr>")[2:]     # after the caption and the header row
+    starts = {claim["id"]: next(i for i, row in enumerate(rows) if f'id="claim-{claim["id"]}"' in row)
+              for claim in results["claims"]}
+    assert len(set(starts.values())) == len(results["claims"])
+    order = sorted(starts.values())
+    for claim in results["claims"]:
+        i = starts[claim["id"]]
+        following = [k for k in order if k > i]
+        row = _text("<tr>".join(rows[i:following[0] if following else len(rows)]))
+        assert claim["headline"] in row, claim["id"]
+        points = claim["sensitivity"]["proposed"]["points"]
+        k = round(claim["fraction_reproduced"] * points)
+        assert f"{k} of {points} grid points reproduced" in row, claim["id"]
+        for check in claim["checks"]:
+            assert check["check"] in row              # the tie tolerances are in the check text
+        for condition in CONDITIONS:
+            for subject, verdict in claim["conditions"][condition]["verdicts"].items():
+                assert verdict in row
+    # The saturation point flips some claim of the fixture (ours doubled there): the ledger names it.
+    flipped = [c for c in results["claims"] if c["flipping_choices"]]
+    assert any("saturation" in c["flipping_choices"] for c in flipped)
+    for claim in flipped:
+        assert f"flipped by: {', '.join(claim['flipping_choices'])}" in _text(page)
+    assert "paper: saturation = 0.3 rad" in page
+
+
+def test_both_conditions_tables_show_their_values(inputs):
+    from study.render import conditions_html, controllers_html, scenario_figure_html, tuning_html
+    report = _report(inputs)
+    conditions = _text(_element(conditions_html(report), "conditions-table", "table"))
+    assert "realistic fixture condition realistic fins of realistic 0.4 rad 0.5 s 0.2 rad/s" in conditions
+    assert "none (ideal: fin = saturated command)" in conditions
+    tuning = tuning_html(report)
+    for condition in CONDITIONS:
+        table = _text(_element(tuning, f"tuning-{condition}", "table"))
+        assert "every controller used 34 evaluations" in table
+        assert "2 → 1" in table and "4.5 → 2.25" in table and "3.25" in table and "heading_gain_per_s = 3.75" in table
+    assert "fixture training manoeuvres" in _text(_element(tuning, "tuning-budget", "table"))
+    controllers = controllers_html(report)
+    assert "[−0.5, −0.25, −0.125]" in controllers and "its own law" in controllers
+    assert "tuned" in controllers and "max |K" in controllers       # differs from the synthesis table's K
+    figure = scenario_figure_html(report, "fig9")
+    paper = _text(_element(figure, "metrics-fig9", "table"))
+    realistic = _text(_element(figure, "metrics-fig9-realistic", "table"))
+    assert "1.25" in paper and "1.875" in realistic and "1.875" not in paper
+    vertices = _text(_element(scenario_figure_html(report, "fig5"), "metrics-fig5-vertices", "table"))
+    assert "vertex_4 54" in vertices
+
+
+def test_sensitivity_grid_and_window_tables(inputs):
+    from study.render import paper_gain_window_html, sensitivity_html
+    report = _report(inputs)
+    grid = _text(_element(sensitivity_html(report), "sensitivity-grid", "table"))
+    assert "paper: saturation = 0.3 rad" in grid and "realistic: base" in grid
+    assert len(re.findall(r" of 20\b| of \d+", grid)) >= 9        # claims reproduced per point and subject
+    window = _text(_element(paper_gain_window_html(report), "paper-gain-window-table", "table"))
+    assert "0.0539" in window and "failed: fixture divergence at t = 35 s" in window
+
+
+def test_one_colour_per_controller():
+    from study.figures import CONTROLLER_STYLES
+    from study.render import _CONTROLLER_TEXT
+    colours = [CONTROLLER_STYLES[c]["color"] for c in CONTROLLERS]
+    assert len(set(colours)) == len(CONTROLLERS)
+    assert all(spec.controllers == CONTROLLERS for spec in FIGURES.values())   # every figure draws all four
+    assert all(_CONTROLLER_TEXT[c] == CONTROLLER_STYLES[c]["label"] for c in CONTROLLERS)
+
+
+def test_report_wording():
+    """Issue 10 item 6: the printed gain's failure is the servo's, and a vertex-eigenvalue test is no
+    certificate."""
+    from study.render import NOTEBOOK
+    for path in (NOTEBOOK, Path(NOTEBOOK).with_name("render.py"), Path(NOTEBOOK).with_name("findings.py")):
+        text = path.read_text().lower()
+        assert "huge rudder" not in text, path
+        assert "printed vertices" not in text, path
+        for match in re.finditer(r"certif", text):
+            window = text[max(0, match.start() - 200):match.end() + 100]
+            assert not re.search(r"vertex[- ]eigenvalue[^.]*certified by", window), path
