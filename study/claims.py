@@ -19,12 +19,13 @@ Verdict logic (:func:`verdict`), from the outcomes of a claim's checks:
   absolute tolerance of the quantity from :func:`abs_tolerance` (its units
   and value are in the check's description); it *passes* if the relation
   holds beyond the tolerance and *fails* otherwise; a threshold check passes
-  or fails (no tie); a check whose metric is absent is *missing*, and one
-  involving a run recorded as failed (``{"failed": true, "error": ...}``)
-  is *run failed*;
+  or fails (no tie); a check whose metric is absent is *missing*; a run
+  recorded as failed (``{"failed": true, "error": ...}``: it diverged or left
+  the safety bounds) reproduces nothing, so it loses every comparison against
+  a completed run and fails every threshold, and two failed runs tie;
 * all checks pass -> ``"reproduced"``; all fail -> ``"not reproduced"``;
   any other mix (including ties) -> ``"partly reproduced"``; any missing
-  metric or failed run -> ``"not evaluated"``.
+  metric -> ``"not evaluated"``.
 
 No verdict on *tracking* is decided by the initial transient: tracking
 checks read the after-transient metrics of :mod:`aurv_drake.metrics`
@@ -479,7 +480,10 @@ def _outcome(check: Check, scenarios: Mapping, settings: Mapping | None, subject
         if mine is None or theirs is None:
             return "missing", mine, theirs
         if isinstance(mine, _FailedRun) or isinstance(theirs, _FailedRun):
-            return FAILED, mine, theirs
+            # A diverged mission loses every comparison (it reproduces nothing); two diverged runs tie.
+            if isinstance(mine, _FailedRun) and isinstance(theirs, _FailedRun):
+                return "tie", mine, theirs
+            return ("fail" if isinstance(mine, _FailedRun) else "pass"), mine, theirs
         if math.isinf(mine) and math.isinf(theirs):
             return "tie", mine, theirs
         scale = max(abs(mine), abs(theirs))
@@ -491,7 +495,7 @@ def _outcome(check: Check, scenarios: Mapping, settings: Mapping | None, subject
     if mine is None:
         return "missing", mine, limit
     if isinstance(mine, _FailedRun):
-        return FAILED, mine, limit
+        return "fail", mine, limit          # a diverged mission meets no threshold
     return ("pass" if mine <= limit else "fail"), mine, limit
 
 

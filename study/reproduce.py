@@ -12,6 +12,7 @@ paper, ``robustness`` the study beyond it), ``--out DIR``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import sys
@@ -109,26 +110,173 @@ def synthesis_section(config: RunConfig, results: dict) -> dict:
 
 
 def gains_used(results: dict) -> dict:
-    """The gains the closed loops use: ours (Drake design) and the paper's printed ones."""
+    """The gains of the robustness study: ours (Drake design, default weights) and the paper's printed ones."""
     return {
         "proposed": {plane: np.asarray(results["synthesis"][plane]["drake"]["K"]) for plane in ("vertical", "horizontal")},
         "paper_gain": {"vertical": paper.VERTICAL["K"], "horizontal": paper.HORIZONTAL["K"]},
     }
 
 
+def conditions_section(config: RunConfig, results: dict) -> dict:
+    """The two study conditions (``paper``: ideal fins; ``realistic``: a slow servo) and their actuators."""
+    from study.conditions import CONDITIONS
+
+    return {name: condition.to_dict() for name, condition in CONDITIONS.items()}
+
+
+def tuning_section(config: RunConfig, results: dict) -> dict:
+    """``tuning[condition][controller]``: the frozen equal-budget tuning of :mod:`study.tuning`."""
+    from study.tuning import EVALUATIONS, SEEDS, load_frozen, tuning_section as frozen_section
+
+    section = frozen_section(load_frozen(), SEEDS[0])
+    section["_budget"] = {"evaluations_per_plane": EVALUATIONS, "seeds": list(SEEDS),
+                          "optimizer": "start point + scrambled Sobol sample + restarted Nelder-Mead "
+                                       "(scipy), log-scale parameters",
+                          "training": "depth steps 0 -> 5 -> 2 m; heading steps 0 -> 0.6 -> -0.3 rad; "
+                                      "straight line at 0.3 rad from 14 m off; nominal plant and the four "
+                                      "±10 % vertices of each plane (none of Figs. 5-9)"}
+    return section
+
+
+def _base_setting(condition: str):
+    from study.conditions import CONDITIONS
+    from study.paper_runs import RunSetting
+    from study.tuning import SEEDS
+
+    return RunSetting(condition=condition, fins=CONDITIONS[condition].fins, seed=SEEDS[0])
+
+
+def _condition_runs(condition: str):
+    """Every scenario and controller of one condition (a worker of :func:`scenarios_section`)."""
+    from study.paper_runs import run_setting
+    from study.tuning import load_frozen
+
+    metrics, runs, setups = run_setting(_base_setting(condition), load_frozen(), keep_runs=True)
+    # Exceptions and results cross the process boundary; specs (closures) stay behind.
+    setups = {label: dataclasses.replace(setup, spec=None) for label, setup in setups.items()}
+    return metrics, runs, setups
+
+
 def scenarios_section(config: RunConfig, results: dict) -> dict:
-    """Closed loops of Figs. 5-9 for every controller; saves ``timeseries.npz`` (issue 4)."""
+    """``scenarios[condition][scenario][controller]``: Figs. 5-9 for every controller under both conditions.
+
+    Saves ``timeseries.npz`` (condition ``paper``) and ``timeseries_realistic.npz`` beside
+    results.json, and records what each controller ran with in ``results["controllers"]``.
+    """
     from aurv_drake import simulation
     from aurv_drake.scenarios import default_scenarios
     from study.figures import save_timeseries, timeseries_from_runs
+    from study.paper_runs import run_setting
+    from study.tuning import load_frozen
 
+    frozen = load_frozen()
     scenarios = default_scenarios()
-    runs = simulation.scenario_runs(gains_used(results)["proposed"], extra_controllers=_extra_controllers(),
-                                    scenarios=scenarios)
-    paths = {name: geometry for name, scenario in scenarios.items()
-             if (geometry := simulation.path_geometry(scenario)) is not None}
-    save_timeseries(config.out / "timeseries.npz", timeseries_from_runs(runs, rate_hz=2.0, paths=paths))
-    return simulation.scenarios_section(gains_used(results)["proposed"], runs=runs)
+    section, controllers = {}, {}
+    from multiprocessing import get_context
+
+    conditions = ("paper", "realistic")
+    with get_context("fork").Pool(2) as pool:     # one condition per core
+        outcomes = pool.map(_condition_runs, conditions)
+    for condition, (metrics, runs, setups) in zip(conditions, outcomes):
+        section[condition] = metrics
+        controllers[condition] = {label: {"gains": setup.gains, "outer_gains": dict(setup.overrides),
+                                          "corrected_laws": setup.corrected}
+                                  for label, setup in setups.items()}
+        paths = {}
+        for name, scenario in scenarios.items():
+            any_run = next((r for r in runs[name].values() if not isinstance(r, BaseException)), None)
+            geometry = simulation.path_geometry(scenario, any_run if name == "fig8_spline" else None)
+            if geometry is not None:
+                paths[name] = geometry
+        file = "timeseries.npz" if condition == "paper" else f"timeseries_{condition}.npz"
+        save_timeseries(config.out / file, timeseries_from_runs(runs, rate_hz=2.0, paths=paths),
+                        condition=condition)
+    results["controllers"] = controllers
+    return section
+
+
+#: K_ψ values of the printed-gain window on the Fig. 9 circle [1/s].
+WINDOW_HEADING_GAINS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
+
+
+def paper_gain_window_section(config: RunConfig, results: dict) -> dict:
+    """The printed K (both planes) on the Fig. 9 circle over K_ψ, under both conditions' actuators.
+
+    Outer gains other than K_ψ are the scenario defaults.  Shows where the printed
+    horizontal gain follows the circle at all (a narrow K_ψ window with ideal fins).
+    """
+    import dataclasses
+
+    from aurv_drake.diagrams import gain_controllers
+    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.simulation import SimulationError, paper_gains, simulate
+    from study.conditions import CONDITIONS, with_fins
+
+    printed = gain_controllers(paper_gains())
+    rows = []
+    for condition, setup in CONDITIONS.items():
+        for heading_gain in WINDOW_HEADING_GAINS:
+            scenario = with_fins(dataclasses.replace(CircleScenario(), heading_gain_per_s=heading_gain), setup.fins)
+            row = {"condition": condition, "heading_gain_per_s": heading_gain}
+            try:
+                run = simulate(scenario, printed, label="paper_gain")
+            except SimulationError as error:
+                row.update(failed=True, error=str(error))
+            else:
+                after = run.time >= scenario.transient_s
+                row.update(failed=False, final_cross_track_error_m=float(abs(run["cross_track_error"][-1])),
+                           max_cross_track_after_transient_m=float(np.max(np.abs(run["cross_track_error"][after]))),
+                           max_abs_rudder_rad=float(np.max(np.abs(run["rudder_angle"]))))
+            rows.append(row)
+    return {"rows": rows, "note": "printed K in both planes; K_p, θ_G at the scenario defaults"}
+
+
+def sensitivity_section(config: RunConfig, results: dict) -> dict:
+    """Each claim's verdict over the grid of open choices (:mod:`study.sensitivity`)."""
+    from study.paper_runs import SUBJECTS
+    from study.sensitivity import grid_points, run_grid, sensitivity_section as build
+    from study.tuning import load_frozen
+
+    points = grid_points(quick=config.quick)
+    metrics = run_grid(points, load_frozen(), reuse=results.get("scenarios"),
+                       progress=lambda text: print(f"           {text}", flush=True))
+    return build(points, metrics, results["scenario_settings"], SUBJECTS)
+
+
+def scenario_settings_section(config: RunConfig, results: dict) -> dict:
+    """Every field of every scenario as defined (outer gains: see ``controllers``; fins: see ``conditions``)."""
+    from aurv_drake.scenarios import default_scenarios, scenario_to_dict
+
+    return {name: scenario_to_dict(scenario) for name, scenario in default_scenarios().items()}
+
+
+def claims_section(config: RunConfig, results: dict) -> list:
+    """Every claim under both conditions, with its sensitivity and headline verdict (issue 10)."""
+    from study.claims import evaluate_claims
+    from study.paper_runs import SUBJECTS
+
+    by_condition = {condition: {c["id"]: c for c in evaluate_claims(results, condition=condition, subjects=SUBJECTS)}
+                    for condition in results["scenarios"]}
+    claims = []
+    for claim_id, paper_entry in by_condition["paper"].items():
+        sensitivity = results["sensitivity"]["claims"][claim_id]
+        primary = sensitivity[SUBJECTS[0]]
+        claims.append({
+            **{key: paper_entry[key] for key in ("id", "figure", "statement", "paper", "metric")},
+            "headline": primary["headline"],
+            "fraction_reproduced": primary["fraction_reproduced"],
+            "flipping_choices": primary["flipping_choices"],
+            "verdict": paper_entry["verdict"],            # condition "paper", primary subject
+            "verdicts": paper_entry["verdicts"],
+            "checks": paper_entry["checks"],
+            "measured": paper_entry["measured"],
+            "conditions": {condition: {key: entries[claim_id][key] for key in
+                                       ("verdict", "verdicts", "checks", "measured", "metric")}
+                           for condition, entries in by_condition.items()},
+            "sensitivity": {subject: {key: value for key, value in sensitivity[subject].items() if key != "verdicts"}
+                            for subject in SUBJECTS},
+        })
+    return claims
 
 
 def robustness_section(config: RunConfig, results: dict) -> dict:
@@ -138,44 +286,52 @@ def robustness_section(config: RunConfig, results: dict) -> dict:
     return run_robustness(gains_used(results), config.out, quick=config.quick, seed=config.seed)
 
 
-def scenario_settings_section(config: RunConfig, results: dict) -> dict:
-    """Every field of every scenario, as run (unstated parameters included)."""
-    from aurv_drake.scenarios import default_scenarios, scenario_to_dict
-
-    return {name: scenario_to_dict(scenario) for name, scenario in default_scenarios().items()}
-
-
-def claims_section(config: RunConfig, results: dict) -> list:
-    """Every claim of Section 5 with the metric that tests it and a computed verdict (issue 6)."""
-    from study.claims import evaluate_claims
-
-    return evaluate_claims(results)
-
-
 def assumptions_section(config: RunConfig, results: dict) -> list:
     """Every unstated parameter and corrected equation, with our choice and the reason."""
     from aurv_drake import scenarios
     from aurv_drake.parameters import IDENTIFICATION_ASSUMPTIONS
     from aurv_drake.plant import MODEL_CORRECTIONS
     from aurv_drake.synthesis import PAPER_CORRECTIONS
+    from study.conditions import condition_assumptions
 
-    records = [*IDENTIFICATION_ASSUMPTIONS, *MODEL_CORRECTIONS, *PAPER_CORRECTIONS, *scenarios.assumptions()]
+    records = [*IDENTIFICATION_ASSUMPTIONS, *MODEL_CORRECTIONS, *PAPER_CORRECTIONS, *scenarios.assumptions(),
+               *condition_assumptions()]
     records.extend(_extra_assumptions())
     return [{key: str(record[key]) for key in ("item", "paper", "ours", "reason")} for record in records]
 
 
 def _extra_assumptions() -> list:
-    """The ANFSMC baseline's reconstructed law, filter and tuned gains (issue 5)."""
+    """The ANFSMC reconstruction, the corrected laws and the tuning (issues 5, 10)."""
     from aurv_drake.anfsmc import ANFSMC_ASSUMPTIONS
+    from study.tuning import EVALUATIONS
 
-    return list(ANFSMC_ASSUMPTIONS)
+    records = list(ANFSMC_ASSUMPTIONS)
+    from aurv_drake.corrected import DEFAULT_MAX_YAW_RATE
 
-
-def _extra_controllers() -> dict:
-    """Baselines beside the proposed and printed gains (issue 5)."""
-    from aurv_drake.anfsmc import anfsmc_controller_factory
-
-    return {"anfsmc": anfsmc_controller_factory()}
+    records.extend([
+        {"item": "proposed_corrected: yaw law (29)", "paper": "r_D = -K_ψ ψ_E (the proof of Theorem 2 drops ψ̇_D, eq. 32)",
+         "ours": "r_D = ψ̇_D - K_ψ ψ_E, ψ̇_D = ψ̇_t - d/dt atan(y_f/t / sqrt(χ² + x_f/t²)) from eqs. (20), (35)",
+         "reason": "the backstepping step with ψ̇_E = r - ψ̇_D; the sideslip-rate term d/dt atan(v/u) is left out "
+                   "(it needs v̇, which is feedthrough from the rudder: an algebraic loop)"},
+        {"item": "proposed_corrected: trim feed-forward", "paper": "δ = -K x (eqs. 37, 50)",
+         "ours": "δ = δ*(ref) - K (x - x*(ref)), (x*, δ*) the nominal equilibrium consistent with θ_D or r_D",
+         "reason": "removes the steady depth offset of the W - B and z_B B terms and the steady-turn rudder/sway "
+                   "offset; the added masses of the polytope do not enter an equilibrium, so K and its robust "
+                   "certificate are unchanged"},
+        {"item": "proposed_corrected: yaw-rate limit of the trim target", "paper": "not stated (no trim)",
+         "ours": f"r_D clipped to ±{DEFAULT_MAX_YAW_RATE:g} rad/s inside the trim only",
+         "reason": "with the trim the inner loop tracks r_D exactly; the Fig. 8 start asks for 0.35 rad/s, whose "
+                   "steady rudder exceeds the ±0.4 rad travel of the open-loop unstable sway-yaw plant (a "
+                   "measured choice, see aurv_drake.corrected)"},
+    ])
+    records.append({"item": "tuning of every controller (Q/R weights, outer gains K_p, θ_G, K_ψ, ANFSMC gains)",
+                    "paper": "not stated (the printed P, Q, R, K only)",
+                    "ours": f"the same optimizer, {EVALUATIONS} closed-loop evaluations per plane, the same "
+                            "objective and training scenarios (none of Figs. 5-9), per condition; frozen in "
+                            "study/tuning_results.json (python -m study.tuning --search)",
+                    "reason": "verdicts must not depend on which controller got more tuning effort; the printed "
+                              "gain keeps its K and tunes only its outer gains"})
+    return records
 
 
 def environment_section(config: RunConfig, results: dict) -> dict:
@@ -199,16 +355,32 @@ def environment_section(config: RunConfig, results: dict) -> dict:
     }
 
 
-#: (name, group, function).  Groups: "paper" reproduces the paper, "robustness" goes beyond.
-SECTIONS: tuple[tuple[str, str, Callable], ...] = (
-    ("linearization", "paper", linearization_section),
-    ("synthesis", "paper", synthesis_section),
-    ("scenario_settings", "paper", scenario_settings_section),
-    ("scenarios", "paper", scenarios_section),
-    ("claims", "paper", claims_section),
-    ("assumptions", "paper", assumptions_section),
-    ("robustness", "robustness", robustness_section),
+#: (name, group, function, sections it needs).  Groups: "paper" reproduces the paper, "robustness" goes beyond.
+SECTIONS: tuple[tuple[str, str, Callable, tuple[str, ...]], ...] = (
+    ("linearization", "paper", linearization_section, ()),
+    ("synthesis", "paper", synthesis_section, ()),
+    ("conditions", "paper", conditions_section, ()),
+    ("tuning", "paper", tuning_section, ()),
+    ("scenario_settings", "paper", scenario_settings_section, ()),
+    ("scenarios", "paper", scenarios_section, ()),
+    ("paper_gain_window", "paper", paper_gain_window_section, ()),
+    ("sensitivity", "paper", sensitivity_section, ("scenario_settings", "scenarios")),
+    ("claims", "paper", claims_section, ("scenario_settings", "scenarios", "sensitivity")),
+    ("assumptions", "paper", assumptions_section, ()),
+    ("robustness", "robustness", robustness_section, ("synthesis",)),
 )
+
+
+def _selected(only: tuple[str, ...]) -> list[tuple[str, Callable]]:
+    """The sections to run for ``only`` (all if empty), with every section they need, in order."""
+    wanted = {n for n, g, _, _ in SECTIONS if not only or n in only or g in only}
+    needs = {n: set(d) for n, _, _, d in SECTIONS}
+    changed = True
+    while changed:
+        extra = set().union(*(needs[n] for n in wanted)) - wanted
+        changed = bool(extra)
+        wanted |= extra
+    return [(n, f) for n, _, f, _ in SECTIONS if n in wanted]
 
 
 def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> dict:
@@ -216,11 +388,11 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
 
     A partial run (``only``) renders a non-strict report that lists what is missing.
     """
-    known = {name for name, _, _ in SECTIONS} | {"paper", "robustness"}
+    known = {name for name, _, _, _ in SECTIONS} | {"paper", "robustness"}
     unknown = sorted(set(only) - known)
     if unknown:
         raise ValueError(f"unknown section(s) {unknown}; choose from {sorted(known)}")
-    selected = [(n, f) for n, g, f in SECTIONS if not only or n in only or g in only]
+    selected = _selected(only)
     config.out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     results: dict = {}
@@ -252,7 +424,7 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="short horizons and small samples")
     parser.add_argument("--only", action="append", default=[], metavar="SECTION",
                         help="run only this section (repeatable): " +
-                             ", ".join([n for n, _, _ in SECTIONS] + ["paper", "robustness"]))
+                             ", ".join([n for n, _, _, _ in SECTIONS] + ["paper", "robustness"]))
     parser.add_argument("--out", type=Path, default=Path("report"), help="output directory")
     parser.add_argument("--no-render", action="store_true", help="write results.json only")
     args = parser.parse_args(argv)

@@ -4,9 +4,11 @@ The first round tuned the ANFSMC baseline with about 180 evaluations and left
 the proposed controller's weights and every outer gain as hand-picked.  Here
 every controller is tuned
 
-* by the **same optimizer** (the start point, a scrambled Sobol sample of the
-  search box, then Nelder-Mead restarted from the best point until the budget
-  is spent), on the logarithms of its parameters;
+* by the **same optimizer** (the centre of the search box, a scrambled Sobol
+  sample of the box, then Nelder-Mead restarted from the best point until the
+  budget is spent), on the logarithms of its parameters; every controller
+  starts at the centre of its box, none from values tuned for it (the first
+  round's ANFSMC gains, found with about 180 evaluations, are not used);
 * with the **same number of closed-loop evaluations**,
   :data:`EVALUATIONS` per plane (one evaluation = every training scenario of
   the plane on the five training plants);
@@ -91,13 +93,23 @@ _DEFAULT_OUTER = {"depth_gain_per_m": 0.2, "approach_angle_rad": 0.35, "heading_
 
 @dataclass(frozen=True)
 class Parameter:
-    """One tuned parameter: searched on log scale in [lo, hi], starting at ``start``."""
+    """One tuned parameter, searched on log scale in [lo, hi].
+
+    Every search starts at the geometric centre of its box, sqrt(lo hi), for
+    every parameter of every controller: no controller starts from values
+    tuned or hand-picked for it.  ``hand`` is the value the first round used
+    (for the report only).
+    """
 
     name: str
     lo: float
     hi: float
-    start: float
+    hand: float
     unit: str
+
+    @property
+    def start(self) -> float:
+        return math.sqrt(self.lo * self.hi)
 
 
 def _outer(plane: str) -> list[Parameter]:

@@ -228,16 +228,25 @@ def test_missing_metric_is_not_evaluated():
     assert {c["verdict"] for c in evaluate_claims({})} == {"not evaluated"}
 
 
-def test_failed_run_is_not_evaluated_and_named():
+def test_a_failed_run_loses_and_is_named():
+    """A diverged run reproduces nothing: it loses every comparison and fails every threshold."""
     results = _results(proposed=1.0, anfsmc=2.0)
     results["scenarios"]["paper"]["fig8_spline"]["anfsmc"] = {"failed": True, "error": "diverged at t = 12 s"}
     claims = _by_id(evaluate_claims(results))
     claim = claims["fig8b_spline_energy"]
-    assert claim["verdict"] == "not evaluated"
-    assert claim["checks"][0]["outcome"] == FAILED
+    assert claim["verdict"] == "reproduced"                    # the subject completed, ANFSMC diverged
+    assert claim["checks"][0]["outcome"] == "pass"
     assert claim["measured"]["Fig. 8 control_energy anfsmc"] == FAILED
-    assert claims["conclusion_effort"]["verdict"] == "not evaluated"
     assert claims["fig6a_sine_tracking"]["verdict"] == "reproduced"
+    # The subject diverges instead: every check on that run fails.
+    results["scenarios"]["paper"]["fig8_spline"]["anfsmc"] = {"control_energy": 2.0}
+    results["scenarios"]["paper"]["fig8_spline"]["proposed"] = {"failed": True, "error": "diverged at t = 20 s"}
+    claims = _by_id(evaluate_claims(results))
+    assert claims["fig8b_spline_energy"]["verdict"] == "not reproduced"
+    assert claims["fig8b_spline_energy"]["measured"]["Fig. 8 control_energy proposed"] == FAILED
+    # Both diverge: a tie, so the claim is at most partly reproduced.
+    results["scenarios"]["paper"]["fig8_spline"]["anfsmc"] = {"failed": True, "error": "diverged"}
+    assert _by_id(evaluate_claims(results))["fig8b_spline_energy"]["checks"][0]["outcome"] == "tie"
     assert verdict(["pass", FAILED]) == "not evaluated"
 
 

@@ -62,17 +62,42 @@ def test_reproduce_synthesis_section(tmp_path):
 
 
 @pytest.mark.slow
-def test_reproduce_scenarios_section(tmp_path):
-    assert reproduce.main(["--only", "synthesis", "--only", "scenarios", "--out", str(tmp_path)]) == 0
+def test_reproduce_scenarios_under_both_conditions(tmp_path):
+    """``--only scenarios`` runs (it needs no other section); both conditions, every controller."""
+    assert reproduce.main(["--only", "scenarios", "--no-render", "--out", str(tmp_path)]) == 0
     results = json.loads((tmp_path / "results.json").read_text())
-    scenarios = results["scenarios"]
-    assert set(scenarios) == {"fig5_depth_steps", "fig6_depth_sine", "fig7_yaw_steps", "fig8_spline",
-                              "fig9_circle_3d"}
-    circle = scenarios["fig9_circle_3d"]["proposed"]
-    assert circle["failed"] is False
-    assert circle["final_cross_track_error_m"] < 2.0 and circle["final_depth_error_m"] < 0.5
-    assert scenarios["fig5_depth_steps"]["proposed"]["settling_time_s"] < 60.0
+    assert set(results["scenarios"]) == {"paper", "realistic"}
+    for condition, scenarios in results["scenarios"].items():
+        assert set(scenarios) == {"fig5_depth_steps", "fig6_depth_sine", "fig7_yaw_steps", "fig8_spline",
+                                  "fig9_circle_3d"}
+        for runs in scenarios.values():
+            assert set(runs) == {"proposed", "proposed_corrected", "paper_gain", "anfsmc"}
+        circle = scenarios["fig9_circle_3d"]
+        # The corrected laws meet the Fig. 9 goal of issue 10 under both conditions.
+        assert circle["proposed_corrected"]["final_cross_track_error_m"] <= 0.1, condition
+        assert circle["proposed_corrected"]["final_depth_error_m"] <= 0.01, condition
+        assert circle["proposed"]["final_cross_track_error_m"] > 0.1       # the paper's laws keep an offset
+        steps = scenarios["fig5_depth_steps"]["proposed"]
+        assert steps["settling_time_s"] < 60.0 and steps["worst_vertex_settling_time_s"] < 200.0
+        assert len(steps["vertex_runs"]) == 4
+    controllers = results["controllers"]["paper"]
+    assert controllers["paper_gain"]["gains"]["horizontal"] == list(paper.HORIZONTAL["K"])
+    assert controllers["proposed_corrected"]["corrected_laws"] is True
     assert (tmp_path / "timeseries.npz").stat().st_size > 10_000
+    assert (tmp_path / "timeseries_realistic.npz").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_only_claims_runs_the_sections_it_needs(tmp_path):
+    assert reproduce.main(["--quick", "--only", "claims", "--no-render", "--out", str(tmp_path)]) == 0
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert {"scenario_settings", "scenarios", "sensitivity", "claims"} <= set(results)
+    assert "robustness" not in results and "synthesis" not in results
+    headlines = {c["headline"].split(" (")[0] for c in results["claims"]}
+    assert headlines <= {"reproduced", "not reproduced"}
+    for claim in results["claims"]:
+        assert set(claim["conditions"]) == {"paper", "realistic"}
+        assert claim["sensitivity"]["proposed"]["points"] == len(results["sensitivity"]["grid"])
 
 
 def _without_timings(node):
@@ -89,7 +114,7 @@ def test_two_runs_give_identical_results_apart_from_timings(tmp_path):
     runs = []
     for name in ("a", "b"):
         out = tmp_path / name
-        assert reproduce.main(["--only", "paper", "--no-render", "--out", str(out)]) == 0
+        assert reproduce.main(["--quick", "--only", "paper", "--no-render", "--out", str(out)]) == 0
         runs.append(json.loads((out / "results.json").read_text()))
     assert _without_timings(runs[0]) == _without_timings(runs[1])
     assert runs[0]["claims"] and runs[0]["assumptions"]

@@ -1,0 +1,230 @@
+"""How robust each verdict is to the choices the paper leaves open.
+
+The paper states no actuator, no fin saturation, no outer gains (K_p, θ_G,
+K_ψ) and, for its comparison controller, no gains.  Each claim's verdict is
+recomputed over a grid of those choices, one choice varied at a time around
+each of the two conditions of :mod:`study.conditions` (base: the condition's
+actuator, ±0.4 rad, the tuned outer gains, tuning seed
+:data:`study.tuning.SEEDS` [0]):
+
+* actuator model: ideal, servo τ = 0.1 s (no rate limit), servo τ = 0.5 s with
+  0.2 rad/s rate limit (:data:`study.conditions.ACTUATOR_MODELS`);
+* fin saturation: 0.3, 0.4, 0.5 rad (:data:`study.conditions.SATURATIONS`);
+* outer gains: every tuned K_p, θ_G, K_ψ scaled by :data:`GAIN_SCALES`;
+* tuning seed: the three of :data:`study.tuning.SEEDS` (re-tuned results).
+
+Only the runs the claims read are made (the comparison controller, ANFSMC,
+only on the scenarios it is compared on: Figs. 6, 8, 9).
+The tuning (parameters of every controller) is that of the base condition,
+except along the seed axis, so each point differs from its base in exactly one
+choice.  For every claim and subject the section reports the fraction of the
+grid in which the claim is reproduced, the choices that flip its verdict
+against the base, and a headline: ``"reproduced (robust)"``,
+``"reproduced (depends on …)"`` or ``"not reproduced (robust)"``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Callable, Mapping, Sequence
+
+__all__ = ["GAIN_SCALES", "GridPoint", "grid_points", "run_grid", "claim_sensitivity", "headline",
+           "sensitivity_section"]
+
+#: Factors on the tuned outer gains (1 is the base).
+GAIN_SCALES = (0.7, 1.0, 1.4)
+
+
+@dataclass(frozen=True)
+class GridPoint:
+    """One grid point: the choice varied (``axis``, ``value``) from the base of ``condition``."""
+
+    condition: str
+    axis: str            # "base", "actuator", "saturation", "outer gains", "tuning seed"
+    value: str
+    actuator: str
+    saturation_rad: float
+    gain_scale: float
+    seed: int
+
+    @property
+    def label(self) -> str:
+        return f"{self.condition}: base" if self.axis == "base" else f"{self.condition}: {self.axis} = {self.value}"
+
+    def setting(self):
+        from study.conditions import ACTUATOR_MODELS
+        from study.paper_runs import RunSetting
+
+        fins = dataclasses.replace(ACTUATOR_MODELS[self.actuator][0], max_angle_rad=self.saturation_rad)
+        return RunSetting(condition=self.condition, fins=fins, seed=self.seed, gain_scale=self.gain_scale)
+
+    def to_dict(self) -> dict:
+        return {"label": self.label, "condition": self.condition, "axis": self.axis, "value": self.value,
+                "actuator": self.actuator, "saturation_rad": self.saturation_rad,
+                "gain_scale": self.gain_scale, "seed": self.seed}
+
+
+_BASE_ACTUATOR = {"paper": "ideal", "realistic": "servo τ = 0.5 s, 0.2 rad/s"}
+
+
+def grid_points(quick: bool = False) -> list[GridPoint]:
+    """The one-at-a-time grid around both conditions (the two bases first).
+
+    ``quick``: the two bases and one saturation point only (for tests).
+    """
+    from study.conditions import ACTUATOR_MODELS, SATURATIONS
+    from study.tuning import SEEDS
+
+    points = []
+    for condition, actuator in _BASE_ACTUATOR.items():
+        base = GridPoint(condition, "base", "", actuator, 0.4, 1.0, SEEDS[0])
+        points.append(base)
+        if quick:
+            continue
+        points += [dataclasses.replace(base, axis="actuator", value=a, actuator=a)
+                   for a in ACTUATOR_MODELS if a != actuator]
+        points += [dataclasses.replace(base, axis="saturation", value=f"{s:g} rad", saturation_rad=s)
+                   for s in SATURATIONS if s != 0.4]
+        points += [dataclasses.replace(base, axis="outer gains", value=f"× {g:g}", gain_scale=g)
+                   for g in GAIN_SCALES if g != 1.0]
+        points += [dataclasses.replace(base, axis="tuning seed", value=str(s), seed=s) for s in SEEDS[1:]]
+    if quick:
+        points.append(dataclasses.replace(points[0], axis="saturation", value="0.3 rad", saturation_rad=0.3))
+    return points
+
+
+def _compared_scenarios(controller: str) -> set[str] | None:
+    """Scenarios whose runs of a non-subject ``controller`` some claim reads (None: all of them)."""
+    from study.claims import CLAIMS, Comparison
+    from study.paper_runs import SUBJECTS
+
+    if controller in SUBJECTS:
+        return None
+    return {check.scenario for claim in CLAIMS for check in claim.checks
+            if isinstance(check, Comparison) and check.other == controller}
+
+
+def _run_job(args):
+    point, controller, frozen = args
+    from aurv_drake.scenarios import default_scenarios
+    from study.paper_runs import run_setting
+
+    wanted = _compared_scenarios(controller)
+    scenarios = {name: s for name, s in default_scenarios().items() if wanted is None or name in wanted}
+    metrics, _, _ = run_setting(point.setting(), frozen, scenarios, controllers=(controller,))
+    return metrics
+
+
+def _job_key(point: GridPoint, controller: str, frozen: Mapping) -> str:
+    """What a controller's runs at ``point`` depend on (equal keys give equal runs)."""
+    import json
+
+    from study.tuning import tuned_parameters
+
+    setting = point.setting()
+    return json.dumps([controller, tuned_parameters(point.condition, controller, point.seed, frozen),
+                       setting.gain_scale, dataclasses.asdict(setting.fins)], sort_keys=True)
+
+
+def run_grid(points: Sequence[GridPoint], frozen: Mapping, reuse: Mapping[str, Mapping] | None = None,
+             processes: int = 2, progress: Callable[[str], None] | None = None) -> list[dict]:
+    """Scenario metrics ``{scenario: {controller: metrics}}`` of every point.
+
+    ``reuse``: ``{condition: metrics}`` of the two bases (the study's main runs).
+    A controller whose runs at a point depend on nothing that differs from an
+    earlier point (e.g. a tuning that does not change with the seed) is not
+    run again.
+    """
+    from study.paper_runs import SCENARIO_CONTROLLERS
+
+    reuse = reuse or {}
+    known: dict[str, dict] = {}
+    for point in points:
+        if point.axis == "base" and point.condition in reuse:
+            for controller in SCENARIO_CONTROLLERS:
+                known[_job_key(point, controller, frozen)] = {
+                    scenario: {controller: runs[controller]} for scenario, runs in reuse[point.condition].items()}
+    jobs, keys = [], []
+    for point in points:
+        for controller in SCENARIO_CONTROLLERS:
+            key = _job_key(point, controller, frozen)
+            if key not in known and key not in keys:
+                keys.append(key)
+                jobs.append((point, controller, frozen))
+    # The slowest controller first keeps both workers busy to the end.
+    order = sorted(range(len(jobs)), key=lambda i: jobs[i][1] != "anfsmc")
+    if processes > 1 and len(jobs) > 1:
+        from multiprocessing import get_context
+
+        with get_context("fork").Pool(min(processes, len(jobs))) as pool:
+            for done, (i, metrics) in enumerate(zip(order, pool.imap(_run_job, [jobs[i] for i in order])), start=1):
+                known[keys[i]] = metrics
+                if progress and (done % 8 == 0 or done == len(jobs)):
+                    progress(f"sensitivity runs {done}/{len(jobs)}")
+    else:
+        for done, i in enumerate(order, start=1):
+            known[keys[i]] = _run_job(jobs[i])
+    results = []
+    for point in points:
+        merged: dict = {}
+        for controller in SCENARIO_CONTROLLERS:
+            for scenario, runs in known[_job_key(point, controller, frozen)].items():
+                merged.setdefault(scenario, {}).update(runs)
+        results.append(merged)
+    return results
+
+
+def headline(reproduced: int, points: int, flips: Sequence[str]) -> str:
+    """The ledger's headline verdict from the grid points reproduced and the flipping choices.
+
+    ``"reproduced (robust)"`` on every point, ``"not reproduced (robust)"`` on none,
+    else ``"reproduced (depends on X; k of N grid points)"``.
+    """
+    if reproduced >= points:
+        return "reproduced (robust)"
+    if reproduced <= 0:
+        return "not reproduced (robust)"
+    choices = sorted(set(flips)) or ["the condition"]
+    return f"reproduced (depends on {', '.join(choices)}; {reproduced} of {points} grid points)"
+
+
+def claim_sensitivity(points: Sequence[GridPoint], verdicts: Sequence[str]) -> dict:
+    """Fraction reproduced, flipping choices and headline for one claim and subject.
+
+    ``verdicts[i]`` is the verdict at ``points[i]``.
+    """
+    base_verdict = {p.condition: v for p, v in zip(points, verdicts) if p.axis == "base"}
+    flips, flip_axes = [], []
+    for point, verdict in zip(points, verdicts):
+        if point.axis != "base" and verdict != base_verdict.get(point.condition):
+            flips.append({"point": point.label, "axis": point.axis, "value": point.value,
+                          "verdict": verdict, "base_verdict": base_verdict.get(point.condition)})
+            flip_axes.append(point.axis)
+    if len(set(base_verdict.values())) > 1:
+        flip_axes.append("the condition (paper vs realistic)")
+    reproduced = sum(v == "reproduced" for v in verdicts)
+    partly = sum(v == "partly reproduced" for v in verdicts)
+    fraction = reproduced / len(verdicts)
+    return {"fraction_reproduced": fraction, "fraction_partly": partly / len(verdicts),
+            "points": len(verdicts), "base_verdicts": base_verdict, "flips": flips,
+            "flipping_choices": sorted(set(flip_axes)),
+            "headline": headline(reproduced, len(verdicts), flip_axes),
+            "verdicts": list(verdicts)}
+
+
+def sensitivity_section(points: Sequence[GridPoint], grid_metrics: Sequence[Mapping], settings: Mapping,
+                        subjects: Sequence[str]) -> dict:
+    """``{"grid": [point dicts], "claims": {claim id: {subject: claim_sensitivity}}}``."""
+    from study.claims import CLAIMS, evaluate_claims
+
+    per_point = []
+    for point, metrics in zip(points, grid_metrics):
+        results = {"scenarios": {point.label: metrics}, "scenario_settings": settings}
+        per_point.append({c["id"]: c for c in evaluate_claims(results, condition=point.label, subjects=subjects)})
+    claims = {}
+    for claim in CLAIMS:
+        claims[claim.id] = {subject: claim_sensitivity(points, [entry[claim.id]["verdicts"][subject]
+                                                                 for entry in per_point])
+                            for subject in subjects}
+    return {"grid": [p.to_dict() for p in points], "subjects": list(subjects), "claims": claims}

@@ -1,0 +1,165 @@
+"""Study conditions (ideal fins vs servo), equal tuning and the verdict sensitivity grid (issue 10)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from aurv_drake.blocks import BlockSystem
+from aurv_drake.controllers import IDEAL_FINS, FinLimits, fin_actuator_block
+from aurv_drake.ops import DRAKE, NUMPY
+from aurv_drake.scenarios import CircleScenario, DepthStepsScenario
+from aurv_drake.simulation import proposed_gains, simulate
+from aurv_drake.diagrams import gain_controllers
+from study.conditions import ACTUATOR_MODELS, CONDITIONS, SATURATIONS, condition_assumptions, with_fins
+from study import sensitivity, tuning
+
+
+# ---------------------------------------------------------------- ideal actuator
+def test_ideal_fin_is_the_saturated_command_without_state():
+    block = fin_actuator_block("stern_servo", IDEAL_FINS)
+    assert block.num_states == 0 and block.feedthrough
+    out = lambda command: block.outputs_fn(0.0, np.zeros(0), {"fin_command": np.array([command])}, DRAKE)
+    assert out(0.1)["fin_angle"][0] == pytest.approx(0.1)
+    assert out(2.0)["fin_angle"][0] == pytest.approx(0.4)
+    assert out(-2.0)["fin_angle"][0] == pytest.approx(-0.4)
+    batch = block.outputs_fn(0.0, np.zeros(0), {"fin_command": np.array([[0.2, -0.9, 0.5]])}, NUMPY)
+    np.testing.assert_allclose(np.asarray(batch["fin_angle"][0]), [0.2, -0.4, 0.4])
+
+
+def test_ideal_fin_as_a_drake_system():
+    system = BlockSystem(fin_actuator_block("rudder_servo", IDEAL_FINS))
+    context = system.CreateDefaultContext()
+    assert context.num_continuous_states() == 0
+    system.get_input_port(0).FixValue(context, [0.7])
+    assert system.get_output_port(0).Eval(context)[0] == pytest.approx(0.4)
+    system.get_input_port(0).FixValue(context, [-0.25])
+    assert system.get_output_port(0).Eval(context)[0] == pytest.approx(-0.25)
+
+
+def test_servo_without_rate_limit_is_first_order():
+    limits = FinLimits(max_angle_rad=0.4, max_rate_rad_s=None, time_constant_s=0.1)
+    block = fin_actuator_block("servo", limits)
+    rate = block.derivatives_fn(0.0, np.array([0.0]), {"fin_command": np.array([0.3])}, DRAKE)[0]
+    assert rate == pytest.approx(3.0)            # (0.3 - 0) / 0.1, no rate clip
+    rate = block.derivatives_fn(0.0, np.array([0.0]), {"fin_command": np.array([3.0])}, DRAKE)[0]
+    assert rate == pytest.approx(4.0)            # command clipped to 0.4 first
+
+
+def test_fin_limits_ideal_validation_and_rates():
+    assert IDEAL_FINS.ideal and not FinLimits().ideal
+    with pytest.raises(ValueError, match="max_rate_rad_s must be null for the ideal actuator"):
+        FinLimits(time_constant_s=None)
+    with pytest.raises(ValueError, match="FinLimits.time_constant_s"):
+        FinLimits(time_constant_s="fast")
+    t = np.array([0.0, 1.0, 2.0])
+    np.testing.assert_allclose(IDEAL_FINS.fin_rate([0, 0, 0], [0.0, 0.1, 0.3], t), [0.1, 0.15, 0.2])
+    np.testing.assert_allclose(FinLimits().fin_rate([0.4, 0.05], [0.0, 0.0]), [0.2, 0.1])
+    assert "ideal" in IDEAL_FINS.describe() and "0.2 rad/s" in FinLimits().describe()
+
+
+def test_conditions_and_grid_values():
+    assert CONDITIONS["paper"].fins == IDEAL_FINS
+    assert CONDITIONS["realistic"].fins == FinLimits(0.4, 0.2, 0.5)
+    assert CONDITIONS["paper"].to_dict()["fins"] == {"max_angle_rad": 0.4, "max_rate_rad_s": None,
+                                                      "time_constant_s": None}
+    assert [a.time_constant_s for a, _ in ACTUATOR_MODELS.values()] == [None, 0.1, 0.5]
+    assert SATURATIONS == (0.3, 0.4, 0.5)
+    records = {r["item"]: r for r in condition_assumptions()}
+    assert records["condition 'paper': fin actuator"]["ours"].startswith("ideal, δ = clip(δ_cmd, ±0.4 rad)")
+    # A fast servo caps the integrator step at its time constant.
+    assert with_fins(CircleScenario(), ACTUATOR_MODELS["servo τ = 0.1 s"][0]).integrator.max_step_s == 0.1
+    assert with_fins(CircleScenario(), IDEAL_FINS).integrator.max_step_s == 0.5
+
+
+def test_ideal_fins_remove_the_servo_lag_only():
+    """The depth-step response with ideal fins stays close to the servo's (slow loop) but is not identical."""
+    gains = gain_controllers(proposed_gains())
+    servo = simulate(DepthStepsScenario(), gains)
+    ideal = simulate(with_fins(DepthStepsScenario(), IDEAL_FINS), gains)
+    assert servo.state.shape[0] == ideal.state.shape[0] + 1          # the stern servo state is gone
+    difference = np.max(np.abs(servo["depth"] - ideal["depth"]))
+    assert 1e-4 < difference < 0.2
+    # Under ideal fins the stern angle is exactly the saturated command.
+    np.testing.assert_allclose(ideal["stern_angle"], np.clip(ideal["stern_command"], -0.4, 0.4), atol=1e-12)
+
+
+# ---------------------------------------------------------------- equal tuning
+def test_every_controller_gets_the_same_budget():
+    fins = CONDITIONS["paper"].fins
+    for controller, plane in (("paper_gain", "horizontal"), ("proposed", "vertical")):
+        result = tuning.search(controller, plane, fins, seed=1, evaluations=6, sobol_points=2)
+        assert result["evaluations"] == 6
+        assert result["objective"] <= result["start_objective"]
+        names = [p.name for p in tuning.parameter_space(controller, plane)]
+        assert sorted(result["parameters"]) == sorted(names)
+        again = tuning.search(controller, plane, fins, seed=1, evaluations=6, sobol_points=2)
+        assert again == result                                   # deterministic
+
+
+def test_parameter_spaces():
+    names = lambda c, p: [x.name for x in tuning.parameter_space(c, p)]
+    assert names("paper_gain", "vertical") == ["depth_gain_per_m", "approach_angle_rad"]
+    assert names("paper_gain", "horizontal") == ["heading_gain_per_s"]
+    assert names("proposed", "vertical") == ["q_w", "q_q", "q_theta", "depth_gain_per_m", "approach_angle_rad"]
+    assert names("proposed_corrected", "horizontal") == ["q_v", "q_r", "heading_gain_per_s"]
+    assert len(names("anfsmc", "vertical")) == 10 and names("anfsmc", "horizontal")[-1] == "heading_gain_per_s"
+    with pytest.raises(ValueError, match="controller must be one of"):
+        tuning.parameter_space("pid", "vertical")
+
+
+def test_failure_cost_is_graded_and_above_any_run():
+    from study.tune_anfsmc import FAILURE_COST
+
+    early = tuning._failure_cost(RuntimeError("x: |r| exceeds 2 rad/s at t = 10.00 s"), 100.0)
+    late = tuning._failure_cost(RuntimeError("x: |r| exceeds 2 rad/s at t = 90.00 s"), 100.0)
+    assert early == pytest.approx(1.9 * FAILURE_COST) and late == pytest.approx(1.1 * FAILURE_COST)
+    assert tuning._failure_cost(RuntimeError("no time"), 100.0) == 2 * FAILURE_COST
+
+
+def test_frozen_tuning_records_equal_budgets():
+    frozen = tuning.load_frozen()
+    section = tuning.tuning_section(frozen)
+    for condition in ("paper", "realistic"):
+        counts = {c: section[condition][c]["evaluations"] for c in tuning.CONTROLLERS}
+        assert set(counts.values()) == {2 * tuning.EVALUATIONS}, counts
+        for controller in tuning.CONTROLLERS:
+            entry = section[condition][controller]
+            assert entry["seed"] == tuning.SEEDS[0]
+            for plane in ("vertical", "horizontal"):
+                assert entry["objective_per_plane"][plane] <= entry["start_objective_per_plane"][plane]
+
+
+# ---------------------------------------------------------------- sensitivity
+def test_grid_is_one_choice_at_a_time():
+    points = sensitivity.grid_points()
+    assert len(points) == 18
+    for condition in ("paper", "realistic"):
+        base = next(p for p in points if p.condition == condition and p.axis == "base")
+        for point in (p for p in points if p.condition == condition and p.axis != "base"):
+            differing = [f for f in ("actuator", "saturation_rad", "gain_scale", "seed")
+                         if getattr(point, f) != getattr(base, f)]
+            assert len(differing) == 1, point
+    labels = [p.label for p in points]
+    assert len(set(labels)) == len(labels)
+    assert sensitivity.grid_points(quick=True)[0].label == "paper: base"
+
+
+def test_claim_sensitivity_names_the_flipping_choice():
+    points = sensitivity.grid_points()
+    verdicts = ["reproduced"] * len(points)
+    index = next(i for i, p in enumerate(points) if p.condition == "paper" and p.axis == "actuator")
+    verdicts[index] = "not reproduced"
+    result = sensitivity.claim_sensitivity(points, verdicts)
+    assert result["fraction_reproduced"] == pytest.approx(17 / 18)
+    assert result["flipping_choices"] == ["actuator"]
+    assert result["headline"] == "reproduced (depends on actuator; 17 of 18 grid points)"
+    assert sensitivity.claim_sensitivity(points, ["reproduced"] * 18)["headline"] == "reproduced (robust)"
+    none = sensitivity.claim_sensitivity(points, ["partly reproduced"] * 18)
+    assert none["headline"] == "not reproduced (robust)" and none["fraction_partly"] == 1.0
+    # The two bases disagree: the condition itself flips the verdict.
+    split = ["reproduced" if p.condition == "paper" else "not reproduced" for p in points]
+    assert "the condition (paper vs realistic)" in sensitivity.claim_sensitivity(points, split)["flipping_choices"]
