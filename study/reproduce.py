@@ -305,7 +305,20 @@ def _extra_assumptions() -> list:
     from aurv_drake.anfsmc import ANFSMC_ASSUMPTIONS
     from study.tuning import EVALUATIONS
 
-    records = list(ANFSMC_ASSUMPTIONS)
+    from study.tuning import SEEDS, load_frozen, tuned_parameters
+
+    # The library's ANFSMC defaults (first-round tuning) are not what the study runs: its gains
+    # come from the equal-budget tuning of each condition.
+    records = [r for r in ANFSMC_ASSUMPTIONS if r["item"] not in ("ANFSMC pitch gains", "ANFSMC yaw gains")]
+    frozen = load_frozen()
+    for condition in ("paper", "realistic"):
+        tuned = tuned_parameters(condition, "anfsmc", SEEDS[0], frozen)
+        for plane, channel in (("vertical", "pitch"), ("horizontal", "yaw")):
+            values = ", ".join(f"{name} = {value:.4g}" for name, value in tuned[plane].items())
+            records.append({"item": f"ANFSMC {channel} gains and outer gains, condition '{condition}'",
+                            "paper": "not printed", "ours": values,
+                            "reason": "python -m study.tuning (the same optimizer, budget, objective and training "
+                                      "manoeuvres as every other controller; start at the centre of the search box)"})
     from aurv_drake.corrected import DEFAULT_MAX_YAW_RATE
 
     records.extend([
@@ -324,6 +337,18 @@ def _extra_assumptions() -> list:
                    "steady rudder exceeds the ±0.4 rad travel of the open-loop unstable sway-yaw plant (a "
                    "measured choice, see aurv_drake.corrected)"},
     ])
+    for condition in ("paper", "realistic"):
+        parts = []
+        for controller in ("proposed", "proposed_corrected", "paper_gain", "anfsmc"):
+            tuned = tuned_parameters(condition, controller, SEEDS[0], frozen)
+            parts.append(f"{controller}: K_p = {tuned['vertical']['depth_gain_per_m']:.3g} 1/m, "
+                         f"θ_G = {tuned['vertical']['approach_angle_rad']:.3g} rad, "
+                         f"K_ψ = {tuned['horizontal']['heading_gain_per_s']:.3g} 1/s")
+        records.append({"item": f"outer gains K_p, θ_G (eq. 25), K_ψ (eq. 29) as run, condition '{condition}'",
+                        "paper": "not stated", "ours": "; ".join(parts),
+                        "reason": "tuned per controller by python -m study.tuning; the scenario defaults listed above "
+                                  "(K_p, θ_G, K_ψ) are the library's defaults and the first round's hand choice, "
+                                  "used by the robustness study only"})
     records.append({"item": "tuning of every controller (Q/R weights, outer gains K_p, θ_G, K_ψ, ANFSMC gains)",
                     "paper": "not stated (the printed P, Q, R, K only)",
                     "ours": f"the same optimizer, {EVALUATIONS} closed-loop evaluations per plane, the same "

@@ -418,16 +418,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--condition", action="append", choices=("paper", "realistic"), default=[])
     parser.add_argument("--seed", action="append", type=int, default=[])
     parser.add_argument("--processes", type=int, default=2)
+    parser.add_argument("--results", type=Path, default=RESULTS_PATH,
+                        help="frozen results file to write (--search) or check (default: %(default)s)")
     args = parser.parse_args(argv)
     controllers = tuple(args.controller) or CONTROLLERS
     conditions = tuple(args.condition) or ("paper", "realistic")
     seeds = tuple(args.seed) or SEEDS
     if args.search:
-        run_search(controllers, conditions, seeds, processes=args.processes)
+        run_search(controllers, conditions, seeds, processes=args.processes, path=args.results)
         return 0
     from study.conditions import CONDITIONS
 
-    frozen = load_frozen()
+    frozen = load_frozen(args.results)
     worst = 0.0
     for seed in seeds:
         for condition in conditions:

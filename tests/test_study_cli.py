@@ -87,19 +87,6 @@ def test_reproduce_scenarios_under_both_conditions(tmp_path):
     assert (tmp_path / "timeseries_realistic.npz").stat().st_size > 10_000
 
 
-@pytest.mark.slow
-def test_only_claims_runs_the_sections_it_needs(tmp_path):
-    assert reproduce.main(["--quick", "--only", "claims", "--no-render", "--out", str(tmp_path)]) == 0
-    results = json.loads((tmp_path / "results.json").read_text())
-    assert {"scenario_settings", "scenarios", "sensitivity", "claims"} <= set(results)
-    assert "robustness" not in results and "synthesis" not in results
-    headlines = {c["headline"].split(" (")[0] for c in results["claims"]}
-    assert headlines <= {"reproduced", "not reproduced"}
-    for claim in results["claims"]:
-        assert set(claim["conditions"]) == {"paper", "realistic"}
-        assert claim["sensitivity"]["proposed"]["points"] == len(results["sensitivity"]["grid"])
-
-
 def _without_timings(node):
     if isinstance(node, dict):
         return {k: _without_timings(v) for k, v in node.items()
@@ -110,11 +97,24 @@ def _without_timings(node):
 
 
 @pytest.mark.slow
-def test_two_runs_give_identical_results_apart_from_timings(tmp_path):
+def test_only_claims_runs_what_it_needs_and_two_runs_agree(tmp_path):
+    """``--only claims`` runs the sections it needs (not the others); two runs agree apart from timings."""
     runs = []
     for name in ("a", "b"):
         out = tmp_path / name
-        assert reproduce.main(["--quick", "--only", "paper", "--no-render", "--out", str(out)]) == 0
+        assert reproduce.main(["--quick", "--only", "claims", "--no-render", "--out", str(out)]) == 0
         runs.append(json.loads((out / "results.json").read_text()))
     assert _without_timings(runs[0]) == _without_timings(runs[1])
-    assert runs[0]["claims"] and runs[0]["assumptions"]
+    results = runs[0]
+    assert {"scenario_settings", "scenarios", "sensitivity", "claims"} <= set(results)
+    assert "robustness" not in results and "synthesis" not in results
+    assert {c["headline"].split(" (")[0] for c in results["claims"]} <= {"reproduced", "not reproduced"}
+    for claim in results["claims"]:
+        assert set(claim["conditions"]) == {"paper", "realistic"}
+        sensitivity = claim["sensitivity"]["proposed"]
+        assert sensitivity["points"] == len(results["sensitivity"]["grid"]) == 3
+        assert 0.0 <= sensitivity["fraction_reproduced"] <= 1.0
+    by_id = {c["id"]: c for c in results["claims"]}
+    # The corrected laws hold the Fig. 9 goal, so the circle claim is reproduced for them under both conditions.
+    for condition in ("paper", "realistic"):
+        assert by_id["fig9a_follows_circle"]["conditions"][condition]["verdicts"]["proposed_corrected"] == "reproduced"
