@@ -1410,7 +1410,7 @@ td.cell span{display:block;line-height:1.2}.ours{font-weight:600}.paper{color:#5
 figure{margin:6px 0;flex:1 1 540px;max-width:100%}figure img{max-width:100%;height:auto;border:1px solid #e3e6eb}
 figure.wide{flex-basis:100%}figure.wide img{width:100%}
 figcaption{font-size:.88em;color:#333;margin-top:2px}
-.verdict{font-weight:600;white-space:nowrap}.verdict.ok{color:#1e7b34}.verdict.partly{color:#a66a00}
+.verdict{font-weight:600;overflow-wrap:anywhere}.verdict.ok{color:#1e7b34}.verdict.partly{color:#a66a00}
 .verdict.no{color:#b0281d}.verdict.none{color:#777}
 table.claims td{max-width:330px}table.claims q{font-style:italic;color:#333}
 table.claims>tbody>tr>td:nth-child(4){max-width:none;min-width:380px}
