@@ -24,7 +24,7 @@ from typing import Callable
 import numpy as np
 
 from aurv_drake.linearization import linearize_plane, polytope_vertices
-from aurv_drake.synthesis import synthesis_section as plane_synthesis_section
+from study.plane_synthesis import synthesis_section as plane_synthesis_section
 from aurv_drake import paper
 
 __all__ = ["RunConfig", "SECTIONS", "run", "main", "linearization_section"]

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `study` is a namespace package at the repository root
     sys.path.insert(0, str(ROOT))
 
-from aurv_drake import synthesis  # noqa: E402
+from aurv_drake import lmi, synthesis, synthesis_backends  # noqa: E402
 from aurv_drake.synthesis import (  # noqa: E402
     HORIZONTAL_WEIGHTS,
     PAPER_CORRECTIONS,
@@ -41,9 +41,9 @@ from aurv_drake.synthesis import (  # noqa: E402
     is_quadratically_stabilizable,
     max_feasible_uncertainty,
     paper_gain_max_uncertainty,
-    synthesis_section,
 )
 from aurv_drake import paper  # noqa: E402
+from study.plane_synthesis import synthesis_section  # noqa: E402
 
 PLANES = {"vertical": paper.VERTICAL, "horizontal": paper.HORIZONTAL}
 WEIGHTS = {"vertical": VERTICAL_WEIGHTS, "horizontal": HORIZONTAL_WEIGHTS}
@@ -128,12 +128,12 @@ def test_weights():
 
 @pytest.mark.parametrize("variant", ["optimal", "structured"])
 def test_drake_coefficients_match_blocks(variant):
-    problem = synthesis._make_problem(printed_vertices("vertical"), nominal("vertical"),
-                                      DesignWeights(state=(1.0, 2.0, 3.0), input=0.7), variant, "drake",
-                                      "clarabel", 1e-3)
-    coefficients = synthesis._drake_lmi_coefficients(problem)
-    z = np.random.default_rng(0).normal(size=synthesis._num_vars(problem))
-    expected = synthesis._psd_blocks(problem, *synthesis._unpack(problem, z), constant=True)
+    problem = synthesis_backends._make_problem(printed_vertices("vertical"), nominal("vertical"),
+                                               DesignWeights(state=(1.0, 2.0, 3.0), input=0.7), variant, "drake",
+                                               "clarabel", 1e-3)
+    coefficients = lmi._drake_lmi_coefficients(problem)
+    z = np.random.default_rng(0).normal(size=lmi._num_vars(problem))
+    expected = lmi._psd_blocks(problem, *lmi._unpack(problem, z), constant=True)
     assert len(coefficients) == len(expected) == 6
     for F, block in zip(coefficients, expected):
         np.testing.assert_allclose(F[0] + np.tensordot(z, np.array(F[1:]), axes=1), block, atol=1e-13)
@@ -638,9 +638,9 @@ def test_design_path_runs_on_the_named_stack(monkeypatch):
     """backend="drake" solves with Drake, backend="cvxpy" with cvxpy (the two are never swapped)."""
     H, G = nominal("vertical")
     calls = []
-    real = {"drake": synthesis._drake_run, "cvxpy": synthesis._cvxpy_solve}
-    monkeypatch.setattr(synthesis, "_drake_run", lambda *a: calls.append("drake") or real["drake"](*a))
-    monkeypatch.setattr(synthesis, "_cvxpy_solve", lambda *a: calls.append("cvxpy") or real["cvxpy"](*a))
+    real = {"drake": synthesis_backends._drake_run, "cvxpy": synthesis_backends._cvxpy_solve}
+    monkeypatch.setattr(synthesis_backends, "_drake_run", lambda *a: calls.append("drake") or real["drake"](*a))
+    monkeypatch.setattr(synthesis_backends, "_cvxpy_solve", lambda *a: calls.append("cvxpy") or real["cvxpy"](*a))
     for backend in ("drake", "cvxpy"):
         calls.clear()
         design = design_robust_gain([(H, G)], weights=VERTICAL_WEIGHTS, backend=backend)
