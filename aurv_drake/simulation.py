@@ -41,10 +41,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, SymbolicVectorSystem
 
 from aurv_drake.blocks import Wiring, build_diagram
-from aurv_drake.diagrams import ControllerSpec, ScenarioWiring, gain_controllers, scenario_wiring
+from aurv_drake.diagrams import ControllerSpec, ScenarioWiring, scenario_wiring
 from aurv_drake.ops import DRAKE, NUMPY
 from aurv_drake.parameters import InfanteParameters
-from aurv_drake.scenarios import CircleScenario, default_scenarios
+from aurv_drake.scenarios import CircleScenario
 
 __all__ = [
     "CHECK_INTERVAL_S",
@@ -55,16 +55,12 @@ __all__ = [
     "simulate",
     "symbolic_state_system",
     "check_result",
-    "time_mission_3d",
-    "scenario_runs",
-    "scenarios_section",
     "paper_gains",
     "proposed_gains",
     "FIN_TOLERANCE_RAD",
     "path_geometry",
     "path_following_jacobian",
     "path_following_max_real_part",
-    "heading_gain_study",
 ]
 
 #: Simulated seconds between health checks of a running simulation.
@@ -348,35 +344,13 @@ def path_geometry(scenario, result: SimulationResult | None = None, num: int = 6
     return None
 
 
-# ---------------------------------------------------------------- gains, studies
+# ---------------------------------------------------------------- gains
 def paper_gains() -> dict[str, np.ndarray]:
     """The printed gains of Section 5 (``aurv_drake.paper``): ``{"vertical": K, "horizontal": K}``."""
     from aurv_drake import paper
 
     return {"vertical": np.asarray(paper.VERTICAL["K"], dtype=float),
             "horizontal": np.asarray(paper.HORIZONTAL["K"], dtype=float)}
-
-
-def time_mission_3d(repeats: int = 5, gains: Mapping[str, object] | None = None,
-                    scenario: CircleScenario | None = None) -> float:
-    """Median wall time [s] of the 600 s circle mission (Fig. 9) on the fast path.
-
-    Each repeat is a complete :func:`simulate` call: wiring, symbolic
-    composition, simulator set-up, integration, and evaluation of every
-    named series.  ``gains`` default to the vertical and horizontal gains of
-    :func:`proposed_gains`.
-    """
-    if repeats < 1:
-        raise ValueError(f"repeats must be >= 1, got {repeats!r}")
-    controller = gain_controllers(gains or proposed_gains())
-    scenario = scenario or CircleScenario()
-    simulate(scenario, controller)  # warm-up (imports, first-call caches)
-    times = []
-    for _ in range(repeats):
-        start = _time.perf_counter()
-        simulate(scenario, controller)
-        times.append(_time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def proposed_gains(percent: float = 10.0, parameters: InfanteParameters | None = None) -> dict[str, np.ndarray]:
@@ -390,63 +364,6 @@ def proposed_gains(percent: float = 10.0, parameters: InfanteParameters | None =
     return {plane: np.asarray(design_robust_gain(polytope_vertices(plane, percent, parameters),
                                                  weights=default_weights(plane)).K, dtype=float)
             for plane in ("vertical", "horizontal")}
-
-
-def scenario_runs(gains: Mapping[str, object], extra_controllers: Mapping[str, ControllerSpec] | None = None,
-                  scenarios: Mapping[str, object] | None = None, include_paper_gain: bool = True,
-                  fast: bool = True) -> dict[str, dict[str, SimulationResult | SimulationError]]:
-    """Run every scenario with every controller.
-
-    Parameters
-    ----------
-    gains : ``{"vertical": K_v, "horizontal": K_h}`` of the proposed design (label ``"proposed"``).
-    extra_controllers : ``{label: controller spec}`` (e.g. ``{"anfsmc": factory}``).
-    scenarios : ``{name: scenario}`` (default: :func:`~aurv_drake.scenarios.default_scenarios`).
-    include_paper_gain : add the printed gains as ``"paper_gain"``.
-
-    Returns
-    -------
-    ``{scenario name: {label: SimulationResult or the SimulationError it raised}}``
-    (a failed run is recorded as its exception, never as data).
-    """
-    controllers: dict[str, ControllerSpec] = {"proposed": gain_controllers(gains)}
-    if include_paper_gain:
-        controllers["paper_gain"] = gain_controllers(paper_gains())
-    controllers.update(extra_controllers or {})
-    scenarios = scenarios or default_scenarios()
-    runs: dict[str, dict] = {}
-    for name, scenario in scenarios.items():
-        runs[name] = {}
-        for label, controller in controllers.items():
-            try:
-                runs[name][label] = simulate(scenario, controller, label=label, fast=fast)
-            except SimulationError as error:
-                runs[name][label] = error
-    return runs
-
-
-def scenarios_section(gains: Mapping[str, object], extra_controllers: Mapping[str, ControllerSpec] | None = None,
-                      scenarios: Mapping[str, object] | None = None, runs=None) -> dict:
-    """Metrics of every scenario and controller (the study's ``scenarios`` section).
-
-    Returns
-    -------
-    ``{"fig5_depth_steps": {"proposed": {metric: value}, "paper_gain": {...}, ...}, ...,
-    "fig9_circle_3d": {...}}``; a failed run gives ``{"failed": True, "error": message}``.
-    Pass ``runs`` (from :func:`scenario_runs`) to reuse simulations, e.g. for the figures.
-    """
-    from aurv_drake.metrics import scenario_metrics
-
-    runs = runs if runs is not None else scenario_runs(gains, extra_controllers, scenarios)
-    section = {}
-    for name, by_controller in runs.items():
-        section[name] = {}
-        for label, run in by_controller.items():
-            if isinstance(run, Exception):
-                section[name][label] = {"failed": True, "error": str(run)}
-            else:
-                section[name][label] = dict(scenario_metrics(run), failed=False)
-    return section
 
 
 # ---------------------------------------------------------------- paper-gain investigation
@@ -490,53 +407,3 @@ def path_following_max_real_part(controller: ControllerSpec, heading_gain: float
     eigenvalues = np.linalg.eigvals(A)
     eigenvalues = eigenvalues[np.abs(eigenvalues) > 1e-9]
     return float(eigenvalues.real.max())
-
-
-def heading_gain_study(horizontal_gain, heading_gains: Sequence[float], fin_variants: Mapping[str, object],
-                       scenario: CircleScenario | None = None, vertical_gain=None) -> list[dict]:
-    """Linear and nonlinear outcome of the circle mission over K_ψ and fin models.
-
-    For each fin variant (``{label: FinLimits}``) and K_ψ: the largest real
-    part of the linearized straight-path loop (:func:`path_following_max_real_part`)
-    and the outcome of the full 3D circle mission (Fig. 9) with the horizontal
-    ``horizontal_gain`` (and ``vertical_gain``, default :func:`proposed_gains`).
-    The integrator's maximum step is reduced to the servo time constant for
-    fast servos.
-
-    Returns
-    -------
-    list of dict
-        ``{"fins", "heading_gain_per_s", "linear_max_real_part", "stable", "error",
-        "final_cross_track_error_m", "max_cross_track_after_transient_m", "max_abs_rudder_rad"}``
-        (``stable`` False with the exception message in ``error`` if the run failed).
-    """
-    import dataclasses
-
-    scenario = scenario or CircleScenario()
-    vertical_gain = vertical_gain if vertical_gain is not None else proposed_gains()["vertical"]
-    controller = gain_controllers({"vertical": vertical_gain, "horizontal": horizontal_gain})
-    rows = []
-    for label, fins in fin_variants.items():
-        integrator = dataclasses.replace(scenario.integrator,
-                                         max_step_s=min(scenario.integrator.max_step_s, fins.time_constant_s))
-        for heading_gain in heading_gains:
-            variant = dataclasses.replace(scenario, heading_gain_per_s=float(heading_gain), fins=fins,
-                                          integrator=integrator)
-            row = {"fins": label, "heading_gain_per_s": float(heading_gain),
-                   "linear_max_real_part": path_following_max_real_part(controller, heading_gain, fins,
-                                                                        look_ahead=scenario.look_ahead_m,
-                                                                        speed=scenario.speed_m_s),
-                   "stable": False, "error": None, "final_cross_track_error_m": None,
-                   "max_cross_track_after_transient_m": None, "max_abs_rudder_rad": None}
-            try:
-                run = simulate(variant, controller, label="study")
-            except SimulationError as error:
-                row["error"] = str(error)
-            else:
-                cross = run["cross_track_error"]
-                after = run.time >= variant.transient_s
-                row.update(stable=True, final_cross_track_error_m=float(abs(cross[-1])),
-                           max_cross_track_after_transient_m=float(np.max(np.abs(cross[after]))),
-                           max_abs_rudder_rad=float(np.max(np.abs(run["rudder_angle"]))))
-            rows.append(row)
-    return rows

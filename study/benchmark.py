@@ -8,7 +8,8 @@ Keys (seconds, median of the stated number of runs):
   ``LeafSystem`` (Python callbacks), >= 5 runs;
 * ``mission_3d_600s_seconds``: the 600 s circle mission of Fig. 9 (both
   planes, guidance, backstepping, robust feedback, fin servos) on the fast
-  path, complete :func:`aurv_drake.simulation.simulate` calls, >= 5 runs;
+  path, complete :func:`aurv_drake.simulation.simulate` calls
+  (:func:`study.bench.mission.time_mission_3d`), >= 5 runs;
 * ``monte_carlo_1000_seconds``: 1,000 circle missions of 600 s over seeded
   draws of every hydrodynamic coefficient (batch numpy path), >= 3 runs;
 * ``sdp_drake_seconds``, ``sdp_cvxpy_seconds``: the optimal robust LMI of the
@@ -33,9 +34,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from aurv_drake.blocks import Wiring, build_symbolic_system
 from aurv_drake.plant import MakeVerticalPlant, vertical_plant_block
-from aurv_drake.simulation import time_mission_3d
-from benchmarks.bench_monte_carlo import time_monte_carlo_1000
-from benchmarks.bench_synthesis import time_sdp
+from study.bench.mission import time_mission_3d
+from study.bench.monte_carlo import time_monte_carlo_1000
+from study.bench.synthesis import time_sdp
 
 __all__ = ["median_seconds", "plant_vertical_600s", "main"]
 

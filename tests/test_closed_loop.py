@@ -33,11 +33,11 @@ from aurv_drake.simulation import (
     paper_gains,
     path_following_max_real_part,
     proposed_gains,
-    scenarios_section,
     simulate,
-    time_mission_3d,
 )
 from aurv_drake import paper
+from study.bench.mission import time_mission_3d
+from study.scenario_runs import scenarios_section
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -292,12 +292,12 @@ def test_time_mission_3d(gains, monkeypatch):
     """
     import types
 
-    import aurv_drake.simulation as simulation
+    import study.bench.mission as mission
 
     runs = []
-    monkeypatch.setattr(simulation, "simulate", lambda scenario, controller: runs.append((scenario, controller)))
+    monkeypatch.setattr(mission, "simulate", lambda scenario, controller: runs.append((scenario, controller)))
     ticks = iter([0.0, 0.5, 1.0, 3.0, 10.0, 10.25])  # three runs of 0.5 s, 2 s and 0.25 s
-    monkeypatch.setattr(simulation, "_time", types.SimpleNamespace(perf_counter=lambda: next(ticks)))
+    monkeypatch.setattr(mission, "_time", types.SimpleNamespace(perf_counter=lambda: next(ticks)))
     assert time_mission_3d(repeats=3, gains=gains) == 0.5
     assert len(runs) == 4  # one untimed warm-up, then the three timed runs
     assert all(scenario == CircleScenario() and scenario.duration_s == 600.0 for scenario, _ in runs)

@@ -490,9 +490,7 @@ def test_benchmark_helper_times_the_design_it_names(monkeypatch):
     No wall time is compared here: the stacks' speeds (and their ratio) are
     keys of ``python -m study.benchmark``.
     """
-    spec = importlib.util.spec_from_file_location("bench_synthesis", ROOT / "benchmarks" / "bench_synthesis.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = importlib.import_module("study.bench.synthesis")
     calls = []
     seconds = iter([9.0, 0.3, 0.1, 0.2])  # warm-up, then three timed designs
 

@@ -1,0 +1,59 @@
+"""Wall time of the 600 s circle mission of Fig. 9 (benchmark key ``mission_3d_600s_seconds``).
+
+``time_mission_3d()`` times complete :func:`aurv_drake.simulation.simulate`
+calls on the fast path; ``main()`` prints ``{"mission_3d_600s_seconds": ..}``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time as _time
+from pathlib import Path
+from typing import Mapping
+
+if __package__ in (None, ""):  # run as a script: make the repository importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+import numpy as np  # noqa: E402
+
+from aurv_drake.diagrams import gain_controllers  # noqa: E402
+from aurv_drake.scenarios import CircleScenario  # noqa: E402
+from aurv_drake.simulation import proposed_gains, simulate  # noqa: E402
+
+__all__ = ["time_mission_3d", "main"]
+
+
+def time_mission_3d(repeats: int = 5, gains: Mapping[str, object] | None = None,
+                    scenario: CircleScenario | None = None) -> float:
+    """Median wall time [s] of the 600 s circle mission (Fig. 9) on the fast path.
+
+    Each repeat is a complete :func:`simulate` call: wiring, symbolic
+    composition, simulator set-up, integration, and evaluation of every
+    named series.  ``gains`` default to the vertical and horizontal gains of
+    :func:`proposed_gains`.
+    """
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats!r}")
+    controller = gain_controllers(gains or proposed_gains())
+    scenario = scenario or CircleScenario()
+    simulate(scenario, controller)  # warm-up (imports, first-call caches)
+    times = []
+    for _ in range(repeats):
+        start = _time.perf_counter()
+        simulate(scenario, controller)
+        times.append(_time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def main(argv=None) -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args(argv)
+    print(json.dumps({"mission_3d_600s_seconds": time_mission_3d(args.repeats)}))
+
+
+if __name__ == "__main__":
+    main()
