@@ -1,0 +1,238 @@
+"""Fixed-step batch integration of a closed loop and the choice of its step.
+
+Used by :mod:`aurv_drake.monte_carlo` (and re-exported there).  A mission batch
+is one numpy integration of :meth:`aurv_drake.blocks.Wiring.evaluate` on
+arrays (state ``(num_states, batch)``):
+
+* :func:`integrate_fixed_step`: Kutta's RK3 or classical RK4 with a fixed
+  step, observers called on a fixed grid, draws that leave the bounds (or go
+  non-finite) frozen at their last valid state and flagged;
+* :func:`closed_loop_eigenvalues`: the eigenvalues of each draw's closed-loop
+  Jacobian (central differences);
+* :func:`choose_step`: the cheapest (method, h = sample period / k) whose
+  stability function (:func:`stability_function`) damps every mode the step
+  does not resolve.
+
+Why a fixed step, and what it costs in accuracy, is in the docstring of
+:mod:`aurv_drake.monte_carlo`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from aurv_drake.blocks import Wiring
+from aurv_drake.ops import NUMPY
+
+__all__ = [
+    "FixedStepResult",
+    "integrate_fixed_step",
+    "stability_function",
+    "closed_loop_eigenvalues",
+    "choose_step",
+]
+
+#: Right-hand-side evaluations per step of each fixed-step method.
+_STAGES = {"rk4": 4, "rk3": 3}
+
+
+@dataclass(frozen=True)
+class FixedStepResult:
+    """Output of :func:`integrate_fixed_step`.
+
+    Attributes
+    ----------
+    final_state : ndarray, shape (num_states, batch)
+    failed : ndarray of bool, shape (batch,)
+        The draw left the bounds or went non-finite (its state is frozen).
+    failure_time : ndarray, shape (batch,)
+        First time [s] at which it did (inf where not failed).
+    steps : int
+    step_s : float
+    """
+
+    final_state: np.ndarray
+    failed: np.ndarray
+    failure_time: np.ndarray
+    steps: int
+    step_s: float
+
+
+def integrate_fixed_step(wiring: Wiring, duration: float, batch: int, *, step: float = 0.5,
+                         method: str = "rk4", initial_state: np.ndarray | None = None,
+                         exported_inputs: Mapping[str, object] | None = None,
+                         observers: Sequence = (), observe_every: int = 1,
+                         bounds: Callable[[np.ndarray], np.ndarray] | None = None) -> FixedStepResult:
+    """Integrate ``wiring`` for ``batch`` draws with a fixed-step Runge-Kutta method.
+
+    Parameters
+    ----------
+    wiring : Wiring
+        Blocks whose parameters are scalars or arrays of shape ``(batch,)``.
+    duration : float
+        Final time [s]; the step is ``duration / round(duration / step)``.
+    batch : int
+    step : float
+        Nominal step [s].
+    method : {"rk4", "rk3"}
+        Classical RK4, or Kutta's third-order method (3 evaluations per step).
+    initial_state : ndarray, shape (num_states,) or (num_states, batch), optional
+    exported_inputs : mapping, optional
+        Constant values of the wiring's exported inputs.
+    observers : sequence
+        Objects with ``observe(m, t, x, outputs, failed)``, called at the
+        observation times ``t_m = m · observe_every · h`` (m = 0, 1, ...)
+        with the state and every block output there (the first stage's
+        evaluation, so observing costs no extra evaluation).
+    observe_every : int
+        Steps between observations (e.g. 2 with h = 0.25 s keeps a 0.5 s
+        observation grid); ``round(duration / step)`` must be a multiple of it.
+    bounds : callable, optional
+        ``bounds(x) -> bool (batch,)``, True where the draw is still valid.
+
+    Returns
+    -------
+    FixedStepResult
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a positive finite number of seconds, got {duration!r}")
+    if not (math.isfinite(step) and step > 0):
+        raise ValueError(f"step must be a positive finite number of seconds, got {step!r}")
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch!r}")
+    if method not in _STAGES:
+        raise ValueError(f"method must be one of {sorted(_STAGES)}, got {method!r}")
+    n = len(wiring.state_names)
+    steps = max(1, int(round(duration / step)))
+    h = duration / steps
+    if observe_every < 1 or steps % observe_every:
+        raise ValueError(f"observe_every = {observe_every!r} must divide the {steps} steps")
+    x0 = wiring.initial_state if initial_state is None else np.asarray(initial_state, dtype=float)
+    x = np.array(np.broadcast_to(x0.reshape(n, -1) if x0.ndim == 1 else x0, (n, batch)), dtype=float)
+    inputs = dict(exported_inputs or {})
+    failed = np.zeros(batch, dtype=bool)
+    failure_time = np.full(batch, np.inf)
+
+    def rate(t, state, want_outputs=False):
+        xdot, outputs = wiring.evaluate(t, state, inputs, ops=NUMPY, want_outputs=want_outputs)
+        xdot = np.asarray(xdot, dtype=float)
+        if xdot.shape != (n, batch):
+            xdot = np.array(np.broadcast_to(xdot.reshape(n, -1), (n, batch)))
+        if failed.any():
+            xdot[:, failed] = 0.0
+        return xdot, outputs
+
+    def flag(bad, t):
+        new = bad & ~failed
+        if new.any():
+            failed[new] = True
+            failure_time[new] = t
+        return new
+
+    with np.errstate(all="ignore"):
+        for k in range(steps + 1):
+            t = k * h
+            observed = k % observe_every == 0
+            k1, outputs = rate(t, x, want_outputs=bool(observers) and observed)
+            bad = ~np.all(np.isfinite(k1), axis=0)
+            if bounds is not None:
+                bad |= ~bounds(x)
+            if flag(bad, t).any():
+                k1[:, failed] = 0.0
+            if observed:
+                for observer in observers:
+                    observer.observe(k // observe_every, t, x, outputs, failed)
+            if k == steps:
+                break
+            if method == "rk4":
+                k2, _ = rate(t + 0.5 * h, x + (0.5 * h) * k1)
+                k3, _ = rate(t + 0.5 * h, x + (0.5 * h) * k2)
+                k4, _ = rate(t + h, x + h * k3)
+                new_x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+            else:
+                k2, _ = rate(t + 0.5 * h, x + (0.5 * h) * k1)
+                k3, _ = rate(t + h, x + h * (2.0 * k2 - k1))
+                new_x = x + (h / 6.0) * (k1 + 4.0 * k2 + k3)
+            broken = flag(~np.all(np.isfinite(new_x), axis=0), t + h)
+            if broken.any():
+                new_x[:, broken] = x[:, broken]
+            x = new_x
+    return FixedStepResult(final_state=x, failed=failed, failure_time=failure_time, steps=steps, step_s=h)
+
+
+def stability_function(method: str, z):
+    """R(z) of the fixed-step method: one step maps x to R(h λ) x on ẋ = λ x."""
+    z = np.asarray(z, dtype=complex)
+    if method == "rk4":
+        return 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24
+    if method == "rk3":
+        return 1 + z + z**2 / 2 + z**3 / 6
+    raise ValueError(f"method must be one of {sorted(_STAGES)}, got {method!r}")
+
+
+def closed_loop_eigenvalues(wiring: Wiring, x: np.ndarray, t: float = 0.0,
+                            exported_inputs: Mapping[str, object] | None = None) -> np.ndarray:
+    """Eigenvalues of the closed-loop Jacobian ∂ẋ/∂x at ``(t, x)`` for every draw.
+
+    Central differences on :meth:`~aurv_drake.blocks.Wiring.evaluate`
+    (2 n batch evaluations), then ``numpy.linalg.eigvals`` per draw.
+
+    Returns
+    -------
+    ndarray, shape (batch, num_states), complex
+    """
+    x = np.asarray(x, dtype=float)
+    n, batch = x.shape
+    inputs = dict(exported_inputs or {})
+    jacobian = np.zeros((batch, n, n))
+    with np.errstate(all="ignore"):
+        for j in range(n):
+            delta = 1e-6 * max(1.0, float(np.nanmax(np.abs(x[j]))))
+            plus, minus = x.copy(), x.copy()
+            plus[j] += delta
+            minus[j] -= delta
+            f_plus, _ = wiring.evaluate(t, plus, inputs, ops=NUMPY, want_outputs=False)
+            f_minus, _ = wiring.evaluate(t, minus, inputs, ops=NUMPY, want_outputs=False)
+            difference = np.broadcast_to(f_plus, (n, batch)) - np.broadcast_to(f_minus, (n, batch))
+            jacobian[:, :, j] = (difference / (2.0 * delta)).T
+    finite = np.all(np.isfinite(jacobian), axis=(1, 2))
+    eigenvalues = np.zeros((batch, n), dtype=complex)
+    if finite.any():
+        eigenvalues[finite] = np.linalg.eigvals(jacobian[finite])
+    return eigenvalues
+
+
+def choose_step(eigenvalues: np.ndarray, sample_period: float, *, methods: Sequence[str] = ("rk3", "rk4"),
+                max_subdivisions: int = 16, damping: float = 0.95) -> tuple[str, float, int]:
+    """The cheapest (method, h = sample_period / k) that integrates every mode stably.
+
+    A step is accepted if, for every eigenvalue λ with Re λ < 0 and
+    |h λ| > 1 (a mode the step does not resolve), the method damps it:
+    |R(h λ)| <= ``damping``.  Resolved modes (|h λ| <= 1) are integrated
+    accurately by RK3 and RK4 alike.  Cost = evaluations per sample period.
+
+    Returns
+    -------
+    (method, h, k)
+        With ``h = sample_period / k``.
+
+    Raises
+    ------
+    ValueError
+        If no candidate with k <= ``max_subdivisions`` passes.
+    """
+    eigenvalues = np.asarray(eigenvalues, dtype=complex).ravel()
+    eigenvalues = eigenvalues[np.isfinite(eigenvalues) & (eigenvalues.real < 0)]
+    candidates = sorted(((k * _STAGES[m], k, m) for m in methods for k in range(1, max_subdivisions + 1)))
+    for _, k, method in candidates:
+        h = sample_period / k
+        z = h * eigenvalues
+        unresolved = np.abs(z) > 1.0
+        if not unresolved.any() or np.all(np.abs(stability_function(method, z[unresolved])) <= damping):
+            return method, h, k
+    raise ValueError(f"no fixed step of {methods} down to {sample_period / max_subdivisions:g} s is stable "
+                     f"for the fastest mode |λ| = {np.abs(eigenvalues).max():.3g} 1/s")
