@@ -149,7 +149,12 @@ class InfanteParameters:
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
-            value = np.asarray(getattr(self, f.name), dtype=float)
+            raw = getattr(self, f.name)
+            kind = np.asarray(raw).dtype.kind if not isinstance(raw, (str, bytes)) else "U"
+            if isinstance(raw, (bool, np.bool_)) or kind not in "iuf":
+                raise ValueError(f"InfanteParameters.{f.name} must be a real number (or an array of them, "
+                                 f"{self.unit(f.name)}), got {raw!r}")
+            value = np.asarray(raw, dtype=float)
             if not np.all(np.isfinite(value)):
                 raise ValueError(f"InfanteParameters.{f.name} must be finite, got {getattr(self, f.name)!r}")
         for name in _POSITIVE:

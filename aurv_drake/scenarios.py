@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Mapping
 
+import numpy as np
+
 from aurv_drake.controllers import FIN_ASSUMPTIONS, FinLimits
 from aurv_drake import paper
 
@@ -260,6 +262,11 @@ class DepthStepsScenario(_Common):
             PiecewiseConstantReference(self.depth_steps)
         except ValueError as error:
             raise ScenarioError(f"DepthStepsScenario.depth_steps: {error}") from None
+        lo, hi = self.bounds.min_depth_m, self.bounds.max_depth_m
+        for index, (_, _, level) in enumerate(self.depth_steps):
+            if not lo <= level <= hi:
+                raise ScenarioError(f"DepthStepsScenario.depth_steps[{index}] level {level!r} m is outside the "
+                                    f"safety depth bounds [{lo:g}, {hi:g}] m (bounds.min_depth_m, max_depth_m)")
 
 
 @dataclass(frozen=True)
@@ -333,6 +340,10 @@ class YawStepsScenario(_Common):
             PiecewiseConstantReference(self.heading_steps)
         except ValueError as error:
             raise ScenarioError(f"YawStepsScenario.heading_steps: {error}") from None
+        for index, (_, _, level) in enumerate(self.heading_steps):
+            if not -math.pi <= level <= math.pi:
+                raise ScenarioError(f"YawStepsScenario.heading_steps[{index}] level {level!r} rad is outside "
+                                    "[-π, π]")
 
 
 @dataclass(frozen=True)
@@ -366,6 +377,16 @@ class SplineScenario(_Common):
 
     def __post_init__(self):
         self._validate()
+        # The guidance divides by the tangent's length: a path whose tangent vanishes is degenerate.
+        dx = np.polynomial.polynomial.polyder(np.asarray(self.x_coefficients))
+        dy = np.polynomial.polynomial.polyder(np.asarray(self.y_coefficients))
+        if not (np.any(dx != 0.0) or np.any(dy != 0.0)):
+            raise ScenarioError("SplineScenario: the path is a single point (x_coefficients and y_coefficients "
+                                "are constant): its tangent is zero everywhere")
+        c = self.initial_path_parameter
+        tangent = math.hypot(np.polynomial.polynomial.polyval(c, dx), np.polynomial.polynomial.polyval(c, dy))
+        if tangent == 0.0:
+            raise ScenarioError(f"SplineScenario: the path tangent is zero at the initial path parameter c = {c:g}")
 
 
 @dataclass(frozen=True)
@@ -422,7 +443,7 @@ def _build(cls, data, path: str):
     if not isinstance(data, Mapping):
         raise ScenarioError(f"{path} must be a mapping of fields, got {data!r}")
     names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
+    unknown = sorted((key for key in data if key not in names), key=str)
     if unknown:
         raise ScenarioError(f"{path}: unknown field(s) {unknown}; valid fields: {sorted(names)}")
     hints = typing.get_type_hints(cls)
@@ -462,7 +483,7 @@ def scenario_from_dict(data: Mapping[str, Any], cls: type | None = None):
     data = dict(data)
     name = data.pop("scenario", None)
     if cls is None:
-        if name not in SCENARIO_TYPES:
+        if not isinstance(name, str) or name not in SCENARIO_TYPES:
             raise ScenarioError(f"'scenario' must be one of {sorted(SCENARIO_TYPES)}, got {name!r}")
         cls = SCENARIO_TYPES[name]
     elif name is not None and name != cls.name:
@@ -488,15 +509,58 @@ def load_scenario(source: str | Path, cls: type | None = None):
     import yaml
 
     text = source
+    where = "scenario"
     if isinstance(source, Path) or "\n" not in str(source):
-        text = Path(source).read_text()
+        where = str(source)
+        try:
+            text = Path(source).read_text(encoding="utf-8")
+        except UnicodeDecodeError as error:
+            raise ScenarioError(f"{where}: not UTF-8 text (byte {error.object[error.start]:#04x} at offset "
+                                f"{error.start})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_scenario_loader())
     except yaml.YAMLError as error:
         raise ScenarioError(f"invalid YAML: {error}") from None
     if not isinstance(data, Mapping):
         raise ScenarioError(f"a scenario file must hold a mapping, got {type(data).__name__}")
     return scenario_from_dict(data, cls)
+
+
+_LOADER = None
+
+
+def _scenario_loader():
+    """A safe YAML loader that reads ``1e9`` as a number (YAML 1.2 floats) and rejects duplicate keys."""
+    global _LOADER
+    if _LOADER is not None:
+        return _LOADER
+    import re
+    from collections.abc import Hashable
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        def construct_mapping(self, node, deep=False):
+            if isinstance(node, yaml.MappingNode):
+                self.flatten_mapping(node)
+                seen = set()
+                for key_node, _ in node.value:
+                    key = self.construct_object(key_node, deep=deep)
+                    line = key_node.start_mark.line + 1
+                    if not isinstance(key, Hashable):
+                        raise ScenarioError(f"line {line}: a key must be a plain name, got {key!r}")
+                    if key in seen:
+                        raise ScenarioError(f"line {line}: duplicate key {key!r}")
+                    seen.add(key)
+            return super().construct_mapping(node, deep=deep)
+
+    # PyYAML follows YAML 1.1, where a float needs a dot ("1e9" would be a string).
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+        list("-+0123456789."))
+    _LOADER = Loader
+    return Loader
 
 
 def dump_scenario(scenario) -> str:

@@ -95,6 +95,51 @@ def test_bad_scenarios_are_rejected_with_the_field_name(text, message):
         load_scenario(text)
 
 
+@pytest.mark.parametrize("text, message", [
+    ("scenario: [fig9_circle_3d]\n", r"'scenario' must be one of .*got \['fig9_circle_3d'\]"),
+    ("scenario: fig9_circle_3d\nradius_m: 100\nradius_m: 200\n", r"line 3: duplicate key 'radius_m'"),
+    ("scenario: fig9_circle_3d\nfins: {max_angle_rad: 0.3, max_angle_rad: 0.2}\n", r"duplicate key 'max_angle_rad'"),
+    ("scenario: fig9_circle_3d\n[a, b]: 1\n", r"a key must be a plain name"),
+    ("scenario: fig9_circle_3d\n1: 2\n", r"unknown field\(s\) \[1\]"),
+    ("scenario: fig9_circle_3d\nradius_m: 1e9\n", r"CircleScenario.radius_m = 1000000000.0 m out of range"),
+    ("scenario: fig5_depth_steps\ndepth_steps: [[0, 200, 5000], [200, 600, 4]]\n",
+     r"depth_steps\[0\] level 5000.0 m is outside the safety depth bounds"),
+    ("scenario: fig5_depth_steps\ndepth_steps: [[0, 300, 4], [300, 600, -20]]\n", r"depth_steps\[1\] level -20.0 m"),
+    ("scenario: fig7_yaw_steps\nheading_steps: [[0, 300, 1e6], [300, 600, 0.1]]\n",
+     r"heading_steps\[0\] level 1000000.0 rad is outside \[-π, π\]"),
+    ("scenario: fig8_spline\nx_coefficients: [1, 0, 0]\ny_coefficients: [2]\n", r"tangent is zero everywhere"),
+    ("scenario: fig8_spline\nx_coefficients: [0, 0, 1]\ny_coefficients: [0, 0, 2]\n",
+     r"tangent is zero at the initial path parameter"),
+])
+def test_loader_edge_cases_are_scenario_errors(text, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(text)
+
+
+def test_loader_reads_exponents_as_numbers():
+    scenario = load_scenario("scenario: fig9_circle_3d\nradius_m: 1e2\nlook_ahead_m: 2.5E+1\nintegrator: "
+                             "{target_accuracy: 1e-4}\n")
+    assert scenario.radius_m == 100.0 and scenario.look_ahead_m == 25.0
+    assert scenario.integrator.target_accuracy == 1e-4
+    assert load_scenario("scenario: fig9_circle_3d\nradius_m: 100\n").radius_m == 100.0   # ints stay numbers
+
+
+def test_loader_rejects_a_file_that_is_not_utf8(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes("scenario: fig9_circle_3d\n# r\u00e9glage\n".encode("latin-1"))
+    with pytest.raises(ScenarioError, match=r"latin1.yaml: not UTF-8 text \(byte 0xe9"):
+        load_scenario(path)
+
+
+def test_parameters_refuse_text_with_the_field_name():
+    from aurv_drake.parameters import InfanteParameters
+
+    for value in ("2000", True, None):
+        with pytest.raises(ValueError, match=r"InfanteParameters.mass must be a real number"):
+            InfanteParameters(mass=value)
+    assert InfanteParameters(mass=np.array([2200.0, 2300.0])).mass.shape == (2,)
+
+
 def test_validation_also_applies_in_python():
     with pytest.raises(ScenarioError, match="CircleScenario.depth_gain_per_m"):
         CircleScenario(depth_gain_per_m=0.0)
