@@ -419,14 +419,57 @@ def run_batch_jobs(jobs: Sequence[BatchJob], *, chunks: int = 2, processes: int 
         for i in order:
             outputs[i] = run_batch_job(pieces[i][1])
     else:
-        with ProcessPoolExecutor(max_workers=processes, mp_context=get_context("fork")) as pool:
+        pool = ProcessPoolExecutor(max_workers=processes, mp_context=get_context("fork"),
+                                   initializer=init_worker, initargs=(os.getpid(),))
+        try:
             futures = {i: pool.submit(run_batch_job, pieces[i][1]) for i in order}
             for i, future in futures.items():
                 outputs[i] = future.result()
+        except BaseException:
+            # Interrupted (a signal) or a failed piece: stop the workers now rather than let
+            # ``shutdown(wait=True)`` wait for the running pieces.
+            stop_executor(pool)
+            raise
+        pool.shutdown()
     grouped: list[list] = [[] for _ in jobs]
     for (index, _), output in zip(pieces, outputs):
         grouped[index].append(output)
     return [_concatenate(parts) for parts in grouped]
+
+
+def init_worker(parent_pid: int) -> None:
+    """Initializer of every worker pool: the parent alone handles SIGINT/SIGTERM.
+
+    A worker ignores SIGINT (Ctrl-C reaches the whole process group; the parent stops the
+    pool), takes the default action on SIGTERM (the parent's handler is not inherited), and
+    is killed when its parent dies (Linux ``PR_SET_PDEATHSIG``), so no worker outlives the
+    command even if the parent is killed with SIGKILL.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent_pid:      # the parent died before prctl took effect
+        os._exit(1)
+
+
+def stop_executor(pool: ProcessPoolExecutor) -> None:
+    """Terminate a ProcessPoolExecutor's workers and shut it down without waiting for them."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.join(timeout=5.0)
+        if process.is_alive():
+            process.kill()
+            process.join(timeout=5.0)
 
 
 def _cost(job: BatchJob) -> float:

@@ -175,7 +175,9 @@ def save_timeseries(path, series: Mapping, *, synthetic: bool = False, dtype=np.
     arrays[_META_KEY] = np.array(json.dumps(header))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "wb") as handle:
+    from study.atomic import replacing
+
+    with replacing(path, "wb") as handle:       # temp file + os.replace: never a partial archive
         np.savez_compressed(handle, **arrays)
     return path
 

@@ -37,6 +37,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from aurv_drake import paper
+from study.atomic import write_text
 from study.claims import VERDICTS, metric_label
 from study.figures import CONTROLLER_STYLES
 
@@ -310,8 +311,9 @@ class ReportData:
         results_path = Path(results_path)
         try:
             results = json.loads(results_path.read_text(), parse_constant=_refuse_constant)
-        except (OSError, json.JSONDecodeError) as error:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
             raise ReportError(f"cannot read {results_path}: {error}") from None
+        _check_results(results, results_path)
         timeseries_path = Path(timeseries_path) if timeseries_path else results_path.with_name("timeseries.npz")
         problems = [f"results.json has no {name!r} section" for name in REQUIRED_SECTIONS if name not in results]
         conditions = _conditions(results)
@@ -322,7 +324,11 @@ class ReportData:
             path = timeseries_path if condition == PRIMARY_CONDITION else \
                 timeseries_path.with_name(f"timeseries_{condition}.npz")
             if path.exists():
-                loaded = load_timeseries(path)
+                try:
+                    loaded = load_timeseries(path)
+                except Exception as error:      # truncated or corrupted: BadZipFile, EOFError, zlib, ValueError
+                    raise ReportError(f"{path}: unreadable time series ({type(error).__name__}: "
+                                      f"{str(error).splitlines()[0] if str(error) else 'no detail'})") from None
                 series_by_condition[condition] = loaded.series
                 if condition == PRIMARY_CONDITION or not meta:
                     meta = loaded.meta
@@ -374,6 +380,54 @@ class ReportData:
                 return default
             node = node[key]
         return node
+
+
+#: Top-level sections that are lists (every other one is an object).
+_LIST_SECTIONS = ("claims", "assumptions")
+#: Text fields of a run's metrics in results.json "scenarios" (every other field is a number, a flag or null).
+_METRIC_TEXT_FIELDS = ("error", "vertex")
+
+
+def _check_results(results, path) -> None:
+    """Refuse a results.json whose structure or metric values are not what the study writes.
+
+    Raises
+    ------
+    ReportError
+        One line naming the file and the field.
+    """
+    if not isinstance(results, dict):
+        raise ReportError(f"{path}: the top level is a {type(results).__name__}, not an object of sections")
+    for name, value in results.items():
+        expected = list if name in _LIST_SECTIONS else dict
+        if name in REQUIRED_SECTIONS and not isinstance(value, expected):
+            raise ReportError(f"{path}: section {name!r} is a {type(value).__name__}, not "
+                              f"{'a list' if expected is list else 'an object'}")
+    for condition, by_scenario in (results.get("scenarios") or {}).items():
+        if not isinstance(by_scenario, dict):
+            raise ReportError(f"{path}: scenarios.{condition} is not an object")
+        for scenario, runs in by_scenario.items():
+            if not isinstance(runs, dict):
+                raise ReportError(f"{path}: scenarios.{condition}.{scenario} is not an object")
+            for controller, metrics in runs.items():
+                if not isinstance(metrics, dict):
+                    raise ReportError(f"{path}: scenarios.{condition}.{scenario}.{controller} is not an object")
+                for key, value in metrics.items():
+                    _check_metric(value, f"scenarios.{condition}.{scenario}.{controller}.{key}", key, path)
+
+
+def _check_metric(value, where: str, key: str, path) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _check_metric(v, f"{where}.{k}", k, path)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _check_metric(v, f"{where}[{i}]", key, path)
+    elif isinstance(value, str):
+        if key not in _METRIC_TEXT_FIELDS:
+            raise ReportError(f"{path}: {where} is {value[:40]!r}, not a number")
+    elif value is not None and not isinstance(value, (bool, int, float)):
+        raise ReportError(f"{path}: {where} is a {type(value).__name__}, not a number")
 
 
 def _conditions(results: Mapping) -> list[str]:
@@ -1473,9 +1527,25 @@ def _write_replay(report: ReportData) -> Path | None:
         return None
     position, attitude = track(main_run)
     title = "Fig. 9a replay: 3D circle" + (" (SYNTHETIC TEST DATA)" if report.synthetic else "")
-    return write_replay(main_run["t"], position, attitude, path_xyz, report.out_dir / REPLAY_FILE,
-                        label="proposed", others=others, title=title,
-                        colours={c: s["color"] for c, s in CONTROLLER_STYLES.items() if s.get("color")})
+    import logging
+    import os
+
+    target = report.out_dir / REPLAY_FILE
+    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}.html")
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.WARNING)       # "Meshcat listening for connections at ...": a local server
+    try:                                      # used only to record the replay; nothing to connect to
+        write_replay(main_run["t"], position, attitude, path_xyz, tmp,
+                     label="proposed", others=others, title=title,
+                     colours={c: s["color"] for c, s in CONTROLLER_STYLES.items() if s.get("color")})
+        os.replace(tmp, target)               # atomic: never a partial replay page
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    finally:
+        drake_log.setLevel(level)
+    return target
 
 
 def _inject_parameters(notebook, parameters: Mapping[str, Any]) -> None:
@@ -1529,7 +1599,7 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
     import nbformat
     from jupyter_client.manager import KernelManager
     from nbclient import NotebookClient
-    from nbclient.exceptions import CellExecutionError
+    from nbclient.exceptions import CellExecutionError, DeadKernelError
     from nbconvert import HTMLExporter
 
     start = time.perf_counter()
@@ -1552,12 +1622,22 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
         manager = KernelManager(kernel_name="python3", transport="ipc", ip=str(Path(sockets) / "kernel"))
         client = NotebookClient(notebook, km=manager, timeout=timeout, kernel_name="python3",
                                 resources={"metadata": {"path": str(_REPO)}})
+        # The kernel's own log (e.g. "Parent appears to have exited" if this process is killed) goes to a
+        # file, never to the terminal after the command has returned; it is quoted if the kernel dies.
+        kernel_log = Path(sockets) / "kernel.log"
         try:
-            client.execute()
+            with open(kernel_log, "w") as log:
+                _keep_signal_handlers()
+                client.execute(stderr=log, stdout=log)
         except CellExecutionError as error:
             raise ReportError(f"the report notebook failed:\n{error}") from None
+        except DeadKernelError as error:
+            tail = "; ".join(kernel_log.read_text(errors="replace").strip().splitlines()[-3:])
+            raise ReportError(f"the report kernel died ({error}){': ' + tail if tail else ''}") from None
+        finally:
+            _stop_kernel(client, manager)
     if notebook_path is not None:
-        nbformat.write(notebook, str(notebook_path))
+        write_text(notebook_path, nbformat.writes(notebook))
     exporter = HTMLExporter(template_name="basic")
     exporter.exclude_input = True
     exporter.exclude_input_prompt = True
@@ -1570,8 +1650,55 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
     if re.search(r"\bNaN\b", re.sub(r"data:[^\"']+", "", page)):
         raise ReportError("the page contains NaN")
     path = out_dir / "index.html"
-    path.write_text(page, encoding="utf-8")
+    write_text(path, page)
     return path
+
+
+def _keep_signal_handlers() -> None:
+    """Keep the caller's SIGINT/SIGTERM handlers while nbclient runs.
+
+    nbclient installs event-loop signal handlers that only shut the kernel down and
+    swallow the signal; the study's handlers (``study.reproduce``) must see it instead.
+    """
+    from jupyter_core.utils import ensure_event_loop
+
+    loop = ensure_event_loop()
+
+    def refuse(*args, **kwargs):
+        raise RuntimeError("signals are handled by the caller")
+
+    loop.add_signal_handler = refuse
+
+
+def _stop_kernel(client, manager) -> None:
+    """Stop the client's channels and the kernel now (nbclient leaves a kernel it does not own running,
+    which later prints "Parent appears to have exited"); kill it if that fails."""
+    import atexit
+
+    with _suppressed():
+        atexit.unregister(client._cleanup_kernel)
+    with _suppressed():
+        if client.kc is not None:
+            client.kc.stop_channels()
+    try:
+        if manager.has_kernel:
+            manager.shutdown_kernel(now=True)
+    except Exception:
+        process = getattr(getattr(manager, "provisioner", None), "process", None)
+        if process is not None:
+            with _suppressed():
+                process.kill()
+                process.wait(timeout=5)
+    with _suppressed():
+        manager.cleanup_resources()
+    with _suppressed():
+        manager.context.destroy(linger=0)
+
+
+def _suppressed():
+    import contextlib
+
+    return contextlib.suppress(Exception)
 
 
 def main(argv=None) -> int:
@@ -1585,13 +1712,31 @@ def main(argv=None) -> int:
                         help="also save the executed notebook")
     args = parser.parse_args(argv)
     start = time.perf_counter()
+    import signal
+
+    def terminate(signum, frame):
+        raise KeyboardInterrupt(signum)
+
+    previous = signal.signal(signal.SIGTERM, terminate)     # the kernel is stopped on the way out
     try:
         path = render_report(args.results, args.out or args.results.parent, timeseries_path=args.timeseries,
                              strict=not args.allow_incomplete, replay=not args.no_replay,
                              notebook_path=args.save_notebook)
+    except KeyboardInterrupt as interrupt:
+        signum = interrupt.args[0] if interrupt.args else signal.SIGINT
+        print(f"interrupted ({signal.Signals(signum).name}): the files already in "
+              f"{args.out or args.results.parent} are complete (each is replaced atomically)", file=sys.stderr)
+        return 128 + signum
     except ReportError as error:
-        print(f"error: {error}", file=sys.stderr)
+        lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+        print("error: " + "; ".join(lines[:4] + ([f"... ({len(lines) - 4} more)"] if len(lines) > 4 else [])),
+              file=sys.stderr)
         return 2
+    except OSError as error:
+        print(f"error: {error.filename or args.out}: {error.strerror or error}", file=sys.stderr)
+        return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     print(f"wrote {path} in {time.perf_counter() - start:.1f} s")
     return 0
 

@@ -11,11 +11,26 @@ paper, ``robustness`` the study beyond it), ``--out DIR``.
 
 from __future__ import annotations
 
+import signal
+import sys
+
+if __name__ == "__main__":      # a signal during the imports below: exit quietly, nothing was written
+    def _early_exit(signum, frame):
+        # os._exit, not SystemExit: an exception inside an extension module's initialization
+        # would become an ImportError traceback.  Nothing is open, written or started yet.
+        import os
+        os.write(2, f"interrupted ({signal.Signals(signum).name}) while starting: nothing written\n".encode())
+        os._exit(128 + signum)
+
+    signal.signal(signal.SIGINT, _early_exit)
+    signal.signal(signal.SIGTERM, _early_exit)
+
 import argparse
 import dataclasses
 import json
+import os
 import platform
-import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,7 +190,10 @@ def scenarios_section(config: RunConfig, results: dict) -> dict:
     from multiprocessing import get_context
 
     conditions = ("paper", "realistic")
-    with get_context("fork").Pool(2) as pool:     # one condition per core
+    from aurv_drake.monte_carlo import init_worker
+
+    # One condition per core; ``with Pool`` terminates the workers on any exception (signals too).
+    with get_context("fork").Pool(2, initializer=init_worker, initargs=(os.getpid(),)) as pool:
         outcomes = pool.map(_condition_runs, conditions)
     for condition, (metrics, runs, setups) in zip(conditions, outcomes):
         section[condition] = metrics
@@ -239,7 +257,8 @@ def sensitivity_section(config: RunConfig, results: dict) -> dict:
 
     points = grid_points(quick=config.quick)
     metrics = run_grid(points, load_frozen(), reuse=results.get("scenarios"),
-                       progress=lambda text: print(f"           {text}", flush=True))
+                       progress=lambda text: print(("\r\x1b[K" if sys.stdout.isatty() else "") + f"           {text}",
+                                                  flush=True))
     return build(points, metrics, results["scenario_settings"], SUBJECTS)
 
 
@@ -408,57 +427,201 @@ def _selected(only: tuple[str, ...]) -> list[tuple[str, Callable]]:
     return [(n, f) for n, _, f, _ in SECTIONS if n in wanted]
 
 
+class _Ticker:
+    """On a terminal, a self-overwriting "<section> running ... N s" line while a section runs.
+
+    Off when stdout is not a terminal (logs, CI, pipes), where the one line per step stays.
+    """
+
+    def __init__(self, name: str, start: float):
+        self.name, self.start = name, start
+        self.stop = threading.Event()
+        self.thread = None
+
+    def __enter__(self):
+        if sys.stdout.isatty():
+            self.thread = threading.Thread(target=self._tick, daemon=True)
+            self.thread.start()
+        return self
+
+    def _tick(self):
+        t0 = time.perf_counter()
+        while True:
+            now = time.perf_counter()
+            sys.stdout.write(f"\r[{now - self.start:7.2f} s] {self.name:14s} running ... {now - t0:.0f} s\x1b[K")
+            sys.stdout.flush()
+            if self.stop.wait(1.0):
+                return
+
+    def __exit__(self, *exc):
+        if self.thread is not None:
+            self.stop.set()
+            self.thread.join()
+            sys.stdout.write("\r\x1b[K")
+            sys.stdout.flush()
+        return False
+
+
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM reached the study (a BaseException: no section's ``except Exception`` stops it)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+        self.exit_code = 128 + signum
+
+
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
 def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> dict:
     """Run the selected sections, write ``results.json`` and render the report.
 
+    Every output is written into a fresh sibling directory of ``config.out``, which is
+    swapped in only once all of them are written (:class:`study.atomic.StagedDirectory`):
+    a failed or interrupted run leaves the previous ``config.out`` complete and unchanged.
+    ``results["environment"]["complete"]`` is true in every results.json that is swapped in.
     A partial run (``only``) renders a non-strict report that lists what is missing.
+
+    Raises
+    ------
+    ValueError
+        An unknown section; :class:`study.atomic.OutputError` (a ValueError) for an unusable
+        ``config.out``; :class:`study.render.ReportError` (a ValueError) for the report.
     """
+    from study.atomic import StagedDirectory, write_text
+
     known = {name for name, _, _, _ in SECTIONS} | {"paper", "robustness"}
     unknown = sorted(set(only) - known)
     if unknown:
         raise ValueError(f"unknown section(s) {unknown}; choose from {sorted(known)}")
     selected = _selected(only)
-    config.out.mkdir(parents=True, exist_ok=True)
-    start = time.perf_counter()
-    results: dict = {}
-    timings = {}
-    for name, function in selected:
-        t0 = time.perf_counter()
-        results[name] = function(config, results)
-        timings[name] = time.perf_counter() - t0
-        print(f"[{time.perf_counter() - start:7.2f} s] {name:14s} done in {timings[name]:.2f} s", flush=True)
-    environment = environment_section(config, results)
-    environment["section_seconds"] = timings
-    environment["run_seconds"] = time.perf_counter() - start
-    results["environment"] = environment
-    path = config.out / "results.json"
-    path.write_text(json.dumps(_to_jsonable(results), indent=1) + "\n")
-    print(f"[{time.perf_counter() - start:7.2f} s] wrote {path}", flush=True)
-    if render:
-        from study.render import render_report
+    staged = StagedDirectory(config.out)
+    target = config.out
+    existed = staged.target.exists()
+    try:
+        config = dataclasses.replace(config, out=staged.path)
+        start = time.perf_counter()
+        results: dict = {}
+        timings = {}
+        for name, function in selected:
+            t0 = time.perf_counter()
+            with _Ticker(name, start):
+                results[name] = function(config, results)
+            timings[name] = time.perf_counter() - t0
+            print(f"[{time.perf_counter() - start:7.2f} s] {name:14s} done in {timings[name]:.2f} s", flush=True)
+        environment = environment_section(config, results)
+        environment["section_seconds"] = timings
+        environment["run_seconds"] = time.perf_counter() - start
+        environment["complete"] = True     # the last field: every selected section ran
+        results["environment"] = environment
+        path = config.out / "results.json"
+        write_text(path, json.dumps(_to_jsonable(results), indent=1) + "\n")
+        print(f"[{time.perf_counter() - start:7.2f} s] wrote {target / 'results.json'}", flush=True)
+        if render:
+            from study.render import render_report
 
-        t0 = time.perf_counter()
-        page = render_report(path, config.out, strict=not only)
-        print(f"[{time.perf_counter() - start:7.2f} s] report         done in {time.perf_counter() - t0:.2f} s"
-              f" -> {page}", flush=True)
+            t0 = time.perf_counter()
+            render_report(path, config.out, strict=not only)
+            print(f"[{time.perf_counter() - start:7.2f} s] report         done in {time.perf_counter() - t0:.2f} s"
+                  f" -> {target / 'index.html'}", flush=True)
+        staged.commit()
+    except BaseException as error:
+        if not staged.committed:
+            staged.discard()
+        if isinstance(error, Interrupted):
+            error.committed = staged.committed
+            error.existed = existed
+        elif isinstance(error, OSError) and error.filename and str(error.filename).startswith(str(staged.path)):
+            # Name the file as the user knows it, not its staging copy.
+            name = str(target) + str(error.filename)[len(str(staged.path)):]
+            raise OSError(error.errno, error.strerror or str(error), name) from error
+        raise
     return results
 
 
+_EPILOG = """\
+sections (in run order; --only runs a section with every section it needs):
+  linearization      nominal Jacobians H, G, C and the ±10 % polytope vertices of both planes (Tables 2-3)
+  synthesis          robust gains from the LMIs (Drake and cvxpy), the audit of the printed gains, margins
+  conditions         the two study conditions: 'paper' (ideal fins) and 'realistic' (slow fin servo)
+  tuning             the frozen equal-budget tuning of every controller (study/tuning_results.json)
+  scenario_settings  every field of every scenario (Figs. 5-9)
+  scenarios          Figs. 5-9 for every controller under both conditions (writes timeseries*.npz)
+  paper_gain_window  the printed gain on the Fig. 9 circle over K_psi
+  sensitivity        each claim's verdict over the grid of open choices
+                     (needs scenario_settings, scenarios)
+  claims             the claims ledger with verdicts (needs scenario_settings, scenarios, sensitivity)
+  assumptions        every unstated parameter and corrected equation, our choice and why
+  robustness         beyond the paper: uncertainty sweep, Monte Carlo, disturbances (needs synthesis;
+                     the longest step, minutes in a full run)
+
+group:
+  paper              every section above except robustness: the reproduction of the paper
+
+--out defaults to report/, the committed report: a run replaces it (only once the run has
+completed; an interrupted or failed run leaves it unchanged). To try the study without
+touching report/, write elsewhere, e.g.:
+  python -m study.reproduce --quick --out /tmp/try
+
+Exit codes: 0 done; 2 a bad argument, an unusable --out, an OS error or an incomplete report;
+130 / 143 interrupted by SIGINT / SIGTERM (the previous output directory is kept).
+"""
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.reproduce", description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short horizons and small samples")
+    parser = argparse.ArgumentParser(prog="python -m study.reproduce", description=__doc__.splitlines()[0],
+                                     epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--quick", action="store_true", help="short horizons and small samples (minutes -> seconds)")
     parser.add_argument("--only", action="append", default=[], metavar="SECTION",
-                        help="run only this section (repeatable): " +
-                             ", ".join([n for n, _, _, _ in SECTIONS] + ["paper", "robustness"]))
-    parser.add_argument("--out", type=Path, default=Path("report"), help="output directory")
-    parser.add_argument("--no-render", action="store_true", help="write results.json only")
+                        help="run only this section or group, with what it needs (repeatable); see below")
+    parser.add_argument("--out", default="report", metavar="DIR",
+                        help="output directory (default: report/, the committed report; try --out /tmp/try)")
+    parser.add_argument("--no-render", action="store_true", help="write results.json and the time series only")
     args = parser.parse_args(argv)
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            handlers[signum] = signal.signal(signum, _raise_interrupted)
+    out = Path(args.out) if args.out.strip() else args.out
     try:
-        run(RunConfig(out=args.out, quick=args.quick), tuple(args.only), render=not args.no_render)
+        run(RunConfig(out=out, quick=args.quick), tuple(args.only), render=not args.no_render)
+    except Interrupted as interrupt:
+        _restore(handlers)
+        if getattr(interrupt, "committed", False):
+            print(f"interrupted ({interrupt.name}) after the run completed: {out} holds the new output",
+                  file=sys.stderr, flush=True)
+        else:
+            kept = "kept as it was" if getattr(interrupt, "existed", True) else "not created"
+            print(f"interrupted ({interrupt.name}): {out} {kept} (the partial run was discarded)",
+                  file=sys.stderr, flush=True)
+        return interrupt.exit_code
     except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
+        print(f"error: {_one_line(error)}", file=sys.stderr)
         return 2
+    except OSError as error:
+        where = error.filename or out
+        print(f"error: {where}: {error.strerror or error}; {out} kept as it was", file=sys.stderr)
+        return 2
+    finally:
+        _restore(handlers)
     return 0
+
+
+def _restore(handlers: dict) -> None:
+    for signum, handler in handlers.items():
+        signal.signal(signum, handler)
+    handlers.clear()
+
+
+def _one_line(error: BaseException) -> str:
+    """The error's message on one line (a multi-line report error keeps its first lines, joined)."""
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    if len(lines) > 4:
+        lines = lines[:4] + [f"... ({len(lines) - 4} more)"]
+    return "; ".join(lines)
 
 
 if __name__ == "__main__":

@@ -70,6 +70,7 @@ from aurv_drake.synthesis import (
     design_robust_gain,
     max_feasible_uncertainty,
 )
+from study.atomic import save_figure
 
 __all__ = [
     "DEFAULT_SEED",
@@ -720,7 +721,7 @@ def sweep_figure(sweep: Mapping, path: Path) -> Path:
             ax.set_xlabel("p [%] on the plane's two added masses")
             ax.grid(True, linewidth=0.4, alpha=0.6)
     fig.tight_layout()
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -784,7 +785,7 @@ def monte_carlo_figures(draws: Mapping, percents: Sequence[float], out_dir: Path
                          fontsize=9)
             fig.tight_layout()
             name = f"monte_carlo_{kind}_{mission}"
-            fig.savefig(out_dir / f"{name}.png")
+            save_figure(fig, out_dir / f"{name}.png")
             plt.close(fig)
             files[name] = f"{name}.png"
     return files
@@ -827,7 +828,7 @@ def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
     ax.grid(True, linewidth=0.4, alpha=0.6)
     fig.suptitle("3D circle mission under disturbances (nominal vehicle)", fontsize=9)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
-    fig.savefig(path)
+    save_figure(fig, path)
     plt.close(fig)
     return path
 

@@ -157,7 +157,13 @@ def run_grid(points: Sequence[GridPoint], frozen: Mapping, reuse: Mapping[str, M
     if processes > 1 and len(jobs) > 1:
         from multiprocessing import get_context
 
-        with get_context("fork").Pool(min(processes, len(jobs))) as pool:
+        import os
+
+        from aurv_drake.monte_carlo import init_worker
+
+        # ``with Pool`` terminates the workers on any exception, a signal's included.
+        with get_context("fork").Pool(min(processes, len(jobs)), initializer=init_worker,
+                                      initargs=(os.getpid(),)) as pool:
             for done, (i, metrics) in enumerate(zip(order, pool.imap(_run_job, [jobs[i] for i in order])), start=1):
                 known[keys[i]] = metrics
                 if progress and (done % 8 == 0 or done == len(jobs)):

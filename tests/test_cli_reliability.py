@@ -1,0 +1,275 @@
+"""The command-line layer under bad input, OS errors and signals (issue 13).
+
+Each test feeds the bad input or sends the signal and asserts the exit code, a one-line
+message naming the culprit, that no process is left behind and that the previous output
+directory is byte-identical (or the new one complete).
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from study import reproduce
+from study.atomic import StagedDirectory, save_figure, write_text
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+# ---------------------------------------------------------------- helpers
+def _snapshot(directory: Path) -> dict[str, bytes]:
+    """Every entry of ``directory`` (hidden ones too) with its bytes."""
+    return {p.name: p.read_bytes() for p in sorted(directory.iterdir())} if directory.exists() else {}
+
+
+def _old_report(directory: Path) -> dict[str, bytes]:
+    """A previous complete report (what a quick partial run writes)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    (directory / "results.json").write_text(json.dumps({"linearization": {}, "marker": "previous run",
+                                                        "environment": {"complete": True}}))
+    (directory / "timeseries.npz").write_bytes(b"previous archive")
+    (directory / "robustness_sweep.png").write_bytes(b"previous figure")
+    return _snapshot(directory)
+
+
+def _siblings(directory: Path) -> list[str]:
+    return sorted(p.name for p in directory.parent.iterdir() if p.name.startswith(f".{directory.name}."))
+
+
+def _one_line(text: str) -> str:
+    lines = [line for line in text.splitlines() if line.strip()]
+    assert len(lines) == 1, text
+    return lines[0]
+
+
+def _processes_with(token: str) -> list[int]:
+    """Processes whose environment holds ``token`` (the command and everything it started)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if token.encode() in (entry / "environ").read_bytes():
+                    found.append(int(entry.name))
+            except OSError:
+                pass
+    return found
+
+
+def _wait_gone(token: str, timeout: float = 20.0) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while (left := _processes_with(token)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return left
+
+
+# ---------------------------------------------------------------- --out
+@pytest.mark.parametrize("value, message", [
+    ("/proc/x", r"--out /proc/x: cannot create"),
+    ("README.md", r"--out .*README.md: exists and is not a directory"),
+    ("", r"--out: the output directory is an empty string"),
+    (str(REPO), r"not empty and not a study output directory"),
+])
+def test_bad_out_is_one_line_exit_2(value, message, capsys):
+    assert reproduce.main(["--only", "linearization", "--no-render", "--out",
+                           str(REPO / value) if value == "README.md" else value]) == 2
+    captured = capsys.readouterr()
+    import re
+    assert re.search(message, _one_line(captured.err)), captured.err
+    assert "Traceback" not in captured.err
+
+
+def test_a_run_replaces_the_previous_set_completely(tmp_path):
+    out = tmp_path / "report"
+    _old_report(out)
+    assert reproduce.main(["--only", "linearization", "--no-render", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["results.json"]        # a new set, not a mixture
+    results = json.loads((out / "results.json").read_text())
+    assert results["environment"]["complete"] is True and "marker" not in results
+    assert list(results)[-1] == "environment" and list(results["environment"])[-1] == "complete"
+    assert _siblings(out) == []
+
+
+def test_disk_full_keeps_the_previous_report(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "report"
+    before = _old_report(out)
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr("study.atomic.os.fsync", full)
+    assert reproduce.main(["--only", "linearization", "--no-render", "--out", str(out)]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert f"{out}/results.json: No space left on device" in line and "kept" in line
+    assert _snapshot(out) == before
+    assert _siblings(out) == []
+
+
+def test_atomic_helpers_leave_no_partial_file(tmp_path, monkeypatch):
+    target = tmp_path / "results.json"
+    write_text(target, "old")
+    monkeypatch.setattr("study.atomic.os.fsync", lambda fd: (_ for _ in ()).throw(OSError(errno.EIO, "I/O")))
+    with pytest.raises(OSError, match="results.json"):
+        write_text(target, "new" * 10_000)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig = plt.figure()
+    with pytest.raises(OSError):
+        save_figure(fig, tmp_path / "figure.png")
+    plt.close(fig)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.json"]
+    assert target.read_text() == "old"
+
+
+def test_stale_staging_of_a_killed_run_is_removed(tmp_path):
+    out = tmp_path / "report"
+    out.mkdir()
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / f".report.staging-{dead.pid}").mkdir()
+    (tmp_path / f".report.staging-{dead.pid}-old").mkdir()
+    staged = StagedDirectory(out)
+    staged.discard()
+    assert _siblings(out) == []
+
+
+# ---------------------------------------------------------------- --only, --help
+def test_only_resolves_what_a_section_needs():
+    names = lambda only: [n for n, _ in reproduce._selected(only)]   # noqa: E731
+    assert names(("robustness",)) == ["synthesis", "robustness"]
+    assert names(("scenarios",)) == ["scenarios"]
+    assert names(("claims",)) == ["scenario_settings", "scenarios", "sensitivity", "claims"]
+    assert "robustness" not in names(("paper",))
+
+
+def test_only_robustness_runs(tmp_path, monkeypatch):
+    seen = {}
+
+    def fast(gains, out_dir, **kwargs):      # the section's wiring, not its minutes of computing
+        seen["gains"], seen["out_dir"] = gains, Path(out_dir)
+        (Path(out_dir) / "robustness_sweep.png").write_bytes(b"png")
+        return {"figures": {"sweep": "robustness_sweep.png"}}
+
+    monkeypatch.setattr("study.robustness.robustness_section", fast)
+    assert reproduce.main(["--quick", "--only", "robustness", "--no-render", "--out", str(tmp_path / "r")]) == 0
+    results = json.loads((tmp_path / "r" / "results.json").read_text())
+    assert list(results) == ["synthesis", "robustness", "environment"]
+    assert np.asarray(seen["gains"]["proposed"]["vertical"]).shape == np.asarray(
+        results["synthesis"]["vertical"]["drake"]["K"]).shape
+    assert (tmp_path / "r" / "robustness_sweep.png").read_bytes() == b"png"
+    assert seen["out_dir"] != tmp_path / "r"           # written into the staging directory, swapped in
+
+
+def test_help_explains_sections_paper_and_out(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        reproduce.main(["--help"])
+    assert exit_info.value.code == 0
+    text = capsys.readouterr().out
+    for name, *_ in reproduce.SECTIONS:
+        assert f"\n  {name} " in text, name
+    assert "\n  paper " in text and "reproduction of the paper" in text
+    assert "default: report/" in text and "--out /tmp/try" in text
+    assert text.count("\n  robustness ") == 1
+
+
+# ---------------------------------------------------------------- render inputs
+def _render(tmp_path, results, capsys, npz: bytes | None = None, strict: bool = True) -> str:
+    from study import render
+
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(results))
+    if npz is not None:
+        (tmp_path / "timeseries.npz").write_bytes(npz)
+    argv = ["--results", str(path), "--out", str(tmp_path / "page"), "--no-replay"]
+    assert render.main(argv + ([] if strict else ["--allow-incomplete"])) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    assert not (tmp_path / "page" / "index.html").exists()
+    return _one_line(err)
+
+
+def test_render_refuses_a_list(tmp_path, capsys):
+    assert "results.json: the top level is a list" in _render(tmp_path, [1, 2], capsys)
+
+
+def test_render_refuses_a_truncated_time_series(tmp_path, capsys):
+    from study.figures import save_timeseries
+
+    save_timeseries(tmp_path / "full.npz", {"fig5_depth_steps": {"proposed": {"t": [0.0, 1.0], "depth": [0.0, 1.0]}}})
+    truncated = (tmp_path / "full.npz").read_bytes()[:100]
+    line = _render(tmp_path, {"scenarios": {"paper": {}}}, capsys, npz=truncated, strict=False)
+    assert "timeseries.npz: unreadable time series (BadZipFile" in line
+
+
+def test_render_refuses_a_metric_that_is_text(tmp_path, capsys):
+    results = {"scenarios": {"paper": {"fig5_depth_steps": {"proposed": {"iae": "oops"}}}}}
+    line = _render(tmp_path, results, capsys, strict=False)
+    assert "scenarios.paper.fig5_depth_steps.proposed.iae is 'oops', not a number" in line
+
+
+def test_render_lists_missing_sections_on_one_line(tmp_path, capsys):
+    line = _render(tmp_path, {"linearization": {}}, capsys)
+    assert "the report is incomplete" in line and "no 'synthesis' section" in line
+
+
+def test_render_refuses_a_section_of_the_wrong_type(tmp_path, capsys):
+    assert "section 'scenarios' is a list" in _render(tmp_path, {"scenarios": []}, capsys, strict=False)
+
+
+# ---------------------------------------------------------------- signals
+def _start(out: Path, token: str) -> subprocess.Popen:
+    env = dict(os.environ, AURV_TEST_TOKEN=token, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "study.reproduce", "--quick", "--only", "scenarios",
+                             "--no-render", "--out", str(out)], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _complete_new_set(out: Path) -> bool:
+    names = sorted(p.name for p in out.iterdir())
+    if names != ["results.json", "timeseries.npz", "timeseries_realistic.npz"]:
+        return False
+    results = json.loads((out / "results.json").read_text())
+    from study.figures import load_timeseries
+
+    load_timeseries(out / "timeseries.npz")
+    load_timeseries(out / "timeseries_realistic.npz")
+    return results["environment"]["complete"] is True and set(results["scenarios"]) == {"paper", "realistic"}
+
+
+@pytest.mark.parametrize("signum, after_s", [
+    (signal.SIGTERM, 0.3),        # while importing
+    (signal.SIGTERM, 4.0),        # inside the scenario worker pool
+    (signal.SIGINT, 4.0),
+    (signal.SIGKILL, 4.0),        # no handler runs: the staging directory is left, the old set is not touched
+])
+def test_killed_run_keeps_the_old_set_and_leaves_no_process(tmp_path, signum, after_s):
+    out = tmp_path / "report"
+    before = _old_report(out)
+    token = uuid.uuid4().hex
+    process = _start(out, token)
+    time.sleep(after_s)
+    os.kill(process.pid, signum)
+    stdout, stderr = process.communicate(timeout=60)
+    assert _wait_gone(token) == [], "a process outlived the command"
+    if _snapshot(out) != before:                         # the run finished first: the new set, complete
+        assert _complete_new_set(out), sorted(_snapshot(out))
+        return
+    if signum == signal.SIGKILL:
+        assert process.returncode == -signal.SIGKILL
+    else:
+        assert process.returncode == 128 + signum, stderr
+        line = _one_line(stderr)
+        assert f"interrupted ({signal.Signals(signum).name})" in line
+        assert ("kept as it was" in line) or ("while starting: nothing written" in line)
+        assert "Traceback" not in stderr
+        assert _siblings(out) == []
