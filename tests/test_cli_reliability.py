@@ -273,3 +273,47 @@ def test_killed_run_keeps_the_old_set_and_leaves_no_process(tmp_path, signum, af
         assert ("kept as it was" in line) or ("while starting: nothing written" in line)
         assert "Traceback" not in stderr
         assert _siblings(out) == []
+
+
+# ---------------------------------------------------------------- worker pools
+_POOL_SCRIPT = """
+import os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from aurv_drake.monte_carlo import init_worker
+
+pool = ProcessPoolExecutor(2, mp_context=get_context("fork"), initializer=init_worker, initargs=(os.getpid(),))
+futures = [pool.submit(time.sleep, 60) for _ in range(2)]
+time.sleep(0.5)
+print(" ".join(str(pid) for pid in pool._processes), flush=True)
+time.sleep(60)
+"""
+
+
+@pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM])
+def test_pool_workers_do_not_outlive_a_killed_parent(signum):
+    """The Monte Carlo / sensitivity / scenario pools: workers die with their parent, even on SIGKILL."""
+    token = uuid.uuid4().hex
+    parent = subprocess.Popen([sys.executable, "-c", _POOL_SCRIPT], cwd=REPO, stdout=subprocess.PIPE, text=True,
+                              env=dict(os.environ, AURV_TEST_TOKEN=token), start_new_session=True)
+    workers = [int(pid) for pid in parent.stdout.readline().split()]
+    assert len(workers) == 2 and set(_processes_with(token)) == {parent.pid, *workers}
+    os.kill(parent.pid, signum)
+    parent.wait(timeout=30)
+    parent.stdout.close()
+    assert _wait_gone(token) == []
+
+
+def test_stop_executor_does_not_wait_for_running_pieces():
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from aurv_drake.monte_carlo import init_worker, stop_executor
+
+    pool = ProcessPoolExecutor(2, mp_context=get_context("fork"), initializer=init_worker, initargs=(os.getpid(),))
+    futures = [pool.submit(time.sleep, 60) for _ in range(3)]
+    time.sleep(0.3)
+    processes = list(pool._processes.values())
+    stop_executor(pool)
+    assert all(not p.is_alive() for p in processes)
+    assert all(f.cancelled() or f.done() for f in futures[2:])
