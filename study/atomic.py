@@ -103,7 +103,8 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-#: Files a study output directory may hold (anything else means: not ours, do not replace it).
+#: Suffixes of the files the study writes; a previous run's files with them are replaced by the new set,
+#: anything else in the output directory (notes, dot files, directories) is carried over.
 _OUTPUT_SUFFIXES = (".json", ".npz", ".png", ".svg", ".html", ".ipynb")
 
 
@@ -129,11 +130,10 @@ class StagedDirectory:
         if self.target.exists() and not self.target.is_dir():
             raise OutputError(f"--out {text}: exists and is not a directory")
         if self.target.is_dir():
-            foreign = [p.name for p in self.target.iterdir()
-                       if p.is_dir() or (p.suffix not in _OUTPUT_SUFFIXES and not p.name.startswith("."))]
-            if foreign and not (self.target / "results.json").exists():
+            entries = sorted(p.name for p in self.target.iterdir())
+            if entries and not (self.target / "results.json").exists():
                 raise OutputError(f"--out {text}: not empty and not a study output directory "
-                                  f"(holds {foreign[0]!r}); choose a new or empty directory")
+                                  f"(holds {entries[0]!r}, no results.json); choose a new or empty directory")
         parent = self.target.parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
@@ -159,6 +159,7 @@ class StagedDirectory:
         blocked = {signal.SIGINT, signal.SIGTERM}
         old = signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
         try:
+            self._keep_foreign_files()
             if not self.target.exists():
                 os.rename(self.path, self.target)
             elif not _exchange(self.path, self.target):
@@ -170,6 +171,18 @@ class StagedDirectory:
             shutil.rmtree(self.path, ignore_errors=True)     # the previous directory, now staged aside
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+    def _keep_foreign_files(self) -> None:
+        """Copy what the study never writes (other files, directories, dot files) into the new directory."""
+        if not self.target.is_dir():
+            return
+        for entry in self.target.iterdir():
+            if (self.path / entry.name).exists():
+                continue
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.copytree(entry, self.path / entry.name, symlinks=True)
+            elif entry.suffix not in _OUTPUT_SUFFIXES or entry.name.startswith("."):
+                shutil.copy2(entry, self.path / entry.name, follow_symlinks=False)
 
     def discard(self) -> None:
         shutil.rmtree(self.path, ignore_errors=True)

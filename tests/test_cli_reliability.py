@@ -99,6 +99,18 @@ def test_a_run_replaces_the_previous_set_completely(tmp_path):
     assert _siblings(out) == []
 
 
+def test_files_the_study_does_not_write_are_kept(tmp_path):
+    out = tmp_path / "report"
+    _old_report(out)
+    (out / "NOTES.txt").write_text("mine")
+    (out / ".gitattributes").write_text("*.png binary\n")
+    (out / "extra").mkdir()
+    (out / "extra" / "a.png").write_bytes(b"kept")
+    assert reproduce.main(["--only", "linearization", "--no-render", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == [".gitattributes", "NOTES.txt", "extra", "results.json"]
+    assert (out / "extra" / "a.png").read_bytes() == b"kept" and (out / "NOTES.txt").read_text() == "mine"
+
+
 def test_disk_full_keeps_the_previous_report(tmp_path, monkeypatch, capsys):
     out = tmp_path / "report"
     before = _old_report(out)
