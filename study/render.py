@@ -1527,15 +1527,19 @@ def _write_replay(report: ReportData) -> Path | None:
         return None
     position, attitude = track(main_run)
     title = "Fig. 9a replay: 3D circle" + (" (SYNTHETIC TEST DATA)" if report.synthetic else "")
-    import logging
     import os
 
     target = report.out_dir / REPLAY_FILE
     tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}.html")
-    drake_log = logging.getLogger("drake")
-    level = drake_log.level
-    drake_log.setLevel(logging.WARNING)       # "Meshcat listening for connections at ...": a local server
-    try:                                      # used only to record the replay; nothing to connect to
+    # "Meshcat listening for connections at ...": the local server only records the replay, there is
+    # nothing to connect to.  Drake's C++ log level (spdlog) is set directly: a Python setLevel on the
+    # "drake" logger does not always reach it.
+    try:
+        from pydrake.common import _set_log_level
+    except ImportError:     # pragma: no cover - another Drake version
+        _set_log_level = None
+    level = _set_log_level("warn") if _set_log_level else None
+    try:
         write_replay(main_run["t"], position, attitude, path_xyz, tmp,
                      label="proposed", others=others, title=title,
                      colours={c: s["color"] for c, s in CONTROLLER_STYLES.items() if s.get("color")})
@@ -1544,7 +1548,8 @@ def _write_replay(report: ReportData) -> Path | None:
         tmp.unlink(missing_ok=True)
         raise
     finally:
-        drake_log.setLevel(level)
+        if level is not None:
+            _set_log_level(level)
     return target
 
 

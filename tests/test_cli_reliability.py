@@ -329,3 +329,15 @@ def test_stop_executor_does_not_wait_for_running_pieces():
     stop_executor(pool)
     assert all(not p.is_alive() for p in processes)
     assert all(f.cancelled() or f.done() for f in futures[2:])
+
+
+def test_replay_writes_quietly_and_atomically(tmp_path):
+    """No "INFO:drake:Meshcat listening ..." line (nor anything else) on the terminal."""
+    script = ("import sys; from study.render import ReportData, _write_replay; "
+              f"r = ReportData.load({str(REPO / 'report' / 'results.json')!r}, None, sys.argv[1], strict=False); "
+              "print(_write_replay(r).name)")
+    result = subprocess.run([sys.executable, "-c", script, str(tmp_path)], cwd=REPO, capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == "replay_fig9.html" and result.stderr == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["replay_fig9.html"]
