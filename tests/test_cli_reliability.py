@@ -341,3 +341,37 @@ def test_replay_writes_quietly_and_atomically(tmp_path):
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == "replay_fig9.html" and result.stderr == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == ["replay_fig9.html"]
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
+def test_kills_around_the_swap_leave_the_old_or_the_new_set(tmp_path, signum):
+    """A short run (``--only linearization``: imports, one section, the writes, the swap) killed at
+    several points: the output directory is always the previous complete set or the new one."""
+    token = uuid.uuid4().hex
+    env = dict(os.environ, AURV_TEST_TOKEN=token, PYTHONUNBUFFERED="1")
+    outcomes = set()
+    for index, after_s in enumerate((0.05, 0.15, 0.25, 0.3, 0.35, 0.4, 0.45, 0.55)):
+        out = tmp_path / f"report{index}"
+        before = _old_report(out)
+        process = subprocess.Popen([sys.executable, "-m", "study.reproduce", "--only", "linearization",
+                                    "--no-render", "--out", str(out)], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, text=True, start_new_session=True)
+        try:
+            process.wait(timeout=after_s)
+        except subprocess.TimeoutExpired:
+            os.kill(process.pid, signum)
+        _, stderr = process.communicate(timeout=30)
+        assert "Traceback" not in stderr, stderr
+        now = _snapshot(out)
+        if now == before:
+            outcomes.add("old")
+            if signum == signal.SIGTERM and process.returncode != 0:
+                assert process.returncode == 143 and len(stderr.strip().splitlines()) == 1, stderr
+        else:
+            results = json.loads(now["results.json"])
+            assert sorted(now) == ["results.json"] and results["environment"]["complete"] is True
+            assert set(results) == {"linearization", "environment"}
+            outcomes.add("new")
+    assert _wait_gone(token) == []
+    assert outcomes      # which points fall where depends on the machine; every one is old or new
+    assert all(not p.name.startswith(".") or signum == signal.SIGKILL for p in tmp_path.iterdir())
