@@ -319,6 +319,26 @@ def layout_graph(graph: DiagramGraph, roots: Sequence[str] | None = None,
         def __init__(self, w, h):
             self.w, self.h, self.xy = w, h, (0.0, 0.0)
 
+    # grandalf keeps vertices and edges in Python sets in places (connected components, poset
+    # algebra); with the default id()-based hash their iteration order depends on memory
+    # addresses, i.e. on the machine.  A hash from the creation index makes the layout a
+    # function of the graph alone.
+    class _Vertex(Vertex):
+        def __init__(self, data, index):
+            super().__init__(data)
+            self._index = index
+
+        def __hash__(self):
+            return self._index
+
+    class _Edge(Edge):
+        def __init__(self, x, y, index):
+            super().__init__(x, y)
+            self._index = index
+
+        def __hash__(self):
+            return self._index
+
     for node in graph.nodes.values():
         _size_node(node)
     roots = list(roots) if roots is not None else _default_roots(graph)
@@ -333,8 +353,8 @@ def layout_graph(graph: DiagramGraph, roots: Sequence[str] | None = None,
     back = _feedback_edges(graph, roots, plants)
 
     vertices = {}
-    for name, node in graph.nodes.items():
-        vertex = Vertex(name)
+    for index, (name, node) in enumerate(graph.nodes.items()):
+        vertex = _Vertex(name, index)
         # grandalf stacks layers vertically: swap width and height for a
         # left-to-right drawing and transpose the result below.
         vertex.view = _View(node.height, node.width)
@@ -344,7 +364,7 @@ def layout_graph(graph: DiagramGraph, roots: Sequence[str] | None = None,
         pair = (e.source, e.destination)
         if e.source != e.destination and pair not in pairs and pair[::-1] not in pairs:
             pairs.append(pair)
-    edge_objects = {pair: Edge(vertices[pair[0]], vertices[pair[1]]) for pair in pairs}
+    edge_objects = {pair: _Edge(vertices[pair[0]], vertices[pair[1]], index) for index, pair in enumerate(pairs)}
     layout = Graph(list(vertices.values()), list(edge_objects.values()))
 
     offset = 0.0

@@ -241,7 +241,7 @@ def timeseries_from_runs(runs: Mapping[str, Mapping[str, object]], *, rate_hz: f
     runs : mapping
         ``{scenario: {controller: result}}`` where a result has ``.time``
         and ``.series`` (e.g. :class:`aurv_drake.simulation.SimulationResult`,
-        from :func:`aurv_drake.simulation.scenario_runs`).  Failed runs
+        from :func:`study.scenario_runs.scenario_runs`).  Failed runs
         (exceptions) are left out: they are recorded in results.json, never
         drawn.
     rate_hz : float, optional

@@ -273,6 +273,7 @@ def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluatio
     lower = np.log([p.lo for p in space])
     upper = np.log([p.hi for p in space])
     cache: dict[tuple, float] = {}
+    evaluated: dict[tuple, np.ndarray] = {}     # the exact point behind each (rounded) cache key
 
     def values_of(z):
         return {p.name: float(math.exp(zi)) for p, zi in zip(space, z)}
@@ -284,6 +285,7 @@ def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluatio
             if len(cache) >= evaluations:
                 raise _BudgetSpent
             cache[key] = evaluate(controller, plane, values_of(z), fins)
+            evaluated[key] = z
             if log:
                 log(f"[{controller} {plane} {len(cache):3d}] J = {cache[key]:.6g}")
         return cache[key]
@@ -324,7 +326,8 @@ def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluatio
             pass
     for key, j in cache.items():       # the budget may end inside a Nelder-Mead run
         if j < best_j:
-            best_z, best_j = np.asarray(key), j
+            best_z, best_j = evaluated[key], j
+    best_z = evaluated[tuple(np.round(np.clip(best_z, lower, upper), 9))]   # the point that was evaluated
     return {"evaluations": len(cache), "objective": float(best_j), "start_objective": float(start_j),
             "parameters": values_of(best_z), "seed": int(seed)}
 

@@ -163,3 +163,12 @@ def test_claim_sensitivity_names_the_flipping_choice():
     # The two bases disagree: the condition itself flips the verdict.
     split = ["reproduced" if p.condition == "paper" else "not reproduced" for p in points]
     assert "the condition (paper vs realistic)" in sensitivity.claim_sensitivity(points, split)["flipping_choices"]
+
+
+def test_frozen_parameters_reproduce_their_recorded_objective():
+    """The frozen parameters are the evaluated point itself (not a rounded copy): same objective, exactly."""
+    frozen = tuning.load_frozen()
+    for condition, controller, plane in (("paper", "paper_gain", "vertical"), ("realistic", "proposed", "horizontal")):
+        record = frozen[str(tuning.SEEDS[0])][condition][controller][plane]
+        now = tuning.evaluate(controller, plane, record["parameters"], CONDITIONS[condition].fins)
+        assert now == pytest.approx(record["objective"], rel=1e-12, abs=0.0)

@@ -134,3 +134,27 @@ def test_mission_diagram(tmp_path):
     assert feedback_sources == {"vehicle"}          # the plant closes every loop
     svg = draw_diagram(diagram, tmp_path / "fig3.svg", show_types=False).read_text()
     assert "vertical_controller" in svg and "BlockSystem" not in svg
+
+
+def test_fig3_layout_does_not_depend_on_the_process(tmp_path):
+    """The same SVG in this process and in one with another hash seed and memory layout (issue 13)."""
+    import hashlib
+    import os
+    import subprocess
+    import sys
+
+    script = (
+        "import sys, hashlib; from pathlib import Path\n"
+        "from aurv_drake.diagrams import MakeCircle3DDiagram, gain_controllers\n"
+        "from aurv_drake.simulation import proposed_gains\n"
+        "from study.diagram_figure import draw_diagram\n"
+        "d = MakeCircle3DDiagram(controller=gain_controllers(proposed_gains()))[0]\n"
+        "print(hashlib.sha256(draw_diagram(d, Path(sys.argv[1]), show_types=False).read_bytes()).hexdigest())\n")
+    digests = []
+    for seed in ("0", "12345"):
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        out = subprocess.run([sys.executable, "-c", script, str(tmp_path / f"fig3_{seed}.svg")], env=env,
+                             capture_output=True, text=True, check=True)
+        digests.append(out.stdout.strip().splitlines()[-1])
+    assert digests[0] == digests[1]
+    assert len(digests[0]) == 64
