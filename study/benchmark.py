@@ -11,7 +11,11 @@ Keys (seconds, median of the stated number of runs):
   path, complete :func:`aurv_drake.simulation.simulate` calls
   (:func:`study.bench.mission.time_mission_3d`), >= 5 runs;
 * ``monte_carlo_1000_seconds``: 1,000 circle missions of 600 s over seeded
-  draws of every hydrodynamic coefficient (batch numpy path), >= 3 runs;
+  draws of every hydrodynamic coefficient (batch numpy path), >= 3 runs.  A
+  different workload from the study's Monte Carlo: one state-feedback
+  controller at one uncertainty level, where the study runs five controllers
+  (ANFSMC among them, about ten times slower per draw) at two levels and two
+  missions (``results.json`` ``robustness.timings_s.monte_carlo``);
 * ``sdp_drake_seconds``, ``sdp_cvxpy_seconds``: the optimal robust LMI of the
   vertical plane (build + Clarabel solve) on each stack, >= 15 runs;
 * ``sdp_cvxpy_over_drake``: their ratio (> 1: the Drake stack is faster).
