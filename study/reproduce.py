@@ -476,6 +476,17 @@ def _raise_interrupted(signum, frame):
     raise Interrupted(signum)
 
 
+def _interrupt_in(error: BaseException | None) -> "Interrupted | None":
+    """The :class:`Interrupted` in ``error``'s chain of causes and contexts, if any."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, Interrupted):
+            return error
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return None
+
+
 def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> dict:
     """Run the selected sections, write ``results.json`` and render the report.
 
@@ -531,6 +542,12 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
     except BaseException as error:
         if not staged.committed:
             staged.discard()
+        # A signal that lands inside an import surfaces as ImportError("initialization failed")
+        # chained to our Interrupted: it is still the interruption.
+        interrupt = _interrupt_in(error)
+        if interrupt is not None and interrupt is not error:
+            interrupt.committed, interrupt.existed = staged.committed, existed
+            raise interrupt from None
         if isinstance(error, Interrupted):
             error.committed = staged.committed
             error.existed = existed

@@ -328,6 +328,11 @@ def test_stop_executor_does_not_wait_for_running_pieces():
     processes = list(pool._processes.values())
     stop_executor(pool)
     assert all(not p.is_alive() for p in processes)
+    # The queued piece is cancelled, or failed by the executor once its workers are gone: either way it
+    # settles without running its 60 s (the executor's own thread marks it, so allow it a moment).
+    from concurrent.futures import wait
+
+    wait(futures[2:], timeout=20)
     assert all(f.cancelled() or f.done() for f in futures[2:])
 
 
