@@ -130,10 +130,14 @@ class StagedDirectory:
         if self.target.exists() and not self.target.is_dir():
             raise OutputError(f"--out {text}: exists and is not a directory")
         if self.target.is_dir():
-            entries = sorted(p.name for p in self.target.iterdir())
-            if entries and not (self.target / "results.json").exists():
+            # A directory of plain files (a log, notes) is fine: they are carried over into the new set.
+            # One with sub-directories and no results.json (a source tree, a home directory) is never
+            # swapped out.
+            folders = sorted(p.name for p in self.target.iterdir() if p.is_dir())
+            if folders and not (self.target / "results.json").exists():
                 raise OutputError(f"--out {text}: not empty and not a study output directory "
-                                  f"(holds {entries[0]!r}, no results.json); choose a new or empty directory")
+                                  f"(holds the folder {folders[0]!r}, no results.json); choose a new or empty "
+                                  "directory")
         parent = self.target.parent
         try:
             parent.mkdir(parents=True, exist_ok=True)

@@ -88,6 +88,16 @@ def test_bad_out_is_one_line_exit_2(value, message, capsys):
     assert "Traceback" not in captured.err
 
 
+def test_a_directory_of_plain_files_is_accepted_and_they_are_kept(tmp_path):
+    """E.g. a log written into the output directory by the caller; a folder of folders is refused (above)."""
+    out = tmp_path / "try"
+    out.mkdir()
+    (out / "log").write_text("caller's log\n")
+    assert reproduce.main(["--only", "linearization", "--no-render", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["log", "results.json"]
+    assert (out / "log").read_text() == "caller's log\n"
+
+
 def test_a_run_replaces_the_previous_set_completely(tmp_path):
     out = tmp_path / "report"
     _old_report(out)
