@@ -292,6 +292,11 @@ class Panel:
     signal: str = ""
     reference: str = ""
     scale: float = 1.0
+    #: > 0: the y-axis shows t >= focus_after_s (the tracking part) and an inset the first
+    #: 2 * focus_after_s seconds at full scale (the start sets the scale otherwise).
+    focus_after_s: float = 0.0
+    #: Our addition, not a panel of the paper (said in its title).
+    ours: bool = False
 
     def needs(self) -> tuple[str, ...]:
         if self.kind == "time":
@@ -324,12 +329,14 @@ class FigureSpec:
 #: Every figure draws every controller of the study (one colour each, :data:`CONTROLLER_STYLES`).
 _ALL = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
 _BOTH = _ALL
-_VERTICAL_PANELS = lambda a, b, c, d: (  # noqa: E731
+_VERTICAL_PANELS = lambda a, b, c, d, focus=0.0: (  # noqa: E731
     Panel("a", a, "time", "depth z [m]", "depth", "desired_depth"),
-    Panel("b", b, "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG),
-    Panel("c", c, "time", "pitch rate q [deg/s]", "pitch_rate", scale=_DEG),
+    Panel("b", b, "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG, focus_after_s=focus),
+    Panel("c", c, "time", "pitch rate q [deg/s]", "pitch_rate", scale=_DEG, focus_after_s=focus),
     Panel("d", d, "time", "depth error z - z_D [m]", "depth_error"),
 )
+#: Seconds of the Fig. 6 start (the dive from the surface) left out of the y-scale of panels b and c.
+FIG6_FOCUS_S = 40.0
 
 #: The paper's Figs. 5-9 (captions and panel titles as printed).
 FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
@@ -338,7 +345,7 @@ FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
                _BOTH),
     FigureSpec(6, "fig6_depth_sine", "Path Following in Vertical Plane for ±{p}% Uncertainty.",
                _VERTICAL_PANELS("Tracking of Desired Sine Wave", "Control Input for a Sine wave",
-                                "Pitch Rate for a Sine Wave", "Error Signal for a Sine wave"),
+                                "Pitch Rate for a Sine Wave", "Error Signal for a Sine wave", FIG6_FOCUS_S),
                _ALL, compares_anfsmc=True),
     FigureSpec(7, "fig7_yaw_steps", "Control of yaw for ±{p}% uncertainty.", (
         Panel("a", "Tracking of Desired Yaw", "time", "yaw ψ [deg]", "heading", "desired_heading", _DEG),
@@ -357,6 +364,7 @@ FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
         Panel("a", "3D Plane Path Following", "xyz"),
         Panel("b", "Rudder Angle", "time", "rudder angle δr [deg]", "rudder_angle", scale=_DEG),
         Panel("c", "Stern Angle", "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG),
+        Panel("d", "Depth", "time", "depth z [m]", "depth", "desired_depth", ours=True),
     ), _ALL, compares_anfsmc=True),
 )}
 
@@ -381,7 +389,21 @@ def missing_signals(series: Mapping, figure: str) -> list[str]:
 
 def _style(controller: str) -> dict:
     style = CONTROLLER_STYLES.get(controller, {"label": controller, "color": None, "linestyle": "-"})
-    return dict(style, linewidth=1.3)
+    return dict(style, linewidth=1.4)
+
+
+#: Font sizes [pt] of the report's figures.  The panels are drawn at about the size they are shown
+#: (a half-width panel of the 1,400 px page is shown ~1.3 px per pt), so 8 pt is ~10 px on screen.
+FONT_SIZES = {"font.size": 9.0, "axes.titlesize": 9.5, "axes.labelsize": 9.0, "xtick.labelsize": 8.5,
+              "ytick.labelsize": 8.5, "legend.fontsize": 8.0}
+#: Size of a half-width panel [in] (shown ~570 px wide on the 1,400 px page).
+PANEL_SIZE = (6.0, 3.4)
+#: Draw order of the controllers: the chattering ANFSMC first (underneath), ours last (on top).
+_DRAW_ORDER = ("anfsmc", "lqr", "paper_gain", "proposed_corrected", "proposed")
+
+
+def _draw_order(controllers: Sequence[str]) -> list[str]:
+    return sorted(controllers, key=lambda c: _DRAW_ORDER.index(c) if c in _DRAW_ORDER else -1)
 
 
 def _desired_path(runs: Mapping, controllers: Sequence[str], three_d: bool):
@@ -398,13 +420,144 @@ def _desired_path(runs: Mapping, controllers: Sequence[str], three_d: bool):
     return None
 
 
-def panel_figure(series: Mapping, figure: str, letter: str, *, size=(5.2, 3.1), dpi: int = 110,
+def _reached(desired, runs: Mapping, present: Sequence[str]):
+    """The part of the desired plan-view path the vehicles reached (up to the path point nearest
+    to the farthest vehicle end), so the axes are not set by path the runs never got to."""
+    x, y = np.asarray(desired[0], dtype=float), np.asarray(desired[1], dtype=float)
+    last = 0
+    for controller in present:
+        run = runs[controller]
+        end = np.array([run["x"][-1], run["y"][-1]])
+        last = max(last, int(np.argmin(np.hypot(x - end[0], y - end[1]))))
+    last = min(x.size, last + 2)
+    return x[:last], y[:last]
+
+
+def _time_panel(axes, runs, present, panel) -> None:
+    if panel.reference:
+        for controller in present:
+            if panel.reference in runs[controller]:
+                run = runs[controller]
+                axes.plot(run["t"], panel.scale * np.asarray(run[panel.reference]), zorder=5, **_REFERENCE_STYLE)
+                break
+    for controller in _draw_order(present):
+        run = runs[controller]
+        if panel.signal in run:
+            style = _style(controller)
+            if controller == "anfsmc":      # chatters: thin and translucent, under the others
+                style.update(linewidth=0.9, alpha=0.75)
+            axes.plot(run["t"], panel.scale * np.asarray(run[panel.signal]), **style)
+    axes.set_xlabel("time t [s]")
+    axes.set_ylabel(panel.ylabel)
+    if panel.signal.endswith("error"):
+        axes.axhline(0.0, color="0.6", linewidth=0.6)
+    if panel.focus_after_s > 0:
+        _focus(axes, runs, present, panel)
+
+
+def _focus(axes, runs, present, panel) -> None:
+    """y-limits from t >= focus_after_s; an inset with the start at full scale."""
+    later = [panel.scale * np.asarray(runs[c][panel.signal])[np.asarray(runs[c]["t"]) >= panel.focus_after_s]
+             for c in present if panel.signal in runs[c]]
+    later = np.concatenate([v for v in later if v.size]) if later else np.array([])
+    if later.size:
+        low, high = float(np.min(later)), float(np.max(later))
+        pad = 0.15 * max(high - low, 1e-6)
+        axes.set_ylim(low - pad, high + pad)
+    inset = axes.inset_axes((0.60, 0.50, 0.38, 0.34))
+    for controller in _draw_order(present):
+        run = runs[controller]
+        if panel.signal in run:
+            t = np.asarray(run["t"])
+            keep = t <= 2 * panel.focus_after_s
+            style = _style(controller)
+            style.update(linewidth=0.9, label=None)
+            inset.plot(t[keep], panel.scale * np.asarray(run[panel.signal])[keep], **style)
+    inset.set_title(f"first {2 * panel.focus_after_s:g} s, full scale", fontsize=8, pad=2)
+    inset.tick_params(labelsize=8)
+    inset.grid(True, linewidth=0.3, alpha=0.5)
+
+
+def _xy_panel(fig, axes, runs, present) -> None:
+    desired = _desired_path(runs, present, three_d=False)
+    for controller in _draw_order(present):
+        run = runs[controller]
+        axes.plot(run["x"], run["y"], **_style(controller))
+    if desired is not None:
+        dx, dy = _reached(desired, runs, present)
+        axes.plot(dx, dy, zorder=5, **dict(_REFERENCE_STYLE, linewidth=1.4, linestyle="--"))
+    _start_end_markers(axes, runs, present)
+    axes.set_xlabel("x (north) [m]")
+    axes.set_ylabel("y (east) [m]")
+    axes.set_aspect("equal", adjustable="datalim")
+    # Inset: the approach (the first tenth of the run), where the tracks differ.
+    first = [c for c in present if np.asarray(runs[c]["t"]).size > 2]
+    if not first:
+        return
+    xs, ys = [], []
+    for controller in first:
+        run = runs[controller]
+        n = max(3, np.asarray(run["t"]).size // 10)
+        xs.append(np.asarray(run["x"])[:n])
+        ys.append(np.asarray(run["y"])[:n])
+    xs, ys = np.concatenate(xs), np.concatenate(ys)
+    span = max(float(np.ptp(xs)), float(np.ptp(ys)), 1.0)
+    cx, cy = 0.5 * (xs.min() + xs.max()), 0.5 * (ys.min() + ys.max())
+    inset = axes.inset_axes((0.52, 0.06, 0.45, 0.45))
+    for controller in _draw_order(present):
+        run = runs[controller]
+        inset.plot(run["x"], run["y"], **dict(_style(controller), label=None))
+    if desired is not None:
+        inset.plot(desired[0], desired[1], zorder=5, **dict(_REFERENCE_STYLE, label=None, linestyle="--"))
+    _start_end_markers(inset, runs, present, legend=False)
+    inset.set_xlim(cx - 0.6 * span, cx + 0.6 * span)
+    inset.set_ylim(cy - 0.6 * span, cy + 0.6 * span)
+    inset.set_aspect("equal", adjustable="box")
+    inset.set_title("approach (zoom)", fontsize=8, pad=2)
+    inset.tick_params(labelsize=8)
+    inset.grid(True, linewidth=0.3, alpha=0.5)
+
+
+def _start_end_markers(axes, runs, present, legend: bool = True) -> None:
+    for controller in present:
+        run = runs[controller]
+        colour = _style(controller)["color"]
+        axes.plot(run["x"][0], run["y"][0], "o", color=colour, markersize=5, markerfacecolor="white", zorder=6)
+        axes.plot(run["x"][-1], run["y"][-1], "s", color=colour, markersize=4.5, zorder=6)
+    if legend:
+        axes.plot([], [], "o", color="0.3", markerfacecolor="white", markersize=5, label="start")
+        axes.plot([], [], "s", color="0.3", markersize=4.5, label="end")
+
+
+def _xyz_panel(axes, runs, present) -> None:
+    axes.computed_zorder = False          # draw order decides: the desired path goes on top
+    desired = _desired_path(runs, present, three_d=True)
+    for controller in _draw_order(present):
+        run = runs[controller]
+        axes.plot(run["x"], run["y"], run["depth"], **_style(controller))
+    if desired is not None:
+        depth = desired[2] if desired[2] is not None else np.zeros_like(desired[0])
+        axes.plot(desired[0], desired[1], depth, **dict(_REFERENCE_STYLE, linewidth=1.6, linestyle="--"))
+    axes.set_xlabel("x (north) [m]")
+    axes.set_ylabel("y (east) [m]")
+    axes.set_zlabel("depth z [m]")
+    # Depth varies by centimetres while the circle spans 200 m: show at
+    # least MIN_DEPTH_SPAN of the horizontal extent so small depth errors
+    # are not blown up to the full box height (panel d shows depth against time).
+    low, high = axes.get_zlim()
+    spans = [np.ptp(np.asarray(runs[c]["x"])) for c in present] + [np.ptp(np.asarray(runs[c]["y"])) for c in present]
+    span = max(high - low, MIN_DEPTH_SPAN * max(spans))
+    middle = 0.5 * (low + high)
+    axes.set_zlim(middle + span / 2, middle - span / 2)   # inverted: depth grows downwards
+
+
+def panel_figure(series: Mapping, figure: str, letter: str, *, size=PANEL_SIZE, dpi: int = 110,
                  title_note: str = ""):
     """A matplotlib Figure of one panel (``figure`` e.g. ``"fig5"``, ``letter`` ``"a"``).
 
     Controllers absent from ``series`` are skipped; raises ``KeyError`` if
     the scenario or every controller is absent.  ``title_note`` is appended
-    to the panel title (e.g. the study condition).
+    to the panel title (e.g. the study condition).  Fonts: :data:`FONT_SIZES`.
     """
     spec = FIGURES[figure]
     panel = next((p for p in spec.panels if p.letter == letter), None)
@@ -416,61 +569,34 @@ def panel_figure(series: Mapping, figure: str, letter: str, *, size=(5.2, 3.1), 
     present = [c for c in spec.controllers if c in runs]
     if not present:
         raise KeyError(f"no controller of {spec.controllers} in the {spec.scenario!r} series")
-    if panel.kind == "xyz":
-        fig = plt.figure(figsize=(size[0], size[1] * 1.5), dpi=dpi)
-        axes = fig.add_subplot(projection="3d")
-    else:
-        fig, axes = plt.subplots(figsize=size, dpi=dpi)
-    if panel.kind == "time":
-        if panel.reference:
-            for controller in present:
-                if panel.reference in runs[controller]:
-                    run = runs[controller]
-                    axes.plot(run["t"], panel.scale * np.asarray(run[panel.reference]), **_REFERENCE_STYLE)
-                    break
-        for controller in present:
-            run = runs[controller]
-            if panel.signal in run:
-                axes.plot(run["t"], panel.scale * np.asarray(run[panel.signal]), **_style(controller))
-        axes.set_xlabel("time t [s]")
-        axes.set_ylabel(panel.ylabel)
-        if panel.signal.endswith("error"):
-            axes.axhline(0.0, color="0.6", linewidth=0.6)
-    elif panel.kind == "xy":
-        desired = _desired_path(runs, present, three_d=False)
-        if desired is not None:
-            axes.plot(desired[0], desired[1], **_REFERENCE_STYLE)
-        for controller in present:
-            run = runs[controller]
-            axes.plot(run["x"], run["y"], **_style(controller))
-            axes.plot(run["x"][0], run["y"][0], "o", color=_style(controller)["color"], markersize=3)
-        axes.set_xlabel("x (north) [m]")
-        axes.set_ylabel("y (east) [m]")
-        axes.set_aspect("equal", adjustable="datalim")
-    else:
-        desired = _desired_path(runs, present, three_d=True)
-        if desired is not None:
-            depth = desired[2] if desired[2] is not None else np.zeros_like(desired[0])
-            axes.plot(desired[0], desired[1], depth, **_REFERENCE_STYLE)
-        for controller in present:
-            run = runs[controller]
-            axes.plot(run["x"], run["y"], run["depth"], **_style(controller))
-        axes.set_xlabel("x (north) [m]")
-        axes.set_ylabel("y (east) [m]")
-        axes.set_zlabel("depth z [m]")
-        # Depth varies by centimetres while the circle spans 200 m: show at
-        # least MIN_DEPTH_SPAN of the horizontal extent so small depth errors
-        # are not blown up to the full box height.
-        low, high = axes.get_zlim()
-        spans = [np.ptp(np.asarray(runs[c]["x"])) for c in present] + [np.ptp(np.asarray(runs[c]["y"])) for c in present]
-        span = max(high - low, MIN_DEPTH_SPAN * max(spans))
-        middle = 0.5 * (low + high)
-        axes.set_zlim(middle + span / 2, middle - span / 2)   # inverted: depth grows downwards
-    axes.set_title(f"({panel.letter}) {panel.title}" + (f" [{title_note}]" if title_note else ""), fontsize=10)
-    axes.grid(True, linewidth=0.4, alpha=0.6)
-    axes.legend(fontsize=7, loc="best", framealpha=0.8)
-    fig.tight_layout()
+    with plt.rc_context(FONT_SIZES):
+        if panel.kind == "xyz":
+            fig = plt.figure(figsize=(size[0], size[1] * 1.45), dpi=dpi)
+            axes = fig.add_subplot(projection="3d")
+        else:
+            fig, axes = plt.subplots(figsize=size, dpi=dpi)
+        if panel.kind == "time":
+            _time_panel(axes, runs, present, panel)
+        elif panel.kind == "xy":
+            _xy_panel(fig, axes, runs, present)
+        else:
+            _xyz_panel(axes, runs, present)
+        title = f"({panel.letter}) {panel.title}" + (" (ours, not in the paper)" if panel.ours else "")
+        axes.set_title(title + (f" [{title_note}]" if title_note else ""))
+        axes.grid(True, linewidth=0.4, alpha=0.6)
+        if panel.kind == "time":
+            axes.ticklabel_format(axis="y", useOffset=False)
+        _legend(axes)
+        fig.tight_layout()
     return fig
+
+
+def _legend(axes) -> None:
+    """The legend in the order of the figures everywhere: desired, then the controllers in table order."""
+    handles, labels = axes.get_legend_handles_labels()
+    order = [_REFERENCE_STYLE["label"]] + [s["label"] for s in CONTROLLER_STYLES.values()] + ["start", "end"]
+    pairs = sorted(zip(handles, labels), key=lambda p: order.index(p[1]) if p[1] in order else len(order))
+    axes.legend([h for h, _ in pairs], [l for _, l in pairs], loc="best", framealpha=0.85)
 
 
 def figure_panels(series: Mapping, figure: str, **kwargs) -> list[tuple[str, str, object]]:
@@ -512,44 +638,60 @@ def _sample_groups(samples: Mapping[str, Sequence[float]]) -> list[tuple[str, np
     return groups
 
 
+def _log_axis(axis) -> None:
+    """A log axis with readable ticks: plain numbers at 1-2-5 steps, no crowded minor labels."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0), numticks=12))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def ecdf_figure(samples: Mapping[str, Sequence[float]], xlabel: str, title: str = "", *,
-                size=(5.2, 3.1), dpi: int = 110, log_x: bool = False):
+                size=PANEL_SIZE, dpi: int = 110, log_x: bool = False):
     """Empirical CDF per controller of a Monte Carlo metric (non-finite draws dropped)."""
-    fig, axes = plt.subplots(figsize=size, dpi=dpi)
-    for controller, values in _sample_groups(samples):
-        x = np.sort(values)
-        y = np.arange(1, x.size + 1) / x.size
-        axes.step(x, y, where="post", **_style(controller))
-    if log_x:
-        axes.set_xscale("log")
-    axes.set_xlabel(xlabel)
-    axes.set_ylabel("fraction of draws ≤ x")
-    axes.set_ylim(0, 1.02)
-    if title:
-        axes.set_title(title, fontsize=10)
-    axes.grid(True, linewidth=0.4, alpha=0.6)
-    axes.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
+    with plt.rc_context(FONT_SIZES):
+        fig, axes = plt.subplots(figsize=size, dpi=dpi)
+        for controller, values in _sample_groups(samples):
+            x = np.sort(values)
+            y = np.arange(1, x.size + 1) / x.size
+            axes.step(x, y, where="post", **_style(controller))
+        if log_x:
+            axes.set_xscale("log")
+            _log_axis(axes.xaxis)
+        axes.set_xlabel(xlabel)
+        axes.set_ylabel("fraction of draws ≤ x")
+        axes.set_ylim(0, 1.02)
+        if title:
+            axes.set_title(title)
+        axes.grid(True, linewidth=0.4, alpha=0.6)
+        axes.legend(loc="lower right")
+        fig.tight_layout()
     return fig
 
 
 def box_figure(samples: Mapping[str, Sequence[float]], ylabel: str, title: str = "", *,
-               size=(5.2, 3.1), dpi: int = 110, log_y: bool = False):
-    """Box plot per controller of a Monte Carlo metric (whiskers at the 5th/95th percentiles)."""
+               size=PANEL_SIZE, dpi: int = 110, log_y: bool = False):
+    """Median (dot) and 5 %-95 % interval (bar) per controller of a Monte Carlo metric, with the draws."""
     groups = _sample_groups(samples)
-    fig, axes = plt.subplots(figsize=size, dpi=dpi)
-    parts = axes.boxplot([v for _, v in groups], whis=(5, 95), showfliers=True, patch_artist=True,
-                         flierprops={"markersize": 2, "alpha": 0.4})
-    for patch, (controller, _) in zip(parts["boxes"], groups):
-        patch.set_facecolor(_style(controller)["color"] or "#cccccc")
-        patch.set_alpha(0.45)
-    axes.set_xticks(range(1, len(groups) + 1))
-    axes.set_xticklabels([_style(c)["label"] for c, _ in groups], fontsize=7, rotation=10)
-    if log_y:
-        axes.set_yscale("log")
-    axes.set_ylabel(ylabel)
-    if title:
-        axes.set_title(title, fontsize=10)
-    axes.grid(True, axis="y", linewidth=0.4, alpha=0.6)
-    fig.tight_layout()
+    with plt.rc_context(FONT_SIZES):
+        fig, axes = plt.subplots(figsize=size, dpi=dpi)
+        for k, (controller, values) in enumerate(groups, start=1):
+            colour = _style(controller)["color"] or "#555555"
+            low, mid, high = np.percentile(values, [5, 50, 95])
+            jitter = np.linspace(-0.18, 0.18, values.size)
+            axes.plot(k + jitter, np.sort(values), ".", color=colour, alpha=0.25, markersize=2)
+            axes.errorbar([k], [mid], yerr=[[mid - low], [high - mid]], fmt="o", color=colour, capsize=4,
+                          markersize=6, linewidth=1.6)
+        axes.set_xticks(range(1, len(groups) + 1))
+        axes.set_xticklabels([_style(c)["label"] for c, _ in groups], rotation=12)
+        axes.set_xlim(0.4, len(groups) + 0.6)
+        if log_y:
+            axes.set_yscale("log")
+            _log_axis(axes.yaxis)
+        axes.set_ylabel(ylabel)
+        if title:
+            axes.set_title(title)
+        axes.grid(True, axis="y", linewidth=0.4, alpha=0.6)
+        fig.tight_layout()
     return fig

@@ -102,55 +102,7 @@ _COEFFICIENT_TEXT = {"Zwdot": "C<sub>Zẇ</sub>", "Mqdot": "C<sub>Mq̇</sub>", "
 _CONTROLLER_TEXT = {name: style["label"] for name, style in CONTROLLER_STYLES.items()}
 
 
-class ReportError(ValueError):
-    """results.json or the time series lack what the report needs."""
-
-
-# ----------------------------------------------------------------------
-# Number formatting and escaping
-def _esc(text: Any) -> str:
-    return html.escape(str(text), quote=True)
-
-
-def _num(value, digits: int = 4) -> str:
-    """A number for the page: ``digits`` significant digits, never ``nan``."""
-    if value is None:
-        return "none"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, str):
-        return _esc(value)
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    value = float(value)
-    if math.isnan(value):
-        raise ReportError("NaN reached the report")
-    if math.isinf(value):
-        return "∞" if value > 0 else "−∞"
-    if value == 0.0:
-        return "0"
-    magnitude = abs(value)
-    if 1e-3 <= magnitude < 1e6:
-        text = f"{value:.{digits}g}"
-    else:
-        mantissa, exponent = f"{value:.{digits - 1}e}".split("e")
-        text = f"{mantissa}×10<sup>{int(exponent)}</sup>"
-    return text.replace("-", "−")
-
-
-def _fixed(value: float, decimals: int = 4) -> str:
-    """Fixed-point with ``decimals`` (the paper's format), scientific when huge."""
-    value = float(value)
-    if math.isnan(value):
-        raise ReportError("NaN reached the report")
-    if abs(value) >= 1e6:
-        return _num(value, 5)
-    return f"{value:.{decimals}f}".replace("-", "−")
-
-
-def _signed(value: float, decimals: int = 4) -> str:
-    text = _fixed(value, decimals)
-    return text if text.startswith("−") else "+" + text
+from study.report_format import ReportError, _esc, _fixed, _num, _signed  # noqa: E402 (re-exported)
 
 
 def _scale_text(scale: float) -> str:
@@ -226,6 +178,11 @@ def _figure(element_id: str, image: bytes, mime: str, caption_html: str, css_cla
     cls = f' class="{css_class}"' if css_class else ""
     return (f'<figure id="{_esc(element_id)}"{cls}><img alt="{_esc(element_id)}" '
             f'src="{_data_uri(image, mime)}"><figcaption>{caption_html}</figcaption></figure>')
+
+
+def _discussion_html(text: str) -> str:
+    """The discussion paragraph of a figure's caption (HTML)."""
+    return f'<p class="discussion">{text}</p>' if text else ""
 
 
 def _table(header: Sequence[str], rows: Iterable[Sequence[str]], element_id: str = "",
@@ -983,7 +940,8 @@ def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str,
 
 
 def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix: str) -> str:
-    from study.figures import FIGURES, figure_to_png, missing_signals, panel_figure
+    from study.figures import FIGURES, figure_to_svg, missing_signals, panel_figure
+    from study.report_discussion import panel_discussion
 
     spec = FIGURES[figure]
     series = report.series_for(condition)
@@ -1005,12 +963,13 @@ def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix:
         title = (f"<b>Fig. {spec.number}{panel.letter}.</b> {_esc(panel.title)}"
                  + (f" ({_esc(condition)} condition)" if note else ""))
         try:
-            png = figure_to_png(panel_figure(series, figure, panel.letter, title_note=note))
+            svg = figure_to_svg(panel_figure(series, figure, panel.letter, title_note=note)).encode()
         except KeyError as error:
             parts.append(f'<figure id="{element_id}"><figcaption>{title}</figcaption>'
                          + _missing(report, f"time series for {element_id} ({error})") + "</figure>")
             continue
-        parts.append(_figure(element_id, png, "image/png", title))
+        discussion = panel_discussion(report, figure, panel.letter, condition)
+        parts.append(_figure(element_id, svg, "image/svg+xml", title + _discussion_html(discussion)))
     parts.append("</div>")
     if missing:
         parts.append(_missing(report, f"time series ({condition}) " + ", ".join(missing)))
@@ -1257,61 +1216,36 @@ def _drivers_html(drivers) -> str:
     return "; ".join(parts)
 
 
-def _monte_carlo_html(report: ReportData, monte_carlo: Mapping) -> list[str]:
-    from study.figures import box_figure, ecdf_figure, figure_to_png
+def _monte_carlo_samples_html(report: ReportData, monte_carlo: Mapping) -> str:
+    """ECDF and interval plots of the per-draw ``samples`` a Monte Carlo case saves (if any)."""
+    from study.figures import box_figure, ecdf_figure, figure_to_svg
 
-    parts = ["<h3>Monte Carlo</h3>"]
-    if monte_carlo.get("seed") is not None:
-        parts.append(f"<p>Seed {_num(monte_carlo['seed'])}.</p>")
+    parts = []
     for index, case in enumerate(monte_carlo.get("cases", [])):
         controllers = case.get("controllers", {})
-        metrics = []
-        for stats in controllers.values():
-            for key, value in stats.items():
-                if key not in metrics and key != "samples" and (
-                        isinstance(value, Mapping) or (value is None and key not in ("n", "n_completed"))):
-                    metrics.append(key)
-        counts = [k for k in ("n", "n_completed", "completed_fraction", "success_fraction")
-                  if any(k in s for s in controllers.values())]
-        header = (["controller"] + [_esc(k.replace("_", " ")) for k in counts]
-                  + [f"{_esc(metric_label(case.get('mission', ''), m))}<br>median / p95" for m in metrics])
-        with_drivers = any("failure_drivers" in s for s in controllers.values())
-        if with_drivers:
-            header.append("failure drivers (correlation with failure)")
-        rows = []
-        for controller, stats in controllers.items():
-            row = [_esc(_CONTROLLER_TEXT.get(controller, controller))] + [_num(stats.get(k)) for k in counts]
-            for metric in metrics:
-                summary = stats.get(metric)
-                if isinstance(summary, Mapping):
-                    row.append(f"{_num(summary.get('median'))} / {_num(summary.get('p95'))}")
-                else:
-                    row.append("undefined" if metric in stats else "absent")
-            if with_drivers:
-                row.append(_drivers_html(stats.get("failure_drivers")))
-            rows.append(row)
         label = f"{case.get('mission', '')}, ±{_num(case.get('p_percent'))} %"
-        parts.append(_table(header, rows, f"robustness-mc-{index}",
-                            f"Monte Carlo case {index + 1}: {_esc(label)}"
-                            + "".join(f", {_esc(k)} = {_value_html(v)}" for k, v in case.items()
-                                      if k not in ("mission", "p_percent", "controllers")), "metrics"))
         sample_metrics = sorted({m for s in controllers.values() for m in (s.get("samples") or {})})
-        if sample_metrics:
-            parts.append('<div class="panels">')
-            for metric in sample_metrics:
-                samples = {c: s["samples"][metric] for c, s in controllers.items()
-                           if metric in (s.get("samples") or {})}
-                if not any(len(v) for v in samples.values()):
-                    continue
-                label_text = metric_label(case.get("mission", ""), metric)
-                png = figure_to_png(ecdf_figure(samples, label_text, f"{label}: {metric}"))
-                parts.append(_figure(f"robustness-mc-{index}-{metric}-ecdf", png, "image/png",
-                                     f"ECDF of {_esc(label_text)} over the completed draws ({_esc(label)})."))
-                png = figure_to_png(box_figure(samples, label_text, f"{label}: {metric}"))
-                parts.append(_figure(f"robustness-mc-{index}-{metric}-box", png, "image/png",
-                                     f"Box plot of {_esc(label_text)} (whiskers 5 %-95 %; {_esc(label)})."))
-            parts.append("</div>")
-    return parts
+        if not sample_metrics:
+            continue
+        parts.append('<div class="panels">')
+        for metric in sample_metrics:
+            samples = {c: s["samples"][metric] for c, s in controllers.items()
+                       if metric in (s.get("samples") or {})}
+            if not any(len(v) for v in samples.values()):
+                continue
+            label_text = metric_label(case.get("mission", ""), metric)
+            medians = "; ".join(f"{_esc(_CONTROLLER_TEXT.get(c, c))} {_num(s[metric]['median'])}"
+                                for c, s in controllers.items() if isinstance(s.get(metric), Mapping)
+                                and s[metric].get("median") is not None)
+            note = _discussion_html(f"Medians: {medians}." if medians else "")
+            svg = figure_to_svg(ecdf_figure(samples, label_text, f"{label}: {metric}")).encode()
+            parts.append(_figure(f"robustness-mc-{index}-{metric}-ecdf", svg, "image/svg+xml",
+                                 f"ECDF of {_esc(label_text)} over the completed draws ({_esc(label)})." + note))
+            svg = figure_to_svg(box_figure(samples, label_text, f"{label}: {metric}")).encode()
+            parts.append(_figure(f"robustness-mc-{index}-{metric}-box", svg, "image/svg+xml",
+                                 f"Median and 5 %-95 % interval of {_esc(label_text)} ({_esc(label)})." + note))
+        parts.append("</div>")
+    return "".join(parts)
 
 
 def _is_scalar(value) -> bool:
@@ -1373,38 +1307,10 @@ def _auto_tables(node: Mapping, element_id: str, caption: str) -> str:
 
 
 def robustness_html(report: ReportData) -> str:
-    """Whatever results.json "robustness" holds: Monte Carlo summary tables (and
-    ECDF/box plots of saved ``samples``), the other entries (sweep,
-    disturbances, ...) as tables, and the PNG/SVG figures listed under
-    ``figures`` (``{name: file}`` or ``[{"id", "file", "caption"}]``, files
-    relative to results.json)."""
-    section = report.get("robustness")
-    if section is None:
-        return _missing(report, "robustness")
-    parts = []
-    if section.get("monte_carlo"):
-        parts += _monte_carlo_html(report, section["monte_carlo"])
-    for key in section:
-        if key in ("monte_carlo", "figures"):
-            continue
-        if isinstance(section[key], Mapping) and section[key]:
-            parts.append(f"<h3>{_esc(key.replace('_', ' ').capitalize())}</h3>"
-                         + _auto_tables(section[key], f"robustness-{key}", f"results.json robustness.{key}"))
-    figures = _figure_items(section.get("figures"), section.get("figure_captions"))
-    if figures:
-        parts.append('<h3>Figures</h3><div class="panels">')
-        for index, item in enumerate(figures):
-            path = (report.results_path.parent / item.get("file", "")).resolve()
-            element_id = item.get("id") or f"robustness-figure-{index}"
-            if not path.is_file():
-                parts.append(_missing(report, f"robustness figure file {item.get('file')}"))
-                continue
-            mime = "image/svg+xml" if path.suffix.lower() == ".svg" else "image/png"
-            parts.append(_figure(element_id, path.read_bytes(), mime, _esc(item.get("caption", "")), "wide"))
-        parts.append("</div>")
-    if not parts:
-        parts.append("<p>The robustness section of results.json is empty.</p>")
-    return "".join(parts)
+    """The robustness section as prose (:mod:`study.report_robustness`)."""
+    from study.report_robustness import robustness_html as section_html
+
+    return section_html(report)
 
 
 def assumptions_html(report: ReportData) -> str:

@@ -118,24 +118,67 @@ def synthetic_results() -> dict:
         "scenario_settings": {"fig8_spline": {"x_coefficients": list(paper.TABLE4["p"]),
                                               "y_coefficients": list(paper.TABLE4["q"])},
                               "fig5_depth_steps": {"depth_steps": [list(s) for s in paper.DEPTH_STEPS],
-                                                   "settling_band_m": 0.1}},
+                                                   "settling_band_m": 0.1},
+                              "fig9_circle_3d": {"look_ahead_m": 10.0, "radius_m": 100.0, "speed_m_s": 2.0,
+                                                 "heading_gain_per_s": 0.5}},
         "assumptions": [{"item": "fixture", "paper": "n/a", "ours": "made-up numbers", "reason": "a test"}],
-        "robustness": {
-            "monte_carlo": {"seed": 7, "cases": [{"mission": "fig9_circle_3d", "p_percent": 10, "controllers": {
-                c: {"n": 50, "n_completed": 50 - k, "cross_track_rms_m": {"median": 1.0 + k, "p95": 2.0 + k},
-                    "depth_iae": {"median": 3.0, "p95": 4.0}, "control_energy": None, "success_fraction": 1.0,
-                    "failure_drivers": [{"coefficient": "Mq", "correlation": 0.4}] if k else [],
-                    "samples": {"cross_track_rms_m": rng.gamma(2.0, 1.0 + k, 50).tolist()}}
-                for k, c in enumerate(CONTROLLERS)}}]},
-            "sweep": {"percent": [0, 10, 20], "paper_gain_stable": [True, True, False]},
-            "disturbances": {"current_m_s": 0.2, "proposed": {"cross_track_rms_m": 1.5}},
-            "figures": {"sweep": "robustness_sweep.png"},
-        },
+        "robustness": synthetic_robustness(rng),
         "environment": {"packages": {"drake": "1.51.1", "numpy": np.__version__},
                         "machine": {"platform": "test", "cpus": 2}, "run_seconds": 12.5},
     }
     results["sensitivity"], results["claims"] = _sensitivity_and_claims(results)
     return results
+
+
+def synthetic_robustness(rng) -> dict:
+    """A robustness section with the structure study.robustness writes (made-up numbers)."""
+    metrics = {"cross_track_rms_after_transient_m": "cross-track RMS after the transient [m]",
+               "depth_iae": "depth IAE ∫|z - z_D| dt [m s]"}
+
+    def stats(k, completed=50):
+        return {"n": 50, "n_completed": completed,
+                "cross_track_rms_after_transient_m": {"median": 1.0 + k, "p95": 2.0 + k} if completed else
+                {"median": None, "p95": None},
+                "depth_iae": {"median": 3.0, "p95": 4.0}, "success_fraction": 1.0 - 0.1 * k,
+                "completed_fraction": completed / 50,
+                "failure_drivers": [{"coefficient": "Mq", "correlation": 0.4}] if k else [],
+                "samples": {"cross_track_rms_m": rng.gamma(2.0, 1.0 + k, 50).tolist()}}
+
+    cases = [{"mission": "fig9_circle_3d", "p_percent": p, "duration_s": 600.0,
+              "controllers": {c: stats(k, 0 if c == "paper_gain" else 50) for k, c in enumerate(CONTROLLERS)}}
+             for p in (10.0, 20.0)]
+    cases[0]["controllers"]["anfsmc"]["cross_track_rms_after_transient_m"] = {"median": 0.3957, "p95": 0.3958}
+    plane = {"margin_percent": 99.96, "margin_capped_by_model": True, "percent": [0.0, 10.0, 99.0],
+             "feasible": [True, True, True], "cost_bound": [4.5, 4.8, 8.2],
+             "worst_vertex_max_real": [-0.45, -0.44, -0.3], "gain_10_worst_vertex_max_real": [-0.46, -0.44, -0.31],
+             "paper_gain_worst_vertex_max_real": [-0.15, -0.15, -0.13], "gain_10": [-0.5, -0.37, -0.55],
+             "mission": "fig5_depth_steps", "metric": "depth IAE ∫|z - z_D| dt [m s]", "duration_s": 600.0,
+             "worst_vertex_iae": [139.2, 137.3, 124.6], "vertex_failures": [0, 0, 0],
+             "gain_10_worst_vertex_iae": [137.3, 137.3, 137.4], "gain_10_vertex_failures": [0, 0, 0]}
+    run = {"completed": True, "failure_time_s": None, "cross_track_rms_after_transient_m": 1.3, "depth_iae": 26.7,
+           "control_energy": 1.4, "max_depth_error_after_transient_m": 0.05, "success": True, "integrator_steps": 1200}
+    aborted = dict(run, completed=False, failure_time_s=70.0, success=False, cross_track_rms_after_transient_m=None,
+                   depth_iae=None, control_energy=None, max_depth_error_after_transient_m=None)
+    disturbances = {"mission": "fig9_circle_3d", "duration_s": 600.0, "simulator": "fixture simulator",
+                    "success_bounds": "fixture bounds",
+                    "cases": {"none": {"description": "no disturbance", "blocks": [],
+                                       "controllers": {c: (aborted if c == "paper_gain" else
+                                                           dict(run, cross_track_rms_after_transient_m=0.3957)
+                                                           if c == "anfsmc" else run) for c in CONTROLLERS}},
+                              "current_constant": {"description": "fixture current 0.28 m/s", "blocks": ["current"],
+                                                   "controllers": {c: run for c in CONTROLLERS}}}}
+    return {"monte_carlo": {"seed": 7, "n": 50, "coefficients": ["Zwdot", "Mq"], "distribution": "fixture uniform",
+                            "integration": "fixture RK4", "statistics": "fixture median",
+                            "success_bounds": {"all_missions": "fixture abort bounds",
+                                               "fig9_circle_3d": "fixture circle bounds"},
+                            "metrics": metrics, "cases": cases},
+            "sweep": {"vertical": plane, "horizontal": dict(plane, mission="fig7_yaw_steps", gain_10=[1.1, -1.1],
+                                                            metric="heading IAE ∫|ψ - ψ_D| dt [rad s]")},
+            "disturbances": disturbances,
+            "lqr_gains": {"vertical": [-0.47, -0.37, -0.54], "horizontal": [1.09, -1.0]},
+            "figures": {"sweep": "robustness_sweep.png"},
+            "figure_captions": {"sweep": "Fixture sweep caption on fig5_depth_steps."},
+            "timings_s": {"sweep": 1.5, "total": 2.5}}
 
 
 def _sensitivity_and_claims(results: dict) -> tuple[dict, list]:
@@ -289,7 +332,7 @@ def test_page_has_every_element(rendered):
     assert "−0.3362" in page and "−8.9634" in page
     assert "reproduced" in page and "never" in page
     assert "study run time 12.5 s" in page
-    assert "coefficient Mq, correlation 0.4" in page and "undefined" in page
+    assert "Mq (0.4)" in page and "undefined" not in page
     assert "(0.25, ∞)" in page
 
 
