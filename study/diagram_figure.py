@@ -41,8 +41,8 @@ from matplotlib.font_manager import FontProperties  # noqa: E402
 from matplotlib.path import Path as MplPath  # noqa: E402
 from matplotlib.textpath import text_to_path  # noqa: E402
 
-__all__ = ["DiagramNode", "DiagramEdge", "DiagramGraph", "diagram_graph", "layout_graph", "draw_diagram",
-           "system_type_name"]
+__all__ = ["DiagramNode", "DiagramEdge", "DiagramGraph", "diagram_graph", "layout_graph", "fold_layout",
+           "draw_diagram", "system_type_name"]
 
 #: Font size of port names [pt]; block titles are one point larger.
 FONT_SIZE = 8.0
@@ -120,6 +120,10 @@ class DiagramEdge:
     #: Points a forward wire passes between its ports (one per layer it
     #: spans, from the layout's dummy vertices); set by the layout.
     waypoints: list = field(default_factory=list)
+    #: Corner points of a wire from the first row to the second of a folded
+    #: layout (:func:`fold_layout`): down into the channel between the rows,
+    #: left, down into its port.  Empty for every other wire.
+    fold: list = field(default_factory=list)
 
 
 @dataclass
@@ -410,6 +414,93 @@ def layout_graph(graph: DiagramGraph, roots: Sequence[str] | None = None,
     return graph
 
 
+def fold_layout(graph: DiagramGraph, gap: float = 18.0) -> DiagramGraph:
+    """Fold a laid-out graph (:func:`layout_graph`) into two rows, in place.
+
+    The layers are cut where the drawing's width is halved; the layers after the cut move below the
+    first row, indented so that feedback wires can rise at its left.  Wires from the first row to the
+    second run through a channel between the rows, each in its own lane (``edge.fold``); feedback
+    wires are re-planned by the drawing as usual.  A drawing half as wide is shown at twice the scale,
+    so its text stays legible at a page's width.
+    """
+    nodes = list(graph.nodes.values())
+    layers = sorted({round(n.x, 6) for n in nodes})
+    if len(layers) < 2:
+        return graph
+    left = min(n.x - n.width / 2 for n in nodes)
+    right = max(n.x + n.width / 2 for n in nodes)
+    middle = 0.5 * (left + right)
+    # Cut between the two layers whose gap is nearest to the middle.
+    edges_of = [(max(n.x + n.width / 2 for n in nodes if round(n.x, 6) == a),
+                 min(n.x - n.width / 2 for n in nodes if round(n.x, 6) == b)) for a, b in zip(layers, layers[1:])]
+    cut = min(edges_of, key=lambda e: abs(0.5 * (e[0] + e[1]) - middle))
+    cut_x = 0.5 * (cut[0] + cut[1])
+    first = {n.name for n in nodes if n.x < cut_x}
+    second = [n for n in nodes if n.name not in first]
+    if not second or not first:
+        return graph
+    crossing = [e for e in graph.edges if e.source in first and e.destination not in first]
+    lanes = len({(e.source, e.source_port) for e in crossing})
+    feedback_lanes = len({(e.source, e.source_port) for e in graph.edges
+                          if e.source not in first and e.destination in first})
+    row1_bottom = min(graph.nodes[n].y - graph.nodes[n].height / 2 for n in first)
+    row2_top = max(n.y + n.height / 2 for n in second)
+    row2_left = min(n.x - n.width / 2 for n in second)
+    channel = (lanes + 1) * _LANE + 2 * gap
+    dx = (left + (feedback_lanes + 2) * _LANE + _STUB + gap) - row2_left
+    dy = (row1_bottom - channel) - row2_top
+    for n in second:
+        n.x += dx
+        n.y += dy
+    for e in graph.edges:
+        if e.source not in first and e.destination not in first:
+            e.waypoints = [(x + dx, y + dy) for x, y in e.waypoints]
+        elif e.source in first and e.destination not in first:
+            e.waypoints = []
+    order = {}
+    for e in crossing:
+        order.setdefault((e.source, e.source_port), len(order))
+    for e in graph.edges:
+        src, dst = graph.nodes[e.source], graph.nodes[e.destination]
+        e.feedback = e.source == e.destination or (dst.x <= src.x and e not in crossing)
+        e.fold = []
+        if e in crossing:
+            e.feedback = False
+            lane = order[(e.source, e.source_port)]
+            a, b = src.output_anchor(e.source_port), dst.input_anchor(e.destination_port)
+            level = row1_bottom - gap - (lane + 1) * _LANE
+            x_out = _clear_right(graph, first, a[0] + _STUB + _LANE * lane, a[1], level)
+            x_in = _clear_left(graph, set(graph.nodes) - first, b[0] - _STUB - _LANE * lane, level, b[1])
+            e.fold = [a, (x_out, a[1]), (x_out, level), (x_in, level), (x_in, b[1]), b]
+    return graph
+
+
+def _clear_right(graph: DiagramGraph, names, x: float, y0: float, y1: float) -> float:
+    """``x`` moved right until a vertical from ``y0`` to ``y1`` crosses no block of ``names``."""
+    lo, hi = min(y0, y1), max(y0, y1)
+    for _ in range(len(graph.nodes)):
+        hit = [n for n in (graph.nodes[k] for k in names)
+               if n.x - n.width / 2 - 2 < x < n.x + n.width / 2 + 2 and n.y - n.height / 2 < hi - 0.5
+               and n.y + n.height / 2 > lo + 0.5]
+        if not hit:
+            return x
+        x = max(n.x + n.width / 2 for n in hit) + 4.0
+    return x
+
+
+def _clear_left(graph: DiagramGraph, names, x: float, y0: float, y1: float) -> float:
+    """``x`` moved left until a vertical from ``y0`` to ``y1`` crosses no block of ``names``."""
+    lo, hi = min(y0, y1), max(y0, y1)
+    for _ in range(len(graph.nodes)):
+        hit = [n for n in (graph.nodes[k] for k in names)
+               if n.x - n.width / 2 - 2 < x < n.x + n.width / 2 + 2 and n.y - n.height / 2 < hi - 0.5
+               and n.y + n.height / 2 > lo + 0.5]
+        if not hit:
+            return x
+        x = min(n.x - n.width / 2 for n in hit) - 4.0
+    return x
+
+
 # ----------------------------------------------------------------------
 def _forward_path(points: list[tuple[float, float]]) -> MplPath:
     """Cubic Bézier segments with horizontal tangents at every point."""
@@ -499,6 +590,8 @@ def _route(graph: DiagramGraph, edge: DiagramEdge, feedback: _FeedbackRoute | No
     src, dst = graph.nodes[edge.source], graph.nodes[edge.destination]
     a = src.output_anchor(edge.source_port)
     b = dst.input_anchor(edge.destination_port)
+    if edge.fold:
+        return _orthogonal_path(list(edge.fold))
     if feedback is None:
         return _forward_path([a, (a[0] + _STUB, a[1]), *edge.waypoints, (b[0] - _STUB, b[1]), b])
     return _orthogonal_path([a, (feedback.x_out, a[1]), (feedback.x_out, feedback.level),
@@ -507,7 +600,7 @@ def _route(graph: DiagramGraph, edge: DiagramEdge, feedback: _FeedbackRoute | No
 
 def draw_diagram(diagram, path, *, title: str | None = None, roots: Sequence[str] | None = None,
                  descriptions: Mapping[str, str] | Callable | None = None, show_types: bool = True,
-                 dpi: int = 150) -> Path:
+                 dpi: int = 150, rows: int = 1) -> Path:
     """Draw ``diagram`` as a left-to-right block diagram and save it to ``path``.
 
     Parameters
@@ -527,6 +620,9 @@ def draw_diagram(diagram, path, *, title: str | None = None, roots: Sequence[str
         Show each block's system class under its name.
     dpi : int
         Resolution of raster output.
+    rows : int
+        1, or 2 to fold the layers into two rows (:func:`fold_layout`): half the width, so the
+        drawing can be shown at twice the scale.
 
     Returns
     -------
@@ -545,6 +641,10 @@ def draw_diagram(diagram, path, *, title: str | None = None, roots: Sequence[str
     if not graph.systems:
         raise ValueError("the diagram has no subsystems to draw")
     layout_graph(graph, roots=roots)
+    if rows == 2:
+        fold_layout(graph)
+    elif rows != 1:
+        raise ValueError(f"rows must be 1 or 2, got {rows!r}")
     figure = _draw_graph(graph, title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -557,8 +657,10 @@ def draw_diagram(diagram, path, *, title: str | None = None, roots: Sequence[str
 def _draw_graph(graph: DiagramGraph, title: str | None):
     nodes = list(graph.nodes.values())
     routes = _plan_feedback(graph)
-    levels = [r.level for r in routes.values()] + [y for e in graph.edges for _, y in e.waypoints]
-    left = min([n.x - n.width / 2 for n in nodes] + [r.x_in for r in routes.values()]) - 8
+    levels = ([r.level for r in routes.values()] + [y for e in graph.edges for _, y in e.waypoints]
+              + [y for e in graph.edges for _, y in e.fold])
+    left = min([n.x - n.width / 2 for n in nodes] + [r.x_in for r in routes.values()]
+               + [x for e in graph.edges for x, _ in e.fold]) - 8
     right = max([n.x + n.width / 2 for n in nodes] + [r.x_out for r in routes.values()]) + 8
     top = max([n.y + n.height / 2 for n in nodes] + levels) + 6 + (FONT_SIZE + 10 if title else 0)
     bottom = min([n.y - n.height / 2 for n in nodes] + levels) - 6

@@ -488,8 +488,11 @@ def header_html(report: ReportData) -> str:
                 ("paper-gain-window", "Printed gain on the circle"), ("claims", "Claims ledger"),
                 ("sensitivity", "Sensitivity grid"), ("robustness", "Robustness"),
                 ("assumptions", "Assumptions"), ("environment", "Environment")]
-    parts.append('<nav><b>Contents</b>: ' + " · ".join(f'<a href="#{i}">{_esc(t)}</a>' for i, t in contents)
-                 + "</nav></header>")
+    links = " · ".join(f'<a href="#{i}">{_esc(t)}</a>' for i, t in contents)
+    parts.append(f'<nav id="contents"><b>Contents</b>: {links}</nav>')
+    # The same contents, fixed at the top of the window while reading (no script: CSS position: fixed).
+    parts.append(f'<nav class="toc" aria-label="contents (fixed)"><a href="#top">↑ top</a> · {links}</nav>'
+                 "</header>")
     return "".join(parts)
 
 
@@ -526,9 +529,9 @@ def conditions_html(report: ReportData) -> str:
         fins = entry.get("fins", {}) or {}
         series = "timeseries.npz" if name == PRIMARY_CONDITION else f"timeseries_{name}.npz"
         rows.append([f"<b>{_esc(name)}</b>", _esc(entry.get("description", "")), _esc(entry.get("fins_text", "")),
-                     _fins_cell(fins.get("max_angle_rad"), "rad", "none"),
-                     _fins_cell(fins.get("time_constant_s"), "s", "none (ideal: fin = saturated command)"),
-                     _fins_cell(fins.get("max_rate_rad_s"), "rad/s", "none"), _esc(series)])
+                     _fins_cell(fins.get("max_angle_rad"), "rad", "no saturation"),
+                     _fins_cell(fins.get("time_constant_s"), "s", "no servo (ideal: fin = saturated command)"),
+                     _fins_cell(fins.get("max_rate_rad_s"), "rad/s", "no rate limit"), _esc(series)])
     body = ('<p>Every scenario of Figs. 5-9 runs under each condition, for every controller; the paper states no '
             "servo, rate limit or saturation, so the condition is a choice the paper leaves open. The figures show "
             f"the {_esc(PRIMARY_CONDITION)} condition; the others are under each figure.</p>"
@@ -538,11 +541,29 @@ def conditions_html(report: ReportData) -> str:
     return _section("conditions", "Study conditions", body)
 
 
+#: Outer-loop gains by their symbol in the paper (every other parameter is spelled out).
+_PARAMETER_TEXT = {"heading_gain_per_s": "K<sub>ψ</sub> [1/s]", "depth_gain_per_m": "K<sub>p</sub> [1/m]",
+                   "approach_angle_rad": "θ<sub>G</sub> [rad]"}
+
+
+def _parameter_name(key: str) -> str:
+    return _PARAMETER_TEXT.get(key) or _esc(key.replace("_", " "))
+
+
 def _parameters_html(parameters: Mapping | None) -> str:
     if not parameters:
-        return "none"
-    return '<div class="left">' + "<br>".join(f"<code>{_esc(k)}</code> = {_num(v)}"
+        return "no parameter"
+    return '<div class="left">' + "<br>".join(f"{_parameter_name(k)} = {_num(v)}"
                                               for k, v in parameters.items()) + "</div>"
+
+
+def _value_key_text(key: str) -> str:
+    """A check's value name with metric keys replaced by their labels (``settling_time_s`` -> "settling time")."""
+    def replace(match):
+        token = match.group(0)
+        text = metric_label("", token)
+        return token.replace("_", " ") if text == token.replace("_", " ") else text.rsplit(" [", 1)[0]
+    return re.sub(r"\b[a-z]+(?:_[a-z0-9]+)+\b", replace, str(key))
 
 
 def tuning_html(report: ReportData) -> str:
@@ -682,17 +703,38 @@ def fig3_html(report: ReportData, diagram=None) -> str:
 
     def describe(system):
         block = getattr(system, "block", None) or getattr(system, "_block", None)
-        return getattr(block, "description", "") if block is not None else ""
+        text = getattr(block, "description", "") if block is not None else ""
+        return text or str(getattr(system, "description", "") or "")
 
     with tempfile.TemporaryDirectory() as tmp:
-        svg = draw_diagram(diagram, Path(tmp) / "fig3.svg", descriptions=describe, show_types=False).read_bytes()
+        # Descriptions go under the drawing as text: inside the blocks they would widen the drawing
+        # and shrink its text below 9 px at the page's width.
+        svg = draw_diagram(diagram, Path(tmp) / "fig3.svg", show_types=False, rows=2).read_bytes()
+    described = diagram_graph(diagram, describe)
+    blocks = [(n.name, n.description) for n in described.systems if n.description]
     graph = diagram_graph(diagram)
-    caption = (f"<b>Fig. 3.</b> Controller Configuration in 3D Plane (paper). Ours: the Drake "
-               f"<code>Diagram</code> <code>{_esc(diagram.get_name())}</code> of the Fig. 9 mission, drawn from "
-               f"the live system ({len(graph.systems)} blocks, {len(graph.edges)} wires), laid out with "
-               "grandalf and drawn with matplotlib (no Graphviz). Feedback wires run along buses below and "
-               "above the blocks.")
-    return ('<section id="fig3-section">' + _figure("fig3", svg, "image/svg+xml", caption, "wide")
+    caption = (f'<a class="figlink" href="#fig3"><b>Fig. 3.</b></a> Controller Configuration in 3D Plane (paper). '
+               f"Ours: the Drake <code>Diagram</code> <code>{_esc(diagram.get_name())}</code> of the Fig. 9 mission, "
+               f"drawn from the live system ({len(graph.systems)} blocks, {len(graph.edges)} wires), laid out with "
+               "grandalf in two rows (the second row continues the first) and drawn with matplotlib (no Graphviz).")
+    parts = ["The same cascade as the paper's Fig. 3: the Serret-Frenet guidance and the backstepping laws "
+             "(kinematics) turn the path into yaw-rate and pitch references, which the state-feedback laws "
+             "(dynamics) of the two planes track through the fin servos."]
+    gains = [f"{_esc(plane)} K = {_list(report.get('synthesis', plane, 'drake', 'K'))}"
+             for plane in ("vertical", "horizontal") if report.get("synthesis", plane, "drake", "K") is not None]
+    if gains:
+        parts.append("The controller blocks carry our gains (" + "; ".join(gains) + ", results.json synthesis).")
+    settings = report.get("scenario_settings", "fig9_circle_3d", default={}) or {}
+    if settings.get("look_ahead_m") is not None and settings.get("heading_gain_per_s") is not None:
+        parts.append(f"The guidance uses the look-ahead χ = {_num(settings['look_ahead_m'])} m and the yaw "
+                     f"backstepping K<sub>ψ</sub> = {_num(settings['heading_gain_per_s'])} 1/s, the scenario's "
+                     "settings; the wire from the vehicle's state back to the plane selector closes the loop.")
+    caption += _discussion_html(" ".join(parts))
+    if blocks:
+        caption += ('<details class="blocks"><summary>What each block computes</summary><dl>'
+                    + "".join(f"<dt><code>{_esc(name)}</code></dt><dd>{_esc(text)}</dd>" for name, text in blocks)
+                    + "</dl></details>")
+    return ('<section id="fig3-section">' + _figure("fig3", svg, "image/svg+xml", caption, "diagram")
             + "</section>")
 
 
@@ -727,12 +769,14 @@ def tables23_html(report: ReportData) -> str:
     return "".join(parts)
 
 
-def _matrix_html(title: str, comparison: Comparison, scale: float) -> str:
-    """A matrix as a grid of cells 'ours / paper / Δ', in the paper's printed scale."""
-    printed = np.atleast_2d(comparison.printed) / scale
-    ours = np.atleast_2d(comparison.ours) / scale
+def _matrix_html(title: str, comparison: Comparison, scale: float, column: bool = False) -> str:
+    """A matrix as a grid of cells 'ours / paper / Δ', in the paper's printed scale (a vector as a
+    column with ``column``, as the paper prints G_T)."""
+    shape = (lambda a: np.reshape(a, (-1, 1))) if column else np.atleast_2d
+    printed = shape(comparison.printed) / scale
+    ours = shape(comparison.ours) / scale
     diff = ours - printed
-    beyond = np.atleast_2d(comparison.beyond)
+    beyond = shape(comparison.beyond)
     rows = []
     for i in range(printed.shape[0]):
         cells = []
@@ -746,7 +790,8 @@ def _matrix_html(title: str, comparison: Comparison, scale: float) -> str:
     summary = (f"max |Δ| = {_num(comparison.max_abs_difference / scale)}"
                f"{' (printed units)' if scale != 1.0 else ''}; "
                + (f'<span class="beyond">{flagged} of {beyond.size} entries beyond the printed precision</span>'
-                  if flagged else "all entries within the printed precision"))
+                  if flagged else ("within the printed precision" if beyond.size == 1 else
+                                   "all entries within the printed precision")))
     return (f'<div class="matrix"><div class="matrix-title">{title}{_scale_text(scale)}</div>'
             f'<table class="grid">{"".join(rows)}</table><div class="matrix-note">{summary}</div></div>')
 
@@ -767,18 +812,20 @@ def linearization_html(report: ReportData) -> str:
             parts.append(_missing(report, f"linearization.{plane}"))
             continue
         point = ", ".join(_num(v) for v in section.get("equilibrium", []))
-        parts.append(f"<h3>{_esc(_PLANE_TEXT[plane]).capitalize()} (operating point [{point}], "
-                     f"u = {_num(paper.SURGE_SPEED)} m/s)</h3><div class='matrices'>")
+        parts.append(f"<details open id=\"linearization-{plane}\"><summary>{_esc(_PLANE_TEXT[plane]).capitalize()} "
+                     f"(operating point [{point}], u = {_num(paper.SURGE_SPEED)} m/s)</summary><div class='matrices'>")
         for name in ("H", "G", "C"):
             if name in section:
                 scale = PRINTED_SCALE[plane][name]
                 parts.append(_matrix_html(f"{name}<sub>T</sub> (nominal)",
-                                          _printed_comparison(printed[name], section[name], scale), scale))
+                                          _printed_comparison(printed[name], section[name], scale), scale,
+                                          column=name == "G"))
         for index, (ours, theirs) in enumerate(zip(section.get("vertices", []), printed["vertices"]), start=1):
             for name in ("H", "G"):
                 parts.append(_matrix_html(f"{name}<sub>T{index}</sub>",
-                                          _printed_comparison(theirs[name], ours[name], 1.0), 1.0))
-        parts.append("</div>")
+                                          _printed_comparison(theirs[name], ours[name], 1.0), 1.0,
+                                          column=name == "G"))
+        parts.append("</div></details>")
     return "".join(parts)
 
 
@@ -791,11 +838,54 @@ def _weights(report: ReportData, plane: str):
     return None
 
 
+def _plain_matrix_html(title: str, values, scale: float | None = None, note: str = "") -> str:
+    """A matrix in its own engineering notation (``scale`` None: ours) or as the paper prints it
+    (divided by the factor printed in front of it, four decimals)."""
+    matrix = np.atleast_2d(np.asarray(values, dtype=float))
+    rows = []
+    for row in matrix:
+        cells = "".join(f'<td class="cell"><span class="{"ours" if scale is None else "paper"}">'
+                        f"{_num(v) if scale is None else _fixed(v / scale)}</span></td>" for v in row)
+        rows.append(f"<tr>{cells}</tr>")
+    return (f'<div class="matrix"><div class="matrix-title">{title}{_scale_text(scale or 1.0)}</div>'
+            f'<table class="grid">{"".join(rows)}</table>'
+            + (f'<div class="matrix-note">{note}</div>' if note else "") + "</div>")
+
+
+def _horizontal_sign_note(report: ReportData) -> str:
+    """The sign of our horizontal K against the printed one, with the audit's evidence."""
+    ours = report.get("synthesis", "horizontal", "drake", "K")
+    if ours is None:
+        return ""
+    ours = np.ravel(np.asarray(ours, dtype=float))
+    printed = np.ravel(paper.HORIZONTAL["K"])
+    if ours.shape != printed.shape:
+        return ""
+    names = ("v", "r")
+    differ = [names[i] for i in range(len(ours)) if np.sign(ours[i]) != np.sign(printed[i])]
+    sign = lambda k: "(" + ", ".join("+" if v > 0 else "−" for v in k) + ")"  # noqa: E731
+    if not differ:
+        return (f"<p class=\"legend\">Our horizontal K has the printed sign pattern {sign(printed)}.</p>")
+    text = (f"<p class=\"legend\"><b>Sign of the horizontal K.</b> Ours is {_list(ours)}, sign pattern "
+            f"{sign(ours)}; the printed K is {_list(printed)}, {sign(printed)}: the {', '.join(differ)} "
+            f"entr{'y' if len(differ) == 1 else 'ies'} differ in sign.")
+    closed = report.get("synthesis", "horizontal", "paper", "closed_loop_max_real")
+    if closed:
+        worst = max([closed["nominal"]] + list(closed["vertices"]))
+        text += (f" The printed K on our linearization (whose G<sub>T</sub> matches the printed column, see "
+                 f"above) gives a largest closed-loop real part of {_num(closed['nominal'])} 1/s at the nominal "
+                 f"model and {_num(worst)} 1/s over the vertices"
+                 + (": with the printed sign the steering loop is unstable, ours is stable." if worst > 0 else "."))
+    return text + "</p>"
+
+
 def synthesis_html(report: ReportData) -> str:
-    """P, Q, R, K of both planes: paper vs our Drake design (and the cvxpy cross-check of K)."""
+    """P, Q, R, K of both planes: ours in our own notation next to the paper's as printed, with no Δ
+    (the two designs solve different programs, see the assumptions); the cvxpy cross-check of K."""
     parts = ['<p class="legend">Our P, Q, R come from the corrected, well-posed synthesis (guaranteed-cost '
-             "robust LQR, see the assumptions): a different program from the paper's, so P, Q and R are "
-             "not expected to agree entrywise. The gain K is the comparable quantity.</p>"]
+             "robust LQR, see the assumptions): a different program from the paper's, so P, Q, R and K are "
+             "not expected to agree and no difference is flagged. Ours are in their own engineering notation, "
+             "the paper's as printed (with its factor in front).</p>"]
     for plane in ("vertical", "horizontal"):
         design = report.get("synthesis", plane, "drake")
         if design is None:
@@ -803,18 +893,21 @@ def synthesis_html(report: ReportData) -> str:
             continue
         printed = _PLANE_PRINTED[plane]
         scales = PRINTED_SCALE[plane]
-        parts.append(f"<h3>{_esc(_PLANE_TEXT[plane]).capitalize()}</h3><div class='matrices'>")
-        parts.append(_matrix_html("P", _printed_comparison(printed["P"], design["P"], scales["P"]), scales["P"]))
+        parts.append(f"<details open id=\"synthesis-{plane}\"><summary>{_esc(_PLANE_TEXT[plane]).capitalize()}"
+                     "</summary>")
         weights = _weights(report, plane)
-        if weights is not None:
-            parts.append(_matrix_html("Q", _printed_comparison(printed["Q"], weights[0], scales["Q"]),
-                                      scales["Q"]))
-            parts.append(_matrix_html("R", _printed_comparison(printed["R"], weights[1], scales["R"]),
-                                      scales["R"]))
-        else:
-            parts.append(_missing(report, f"synthesis.{plane}.drake.Q/R (our design weights)"))
-        parts.append(_matrix_html("K<sub>TR</sub> (Drake, " + _esc(design.get("solver", "")) + ")",
-                                  _printed_comparison(printed["K"], design["K"], 1.0), 1.0))
+        for name, ours in (("P", design.get("P")), ("Q", weights[0] if weights else None),
+                           ("R", weights[1] if weights else None),
+                           ("K", design.get("K"))):
+            title = "K<sub>TR</sub>" if name == "K" else name
+            parts.append("<div class='matrices'>")
+            if ours is not None:
+                solver = f" (Drake, {_esc(design.get('solver', ''))})" if name == "K" else ""
+                parts.append(_plain_matrix_html(f"{title}, ours{solver}", ours))
+            else:
+                parts.append(_missing(report, f"synthesis.{plane}.drake.{name} (our design)"))
+            parts.append(_plain_matrix_html(f"{title}, paper", printed[name], scales[name]))
+            parts.append("</div>")
         cvx = report.get("synthesis", plane, "cvxpy")
         if cvx is not None:
             cross = compare_arrays(design["K"], cvx["K"], 0.0)
@@ -822,7 +915,9 @@ def synthesis_html(report: ReportData) -> str:
                          f"max |K<sub>Drake</sub> − K<sub>cvxpy</sub>| = {_num(cross.max_abs_difference)}"
                          f"; solve times {_num(design.get('seconds'))} s (Drake), "
                          f"{_num(cvx.get('seconds'))} s (cvxpy).</div>")
-        parts.append("</div>")
+        if plane == "horizontal":
+            parts.append(_horizontal_sign_note(report))
+        parts.append("</details>")
     return "".join(parts)
 
 
@@ -915,7 +1010,7 @@ def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str,
     for metric in metrics:
         cells = [_esc(metric_label(scenario, metric))]
         for controller in controllers:
-            value = runs[controller].get(metric, "failed run" if runs[controller].get("failed") else "absent")
+            value = runs[controller].get(metric, "failed run" if runs[controller].get("failed") else "not measured")
             if value is None:
                 value = "never" if "time" in metric else "undefined"
             cells.append(_num(value) if not isinstance(value, str) else _esc(value))
@@ -930,7 +1025,7 @@ def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str,
             vertex_rows.append((controller, run))
     if vertex_rows:
         keys = [k for k in vertex_rows[0][1] if k != "vertex"]
-        vertex_rows = [[_controller_html(c), _esc(run.get("vertex", ""))]
+        vertex_rows = [[_controller_html(c), _esc(str(run.get("vertex", "")).replace("_", " "))]
                        + [("never" if "time" in k else "undefined") if run.get(k) is None else _value_html(run[k])
                           for k in keys] for c, run in vertex_rows]
         table += _table(["controller", "vertex"] + [_esc(metric_label(scenario, k)) for k in keys], vertex_rows,
@@ -960,7 +1055,8 @@ def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix:
     note = "" if condition == PRIMARY_CONDITION else condition
     for panel in spec.panels:
         element_id = f"{spec.id}{panel.letter}{suffix}"
-        title = (f"<b>Fig. {spec.number}{panel.letter}.</b> {_esc(panel.title)}"
+        title = (f'<a class="figlink" href="#{element_id}"><b>Fig. {spec.number}{panel.letter}.</b></a> '
+                 f"{_esc(panel.title)}" + (" (ours, not a panel of the paper)" if panel.ours else "")
                  + (f" ({_esc(condition)} condition)" if note else ""))
         try:
             svg = figure_to_svg(panel_figure(series, figure, panel.letter, title_note=note)).encode()
@@ -1064,7 +1160,7 @@ def _checks_html(checks: Sequence[Mapping]) -> str:
     items = []
     for check in checks:
         outcome = check.get("outcome", "")
-        values = "; ".join(f"{_esc(k)} = {_esc(v) if isinstance(v, str) else _num(v)}"
+        values = "; ".join(f"{_esc(_value_key_text(k))} = {_esc(v) if isinstance(v, str) else _num(v)}"
                            for k, v in (check.get("values") or {}).items())
         items.append(f'<li><span class="verdict {_OUTCOME_CSS.get(outcome, "none")}">{_esc(outcome)}</span> '
                      f'{_esc(check.get("check", ""))}<br><small>{values}</small></li>')
@@ -1332,7 +1428,7 @@ def environment_html(report: ReportData, render_seconds: float | None = None) ->
         return _missing(report, "environment")
     rows = []
     for key, value in _flatten(environment):
-        rows.append([_esc(key), _value_html(value)])
+        rows.append([_esc(key.replace("_", " ").replace(".", " › ")), _value_html(value)])
     solvers = sorted({str(report.get("synthesis", plane, stack, "solver"))
                       for plane in ("vertical", "horizontal") for stack in ("drake", "cvxpy")
                       if report.get("synthesis", plane, stack, "solver")})
@@ -1350,6 +1446,13 @@ padding:12px 20px 60px;color:#1b1b1b;line-height:1.45;font-size:15px}
 h1{font-size:1.6em;margin:.3em 0}h2{font-size:1.3em;border-bottom:1px solid #ccd;margin-top:1.6em;padding-bottom:3px}
 h3{font-size:1.08em;margin:1.1em 0 .4em}
 nav{background:#f3f5f9;padding:6px 10px;border-radius:4px;font-size:.92em}
+html{scroll-padding-top:64px}body{padding-top:52px!important}
+nav.toc{position:fixed;top:0;left:0;right:0;z-index:10;border-radius:0;margin:0;padding:4px 14px;
+font-size:12px;line-height:1.5;background:rgba(243,245,249,.97);border-bottom:1px solid #ccd}
+a.figlink{color:inherit;text-decoration:none}a.figlink:hover{text-decoration:underline}
+p.discussion{margin:.35em 0 0;color:#222;font-size:1em}
+details.blocks dl{display:grid;grid-template-columns:max-content 1fr;gap:2px 12px;margin:.3em 0}
+details.blocks dd{margin:0}
 a{color:#1f5fa8}code{font-size:.92em}
 .banner{background:#ffe08a;border:2px solid #c79a00;padding:8px;font-weight:bold}
 .missing{background:#fde2e1;border-left:4px solid #c0392b;padding:4px 8px}
@@ -1369,6 +1472,7 @@ td.cell span{display:block;line-height:1.2}.ours{font-weight:600}.paper{color:#5
 .panels{display:flex;flex-wrap:wrap;gap:8px}
 figure{margin:6px 0;flex:1 1 540px;max-width:100%}figure img{max-width:100%;height:auto;border:1px solid #e3e6eb}
 figure.wide{flex-basis:100%}figure.wide img{width:100%}
+figure.diagram{flex-basis:100%}figure.diagram img{width:900px;max-width:100%;display:block;margin:0 auto}
 figcaption{font-size:.88em;color:#333;margin-top:2px}
 .verdict{font-weight:600;overflow-wrap:anywhere}.verdict.ok{color:#1e7b34}.verdict.partly{color:#a66a00}
 .verdict.no{color:#b0281d}.verdict.none{color:#777}

@@ -605,12 +605,12 @@ def test_both_conditions_tables_show_their_values(inputs):
     report = _report(inputs)
     conditions = _text(_element(conditions_html(report), "conditions-table", "table"))
     assert "realistic fixture condition realistic fins of realistic 0.4 rad 0.5 s 0.2 rad/s" in conditions
-    assert "none (ideal: fin = saturated command)" in conditions
+    assert "no servo (ideal: fin = saturated command)" in conditions
     tuning = tuning_html(report)
     for condition in CONDITIONS:
         table = _text(_element(tuning, f"tuning-{condition}", "table"))
         assert "every controller used 34 evaluations" in table
-        assert "2 → 1" in table and "4.5 → 2.25" in table and "3.25" in table and "heading_gain_per_s = 3.75" in table
+        assert "2 → 1" in table and "4.5 → 2.25" in table and "3.25" in table and "K ψ [1/s] = 3.75" in table
     assert "fixture training manoeuvres" in _text(_element(tuning, "tuning-budget", "table"))
     controllers = controllers_html(report)
     assert "[−0.5, −0.25, −0.125]" in controllers and "its own law" in controllers
@@ -620,7 +620,7 @@ def test_both_conditions_tables_show_their_values(inputs):
     realistic = _text(_element(figure, "metrics-fig9-realistic", "table"))
     assert "1.25" in paper and "1.875" in realistic and "1.875" not in paper
     vertices = _text(_element(scenario_figure_html(report, "fig5"), "metrics-fig5-vertices", "table"))
-    assert "vertex_4 54" in vertices
+    assert "vertex 4 54" in vertices
 
 
 def test_sensitivity_grid_and_window_tables(inputs):
