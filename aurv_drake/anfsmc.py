@@ -16,7 +16,7 @@ Structure (each element, its source, and what is reconstructed)
 1. **Sliding surface** (Slotine & Li, *Applied Nonlinear Control*, 1991,
    Sec. 7.1, eq. 7.3 and its integral form; the surface of ref. [40]):
    ``s = ε̇ + λ ε`` on the error from a *command-filtered* reference.  The
-   reference θ_D (r_D) passes through a first-order filter, block state
+   reference θ_D (r_D) passes through a first-order filter, system state
    ``reference_filter`` θ_f with θ̇_f = (θ_D - θ_f) / τ_r, which also gives its
    exact derivative, and saturates the reference at ±L first (the
    magnitude-limited command filter of command-filtered backstepping,
@@ -24,7 +24,7 @@ Structure (each element, its source, and what is reconstructed)
 
    * pitch (diving): ε = e = θ - θ_f, s = ė + λ e with ė = q - θ̇_f;
    * yaw (heading; r has relative degree one): ε = ∫ e dt, e = r - r_f, so
-     s = e + λ ∫e (block state ``error_integral``), the integral kept in
+     s = e + λ ∫e (system state ``error_integral``), the integral kept in
      |λ ∫e| <= φ_s by the projection of item 5 (anti-windup: it can shift
      the surface by at most one boundary-layer width).
 
@@ -65,7 +65,7 @@ Structure (each element, its source, and what is reconstructed)
    literature that ref. [40] builds on, e.g. Palm 1994, Guo et al. 2003):
    inputs the normalised surface σ_s = sat(s / φ_s) and its normalised rate
    σ_d = sat(ṡ / φ_d), where ṡ is a first-order "dirty derivative"
-   (s - s_f) / τ_s of the block state ``surface_filter`` s_f; five
+   (s - s_f) / τ_s of the system state ``surface_filter`` s_f; five
    membership functions per input (NB, NS, ZE, PS, PB, centres -1, -0.5,
    0, 0.5, 1); 25 rules, product T-norm, normalised firing strengths
    ξ_ij = μ_i(σ_s) μ_j(σ_d); output δ_nf = Σ ϑ_ij ξ_ij.  The initial rule
@@ -89,7 +89,7 @@ Structure (each element, its source, and what is reconstructed)
 5. **Adaptive consequents** (Wang, *Adaptive Fuzzy Systems and Control*,
    1994, Ch. 9-10, the law ref. [40] uses; Lyapunov function
    V = s²/2 + |b| ϑ̃ᵀϑ̃ / (2γ)): ϑ̇ = Proj(-γ sgn(b) s ξ), the 25 consequents
-   being block states ``consequent_<i>_<j>``.  Proj keeps each ϑ_ij in the
+   being system states ``consequent_<i>_<j>``.  Proj keeps each ϑ_ij in the
    box |ϑ_ij| <= ϑ_max: the smooth (Lipschitz) projection operator of
    Pomet & Praly 1992 / Lavretsky & Wise 2013 (Sec. 11.4) per coordinate,
    which scales the outward part of an update down continuously over the
@@ -132,10 +132,14 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Callable
 
-from aurv_drake.blocks import Block, Port
-from aurv_drake.ops import NUMPY, Ops
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from aurv_drake.leaf import named_values
+from aurv_drake.ops import DRAKE, NUMPY, Ops
 from aurv_drake.parameters import InfanteParameters
-from aurv_drake.plant import SURGE_SPEED, horizontal_rates, vertical_rates
+from aurv_drake.plant import COEFFICIENT_NAMES, SURGE_SPEED, coefficient_vector, horizontal_rates, vertical_rates
 
 __all__ = [
     "ChannelGains",
@@ -152,8 +156,9 @@ __all__ = [
     "sliding_surface",
     "pitch_reference_zero",
     "ANFSMC_ASSUMPTIONS",
-    "anfsmc_pitch_block",
-    "anfsmc_yaw_block",
+    "GAIN_NAMES",
+    "AnfsmcChannel_",
+    "AnfsmcChannel",
     "anfsmc_controllers",
     "anfsmc_controller_factory",
 ]
@@ -405,7 +410,7 @@ def pitch_reference_zero(H=None, G=None, speed: float = SURGE_SPEED) -> complex:
 def sliding_surface(plane: str, plane_state, reference, controller_state, gains: ChannelGains, ops: Ops):
     """(s, e, filtered reference, its rate) of one channel (module docstring, item 1).
 
-    ``controller_state`` is the block state (``reference_filter``,
+    ``controller_state`` is the system state (``reference_filter``,
     ``surface_filter``, and for the yaw ``error_integral``, ...).
     """
     lam, tau_r, limit = gains.surface_slope, gains.reference_filter_time, gains.reference_limit
@@ -425,64 +430,114 @@ def _consequent_names() -> tuple[str, ...]:
     return tuple(f"consequent_{a}_{b}" for a in RULE_LABELS for b in RULE_LABELS)
 
 
-# ---------------------------------------------------------------- blocks
-def _channel_block(*, name: str, plane: str, gains: ChannelGains, parameters: InfanteParameters | None,
-                   speed: float, description: str) -> Block:
-    p = parameters or InfanteParameters()
-    u = float(speed)
-    b = input_gain(plane, p, u)
-    sign_b = 1.0 if b > 0 else -1.0
-    lam, gamma = gains.surface_slope, gains.adaptation_rate
-    tau_r, tau_s = gains.reference_filter_time, gains.surface_filter_time
-    bound = gains.consequent_bound
-    integral_bound = gains.surface_boundary / lam
-    vertical = plane == "vertical"
-    size = 3 if vertical else 2
-    offset = 2 if vertical else 3  # consequents follow the filter (and integral) states
+# ---------------------------------------------------------------- systems
+#: Field names of :class:`ChannelGains` (the channel's numeric parameter 0).
+GAIN_NAMES = tuple(f.name for f in fields(ChannelGains))
 
-    def terms(x, inputs, ops):
-        state, reference = inputs["plane_state"], inputs["reference"]
-        surface, error, filtered, filtered_rate = sliding_surface(plane, state, reference, x, gains, ops)
-        # Second derivative of the command filter with the raw reference held (θ̇_D ≈ 0).
-        filtered_acceleration = -filtered_rate / tau_r
-        if vertical:
-            w, q, theta = state[0], state[1], state[2]
-            drift = vertical_rates(p, u, w, q, theta, 0.0 * q, ops)[1]
-            equivalent = (filtered_acceleration - lam * (q - filtered_rate) - drift) / b
-        else:
-            v, r = state[0], state[1]
-            drift = horizontal_rates(p, u, v, r, 0.0 * r, ops)[1]
-            equivalent = (filtered_rate - lam * error - drift) / b
-        surface_rate = (surface - x[1]) / tau_s
-        consequents = [x[offset + k] for k in range(_N * _N)]
-        correction, a, d = neuro_fuzzy_correction(surface, surface_rate, consequents, gains, ops)
-        return filtered_rate, error, surface, equivalent + correction, a, d, consequents
 
-    def outputs(t, x, inputs, ops):
-        return {"fin_command": [terms(x, inputs, ops)[3]]}
+@TemplateSystem.define("AnfsmcChannel_")
+def AnfsmcChannel_(T):  # noqa: N802
+    """One ANFSMC channel (module docstring): pitch (``plane="vertical"``) or yaw (``"horizontal"``).
 
-    def derivatives(t, x, inputs, ops):
-        filtered_rate, error, surface, _, a, d, consequents = terms(x, inputs, ops)
-        rates = [filtered_rate, (surface - x[1]) / tau_s]
-        if not vertical:
-            rates.append(project_update(x[2], error, integral_bound, ops))
-        scaled = -gamma * sign_b * surface
-        for i in range(_N):
-            row = scaled * a[i]
-            for j in range(_N):
-                k = i * _N + j
-                rates.append(project_update(consequents[k], row * d[j], bound, ops))
-        return rates
+    Constructor: ``AnfsmcChannel(plane, gains=None, parameters=None, speed=2.0)``
+    with ``gains`` a :class:`ChannelGains` (default: the tuned channel of
+    :class:`AnfsmcGains`) and ``parameters`` the *nominal* model of the
+    equivalent control (the plant may differ).  Numeric parameters: 0 the
+    gains (:data:`GAIN_NAMES`), 1 the model's coefficients
+    (:data:`aurv_drake.plant.COEFFICIENT_NAMES`), 2 [u, b] (surge [m/s] and
+    the input gain b of :func:`input_gain`, computed from the model at
+    construction; sgn b is fixed then too).
 
-    filters = ("reference_filter", "surface_filter") + (() if vertical else ("error_integral",))
-    return Block(
-        name=name,
-        inputs=(Port("plane_state", size), Port("reference", size)),
-        outputs=(Port("fin_command", 1),),
-        outputs_fn=outputs, derivatives_fn=derivatives,
-        state_names=filters + _consequent_names(),
-        initial_state=(0.0,) * len(filters) + initial_rule_table(gains.switching_gain, b),
-        feedthrough=True, description=description)
+    Inputs ``plane_state`` (3 or 2), ``reference`` (same size); output
+    ``fin_command`` (1, rad; feedthrough).  States ``reference_filter``,
+    ``surface_filter``, for the yaw ``error_integral``, and the 25
+    consequents ϑ_ij, starting from :func:`initial_rule_table`.
+
+    Examples
+    --------
+    >>> channel = AnfsmcChannel("vertical")
+    >>> channel.num_input_ports(), channel.num_continuous_states()
+    (2, 27)
+    """
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, plane: str, gains: ChannelGains | None = None,
+                       parameters: InfanteParameters | None = None, speed: float = SURGE_SPEED, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if plane not in ("vertical", "horizontal"):
+                raise ValueError(f"plane must be 'vertical' or 'horizontal', got {plane!r}")
+            gains = gains or (AnfsmcGains().pitch if plane == "vertical" else AnfsmcGains().yaw)
+            if not isinstance(gains, ChannelGains):
+                raise ValueError(f"AnfsmcChannel: gains must be a ChannelGains, got {gains!r}")
+            model = parameters or InfanteParameters()
+            self._init = (plane, gains, parameters, float(speed))
+            self._vertical = plane == "vertical"
+            b = input_gain(plane, model, speed)
+            self._sign_b = 1.0 if b > 0 else -1.0
+            self.parameter_names = {0: GAIN_NAMES, 1: COEFFICIENT_NAMES, 2: ("speed_m_s", "input_gain")}
+            self.DeclareNumericParameter(BasicVector_[T]([getattr(gains, n) for n in GAIN_NAMES]))
+            self.DeclareNumericParameter(BasicVector_[T](coefficient_vector(model)))
+            self.DeclareNumericParameter(BasicVector_[T]([float(speed), b]))
+            size = 3 if self._vertical else 2
+            self.DeclareVectorInputPort("plane_state", size)
+            self.DeclareVectorInputPort("reference", size)
+            filters = ("reference_filter", "surface_filter") + (() if self._vertical else ("error_integral",))
+            self.state_names = filters + _consequent_names()
+            self._offset = len(filters)
+            self.DeclareContinuousState(BasicVector_[T](
+                [0.0] * len(filters) + list(initial_rule_table(gains.switching_gain, b))))
+            self.DeclareVectorOutputPort("fin_command", 1,
+                                         lambda c, o: o.SetFromVector(np.array([self._terms(c)[3]])))
+            self.description = (_describe("pitch", "s = ė + λe", gains) if self._vertical
+                                else _describe("yaw", "s = e + λ∫e", gains))
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def _terms(self, context):
+            gains = named_values(GAIN_NAMES, context.get_numeric_parameter(0).CopyToVector())
+            p = named_values(COEFFICIENT_NAMES, context.get_numeric_parameter(1).CopyToVector())
+            u, b = context.get_numeric_parameter(2).CopyToVector()
+            x = context.get_continuous_state_vector().CopyToVector()
+            state, reference = self.get_input_port(0).Eval(context), self.get_input_port(1).Eval(context)
+            lam, tau_r, tau_s = gains.surface_slope, gains.reference_filter_time, gains.surface_filter_time
+            plane = "vertical" if self._vertical else "horizontal"
+            surface, error, filtered, filtered_rate = sliding_surface(plane, state, reference, x, gains, DRAKE)
+            # Second derivative of the command filter with the raw reference held (θ̇_D ≈ 0).
+            filtered_acceleration = -filtered_rate / tau_r
+            if self._vertical:
+                w, q, theta = state[0], state[1], state[2]
+                drift = vertical_rates(p, u, w, q, theta, 0.0 * q, DRAKE)[1]
+                equivalent = (filtered_acceleration - lam * (q - filtered_rate) - drift) / b
+            else:
+                v, r = state[0], state[1]
+                drift = horizontal_rates(p, u, v, r, 0.0 * r, DRAKE)[1]
+                equivalent = (filtered_rate - lam * error - drift) / b
+            surface_rate = (surface - x[1]) / tau_s
+            consequents = [x[self._offset + k] for k in range(_N * _N)]
+            correction, a, d = neuro_fuzzy_correction(surface, surface_rate, consequents, gains, DRAKE)
+            return filtered_rate, error, surface, equivalent + correction, a, d, consequents, gains
+
+        def DoCalcTimeDerivatives(self, context, derivatives):  # noqa: N802
+            filtered_rate, error, surface, _, a, d, consequents, gains = self._terms(context)
+            x = context.get_continuous_state_vector().CopyToVector()
+            rates = [filtered_rate, (surface - x[1]) / gains.surface_filter_time]
+            if not self._vertical:
+                integral_bound = gains.surface_boundary / gains.surface_slope
+                rates.append(project_update(x[2], error, integral_bound, DRAKE))
+            scaled = -gains.adaptation_rate * self._sign_b * surface
+            bound = gains.consequent_bound
+            for i in range(_N):
+                row = scaled * a[i]
+                for j in range(_N):
+                    k = i * _N + j
+                    rates.append(project_update(consequents[k], row * d[j], bound, DRAKE))
+            derivatives.get_mutable_vector().SetFromVector(np.array(rates))
+
+    return Impl
+
+
+AnfsmcChannel = AnfsmcChannel_[None]
 
 
 def _describe(label: str, surface: str, g: ChannelGains) -> str:
@@ -491,84 +546,44 @@ def _describe(label: str, surface: str, g: ChannelGains) -> str:
             f"K = {g.switching_gain:.3g} rad, γ = {g.adaptation_rate:.3g}")
 
 
-def anfsmc_pitch_block(name: str = "pitch_controller", parameters: InfanteParameters | None = None,
-                       gains: AnfsmcGains | None = None, speed: float = SURGE_SPEED) -> Block:
-    """ANFSMC of the diving plane: stern command from [w, q, θ] and [0, 0, θ_D].
-
-    Parameters
-    ----------
-    name : str
-        Block (system) name.
-    parameters : InfanteParameters, optional
-        The *nominal* model of the equivalent control (default: nominal
-        INFANTE); the plant may differ.
-    gains : AnfsmcGains, optional
-        Default: the tuned :class:`AnfsmcGains` (this block uses ``gains.pitch``).
-    speed : float
-        Surge u [m/s] of the model.
-
-    Returns
-    -------
-    Block
-        Inputs ``plane_state`` (3), ``reference`` (3); output ``fin_command``
-        (1, rad); states ``reference_filter`` (θ_D filter [rad]),
-        ``surface_filter`` [rad/s] and the 25 consequents [rad].
-
-    Examples
-    --------
-    >>> block = anfsmc_pitch_block()
-    >>> [p.name for p in block.inputs], block.num_states
-    (['plane_state', 'reference'], 27)
-    """
-    gains = gains or AnfsmcGains()
-    return _channel_block(name=name, plane="vertical", gains=gains.pitch, parameters=parameters, speed=speed,
-                          description=_describe("pitch", "s = ė + λe", gains.pitch))
-
-
-def anfsmc_yaw_block(name: str = "yaw_controller", parameters: InfanteParameters | None = None,
-                     gains: AnfsmcGains | None = None, speed: float = SURGE_SPEED) -> Block:
-    """ANFSMC of the steering plane: rudder command from [v, r] and [0, r_D].
-
-    Same parameters as :func:`anfsmc_pitch_block` (uses ``gains.yaw``).
-    States ``reference_filter`` (r_D filter [rad/s]), ``surface_filter``
-    [rad/s], ``error_integral`` (∫(r - r_D) dt [rad]) and the 25 consequents.
-    """
-    gains = gains or AnfsmcGains()
-    return _channel_block(name=name, plane="horizontal", gains=gains.yaw, parameters=parameters, speed=speed,
-                          description=_describe("yaw", "s = e + λ∫e", gains.yaw))
-
-
 def anfsmc_controllers(parameters: InfanteParameters | None = None, gains: AnfsmcGains | None = None,
-                       speed: float = SURGE_SPEED) -> dict[str, Block]:
-    """Both ANFSMC blocks, ``{"vertical": pitch block, "horizontal": yaw block}``.
+                       speed: float = SURGE_SPEED) -> dict:
+    """Both channels, ``{"vertical": pitch channel, "horizontal": yaw channel}`` (new systems).
 
     A controller mapping for the scenario builders of :mod:`aurv_drake.diagrams`
-    (which rename the blocks ``vertical_controller`` / ``horizontal_controller``).
+    (which name the systems ``vertical_controller`` / ``horizontal_controller``).
     """
-    return {"vertical": anfsmc_pitch_block("vertical_controller", parameters, gains, speed),
-            "horizontal": anfsmc_yaw_block("horizontal_controller", parameters, gains, speed)}
+    factory = anfsmc_controller_factory(gains, parameters, speed)
+    return {"vertical": factory("vertical"), "horizontal": factory("horizontal")}
 
 
 def anfsmc_controller_factory(gains: AnfsmcGains | None = None, parameters: InfanteParameters | None = None,
-                              speed: float = SURGE_SPEED) -> Callable[[str], Block]:
-    """A controller factory ``plane -> Block`` (the ``ControllerSpec`` of :mod:`aurv_drake.diagrams`).
+                              speed: float = SURGE_SPEED) -> Callable[[str], object]:
+    """A controller factory ``plane -> AnfsmcChannel`` (the ``ControllerSpec`` of :mod:`aurv_drake.diagrams`).
 
-    ``factory("vertical")`` is :func:`anfsmc_pitch_block`, ``factory("horizontal")``
-    :func:`anfsmc_yaw_block`, both with ``gains`` (default: the tuned values)
-    and the nominal model ``parameters``.  The study uses it for the
-    "anfsmc" entries of Figs. 6, 8 and 9, next to the proposed controller's
+    ``factory("vertical")`` is the pitch channel, ``factory("horizontal")``
+    the yaw channel, both with ``gains`` (default: the tuned values) and the
+    nominal model ``parameters``.  The study uses it for the "anfsmc"
+    entries of Figs. 6, 8 and 9, next to the proposed controller's
     ``gain_controllers``.
 
     Examples
     --------
-    >>> from aurv_drake.diagrams import circle_3d_wiring
-    >>> loop = circle_3d_wiring(controller=anfsmc_controller_factory())
+    >>> from aurv_drake.diagrams import MakeCircle3DDiagram
+    >>> diagram, systems = MakeCircle3DDiagram(anfsmc_controller_factory())
     """
-    def factory(plane: str) -> Block:
+    gains = gains or AnfsmcGains()
+    if not isinstance(gains, AnfsmcGains):
+        raise ValueError(f"gains must be an AnfsmcGains, got {gains!r}")
+
+    def factory(plane: str):
         if plane == "vertical":
-            return anfsmc_pitch_block(f"{plane}_controller", parameters, gains, speed)
-        if plane == "horizontal":
-            return anfsmc_yaw_block(f"{plane}_controller", parameters, gains, speed)
-        raise ValueError(f"plane must be 'vertical' or 'horizontal', got {plane!r}")
+            system = AnfsmcChannel("vertical", gains.pitch, parameters, speed)
+        elif plane == "horizontal":
+            system = AnfsmcChannel("horizontal", gains.yaw, parameters, speed)
+        else:
+            raise ValueError(f"plane must be 'vertical' or 'horizontal', got {plane!r}")
+        system.set_name(f"{plane}_controller")
+        return system
 
     return factory

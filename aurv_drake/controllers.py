@@ -1,7 +1,9 @@
 """Inner-loop (dynamics) controllers, fin actuators and state selectors.
 
 Controller interface (shared with every inner-loop controller of the project,
-e.g. the ANFSMC baseline): a :class:`~aurv_drake.blocks.Block` with
+e.g. the ANFSMC baseline, and open to any Drake system: a ``LeafSystem`` of
+your own, or a Diagram around Drake primitives such as ``PidController``,
+see :func:`aurv_drake.diagrams.wrap_controller`): a Drake system with
 
 * input ``plane_state``: vertical ``[w, q, θ]`` (3), horizontal ``[v, r]`` (2);
 * input ``reference`` of the same size: vertical ``[0, 0, θ_D]``, horizontal
@@ -9,13 +11,15 @@ e.g. the ANFSMC baseline): a :class:`~aurv_drake.blocks.Block` with
 * output ``fin_command`` (1) [rad], the fin angle *before* actuator limits;
 * optionally its own state.
 
-:func:`state_feedback_block` is the paper's robust state feedback
+:class:`StateFeedback_` is the paper's robust state feedback
 δ = -K (x - x_ref) (eqs. 37, 50 applied to the error from the backstepping
-reference).  :func:`fin_actuator_block` is the fin servo that applies the
-:class:`FinLimits` (the paper states none, see :data:`FIN_ASSUMPTIONS`).
-:func:`plane_state_selector_block` and :func:`vehicle_selector_block` cut the
-inner loop's ``plane_state`` and the outer loop's kinematic states out of a
-plant or vehicle state.
+reference).  :func:`fin_actuator` is the fin actuator that applies the
+:class:`FinLimits` (the paper states none, see :data:`FIN_ASSUMPTIONS`):
+Drake's ``Saturation`` (ideal fin), ``Saturation`` + ``FirstOrderLowPassFilter``,
+or the rate-limited :class:`FinServo_`.  :class:`StateSelector_` (via
+:func:`plane_state_selector`, :func:`vehicle_selector`) cuts the inner loop's
+``plane_state`` and the outer loop's kinematic states out of a plant or
+vehicle state.
 """
 
 from __future__ import annotations
@@ -26,7 +30,11 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from aurv_drake.blocks import Block, Port
+from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import FirstOrderLowPassFilter, Saturation
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from aurv_drake.ops import DRAKE
 
 __all__ = [
     "PLANES",
@@ -34,11 +42,16 @@ __all__ = [
     "FinLimits",
     "IDEAL_FINS",
     "FIN_ASSUMPTIONS",
-    "state_feedback_block",
-    "fin_actuator_block",
-    "selector_block",
-    "plane_state_selector_block",
-    "vehicle_selector_block",
+    "gain_vector",
+    "StateFeedback_",
+    "StateFeedback",
+    "FinServo_",
+    "FinServo",
+    "fin_actuator",
+    "StateSelector_",
+    "StateSelector",
+    "plane_state_selector",
+    "vehicle_selector",
     "plane_state_size",
 ]
 
@@ -156,114 +169,174 @@ FIN_ASSUMPTIONS = (
 )
 
 
-def _gain_rows(K, plane: str) -> list:
-    """Gain entries as floats (one design) or arrays of shape (batch,) (one gain per draw)."""
+def gain_vector(K, plane: str) -> np.ndarray:
+    """The gain of ``plane`` as a float vector of 3 (w, q, θ) or 2 (v, r) entries, validated."""
     n = plane_state_size(plane)
     gain = np.asarray(K, dtype=float)
-    if gain.ndim <= 1 or (gain.ndim == 2 and 1 in gain.shape and gain.size == n):
-        gain = gain.reshape(n, 1) if gain.size == n else gain
-    if gain.ndim != 2 or gain.shape[0] != n:
+    if gain.size != n:
         raise ValueError(f"state feedback gain for the {plane} plane needs {n} entries "
-                         f"({', '.join(PLANE_STATE_NAMES[plane])}) or shape ({n}, batch), got shape {np.shape(K)}")
+                         f"({', '.join(PLANE_STATE_NAMES[plane])}), got shape {np.shape(K)}")
+    gain = gain.reshape(n)
     if not np.all(np.isfinite(gain)):
         raise ValueError(f"state feedback gain must be finite, got {gain}")
-    return [float(gain[i, 0]) if gain.shape[1] == 1 else gain[i].copy() for i in range(n)]
+    return gain
 
 
-def state_feedback_block(name: str, K, plane: str) -> Block:
+@TemplateSystem.define("StateFeedback_")
+def StateFeedback_(T):  # noqa: N802
     """Robust state feedback δ = -K (x - x_ref), eqs. (37)/(50) [rad].
 
-    Parameters
-    ----------
-    name : block name in the diagram.
-    K : gain, 3 entries (vertical: w, q, θ) or 2 (horizontal: v, r); e.g. the
-        synthesized gain or ``aurv_drake.paper.VERTICAL["K"]``.  For batch
-        (numpy) evaluation over Monte Carlo draws, shape (n, batch): one
-        gain per draw.
-    plane : ``"vertical"`` or ``"horizontal"``.
-
-    Returns
-    -------
-    Block with inputs ``plane_state``, ``reference`` and output ``fin_command``.
+    Constructor: ``StateFeedback(K, plane)``; ``K`` has 3 entries (vertical:
+    w, q, θ) or 2 (horizontal: v, r), e.g. the synthesized gain or
+    ``aurv_drake.paper.VERTICAL["K"]``.  Numeric parameter 0: K.
+    Inputs ``plane_state``, ``reference`` (n); output ``fin_command`` (1).
+    The same law as Drake's ``MatrixGain`` with D = [-K, K] on the stacked
+    inputs (tested); this class keeps K in the Context and names its ports.
     """
-    coefficients = _gain_rows(K, plane)
-    n = len(coefficients)
 
-    def outputs(t, x, inputs, ops):
-        state, reference = inputs["plane_state"], inputs["reference"]
-        command = 0.0
-        for i in range(n):
-            command = command - coefficients[i] * (state[i] - reference[i])
-        return {"fin_command": [command]}
+    class Impl(LeafSystem_[T]):
+        def _construct(self, K, plane: str, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._init = (gain_vector(K, plane), plane)
+            n = plane_state_size(plane)
+            self.parameter_names = {0: tuple(f"K_{name}" for name in PLANE_STATE_NAMES[plane])}
+            self.DeclareNumericParameter(BasicVector_[T](self._init[0]))
+            self.DeclareVectorInputPort("plane_state", n)
+            self.DeclareVectorInputPort("reference", n)
+            self.DeclareVectorOutputPort("fin_command", 1, self._calc)
+            self.description = (f"state feedback δ = -K (x - x_ref), eq. (50), {plane} plane, "
+                                f"K = [{', '.join(f'{v:.4g}' for v in self._init[0])}]")
 
-    if isinstance(coefficients[0], float):
-        gain_text = f"K = [{', '.join(f'{v:.4g}' for v in coefficients)}]"
-    else:
-        gain_text = f"{coefficients[0].size} gains (one per draw)"
-    return Block(
-        name=name, inputs=(Port("plane_state", n), Port("reference", n)),
-        outputs=(Port("fin_command", 1),), outputs_fn=outputs, feedthrough=True,
-        description=f"state feedback δ = -K (x - x_ref), eq. (50), {plane} plane, {gain_text}")
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def _calc(self, context, output):
+            K = context.get_numeric_parameter(0).CopyToVector()
+            state = self.get_input_port(0).Eval(context)
+            reference = self.get_input_port(1).Eval(context)
+            command = 0.0
+            for i in range(len(K)):
+                command = command - K[i] * (state[i] - reference[i])
+            output.SetFromVector(np.array([command]))
+
+    return Impl
 
 
-def fin_actuator_block(name: str, limits: FinLimits | None = None) -> Block:
-    """Fin actuator: input ``fin_command`` (1, rad), output ``fin_angle`` (1, rad).
+StateFeedback = StateFeedback_[None]
 
-    Servo (``limits.time_constant_s`` a number): state ``fin_angle``,
-    δ̇ = clip((clip(δ_cmd, ±δ_max) - δ)/τ, ±δ̇_max) (no rate clip without a
-    rate limit); |δ| <= δ_max whenever it starts inside the limits.
-    Ideal (``limits.ideal``): no state, δ = clip(δ_cmd, ±δ_max) (feedthrough).
+
+@TemplateSystem.define("FinServo_")
+def FinServo_(T):  # noqa: N802
+    """Fin servo with saturated command and rate, δ̇ = clip((clip(δ_cmd, ±δ_max) - δ)/τ, ±δ̇_max).
+
+    Constructor: ``FinServo(limits)`` (a :class:`FinLimits` with a time
+    constant).  Numeric parameter 0: [δ_max, δ̇_max, τ] (δ̇_max = inf without
+    a rate limit).  State ``fin_angle``; input ``fin_command``, output
+    ``fin_angle`` (1, rad, no feedthrough).  |δ| <= δ_max whenever it starts
+    inside.  Drake has no rate-limited first-order primitive; without a rate
+    limit :func:`fin_actuator` uses ``Saturation`` + ``FirstOrderLowPassFilter``.
+    """
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, limits: FinLimits, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if limits.ideal:
+                raise ValueError("FinServo needs FinLimits.time_constant_s (the ideal fin is fin_actuator's Saturation)")
+            self._init = (limits,)
+            self.rate_limited = limits.max_rate_rad_s is not None
+            self.parameter_names = {0: ("max_angle_rad", "max_rate_rad_s", "time_constant_s")}
+            rate = limits.max_rate_rad_s if self.rate_limited else math.inf
+            self.DeclareNumericParameter(BasicVector_[T]([limits.max_angle_rad, rate, limits.time_constant_s]))
+            self.DeclareVectorInputPort("fin_command", 1)
+            index = self.DeclareContinuousState(1)
+            self.DeclareStateOutputPort("fin_angle", index)
+            self.state_names = ("fin_angle",)
+            self.description = f"fin servo, {limits.describe()}"
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):  # noqa: N802
+            angle, rate, tau = context.get_numeric_parameter(0).CopyToVector()
+            command = self.get_input_port(0).Eval(context)[0]
+            target = DRAKE.clip(command, -angle, angle)
+            servo = (target - context.get_continuous_state_vector()[0]) / tau
+            if self.rate_limited:
+                servo = DRAKE.clip(servo, -rate, rate)
+            derivatives.get_mutable_vector().SetFromVector(np.array([servo]))
+
+    return Impl
+
+
+FinServo = FinServo_[None]
+
+
+def fin_actuator(name: str, limits: FinLimits | None = None):
+    """The fin actuator of ``limits`` as a Drake system named ``name``: input ``fin_command``, output ``fin_angle``.
+
+    * ideal (``limits.ideal``): a Diagram around Drake's ``Saturation``, δ = clip(δ_cmd, ±δ_max);
+    * servo without rate limit: ``Saturation`` -> ``FirstOrderLowPassFilter`` (τ);
+    * servo with rate limit: :class:`FinServo`.
     """
     limits = limits or FinLimits()
-    angle, rate, tau = limits.max_angle_rad, limits.max_rate_rad_s, limits.time_constant_s
-
+    if limits.time_constant_s is not None and limits.max_rate_rad_s is not None:
+        system = FinServo(limits)
+        system.set_name(name)
+        return system
+    builder = DiagramBuilder()
+    saturation = builder.AddNamedSystem("saturation", Saturation([-limits.max_angle_rad], [limits.max_angle_rad]))
+    builder.ExportInput(saturation.get_input_port(0), "fin_command")
     if limits.ideal:
-        return Block(
-            name=name, inputs=(Port("fin_command", 1),), outputs=(Port("fin_angle", 1),),
-            outputs_fn=lambda t, x, inputs, ops: {"fin_angle": [ops.clip(inputs["fin_command"][0], -angle, angle)]},
-            feedthrough=True, description=f"ideal fin, |δ| <= {angle:g} rad (δ = clip(δ_cmd))")
-
-    def derivatives(t, x, inputs, ops):
-        target = ops.clip(inputs["fin_command"][0], -angle, angle)
-        servo = (target - x[0]) / tau
-        return (servo if rate is None else ops.clip(servo, -rate, rate),)
-
-    rate_text = "no rate limit" if rate is None else f"|δ̇| <= {rate:g} rad/s"
-    return Block(
-        name=name, inputs=(Port("fin_command", 1),), outputs=(Port("fin_angle", 1),),
-        outputs_fn=lambda t, x, inputs, ops: {"fin_angle": [x[0]]},
-        derivatives_fn=derivatives, state_names=("fin_angle",), initial_state=(0.0,),
-        feedthrough=False,
-        description=f"fin servo τ = {tau:g} s, |δ| <= {angle:g} rad, {rate_text}")
+        builder.ExportOutput(saturation.get_output_port(0), "fin_angle")
+    else:
+        servo = builder.AddNamedSystem("servo", FirstOrderLowPassFilter(limits.time_constant_s, 1))
+        builder.Connect(saturation.get_output_port(0), servo.get_input_port(0))
+        builder.ExportOutput(servo.get_output_port(0), "fin_angle")
+    diagram = builder.Build()
+    diagram.set_name(name)
+    diagram.description = f"fin actuator, {limits.describe()}"
+    return diagram
 
 
-def selector_block(name: str, input_name: str, input_size: int,
-                   selections: Mapping[str, Sequence[int]]) -> Block:
-    """A stateless block whose outputs are entries of its one input.
+@TemplateSystem.define("StateSelector_")
+def StateSelector_(T):  # noqa: N802
+    """Named views of one vector input: ``StateSelector(input_name, input_size, {output: indices})``.
 
-    ``selections = {output name: indices into the input}``.
+    Stateless; each output is the selected entries of the input (feedthrough).
     """
-    selections = {key: tuple(int(i) for i in value) for key, value in selections.items()}
-    for key, indices in selections.items():
-        if not indices or min(indices) < 0 or max(indices) >= input_size:
-            raise ValueError(f"selector {name!r}: indices {indices} of output {key!r} "
-                             f"out of range for input size {input_size}")
 
-    def outputs(t, x, inputs, ops):
-        source = inputs[input_name]
-        return {key: [source[i] for i in indices] for key, indices in selections.items()}
+    class Impl(LeafSystem_[T]):
+        def _construct(self, input_name: str, input_size: int, selections: Mapping[str, Sequence[int]],
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            selections = {key: tuple(int(i) for i in value) for key, value in dict(selections).items()}
+            for key, indices in selections.items():
+                if not indices or min(indices) < 0 or max(indices) >= input_size:
+                    raise ValueError(f"StateSelector: indices {indices} of output {key!r} out of range for "
+                                     f"input size {input_size}")
+            self._init = (input_name, int(input_size), selections)
+            self.DeclareVectorInputPort(input_name, int(input_size))
+            for key, indices in selections.items():
+                self.DeclareVectorOutputPort(
+                    key, len(indices),
+                    lambda context, out, idx=indices: out.SetFromVector(self.get_input_port(0).Eval(context)[list(idx)]))
+            self.description = "selects " + ", ".join(f"{key} = {input_name}{list(idx)}"
+                                                      for key, idx in selections.items())
 
-    return Block(
-        name=name, inputs=(Port(input_name, input_size),),
-        outputs=tuple(Port(key, len(indices)) for key, indices in selections.items()),
-        outputs_fn=outputs, feedthrough=True,
-        description="selects " + ", ".join(f"{key} = {input_name}{list(idx)}" for key, idx in selections.items()))
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+    return Impl
 
 
-def plane_state_selector_block(plane: str, name: str | None = None) -> Block:
+StateSelector = StateSelector_[None]
+
+
+def plane_state_selector(plane: str, name: str | None = None):
     """``state`` (5) of a single-plane plant -> ``plane_state`` (vertical w, q, θ; horizontal v, r)."""
-    n = plane_state_size(plane)
-    return selector_block(name or f"{plane}_state_selector", "state", 5, {"plane_state": range(n)})
+    system = StateSelector("state", 5, {"plane_state": range(plane_state_size(plane))})
+    system.set_name(name or f"{plane}_state_selector")
+    return system
 
 
 #: Vehicle state layout (w, q, θ, v, r, ψ, x, y, z) -> plane views.
@@ -275,11 +348,13 @@ _VEHICLE_VIEWS = {
 }
 
 
-def vehicle_selector_block(name: str = "plane_selector") -> Block:
-    """``state`` (9) of :func:`aurv_drake.plant.vehicle_block` -> per-plane views.
+def vehicle_selector(name: str = "plane_selector"):
+    """``state`` (9) of :class:`aurv_drake.plant.Vehicle3D` -> per-plane views.
 
     Outputs ``vertical_plane_state`` (w, q, θ), ``horizontal_plane_state``
     (v, r), ``vertical_state`` (w, q, θ, x, z) and ``horizontal_state``
     (v, r, ψ, x, y), the layouts of the single-plane plants.
     """
-    return selector_block(name, "state", 9, _VEHICLE_VIEWS)
+    system = StateSelector("state", 9, _VEHICLE_VIEWS)
+    system.set_name(name)
+    return system

@@ -12,7 +12,7 @@ error that the printed laws leave on the Fig. 9 circle (Section 5.2).
    sideslip-rate term is left out because it would close an algebraic
    loop.  The derivation is in :mod:`aurv_drake.guidance` ("The dropped ψ̇_D
    term"), and the law is
-   :func:`aurv_drake.guidance.yaw_backstepping_block` with
+   :class:`aurv_drake.guidance.YawBackstepping_` with
    ``heading_rate_feedforward=True``, fed the guidance's
    ``desired_heading_rate``.  :func:`corrected_scenario` switches it on.
 
@@ -89,9 +89,11 @@ from typing import Callable, Mapping
 
 import numpy as np
 
-from aurv_drake.blocks import Block
-from aurv_drake.controllers import plane_state_size, state_feedback_block
-from aurv_drake.ops import NUMPY, Ops
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from aurv_drake.controllers import PLANE_STATE_NAMES, gain_vector, plane_state_size
+from aurv_drake.ops import DRAKE, NUMPY, Ops
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.plant import SURGE_SPEED, horizontal_rates, vertical_kinematics, vertical_rates
 
@@ -102,7 +104,8 @@ __all__ = [
     "trim_point",
     "trim_residual",
     "level_flight_trim",
-    "corrected_state_feedback_block",
+    "CorrectedStateFeedback_",
+    "CorrectedStateFeedback",
     "corrected_controllers",
     "corrected_scenario",
     "robust_certificate",
@@ -257,101 +260,100 @@ def level_flight_trim(parameters: InfanteParameters | None = None, speed: float 
     return trim_point("vertical", [0.0, 0.0, theta0], parameters, speed)
 
 
-# ---------------------------------------------------------------- the block
-def corrected_state_feedback_block(name: str, K, plane: str, parameters: InfanteParameters | None = None,
-                                   speed: float = SURGE_SPEED,
-                                   max_yaw_rate: float | None = DEFAULT_MAX_YAW_RATE) -> Block:
+# ---------------------------------------------------------------- the system
+@TemplateSystem.define("CorrectedStateFeedback_")
+def CorrectedStateFeedback_(T):  # noqa: N802
     """State feedback with trim feed-forward, δ = δ*(x_D) - K (x - x*(x_D)) [rad].
 
-    The same interface as :func:`aurv_drake.controllers.state_feedback_block`.
-    For ``reference = [0, 0, θ_D]`` (vertical) or ``[0, r_D]`` (horizontal),
-    as eqs. (25), (29) produce them, x* and δ* are the trim of the module
-    docstring.  In general the leading reference entries are added to x*:
+    Constructor: ``CorrectedStateFeedback(K, plane, parameters=None, speed=2.0,
+    max_yaw_rate=DEFAULT_MAX_YAW_RATE)``.  The interface of
+    :class:`aurv_drake.controllers.StateFeedback_`.  For ``reference = [0, 0, θ_D]``
+    (vertical) or ``[0, r_D]`` (horizontal), as eqs. (25), (29) produce them,
+    x* and δ* are the trim of the module docstring.  In general the leading
+    reference entries are added to x*:
 
     * vertical, reference [ref_w, ref_q, θ_D]: x* = [ref_w + w*(θ_D), ref_q, θ_D],
-      δ* = δs*(θ_D) (module docstring; ref_w = ref_q = 0 from eq. 25's block);
+      δ* = δs*(θ_D) (module docstring);
     * horizontal, reference [ref_v, r_D]: x* = [ref_v + v*(r_lim), r_lim],
-      δ* = δr*(r_lim), r_lim = clip(r_D, ±r_max) (module docstring, item 3;
-      ref_v = 0 from eq. 29's block).
+      δ* = δr*(r_lim), r_lim = clip(r_D, ±r_max) (module docstring, item 3).
 
     The value is evaluated collected by reference terms, e.g. horizontally
-    δr = -K_v (v - ref_v) - K_r r + (δr*/r_D + K_v v*/r_D + K_r) r_lim.  This
-    is the same number with each reference sub-expression appearing as few
-    times as possible, which keeps the closed loop's symbolic expression
-    (the fast simulation path) small.
+    δr = -K_v (v - ref_v) - K_r r + (δr*/r_D + K_v v*/r_D + K_r) r_lim, which
+    keeps the closed loop's symbolic expression small.
 
-    Parameters
-    ----------
-    name : block name.
-    K : the gain of eq. (50), as for ``state_feedback_block`` (3 or 2 entries,
-        or shape (n, batch)).
-    plane : ``"vertical"`` or ``"horizontal"``.
-    parameters : the model the trim is computed from (default: nominal).
-    speed : surge u [m/s].
-    max_yaw_rate : r_max [rad/s] (> 0) of the horizontal reference limit, or
-        None for none (the vertical plane ignores it).
-
-    Returns
-    -------
-    Block with inputs ``plane_state``, ``reference`` and output ``fin_command``.
+    Numeric parameters: 0 K; 1 the feed-forward coefficients computed at
+    construction from the trim maps of ``parameters`` (vertical: the cos θ_D
+    and sin θ_D coefficients of δs* + K_w w*; horizontal: the r_lim
+    coefficient and r_max, inf for no limit).
     """
-    feedback = state_feedback_block(name, K, plane)  # validates K, names the block
-    if max_yaw_rate is not None:
-        max_yaw_rate = float(max_yaw_rate)
-        if not (math.isfinite(max_yaw_rate) and max_yaw_rate > 0):
-            raise ValueError(f"corrected_state_feedback_block: max_yaw_rate must be finite and > 0 "
-                             f"or None, got {max_yaw_rate!r}")
-    maps = trim_maps(parameters, speed)
-    rows = _gain_rows(K, plane)
-    if plane == "vertical":
-        # δs*(θ_D) + K_w w*(θ_D) = a cos θ_D + b sin θ_D.
-        cos_gain = maps.stern_cos + rows[0] * maps.w_cos
-        sin_gain = maps.stern_sin + rows[0] * maps.w_sin
 
-        def outputs(t, x, inputs, ops):
-            state, reference = inputs["plane_state"], inputs["reference"]
-            pitch = reference[2]
-            command = (-rows[0] * (state[0] - reference[0]) - rows[1] * (state[1] - reference[1])
-                       - rows[2] * state[2] + (rows[2] * pitch + cos_gain * ops.cos(pitch)
-                                               + sin_gain * ops.sin(pitch)))
-            return {"fin_command": [command]}
-        law = "δs = δs*(θ_D) - K (x - [w*(θ_D), 0, θ_D]), eqs. (8), (50)"
-    else:
-        # δr*(r_D) + K_v v*(r_D) + K_r r_D, linear in r_D.
-        rate_gain = maps.rudder_per_rate + rows[0] * maps.sway_per_rate + rows[1]
-
-        def outputs(t, x, inputs, ops):
-            state, reference = inputs["plane_state"], inputs["reference"]
-            yaw_rate = reference[1]
+    class Impl(LeafSystem_[T]):
+        def _construct(self, K, plane: str, parameters: InfanteParameters | None = None,
+                       speed: float = SURGE_SPEED, max_yaw_rate: float | None = DEFAULT_MAX_YAW_RATE,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            gain = gain_vector(K, plane)
             if max_yaw_rate is not None:
-                yaw_rate = ops.clip(yaw_rate, -max_yaw_rate, max_yaw_rate)
-            command = (-rows[0] * (state[0] - reference[0]) - rows[1] * state[1]
-                       + rate_gain * yaw_rate)
-            return {"fin_command": [command]}
-        law = ("δr = δr*(r_lim) - K (x - [v*(r_lim), r_lim]), eqs. (17)-(18), (50), "
-               + (f"r_lim = clip(r_D, ±{max_yaw_rate:g} rad/s)" if max_yaw_rate is not None else "r_lim = r_D"))
+                max_yaw_rate = float(max_yaw_rate)
+                if not (math.isfinite(max_yaw_rate) and max_yaw_rate > 0):
+                    raise ValueError(f"CorrectedStateFeedback: max_yaw_rate must be finite and > 0 "
+                                     f"or None, got {max_yaw_rate!r}")
+            self._init = (gain, plane, parameters, float(speed), max_yaw_rate)
+            self._vertical = plane == "vertical"
+            maps = trim_maps(parameters, speed)
+            n = plane_state_size(plane)
+            if self._vertical:
+                # δs*(θ_D) + K_w w*(θ_D) = a cos θ_D + b sin θ_D.
+                feedforward = [maps.stern_cos + gain[0] * maps.w_cos, maps.stern_sin + gain[0] * maps.w_sin]
+                names = ("cos_gain", "sin_gain")
+                law = "δs = δs*(θ_D) - K (x - [w*(θ_D), 0, θ_D]), eqs. (8), (50)"
+            else:
+                # δr*(r_D) + K_v v*(r_D) + K_r r_D, linear in r_D.
+                feedforward = [maps.rudder_per_rate + gain[0] * maps.sway_per_rate + gain[1],
+                               math.inf if max_yaw_rate is None else max_yaw_rate]
+                names = ("rate_gain", "max_yaw_rate")
+                law = ("δr = δr*(r_lim) - K (x - [v*(r_lim), r_lim]), eqs. (17)-(18), (50), "
+                       + (f"r_lim = clip(r_D, ±{max_yaw_rate:g} rad/s)" if max_yaw_rate is not None
+                          else "r_lim = r_D"))
+            self.parameter_names = {0: tuple(f"K_{name}" for name in PLANE_STATE_NAMES[plane]), 1: names}
+            self.DeclareNumericParameter(BasicVector_[T](gain))
+            self.DeclareNumericParameter(BasicVector_[T](feedforward))
+            self.DeclareVectorInputPort("plane_state", n)
+            self.DeclareVectorInputPort("reference", n)
+            self.DeclareVectorOutputPort("fin_command", 1, self._calc)
+            self.description = (f"trim feed-forward + δ = -K (x - x_ref), eq. (50), {plane} plane, "
+                                f"K = [{', '.join(f'{v:.4g}' for v in gain)}]; {law}")
 
-    return dataclasses.replace(
-        feedback, outputs_fn=outputs,
-        description=f"trim feed-forward + {feedback.description.replace('state feedback ', '')}; {law}")
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def _calc(self, context, output):
+            rows = context.get_numeric_parameter(0).CopyToVector()
+            feedforward = context.get_numeric_parameter(1).CopyToVector()
+            state = self.get_input_port(0).Eval(context)
+            reference = self.get_input_port(1).Eval(context)
+            if self._vertical:
+                pitch = reference[2]
+                command = (-rows[0] * (state[0] - reference[0]) - rows[1] * (state[1] - reference[1])
+                           - rows[2] * state[2] + (rows[2] * pitch + feedforward[0] * DRAKE.cos(pitch)
+                                                   + feedforward[1] * DRAKE.sin(pitch)))
+            else:
+                yaw_rate = reference[1]
+                if self._init[4] is not None:
+                    yaw_rate = DRAKE.clip(yaw_rate, -feedforward[1], feedforward[1])
+                command = -rows[0] * (state[0] - reference[0]) - rows[1] * state[1] + feedforward[0] * yaw_rate
+            output.SetFromVector(np.array([command]))
+
+    return Impl
 
 
-def _gain_rows(K, plane: str) -> list:
-    """Gain entries as floats, or arrays of shape (batch,) (as ``state_feedback_block`` takes them)."""
-    n = plane_state_size(plane)
-    gain = np.asarray(K, dtype=float)
-    if gain.size == n:
-        gain = gain.reshape(n, 1)
-    if gain.ndim != 2 or gain.shape[0] != n:
-        raise ValueError(f"gain for the {plane} plane needs {n} entries or shape ({n}, batch), "
-                         f"got shape {np.shape(K)}")
-    return [float(gain[i, 0]) if gain.shape[1] == 1 else gain[i].copy() for i in range(n)]
+CorrectedStateFeedback = CorrectedStateFeedback_[None]
 
 
 def corrected_controllers(gains: Mapping[str, object], parameters: InfanteParameters | None = None,
                           speed: float = SURGE_SPEED,
-                          max_yaw_rate: float | None = DEFAULT_MAX_YAW_RATE) -> Callable[[str], Block]:
-    """Controller factory ``plane -> Block`` of :func:`corrected_state_feedback_block`.
+                          max_yaw_rate: float | None = DEFAULT_MAX_YAW_RATE) -> Callable[[str], object]:
+    """Controller factory ``plane -> CorrectedStateFeedback`` (named ``<plane>_controller``).
 
     Use it as the ``controller`` of :func:`aurv_drake.simulation.simulate`,
     with :func:`corrected_scenario` for the ψ̇_D feed-forward.
@@ -365,11 +367,12 @@ def corrected_controllers(gains: Mapping[str, object], parameters: InfanteParame
     """
     gains = dict(gains)
 
-    def factory(plane: str) -> Block:
+    def factory(plane: str):
         if plane not in gains:
             raise KeyError(f"no state feedback gain for the {plane} plane; have {sorted(gains)}")
-        return corrected_state_feedback_block(f"{plane}_controller", gains[plane], plane, parameters, speed,
-                                              max_yaw_rate)
+        system = CorrectedStateFeedback(gains[plane], plane, parameters, speed, max_yaw_rate)
+        system.set_name(f"{plane}_controller")
+        return system
 
     return factory
 

@@ -1,22 +1,25 @@
-"""Closed loops of the paper's Figs. 5-9 as wirings and Drake diagrams.
+"""Closed loops of the paper's Figs. 5-9 as Drake Diagrams: the one source of truth.
 
-For each scenario a ``*_wiring(scenario, controller)`` function returns a
-:class:`ScenarioWiring`: the :class:`~aurv_drake.blocks.Wiring` of the loop
-(blocks of :mod:`aurv_drake.plant`, :mod:`aurv_drake.guidance`,
-:mod:`aurv_drake.controllers`) plus the named time series to log.  The
-``Make…Diagram`` builders realize it with
-:func:`~aurv_drake.blocks.build_diagram` (one named templated system per
-block; the 3D loop is the paper's Figure 3), and
-:mod:`aurv_drake.simulation` turns the same wiring into the fast
-``SymbolicVectorSystem``.
+:func:`scenario_loop` builds a scenario's closed loop with a
+``DiagramBuilder`` from the package's ``LeafSystem`` classes
+(:mod:`aurv_drake.plant`, :mod:`aurv_drake.guidance`,
+:mod:`aurv_drake.controllers`, :mod:`aurv_drake.disturbances`) and Drake
+primitives (``Saturation``, ``FirstOrderLowPassFilter``), every system added
+with ``AddNamedSystem``, and returns a :class:`ScenarioLoop`: the Diagram,
+the handles and the named time series to log.  The ``Make…Diagram``
+builders return ``(diagram, systems)``; the 3D loop is the paper's Figure 3.
+Everything fast is compiled from this Diagram (:mod:`aurv_drake.compiled`).
 
 Inner controllers are arguments (the interface of
-:mod:`aurv_drake.controllers`): a ``Block``, a factory ``plane -> Block``, or a
-mapping ``{"vertical": ..., "horizontal": ...}`` of either.  The builder
-renames the block to ``vertical_controller`` / ``horizontal_controller`` so
-handles and series names do not depend on the controller.
+:mod:`aurv_drake.controllers`): a Drake system, a factory ``plane -> system``,
+or a mapping ``{"vertical": ..., "horizontal": ...}`` of either; any system
+with inputs ``plane_state``, ``reference`` and output ``fin_command`` fits
+(:func:`wrap_controller` renames the ports of one that has others, e.g.
+Drake's ``PidController``).  The builder names the system
+``vertical_controller`` / ``horizontal_controller`` so handles and series
+names do not depend on the controller.
 
-Block names (the same in every scenario that has them)::
+System names (the same in every scenario that has them)::
 
     depth_reference -> depth_backstepping -> vertical_controller -> stern_servo -> plant
     guidance / heading_reference -> yaw_backstepping -> horizontal_controller -> rudder_servo -> plant
@@ -24,24 +27,20 @@ Block names (the same in every scenario that has them)::
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Mapping, Union
 
-from aurv_drake.blocks import Block, Wiring, build_diagram
+from pydrake.systems.framework import DiagramBuilder, System_
+
 from aurv_drake.controllers import (
-    fin_actuator_block,
-    plane_state_selector_block,
+    StateFeedback,
+    fin_actuator,
+    plane_state_selector,
     plane_state_size,
-    state_feedback_block,
-    vehicle_selector_block,
+    vehicle_selector,
 )
-from aurv_drake.guidance import (
-    depth_backstepping_block,
-    reference_source_block,
-    serret_frenet_guidance_block,
-    yaw_backstepping_block,
-)
+from aurv_drake.disturbances import CurrentSettings, NoiseSettings, measurement_noise, ocean_current
+from aurv_drake.guidance import DepthBackstepping, ReferenceSource, SerretFrenetGuidance, YawBackstepping
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.paths import (
     CirclePath,
@@ -50,7 +49,7 @@ from aurv_drake.paths import (
     PolynomialPath,
     SineReference,
 )
-from aurv_drake.plant import horizontal_plant_block, vehicle_block, vertical_plant_block
+from aurv_drake.plant import HorizontalPlant, Vehicle3D, VerticalPlant
 from aurv_drake.scenarios import (
     CircleScenario,
     DepthSineScenario,
@@ -61,15 +60,11 @@ from aurv_drake.scenarios import (
 
 __all__ = [
     "ControllerSpec",
-    "ScenarioWiring",
+    "ScenarioLoop",
     "gain_controllers",
+    "wrap_controller",
     "resolve_controller",
-    "depth_steps_wiring",
-    "depth_sine_wiring",
-    "yaw_steps_wiring",
-    "spline_wiring",
-    "circle_3d_wiring",
-    "scenario_wiring",
+    "scenario_loop",
     "MakeDepthStepsDiagram",
     "MakeDepthSineDiagram",
     "MakeYawStepsDiagram",
@@ -78,107 +73,155 @@ __all__ = [
     "MakeScenarioDiagram",
 ]
 
-#: A Block, a factory ``plane -> Block``, or ``{plane: Block or factory}``.
-ControllerSpec = Union[Block, Callable[[str], Block], Mapping[str, Union[Block, Callable[[str], Block]]]]
+#: A Drake system, a factory ``plane -> system``, or ``{plane: system or factory}``.
+ControllerSpec = Union[object, Callable[[str], object], Mapping[str, object]]
 
 
 @dataclass(frozen=True, eq=False)
-class ScenarioWiring:
+class ScenarioLoop:
     """A scenario's closed loop and the time series it logs.
 
     Attributes
     ----------
     scenario : the scenario dataclass.
-    wiring : Wiring of the closed loop.
-    series : ``{series name: ("block.port", index)}``.
+    diagram : Diagram of the closed loop (named ``scenario.name``).
+    systems : ``{system name: system}`` handles (children of ``diagram``).
+    series : ``{series name: ("system.port", index)}``.
     """
 
     scenario: object
-    wiring: Wiring
+    diagram: object
+    systems: Mapping[str, object]
     series: Mapping[str, tuple[str, int]]
 
     @property
     def logged_ports(self) -> tuple[str, ...]:
-        """The distinct ``"block.port"`` s the series are taken from (in first-use order)."""
+        """The distinct ``"system.port"`` s the series are taken from (in first-use order)."""
         return tuple(dict.fromkeys(port for port, _ in self.series.values()))
+
+    def output_port(self, path: str):
+        """The output port ``"system.port"`` of a child system."""
+        system, _, port = path.partition(".")
+        return self.systems[system].GetOutputPort(port)
 
 
 # ---------------------------------------------------------------- controllers
-def gain_controllers(gains: Mapping[str, object]) -> Callable[[str], Block]:
-    """A controller factory of state feedback blocks from ``{plane: K}``."""
+def gain_controllers(gains: Mapping[str, object]) -> Callable[[str], object]:
+    """A controller factory of :class:`~aurv_drake.controllers.StateFeedback_` systems from ``{plane: K}``."""
     gains = dict(gains)
 
-    def factory(plane: str) -> Block:
+    def factory(plane: str):
         if plane not in gains:
             raise KeyError(f"no state feedback gain for the {plane} plane; have {sorted(gains)}")
-        return state_feedback_block(f"{plane}_controller", gains[plane], plane)
+        return StateFeedback(gains[plane], plane)
 
     return factory
 
 
-def resolve_controller(spec: ControllerSpec, plane: str, name: str | None = None) -> Block:
-    """The inner controller Block for ``plane``, checked against the interface and renamed."""
+def wrap_controller(system, *, plane_state: str, reference: str, fin_command: str, name: str = "controller"):
+    """A Diagram around ``system`` with the controller interface's port names.
+
+    E.g. Drake's ``PidController(kp=[K_v], ki=[0], kd=[K_r])`` on the
+    horizontal plane, ``estimated_state`` = [v, r] and ``desired_state`` =
+    [0, r_D]: ``wrap_controller(pid, plane_state="estimated_state",
+    reference="desired_state", fin_command="control")``.
+    """
+    builder = DiagramBuilder()
+    inner = builder.AddNamedSystem("inner", system)
+    builder.ExportInput(inner.GetInputPort(plane_state), "plane_state")
+    builder.ExportInput(inner.GetInputPort(reference), "reference")
+    builder.ExportOutput(inner.GetOutputPort(fin_command), "fin_command")
+    diagram = builder.Build()
+    diagram.set_name(name)
+    return diagram
+
+
+def resolve_controller(spec: ControllerSpec, plane: str, name: str | None = None):
+    """The inner controller system for ``plane``, checked against the interface and named."""
     if isinstance(spec, Mapping):
         if plane not in spec:
             raise KeyError(f"controller mapping has no entry for the {plane} plane: {sorted(spec)}")
         spec = spec[plane]
-    block = spec if isinstance(spec, Block) else spec(plane)
-    if not isinstance(block, Block):
-        raise TypeError(f"controller factory returned {type(block).__name__}, expected a Block")
+    system = spec if isinstance(spec, System_[float]) else spec(plane)
+    if not isinstance(system, System_[float]):
+        raise TypeError(f"controller factory returned {type(system).__name__}, expected a Drake system")
     n = plane_state_size(plane)
     try:
-        sizes = {port: block.input(port).size for port in ("plane_state", "reference")}
-        sizes["fin_command"] = block.output("fin_command").size
-    except KeyError as error:
-        raise ValueError(f"controller {block.name!r} violates the inner-loop interface: {error}") from None
+        sizes = {port: system.GetInputPort(port).size() for port in ("plane_state", "reference")}
+        sizes["fin_command"] = system.GetOutputPort("fin_command").size()
+    except RuntimeError as error:
+        raise ValueError(f"controller {system.get_name()!r} violates the inner-loop interface: {error}") from None
     expected = {"plane_state": n, "reference": n, "fin_command": 1}
-    if sizes != expected or len(block.inputs) != 2:
-        raise ValueError(f"controller {block.name!r} for the {plane} plane must have exactly inputs "
-                         f"plane_state ({n}), reference ({n}) and output fin_command (1); got inputs "
-                         f"{[(p.name, p.size) for p in block.inputs]}, fin_command {sizes['fin_command']}")
-    return dataclasses.replace(block, name=name or f"{plane}_controller")
+    if sizes != expected or system.num_input_ports() != 2:
+        raise ValueError(f"controller {system.get_name()!r} for the {plane} plane must have exactly inputs "
+                         f"plane_state ({n}), reference ({n}) and output fin_command (1); got "
+                         f"{system.num_input_ports()} inputs, sizes {sizes}")
+    system.set_name(name or f"{plane}_controller")
+    return system
 
 
-# ---------------------------------------------------------------- pieces
-def _vertical_chain(scenario, controller: ControllerSpec, state_source: str, plane_state_source: str,
-                    depth_reference) -> tuple[list[Block], list[tuple[str, str]]]:
+# ---------------------------------------------------------------- builder
+class _Builder:
+    """A DiagramBuilder with named systems and ``"system.port"`` connections."""
+
+    def __init__(self):
+        self.builder = DiagramBuilder()
+        self.systems: dict[str, object] = {}
+        self.connections: list[tuple[str, str]] = []
+
+    def add(self, name: str, system):
+        self.systems[name] = self.builder.AddNamedSystem(name, system)
+        return self.systems[name]
+
+    def _port(self, path: str, output: bool):
+        system, _, port = path.partition(".")
+        return self.systems[system].GetOutputPort(port) if output else self.systems[system].GetInputPort(port)
+
+    def connect(self, *pairs: tuple[str, str]):
+        """Record connections (made in :meth:`build`, once every system is added)."""
+        self.connections.extend(pairs)
+
+    def build(self, name: str, outputs: Mapping[str, str], inputs: Mapping[str, str] = ()):
+        for src, dst in self.connections:
+            self.builder.Connect(self._port(src, True), self._port(dst, False))
+        for exported, dst in dict(inputs).items():
+            self.builder.ExportInput(self._port(dst, False), exported)
+        for exported, src in outputs.items():
+            self.builder.ExportOutput(self._port(src, True), exported)
+        diagram = self.builder.Build()
+        diagram.set_name(name)
+        return diagram
+
+
+def _vertical_chain(b: _Builder, scenario, controller: ControllerSpec, state_source: str,
+                    plane_state_source: str, depth_reference) -> None:
     """depth_reference -> depth_backstepping -> vertical_controller -> stern_servo."""
-    blocks = [
-        reference_source_block(depth_reference, "desired_depth", "depth_reference"),
-        depth_backstepping_block(scenario.approach_angle_rad, scenario.depth_gain_per_m,
-                                 scenario.speed_m_s),
-        resolve_controller(controller, "vertical"),
-        fin_actuator_block("stern_servo", scenario.fins),
-    ]
-    connections = [
-        ("depth_reference.desired_depth", "depth_backstepping.desired_depth"),
-        (state_source, "depth_backstepping.vertical_state"),
-        (plane_state_source, "vertical_controller.plane_state"),
-        ("depth_backstepping.reference", "vertical_controller.reference"),
-        ("vertical_controller.fin_command", "stern_servo.fin_command"),
-    ]
-    return blocks, connections
+    b.add("depth_reference", ReferenceSource(depth_reference, "desired_depth"))
+    b.add("depth_backstepping", DepthBackstepping(scenario.approach_angle_rad, scenario.depth_gain_per_m,
+                                                  scenario.speed_m_s))
+    b.add("vertical_controller", resolve_controller(controller, "vertical"))
+    b.add("stern_servo", fin_actuator("stern_servo", scenario.fins))
+    b.connect(("depth_reference.desired_depth", "depth_backstepping.desired_depth"),
+              (state_source, "depth_backstepping.vertical_state"),
+              (plane_state_source, "vertical_controller.plane_state"),
+              ("depth_backstepping.reference", "vertical_controller.reference"),
+              ("vertical_controller.fin_command", "stern_servo.fin_command"))
 
 
-def _horizontal_chain(scenario, controller: ControllerSpec, state_source: str, plane_state_source: str,
-                      heading_source: str, feedforward_source: str | None):
+def _horizontal_chain(b: _Builder, scenario, controller: ControllerSpec, state_source: str,
+                      plane_state_source: str, heading_source: str, feedforward_source: str | None) -> None:
     """(guidance or heading reference) -> yaw_backstepping -> horizontal_controller -> rudder_servo."""
-    blocks = [
-        yaw_backstepping_block(scenario.heading_gain_per_s,
-                               heading_rate_feedforward=feedforward_source is not None),
-        resolve_controller(controller, "horizontal"),
-        fin_actuator_block("rudder_servo", scenario.fins),
-    ]
-    connections = [
-        (heading_source, "yaw_backstepping.desired_heading"),
-        (state_source, "yaw_backstepping.horizontal_state"),
-        (plane_state_source, "horizontal_controller.plane_state"),
-        ("yaw_backstepping.reference", "horizontal_controller.reference"),
-        ("horizontal_controller.fin_command", "rudder_servo.fin_command"),
-    ]
+    b.add("yaw_backstepping", YawBackstepping(scenario.heading_gain_per_s,
+                                              heading_rate_feedforward=feedforward_source is not None))
+    b.add("horizontal_controller", resolve_controller(controller, "horizontal"))
+    b.add("rudder_servo", fin_actuator("rudder_servo", scenario.fins))
+    b.connect((heading_source, "yaw_backstepping.desired_heading"),
+              (state_source, "yaw_backstepping.horizontal_state"),
+              (plane_state_source, "horizontal_controller.plane_state"),
+              ("yaw_backstepping.reference", "horizontal_controller.reference"),
+              ("horizontal_controller.fin_command", "rudder_servo.fin_command"))
     if feedforward_source is not None:
-        connections.append((feedforward_source, "yaw_backstepping.heading_rate_feedforward"))
-    return blocks, connections
+        b.connect((feedforward_source, "yaw_backstepping.heading_rate_feedforward"))
 
 
 _VERTICAL_SERIES = {
@@ -214,186 +257,184 @@ _GUIDANCE_SERIES = {
 }
 
 
-def _vertical_plane_wiring(scenario, controller, depth_reference, parameters) -> ScenarioWiring:
-    plant = vertical_plant_block(parameters, scenario.speed_m_s,
-                                 initial_state=(0.0, 0.0, 0.0, 0.0, scenario.initial_depth_m))
-    blocks, connections = _vertical_chain(scenario, controller, "vertical_plant.state",
-                                          "vertical_selector.plane_state", depth_reference)
-    blocks = blocks + [plane_state_selector_block("vertical", "vertical_selector"), plant]
-    connections = connections + [("vertical_plant.state", "vertical_selector.state"),
-                                 ("stern_servo.fin_angle", "vertical_plant.stern_angle")]
-    wiring = Wiring(tuple(blocks), tuple(connections),
-                    exported_outputs={"state": "vertical_plant.state"})
-    return ScenarioWiring(scenario, wiring, dict(_VERTICAL_SERIES))
+def _vertical_plane(scenario, controller, depth_reference, parameters) -> tuple[_Builder, dict]:
+    b = _Builder()
+    _vertical_chain(b, scenario, controller, "vertical_plant.state", "vertical_selector.plane_state",
+                    depth_reference)
+    b.add("vertical_selector", plane_state_selector("vertical", "vertical_selector"))
+    b.add("vertical_plant", VerticalPlant(parameters, scenario.speed_m_s,
+                                          (0.0, 0.0, 0.0, 0.0, scenario.initial_depth_m)))
+    b.connect(("vertical_plant.state", "vertical_selector.state"),
+              ("stern_servo.fin_angle", "vertical_plant.stern_angle"))
+    return b, {"state": "vertical_plant.state"}, dict(_VERTICAL_SERIES)
 
 
-def depth_steps_wiring(scenario: DepthStepsScenario | None = None, controller: ControllerSpec = None,
-                       parameters: InfanteParameters | None = None) -> ScenarioWiring:
-    """Fig. 5: depth steps ``scenario.depth_steps`` (vertical plant, Theorem 1 + inner controller)."""
-    scenario = scenario or DepthStepsScenario()
-    return _vertical_plane_wiring(scenario, _require(controller),
-                                  PiecewiseConstantReference(scenario.depth_steps), parameters)
+def _depth_steps(scenario, controller, parameters, **_):
+    return _vertical_plane(scenario, controller, PiecewiseConstantReference(scenario.depth_steps), parameters)
 
 
-def depth_sine_wiring(scenario: DepthSineScenario | None = None, controller: ControllerSpec = None,
-                      parameters: InfanteParameters | None = None) -> ScenarioWiring:
-    """Fig. 6: sinusoidal depth command (vertical plant)."""
-    scenario = scenario or DepthSineScenario()
+def _depth_sine(scenario, controller, parameters, **_):
     reference = SineReference(scenario.sine_mean_m, scenario.sine_amplitude_m, scenario.sine_period_s)
-    return _vertical_plane_wiring(scenario, _require(controller), reference, parameters)
+    return _vertical_plane(scenario, controller, reference, parameters)
 
 
-def yaw_steps_wiring(scenario: YawStepsScenario | None = None, controller: ControllerSpec = None,
-                     parameters: InfanteParameters | None = None) -> ScenarioWiring:
-    """Fig. 7: heading steps (horizontal plant, Theorem 2 + inner controller)."""
-    scenario = scenario or YawStepsScenario()
-    plant = horizontal_plant_block(parameters, scenario.speed_m_s,
-                                   initial_state=(0.0, 0.0, scenario.initial_heading_rad, 0.0, 0.0))
-    blocks, connections = _horizontal_chain(
-        scenario, _require(controller), "horizontal_plant.state", "horizontal_selector.plane_state",
-        "heading_reference.desired_heading", None)
-    blocks = [reference_source_block(PiecewiseConstantReference(scenario.heading_steps), "desired_heading",
-                                     "heading_reference")] + blocks + [
-        plane_state_selector_block("horizontal", "horizontal_selector"), plant]
-    connections = connections + [("horizontal_plant.state", "horizontal_selector.state"),
-                                 ("rudder_servo.fin_angle", "horizontal_plant.rudder_angle")]
-    wiring = Wiring(tuple(blocks), tuple(connections), exported_outputs={"state": "horizontal_plant.state"})
+def _yaw_steps(scenario, controller, parameters, **_):
+    b = _Builder()
+    b.add("heading_reference", ReferenceSource(PiecewiseConstantReference(scenario.heading_steps),
+                                               "desired_heading"))
+    _horizontal_chain(b, scenario, controller, "horizontal_plant.state", "horizontal_selector.plane_state",
+                      "heading_reference.desired_heading", None)
+    b.add("horizontal_selector", plane_state_selector("horizontal", "horizontal_selector"))
+    b.add("horizontal_plant", HorizontalPlant(parameters, scenario.speed_m_s,
+                                              (0.0, 0.0, scenario.initial_heading_rad, 0.0, 0.0)))
+    b.connect(("horizontal_plant.state", "horizontal_selector.state"),
+              ("rudder_servo.fin_angle", "horizontal_plant.rudder_angle"))
     series = dict(_HORIZONTAL_SERIES, desired_heading=("heading_reference.desired_heading", 0))
-    return ScenarioWiring(scenario, wiring, series)
+    return b, {"state": "horizontal_plant.state"}, series
 
 
-def spline_wiring(scenario: SplineScenario | None = None, controller: ControllerSpec = None,
-                  parameters: InfanteParameters | None = None) -> ScenarioWiring:
-    """Fig. 8: the Table 4 quartic (horizontal plant, guidance (35)-(36), Theorem 2, inner controller)."""
-    scenario = scenario or SplineScenario()
+def _spline(scenario, controller, parameters, **_):
+    b = _Builder()
     path = PolynomialPath(scenario.x_coefficients, scenario.y_coefficients)
     x0, y0 = scenario.start_xy_m
-    plant = horizontal_plant_block(parameters, scenario.speed_m_s,
-                                   initial_state=(0.0, 0.0, scenario.initial_heading_rad, x0, y0))
-    guidance = serret_frenet_guidance_block(path, scenario.look_ahead_m, scenario.speed_m_s,
-                                            scenario.initial_path_parameter)
+    b.add("guidance", SerretFrenetGuidance(path, scenario.look_ahead_m, scenario.speed_m_s,
+                                           scenario.initial_path_parameter))
     feedforward = "guidance.desired_heading_rate" if scenario.heading_rate_feedforward else None
-    blocks, connections = _horizontal_chain(
-        scenario, _require(controller), "horizontal_plant.state", "horizontal_selector.plane_state",
-        "guidance.desired_heading", feedforward)
-    blocks = [guidance] + blocks + [plane_state_selector_block("horizontal", "horizontal_selector"), plant]
-    connections = connections + [("horizontal_plant.state", "guidance.horizontal_state"),
-                                 ("horizontal_plant.state", "horizontal_selector.state"),
-                                 ("rudder_servo.fin_angle", "horizontal_plant.rudder_angle")]
-    wiring = Wiring(tuple(blocks), tuple(connections), exported_outputs={"state": "horizontal_plant.state"})
-    return ScenarioWiring(scenario, wiring, dict(_HORIZONTAL_SERIES, **_GUIDANCE_SERIES))
+    _horizontal_chain(b, scenario, controller, "horizontal_plant.state", "horizontal_selector.plane_state",
+                      "guidance.desired_heading", feedforward)
+    b.add("horizontal_selector", plane_state_selector("horizontal", "horizontal_selector"))
+    b.add("horizontal_plant", HorizontalPlant(parameters, scenario.speed_m_s,
+                                              (0.0, 0.0, scenario.initial_heading_rad, x0, y0)))
+    b.connect(("horizontal_plant.state", "guidance.horizontal_state"),
+              ("horizontal_plant.state", "horizontal_selector.state"),
+              ("rudder_servo.fin_angle", "horizontal_plant.rudder_angle"))
+    return b, {"state": "horizontal_plant.state"}, dict(_HORIZONTAL_SERIES, **_GUIDANCE_SERIES)
 
 
-def circle_3d_wiring(scenario: CircleScenario | None = None, controller: ControllerSpec = None,
-                     parameters: InfanteParameters | None = None, with_current: bool = False) -> ScenarioWiring:
-    """Fig. 9 / Figure 3: both planes on the 3D vehicle, circle guidance and depth hold.
-
-    ``controller`` is a factory or ``{"vertical": ..., "horizontal": ...}``.
-    With ``with_current`` the vehicle's ``current`` input is exported
-    (diagram input ``current``, 3 earth-fixed m/s).
-    """
-    scenario = scenario or CircleScenario()
-    controller = _require(controller)
+def _circle_3d(scenario, controller, parameters, *, with_current: bool = False,
+               current: CurrentSettings | None = None, noise: NoiseSettings | None = None):
+    b = _Builder()
     x0, y0, z0 = scenario.start_xyz_m
-    vehicle = vehicle_block(parameters, scenario.speed_m_s, with_current=with_current,
-                            initial_state=(0.0, 0.0, 0.0, 0.0, 0.0, scenario.initial_heading_rad, x0, y0, z0))
     path = CirclePath(scenario.radius_m, scenario.circle_rate)
-    guidance = serret_frenet_guidance_block(path, scenario.look_ahead_m, scenario.speed_m_s,
-                                            scenario.initial_path_parameter)
-    vertical_blocks, vertical_connections = _vertical_chain(
-        scenario, controller, "plane_selector.vertical_state", "plane_selector.vertical_plane_state",
-        ConstantReference(scenario.depth_m))
+    b.add("guidance", SerretFrenetGuidance(path, scenario.look_ahead_m, scenario.speed_m_s,
+                                           scenario.initial_path_parameter))
+    _vertical_chain(b, scenario, controller, "plane_selector.vertical_state",
+                    "plane_selector.vertical_plane_state", ConstantReference(scenario.depth_m))
     feedforward = "guidance.desired_heading_rate" if scenario.heading_rate_feedforward else None
-    horizontal_blocks, horizontal_connections = _horizontal_chain(
-        scenario, controller, "plane_selector.horizontal_state", "plane_selector.horizontal_plane_state",
-        "guidance.desired_heading", feedforward)
-    blocks = ([guidance] + vertical_blocks + horizontal_blocks
-              + [vehicle_selector_block("plane_selector"), vehicle])
-    connections = (vertical_connections + horizontal_connections + [
-        ("vehicle.state", "plane_selector.state"),
-        ("plane_selector.horizontal_state", "guidance.horizontal_state"),
-        ("stern_servo.fin_angle", "vehicle.stern_angle"),
-        ("rudder_servo.fin_angle", "vehicle.rudder_angle"),
-    ])
-    exported_inputs = {"current": "vehicle.current"} if with_current else {}
-    wiring = Wiring(tuple(blocks), tuple(connections), exported_inputs=exported_inputs,
-                    exported_outputs={"state": "vehicle.state", "position": "vehicle.position",
-                                      "attitude": "vehicle.attitude"})
+    _horizontal_chain(b, scenario, controller, "plane_selector.horizontal_state",
+                      "plane_selector.horizontal_plane_state", "guidance.desired_heading", feedforward)
+    b.add("plane_selector", vehicle_selector("plane_selector"))
+    b.add("vehicle", Vehicle3D(parameters, scenario.speed_m_s,
+                               (0.0, 0.0, 0.0, 0.0, 0.0, scenario.initial_heading_rad, x0, y0, z0),
+                               with_current=with_current or current is not None))
+    measured = "vehicle.state"
+    if noise is not None:
+        b.add("sensor_noise", measurement_noise(noise, 9, "sensor_noise"))
+        b.connect(("vehicle.state", "sensor_noise.clean"))
+        measured = "sensor_noise.measured"
+    b.connect((measured, "plane_selector.state"),
+              ("plane_selector.horizontal_state", "guidance.horizontal_state"),
+              ("stern_servo.fin_angle", "vehicle.stern_angle"),
+              ("rudder_servo.fin_angle", "vehicle.rudder_angle"))
+    inputs = {}
+    if current is not None:
+        b.add("current", ocean_current(current, "current"))
+        b.connect(("current.current", "vehicle.current"))
+    elif with_current:
+        inputs = {"current": "vehicle.current"}
     vehicle_series = {name: ("vehicle.state", index) for index, name in enumerate(
         ("heave", "pitch_rate", "pitch", "sway", "yaw_rate", "heading", "x", "y", "depth"))}
     series = dict(vehicle_series, **{k: v for k, v in _VERTICAL_SERIES.items() if k not in vehicle_series},
                   **{k: v for k, v in _HORIZONTAL_SERIES.items() if k not in vehicle_series},
                   **_GUIDANCE_SERIES)
-    return ScenarioWiring(scenario, wiring, series)
+    outputs = {"state": "vehicle.state", "position": "vehicle.position", "attitude": "vehicle.attitude"}
+    return b, outputs, series, inputs
 
 
-_WIRINGS = {
-    DepthStepsScenario: depth_steps_wiring,
-    DepthSineScenario: depth_sine_wiring,
-    YawStepsScenario: yaw_steps_wiring,
-    SplineScenario: spline_wiring,
-    CircleScenario: circle_3d_wiring,
+_BUILDERS = {
+    DepthStepsScenario: _depth_steps,
+    DepthSineScenario: _depth_sine,
+    YawStepsScenario: _yaw_steps,
+    SplineScenario: _spline,
+    CircleScenario: _circle_3d,
 }
 
 
-def scenario_wiring(scenario, controller: ControllerSpec, parameters: InfanteParameters | None = None,
-                    **kwargs) -> ScenarioWiring:
-    """Dispatch on the scenario type to the ``*_wiring`` function above."""
+def scenario_loop(scenario, controller: ControllerSpec = None, parameters: InfanteParameters | None = None, *,
+                  export_series: bool = False, **kwargs) -> ScenarioLoop:
+    """Build the closed loop of ``scenario`` (dispatch on its type).
+
+    Parameters
+    ----------
+    scenario : a scenario of :mod:`aurv_drake.scenarios`.
+    controller : ControllerSpec
+        Default: the proposed robust state feedback
+        (:func:`aurv_drake.simulation.proposed_gains`).
+    parameters : plant coefficients (default: nominal INFANTE).
+    export_series : also export every logged port as a diagram output named ``"system.port"``.
+    **kwargs : Fig. 9 only: ``with_current`` (export the vehicle's ``current``
+        input), ``current`` (a :class:`~aurv_drake.disturbances.CurrentSettings`
+        driving it), ``noise`` (a :class:`~aurv_drake.disturbances.NoiseSettings`
+        on the measured vehicle state).
+    """
     try:
-        function = _WIRINGS[type(scenario)]
+        build = _BUILDERS[type(scenario)]
     except KeyError:
-        raise TypeError(f"no wiring for scenario type {type(scenario).__name__}") from None
-    return function(scenario, controller, parameters, **kwargs)
-
-
-def _require(controller):
+        raise TypeError(f"no closed loop for scenario type {type(scenario).__name__}") from None
+    if kwargs and not isinstance(scenario, CircleScenario):
+        raise ValueError(f"{sorted(kwargs)} apply to the Fig. 9 mission only, not {scenario.name}")
     if controller is None:
-        raise ValueError("an inner-loop controller is required (a Block, a factory plane -> Block, "
-                         "or {plane: ...}); e.g. gain_controllers({'vertical': K_v, 'horizontal': K_h})")
-    return controller
+        from aurv_drake.gains import proposed_gains
+
+        controller = gain_controllers(proposed_gains())
+    built = build(scenario, controller, parameters, **kwargs)
+    b, outputs, series = built[:3]
+    inputs = built[3] if len(built) > 3 else {}
+    if export_series:
+        outputs = dict(outputs, **{port: port for port, _ in series.values() if port not in outputs})
+    diagram = b.build(scenario.name, outputs, inputs)
+    return ScenarioLoop(scenario, diagram, dict(b.systems), series)
 
 
 # ---------------------------------------------------------------- diagrams
-def MakeScenarioDiagram(scenario, controller: ControllerSpec,  # noqa: N802 (Drake builder style)
+def MakeScenarioDiagram(scenario, controller: ControllerSpec = None,  # noqa: N802 (Drake builder style)
                         parameters: InfanteParameters | None = None, **kwargs):
     """Readable Diagram of a scenario's loop.
 
     Returns
     -------
     diagram : Diagram (named ``scenario.name``; exported outputs ``state`` etc.)
-    handles : dict ``{block name: system}``, plus ``"wiring"`` (the ScenarioWiring).
+    systems : dict ``{system name: system}``, plus ``"loop"`` (the :class:`ScenarioLoop`).
     """
-    scenario_loop = scenario_wiring(scenario, controller, parameters, **kwargs)
-    diagram, systems = build_diagram(scenario_loop.wiring, name=scenario.name)
-    return diagram, dict(systems, wiring=scenario_loop)
+    loop = scenario_loop(scenario, controller, parameters, **kwargs)
+    return loop.diagram, dict(loop.systems, loop=loop)
 
 
-def MakeDepthStepsDiagram(controller: ControllerSpec, scenario: DepthStepsScenario | None = None,  # noqa: N802
+def MakeDepthStepsDiagram(controller: ControllerSpec = None, scenario: DepthStepsScenario | None = None,  # noqa: N802
                           parameters: InfanteParameters | None = None):
     """Fig. 5 diagram (see :func:`MakeScenarioDiagram`)."""
     return MakeScenarioDiagram(scenario or DepthStepsScenario(), controller, parameters)
 
 
-def MakeDepthSineDiagram(controller: ControllerSpec, scenario: DepthSineScenario | None = None,  # noqa: N802
+def MakeDepthSineDiagram(controller: ControllerSpec = None, scenario: DepthSineScenario | None = None,  # noqa: N802
                          parameters: InfanteParameters | None = None):
     """Fig. 6 diagram."""
     return MakeScenarioDiagram(scenario or DepthSineScenario(), controller, parameters)
 
 
-def MakeYawStepsDiagram(controller: ControllerSpec, scenario: YawStepsScenario | None = None,  # noqa: N802
+def MakeYawStepsDiagram(controller: ControllerSpec = None, scenario: YawStepsScenario | None = None,  # noqa: N802
                         parameters: InfanteParameters | None = None):
     """Fig. 7 diagram."""
     return MakeScenarioDiagram(scenario or YawStepsScenario(), controller, parameters)
 
 
-def MakeSplineDiagram(controller: ControllerSpec, scenario: SplineScenario | None = None,  # noqa: N802
+def MakeSplineDiagram(controller: ControllerSpec = None, scenario: SplineScenario | None = None,  # noqa: N802
                       parameters: InfanteParameters | None = None):
     """Fig. 8 diagram."""
     return MakeScenarioDiagram(scenario or SplineScenario(), controller, parameters)
 
 
-def MakeCircle3DDiagram(controller: ControllerSpec, scenario: CircleScenario | None = None,  # noqa: N802
-                        parameters: InfanteParameters | None = None, with_current: bool = False):
-    """Fig. 9 diagram: the paper's Figure 3 (both planes, guidance, vehicle)."""
-    return MakeScenarioDiagram(scenario or CircleScenario(), controller, parameters,
-                               with_current=with_current)
+def MakeCircle3DDiagram(controller: ControllerSpec = None, scenario: CircleScenario | None = None,  # noqa: N802
+                        parameters: InfanteParameters | None = None, **kwargs):
+    """Fig. 9 diagram: the paper's Figure 3 (both planes, guidance, vehicle); proposed controller by default."""
+    return MakeScenarioDiagram(scenario or CircleScenario(), controller, parameters, **kwargs)

@@ -1,15 +1,15 @@
-"""Disturbances as blocks: ocean current and band-limited measurement noise.
+"""Disturbances as Drake systems: ocean current and band-limited measurement noise.
 
 Both are written with :class:`~aurv_drake.ops.Ops`, so they run in the
 readable Diagram, in the all-C++ symbolic loop and in the numpy batch alike,
 and both are deterministic functions of time (the noise of a seed), so a
 run is reproducible bit for bit.
 
-* :func:`ocean_current_block`: earth-fixed water velocity (NED, m/s), a
+* :class:`OceanCurrent_`: earth-fixed water velocity (NED, m/s), a
   constant part plus a slowly varying sinusoid on each axis; it feeds the
-  ``current`` input of :func:`aurv_drake.plant.vehicle_block`.  The paper
+  ``current`` input of :class:`aurv_drake.plant.Vehicle3D_`.  The paper
   has no current.
-* :func:`measurement_noise_block`: adds zero-mean noise to selected entries
+* :class:`MeasurementNoise_`: adds zero-mean noise to selected entries
   of a vector signal.  The noise is a sum of ``components`` sinusoids with
   frequencies spread uniformly over ``(0, bandwidth_hz]`` and random phases
   (a standard spectral representation of stationary Gaussian noise,
@@ -24,9 +24,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from aurv_drake.blocks import Block, Port
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
-__all__ = ["CurrentSettings", "NoiseSettings", "ocean_current_block", "measurement_noise_block"]
+from aurv_drake.ops import DRAKE
+
+__all__ = ["CurrentSettings", "NoiseSettings", "OceanCurrent_", "OceanCurrent", "ocean_current",
+           "MeasurementNoise_", "MeasurementNoise", "measurement_noise"]
 
 
 @dataclass(frozen=True)
@@ -75,42 +79,104 @@ class NoiseSettings:
             raise ValueError(f"NoiseSettings.components must be in [1, 256], got {self.components!r}")
 
 
-def ocean_current_block(settings: CurrentSettings, name: str = "current") -> Block:
-    """Earth-fixed current [m/s] as a function of time (output ``current``)."""
-    omega = 2 * math.pi / settings.period_s
+@TemplateSystem.define("OceanCurrent_")
+def OceanCurrent_(T):  # noqa: N802
+    """Earth-fixed current [m/s] as a function of time: output ``current`` (3, NED).
 
-    def outputs(t, x, inputs, ops):
-        return {"current": [settings.constant[i] + settings.amplitude[i] * ops.sin(omega * t + settings.phase[i])
-                            for i in range(3)]}
+    Constructor: ``OceanCurrent(settings)`` (a :class:`CurrentSettings`).
+    Numeric parameter 0: [constant (3), amplitude (3), phase (3), ω = 2π/period].
+    """
 
-    return Block(name=name, inputs=(), outputs=(Port("current", 3),), outputs_fn=outputs,
-                 feedthrough=False, description="ocean current (constant + slowly varying)")
+    class Impl(LeafSystem_[T]):
+        def _construct(self, settings: CurrentSettings, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._init = (settings,)
+            self.parameter_names = {0: ("c_x", "c_y", "c_z", "a_x", "a_y", "a_z", "phase_x", "phase_y", "phase_z",
+                                        "omega")}
+            self.DeclareNumericParameter(BasicVector_[T](
+                list(settings.constant) + list(settings.amplitude) + list(settings.phase)
+                + [2 * math.pi / settings.period_s]))
+            self.DeclareVectorOutputPort("current", 3, self._calc, prerequisites_of_calc={self.time_ticket()})
+            self.description = "ocean current (constant + slowly varying)"
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def _calc(self, context, output):
+            values = context.get_numeric_parameter(0).CopyToVector()
+            t, omega = context.get_time(), values[9]
+            output.SetFromVector(np.array([values[i] + values[3 + i] * DRAKE.sin(omega * t + values[6 + i])
+                                           for i in range(3)]))
+
+    return Impl
 
 
-def measurement_noise_block(settings: NoiseSettings, size: int, name: str = "sensor_noise") -> Block:
-    """Pass-through of ``clean`` (``size``) with noise added on ``settings.indices`` (``measured``)."""
-    for index in settings.indices:
-        if not 0 <= index < size:
-            raise ValueError(f"NoiseSettings.indices entry {index} outside [0, {size})")
-    rng = np.random.default_rng(settings.seed)
-    k = settings.components
-    frequencies = 2 * math.pi * settings.bandwidth_hz * (np.arange(k) + rng.uniform(size=k)) / k
-    phases = rng.uniform(0, 2 * math.pi, size=(len(settings.indices), k))
-    amplitude = math.sqrt(2.0 / k)
-    noise_of = {index: (settings.std[j], phases[j]) for j, index in enumerate(settings.indices)}
+OceanCurrent = OceanCurrent_[None]
 
-    def outputs(t, x, inputs, ops):
-        clean = inputs["clean"]
-        measured = []
-        for i in range(size):
-            value = clean[i]
-            if i in noise_of:
-                std, phase = noise_of[i]
-                value = value + std * amplitude * sum(
-                    ops.sin(float(frequencies[m]) * t + float(phase[m])) for m in range(k))
-            measured.append(value)
-        return {"measured": measured}
 
-    return Block(name=name, inputs=(Port("clean", size),), outputs=(Port("measured", size),),
-                 outputs_fn=outputs, feedthrough=True,
-                 description="band-limited measurement noise (sum of sinusoids)")
+def ocean_current(settings: CurrentSettings, name: str = "current"):
+    """An :class:`OceanCurrent` named ``name``."""
+    system = OceanCurrent(settings)
+    system.set_name(name)
+    return system
+
+
+@TemplateSystem.define("MeasurementNoise_")
+def MeasurementNoise_(T):  # noqa: N802
+    """Pass-through of ``clean`` (``size``) with noise added on ``settings.indices`` (output ``measured``).
+
+    Constructor: ``MeasurementNoise(settings, size)``.  The frequencies and
+    phases are drawn once from ``settings.seed`` (module docstring), so the
+    noise is a deterministic function of time; numeric parameter 0 holds the
+    standard deviations of the noisy entries.
+    """
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, settings: NoiseSettings, size: int, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            for index in settings.indices:
+                if not 0 <= index < size:
+                    raise ValueError(f"NoiseSettings.indices entry {index} outside [0, {size})")
+            self._init = (settings, int(size))
+            rng = np.random.default_rng(settings.seed)
+            k = settings.components
+            self._frequencies = 2 * math.pi * settings.bandwidth_hz * (np.arange(k) + rng.uniform(size=k)) / k
+            self._phases = rng.uniform(0, 2 * math.pi, size=(len(settings.indices), k))
+            self._amplitude = math.sqrt(2.0 / k)
+            self.parameter_names = {0: tuple(f"std_{i}" for i in settings.indices)}
+            self.DeclareNumericParameter(BasicVector_[T](list(settings.std)))
+            self.DeclareVectorInputPort("clean", int(size))
+            self.DeclareVectorOutputPort("measured", int(size), self._calc)
+            self.description = "band-limited measurement noise (sum of sinusoids)"
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def _calc(self, context, output):
+            settings, size = self._init
+            std = context.get_numeric_parameter(0).CopyToVector()
+            clean = self.get_input_port(0).Eval(context)
+            t = context.get_time()
+            noisy = {index: j for j, index in enumerate(settings.indices)}
+            measured = []
+            for i in range(size):
+                value = clean[i]
+                if i in noisy:
+                    j = noisy[i]
+                    value = value + std[j] * self._amplitude * sum(
+                        DRAKE.sin(float(self._frequencies[m]) * t + float(self._phases[j][m]))
+                        for m in range(settings.components))
+                measured.append(value)
+            output.SetFromVector(np.array(measured))
+
+    return Impl
+
+
+MeasurementNoise = MeasurementNoise_[None]
+
+
+def measurement_noise(settings: NoiseSettings, size: int, name: str = "sensor_noise"):
+    """A :class:`MeasurementNoise` named ``name``."""
+    system = MeasurementNoise(settings, size)
+    system.set_name(name)
+    return system

@@ -1,8 +1,9 @@
 """Kinematic (outer-loop) control: backstepping and Serret-Frenet guidance.
 
 Equations of Section 3 of the paper, each written once as a pure function of
-its arguments and an :class:`~aurv_drake.ops.Ops`, and wrapped as a
-:class:`~aurv_drake.blocks.Block`:
+its arguments and an :class:`~aurv_drake.ops.Ops`, and used by a templated
+Drake ``LeafSystem`` class (:class:`DepthBackstepping_`, :class:`YawBackstepping_`,
+:class:`SerretFrenetGuidance_`, :class:`ReferenceSource_`):
 
 * depth backstepping, Theorem 1, eq. (25):
   θ_D = θ_G tanh(K_p z_e) + atan(w/u), z_e = z - z_D (NED, z down);
@@ -12,9 +13,9 @@ its arguments and an :class:`~aurv_drake.ops.Ops`, and wrapped as a
   wrapped to (-π, π]; optionally corrected to r_D = ψ̇_D - K_ψ ψ_E (see
   "The dropped ψ̇_D term" below);
 * path-following guidance, eqs. (35)-(36), for a :class:`~aurv_drake.paths.PlanarPath`
-  with the path parameter c_a as the block's state.
+  with the path parameter c_a as the system's state.
 
-The outer-loop blocks output the inner loop's ``reference`` in the layout of
+The outer-loop systems output the inner loop's ``reference`` in the layout of
 the controller interface (see :mod:`aurv_drake.controllers`): vertical
 ``[0, 0, θ_D]`` for ``[w, q, θ]``, horizontal ``[0, r_D]`` for ``[v, r]``.
 
@@ -86,8 +87,12 @@ from __future__ import annotations
 
 import math
 
-from aurv_drake.blocks import Block, Port
-from aurv_drake.ops import Ops
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from aurv_drake.leaf import positive
+from aurv_drake.ops import DRAKE, Ops
 from aurv_drake.paths import PlanarPath, ScalarReference
 from aurv_drake.plant import SURGE_SPEED
 
@@ -100,10 +105,15 @@ __all__ = [
     "path_frame_error_rates",
     "look_ahead_angle_rate",
     "desired_heading_rate",
-    "depth_backstepping_block",
-    "yaw_backstepping_block",
-    "serret_frenet_guidance_block",
-    "reference_source_block",
+    "DepthBackstepping_",
+    "DepthBackstepping",
+    "YawBackstepping_",
+    "YawBackstepping",
+    "SerretFrenetGuidance_",
+    "SerretFrenetGuidance",
+    "GUIDANCE_OUTPUTS",
+    "ReferenceSource_",
+    "ReferenceSource",
 ]
 
 
@@ -204,135 +214,216 @@ def desired_heading_rate(tangent_rate, along_track, cross_track, along_rate, cro
                                                 look_ahead, ops)
 
 
-# ---------------------------------------------------------------- blocks
-def _positive(owner: str, name: str, value: float) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"{owner}: {name} must be finite and > 0, got {value!r}")
-    return value
-
-
-def depth_backstepping_block(approach_angle: float, depth_gain: float, speed: float = SURGE_SPEED,
-                             name: str = "depth_backstepping") -> Block:
+# ---------------------------------------------------------------- systems
+@TemplateSystem.define("DepthBackstepping_")
+def DepthBackstepping_(T):  # noqa: N802
     """Theorem 1, eq. (25): the desired pitch of the vertical plane.
 
-    Inputs ``vertical_state`` (5: w, q, θ, x, z) and ``desired_depth`` (1, z_D [m]).
-    Outputs ``reference`` (3: [0, 0, θ_D], for the inner controller's
-    ``[w, q, θ]``), ``desired_pitch`` (1, θ_D [rad]) and ``depth_error``
-    (1, z_e = z - z_D [m]).
+    Constructor: ``DepthBackstepping(approach_angle, depth_gain, speed=2.0)``
+    (θ_G in (0, π/2) rad, K_p > 0 1/m, u > 0 m/s); numeric parameter 0:
+    [θ_G, K_p, u].  Inputs ``vertical_state`` (5: w, q, θ, x, z) and
+    ``desired_depth`` (1, z_D [m]).  Outputs ``reference`` (3: [0, 0, θ_D],
+    for the inner controller's ``[w, q, θ]``), ``desired_pitch`` (1, θ_D
+    [rad]) and ``depth_error`` (1, z_e = z - z_D [m]).
     """
-    theta_g = _positive("depth_backstepping_block", "approach_angle", approach_angle)
-    if theta_g >= math.pi / 2:
-        raise ValueError(f"depth_backstepping_block: approach_angle must be < π/2 rad, got {theta_g!r}")
-    k_p = _positive("depth_backstepping_block", "depth_gain", depth_gain)
-    u = _positive("depth_backstepping_block", "speed", speed)
 
-    def outputs(t, x, inputs, ops):
-        state, z_desired = inputs["vertical_state"], inputs["desired_depth"][0]
-        depth_error = state[4] - z_desired
-        theta_desired = desired_pitch(depth_error, state[0], u, theta_g, k_p, ops)
-        return {"reference": [0.0 * theta_desired, 0.0 * theta_desired, theta_desired],
-                "desired_pitch": [theta_desired], "depth_error": [depth_error]}
+    class Impl(LeafSystem_[T]):
+        def _construct(self, approach_angle: float, depth_gain: float, speed: float = SURGE_SPEED,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            theta_g = positive("DepthBackstepping", "approach_angle", approach_angle)
+            if theta_g >= math.pi / 2:
+                raise ValueError(f"DepthBackstepping: approach_angle must be < π/2 rad, got {theta_g!r}")
+            k_p = positive("DepthBackstepping", "depth_gain", depth_gain)
+            u = positive("DepthBackstepping", "speed", speed)
+            self._init = (theta_g, k_p, u)
+            self.parameter_names = {0: ("approach_angle_rad", "depth_gain_per_m", "speed_m_s")}
+            self.DeclareNumericParameter(BasicVector_[T](list(self._init)))
+            self.DeclareVectorInputPort("vertical_state", 5)
+            self.DeclareVectorInputPort("desired_depth", 1)
+            self.DeclareVectorOutputPort("reference", 3, lambda c, o: o.SetFromVector(self._reference(c)))
+            self.DeclareVectorOutputPort("desired_pitch", 1, lambda c, o: o.SetFromVector(
+                np.array([self._terms(c)[0]])))
+            self.DeclareVectorOutputPort("depth_error", 1, lambda c, o: o.SetFromVector(
+                np.array([self._terms(c)[1]])))
+            self.description = (f"depth backstepping θ_D = θ_G tanh(K_p z_e) + atan(w/u), eq. (25) "
+                                f"(θ_G = {theta_g:g} rad, K_p = {k_p:g} 1/m)")
 
-    return Block(
-        name=name, inputs=(Port("vertical_state", 5), Port("desired_depth", 1)),
-        outputs=(Port("reference", 3), Port("desired_pitch", 1), Port("depth_error", 1)),
-        outputs_fn=outputs, feedthrough=True,
-        description=f"depth backstepping θ_D = θ_G tanh(K_p z_e) + atan(w/u), eq. (25) "
-                    f"(θ_G = {theta_g:g} rad, K_p = {k_p:g} 1/m)")
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def _terms(self, context):
+            theta_g, k_p, u = context.get_numeric_parameter(0).CopyToVector()
+            state = self.get_input_port(0).Eval(context)
+            depth_error = state[4] - self.get_input_port(1).Eval(context)[0]
+            return desired_pitch(depth_error, state[0], u, theta_g, k_p, DRAKE), depth_error
+
+        def _reference(self, context):
+            theta_desired = self._terms(context)[0]
+            return np.array([0.0 * theta_desired, 0.0 * theta_desired, theta_desired])
+
+    return Impl
 
 
-def yaw_backstepping_block(heading_gain: float, name: str = "yaw_backstepping",
-                           heading_rate_feedforward: bool = False) -> Block:
+DepthBackstepping = DepthBackstepping_[None]
+
+
+@TemplateSystem.define("YawBackstepping_")
+def YawBackstepping_(T):  # noqa: N802
     """Theorem 2, eq. (29): the desired yaw rate of the horizontal plane.
 
-    Inputs ``horizontal_state`` (5: v, r, ψ, x, y) and ``desired_heading``
-    (1, ψ_D [rad]); with ``heading_rate_feedforward`` also
-    ``heading_rate_feedforward`` (1, ψ̇_D [rad/s]), added to r_D: the
-    corrected law r_D = ψ̇_D - K_ψ ψ_E of the module docstring (the paper's
-    proof of Theorem 2 takes ψ̇_D = 0, eq. 32).  The diagrams feed it the
-    guidance's ``desired_heading_rate`` (:func:`desired_heading_rate`).
-    Outputs ``reference`` (2: [0, r_D]) and ``heading_error``
-    (1, ψ_E = wrap(ψ - ψ_D) [rad]).
+    Constructor: ``YawBackstepping(heading_gain, heading_rate_feedforward=False)``;
+    numeric parameter 0: [K_ψ] (1/s).  Inputs ``horizontal_state`` (5: v, r,
+    ψ, x, y) and ``desired_heading`` (1, ψ_D [rad]); with
+    ``heading_rate_feedforward`` also ``heading_rate_feedforward`` (1, ψ̇_D
+    [rad/s]), added to r_D: the corrected law r_D = ψ̇_D - K_ψ ψ_E of the
+    module docstring (the paper's proof of Theorem 2 takes ψ̇_D = 0, eq. 32).
+    Outputs ``reference`` (2: [0, r_D]) and ``heading_error`` (1, ψ_E =
+    wrap(ψ - ψ_D) [rad]).
     """
-    k_psi = _positive("yaw_backstepping_block", "heading_gain", heading_gain)
-    inputs = (Port("horizontal_state", 5), Port("desired_heading", 1))
-    if heading_rate_feedforward:
-        inputs = inputs + (Port("heading_rate_feedforward", 1),)
 
-    def outputs(t, x, inp, ops):
-        rate_desired, heading_error = desired_yaw_rate(
-            inp["horizontal_state"][2], inp["desired_heading"][0], k_psi, ops)
-        if heading_rate_feedforward:
-            rate_desired = rate_desired + inp["heading_rate_feedforward"][0]
-        return {"reference": [0.0 * rate_desired, rate_desired], "heading_error": [heading_error]}
+    class Impl(LeafSystem_[T]):
+        def _construct(self, heading_gain: float, heading_rate_feedforward: bool = False, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            k_psi = positive("YawBackstepping", "heading_gain", heading_gain)
+            self._init = (k_psi, bool(heading_rate_feedforward))
+            self.parameter_names = {0: ("heading_gain_per_s",)}
+            self.DeclareNumericParameter(BasicVector_[T]([k_psi]))
+            self.DeclareVectorInputPort("horizontal_state", 5)
+            self.DeclareVectorInputPort("desired_heading", 1)
+            if self._init[1]:
+                self.DeclareVectorInputPort("heading_rate_feedforward", 1)
+            self.DeclareVectorOutputPort("reference", 2, lambda c, o: o.SetFromVector(self._reference(c)))
+            self.DeclareVectorOutputPort("heading_error", 1, lambda c, o: o.SetFromVector(
+                np.array([self._terms(c)[1]])))
+            self.description = (f"yaw backstepping r_D = -K_ψ ψ_E, eq. (29) (K_ψ = {k_psi:g} 1/s"
+                                + (", + ψ̇_D feedforward: r_D = ψ̇_D - K_ψ ψ_E" if self._init[1] else "") + ")")
 
-    return Block(
-        name=name, inputs=inputs, outputs=(Port("reference", 2), Port("heading_error", 1)),
-        outputs_fn=outputs, feedthrough=True,
-        description=f"yaw backstepping r_D = -K_ψ ψ_E, eq. (29) (K_ψ = {k_psi:g} 1/s"
-                    + (", + ψ̇_D feedforward: r_D = ψ̇_D - K_ψ ψ_E" if heading_rate_feedforward else "") + ")")
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def _terms(self, context):
+            k_psi = context.get_numeric_parameter(0).CopyToVector()[0]
+            heading = self.get_input_port(0).Eval(context)[2]
+            rate_desired, heading_error = desired_yaw_rate(heading, self.get_input_port(1).Eval(context)[0],
+                                                           k_psi, DRAKE)
+            if self._init[1]:
+                rate_desired = rate_desired + self.get_input_port(2).Eval(context)[0]
+            return rate_desired, heading_error
+
+        def _reference(self, context):
+            rate_desired = self._terms(context)[0]
+            return np.array([0.0 * rate_desired, rate_desired])
+
+    return Impl
 
 
-def serret_frenet_guidance_block(path: PlanarPath, look_ahead: float, speed: float = SURGE_SPEED,
-                                 initial_parameter: float = 0.0, name: str = "guidance") -> Block:
+YawBackstepping = YawBackstepping_[None]
+
+
+#: Outputs of :class:`SerretFrenetGuidance_` and their sizes.
+GUIDANCE_OUTPUTS = (("desired_heading", 1), ("path_errors", 2), ("path_parameter", 1), ("path_point", 2),
+                    ("path_tangent", 2), ("path_heading_rate", 1), ("desired_heading_rate", 1))
+
+
+@TemplateSystem.define("SerretFrenetGuidance_")
+def SerretFrenetGuidance_(T):  # noqa: N802
     """Path-following guidance, eqs. (35)-(36), with the path parameter as state.
 
-    State ``path_parameter`` c_a, ċ_a = (36) / |p'(c_a)| (see the module docstring).
-    Input ``horizontal_state`` (5: v, r, ψ, x, y).
-    Outputs ``desired_heading`` (1, ψ_D, eq. 35), ``path_errors``
-    (2: x_f/t, y_f/t [m]), ``path_parameter`` (1: c_a), ``path_point``
-    (2: x_D, y_D [m]), ``path_tangent`` (2: ψ_t [rad], p_e [rad per unit c])
+    Constructor: ``SerretFrenetGuidance(path, look_ahead, speed=2.0,
+    initial_parameter=0.0)`` for a :class:`~aurv_drake.paths.PlanarPath`;
+    numeric parameter 0: [χ, u] (m, m/s).  State ``path_parameter`` c_a,
+    ċ_a = (36) / |p'(c_a)| (see the module docstring).  Input
+    ``horizontal_state`` (5: v, r, ψ, x, y).  Outputs ``desired_heading``
+    (1, ψ_D, eq. 35), ``path_errors`` (2: x_f/t, y_f/t [m]),
+    ``path_parameter`` (1: c_a), ``path_point`` (2: x_D, y_D [m]),
+    ``path_tangent`` (2: ψ_t [rad], p_e [rad per unit c]),
     ``path_heading_rate`` (1: ψ̇_t = p_e ċ_a [rad/s], Section 5.2) and
     ``desired_heading_rate`` (1: ψ̇_D of eq. 35 without the sideslip-rate
     term, :func:`desired_heading_rate` with ẋ_f/t, ẏ_f/t of eq. 20 from
     :func:`path_frame_error_rates`) [rad/s].
     """
-    chi = _positive("serret_frenet_guidance_block", "look_ahead", look_ahead)
-    u = _positive("serret_frenet_guidance_block", "speed", speed)
 
-    def terms(x, inp, ops):
-        parameter = x[0]
-        state = inp["horizontal_state"]
-        sway = state[0]
-        along, cross, tangent = path_frame_errors(path, parameter, state[3], state[4], ops)
-        path_speed = along_path_speed(sway, u, along, cross, chi, ops)
-        parameter_rate = path_speed / path.parametric_speed(parameter, ops)
-        return parameter, sway, along, cross, tangent, path_speed, parameter_rate
+    class Impl(LeafSystem_[T]):
+        def _construct(self, path: PlanarPath, look_ahead: float, speed: float = SURGE_SPEED,
+                       initial_parameter: float = 0.0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            chi = positive("SerretFrenetGuidance", "look_ahead", look_ahead)
+            u = positive("SerretFrenetGuidance", "speed", speed)
+            self._init = (path, chi, u, float(initial_parameter))
+            self._path = path
+            self.parameter_names = {0: ("look_ahead_m", "speed_m_s")}
+            self.DeclareNumericParameter(BasicVector_[T]([chi, u]))
+            self.DeclareVectorInputPort("horizontal_state", 5)
+            self.DeclareContinuousState(BasicVector_[T]([float(initial_parameter)]))
+            self.state_names = ("path_parameter",)
+            for name, size in GUIDANCE_OUTPUTS:
+                self.DeclareVectorOutputPort(
+                    name, size, lambda c, o, name=name: o.SetFromVector(np.array(self._outputs(c)[name])))
+            self.description = (f"Serret-Frenet guidance, ψ_D eq. (35), ċ_a eq. (36) / |p'(c_a)| "
+                                f"(χ = {chi:g} m, {type(path).__name__})")
 
-    def derivatives(t, x, inp, ops):
-        return (terms(x, inp, ops)[-1],)
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
 
-    def outputs(t, x, inp, ops):
-        parameter, sway, along, cross, tangent, path_speed, parameter_rate = terms(x, inp, ops)
-        heading = guidance_heading(tangent, sway, u, along, cross, chi, ops)
-        x_path, y_path = path.position(parameter, ops)
-        rate_per_parameter = path.heading_rate_per_parameter(parameter, ops)
-        tangent_rate = rate_per_parameter * parameter_rate
-        along_rate, cross_rate = path_frame_error_rates(
-            sway, u, inp["horizontal_state"][2], tangent, tangent_rate, along, cross, path_speed, ops)
-        heading_rate = desired_heading_rate(tangent_rate, along, cross, along_rate, cross_rate, chi, ops)
-        return {"desired_heading": [heading], "path_errors": [along, cross],
-                "path_parameter": [parameter], "path_point": [x_path, y_path],
-                "path_tangent": [tangent, rate_per_parameter],
-                "path_heading_rate": [tangent_rate], "desired_heading_rate": [heading_rate]}
+        def _terms(self, context):
+            chi, u = context.get_numeric_parameter(0).CopyToVector()
+            parameter = context.get_continuous_state_vector()[0]
+            state = self.get_input_port(0).Eval(context)
+            sway = state[0]
+            along, cross, tangent = path_frame_errors(self._path, parameter, state[3], state[4], DRAKE)
+            path_speed = along_path_speed(sway, u, along, cross, chi, DRAKE)
+            parameter_rate = path_speed / self._path.parametric_speed(parameter, DRAKE)
+            return chi, u, state, parameter, sway, along, cross, tangent, path_speed, parameter_rate
 
-    return Block(
-        name=name, inputs=(Port("horizontal_state", 5),),
-        outputs=(Port("desired_heading", 1), Port("path_errors", 2), Port("path_parameter", 1),
-                 Port("path_point", 2), Port("path_tangent", 2), Port("path_heading_rate", 1),
-                 Port("desired_heading_rate", 1)),
-        outputs_fn=outputs, derivatives_fn=derivatives, state_names=("path_parameter",),
-        initial_state=(float(initial_parameter),), feedthrough=True,
-        description=f"Serret-Frenet guidance, ψ_D eq. (35), ċ_a eq. (36) / |p'(c_a)| "
-                    f"(χ = {chi:g} m, {type(path).__name__})")
+        def DoCalcTimeDerivatives(self, context, derivatives):  # noqa: N802
+            derivatives.get_mutable_vector().SetFromVector(np.array([self._terms(context)[-1]]))
+
+        def _outputs(self, context):
+            chi, u, state, parameter, sway, along, cross, tangent, path_speed, parameter_rate = self._terms(context)
+            path = self._path
+            heading = guidance_heading(tangent, sway, u, along, cross, chi, DRAKE)
+            x_path, y_path = path.position(parameter, DRAKE)
+            rate_per_parameter = path.heading_rate_per_parameter(parameter, DRAKE)
+            tangent_rate = rate_per_parameter * parameter_rate
+            along_rate, cross_rate = path_frame_error_rates(
+                sway, u, state[2], tangent, tangent_rate, along, cross, path_speed, DRAKE)
+            heading_rate = desired_heading_rate(tangent_rate, along, cross, along_rate, cross_rate, chi, DRAKE)
+            return {"desired_heading": [heading], "path_errors": [along, cross],
+                    "path_parameter": [parameter], "path_point": [x_path, y_path],
+                    "path_tangent": [tangent, rate_per_parameter],
+                    "path_heading_rate": [tangent_rate], "desired_heading_rate": [heading_rate]}
+
+    return Impl
 
 
-def reference_source_block(reference: ScalarReference, output_name: str, name: str) -> Block:
-    """A stateless source: output ``output_name`` (1) = ``reference.value(t)``."""
+SerretFrenetGuidance = SerretFrenetGuidance_[None]
 
-    def outputs(t, x, inputs, ops):
-        return {output_name: [reference.value(t, ops)]}
 
-    return Block(name=name, inputs=(), outputs=(Port(output_name, 1),), outputs_fn=outputs,
-                 feedthrough=False, description=f"{output_name}: {reference!r}")
+@TemplateSystem.define("ReferenceSource_")
+def ReferenceSource_(T):  # noqa: N802
+    """A stateless source: output ``output_name`` (1) = ``reference.value(t)``.
+
+    Constructor: ``ReferenceSource(reference, output_name)`` for a
+    :class:`~aurv_drake.paths.ScalarReference` (steps, sine, constant).  The
+    references are written with :class:`~aurv_drake.ops.Ops` (steps as
+    ``if_then_else`` of t), so the compiled loop stays one expression of
+    time; Drake's ``TrajectorySource`` cannot be evaluated at a symbolic time.
+    """
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, reference: ScalarReference, output_name: str, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._init = (reference, output_name)
+            self.DeclareVectorOutputPort(
+                output_name, 1, lambda c, o: o.SetFromVector(np.array([reference.value(c.get_time(), DRAKE)])),
+                prerequisites_of_calc={self.time_ticket()})
+            self.description = f"{output_name}: {reference!r}"
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+    return Impl
+
+
+ReferenceSource = ReferenceSource_[None]

@@ -1,14 +1,15 @@
 """Fixed-step batch integration of a closed loop and the choice of its step.
 
 Used by :mod:`aurv_drake.monte_carlo` (and re-exported there).  A mission batch
-is one numpy integration of :meth:`aurv_drake.blocks.Wiring.evaluate` on
-arrays (state ``(num_states, batch)``):
+is one numpy integration of the loop compiled from its Diagram
+(:class:`aurv_drake.compiled.CompiledLoop`) on arrays (state
+``(num_states, batch)``, varied parameters ``(m, batch)``):
 
 * :func:`integrate_fixed_step`: Kutta's RK3 or classical RK4 with a fixed
   step, observers called on a fixed grid, draws that leave the bounds (or go
   non-finite) frozen at their last valid state and flagged;
 * :func:`closed_loop_eigenvalues`: the eigenvalues of each draw's closed-loop
-  Jacobian (central differences);
+  Jacobian (central differences on the compiled right-hand side);
 * :func:`choose_step`: the cheapest (method, h = sample period / k) whose
   stability function (:func:`stability_function`) damps every mode the step
   does not resolve.
@@ -21,12 +22,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
-from aurv_drake.blocks import Wiring
-from aurv_drake.ops import NUMPY
+from aurv_drake.compiled import CompiledLoop
 
 __all__ = [
     "FixedStepResult",
@@ -62,17 +62,17 @@ class FixedStepResult:
     step_s: float
 
 
-def integrate_fixed_step(wiring: Wiring, duration: float, batch: int, *, step: float = 0.5,
+def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, step: float = 0.5,
                          method: str = "rk4", initial_state: np.ndarray | None = None,
-                         exported_inputs: Mapping[str, object] | None = None,
+                         parameters: np.ndarray | None = None,
                          observers: Sequence = (), observe_every: int = 1,
                          bounds: Callable[[np.ndarray], np.ndarray] | None = None) -> FixedStepResult:
-    """Integrate ``wiring`` for ``batch`` draws with a fixed-step Runge-Kutta method.
+    """Integrate ``loop`` for ``batch`` draws with a fixed-step Runge-Kutta method.
 
     Parameters
     ----------
-    wiring : Wiring
-        Blocks whose parameters are scalars or arrays of shape ``(batch,)``.
+    loop : CompiledLoop
+        The closed loop compiled from its Diagram.
     duration : float
         Final time [s]; the step is ``duration / round(duration / step)``.
     batch : int
@@ -81,13 +81,14 @@ def integrate_fixed_step(wiring: Wiring, duration: float, batch: int, *, step: f
     method : {"rk4", "rk3"}
         Classical RK4, or Kutta's third-order method (3 evaluations per step).
     initial_state : ndarray, shape (num_states,) or (num_states, batch), optional
-    exported_inputs : mapping, optional
-        Constant values of the wiring's exported inputs.
+    parameters : ndarray, shape (m, batch) or (m,), optional
+        Values of the loop's varied parameters (default: the Diagram's).
     observers : sequence
-        Objects with ``observe(m, t, x, outputs, failed)``, called at the
-        observation times ``t_m = m · observe_every · h`` (m = 0, 1, ...)
-        with the state and every block output there (the first stage's
-        evaluation, so observing costs no extra evaluation).
+        Objects with ``ports`` (the ``"system.port"`` s they read) and
+        ``observe(m, t, x, outputs, failed)``, called at the observation
+        times ``t_m = m · observe_every · h`` (m = 0, 1, ...) with the state
+        and those outputs there (computed with the first stage's derivative
+        in one compiled function).
     observe_every : int
         Steps between observations (e.g. 2 with h = 0.25 s keeps a 0.5 s
         observation grid); ``round(duration / step)`` must be a multiple of it.
@@ -106,20 +107,28 @@ def integrate_fixed_step(wiring: Wiring, duration: float, batch: int, *, step: f
         raise ValueError(f"batch must be >= 1, got {batch!r}")
     if method not in _STAGES:
         raise ValueError(f"method must be one of {sorted(_STAGES)}, got {method!r}")
-    n = len(wiring.state_names)
+    n = loop.num_states
     steps = max(1, int(round(duration / step)))
     h = duration / steps
     if observe_every < 1 or steps % observe_every:
         raise ValueError(f"observe_every = {observe_every!r} must divide the {steps} steps")
-    x0 = wiring.initial_state if initial_state is None else np.asarray(initial_state, dtype=float)
+    x0 = loop.initial_state if initial_state is None else np.asarray(initial_state, dtype=float)
     x = np.array(np.broadcast_to(x0.reshape(n, -1) if x0.ndim == 1 else x0, (n, batch)), dtype=float)
-    inputs = dict(exported_inputs or {})
+    p = None
+    if parameters is not None:
+        p = np.asarray(parameters, dtype=float)
+        p = p.reshape(p.shape[0], -1)
+        if p.shape[1] not in (1, batch):
+            raise ValueError(f"parameters need shape (m, {batch}) or (m,), got {np.shape(parameters)}")
+    ports = tuple(dict.fromkeys(port for observer in observers for port in getattr(observer, "ports", ())))
     failed = np.zeros(batch, dtype=bool)
     failure_time = np.full(batch, np.inf)
 
     def rate(t, state, want_outputs=False):
-        xdot, outputs = wiring.evaluate(t, state, inputs, ops=NUMPY, want_outputs=want_outputs)
-        xdot = np.asarray(xdot, dtype=float)
+        if want_outputs:
+            xdot, outputs = loop.evaluate(t, state, p, ports)
+        else:
+            xdot, outputs = loop.rhs(t, state, p), {}
         if xdot.shape != (n, batch):
             xdot = np.array(np.broadcast_to(xdot.reshape(n, -1), (n, batch)))
         if failed.any():
@@ -174,12 +183,14 @@ def stability_function(method: str, z):
     raise ValueError(f"method must be one of {sorted(_STAGES)}, got {method!r}")
 
 
-def closed_loop_eigenvalues(wiring: Wiring, x: np.ndarray, t: float = 0.0,
-                            exported_inputs: Mapping[str, object] | None = None) -> np.ndarray:
+def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
+                            parameters: np.ndarray | None = None) -> np.ndarray:
     """Eigenvalues of the closed-loop Jacobian ∂ẋ/∂x at ``(t, x)`` for every draw.
 
-    Central differences on :meth:`~aurv_drake.blocks.Wiring.evaluate`
-    (2 n batch evaluations), then ``numpy.linalg.eigvals`` per draw.
+    Central differences on the compiled right-hand side (2 n batch
+    evaluations; only the step choice uses them, and a symbolic Jacobian of
+    the ANFSMC loop costs more than the whole batch), then
+    ``numpy.linalg.eigvals`` per draw.
 
     Returns
     -------
@@ -187,7 +198,6 @@ def closed_loop_eigenvalues(wiring: Wiring, x: np.ndarray, t: float = 0.0,
     """
     x = np.asarray(x, dtype=float)
     n, batch = x.shape
-    inputs = dict(exported_inputs or {})
     jacobian = np.zeros((batch, n, n))
     with np.errstate(all="ignore"):
         for j in range(n):
@@ -195,9 +205,7 @@ def closed_loop_eigenvalues(wiring: Wiring, x: np.ndarray, t: float = 0.0,
             plus, minus = x.copy(), x.copy()
             plus[j] += delta
             minus[j] -= delta
-            f_plus, _ = wiring.evaluate(t, plus, inputs, ops=NUMPY, want_outputs=False)
-            f_minus, _ = wiring.evaluate(t, minus, inputs, ops=NUMPY, want_outputs=False)
-            difference = np.broadcast_to(f_plus, (n, batch)) - np.broadcast_to(f_minus, (n, batch))
+            difference = loop.rhs(t, plus, parameters) - loop.rhs(t, minus, parameters)
             jacobian[:, :, j] = (difference / (2.0 * delta)).T
     finite = np.all(np.isfinite(jacobian), axis=(1, 2))
     eigenvalues = np.zeros((batch, n), dtype=complex)

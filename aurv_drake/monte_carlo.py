@@ -2,15 +2,16 @@
 
 Thousands of 600 s missions must take seconds, so a mission is not one
 Drake ``Simulator`` per draw but one numpy integration of a whole batch:
-:meth:`aurv_drake.blocks.Wiring.evaluate` with :data:`~aurv_drake.ops.NUMPY`
-evaluates the *same* block equations as the Drake Diagram on arrays (state
-``(num_states, batch)``, :class:`~aurv_drake.parameters.InfanteParameters`
-fields of shape ``(batch,)``).  This module adds
+the scenario's Diagram is built once and compiled
+(:func:`aurv_drake.compiled.compile_loop`, ``ToSymbolic()`` of the Diagram)
+with the plant's numeric parameters as batch parameters, so every draw is a
+column of a parameter table (state ``(num_states, batch)``, coefficients
+``(26, batch)``) and nothing is rebuilt per draw.  This module adds
 
 * :func:`integrate_fixed_step`: Kutta's RK3 or classical RK4 with a fixed
-  step.  The error-controlled RK23 of :func:`aurv_drake.batch.simulate_batch`
-  lets the hardest draw of the batch set every step and spends time in
-  rejections; a fixed step is cheaper, but must be *stable* for every draw.
+  step.  An error-controlled method lets the hardest draw of the batch set
+  every step and spends time in rejections; a fixed step is cheaper, but
+  must be *stable* for every draw.
   :func:`choose_step` therefore takes the eigenvalues of each draw's
   closed-loop Jacobian (:func:`closed_loop_eigenvalues`, at the initial
   state, where these loops are stiffest: the fin servo and the fastest pitch
@@ -34,8 +35,8 @@ fields of shape ``(batch,)``).  This module adds
   independent chunks of a batch run in separate processes (the chunking is
   fixed by the job, never by the machine, so results do not depend on the
   number of cores);
-* per-draw gains: :func:`aurv_drake.controllers.state_feedback_block` takes
-  K of shape (n, batch), so several gain designs share one batch;
+* per-draw gains: a ``"gains"`` job with K of shape (n, batch) makes the
+  controllers' K a batch parameter too, so several gain designs share one batch;
 * :func:`nominal_lqr_gain`: Drake's ``LinearQuadraticRegulator`` on the
   nominal linearization (the "lqr" baseline);
 * :func:`unit_draws` / :func:`factors_from_unit`: seeded uniform draws of
@@ -67,7 +68,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from aurv_drake.blocks import Wiring
+from aurv_drake.compiled import CompiledLoop
 from aurv_drake.integration import (  # noqa: F401 (re-exported)
     _STAGES,
     FixedStepResult,
@@ -103,23 +104,14 @@ __all__ = [
 #: defined in :mod:`aurv_drake.metrics`.
 METRIC_NAMES = MISSION_METRIC_NAMES
 
-_PLANT_NAMES = ("vertical_plant", "horizontal_plant", "vehicle")
-
-
-def safety_bounds_function(wiring: Wiring, bounds) -> Callable[[np.ndarray], np.ndarray]:
+def safety_bounds_function(loop: CompiledLoop, bounds) -> Callable[[np.ndarray], np.ndarray]:
     """``x -> valid (batch,)`` from a :class:`~aurv_drake.scenarios.SafetyBounds`.
 
     The checks of :mod:`aurv_drake.simulation`: |θ| <= max_abs_pitch_rad,
     min_depth_m <= z <= max_depth_m, |q|, |r| <= max_abs_rate_rad_s, on the
-    plant block's states.
+    plant's states (:meth:`~aurv_drake.compiled.CompiledLoop.health_indices`).
     """
-    slices = wiring.state_slices()
-    index = {}
-    for block in wiring.blocks:
-        if block.name in _PLANT_NAMES:
-            for quantity in ("theta", "z", "q", "r"):
-                if quantity in block.state_names:
-                    index[quantity] = slices[block.name].start + block.state_names.index(quantity)
+    index = loop.health_indices()
 
     def valid(x):
         ok = np.all(np.isfinite(x), axis=0)
@@ -165,7 +157,7 @@ class MetricSpec:
 
 
 def _signal_sources(series: Mapping[str, tuple[str, int]]) -> dict[str, tuple[str, int] | None]:
-    """Locations of the signals the metrics use, from a ScenarioWiring's ``series``."""
+    """Locations of the signals the metrics use, from a ScenarioLoop's ``series``."""
     return {name: series.get(name) for name in
             ("depth", "desired_depth", "heading_error", "cross_track_error", "stern_angle", "rudder_angle")}
 
@@ -173,15 +165,15 @@ def _signal_sources(series: Mapping[str, tuple[str, int]]) -> dict[str, tuple[st
 class MissionMetrics:
     """On-line accumulation of the mission metrics (module docstring) for a batch.
 
-    An adapter: it reads the signals from the block outputs at each
+    An adapter: it reads the signals from the system outputs at each
     observation and feeds them to :class:`aurv_drake.metrics.MissionStats`,
     where the metrics are defined.
 
     Parameters
     ----------
     series : mapping
-        ``{signal: ("block.port", index)}`` of a
-        :class:`~aurv_drake.diagrams.ScenarioWiring` (``depth``,
+        ``{signal: ("system.port", index)}`` of a
+        :class:`~aurv_drake.diagrams.ScenarioLoop` (``depth``,
         ``desired_depth``, ``cross_track_error``, ``heading_error``,
         ``stern_angle``, ``rudder_angle``; absent ones give NaN metrics).
     spec : MetricSpec
@@ -197,6 +189,8 @@ class MissionMetrics:
         self._h = float(step_s)
         self._stats = MissionStats(self._sources, spec.transient_s, spec.depth_windows, (batch,))
         self._batch = batch
+        #: The output ports this observer reads (``integrate_fixed_step`` computes only these).
+        self.ports = tuple(dict.fromkeys(port for port, _ in self._sources.values()))
 
     def observe(self, k, t, x, outputs, failed):
         signals = {}
@@ -277,7 +271,7 @@ class BatchJob:
     Parameters
     ----------
     scenario : a scenario dataclass of :mod:`aurv_drake.scenarios`
-        Its wiring comes from :func:`aurv_drake.diagrams.scenario_wiring`.
+        Its loop comes from :func:`aurv_drake.diagrams.scenario_loop`.
     controller : {"gains", "corrected", "anfsmc"}
         ``"gains"``: :func:`aurv_drake.diagrams.gain_controllers` of ``gains``;
         ``"corrected"``: :func:`aurv_drake.corrected.corrected_controllers` of
@@ -317,7 +311,9 @@ def _controller_of(job: BatchJob):
             raise ValueError("a 'gains' job needs gains={plane: (n, batch) array}")
         from aurv_drake.diagrams import gain_controllers
 
-        return gain_controllers(job.gains)
+        # Per-draw gains (n, batch) enter as batch parameters (``_parameter_table``); build with the first.
+        return gain_controllers({plane: (np.asarray(K, dtype=float)[:, 0] if np.ndim(K) == 2 else K)
+                                 for plane, K in job.gains.items()})
     if job.controller == "anfsmc":
         from aurv_drake.anfsmc import anfsmc_controller_factory
         return anfsmc_controller_factory()
@@ -339,8 +335,51 @@ def _scenario_of(job: BatchJob):
     return job.scenario
 
 
+def _parameter_table(job: BatchJob, loop: CompiledLoop) -> np.ndarray:
+    """The (m, batch) values of the loop's varied parameters for the job's draws."""
+    from aurv_drake.plant import COEFFICIENT_NAMES, coefficient_vector
+
+    batch = job.batch
+    table = np.array(np.broadcast_to(loop.parameter_defaults[:, None], (loop.parameter_defaults.size, batch)))
+    plant = next(name for name in loop.parameter_slices if name in ("vertical_plant", "horizontal_plant", "vehicle"))
+    rows = loop.parameter_slices[plant]
+    coefficients = coefficient_vector(InfanteParameters().scaled(dict(job.factors)))
+    table[rows.start:rows.start + len(COEFFICIENT_NAMES)] = np.broadcast_to(
+        coefficients.reshape(len(COEFFICIENT_NAMES), -1), (len(COEFFICIENT_NAMES), batch))
+    if job.controller == "gains":
+        for plane, K in job.gains.items():
+            K = np.asarray(K, dtype=float)
+            if K.ndim == 2 and K.shape[1] > 1 and f"{plane}_controller" in loop.parameter_slices:
+                cut = loop.parameter_slices[f"{plane}_controller"]
+                table[cut.start:cut.start + K.shape[0]] = K
+    return table
+
+
+def _per_draw_gains(job: BatchJob) -> bool:
+    return job.controller == "gains" and any(np.ndim(K) == 2 and np.shape(K)[1] > 1 for K in job.gains.values())
+
+
+def compiled_job_loop(job: BatchJob) -> tuple[CompiledLoop, dict]:
+    """The job's scenario Diagram compiled with the plant's (and, for per-draw gains, the
+    controllers') numeric parameters as batch parameters; and the loop's series."""
+    from aurv_drake.compiled import compile_loop
+    from aurv_drake.diagrams import scenario_loop
+
+    controller = _controller_of(job)
+    loop = scenario_loop(_scenario_of(job), controller)
+    plant = next(name for name in loop.systems if name in ("vertical_plant", "horizontal_plant", "vehicle"))
+    vary = (plant,) + (("vertical_controller", "horizontal_controller") if _per_draw_gains(job) else ())
+    vary = tuple(name for name in vary if name in loop.systems)
+    metrics_ports = MissionMetrics(loop.series, job.spec, 1, job.sample_period_s).ports
+    return compile_loop(loop, vary=vary, ports=metrics_ports), loop.series
+
+
 def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
     """Integrate one job.
+
+    The scenario's Diagram is built once and compiled
+    (:func:`aurv_drake.compiled.compile_loop`) with the plant's coefficients
+    as batch parameters; each draw is a column of the parameter table.
 
     Returns
     -------
@@ -349,15 +388,13 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
         ``failure_time`` [s], and the ``step_s`` [s] and ``stages`` (3: RK3,
         4: RK4) used, per draw.
     """
-    from aurv_drake.diagrams import scenario_wiring
-
-    parameters = InfanteParameters().scaled(dict(job.factors))
-    loop = scenario_wiring(_scenario_of(job), _controller_of(job), parameters)
+    loop, series = compiled_job_loop(job)
+    table = _parameter_table(job, loop)
     batch = job.batch
     period = job.sample_period_s
     if job.step_s is None or job.method is None:
-        x0 = np.array(np.broadcast_to(loop.wiring.initial_state[:, None], (len(loop.wiring.state_names), batch)))
-        method, step, every = choose_step(closed_loop_eigenvalues(loop.wiring, x0), period)
+        x0 = np.array(np.broadcast_to(loop.initial_state[:, None], (loop.num_states, batch)))
+        method, step, every = choose_step(closed_loop_eigenvalues(loop, x0, parameters=table), period)
         method = job.method or method
         if job.step_s is not None:
             step, every = job.step_s, max(1, int(round(period / job.step_s)))
@@ -367,10 +404,10 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
     if abs(samples * period - job.spec.duration_s) > 1e-9 or abs(every * step - period) > 1e-9:
         raise ValueError(f"the mission length {job.spec.duration_s} s must be a multiple of the sample period "
                          f"{period} s, and the step {step} s must divide the sample period")
-    metrics = MissionMetrics(loop.series, job.spec, batch, period)
-    result = integrate_fixed_step(loop.wiring, job.spec.duration_s, batch, step=step, method=method,
-                                  observers=(metrics,), observe_every=every,
-                                  bounds=safety_bounds_function(loop.wiring, job.scenario.bounds))
+    metrics = MissionMetrics(series, job.spec, batch, period)
+    result = integrate_fixed_step(loop, job.spec.duration_s, batch, step=step, method=method,
+                                  parameters=table, observers=(metrics,), observe_every=every,
+                                  bounds=safety_bounds_function(loop, job.scenario.bounds))
     return dict(metrics.result(), failed=result.failed, failure_time=result.failure_time,
                 step_s=np.full(batch, result.step_s), stages=np.full(batch, float(_STAGES[method])))
 

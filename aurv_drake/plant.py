@@ -11,16 +11,23 @@ Equations (paper Section 2, with the corrections recorded in
   Assumptions 1-2): state (w, q, θ, v, r, ψ, x, y, z), roll neglected.
 
 The rigid-body/hydrodynamic coefficients are :class:`InfanteParameters`.
-:func:`MakeVerticalPlant` etc. return templated Drake ``LeafSystem`` s with
-named ports (AutoDiff and symbolic scalar conversion work, so ``Linearize``
-and ``FirstOrderTaylorApproximation`` apply); the same :class:`Block` s are
-composed into the all-C++ fast path by :func:`aurv_drake.blocks.build_symbolic_system`.
+:class:`VerticalPlant_`, :class:`HorizontalPlant_` and :class:`Vehicle3D_` are
+templated Drake ``LeafSystem`` classes with named ports; the coefficients and
+the surge speed are numeric parameters of the Context (so a Monte Carlo draw
+changes them without rebuilding anything), and AutoDiff and symbolic scalar
+conversion work (``Linearize``, ``FirstOrderTaylorApproximation``, and the
+compiled loop of :mod:`aurv_drake.compiled`, which is ``ToSymbolic()`` of the
+Diagram).
 """
 
 from __future__ import annotations
 
-from aurv_drake.blocks import Block, BlockSystem, Port
-from aurv_drake.ops import Ops
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from aurv_drake.leaf import named_values, positive
+from aurv_drake.ops import DRAKE, Ops
 from aurv_drake.parameters import InfanteParameters
 
 __all__ = [
@@ -30,9 +37,16 @@ __all__ = [
     "vertical_kinematics",
     "horizontal_kinematics",
     "vehicle_kinematics",
-    "vertical_plant_block",
-    "horizontal_plant_block",
-    "vehicle_block",
+    "VerticalPlant_",
+    "HorizontalPlant_",
+    "Vehicle3D_",
+    "VerticalPlant",
+    "HorizontalPlant",
+    "Vehicle3D",
+    "COEFFICIENT_NAMES",
+    "COEFFICIENTS_PARAMETER",
+    "SPEED_PARAMETER",
+    "coefficient_vector",
     "MakeVerticalPlant",
     "MakeHorizontalPlant",
     "MakeVehicle3D",
@@ -138,106 +152,183 @@ def vehicle_kinematics(u, v, w, q, r, theta, psi, ops: Ops):
 
 
 # ----------------------------------------------------------------------
-def vertical_plant_block(parameters: InfanteParameters | None = None, speed: float = SURGE_SPEED,
-                         initial_state=(0.0, 0.0, 0.0, 0.0, 0.0), name: str = "vertical_plant") -> Block:
-    """Vertical-plane plant: state (w, q, θ, x, z), input ``stern_angle``, output ``state``."""
-    p = parameters or InfanteParameters()
-    u = float(speed)
-
-    def derivatives(t, x, inputs, ops):
-        w, q, theta = x[0], x[1], x[2]
-        stern = inputs["stern_angle"][0]
-        w_dot, q_dot = vertical_rates(p, u, w, q, theta, stern, ops)
-        x_dot, z_dot, theta_dot = vertical_kinematics(u, w, q, theta, ops)
-        return (w_dot, q_dot, theta_dot, x_dot, z_dot)
-
-    return Block(
-        name=name, inputs=(Port("stern_angle", 1),), outputs=(Port("state", 5),),
-        outputs_fn=lambda t, x, inputs, ops: {"state": [x[i] for i in range(5)]},
-        derivatives_fn=derivatives, state_names=VERTICAL_STATE,
-        initial_state=tuple(float(v) for v in initial_state), feedthrough=False,
-        description="INFANTE vertical plane, eqs. (1)-(3), (7)-(9)")
+#: Names of the plant's first numeric parameter vector (the INFANTE coefficients).
+COEFFICIENT_NAMES = InfanteParameters.field_names()
+#: Index of the coefficient vector and of the surge speed [u] among the plant's numeric parameters.
+COEFFICIENTS_PARAMETER, SPEED_PARAMETER = 0, 1
 
 
-def horizontal_plant_block(parameters: InfanteParameters | None = None, speed: float = SURGE_SPEED,
-                           initial_state=(0.0, 0.0, 0.0, 0.0, 0.0), name: str = "horizontal_plant") -> Block:
-    """Horizontal-plane plant: state (v, r, ψ, x, y), input ``rudder_angle``, output ``state``."""
-    p = parameters or InfanteParameters()
-    u = float(speed)
+def coefficient_vector(parameters: InfanteParameters | None = None) -> np.ndarray:
+    """The plant's coefficient parameter vector, in :data:`COEFFICIENT_NAMES` order.
 
-    def derivatives(t, x, inputs, ops):
-        v, r, psi = x[0], x[1], x[2]
-        rudder = inputs["rudder_angle"][0]
-        v_dot, r_dot = horizontal_rates(p, u, v, r, rudder, ops)
-        x_dot, y_dot, psi_dot = horizontal_kinematics(u, v, r, psi, ops)
-        return (v_dot, r_dot, psi_dot, x_dot, y_dot)
-
-    return Block(
-        name=name, inputs=(Port("rudder_angle", 1),), outputs=(Port("state", 5),),
-        outputs_fn=lambda t, x, inputs, ops: {"state": [x[i] for i in range(5)]},
-        derivatives_fn=derivatives, state_names=HORIZONTAL_STATE,
-        initial_state=tuple(float(v) for v in initial_state), feedthrough=False,
-        description="INFANTE horizontal plane, eqs. (10)-(12), (16)-(18)")
-
-
-def vehicle_block(parameters: InfanteParameters | None = None, speed: float = SURGE_SPEED,
-                  initial_state=(0.0,) * 9, name: str = "vehicle",
-                  with_current: bool = False) -> Block:
-    """Combined 3D vehicle: state (w, q, θ, v, r, ψ, x, y, z).
-
-    Inputs ``stern_angle`` and ``rudder_angle`` (and, with ``with_current``,
-    ``current``: an earth-fixed water velocity [c_x, c_y, c_z] in m/s, added
-    to the kinematics — the body-relative dynamics are unchanged).
-    Outputs ``state`` (9), ``position`` (x, y, z) and ``attitude``
-    (roll, pitch, yaw) = (0, θ, ψ).
+    Fields may be arrays of shape (batch,) (Monte Carlo): the result is then (26, batch).
     """
     p = parameters or InfanteParameters()
-    u = float(speed)
-    inputs = (Port("stern_angle", 1), Port("rudder_angle", 1))
-    if with_current:
-        inputs = inputs + (Port("current", 3),)
+    return np.array(np.broadcast_arrays(*[np.asarray(getattr(p, name), dtype=float) for name in COEFFICIENT_NAMES]))
 
-    def derivatives(t, x, inp, ops):
-        w, q, theta, v, r, psi = (x[i] for i in range(6))
-        stern, rudder = inp["stern_angle"][0], inp["rudder_angle"][0]
-        w_dot, q_dot = vertical_rates(p, u, w, q, theta, stern, ops)
-        v_dot, r_dot = horizontal_rates(p, u, v, r, rudder, ops)
-        x_dot, y_dot, z_dot, theta_dot, psi_dot = vehicle_kinematics(u, v, w, q, r, theta, psi, ops)
-        if with_current:
-            current = inp["current"]
-            x_dot, y_dot, z_dot = x_dot + current[0], y_dot + current[1], z_dot + current[2]
-        return (w_dot, q_dot, theta_dot, v_dot, r_dot, psi_dot, x_dot, y_dot, z_dot)
 
-    def outputs(t, x, inp, ops):
-        return {"state": [x[i] for i in range(9)],
-                "position": [x[6], x[7], x[8]],
-                "attitude": [0.0 * x[2], x[2], x[5]]}
+class _PlantBase:
+    """What the three plants share: parameters in the Context, state with a default, a state port."""
 
-    return Block(
-        name=name, inputs=inputs,
-        outputs=(Port("state", 9), Port("position", 3), Port("attitude", 3)),
-        outputs_fn=outputs, derivatives_fn=derivatives, state_names=VEHICLE_STATE,
-        initial_state=tuple(float(v) for v in initial_state), feedthrough=False,
-        description="INFANTE 3D (both planes, constant surge, no roll)")
+    def _declare_common(self, T, parameters, speed, initial_state, state_names, description):
+        self._init = (parameters, speed, tuple(float(v) for v in initial_state))
+        self.state_names = tuple(state_names)
+        if len(self._init[2]) != len(self.state_names):
+            raise ValueError(f"{type(self).__name__}: initial_state needs {len(self.state_names)} entries "
+                             f"{self.state_names}, got {len(self._init[2])}")
+        self.parameter_names = {COEFFICIENTS_PARAMETER: COEFFICIENT_NAMES, SPEED_PARAMETER: ("surge_speed",)}
+        self.DeclareNumericParameter(BasicVector_[T](coefficient_vector(parameters or InfanteParameters())))
+        self.DeclareNumericParameter(BasicVector_[T]([positive(type(self).__name__, "speed", speed)]))
+        index = self.DeclareContinuousState(BasicVector_[T](np.array(self._init[2])))
+        self.DeclareStateOutputPort("state", index)
+        self.description = description
+
+    def _parameters(self, context):
+        coefficients = named_values(COEFFICIENT_NAMES, context.get_numeric_parameter(COEFFICIENTS_PARAMETER).CopyToVector())
+        return coefficients, context.get_numeric_parameter(SPEED_PARAMETER).CopyToVector()[0]
+
+    @property
+    def initial_state(self) -> np.ndarray:
+        return np.array(self._init[2])
+
+
+@TemplateSystem.define("VerticalPlant_")
+def VerticalPlant_(T):  # noqa: N802 (Drake template style)
+    """INFANTE vertical plane, eqs. (1)-(3), (7)-(9): state (w, q, θ, x, z), input ``stern_angle``.
+
+    Constructor: ``VerticalPlant(parameters=None, speed=2.0, initial_state=(0,) * 5)``.
+    Numeric parameters: 0 the :data:`COEFFICIENT_NAMES` (an :class:`InfanteParameters`),
+    1 the surge speed u [m/s].  Output ``state`` (5).
+    """
+
+    class Impl(_PlantBase, LeafSystem_[T]):
+        def _construct(self, parameters=None, speed=SURGE_SPEED, initial_state=(0.0,) * 5, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.DeclareVectorInputPort("stern_angle", 1)
+            self._declare_common(T, parameters, speed, initial_state, VERTICAL_STATE,
+                                 "INFANTE vertical plane, eqs. (1)-(3), (7)-(9)")
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):  # noqa: N802
+            p, u = self._parameters(context)
+            w, q, theta, _, _ = context.get_continuous_state_vector().CopyToVector()
+            stern = self.get_input_port(0).Eval(context)[0]
+            w_dot, q_dot = vertical_rates(p, u, w, q, theta, stern, DRAKE)
+            x_dot, z_dot, theta_dot = vertical_kinematics(u, w, q, theta, DRAKE)
+            derivatives.get_mutable_vector().SetFromVector(np.array([w_dot, q_dot, theta_dot, x_dot, z_dot]))
+
+    return Impl
+
+
+@TemplateSystem.define("HorizontalPlant_")
+def HorizontalPlant_(T):  # noqa: N802
+    """INFANTE horizontal plane, eqs. (10)-(12), (16)-(18): state (v, r, ψ, x, y), input ``rudder_angle``.
+
+    Constructor and numeric parameters as :class:`VerticalPlant_`.  Output ``state`` (5).
+    """
+
+    class Impl(_PlantBase, LeafSystem_[T]):
+        def _construct(self, parameters=None, speed=SURGE_SPEED, initial_state=(0.0,) * 5, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.DeclareVectorInputPort("rudder_angle", 1)
+            self._declare_common(T, parameters, speed, initial_state, HORIZONTAL_STATE,
+                                 "INFANTE horizontal plane, eqs. (10)-(12), (16)-(18)")
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, converter=converter)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):  # noqa: N802
+            p, u = self._parameters(context)
+            v, r, psi, _, _ = context.get_continuous_state_vector().CopyToVector()
+            rudder = self.get_input_port(0).Eval(context)[0]
+            v_dot, r_dot = horizontal_rates(p, u, v, r, rudder, DRAKE)
+            x_dot, y_dot, psi_dot = horizontal_kinematics(u, v, r, psi, DRAKE)
+            derivatives.get_mutable_vector().SetFromVector(np.array([v_dot, r_dot, psi_dot, x_dot, y_dot]))
+
+    return Impl
+
+
+@TemplateSystem.define("Vehicle3D_")
+def Vehicle3D_(T):  # noqa: N802
+    """Combined 3D vehicle: state (w, q, θ, v, r, ψ, x, y, z), roll neglected (Assumptions 1-2).
+
+    Constructor: ``Vehicle3D(parameters=None, speed=2.0, initial_state=(0,) * 9, with_current=False)``.
+    Inputs ``stern_angle``, ``rudder_angle`` and, with ``with_current``,
+    ``current`` (earth-fixed water velocity [c_x, c_y, c_z] m/s, added to the
+    kinematics; the body-relative dynamics are unchanged).  Outputs ``state``
+    (9), ``position`` (x, y, z) and ``attitude`` (roll, pitch, yaw) = (0, θ, ψ).
+    Numeric parameters as :class:`VerticalPlant_`.
+    """
+
+    class Impl(_PlantBase, LeafSystem_[T]):
+        def _construct(self, parameters=None, speed=SURGE_SPEED, initial_state=(0.0,) * 9, with_current=False,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._with_current = bool(with_current)
+            self.DeclareVectorInputPort("stern_angle", 1)
+            self.DeclareVectorInputPort("rudder_angle", 1)
+            if self._with_current:
+                self.DeclareVectorInputPort("current", 3)
+            self._declare_common(T, parameters, speed, initial_state, VEHICLE_STATE,
+                                 "INFANTE 3D (both planes, constant surge, no roll)")
+            state_only = {self.all_state_ticket()}
+            self.DeclareVectorOutputPort(
+                "position", 3, lambda context, out: out.SetFromVector(self._state(context)[6:9]),
+                prerequisites_of_calc=state_only)
+            self.DeclareVectorOutputPort(
+                "attitude", 3, lambda context, out: out.SetFromVector(
+                    np.array([0.0 * self._state(context)[2], self._state(context)[2], self._state(context)[5]])),
+                prerequisites_of_calc=state_only)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, *other._init, with_current=other._with_current, converter=converter)
+
+        @staticmethod
+        def _state(context):
+            return context.get_continuous_state_vector().CopyToVector()
+
+        def DoCalcTimeDerivatives(self, context, derivatives):  # noqa: N802
+            p, u = self._parameters(context)
+            w, q, theta, v, r, psi = self._state(context)[:6]
+            stern = self.GetInputPort("stern_angle").Eval(context)[0]
+            rudder = self.GetInputPort("rudder_angle").Eval(context)[0]
+            w_dot, q_dot = vertical_rates(p, u, w, q, theta, stern, DRAKE)
+            v_dot, r_dot = horizontal_rates(p, u, v, r, rudder, DRAKE)
+            x_dot, y_dot, z_dot, theta_dot, psi_dot = vehicle_kinematics(u, v, w, q, r, theta, psi, DRAKE)
+            if self._with_current:
+                current = self.GetInputPort("current").Eval(context)
+                x_dot, y_dot, z_dot = x_dot + current[0], y_dot + current[1], z_dot + current[2]
+            derivatives.get_mutable_vector().SetFromVector(
+                np.array([w_dot, q_dot, theta_dot, v_dot, r_dot, psi_dot, x_dot, y_dot, z_dot]))
+
+    return Impl
+
+
+#: The double-typed plants (``VerticalPlant_[AutoDiffXd]`` etc. by scalar conversion).
+VerticalPlant = VerticalPlant_[None]
+HorizontalPlant = HorizontalPlant_[None]
+Vehicle3D = Vehicle3D_[None]
 
 
 def MakeVerticalPlant(parameters: InfanteParameters | None = None, speed: float = SURGE_SPEED):  # noqa: N802
-    """Templated Drake system of the vertical plane (ports ``stern_angle`` -> ``state``)."""
-    system = BlockSystem(vertical_plant_block(parameters, speed))
+    """A :class:`VerticalPlant` named ``vertical_plant`` (ports ``stern_angle`` -> ``state``)."""
+    system = VerticalPlant(parameters, speed)
     system.set_name("vertical_plant")
     return system
 
 
 def MakeHorizontalPlant(parameters: InfanteParameters | None = None, speed: float = SURGE_SPEED):  # noqa: N802
-    """Templated Drake system of the horizontal plane (``rudder_angle`` -> ``state``)."""
-    system = BlockSystem(horizontal_plant_block(parameters, speed))
+    """A :class:`HorizontalPlant` named ``horizontal_plant`` (``rudder_angle`` -> ``state``)."""
+    system = HorizontalPlant(parameters, speed)
     system.set_name("horizontal_plant")
     return system
 
 
 def MakeVehicle3D(parameters: InfanteParameters | None = None, speed: float = SURGE_SPEED,  # noqa: N802
                   with_current: bool = False):
-    """Templated Drake system of the combined 3D vehicle."""
-    system = BlockSystem(vehicle_block(parameters, speed, with_current=with_current))
+    """A :class:`Vehicle3D` named ``vehicle``."""
+    system = Vehicle3D(parameters, speed, with_current=with_current)
     system.set_name("vehicle")
     return system

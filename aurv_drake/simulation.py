@@ -2,14 +2,15 @@
 
 :func:`simulate` runs one scenario with one inner controller on either
 
-* the fast path (``fast=True``): the whole closed loop composed symbolically
-  into one ``SymbolicVectorSystem`` (evaluated in C++), whose output is the
-  closed-loop state, sampled by a ``VectorLogSink``; every named series is
-  then evaluated from the sampled states by the very same block functions on
-  numpy arrays (:meth:`~aurv_drake.blocks.Wiring.evaluate`), or
-* the readable path (``fast=False``): the Diagram of named templated systems
-  (:func:`~aurv_drake.diagrams.MakeScenarioDiagram`), with one
-  ``VectorLogSink`` per logged block output.
+* the fast path (``fast=True``): the scenario's Diagram compiled
+  (:func:`aurv_drake.compiled.compile_loop`: ``ToSymbolic()`` of the
+  Diagram) into one ``SymbolicVectorSystem`` (evaluated in C++), whose
+  output is the closed-loop state, sampled by a ``VectorLogSink``; every
+  named series is then evaluated from the sampled states by the compiled
+  output expressions of the same Diagram, or
+* the readable path (``fast=False``): the Diagram of named systems itself
+  (:func:`~aurv_drake.diagrams.scenario_loop`), with one ``VectorLogSink``
+  per logged output port.
 
 Both use the scenario's :class:`~aurv_drake.scenarios.IntegratorSettings`
 (default: Drake's error-controlled RK3, target accuracy 1e-3, maximum step
@@ -35,14 +36,14 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
-from pydrake.symbolic import Expression, MakeVectorContinuousVariable, Variable
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, SymbolicVectorSystem
+from pydrake.systems.primitives import LogVectorOutput
 
-from aurv_drake.blocks import Wiring, build_diagram
-from aurv_drake.diagrams import ControllerSpec, ScenarioWiring, scenario_wiring
-from aurv_drake.ops import DRAKE, NUMPY
+from aurv_drake.compiled import compile_loop
+from aurv_drake.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
+from aurv_drake.gains import paper_gains, proposed_gains
+from aurv_drake.ops import NUMPY
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.scenarios import CircleScenario
 
@@ -53,7 +54,6 @@ __all__ = [
     "SimulationDiverged",
     "SimulationResult",
     "simulate",
-    "symbolic_state_system",
     "check_result",
     "paper_gains",
     "proposed_gains",
@@ -90,7 +90,7 @@ class SimulationResult:
     controller : label of the inner controller(s).
     time : (n,) sample times [s].
     series : ``{name: (n,) array}``, names as in
-        :attr:`aurv_drake.diagrams.ScenarioWiring.series` (``depth``,
+        :attr:`aurv_drake.diagrams.ScenarioLoop.series` (``depth``,
         ``stern_angle``, ``cross_track_error`` ...).
     fast : which path produced it.
     steps : integrator steps taken.
@@ -118,43 +118,9 @@ class SimulationResult:
 
 
 # ---------------------------------------------------------------- building
-def symbolic_state_system(wiring: Wiring, exported_input_values: Mapping[str, Sequence[float]] | None = None):
-    """The closed loop as one ``SymbolicVectorSystem`` whose output is its state.
-
-    Exported inputs (e.g. the ``current`` of the 3D vehicle) are held at the
-    given constant values.  Unlike :func:`aurv_drake.blocks.build_symbolic_system`
-    (whose output is chosen block outputs), logging the state keeps the C++
-    work per sample to a copy; the outputs are evaluated afterwards on numpy.
-    """
-    n = len(wiring.state_names)
-    x = MakeVectorContinuousVariable(n, "x")
-    t = Variable("t")
-    inputs = {name: np.asarray(value, dtype=float) for name, value in (exported_input_values or {}).items()}
-    xdot, _ = wiring.evaluate(Expression(t), np.array([Expression(v) for v in x]), inputs,
-                              ops=DRAKE, want_outputs=False)
-    dynamics = [e if isinstance(e, Expression) else Expression(float(e)) for e in xdot]
-    return SymbolicVectorSystem(time=t, state=x, dynamics=dynamics, output=x)
-
-
 def _config(settings) -> SimulatorConfig:
     return SimulatorConfig(integration_scheme=settings.scheme, max_step_size=settings.max_step_s,
                            accuracy=settings.target_accuracy, use_error_control=True)
-
-
-_PLANT_NAMES = ("vertical_plant", "horizontal_plant", "vehicle")
-
-
-def _health_indices(wiring: Wiring) -> dict[str, int]:
-    """Closed-loop state indices of θ, z, q, r of the plant (for the chunk checks)."""
-    slices = wiring.state_slices()
-    result = {}
-    for block in wiring.blocks:
-        if block.name in _PLANT_NAMES:
-            start = slices[block.name].start
-            for quantity in ("theta", "z", "q", "r"):
-                if quantity in block.state_names:
-                    result[quantity] = start + block.state_names.index(quantity)
-    return result
 
 
 def _check_state(x: np.ndarray, t: float, indices: Mapping[str, int], scenario, names) -> None:
@@ -228,33 +194,48 @@ def check_result(result: SimulationResult) -> SimulationResult:
     return result
 
 
-def _series(scenario_loop: ScenarioWiring, outputs: Mapping[str, object], n: int) -> dict[str, np.ndarray]:
+def _series(loop: ScenarioLoop, outputs: Mapping[str, object], n: int) -> dict[str, np.ndarray]:
     result = {}
-    for name, (port, index) in scenario_loop.series.items():
+    for name, (port, index) in loop.series.items():
         values = np.asarray(outputs[port][index], dtype=float)
         result[name] = np.broadcast_to(values, (n,)).copy()
     return result
 
 
+def _loop_kwargs(scenario, exported_input_values) -> dict:
+    if not exported_input_values:
+        return {}
+    if set(exported_input_values) != {"current"} or not isinstance(scenario, CircleScenario):
+        raise ValueError(f"exported inputs: only 'current' of the Fig. 9 vehicle is supported, got "
+                         f"{sorted(exported_input_values)} for {scenario.name}")
+    from aurv_drake.disturbances import CurrentSettings
+
+    return {"current": CurrentSettings(constant=tuple(float(v) for v in exported_input_values["current"]))}
+
+
 # ---------------------------------------------------------------- simulate
-def simulate(scenario, controller: ControllerSpec, *, fast: bool = True, label: str = "",
+def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, label: str = "",
              parameters: InfanteParameters | None = None,
              exported_input_values: Mapping[str, Sequence[float]] | None = None,
-             check: bool = True) -> SimulationResult:
+             check: bool = True, loop: ScenarioLoop | None = None) -> SimulationResult:
     """Run ``scenario`` with the inner ``controller`` and return its named time series.
 
     Parameters
     ----------
     scenario : a scenario of :mod:`aurv_drake.scenarios`.
-    controller : a Block, a factory ``plane -> Block`` or ``{plane: ...}``
+    controller : a Drake system, a factory ``plane -> system`` or ``{plane: ...}``
         (the interface of :mod:`aurv_drake.controllers`), e.g.
-        ``gain_controllers({"vertical": K_v, "horizontal": K_h})``.
-    fast : the one-``SymbolicVectorSystem`` path (default) or the readable Diagram.
+        ``gain_controllers({"vertical": K_v, "horizontal": K_h})``; default:
+        the proposed robust state feedback.
+    fast : the compiled ``SymbolicVectorSystem`` path (default) or the readable Diagram.
     label : controller label stored in the result.
     parameters : plant coefficients (default: nominal INFANTE).
-    exported_input_values : constant values of exported inputs (``current``
-        of the 3D vehicle, with ``with_current``; not used by the default scenarios).
+    exported_input_values : ``{"current": [c_x, c_y, c_z]}``, a constant
+        current on the Fig. 9 vehicle (m/s).
     check : check bounds on the complete series (on by default).
+    loop : an already built :class:`~aurv_drake.diagrams.ScenarioLoop` of
+        ``scenario`` (then ``controller``, ``parameters`` and
+        ``exported_input_values`` are not used), e.g. with disturbances.
 
     Raises
     ------
@@ -263,49 +244,43 @@ def simulate(scenario, controller: ControllerSpec, *, fast: bool = True, label: 
         exceeded, an integrator failure or stall.
     """
     start = _time.perf_counter()
-    exported_input_values = dict(exported_input_values or {})
-    kwargs = {}
-    if exported_input_values:
-        if set(exported_input_values) != {"current"} or not isinstance(scenario, CircleScenario):
-            raise ValueError(f"exported inputs: only 'current' of the Fig. 9 vehicle is supported, got "
-                             f"{sorted(exported_input_values)} for {scenario.name}")
-        kwargs["with_current"] = True
-    scenario_loop = scenario_wiring(scenario, controller, parameters, **kwargs)
-    wiring = scenario_loop.wiring
+    if loop is None:
+        loop = scenario_loop(scenario, controller, parameters, export_series=not fast,
+                             **_loop_kwargs(scenario, exported_input_values))
     settings = scenario.integrator
-    indices = _health_indices(wiring)
-    names = wiring.state_names
     builder = DiagramBuilder()
     if fast:
-        system = builder.AddSystem(symbolic_state_system(wiring, exported_input_values))
+        compiled = compile_loop(loop)
+        indices, names = compiled.health_indices(), compiled.state_names
+        system = builder.AddSystem(compiled.symbolic_system())
         logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
         diagram = builder.Build()
         simulator = Simulator(diagram)
         ApplySimulatorConfig(_config(settings), simulator)
         context = simulator.get_mutable_context()
-        context.SetContinuousState(wiring.initial_state)
+        context.SetContinuousState(compiled.initial_state)
         state_vector = context.get_continuous_state_vector()
         steps = _advance(simulator, scenario.duration_s, scenario, state_vector.CopyToVector, indices, names)
         log = logger.FindLog(context)
         times, states = log.sample_times().copy(), log.data().copy()
-        _, outputs = wiring.evaluate(times, states, exported_input_values or {}, ops=NUMPY)
-        series = _series(scenario_loop, outputs, times.size)
+        series = _series(loop, compiled.outputs(times, states), times.size)
     else:
-        logged = scenario_loop.logged_ports
-        readable = Wiring(wiring.blocks, wiring.connections, dict(wiring.exported_inputs),
-                          dict(wiring.exported_outputs, **{port: port for port in logged}))
-        inner, _ = build_diagram(readable, name=scenario.name)
-        inner = builder.AddNamedSystem(scenario.name, inner)
+        from aurv_drake.compiled import PLANT_NAMES, diagram_state_names
+
+        names = diagram_state_names(loop.diagram)
+        indices = {state.partition(".")[2]: i for i, state in enumerate(names)
+                   if state.partition(".")[0] in PLANT_NAMES and state.partition(".")[2] in ("theta", "z", "q", "r")}
+        inner = builder.AddNamedSystem(scenario.name, loop.diagram)
+        for port in loop.logged_ports:
+            if not inner.HasOutputPort(port):
+                raise ValueError(f"the readable path needs the loop built with export_series=True ({port!r})")
         loggers = {port: LogVectorOutput(inner.GetOutputPort(port), builder, settings.sample_period_s)
-                   for port in logged}
+                   for port in loop.logged_ports}
         diagram = builder.Build()
         simulator = Simulator(diagram)
         ApplySimulatorConfig(_config(settings), simulator)
         context = simulator.get_mutable_context()
         inner_context = inner.GetMyMutableContextFromRoot(context)
-        for name, value in (exported_input_values or {}).items():
-            inner.GetInputPort(name).FixValue(inner_context, np.asarray(value, dtype=float))
-        inner_context.SetContinuousState(wiring.initial_state)
         steps = _advance(simulator, scenario.duration_s, scenario,
                          lambda: inner_context.get_continuous_state_vector().CopyToVector(), indices, names)
         outputs = {}
@@ -313,7 +288,7 @@ def simulate(scenario, controller: ControllerSpec, *, fast: bool = True, label: 
             log = logger.FindLog(context)
             times = log.sample_times().copy()
             outputs[port] = log.data().copy()
-        series = _series(scenario_loop, outputs, times.size)
+        series = _series(loop, outputs, times.size)
         states = None
     result = SimulationResult(scenario=scenario, controller=label, time=times, series=series, fast=fast,
                               steps=steps, wall_time_s=_time.perf_counter() - start, state=states)
@@ -344,28 +319,6 @@ def path_geometry(scenario, result: SimulationResult | None = None, num: int = 6
     return None
 
 
-# ---------------------------------------------------------------- gains
-def paper_gains() -> dict[str, np.ndarray]:
-    """The printed gains of Section 5 (``aurv_drake.paper``): ``{"vertical": K, "horizontal": K}``."""
-    from aurv_drake import paper
-
-    return {"vertical": np.asarray(paper.VERTICAL["K"], dtype=float),
-            "horizontal": np.asarray(paper.HORIZONTAL["K"], dtype=float)}
-
-
-def proposed_gains(percent: float = 10.0, parameters: InfanteParameters | None = None) -> dict[str, np.ndarray]:
-    """The proposed robust gains: ``aurv_drake.synthesis.design_robust_gain`` on the
-    ±``percent`` polytope of each plane (``aurv_drake.linearization.polytope_vertices``),
-    with the synthesis module's default weights.  About 40 ms (two small SDPs).
-    """
-    from aurv_drake.linearization import polytope_vertices
-    from aurv_drake.synthesis import default_weights, design_robust_gain
-
-    return {plane: np.asarray(design_robust_gain(polytope_vertices(plane, percent, parameters),
-                                                 weights=default_weights(plane)).K, dtype=float)
-            for plane in ("vertical", "horizontal")}
-
-
 # ---------------------------------------------------------------- paper-gain investigation
 def path_following_jacobian(controller: ControllerSpec, heading_gain: float, fins=None,
                             look_ahead: float | None = None, speed: float | None = None,
@@ -384,7 +337,7 @@ def path_following_jacobian(controller: ControllerSpec, heading_gain: float, fin
     A : (n, n) array
     state_names : tuple of str
     """
-    from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, InitializeAutoDiff
+    from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
     from aurv_drake.scenarios import SplineScenario
 
@@ -395,10 +348,15 @@ def path_following_jacobian(controller: ControllerSpec, heading_gain: float, fin
         kwargs["speed_m_s"] = speed
     scenario = SplineScenario(x_coefficients=(0.0, 1.0), y_coefficients=(0.0, 0.0), start_xy_m=(0.0, 0.0),
                               initial_heading_rad=0.0, heading_gain_per_s=heading_gain, **kwargs)
-    wiring = scenario_wiring(scenario, controller, parameters).wiring
-    x = InitializeAutoDiff(wiring.initial_state).ravel()
-    xdot, _ = wiring.evaluate(AutoDiffXd(0.0), x, {}, ops=DRAKE, want_outputs=False)
-    return ExtractGradient(np.array(list(xdot), dtype=object)), wiring.state_names
+    loop = scenario_loop(scenario, controller, parameters)
+    autodiff = loop.diagram.ToAutoDiffXd()
+    context = autodiff.CreateDefaultContext()
+    x0 = loop.diagram.CreateDefaultContext().get_continuous_state_vector().CopyToVector()
+    context.SetContinuousState(InitializeAutoDiff(x0).ravel())
+    xdot = autodiff.EvalTimeDerivatives(context).CopyToVector()
+    from aurv_drake.compiled import diagram_state_names
+
+    return ExtractGradient(np.array(list(xdot), dtype=object)), diagram_state_names(loop.diagram)
 
 
 def path_following_max_real_part(controller: ControllerSpec, heading_gain: float, fins=None, **kwargs) -> float:

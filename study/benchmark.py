@@ -32,12 +32,13 @@ import json
 import statistics
 import time
 
+import numpy as np
+
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from aurv_drake.blocks import Wiring, build_symbolic_system
-from aurv_drake.plant import MakeVerticalPlant, vertical_plant_block
+from aurv_drake.plant import MakeVerticalPlant
 from study.bench.mission import time_mission_3d
 from study.bench.monte_carlo import time_monte_carlo_1000
 from study.bench.synthesis import time_sdp
@@ -73,10 +74,22 @@ def _simulate(system_builder, duration: float):
 def plant_vertical_600s(fast: bool = True):
     """Simulate the open-loop vertical plane for 600 s."""
     if fast:
-        wiring = Wiring(blocks=(vertical_plant_block(),), connections=(),
-                        exported_inputs={"stern": "vertical_plant.stern_angle"})
-        return _simulate(lambda: build_symbolic_system(wiring, logged_outputs=[]).system, 600.0)
+        return _simulate(_symbolic_vertical_plant, 600.0)
     return _simulate(MakeVerticalPlant, 600.0)
+
+
+def _symbolic_vertical_plant():
+    """The plant's ``ToSymbolic()`` derivatives as one ``SymbolicVectorSystem`` (evaluated in C++)."""
+    from pydrake.symbolic import Expression, MakeVectorContinuousVariable, Variable
+    from pydrake.systems.primitives import SymbolicVectorSystem
+
+    plant = MakeVerticalPlant().ToSymbolic()
+    context = plant.CreateDefaultContext()
+    x, u = MakeVectorContinuousVariable(5, "x"), Variable("stern")
+    context.SetContinuousState(np.array([Expression(v) for v in x]))
+    plant.get_input_port(0).FixValue(context, np.array([Expression(u)]))
+    dynamics = plant.EvalTimeDerivatives(context).CopyToVector()
+    return SymbolicVectorSystem(state=x, input=[u], dynamics=dynamics, output=x)
 
 
 def main(argv=None) -> int:

@@ -27,7 +27,7 @@ shows one nominal run per figure.  This module asks how far that goes:
    block of the Diagram, on the nominal 3D mission, simulated by Drake.
 
 The Monte Carlo runs on :mod:`aurv_drake.monte_carlo` (fixed-step numpy
-batches of the same wiring, two processes); the disturbance cases on
+batches of the loop compiled from the same Diagram, two processes); the disturbance cases on
 Drake's ``Simulator`` (the loop composed into one ``SymbolicVectorSystem``).
 Both are tested against each other.
 
@@ -81,8 +81,8 @@ __all__ = [
     "SUCCESS_BOUNDS",
     "DisturbanceCase",
     "DISTURBANCE_CASES",
-    "disturbed_circle_wiring",
-    "simulate_wiring",
+    "disturbed_circle_loop",
+    "simulate_loop",
     "disturbance_runs",
     "mission_scenarios",
     "metric_spec",
@@ -324,7 +324,7 @@ def monte_carlo_section(gains, *, n: int = 1000, percents: Sequence[float] = PER
         "distribution": "each coefficient x (1 + p/100 u), u ~ U(-1, 1) independent; the same u for every "
                         "controller and both p (paired); Yvv, Yrr, Nvv, Nrr are 0 in the model, so scaling "
                         "them changes nothing",
-        "integration": f"fixed-step RK3/RK4 on numpy batches of the Drake wiring ({CHUNKS} chunks per batch); "
+        "integration": f"fixed-step RK3/RK4 on numpy batches of the loop compiled from the Drake Diagram ({CHUNKS} chunks per batch); "
                        "each chunk takes the cheapest step dividing 0.5 s that damps every unresolved "
                        "closed-loop mode of its draws (aurv_drake.monte_carlo.choose_step); metrics on the "
                        "0.5 s grid",
@@ -480,47 +480,37 @@ def _disturbance_cases() -> tuple[DisturbanceCase, ...]:
 DISTURBANCE_CASES = _disturbance_cases()
 
 
-def disturbed_circle_wiring(case: DisturbanceCase, controller, scenario: CircleScenario | None = None,
-                            parameters=None, noise_seed: int = DEFAULT_SEED):
-    """The Fig. 9 loop with the disturbances of ``case`` as blocks.
+def disturbed_circle_loop(case: DisturbanceCase, controller, scenario: CircleScenario | None = None,
+                          parameters=None, noise_seed: int = DEFAULT_SEED):
+    """The Fig. 9 loop with the disturbances of ``case`` as Drake systems.
 
-    * current: :func:`~aurv_drake.disturbances.ocean_current_block` ``current``
-      driving the vehicle's ``current`` input (:func:`~aurv_drake.plant.vehicle_block`
-      with ``with_current``);
-    * sensor noise: :func:`~aurv_drake.disturbances.measurement_noise_block`
-      ``sensor_noise`` between ``vehicle.state`` and every consumer (noise on
-      ψ, index 5, and z, index 8);
+    * current: an :class:`~aurv_drake.disturbances.OceanCurrent_` ``current``
+      driving the vehicle's ``current`` input;
+    * sensor noise: a :class:`~aurv_drake.disturbances.MeasurementNoise_`
+      ``sensor_noise`` between ``vehicle.state`` and the plane selector
+      (noise on ψ, index 5, and z, index 8);
     * fin rate: the scenario's :class:`~aurv_drake.controllers.FinLimits`.
 
     Returns
     -------
-    ScenarioWiring
-        ``series`` names as in :func:`aurv_drake.diagrams.circle_3d_wiring`;
-        ``depth`` is the true depth (``vehicle.state``), not the measured one.
+    ScenarioLoop
+        ``series`` names as in the Fig. 9 loop; ``depth`` is the true depth
+        (``vehicle.state``), not the measured one.
     """
-    from aurv_drake.blocks import Wiring
-    from aurv_drake.diagrams import ScenarioWiring, circle_3d_wiring
-    from aurv_drake.disturbances import NoiseSettings, measurement_noise_block, ocean_current_block
+    from aurv_drake.diagrams import scenario_loop
+    from aurv_drake.disturbances import NoiseSettings
 
     scenario = scenario or CircleScenario()
     if case.fin_rate_rad_s is not None:
         scenario = replace(scenario, fins=replace(scenario.fins, max_rate_rad_s=case.fin_rate_rad_s))
-    loop = circle_3d_wiring(scenario, controller, parameters, with_current=case.current is not None)
-    wiring = loop.wiring
-    if case.current is not None:
-        wiring = Wiring(wiring.blocks + (ocean_current_block(case.current, name="current"),),
-                        wiring.connections + (("current.current", "vehicle.current"),),
-                        {k: v for k, v in wiring.exported_inputs.items() if k != "current"},
-                        dict(wiring.exported_outputs))
+    noise = None
     if case.noise_std is not None:
         noise = NoiseSettings(std=(case.noise_std[1], case.noise_std[0]), indices=(5, 8), seed=noise_seed)
-        wiring = wiring.with_inserted(measurement_noise_block(noise, 9, name="sensor_noise"), "vehicle.state",
-                                      "clean", "measured")
-    return ScenarioWiring(scenario, wiring, dict(loop.series))
+    return scenario_loop(scenario, controller, parameters, current=case.current, noise=noise)
 
 
-def simulate_wiring(loop, *, check_interval_s: float = 5.0) -> dict:
-    """Run a ScenarioWiring on Drake's ``Simulator`` (one ``SymbolicVectorSystem``).
+def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
+    """Run a ScenarioLoop on Drake's ``Simulator`` (its compiled ``SymbolicVectorSystem``).
 
     The scenario's integrator settings; health checks every
     ``check_interval_s`` on the scenario's safety bounds.
@@ -535,21 +525,21 @@ def simulate_wiring(loop, *, check_interval_s: float = 5.0) -> dict:
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import LogVectorOutput
 
-    from aurv_drake.ops import NUMPY
-    from aurv_drake.simulation import symbolic_state_system
+    from aurv_drake.compiled import compile_loop
 
-    scenario, wiring = loop.scenario, loop.wiring
+    scenario = loop.scenario
+    compiled = compile_loop(loop)
     settings = scenario.integrator
     builder = DiagramBuilder()
-    system = builder.AddSystem(symbolic_state_system(wiring))
+    system = builder.AddSystem(compiled.symbolic_system())
     logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     ApplySimulatorConfig(SimulatorConfig(integration_scheme=settings.scheme, max_step_size=settings.max_step_s,
                                          accuracy=settings.target_accuracy, use_error_control=True), simulator)
     context = simulator.get_mutable_context()
-    context.SetContinuousState(wiring.initial_state)
-    valid = safety_bounds_function(wiring, scenario.bounds)
+    context.SetContinuousState(compiled.initial_state)
+    valid = safety_bounds_function(compiled, scenario.bounds)
     failed, failure_time, t = False, None, 0.0
     simulator.Initialize()
     while t < scenario.duration_s - 1e-9:
@@ -564,7 +554,7 @@ def simulate_wiring(loop, *, check_interval_s: float = 5.0) -> dict:
             break
     log = logger.FindLog(context)
     times, states = log.sample_times().copy(), log.data().copy()
-    _, outputs = wiring.evaluate(times, states, {}, ops=NUMPY)
+    outputs = compiled.outputs(times, states)
     series = {name: np.broadcast_to(np.asarray(outputs[port][index], dtype=float), times.shape).copy()
               for name, (port, index) in loop.series.items()}
     return {"time": times, "series": series, "failed": failed, "failure_time": failure_time,
@@ -585,7 +575,7 @@ def _controller_specs(feedback: Mapping[str, Mapping[str, np.ndarray]]) -> dict:
 
 def disturbance_runs(gains, *, quick: bool = False, cases: Sequence[DisturbanceCase] = DISTURBANCE_CASES,
                      controllers: Sequence[str] = CONTROLLERS) -> dict:
-    """``{case name: {controller: run dict of simulate_wiring}}`` on the nominal vehicle."""
+    """``{case name: {controller: run dict of simulate_loop}}`` on the nominal vehicle."""
     specs = _controller_specs(study_gains(gains))
     scenario = mission_scenarios(quick)["fig9_circle_3d"]
     runs = {}
@@ -597,7 +587,7 @@ def disturbance_runs(gains, *, quick: bool = False, cases: Sequence[DisturbanceC
                 from aurv_drake.corrected import corrected_scenario
 
                 variant = corrected_scenario(scenario)
-            runs[case.name][controller] = simulate_wiring(disturbed_circle_wiring(case, specs[controller], variant))
+            runs[case.name][controller] = simulate_loop(disturbed_circle_loop(case, specs[controller], variant))
     return runs
 
 
@@ -619,9 +609,9 @@ def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None)
     for case in DISTURBANCE_CASES:
         if case.name not in runs:
             continue
-        blocks = (["current (ocean_current_block)"] if case.current is not None else []) + \
-                 (["sensor_noise (measurement_noise_block)"] if case.noise_std is not None else []) + \
-                 ([f"stern_servo, rudder_servo (fin_actuator_block, {case.fin_rate_rad_s:g} rad/s)"]
+        blocks = (["current (OceanCurrent)"] if case.current is not None else []) + \
+                 (["sensor_noise (MeasurementNoise)"] if case.noise_std is not None else []) + \
+                 ([f"stern_servo, rudder_servo (FinServo, {case.fin_rate_rad_s:g} rad/s)"]
                   if case.fin_rate_rad_s is not None else [])
         entry = {"description": case.description, "blocks": blocks, "controllers": {}}
         for controller, run in runs[case.name].items():
@@ -640,7 +630,7 @@ def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None)
             }
         cases[case.name] = entry
     return {"mission": scenario.name, "duration_s": scenario.duration_s,
-            "simulator": "Drake Simulator, the loop with its disturbance blocks composed into one "
+            "simulator": "Drake Simulator, the Diagram with its disturbance systems compiled into one "
                          "SymbolicVectorSystem (the scenario's RK3 settings)",
             "success_bounds": SUCCESS_BOUNDS.describe()["fig9_circle_3d"], "cases": cases}
 

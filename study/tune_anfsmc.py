@@ -90,7 +90,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from aurv_drake.anfsmc import AnfsmcGains, ChannelGains, anfsmc_controller_factory
-from aurv_drake.blocks import Block
+
 from aurv_drake.controllers import FinLimits
 from aurv_drake.diagrams import ControllerSpec, gain_controllers
 from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER
@@ -249,7 +249,7 @@ def channel_cost(name: str, run: Mapping[str, np.ndarray], fins: FinLimits | Non
             "cost": ise + CONTROL_WEIGHT[plane] * energy + RATE_WEIGHT[plane] * activity}
 
 
-def _controller(plane: str, channel: ChannelGains) -> Callable[[str], Block]:
+def _controller(plane: str, channel: ChannelGains) -> Callable[[str], object]:
     gains = AnfsmcGains(**{("pitch" if plane == "vertical" else "yaw"): channel})
     return anfsmc_controller_factory(gains)
 

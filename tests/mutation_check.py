@@ -31,7 +31,7 @@ a    plant.py: ``+ p.Zw * u * w`` -> ``-``        test_model.py::test_vertical_d
                                                   test_model.py::test_identification_reproduces_printed_values,
                                                   test_closed_loop.py::test_depth_steps_settle_with_the_proposed_gain
                                                   and 5 more closed-loop tests
-b    controllers.py ``state_feedback_block``:     test_controllers.py::test_state_feedback_is_minus_K_times_the_error
+b    controllers.py ``StateFeedback_``:           test_controllers.py::test_state_feedback_is_minus_K_times_the_error
      u = +K (x - x_ref)                           (both planes), test_controllers.py::test_state_feedback_batch_and_validation,
                                                   test_closed_loop.py::test_an_unstable_loop_raises_instead_of_returning
                                                   and 14 more closed-loop tests
@@ -95,8 +95,8 @@ MUTATIONS = (
              "+ p.Zw * u * w", "- p.Zw * u * w",
              ("tests/test_model.py", "tests/test_closed_loop.py")),
     Mutation("b", "state feedback: u = +K (x - x_ref) instead of -K (x - x_ref)", "aurv_drake/controllers.py",
-             "command = command - coefficients[i] * (state[i] - reference[i])",
-             "command = command + coefficients[i] * (state[i] - reference[i])",
+             "command = command - K[i] * (state[i] - reference[i])",
+             "command = command + K[i] * (state[i] - reference[i])",
              ("tests/test_controllers.py", "tests/test_closed_loop.py")),
     Mutation("c", "yaw law: psi_E = wrap(psi_D - psi) instead of wrap(psi - psi_D)", "aurv_drake/guidance.py",
              "heading_error = ops.wrap_angle(heading - desired_heading)",

@@ -1,20 +1,20 @@
-"""ANFSMC baseline (issue 5): equations, block interface, adaptation, closed loops, tuning module."""
+"""ANFSMC baseline (issue 5): equations, system interface, adaptation, closed loops, tuning module."""
 
 import dataclasses
 import math
 
 import numpy as np
 import pytest
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.symbolic import Expression, Variable
 
 from aurv_drake import anfsmc
 from aurv_drake.anfsmc import (
+    AnfsmcChannel,
     AnfsmcGains,
     ChannelGains,
     anfsmc_controller_factory,
     anfsmc_controllers,
-    anfsmc_pitch_block,
-    anfsmc_yaw_block,
     firing_strengths,
     initial_rule_table,
     input_gain,
@@ -22,9 +22,8 @@ from aurv_drake.anfsmc import (
     neuro_fuzzy_correction,
     project_update,
 )
-from aurv_drake.blocks import BlockSystem
 from aurv_drake.diagrams import resolve_controller
-from aurv_drake.ops import DRAKE, NUMPY
+from aurv_drake.ops import NUMPY
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.plant import horizontal_rates, vertical_rates
 from study import tune_anfsmc
@@ -34,33 +33,58 @@ GAINS = AnfsmcGains()
 N_RULES = 25
 
 
-def _outputs(block, x, plane_state, reference, ops=NUMPY):
-    inputs = {"plane_state": np.asarray(plane_state, float), "reference": np.asarray(reference, float)}
-    return float(np.asarray(block.outputs_fn(0.0, np.asarray(x, float), inputs, ops)["fin_command"][0]))
+def _pitch():
+    return AnfsmcChannel("vertical", GAINS.pitch)
 
 
-def _derivatives(block, x, plane_state, reference):
-    inputs = {"plane_state": np.asarray(plane_state, float), "reference": np.asarray(reference, float)}
-    return np.array([float(np.asarray(v)) for v in block.derivatives_fn(0.0, np.asarray(x, float), inputs, NUMPY)])
+def _yaw():
+    return AnfsmcChannel("horizontal", GAINS.yaw)
+
+
+def _initial_state(system):
+    return system.CreateDefaultContext().get_continuous_state_vector().CopyToVector()
+
+
+def _context(system, x, plane_state, reference, t=0.0):
+    """A Context of ``system`` at ``(t, x)`` with its inputs fixed."""
+    context = system.CreateDefaultContext()
+    context.SetTime(t)
+    context.SetContinuousState(x)
+    system.GetInputPort("plane_state").FixValue(context, plane_state)
+    system.GetInputPort("reference").FixValue(context, reference)
+    return context
+
+
+def _outputs(system, x, plane_state, reference):
+    context = _context(system, np.asarray(x, float), np.asarray(plane_state, float), np.asarray(reference, float))
+    return float(system.GetOutputPort("fin_command").Eval(context)[0])
+
+
+def _derivatives(system, x, plane_state, reference):
+    context = _context(system, np.asarray(x, float), np.asarray(plane_state, float), np.asarray(reference, float))
+    return system.EvalTimeDerivatives(context).CopyToVector()
 
 
 # ---------------------------------------------------------------- interface
 @pytest.mark.parametrize("factory, plane, size, states", [
-    (anfsmc_pitch_block, "vertical", 3, 2 + N_RULES),
-    (anfsmc_yaw_block, "horizontal", 2, 3 + N_RULES),
+    (_pitch, "vertical", 3, 2 + N_RULES),
+    (_yaw, "horizontal", 2, 3 + N_RULES),
 ])
 def test_block_interface(factory, plane, size, states):
-    block = factory()
-    assert [(p.name, p.size) for p in block.inputs] == [("plane_state", size), ("reference", size)]
-    assert [(p.name, p.size) for p in block.outputs] == [("fin_command", 1)]
-    assert block.num_states == states and block.feedthrough
+    system = factory()
+    assert [(system.get_input_port(i).get_name(), system.get_input_port(i).size())
+            for i in range(system.num_input_ports())] == [("plane_state", size), ("reference", size)]
+    assert [(system.get_output_port(i).get_name(), system.get_output_port(i).size())
+            for i in range(system.num_output_ports())] == [("fin_command", 1)]
+    assert system.num_continuous_states() == states and system.HasAnyDirectFeedthrough()
+    assert len(system.state_names) == states
     # The scenario builders accept it (the interface check of aurv_drake.diagrams).
-    assert resolve_controller(block, plane).name == f"{plane}_controller"
-    assert resolve_controller(anfsmc_controller_factory(), plane).num_states == states
-    assert resolve_controller(anfsmc_controllers(), plane).num_states == states
+    assert resolve_controller(system, plane).get_name() == f"{plane}_controller"
+    assert resolve_controller(anfsmc_controller_factory(), plane).num_continuous_states() == states
+    assert resolve_controller(anfsmc_controllers(), plane).num_continuous_states() == states
     # Initial consequents: the diagonal fuzzy sliding table of amplitude K.
     gains = GAINS.pitch if plane == "vertical" else GAINS.yaw
-    np.testing.assert_allclose(block.initial_state[-N_RULES:],
+    np.testing.assert_allclose(_initial_state(system)[-N_RULES:],
                                initial_rule_table(gains.switching_gain, input_gain(plane)))
 
 
@@ -131,15 +155,15 @@ def test_boundary_layer_smooth_inside_saturated_outside(plane):
 
 def test_sign_of_the_correction():
     """Nose above the (filtered) desired pitch -> stern down (> 0, since M_δs < 0); yaw rate too high -> rudder > 0."""
-    pitch = anfsmc_pitch_block()
+    pitch = _pitch()
     reference_filter = 0.0
-    x = np.array([reference_filter, 0.0] + list(pitch.initial_state[2:]))
+    x = np.array([reference_filter, 0.0] + list(_initial_state(pitch)[2:]))
     # θ = θ_r + 0.05 rad, level, at rest: s > 0.
     fin_up = _outputs(pitch, x, [0.0, 0.0, 0.05], [0.0, 0.0, 0.0])
     fin_down = _outputs(pitch, x, [0.0, 0.0, -0.05], [0.0, 0.0, 0.0])
     assert fin_up > 0.0 > fin_down
-    yaw = anfsmc_yaw_block()
-    x = np.array([0.0, 0.0, 0.0] + list(yaw.initial_state[3:]))
+    yaw = _yaw()
+    x = np.array([0.0, 0.0, 0.0] + list(_initial_state(yaw)[3:]))
     assert _outputs(yaw, x, [0.0, 0.02], [0.0, 0.0]) > 0.0 > _outputs(yaw, x, [0.0, -0.02], [0.0, 0.0])
 
 
@@ -147,7 +171,7 @@ def test_sign_of_the_correction():
 def test_equivalent_control_cancels_the_nominal_model(plane):
     """With zero consequents, δ = δ_eq makes ṡ = 0 on the nominal model (ideal fin)."""
     gains = GAINS.pitch if plane == "vertical" else GAINS.yaw
-    block = anfsmc_pitch_block() if plane == "vertical" else anfsmc_yaw_block()
+    block = _pitch() if plane == "vertical" else _yaw()
     lam, tau = gains.surface_slope, gains.reference_filter_time
     u = 2.0
     if plane == "vertical":
@@ -168,9 +192,9 @@ def test_equivalent_control_cancels_the_nominal_model(plane):
 
 
 def test_adaptation_law_and_projection():
-    block = anfsmc_pitch_block()
+    block = _pitch()
     gains = GAINS.pitch
-    table = np.array(block.initial_state[2:])
+    table = np.array(_initial_state(block)[2:])
     x = np.concatenate([[0.0, 0.0], table])
     plane_state, reference = [0.0, 0.0, 0.3 * gains.surface_boundary / gains.surface_slope], [0, 0, 0]
     xdot = _derivatives(block, x, plane_state, reference)
@@ -194,32 +218,116 @@ def test_adaptation_law_and_projection():
     assert np.min(np.abs(pushed.y[:, -1])) > 0.99 * bound
 
 
-@pytest.mark.parametrize("factory, size", [(anfsmc_pitch_block, 3), (anfsmc_yaw_block, 2)])
+@pytest.mark.parametrize("factory, size", [(_pitch, 3), (_yaw, 2)])
 def test_same_equations_on_every_scalar_type(factory, size):
-    """float/numpy, AutoDiff and symbolic evaluations agree; the block is a scalar-convertible LeafSystem."""
-    block = factory()
+    """float, AutoDiff, symbolic and compiled-numpy evaluations agree; the system is scalar-convertible."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from aurv_drake.compiled import compile_loop
+    from aurv_drake.diagrams import ScenarioLoop
+
+    system = factory()
+    n = system.num_continuous_states()
     rng = np.random.default_rng(5)
-    x = np.array(block.initial_state) + 0.02 * rng.standard_normal(block.num_states)
+    x = _initial_state(system) + 0.02 * rng.standard_normal(n)
     plane_state = 0.05 * rng.standard_normal(size)
     reference = np.zeros(size)
     reference[-1] = 0.04
-    value = _outputs(block, x, plane_state, reference, NUMPY)
-    assert _outputs(block, x, plane_state, reference, DRAKE) == pytest.approx(value, rel=1e-12)
-    system = BlockSystem(block)
-    context = system.CreateDefaultContext()
-    context.SetContinuousState(x)
-    system.GetInputPort("plane_state").FixValue(context, plane_state)
-    system.GetInputPort("reference").FixValue(context, reference)
-    assert system.GetOutputPort("fin_command").Eval(context)[0] == pytest.approx(value, rel=1e-12)
-    np.testing.assert_allclose(system.EvalTimeDerivatives(context).CopyToVector(),
-                               _derivatives(block, x, plane_state, reference), rtol=1e-10, atol=1e-14)
+    value = _outputs(system, x, plane_state, reference)
+    rates = _derivatives(system, x, plane_state, reference)
+    # AutoDiff: the same value and rates, and ∂δ/∂x agrees with central differences.
     autodiff = system.ToAutoDiffXd()
-    assert autodiff.num_continuous_states() == block.num_states
-    variables = [Variable(f"x{i}") for i in range(block.num_states)]
-    inputs = {"plane_state": [Expression(v) for v in plane_state], "reference": [Expression(v) for v in reference]}
-    symbolic = block.outputs_fn(0.0, np.array([Expression(v) for v in variables]), inputs, DRAKE)["fin_command"][0]
+    assert autodiff.num_continuous_states() == n
+    context = autodiff.CreateDefaultContext()
+    context.SetContinuousState(InitializeAutoDiff(x).ravel())
+    autodiff.GetInputPort("plane_state").FixValue(context, np.array([AutoDiffXd(v) for v in plane_state]))
+    autodiff.GetInputPort("reference").FixValue(context, np.array([AutoDiffXd(v) for v in reference]))
+    fin = autodiff.GetOutputPort("fin_command").Eval(context)
+    assert ExtractValue(fin)[0, 0] == pytest.approx(value, rel=1e-12)
+    np.testing.assert_allclose(ExtractValue(autodiff.EvalTimeDerivatives(context).CopyToVector()).ravel(), rates,
+                               rtol=1e-10, atol=1e-14)
+    h = 1e-6
+    finite = [(_outputs(system, x + h * e, plane_state, reference)
+               - _outputs(system, x - h * e, plane_state, reference)) / (2 * h) for e in np.eye(n)]
+    np.testing.assert_allclose(ExtractGradient(fin)[0], finite, rtol=1e-5, atol=1e-8)
+    # Symbolic: the expression of the output and of the rates evaluates to the same numbers.
+    symbolic = system.ToSymbolic()
+    variables = [Variable(f"x{i}") for i in range(n)]
+    context = symbolic.CreateDefaultContext()
+    context.SetContinuousState(np.array([Expression(v) for v in variables]))
+    symbolic.GetInputPort("plane_state").FixValue(context, np.array([Expression(v) for v in plane_state]))
+    symbolic.GetInputPort("reference").FixValue(context, np.array([Expression(v) for v in reference]))
     env = {v: float(xi) for v, xi in zip(variables, x)}
-    assert symbolic.Evaluate(env) == pytest.approx(value, rel=1e-10)
+    expression = symbolic.GetOutputPort("fin_command").Eval(context)[0]
+    assert expression.Evaluate(env) == pytest.approx(value, rel=1e-10)
+    np.testing.assert_allclose([e.Evaluate(env) for e in symbolic.EvalTimeDerivatives(context).CopyToVector()],
+                               rates, rtol=1e-10, atol=1e-14)
+    # Compiled numpy batch (aurv_drake.compiled), the inputs held by constant sources: every column agrees.
+    builder = DiagramBuilder()
+    channel = builder.AddNamedSystem("controller", factory())
+    for port, signal in (("plane_state", plane_state), ("reference", reference)):
+        source = builder.AddNamedSystem(port, ConstantVectorSource(signal))
+        builder.Connect(source.get_output_port(), channel.GetInputPort(port))
+    compiled = compile_loop(ScenarioLoop(None, builder.Build(), {"controller": channel}, {}),
+                            ports=("controller.fin_command",))
+    batch = np.stack([x, _initial_state(system)], axis=1)
+    xdot, outputs = compiled.evaluate(0.0, batch, ports=("controller.fin_command",))
+    assert outputs["controller.fin_command"][0, 0] == pytest.approx(value, rel=1e-12)
+    assert outputs["controller.fin_command"][0, 1] == pytest.approx(
+        _outputs(system, batch[:, 1], plane_state, reference), rel=1e-12)
+    np.testing.assert_allclose(xdot[:, 0], rates, rtol=1e-10, atol=1e-14)
+
+
+@pytest.mark.parametrize("plane", ["vertical", "horizontal"])
+def test_gains_are_numeric_parameters_of_the_context(plane):
+    """The gains and the nominal model live in the Context: changing them there changes the law as written.
+
+    A new λ in the Context gives the output of a channel built with it, and δ_eq(λ) + δ_nf(s(λ)) of the
+    equations (item 1-3 of aurv_drake.anfsmc), with the consequents of the state.
+    """
+    system = _pitch() if plane == "vertical" else _yaw()
+    gains = GAINS.pitch if plane == "vertical" else GAINS.yaw
+    names = anfsmc.GAIN_NAMES
+    assert tuple(names) == tuple(gains.as_dict())
+    if plane == "vertical":
+        x = np.array([0.01, 0.0] + list(_initial_state(system)[2:]))
+        plane_state, reference = [0.1, -0.03, 0.08], [0.0, 0.0, -0.1]
+    else:
+        x = np.array([0.01, 0.0, 0.004] + list(_initial_state(system)[3:]))
+        plane_state, reference = [0.05, 0.02], [0.0, -0.03]
+    context = _context(system, x, np.asarray(plane_state, float), np.asarray(reference, float))
+    np.testing.assert_allclose(context.get_numeric_parameter(0).CopyToVector(), list(gains.as_dict().values()))
+    fin = system.GetOutputPort("fin_command")
+    before = fin.Eval(context)[0]
+    changed = dataclasses.replace(gains, surface_slope=1.5 * gains.surface_slope)
+    context.get_mutable_numeric_parameter(0).SetFromVector(list(changed.as_dict().values()))
+    after = fin.Eval(context)[0]
+    fresh = AnfsmcChannel(plane, changed)
+    assert after == pytest.approx(_outputs(fresh, x, plane_state, reference), rel=1e-12)
+    assert after != pytest.approx(before, rel=1e-6)
+    # The hand law with the new λ: δ = δ_eq + δ_nf(s, ṡ) with the consequents of the state.
+    lam, tau = changed.surface_slope, changed.reference_filter_time
+    offset = 2 if plane == "vertical" else 3
+    b, u = input_gain(plane), 2.0
+    if plane == "vertical":
+        w, q, theta = plane_state
+        rate = (np.clip(reference[2], -changed.reference_limit, changed.reference_limit) - x[0]) / tau
+        s = (q - rate) + lam * (theta - x[0])
+        drift = vertical_rates(P, u, w, q, theta, 0.0, NUMPY)[1]
+        equivalent = (-rate / tau - lam * (q - rate) - drift) / b
+    else:
+        v, r = plane_state
+        rate = (np.clip(reference[1], -changed.reference_limit, changed.reference_limit) - x[0]) / tau
+        s = (r - x[0]) + lam * x[2]
+        drift = horizontal_rates(P, u, v, r, 0.0, NUMPY)[1]
+        equivalent = (rate - lam * (r - x[0]) - drift) / b
+    correction = neuro_fuzzy_correction(s, (s - x[1]) / changed.surface_filter_time, x[offset:], changed, NUMPY)[0]
+    assert after == pytest.approx(float(equivalent + correction), rel=1e-12)
+    # The model (parameter 1) is the nominal one of the equivalent control, in COEFFICIENT_NAMES order.
+    from aurv_drake.plant import coefficient_vector
+    np.testing.assert_array_equal(context.get_numeric_parameter(1).CopyToVector(), coefficient_vector(P))
+    np.testing.assert_allclose(context.get_numeric_parameter(2).CopyToVector(), [2.0, b])
 
 
 # ---------------------------------------------------------------- closed loops
@@ -257,7 +365,8 @@ def test_adaptation_bounded_over_a_long_run(adaptation_rate, fast_servo, duratio
     diving loop through the unmodelled servo lag, see the module docstring).
     """
     from aurv_drake.controllers import FinLimits
-    from aurv_drake.diagrams import depth_sine_wiring
+    from aurv_drake.compiled import diagram_state_names
+    from aurv_drake.diagrams import scenario_loop
     from aurv_drake.scenarios import DepthSineScenario
     from aurv_drake.simulation import simulate
 
@@ -268,7 +377,7 @@ def test_adaptation_bounded_over_a_long_run(adaptation_rate, fast_servo, duratio
     scenario = DepthSineScenario(duration_s=duration, sine_period_s=150.0, fins=fins)
     parameters = P.scaled(Zwdot=1.1, Mqdot=0.9, Mw=1.2, Zw=0.8)
     result = simulate(scenario, controller, parameters=parameters, label="anfsmc")
-    names = depth_sine_wiring(scenario, controller).wiring.state_names
+    names = diagram_state_names(scenario_loop(scenario, controller).diagram)
     consequents = [i for i, n in enumerate(names) if n.startswith("vertical_controller.consequent_")]
     assert len(consequents) == N_RULES
     values = result.state[consequents]

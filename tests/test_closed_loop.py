@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.optimize
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake.blocks import Block, Port
+from aurv_drake.compiled import compile_loop
 from aurv_drake.controllers import FinLimits
-from aurv_drake.diagrams import gain_controllers, scenario_wiring
-from aurv_drake.ops import NUMPY
+from aurv_drake.diagrams import gain_controllers, scenario_loop
 from aurv_drake.scenarios import (
     CircleScenario,
     DepthSineScenario,
@@ -93,23 +94,46 @@ def test_default_integrator_is_within_its_tolerance(proposed):
     np.testing.assert_allclose(default["rudder_angle"], tight["rudder_angle"], atol=1e-3)
 
 
+@TemplateSystem.define("StandInController_")
+def StandInController_(T):  # noqa: N802
+    """A controller with its own state (like ANFSMC): δ = -0.01 ∫e - K (x - x_ref), e = last state error."""
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, gain, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._gain = np.asarray(gain, dtype=float)
+            n = self._gain.size
+            self.DeclareVectorInputPort("plane_state", n)
+            self.DeclareVectorInputPort("reference", n)
+            self.DeclareContinuousState(BasicVector_[T]([0.0]))
+            self.DeclareVectorOutputPort("fin_command", 1, self._command)
+            self.state_names = ("integral",)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._gain, converter=converter)
+
+        def _command(self, context, output):
+            state, reference = self.get_input_port(0).Eval(context), self.get_input_port(1).Eval(context)
+            command = -context.get_continuous_state_vector()[0] * 0.01
+            for i in range(self._gain.size):
+                command = command - self._gain[i] * (state[i] - reference[i])
+            output.SetFromVector(np.array([command]))
+
+        def DoCalcTimeDerivatives(self, context, derivatives):  # noqa: N802
+            n = self._gain.size
+            error = self.get_input_port(0).Eval(context)[n - 1] - self.get_input_port(1).Eval(context)[n - 1]
+            derivatives.get_mutable_vector().SetFromVector(np.array([error]))
+
+    return Impl
+
+
 def test_a_stateful_controller_drops_in():
-    """Any Block with the interface (here with its own state, like ANFSMC) runs on both paths."""
+    """Any Drake system with the interface (here with its own state, like ANFSMC) runs on both paths."""
 
     def controller(plane):
-        n = 3 if plane == "vertical" else 2
-        gain = np.asarray(proposed_gains()[plane])
-
-        def outputs(t, x, u, ops):
-            command = -x[0] * 0.01
-            for i in range(n):
-                command = command - gain[i] * (u["plane_state"][i] - u["reference"][i])
-            return {"fin_command": [command]}
-
-        return Block(name="stand_in", inputs=(Port("plane_state", n), Port("reference", n)),
-                     outputs=(Port("fin_command", 1),), outputs_fn=outputs,
-                     derivatives_fn=lambda t, x, u, ops: (u["plane_state"][n - 1] - u["reference"][n - 1],),
-                     state_names=("integral",), initial_state=(0.0,))
+        system = StandInController_[None](proposed_gains()[plane])
+        system.set_name("stand_in")
+        return system
 
     scenario = dataclasses.replace(CircleScenario(), duration_s=100.0)
     fast = simulate(scenario, controller)
@@ -120,7 +144,7 @@ def test_a_stateful_controller_drops_in():
 # ---------------------------------------------------------------- missions
 def _depth_hold_equilibrium(controller, scenario):
     """z - z_D at the depth-hold equilibrium, solved from the closed-loop RHS (independent of the simulator)."""
-    loop = scenario_wiring(dataclasses.replace(scenario, depth_steps=((0.0, 1.0, 6.0),)), controller).wiring
+    loop = compile_loop(scenario_loop(dataclasses.replace(scenario, depth_steps=((0.0, 1.0, 6.0),)), controller))
     names = loop.state_names
     index = {name: i for i, name in enumerate(names)}
 
@@ -129,7 +153,7 @@ def _depth_hold_equilibrium(controller, scenario):
         x = np.zeros(len(names))
         x[index["vertical_plant.w"]], x[index["vertical_plant.theta"]] = w, theta
         x[index["stern_servo.fin_angle"]], x[index["vertical_plant.z"]] = delta, 6.0 + z_error
-        xdot, _ = loop.evaluate(10.0, x, ops=NUMPY, want_outputs=False)
+        xdot = loop.rhs(10.0, x)
         return [xdot[index[n]] for n in ("vertical_plant.w", "vertical_plant.q", "vertical_plant.z",
                                          "stern_servo.fin_angle")]
 

@@ -8,9 +8,11 @@ import math
 import numpy as np
 import pytest
 
-from aurv_drake.blocks import BlockSystem
-from aurv_drake.controllers import IDEAL_FINS, FinLimits, fin_actuator_block
-from aurv_drake.ops import DRAKE, NUMPY
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+from aurv_drake.compiled import compile_loop
+from aurv_drake.controllers import IDEAL_FINS, FinLimits, fin_actuator
 from aurv_drake.scenarios import CircleScenario, DepthStepsScenario
 from aurv_drake.simulation import proposed_gains, simulate
 from aurv_drake.diagrams import gain_controllers
@@ -19,19 +21,40 @@ from study import sensitivity, tuning
 
 
 # ---------------------------------------------------------------- ideal actuator
+def _fin_angle(system, command):
+    context = system.CreateDefaultContext()
+    system.GetInputPort("fin_command").FixValue(context, np.array([command]))
+    return system.GetOutputPort("fin_angle").Eval(context)
+
+
+def _batch_fin_angle(system, commands):
+    """fin_angle for a batch of commands: the actuator compiled to numpy (aurv_drake.compiled), its
+    fin_command the state of a Drake Integrator (one column per command)."""
+    from aurv_drake.diagrams import ScenarioLoop
+
+    builder = DiagramBuilder()
+    fin = builder.AddNamedSystem("fin", system)
+    command = builder.AddNamedSystem("command", Integrator(1))
+    still = builder.AddNamedSystem("still", ConstantVectorSource(np.zeros(1)))
+    builder.Connect(still.get_output_port(), command.get_input_port())
+    builder.Connect(command.get_output_port(), fin.GetInputPort("fin_command"))
+    compiled = compile_loop(ScenarioLoop(None, builder.Build(), {"fin": fin}, {}), ports=("fin.fin_angle",))
+    return compiled.outputs(0.0, np.asarray(commands, dtype=float))["fin.fin_angle"]
+
+
 def test_ideal_fin_is_the_saturated_command_without_state():
-    block = fin_actuator_block("stern_servo", IDEAL_FINS)
-    assert block.num_states == 0 and block.feedthrough
-    out = lambda command: block.outputs_fn(0.0, np.zeros(0), {"fin_command": np.array([command])}, DRAKE)
-    assert out(0.1)["fin_angle"][0] == pytest.approx(0.1)
-    assert out(2.0)["fin_angle"][0] == pytest.approx(0.4)
-    assert out(-2.0)["fin_angle"][0] == pytest.approx(-0.4)
-    batch = block.outputs_fn(0.0, np.zeros(0), {"fin_command": np.array([[0.2, -0.9, 0.5]])}, NUMPY)
-    np.testing.assert_allclose(np.asarray(batch["fin_angle"][0]), [0.2, -0.4, 0.4])
+    system = fin_actuator("stern_servo", IDEAL_FINS)
+    assert system.num_continuous_states() == 0 and system.HasAnyDirectFeedthrough()
+    assert system.get_name() == "stern_servo"
+    assert _fin_angle(system, 0.1)[0] == pytest.approx(0.1)
+    assert _fin_angle(system, 2.0)[0] == pytest.approx(0.4)
+    assert _fin_angle(system, -2.0)[0] == pytest.approx(-0.4)
+    batch = _batch_fin_angle(system, [[0.2, -0.9, 0.5]])
+    np.testing.assert_allclose(batch[0], [0.2, -0.4, 0.4])
 
 
 def test_ideal_fin_as_a_drake_system():
-    system = BlockSystem(fin_actuator_block("rudder_servo", IDEAL_FINS))
+    system = fin_actuator("rudder_servo", IDEAL_FINS)
     context = system.CreateDefaultContext()
     assert context.num_continuous_states() == 0
     system.get_input_port(0).FixValue(context, [0.7])
@@ -42,11 +65,17 @@ def test_ideal_fin_as_a_drake_system():
 
 def test_servo_without_rate_limit_is_first_order():
     limits = FinLimits(max_angle_rad=0.4, max_rate_rad_s=None, time_constant_s=0.1)
-    block = fin_actuator_block("servo", limits)
-    rate = block.derivatives_fn(0.0, np.array([0.0]), {"fin_command": np.array([0.3])}, DRAKE)[0]
-    assert rate == pytest.approx(3.0)            # (0.3 - 0) / 0.1, no rate clip
-    rate = block.derivatives_fn(0.0, np.array([0.0]), {"fin_command": np.array([3.0])}, DRAKE)[0]
-    assert rate == pytest.approx(4.0)            # command clipped to 0.4 first
+    system = fin_actuator("servo", limits)
+    assert system.num_continuous_states() == 1 and not system.HasAnyDirectFeedthrough()
+
+    def rate(command):
+        context = system.CreateDefaultContext()
+        context.SetContinuousState([0.0])
+        system.GetInputPort("fin_command").FixValue(context, [command])
+        return system.EvalTimeDerivatives(context).CopyToVector()[0]
+
+    assert rate(0.3) == pytest.approx(3.0)            # (0.3 - 0) / 0.1, no rate clip
+    assert rate(3.0) == pytest.approx(4.0)            # command clipped to 0.4 first
 
 
 def test_fin_limits_ideal_validation_and_rates():

@@ -1,4 +1,4 @@
-"""The corrected laws (aurv_drake.corrected): trim, block, certificate, the Fig. 9 steady state.
+"""The corrected laws (aurv_drake.corrected): trim, system, certificate, the Fig. 9 steady state.
 
 "Corrected" is r_D = ψ̇_D - K_ψ ψ_E (ψ̇_D from the guidance, eq. 35) plus
 the trim feed-forward δ = δ*(x_D) - K (x - x*(x_D)) around the proposed
@@ -13,24 +13,29 @@ import math
 import numpy as np
 import pytest
 import scipy.optimize
-from pydrake.autodiffutils import AutoDiffXd
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.symbolic import Expression, Jacobian, Variable
+from pydrake.systems.framework import DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import ConstantVectorSource, Integrator
+from pydrake.systems.scalar_conversion import TemplateSystem
 
+from aurv_drake import diagrams
+from aurv_drake.compiled import compile_loop
 from aurv_drake.controllers import FinLimits
 from aurv_drake.corrected import (
     DEFAULT_MAX_YAW_RATE,
+    CorrectedStateFeedback,
     corrected_controllers,
     corrected_scenario,
-    corrected_state_feedback_block,
     level_flight_trim,
     robust_certificate,
     trim_maps,
     trim_point,
     trim_residual,
 )
-from aurv_drake.diagrams import gain_controllers, scenario_wiring
+from aurv_drake.diagrams import ScenarioLoop, gain_controllers, scenario_loop
 from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, polytope_vertices
-from aurv_drake.ops import DRAKE, NUMPY
+from aurv_drake.ops import DRAKE
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.plant import SURGE_SPEED
 from aurv_drake.scenarios import CircleScenario, DepthStepsScenario, SplineScenario, YawStepsScenario
@@ -111,7 +116,7 @@ def test_trim_maps_reject_quadratic_damping():
         trim_maps(NOMINAL.replaced(Yvv=-10.0))
 
 
-# ---------------------------------------------------------------- block
+# ---------------------------------------------------------------- system
 def _hand_vertical(K, state, theta_d, p=NOMINAL):
     a = np.array([[p.Zw * U, p.Zds * U**2], [p.Mw * U, p.Mds * U**2]])
     b = np.array([-p.weight_minus_buoyancy * math.cos(theta_d), -p.zB_buoyancy * math.sin(theta_d)])
@@ -126,14 +131,17 @@ def _hand_horizontal(K, state, r_d, p=NOMINAL):
     return fin_star - np.dot(K, np.asarray(state) - [v_star, r_d])
 
 
-def _fin(block, state, reference, ops=DRAKE):
-    inputs = {"plane_state": np.asarray(state), "reference": np.asarray(reference)}
-    return block.outputs_fn(0.0, np.zeros(0), inputs, ops)["fin_command"][0]
+def _fin(system, state, reference):
+    """fin_command of ``system`` with its inputs fixed to ``state``, ``reference``."""
+    context = system.CreateDefaultContext()
+    system.GetInputPort("plane_state").FixValue(context, np.asarray(state))
+    system.GetInputPort("reference").FixValue(context, np.asarray(reference))
+    return system.GetOutputPort("fin_command").Eval(context)[0]
 
 
 def test_block_output_against_a_hand_computation():
-    vertical = corrected_state_feedback_block("c", GAINS["vertical"], "vertical")
-    horizontal = corrected_state_feedback_block("c", GAINS["horizontal"], "horizontal")
+    vertical = CorrectedStateFeedback(GAINS["vertical"], "vertical")
+    horizontal = CorrectedStateFeedback(GAINS["horizontal"], "horizontal")
     state_v, theta_d = [0.01, -0.002, 0.03], 0.05
     assert _fin(vertical, state_v, [0.0, 0.0, theta_d]) == pytest.approx(
         _hand_vertical(GAINS["vertical"], state_v, theta_d), rel=1e-12)
@@ -143,7 +151,7 @@ def test_block_output_against_a_hand_computation():
     # Above r_max the trim target is that of r_max (the reference limit).
     assert _fin(horizontal, state_h, [0.0, 0.3]) == pytest.approx(
         _hand_horizontal(GAINS["horizontal"], state_h, DEFAULT_MAX_YAW_RATE), rel=1e-12)
-    unlimited = corrected_state_feedback_block("c", GAINS["horizontal"], "horizontal", max_yaw_rate=None)
+    unlimited = CorrectedStateFeedback(GAINS["horizontal"], "horizontal", max_yaw_rate=None)
     assert _fin(unlimited, state_h, [0.0, 0.3]) == pytest.approx(
         _hand_horizontal(GAINS["horizontal"], state_h, 0.3), rel=1e-12)
     # At the trim the command is the trim fin angle: the feedback part is zero.
@@ -151,33 +159,93 @@ def test_block_output_against_a_hand_computation():
     assert _fin(vertical, x_star, [0.0, 0.0, theta_d]) == pytest.approx(fin_star, rel=1e-12)
 
 
+def _batch_fin(system, states, reference):
+    """fin_command for the columns of ``states`` (n, batch): the system compiled to numpy
+    (aurv_drake.compiled), its plane_state the state of a Drake Integrator, its reference constant."""
+    builder = DiagramBuilder()
+    n = states.shape[0]
+    controller = builder.AddNamedSystem("controller", system)
+    state = builder.AddNamedSystem("state", Integrator(n))
+    source = builder.AddNamedSystem("reference", ConstantVectorSource(np.asarray(reference, dtype=float)))
+    builder.Connect(state.get_output_port(), controller.GetInputPort("plane_state"))
+    builder.Connect(source.get_output_port(), controller.GetInputPort("reference"))
+    still = builder.AddNamedSystem("still", ConstantVectorSource(np.zeros(n)))
+    builder.Connect(still.get_output_port(), state.get_input_port())
+    compiled = compile_loop(ScenarioLoop(None, builder.Build(), {"controller": controller}, {}),
+                            ports=("controller.fin_command",))
+    return compiled.outputs(0.0, states)["controller.fin_command"][0]
+
+
+def _symbolic_fin(system, state, reference):
+    """fin_command of the symbolic system with inputs of Expressions."""
+    symbolic = system.ToSymbolic()
+    context = symbolic.CreateDefaultContext()
+    symbolic.GetInputPort("plane_state").FixValue(context, np.array([Expression(e) for e in state]))
+    symbolic.GetInputPort("reference").FixValue(context, np.array([Expression(e) for e in reference]))
+    return symbolic.GetOutputPort("fin_command").Eval(context)[0]
+
+
 def test_block_is_scalar_generic_and_batches():
-    """The same function on floats, AutoDiff, symbolic Expressions and numpy batches (blocks.py contract)."""
+    """The same law on floats, AutoDiff, symbolic Expressions and compiled numpy batches (a templated LeafSystem)."""
     cases = [("vertical", [0.01, -0.002, 0.03], [0.0, 0.0, 0.05]), ("horizontal", [0.02, 0.01], [0.0, 0.05]),
              ("horizontal", [0.02, 0.01], [0.0, -0.2])]
     for plane, state, reference in cases:
-        block = corrected_state_feedback_block("c", GAINS[plane], plane)
-        value = _fin(block, state, reference)
-        autodiff = _fin(block, [AutoDiffXd(s, [1.0 if i == j else 0.0 for j in range(len(state))])
-                                for i, s in enumerate(state)], reference)
-        assert autodiff.value() == pytest.approx(value, rel=1e-14)
-        np.testing.assert_allclose(autodiff.derivatives(), -GAINS[plane], rtol=1e-14)
+        system = CorrectedStateFeedback(GAINS[plane], plane)
+        value = _fin(system, state, reference)
+        autodiff = system.ToAutoDiffXd()
+        context = autodiff.CreateDefaultContext()
+        autodiff.GetInputPort("plane_state").FixValue(context, InitializeAutoDiff(np.asarray(state)).ravel())
+        autodiff.GetInputPort("reference").FixValue(context, np.array([AutoDiffXd(r) for r in reference]))
+        fin = autodiff.GetOutputPort("fin_command").Eval(context)
+        assert ExtractValue(fin)[0, 0] == pytest.approx(value, rel=1e-14)
+        np.testing.assert_allclose(ExtractGradient(fin)[0], -GAINS[plane], rtol=1e-14)
         variables = [Variable(f"x{i}") for i in range(len(state))] + [Variable(f"r{i}") for i in range(len(state))]
-        expressions = np.array([Expression(v) for v in variables])
-        symbolic = _fin(block, expressions[:len(state)], expressions[len(state):])
+        symbolic = _symbolic_fin(system, variables[:len(state)], variables[len(state):])
         assert symbolic.Evaluate(dict(zip(variables, state + reference))) == pytest.approx(value, rel=1e-14)
-        batch = _fin(block, np.tile(np.array(state)[:, None], (1, 4)), np.tile(np.array(reference)[:, None], (1, 4)),
-                     NUMPY)
+        batch = _batch_fin(CorrectedStateFeedback(GAINS[plane], plane), np.tile(np.array(state)[:, None], (1, 4)),
+                           reference)
         np.testing.assert_allclose(batch, value, rtol=1e-14)
+
+
+def test_parameters_in_the_context_change_the_law():
+    """K and the feed-forward coefficients are numeric parameters of the Context (values as documented)."""
+    from aurv_drake.corrected import trim_maps
+
+    maps, K = trim_maps(), GAINS["horizontal"]
+    system = CorrectedStateFeedback(K, "horizontal")
+    context = system.CreateDefaultContext()
+    np.testing.assert_array_equal(context.get_numeric_parameter(0).CopyToVector(), K)
+    np.testing.assert_allclose(context.get_numeric_parameter(1).CopyToVector(),
+                               [maps.rudder_per_rate + K[0] * maps.sway_per_rate + K[1], DEFAULT_MAX_YAW_RATE],
+                               rtol=1e-15)
+    state_h = [0.02, 0.01]
+    system.GetInputPort("plane_state").FixValue(context, state_h)
+    system.GetInputPort("reference").FixValue(context, [0.0, 0.3])
+    fin = system.GetOutputPort("fin_command")
+    # A larger r_max in the Context moves the trim target to the unclipped r_D = 0.3 ...
+    context.get_mutable_numeric_parameter(1).SetAtIndex(1, 0.5)
+    assert fin.Eval(context)[0] == pytest.approx(_hand_horizontal(K, state_h, 0.3), rel=1e-12)
+    # ... and another K in the Context (its feed-forward coefficient recomputed) is the law of that K.
+    other = 1.5 * np.asarray(K)
+    context.get_mutable_numeric_parameter(0).SetFromVector(other)
+    context.get_mutable_numeric_parameter(1).SetFromVector(
+        [maps.rudder_per_rate + other[0] * maps.sway_per_rate + other[1], DEFAULT_MAX_YAW_RATE])
+    assert fin.Eval(context)[0] == pytest.approx(_hand_horizontal(other, state_h, DEFAULT_MAX_YAW_RATE), rel=1e-12)
+    vertical = CorrectedStateFeedback(GAINS["vertical"], "vertical")
+    context = vertical.CreateDefaultContext()
+    np.testing.assert_allclose(context.get_numeric_parameter(1).CopyToVector(),
+                               [maps.stern_cos + GAINS["vertical"][0] * maps.w_cos,
+                                maps.stern_sin + GAINS["vertical"][0] * maps.w_sin], rtol=1e-15)
 
 
 def test_factory_and_scenario_helper():
     factory = corrected_controllers(GAINS)
     for plane in ("vertical", "horizontal"):
-        block = factory(plane)
-        assert block.name == f"{plane}_controller"
-        assert [p.name for p in block.inputs] == ["plane_state", "reference"]
-        assert [p.name for p in block.outputs] == ["fin_command"]
+        system = factory(plane)
+        assert system.get_name() == f"{plane}_controller"
+        assert [system.get_input_port(i).get_name() for i in range(system.num_input_ports())] == \
+            ["plane_state", "reference"]
+        assert [system.get_output_port(i).get_name() for i in range(system.num_output_ports())] == ["fin_command"]
     assert corrected_scenario(CircleScenario()).heading_rate_feedforward is True
     assert corrected_scenario(SplineScenario()).heading_rate_feedforward is True
     assert corrected_scenario(DepthStepsScenario()) == DepthStepsScenario()
@@ -187,13 +255,13 @@ def test_factory_and_scenario_helper():
 # ---------------------------------------------------------------- certificate
 @pytest.mark.parametrize("plane", ["vertical", "horizontal"])
 def test_certificate_of_the_gain_the_corrected_controller_uses(plane):
-    """K read off the block (∂δ/∂x, symbolically) is the proposed LMI gain, and the ±10 % polytope
+    """K read off the system (∂δ/∂x, symbolically) is the proposed LMI gain, and the ±10 % polytope
     has a common Lyapunov matrix for it: the LMI's own P, and one found for K alone."""
-    block = corrected_controllers(GAINS)(plane)
+    system = corrected_controllers(GAINS)(plane)
     n = len(GAINS[plane])
     variables = [Variable(f"x{i}") for i in range(n)]
     reference = [0.0] * (n - 1) + [0.04]
-    fin = _fin(block, np.array([Expression(v) for v in variables]), reference)
+    fin = _symbolic_fin(system, variables, reference)
     K = -np.array([float(e.Evaluate()) for e in Jacobian([fin], variables)[0]])
     vertices = polytope_vertices(plane, 10.0)
     design = design_robust_gain(vertices, weights=default_weights(plane))
@@ -250,33 +318,81 @@ def test_corrected_controller_follows_the_fig8_spline_only_with_the_yaw_rate_lim
         simulate(scenario, corrected_controllers(GAINS, max_yaw_rate=None))
 
 
-def _old_yaw_law(block, heading_gain):
-    """Eq. (29) as printed, r_D = -K_ψ wrap(ψ - ψ_D), written out here (the loop before the correction)."""
-    def outputs(t, x, inputs, ops):
-        error = ops.wrap_angle(inputs["horizontal_state"][2] - inputs["desired_heading"][0])
-        rate = -heading_gain * error
-        return {"reference": [0.0 * rate, rate], "heading_error": [error]}
-    return dataclasses.replace(block, outputs_fn=outputs)
+@TemplateSystem.define("_OldYawLaw_")
+def _OldYawLaw_(T):  # noqa: N802
+    """Eq. (29) as printed, r_D = -K_ψ wrap(ψ - ψ_D), written out here (the loop before the correction);
+    the ports of aurv_drake.guidance.YawBackstepping without the feed-forward."""
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, heading_gain, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._gain = float(heading_gain)
+            self.DeclareVectorInputPort("horizontal_state", 5)
+            self.DeclareVectorInputPort("desired_heading", 1)
+            self.DeclareVectorOutputPort("reference", 2, lambda c, o: o.SetFromVector(
+                np.array([0.0 * self._rate(c), self._rate(c)])))
+            self.DeclareVectorOutputPort("heading_error", 1, lambda c, o: o.SetFromVector(
+                np.array([self._error(c)])))
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._gain, converter=converter)
+
+        def _error(self, context):
+            return DRAKE.wrap_angle(self.get_input_port(0).Eval(context)[2] - self.get_input_port(1).Eval(context)[0])
+
+        def _rate(self, context):
+            return -self._gain * self._error(context)
+
+    return Impl
+
+
+def _old_loop(scenario, controller, monkeypatch):
+    """The scenario's loop built by aurv_drake.diagrams with _OldYawLaw_ as its yaw_backstepping system."""
+    with monkeypatch.context() as patch:
+        patch.setattr(diagrams, "YawBackstepping",
+                      lambda gain, heading_rate_feedforward=False: _OldYawLaw_[None](gain))
+        return scenario_loop(scenario, controller)
+
+
+def _sources(loop, system_name):
+    """``{input port name: "system.port"}`` feeding the inputs of ``system_name`` in the loop's Diagram."""
+    result = {}
+    for (system, input_index), (source, output_index) in loop.diagram.connection_map().items():
+        if system.get_name() == system_name:
+            result[system.get_input_port(input_index).get_name()] = \
+                f"{source.get_name()}.{source.get_output_port(output_index).get_name()}"
+    return result
 
 
 @pytest.mark.parametrize("scenario", [CircleScenario(), SplineScenario()], ids=lambda s: s.name)
-def test_feedforward_off_is_exactly_the_old_loop(scenario):
-    loop = scenario_wiring(scenario, gain_controllers(GAINS)).wiring
-    yaw = loop.block("yaw_backstepping")
-    assert [p.name for p in yaw.inputs] == ["horizontal_state", "desired_heading"]
-    assert not any(src.endswith("desired_heading_rate") for src, _ in loop.connections)
-    old = loop.with_blocks([_old_yaw_law(yaw, scenario.heading_gain_per_s)])
+def test_feedforward_off_is_exactly_the_old_loop(scenario, monkeypatch):
+    loop = scenario_loop(scenario, gain_controllers(GAINS))
+    yaw = loop.systems["yaw_backstepping"]
+    assert [yaw.get_input_port(i).get_name() for i in range(yaw.num_input_ports())] == \
+        ["horizontal_state", "desired_heading"]
+    assert not any(source.endswith("desired_heading_rate")
+                   for name in loop.systems for source in _sources(loop, name).values())
+    old = _old_loop(scenario, gain_controllers(GAINS), monkeypatch)
+    from aurv_drake.guidance import YawBackstepping
+
+    assert isinstance(yaw, YawBackstepping) and not isinstance(old.systems["yaw_backstepping"], YawBackstepping)
+    assert _sources(old, "yaw_backstepping") == _sources(loop, "yaw_backstepping")
+    ports = ("yaw_backstepping.reference", "horizontal_controller.fin_command", "guidance.desired_heading")
+    compiled, compiled_old = compile_loop(loop, ports=ports), compile_loop(old, ports=ports)
+    assert compiled.state_names == compiled_old.state_names
     rng = np.random.default_rng(7)
-    x = loop.initial_state[:, None] + rng.normal(scale=0.3, size=(len(loop.state_names), 64))
-    xdot, outputs = loop.evaluate(0.0, x, ops=NUMPY)
-    xdot_old, outputs_old = old.evaluate(0.0, x, ops=NUMPY)
+    x = compiled.initial_state[:, None] + rng.normal(scale=0.3, size=(compiled.num_states, 64))
+    xdot, outputs = compiled.evaluate(0.0, x, ports=ports)
+    xdot_old, outputs_old = compiled_old.evaluate(0.0, x, ports=ports)
     assert np.array_equal(xdot, xdot_old)
-    for port in ("yaw_backstepping.reference", "horizontal_controller.fin_command", "guidance.desired_heading"):
-        assert np.array_equal(np.asarray(outputs[port], dtype=float), np.asarray(outputs_old[port], dtype=float))
+    for port in ports:
+        assert np.array_equal(outputs[port], outputs_old[port])
     # With the flag on, the only change is + ψ̇_D (the guidance's desired_heading_rate).
-    on = scenario_wiring(corrected_scenario(scenario), gain_controllers(GAINS)).wiring
-    _, outputs_on = on.evaluate(0.0, x, ops=NUMPY)
-    np.testing.assert_allclose(np.asarray(outputs_on["yaw_backstepping.reference"][1], dtype=float),
-                               np.asarray(outputs_old["yaw_backstepping.reference"][1], dtype=float)
-                               + np.asarray(outputs_on["guidance.desired_heading_rate"][0], dtype=float),
+    on = scenario_loop(corrected_scenario(scenario), gain_controllers(GAINS))
+    assert _sources(on, "yaw_backstepping")["heading_rate_feedforward"] == "guidance.desired_heading_rate"
+    compiled_on = compile_loop(on, ports=("yaw_backstepping.reference", "guidance.desired_heading_rate"))
+    outputs_on = compiled_on.outputs(0.0, x)
+    np.testing.assert_allclose(outputs_on["yaw_backstepping.reference"][1],
+                               outputs_old["yaw_backstepping.reference"][1]
+                               + outputs_on["guidance.desired_heading_rate"][0],
                                rtol=1e-12, atol=1e-15)

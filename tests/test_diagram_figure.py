@@ -4,32 +4,36 @@ layout invariants, and the saved drawing."""
 from __future__ import annotations
 
 import pytest
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain
 
-from aurv_drake.blocks import Block, Port, Wiring, build_diagram
-from aurv_drake.plant import vertical_plant_block
+from aurv_drake.plant import VerticalPlant
 from study.diagram_figure import diagram_graph, draw_diagram, layout_graph, system_type_name
 
 
-def _stand_in_controller() -> Block:
+class _StandInController(LeafSystem):
     """A stateless depth controller stand-in: stern = -k (theta - 0.1 * depth command)."""
-    def outputs(t, x, inputs, ops):
-        return {"stern_angle": [-0.5 * (inputs["state"][2] - 0.1 * inputs["depth_command"][0])]}
 
-    return Block(name="depth_controller", inputs=(Port("state", 5), Port("depth_command", 1)),
-                 outputs=(Port("stern_angle", 1),), outputs_fn=outputs, description="stand-in")
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("state", 5)
+        self.DeclareVectorInputPort("depth_command", 1)
+        self.DeclareVectorOutputPort("stern_angle", 1, lambda c, o: o.SetFromVector(
+            [-0.5 * (self.get_input_port(0).Eval(c)[2] - 0.1 * self.get_input_port(1).Eval(c)[0])]))
+        self.description = "stand-in"
 
 
 @pytest.fixture(scope="module")
 def loop():
-    wiring = Wiring(
-        blocks=(_stand_in_controller(), vertical_plant_block()),
-        connections=(("vertical_plant.state", "depth_controller.state"),
-                     ("depth_controller.stern_angle", "vertical_plant.stern_angle")),
-        exported_inputs={"depth_command": "depth_controller.depth_command"},
-        exported_outputs={"state": "vertical_plant.state"})
-    diagram, _ = build_diagram(wiring, name="depth_loop")
+    builder = DiagramBuilder()
+    controller = builder.AddNamedSystem("depth_controller", _StandInController())
+    plant = builder.AddNamedSystem("vertical_plant", VerticalPlant())
+    builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("stern_angle"), plant.GetInputPort("stern_angle"))
+    builder.ExportInput(controller.GetInputPort("depth_command"), "depth_command")
+    builder.ExportOutput(plant.GetOutputPort("state"), "state")
+    diagram = builder.Build()
+    diagram.set_name("depth_loop")
     return diagram
 
 

@@ -10,10 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.symbolic import Expression, Variable
 
-from aurv_drake.blocks import BlockSystem
+from aurv_drake.compiled import numpy_function
 from aurv_drake.guidance import (
+    DepthBackstepping,
+    ReferenceSource,
+    SerretFrenetGuidance,
+    YawBackstepping,
     along_path_speed,
-    depth_backstepping_block,
     desired_heading_rate,
     desired_pitch,
     desired_yaw_rate,
@@ -21,9 +24,6 @@ from aurv_drake.guidance import (
     look_ahead_angle_rate,
     path_frame_error_rates,
     path_frame_errors,
-    reference_source_block,
-    serret_frenet_guidance_block,
-    yaw_backstepping_block,
 )
 from aurv_drake.ops import DRAKE, NUMPY
 from aurv_drake.paths import (
@@ -43,9 +43,27 @@ QUARTIC = PolynomialPath(paper.TABLE4["p"], paper.TABLE4["q"])
 finite = st.floats(-1e3, 1e3, allow_nan=False)
 
 
-def _outputs(block, inputs, x=(), t=0.0, ops=DRAKE):
-    return block.outputs_fn(t, np.asarray(x, dtype=float), {k: np.asarray(v, dtype=float) for k, v in inputs.items()},
-                            ops)
+def _context(system, inputs, x=(), t=0.0):
+    """A Context of ``system`` with ``inputs`` fixed on its named input ports, state ``x`` and time ``t``."""
+    context = system.CreateDefaultContext()
+    for name, value in inputs.items():
+        value = np.asarray(value)
+        system.GetInputPort(name).FixValue(context, value if value.dtype == object else value.astype(float))
+    if len(x):
+        context.SetContinuousState(np.asarray(x))
+    context.SetTime(t)
+    return context
+
+
+def _outputs(system, inputs, x=(), t=0.0):
+    """Every output port of ``system`` evaluated at (t, x, inputs): ``{port name: array}``."""
+    context = _context(system, inputs, x, t)
+    return {system.get_output_port(i).get_name(): system.get_output_port(i).Eval(context)
+            for i in range(system.num_output_ports())}
+
+
+def _state_rate(system, inputs, x, t=0.0):
+    return system.EvalTimeDerivatives(_context(system, inputs, x, t)).CopyToVector()
 
 
 # ---------------------------------------------------------------- paths
@@ -101,18 +119,21 @@ def test_references():
         PiecewiseConstantReference(((0.0, 10.0, 1.0), (20.0, 30.0, 2.0)))
 
 
-def test_reference_source_block_is_symbolic_friendly():
-    block = reference_source_block(PiecewiseConstantReference(paper.DEPTH_STEPS), "desired_depth", "ref")
+def test_reference_source_is_symbolic_friendly():
+    system = ReferenceSource(PiecewiseConstantReference(paper.DEPTH_STEPS), "desired_depth")
+    assert _outputs(system, {}, t=250.0)["desired_depth"].tolist() == [8.0]
+    symbolic = system.ToSymbolic()
     t = Variable("t")
-    expression = block.outputs_fn(Expression(t), np.zeros(0), {}, DRAKE)["desired_depth"][0]
+    expression = _outputs(symbolic, {}, t=Expression(t))["desired_depth"][0]
+    assert isinstance(expression, Expression)
     assert expression.Evaluate({t: 250.0}) == 8.0
 
 
 # ---------------------------------------------------------------- eq. (25)
 def test_desired_pitch_at_zero_depth_error_is_the_flow_angle():
-    block = depth_backstepping_block(approach_angle=0.35, depth_gain=0.2)
+    system = DepthBackstepping(approach_angle=0.35, depth_gain=0.2)
     for w in (-0.3, 0.0, 0.12):
-        out = _outputs(block, {"vertical_state": [w, 0.0, 0.0, 0.0, 7.0], "desired_depth": [7.0]})
+        out = _outputs(system, {"vertical_state": [w, 0.0, 0.0, 0.0, 7.0], "desired_depth": [7.0]})
         assert out["desired_pitch"][0] == pytest.approx(math.atan(w / U))
         assert out["reference"][2] == pytest.approx(math.atan(w / U))
         assert out["reference"][0] == 0.0 and out["reference"][1] == 0.0
@@ -138,23 +159,23 @@ def test_desired_pitch_is_bounded(z_error, heave, theta_g, k_p):
 
 def test_depth_backstepping_rejects_bad_gains():
     with pytest.raises(ValueError, match="approach_angle"):
-        depth_backstepping_block(approach_angle=2.0, depth_gain=0.2)
+        DepthBackstepping(approach_angle=2.0, depth_gain=0.2)
     with pytest.raises(ValueError, match="depth_gain"):
-        depth_backstepping_block(approach_angle=0.3, depth_gain=-1.0)
+        DepthBackstepping(approach_angle=0.3, depth_gain=-1.0)
 
 
 # ---------------------------------------------------------------- eq. (29)
 def test_desired_yaw_rate_wraps_the_error():
-    block = yaw_backstepping_block(heading_gain=0.5)
-    out = _outputs(block, {"horizontal_state": [0.0, 0.0, 2 * math.pi + 0.1, 0.0, 0.0], "desired_heading": [0.0]})
+    system = YawBackstepping(heading_gain=0.5)
+    out = _outputs(system, {"horizontal_state": [0.0, 0.0, 2 * math.pi + 0.1, 0.0, 0.0], "desired_heading": [0.0]})
     assert out["heading_error"][0] == pytest.approx(0.1)
     assert out["reference"][1] == pytest.approx(-0.05)
     assert out["reference"][0] == 0.0
 
 
 def test_heading_rate_feedforward_is_added():
-    block = yaw_backstepping_block(heading_gain=0.5, heading_rate_feedforward=True)
-    out = _outputs(block, {"horizontal_state": [0.0, 0.0, 0.2, 0.0, 0.0], "desired_heading": [0.0],
+    system = YawBackstepping(heading_gain=0.5, heading_rate_feedforward=True)
+    out = _outputs(system, {"horizontal_state": [0.0, 0.0, 0.2, 0.0, 0.0], "desired_heading": [0.0],
                            "heading_rate_feedforward": [0.02]})
     assert out["reference"][1] == pytest.approx(-0.1 + 0.02)
 
@@ -170,25 +191,25 @@ def test_heading_error_is_wrapped(heading, desired, gain):
 
 # ---------------------------------------------------------------- eqs. (35), (36)
 def test_on_the_path_with_zero_error():
-    block = serret_frenet_guidance_block(CIRCLE, CHI)
+    system = SerretFrenetGuidance(CIRCLE, CHI)
     c, v = 123.0, 0.07
     x, y = CIRCLE.position(c, NUMPY)
     psi_t = CIRCLE.tangent_angle(c, NUMPY)
     state = [v, 0.0, psi_t, x, y]
-    out = _outputs(block, {"horizontal_state": state}, x=[c])
+    out = _outputs(system, {"horizontal_state": state}, x=[c])
     assert out["path_errors"] == pytest.approx([0.0, 0.0], abs=1e-9)
     assert out["desired_heading"][0] == pytest.approx(psi_t - math.atan(v / U))
-    c_dot = block.derivatives_fn(0.0, np.array([c]), {"horizontal_state": np.array(state)}, DRAKE)[0]
+    c_dot = _state_rate(system, {"horizontal_state": state}, [c])[0]
     assert c_dot == pytest.approx(math.hypot(U, v))  # (36) with zero error: the vehicle speed
     assert out["path_heading_rate"][0] == pytest.approx(0.01 * c_dot)
 
 
 def test_update_law_divides_by_the_parametric_speed_for_the_quartic():
-    block = serret_frenet_guidance_block(QUARTIC, CHI)
+    system = SerretFrenetGuidance(QUARTIC, CHI)
     c = 20.0
     x, y = QUARTIC.position(c, NUMPY)
     state = np.array([0.0, 0.0, QUARTIC.tangent_angle(c, NUMPY), x, y])
-    c_dot = block.derivatives_fn(0.0, np.array([c]), {"horizontal_state": state}, DRAKE)[0]
+    c_dot = _state_rate(system, {"horizontal_state": state}, [c])[0]
     assert c_dot == pytest.approx(U / QUARTIC.parametric_speed(c, NUMPY))
     assert c_dot > 0
 
@@ -238,23 +259,30 @@ def test_guidance_makes_the_path_errors_converge(c, dx, dy, sway):
     assert v_dot < 0
 
 
-def test_guidance_block_is_scalar_generic():
-    block = serret_frenet_guidance_block(QUARTIC, CHI)
-    system = BlockSystem(block)
+def test_guidance_system_is_scalar_generic():
+    system = SerretFrenetGuidance(QUARTIC, CHI)
     assert [system.get_input_port(i).get_name() for i in range(system.num_input_ports())] == ["horizontal_state"]
     assert system.GetOutputPort("desired_heading").size() == 1
     assert system.GetOutputPort("path_errors").size() == 2
     assert system.num_continuous_states() == 1
     x, state = np.array([17.0]), np.array([0.1, 0.02, 0.4, 8.0, 9.0])
-    numeric = _outputs(block, {"horizontal_state": state}, x=x, ops=NUMPY)
-    batch = block.outputs_fn(0.0, np.tile(x[:, None], (1, 3)), {"horizontal_state": np.tile(state[:, None], (1, 3))},
-                             NUMPY)
+    numeric = _outputs(system, {"horizontal_state": state}, x=x)
     variables, c_var = [Variable(f"s{i}") for i in range(5)], Variable("c")
-    symbolic = block.outputs_fn(0.0, np.array([Expression(c_var)]),
-                                {"horizontal_state": np.array([Expression(v) for v in variables])}, DRAKE)
+    symbolic = _outputs(system.ToSymbolic(), {"horizontal_state": np.array([Expression(v) for v in variables])},
+                        x=np.array([Expression(c_var)]))
     environment = {**dict(zip(variables, state)), c_var: 17.0}
-    for port in ("desired_heading", "path_errors", "path_tangent", "path_heading_rate", "desired_heading_rate"):
-        np.testing.assert_allclose(np.asarray(batch[port])[:, 0], numeric[port], rtol=1e-12)
+    ports = ("desired_heading", "path_errors", "path_tangent", "path_heading_rate", "desired_heading_rate")
+    # Batch: the symbolic outputs compiled to numpy (the batch path of aurv_drake.compiled), 3 equal columns.
+    flat = [Expression(e) if not isinstance(e, Expression) else e for port in ports for e in symbolic[port]]
+    batch_values = numpy_function(flat, {"s": variables, "c": [c_var]})(
+        s=np.tile(state[:, None], (1, 3)), c=np.tile(x[:, None], (1, 3)))
+    start = 0
+    for port in ports:
+        size = len(symbolic[port])
+        batch = np.array([np.broadcast_to(v, (3,)) for v in batch_values[start:start + size]])
+        start += size
+        np.testing.assert_allclose(batch[:, 0], numeric[port], rtol=1e-12)
+        np.testing.assert_allclose(batch[:, 2], numeric[port], rtol=1e-12)
         values = [e.Evaluate(environment) if isinstance(e, Expression) else float(e)
                   for e in symbolic[port]]
         np.testing.assert_allclose(values, numeric[port], rtol=1e-12)
@@ -278,16 +306,16 @@ def test_desired_heading_rate_is_the_time_derivative_of_eq_35_at_constant_sway(p
     Holding v fixed removes exactly the sideslip-rate term the output leaves
     out; everything else (ψ_t(c_a), x_f/t, y_f/t) moves with ċ_a, ẋ, ẏ.
     """
-    block = serret_frenet_guidance_block(path, CHI)
+    system = SerretFrenetGuidance(path, CHI)
     xp, yp = path.position(c, NUMPY)
     state = np.array([0.15, 0.03, path.tangent_angle(c, NUMPY) + 0.4, xp + offset[0], yp + offset[1]])
-    out = _outputs(block, {"horizontal_state": state}, x=[c], ops=NUMPY)
+    out = _outputs(system, {"horizontal_state": state}, x=[c])
     c_dot, x_dot, y_dot = _flow(path, c, state)
     assert out["path_heading_rate"][0] == pytest.approx(path.heading_rate_per_parameter(c, NUMPY) * c_dot)
 
     def heading_without_sideslip(h):
         moved = state + h * np.array([0.0, 0.0, state[1], x_dot, y_dot])
-        return (_outputs(block, {"horizontal_state": moved}, x=[c + h * c_dot], ops=NUMPY)["desired_heading"][0]
+        return (_outputs(system, {"horizontal_state": moved}, x=[c + h * c_dot])["desired_heading"][0]
                 + math.atan(state[0] / U))
 
     h = 1e-5
@@ -315,11 +343,11 @@ def test_path_frame_error_rates_are_eq_20():
 
 def test_desired_heading_rate_on_the_circle_with_zero_error_is_the_path_rate():
     """On the path with the course along the tangent, ẏ_f/t = 0 and ψ̇_D = ψ̇_t = U / R."""
-    block = serret_frenet_guidance_block(CIRCLE, CHI)
+    system = SerretFrenetGuidance(CIRCLE, CHI)
     c, v = 250.0, -0.07
     x, y = CIRCLE.position(c, NUMPY)
     state = [v, 0.02, CIRCLE.tangent_angle(c, NUMPY) - math.atan(v / U), x, y]
-    out = _outputs(block, {"horizontal_state": state}, x=[c], ops=NUMPY)
+    out = _outputs(system, {"horizontal_state": state}, x=[c])
     assert out["desired_heading_rate"][0] == pytest.approx(0.01 * math.hypot(U, v), rel=1e-9)
     assert out["desired_heading_rate"][0] == pytest.approx(out["path_heading_rate"][0], rel=1e-9)
 

@@ -6,12 +6,15 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.symbolic import Expression
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, FirstOrderTaylorApproximation
 
-from aurv_drake.blocks import Wiring, build_symbolic_system
-from aurv_drake.linearization import linearize_plane, polytope_vertices
+from aurv_drake.compiled import compile_loop
+from aurv_drake.diagrams import ScenarioLoop
+from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, linearize_plane, polytope_vertices
 from aurv_drake.parameters import InfanteParameters, split_quadratic_damping
-from aurv_drake.plant import (MakeHorizontalPlant, MakeVehicle3D, MakeVerticalPlant,
-                              vertical_plant_block)
+from aurv_drake.plant import (COEFFICIENT_NAMES, COEFFICIENTS_PARAMETER, SPEED_PARAMETER, MakeHorizontalPlant,
+                              MakeVehicle3D, MakeVerticalPlant, VerticalPlant, coefficient_vector)
 from aurv_drake import paper
 from study import identify
 
@@ -103,16 +106,71 @@ def test_scalar_conversion(make):
 
 
 def test_symbolic_fast_path_matches_leaf_system():
-    block = vertical_plant_block()
-    wiring = Wiring(blocks=(block,), connections=(), exported_inputs={"stern": "vertical_plant.stern_angle"},
-                    exported_outputs={"state": "vertical_plant.state"})
-    loop = build_symbolic_system(wiring)
-    context = loop.system.CreateDefaultContext()
+    # The plant driven by a constant stern angle, compiled like a scenario loop (ToSymbolic of the Diagram).
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("vertical_plant", VerticalPlant())
+    stern = builder.AddNamedSystem("stern", ConstantVectorSource([0.1]))
+    builder.Connect(stern.get_output_port(0), plant.GetInputPort("stern_angle"))
+    diagram = builder.Build()
+    loop = ScenarioLoop(None, diagram, {"vertical_plant": plant, "stern": stern},
+                        {"depth": ("vertical_plant.state", 4)})
+    compiled = compile_loop(loop)
+    assert compiled.state_names == tuple(f"vertical_plant.{n}" for n in ("w", "q", "theta", "x", "z"))
+    system = compiled.symbolic_system()
+    context = system.CreateDefaultContext()
     state = [0.2, -0.05, 0.1, 3.0, 7.0]
     context.SetContinuousState(state)
-    loop.system.get_input_port(0).FixValue(context, [0.1])
-    fast = loop.system.EvalTimeDerivatives(context).CopyToVector()
-    np.testing.assert_allclose(fast, _derivatives(MakeVerticalPlant(), state, 0.1), rtol=1e-13)
+    fast = system.EvalTimeDerivatives(context).CopyToVector()
+    expected = _derivatives(MakeVerticalPlant(), state, 0.1)
+    np.testing.assert_allclose(fast, expected, rtol=1e-13)
+    np.testing.assert_allclose(compiled.rhs(0.0, np.array(state)), expected, rtol=1e-13)
+
+
+# ---------------------------------------------------------- parameters in the Context
+def test_coefficients_are_context_parameters():
+    plant = MakeVerticalPlant()
+    context = plant.CreateDefaultContext()
+    np.testing.assert_array_equal(context.get_numeric_parameter(COEFFICIENTS_PARAMETER).CopyToVector(),
+                                  coefficient_vector(P))
+    assert context.get_numeric_parameter(SPEED_PARAMETER).CopyToVector().tolist() == [2.0]
+    w, q, th, ds, u = 0.2, -0.05, 0.1, 0.1, 2.0
+    state = [w, q, th, 3.0, 7.0]
+    context.SetContinuousState(state)
+    plant.get_input_port(0).FixValue(context, [ds])
+    before = plant.EvalTimeDerivatives(context).CopyToVector()
+    # Z_w -> 2 Z_w in the Context: by eq. (8) only ẇ moves, by Z_w u w / (m - Zẇ).
+    coefficients = coefficient_vector(P)
+    coefficients[COEFFICIENT_NAMES.index("Zw")] *= 2.0
+    context.get_mutable_numeric_parameter(COEFFICIENTS_PARAMETER).SetFromVector(coefficients)
+    after = plant.EvalTimeDerivatives(context).CopyToVector()
+    np.testing.assert_allclose(after - before, [P.Zw * u * w / (P.mass - P.Zwdot), 0, 0, 0, 0], atol=1e-15)
+    np.testing.assert_allclose(after, _derivatives(MakeVerticalPlant(P.replaced(Zw=2 * P.Zw)), state, ds),
+                               rtol=1e-12)
+    # The surge speed is a parameter too: u = 1 in the Context is the plant built with speed 1.
+    context.get_mutable_numeric_parameter(SPEED_PARAMETER).SetFromVector([1.0])
+    plant_u1 = MakeVerticalPlant(P.replaced(Zw=2 * P.Zw), speed=1.0)
+    np.testing.assert_allclose(plant.EvalTimeDerivatives(context).CopyToVector(),
+                               _derivatives(plant_u1, state, ds), rtol=1e-12)
+
+
+@pytest.mark.parametrize("plane,printed", [("vertical", paper.VERTICAL), ("horizontal", paper.HORIZONTAL)])
+def test_linearization_through_context_parameters_matches_paper(plane, printed):
+    """One nominal plant; each vertex only sets the coefficients in the Context (no rebuild)."""
+    plant = MakeVerticalPlant() if plane == "vertical" else MakeHorizontalPlant()
+    n = len(printed["equilibrium"])
+    context = plant.CreateDefaultContext()
+    state = np.zeros(5)
+    state[:n] = printed["equilibrium"]
+    context.SetContinuousState(state)
+    plant.get_input_port(0).FixValue(context, [0.0])
+    names = UNCERTAIN_COEFFICIENTS[plane]
+    for signs, expected in zip(VERTEX_ORDER[plane], printed["vertices"]):
+        scaled = P.scaled({name: 1.0 + sign * paper.UNCERTAINTY_PERCENT / 100.0 for name, sign in zip(names, signs)})
+        context.get_mutable_numeric_parameter(COEFFICIENTS_PARAMETER).SetFromVector(coefficient_vector(scaled))
+        taylor = FirstOrderTaylorApproximation(plant, context, plant.get_input_port(0).get_index(),
+                                               plant.get_output_port(0).get_index())
+        H, G = np.array(taylor.A())[:n, :n], np.array(taylor.B())[:n, 0]
+        assert max(np.max(np.abs(H - expected["H"])), np.max(np.abs(G - expected["G"]))) < TOL
 
 
 # -------------------------------------------------------- linearization

@@ -9,7 +9,8 @@ import pytest
 import scipy.linalg
 
 from aurv_drake.anfsmc import anfsmc_controller_factory
-from aurv_drake.diagrams import circle_3d_wiring, gain_controllers
+from aurv_drake.compiled import compile_loop, diagram_state_names
+from aurv_drake.diagrams import MakeCircle3DDiagram, ScenarioLoop, gain_controllers, scenario_loop
 from aurv_drake.linearization import linearize_plane
 from aurv_drake.monte_carlo import (
     BatchJob,
@@ -33,12 +34,12 @@ from study.robustness import (
     CONTROLLERS,
     DISTURBANCE_CASES,
     default_gains,
-    disturbed_circle_wiring,
+    disturbed_circle_loop,
     metric_spec,
     mission_scenarios,
     monte_carlo_draws,
     robustness_section,
-    simulate_wiring,
+    simulate_loop,
 )
 
 COMPARED = ("depth_iae", "cross_track_rms_after_transient_m", "control_energy", "window_cross_track_max_m")
@@ -51,6 +52,13 @@ def gains():
 
 def _draw(factors, i):
     return InfanteParameters().scaled({name: float(values[i]) for name, values in factors.items()})
+
+
+def _connections(diagram):
+    """The Diagram's wires as ``{("source.port", "destination.port")}``."""
+    return {(f"{src.get_name()}.{src.get_output_port(j).get_name()}",
+             f"{dst.get_name()}.{dst.get_input_port(i).get_name()}")
+            for (dst, i), (src, j) in diagram.connection_map().items()}
 
 
 def _drake_metrics(scenario, controller, parameters, spec, fast=True):
@@ -180,19 +188,18 @@ def test_quick_section_schema(gains, tmp_path, monkeypatch):
 
 
 def test_disturbances_are_blocks_of_the_diagram(gains):
-    from aurv_drake.blocks import build_diagram
-
-    loop = disturbed_circle_wiring(DISTURBANCE_CASES[-1], gain_controllers(gains["proposed"]))
-    diagram, systems = build_diagram(loop.wiring)
+    loop = disturbed_circle_loop(DISTURBANCE_CASES[-1], gain_controllers(gains["proposed"]))
+    diagram, systems = loop.diagram, loop.systems
     assert {"current", "sensor_noise", "stern_servo", "rudder_servo"} <= set(systems)
-    assert diagram.num_input_ports() == 0  # the current is a block now, not an exported input
-    assert "sensor_noise.measured" in {src for src, _ in loop.wiring.connections}
+    assert diagram.num_input_ports() == 0  # the current is a system now, not an exported input
+    assert "sensor_noise.measured" in {src for src, _ in _connections(diagram)}
+    assert ("current.current", "vehicle.current") in _connections(diagram)
     assert loop.scenario.fins.max_rate_rad_s == 0.05
     # The true depth feeds the metrics, the measured one the controller.
     assert loop.series["depth"] == ("vehicle.state", 8)
     scenario = replace(CircleScenario(), duration_s=20.0)
-    run = simulate_wiring(disturbed_circle_wiring(DISTURBANCE_CASES[3], gain_controllers(gains["proposed"]),
-                                                  scenario))
+    run = simulate_loop(disturbed_circle_loop(DISTURBANCE_CASES[3], gain_controllers(gains["proposed"]),
+                                              scenario))
     assert not run["failed"] and run["time"][-1] == pytest.approx(20.0)
 
 
@@ -210,23 +217,22 @@ def test_lqr_gain_is_drakes_riccati_solution():
 
 def test_fixed_step_integrator_on_a_linear_system():
     """RK4 against the matrix exponential; choose_step refuses a step that would be unstable."""
-    from aurv_drake.blocks import Block, Port, Wiring
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LinearSystem
 
     a = np.array([[-6.0, 1.0], [0.0, -0.5]])
-
-    def derivatives(t, x, inputs, ops):
-        return (a[0, 0] * x[0] + a[0, 1] * x[1], a[1, 0] * x[0] + a[1, 1] * x[1])
-
-    block = Block("linear", (), (Port("y", 2),), lambda t, x, i, ops: {"y": [x[0], x[1]]}, derivatives,
-                  state_names=("a", "b"), initial_state=(1.0, 1.0), feedthrough=False)
-    wiring = Wiring((block,), ())
+    builder = DiagramBuilder()
+    linear = builder.AddNamedSystem("linear", LinearSystem(a, np.zeros((2, 0)), np.eye(2), np.zeros((2, 0))))
+    linear.configure_default_state(np.ones(2))
+    compiled = compile_loop(ScenarioLoop(None, builder.Build(), {"linear": linear}, {}), ports=())
+    np.testing.assert_array_equal(compiled.initial_state, [1.0, 1.0])
     x0 = np.ones((2, 1))
-    eigenvalues = closed_loop_eigenvalues(wiring, x0)
+    eigenvalues = closed_loop_eigenvalues(compiled, x0)
     np.testing.assert_allclose(np.sort(eigenvalues.real.ravel()), [-6.0, -0.5], atol=1e-6)
     assert abs(stability_function("rk4", -6.0 * 0.5)) > 1  # 0.5 s would blow up
     method, step, k = choose_step(eigenvalues, 0.5)
     assert k >= 2 and abs(stability_function(method, -6.0 * step)) <= 0.95
-    result = integrate_fixed_step(wiring, 5.0, 1, step=0.05, method="rk4")
+    result = integrate_fixed_step(compiled, 5.0, 1, step=0.05, method="rk4")
     np.testing.assert_allclose(result.final_state[:, 0], scipy.linalg.expm(5.0 * a) @ np.ones(2), rtol=1e-6)
 
 
@@ -250,21 +256,46 @@ def test_metrics_on_line_equal_metrics_from_series():
 
 
 def test_batched_gain_block_matches_the_scalar_gain_block():
-    from aurv_drake.controllers import state_feedback_block
-    from aurv_drake.ops import NUMPY
+    """Per-draw gains are the StateFeedback's numeric parameter made a batch parameter (compile_loop vary):
+    each column equals the scalar system with that K, built with it or set in its Context."""
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource, Integrator
+
+    from aurv_drake.controllers import StateFeedback
 
     gains = np.array([[-0.5, -0.3], [-0.37, -0.2], [-0.55, -0.6]])
     state = [np.array([0.1, 0.2]), np.array([0.05, -0.1]), np.array([0.2, 0.3])]
     reference = [np.zeros(2), np.zeros(2), np.array([0.1, 0.4])]
-    batched = state_feedback_block("c", gains, "vertical").outputs_fn(
-        0.0, (), {"plane_state": state, "reference": reference}, NUMPY)["fin_command"][0]
+    # plane_state and reference are the states of two Drake Integrators, so each column is one draw.
+    builder = DiagramBuilder()
+    controller = builder.AddNamedSystem("controller", StateFeedback(gains[:, 0], "vertical"))
+    for port in ("plane_state", "reference"):
+        signal = builder.AddNamedSystem(port, Integrator(3))
+        still = builder.AddNamedSystem(f"{port}_rate", ConstantVectorSource(np.zeros(3)))
+        builder.Connect(still.get_output_port(), signal.get_input_port())
+        builder.Connect(signal.get_output_port(), controller.GetInputPort(port))
+    compiled = compile_loop(ScenarioLoop(None, builder.Build(), {"controller": controller}, {}),
+                            vary=("controller",), ports=("controller.fin_command",))
+    assert compiled.parameter_names == ("controller.K_w", "controller.K_q", "controller.K_theta")
+    assert compiled.state_names == tuple(f"{port}.x{i}" for port in ("plane_state", "reference") for i in range(3))
+    x = np.array(state + reference)
+    batched = compiled.outputs(0.0, x, gains)["controller.fin_command"][0]
+    fixed = StateFeedback(gains[:, 0], "vertical")
+    context = fixed.CreateDefaultContext()
     for j in range(2):
-        scalar = state_feedback_block("c", gains[:, j], "vertical").outputs_fn(
-            0.0, (), {"plane_state": [s[j] for s in state], "reference": [r[j] for r in reference]},
-            NUMPY)["fin_command"][0]
-        assert batched[j] == pytest.approx(scalar, rel=1e-14)
+        scalar = StateFeedback(gains[:, j], "vertical")
+        scalar_context = scalar.CreateDefaultContext()
+        scalar.GetInputPort("plane_state").FixValue(scalar_context, [s[j] for s in state])
+        scalar.GetInputPort("reference").FixValue(scalar_context, [r[j] for r in reference])
+        value = scalar.GetOutputPort("fin_command").Eval(scalar_context)[0]
+        assert batched[j] == pytest.approx(value, rel=1e-14)
+        # The same K set in the Context of a system built with another K.
+        context.get_mutable_numeric_parameter(0).SetFromVector(gains[:, j])
+        fixed.GetInputPort("plane_state").FixValue(context, [s[j] for s in state])
+        fixed.GetInputPort("reference").FixValue(context, [r[j] for r in reference])
+        assert fixed.GetOutputPort("fin_command").Eval(context)[0] == pytest.approx(value, rel=1e-14)
     with pytest.raises(ValueError, match="shape"):
-        state_feedback_block("c", np.zeros((2, 3)), "vertical")
+        StateFeedback(np.zeros((2, 3)), "vertical")
 
 
 def test_draws_cover_every_coefficient_and_are_paired():
@@ -279,17 +310,24 @@ def test_draws_cover_every_coefficient_and_are_paired():
 
 
 def test_circle_jobs_use_the_fig9_wiring(gains):
-    """The batch's circle jobs are wired by circle_3d_wiring: same blocks, wires and named series."""
-    from aurv_drake.diagrams import scenario_wiring
+    """The batch's circle jobs are wired as the Fig. 9 diagram: same systems, wires and named series."""
+    from aurv_drake.monte_carlo import compiled_job_loop
 
     controller = gain_controllers(gains["proposed"])
     scenario = CircleScenario()
-    used, reference = scenario_wiring(scenario, controller), circle_3d_wiring(scenario, controller)
-    assert [b.name for b in used.wiring.blocks] == [b.name for b in reference.wiring.blocks]
-    assert used.wiring.connections == reference.wiring.connections
+    used = scenario_loop(scenario, controller)
+    reference = MakeCircle3DDiagram(controller, scenario)[1]["loop"]
+    assert list(used.systems) == list(reference.systems)
+    assert _connections(used.diagram) == _connections(reference.diagram)
     assert used.series == reference.series
-    assert {"vehicle", "guidance", "stern_servo", "rudder_servo"} <= {b.name for b in used.wiring.blocks}
-    assert ("stern_servo.fin_angle", "vehicle.stern_angle") in used.wiring.connections
+    assert {"vehicle", "guidance", "stern_servo", "rudder_servo"} <= set(used.systems)
+    assert ("stern_servo.fin_angle", "vehicle.stern_angle") in _connections(used.diagram)
+    # The batch job compiles exactly that loop (state order of the Diagram, its series).
+    factors = factors_from_unit(unit_draws(2, seed=1), 10.0)
+    K = {plane: np.asarray(k)[:, None] for plane, k in gains["proposed"].items()}
+    compiled, series = compiled_job_loop(BatchJob(scenario, "gains", factors, metric_spec(scenario), gains=K))
+    assert series == reference.series
+    assert compiled.state_names == diagram_state_names(reference.diagram)
 
 
 def test_step_settling_time_is_the_first_sample_inside_the_band_for_good():

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from aurv_drake.compiled import compile_loop
 from aurv_drake.controllers import FinLimits
 from aurv_drake.diagrams import (
     MakeCircle3DDiagram,
@@ -16,10 +17,10 @@ from aurv_drake.diagrams import (
     MakeDepthStepsDiagram,
     MakeSplineDiagram,
     MakeYawStepsDiagram,
-    circle_3d_wiring,
     gain_controllers,
-    scenario_wiring,
+    scenario_loop,
 )
+from aurv_drake.gains import proposed_gains
 from aurv_drake.scenarios import (
     SCENARIO_TYPES,
     CircleScenario,
@@ -37,6 +38,13 @@ from aurv_drake import paper
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 GAINS = gain_controllers({"vertical": paper.VERTICAL["K"], "horizontal": paper.HORIZONTAL["K"]})
+
+
+def _connections(diagram) -> set[tuple[str, str]]:
+    """The Diagram's connections as ("system.output_port", "system.input_port")."""
+    return {(f"{src.get_name()}.{src.get_output_port(out).get_name()}",
+             f"{dst.get_name()}.{dst.get_input_port(inp).get_name()}")
+            for (dst, inp), (src, out) in diagram.connection_map().items()}
 
 
 # ---------------------------------------------------------------- data
@@ -220,10 +228,10 @@ def test_scenario_diagrams(make, plant, states):
     diagram, handles = make(GAINS)
     assert diagram.num_continuous_states() == states
     assert plant in handles and handles[plant].get_name() == plant
-    assert diagram.GetOutputPort("state").size() == handles["wiring"].wiring.block(plant).num_states
+    assert diagram.GetOutputPort("state").size() == handles[plant].num_continuous_states()
     assert diagram.num_input_ports() == 0
     for name, system in handles.items():
-        if name != "wiring":
+        if name != "loop":
             assert system.get_name() == name
 
 
@@ -231,16 +239,16 @@ def test_circle_diagram_is_the_papers_figure_3():
     diagram, handles = MakeCircle3DDiagram(GAINS)
     expected = {"guidance", "depth_reference", "depth_backstepping", "vertical_controller", "stern_servo",
                 "yaw_backstepping", "horizontal_controller", "rudder_servo", "plane_selector", "vehicle"}
-    assert expected == set(handles) - {"wiring"}
+    assert expected == set(handles) - {"loop"}
     assert diagram.GetOutputPort("position").size() == 3
-    wiring = handles["wiring"].wiring
-    connections = set(wiring.connections)
+    connections = _connections(diagram)
     assert ("guidance.desired_heading", "yaw_backstepping.desired_heading") in connections
     assert ("depth_backstepping.reference", "vertical_controller.reference") in connections
     assert ("yaw_backstepping.reference", "horizontal_controller.reference") in connections
     assert ("stern_servo.fin_angle", "vehicle.stern_angle") in connections
     assert ("rudder_servo.fin_angle", "vehicle.rudder_angle") in connections
-    state = dict(zip(wiring.state_names, wiring.initial_state))
+    compiled = compile_loop(handles["loop"])
+    state = dict(zip(compiled.state_names, compiled.initial_state))
     assert (state["vehicle.x"], state["vehicle.y"], state["vehicle.z"]) == paper.CIRCLE["start"]
 
 
@@ -250,24 +258,29 @@ def test_circle_with_current_exports_the_input():
 
 
 def test_initial_states_come_from_the_scenario():
-    spline = scenario_wiring(SplineScenario(), GAINS).wiring
+    spline = compile_loop(scenario_loop(SplineScenario(), GAINS))
     state = dict(zip(spline.state_names, spline.initial_state))
     assert (state["horizontal_plant.x"], state["horizontal_plant.y"]) == paper.SPLINE_START
     assert state["horizontal_plant.psi"] == pytest.approx(math.atan2(paper.TABLE4["q"][1], paper.TABLE4["p"][1]))
     scenario = dataclasses.replace(DepthStepsScenario(), initial_depth_m=3.0)
-    steps = scenario_wiring(scenario, GAINS).wiring
+    steps = compile_loop(scenario_loop(scenario, GAINS))
     assert dict(zip(steps.state_names, steps.initial_state))["vertical_plant.z"] == 3.0
 
 
 def test_series_refer_to_real_ports():
     for scenario in default_scenarios().values():
-        loop = scenario_wiring(scenario, GAINS)
+        loop = scenario_loop(scenario, GAINS)
         for name, (port, index) in loop.series.items():
-            block, _, port_name = port.partition(".")
-            assert index < loop.wiring.block(block).output(port_name).size, name
+            assert index < loop.output_port(port).size(), name
 
 
-def test_controller_is_required():
-    with pytest.raises(ValueError, match="controller is required"):
-        circle_3d_wiring(CircleScenario(), None)
-    np.testing.assert_array_equal(scenario_wiring(CircleScenario(), GAINS).wiring.initial_state[:3], 0.0)
+def test_default_controller_is_the_proposed_gain():
+    # The controller is no longer required: None means the proposed robust state feedback.
+    loop = scenario_loop(CircleScenario())
+    gains = proposed_gains()
+    context = loop.diagram.CreateDefaultContext()
+    for plane in ("vertical", "horizontal"):
+        controller = loop.systems[f"{plane}_controller"]
+        K = controller.GetMyContextFromRoot(context).get_numeric_parameter(0).CopyToVector()
+        np.testing.assert_array_equal(K, np.asarray(gains[plane], dtype=float).ravel())
+    np.testing.assert_array_equal(compile_loop(scenario_loop(CircleScenario(), GAINS)).initial_state[:3], 0.0)
