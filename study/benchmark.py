@@ -11,11 +11,17 @@ Keys (seconds, median of the stated number of runs):
   path, complete :func:`aurv_drake.simulation.simulate` calls
   (:func:`study.bench.mission.time_mission_3d`), >= 5 runs;
 * ``monte_carlo_1000_seconds``: 1,000 circle missions of 600 s over seeded
-  draws of every hydrodynamic coefficient (batch numpy path), >= 3 runs.  A
-  different workload from the study's Monte Carlo: one state-feedback
+  draws of every hydrodynamic coefficient (the Diagram compiled to a numpy
+  batch, two chunks on ``min(2, cores)`` processes), robust state feedback,
+  >= 3 runs.  A different workload from the study's Monte Carlo: one
   controller at one uncertainty level, where the study runs five controllers
   (ANFSMC among them, about ten times slower per draw) at two levels and two
   missions (``results.json`` ``robustness.timings_s.monte_carlo``);
+* ``monte_carlo_10000_seconds``: the same with 10,000 missions, 1 run;
+* ``monte_carlo_10000_anfsmc_seconds``: 10,000 missions with ANFSMC, 1 run
+  (several minutes; ``--skip-anfsmc`` leaves it out);
+* ``monte_carlo_fixed_seconds``: a 10-draw batch, i.e. the fixed cost of a
+  batch (building and compiling the Diagram, the step choice, the pool), >= 5 runs;
 * ``sdp_drake_seconds``, ``sdp_cvxpy_seconds``: the optimal robust LMI of the
   vertical plane (build + Clarabel solve) on each stack, >= 15 runs;
 * ``sdp_cvxpy_over_drake``: their ratio (> 1: the Drake stack is faster).
@@ -95,6 +101,7 @@ def _symbolic_vertical_plant():
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m study.benchmark", description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs per key (>= 5)")
+    parser.add_argument("--skip-anfsmc", action="store_true", help="leave out monte_carlo_10000_anfsmc_seconds")
     args = parser.parse_args(argv)
     repeats = max(5, args.repeats)
     result = {
@@ -102,10 +109,14 @@ def main(argv=None) -> int:
         "plant_vertical_600s_leaf_seconds": median_seconds(lambda: plant_vertical_600s(False), repeats),
         "mission_3d_600s_seconds": time_mission_3d(repeats),
         "monte_carlo_1000_seconds": time_monte_carlo_1000(),
+        "monte_carlo_fixed_seconds": time_monte_carlo_1000(repeats, count=10),
+        "monte_carlo_10000_seconds": time_monte_carlo_1000(1, count=10000),
         "sdp_drake_seconds": time_sdp("drake", max(15, repeats)),
         "sdp_cvxpy_seconds": time_sdp("cvxpy", max(15, repeats)),
     }
     result["sdp_cvxpy_over_drake"] = result["sdp_cvxpy_seconds"] / result["sdp_drake_seconds"]
+    if not args.skip_anfsmc:
+        result["monte_carlo_10000_anfsmc_seconds"] = time_monte_carlo_1000(1, count=10000, controller="anfsmc")
     print(json.dumps(result))
     return 0
 

@@ -1,13 +1,14 @@
-"""Wall time of 1,000 Monte Carlo circle missions (benchmark key ``monte_carlo_1000_seconds``).
+"""Wall time of Monte Carlo batches of circle missions (benchmark keys ``monte_carlo_*_seconds``).
 
-``time_monte_carlo_1000()`` times, end to end, what one Monte Carlo case of
-the robustness study does for one controller: draw 1,000 sets of all
-hydrodynamic coefficients (±10 %), build the Fig. 9 closed loop on arrays,
-pick the fixed step from the closed-loop spectrum, integrate 600 s of the 3D
-circle mission for every draw and compute the mission metrics, in two
-chunks over ``min(2, cores)`` processes.  The controller is the study's
-robust gain (designed once, untimed).  ``main()`` prints
-``{"monte_carlo_1000_seconds": ..}``.
+``time_monte_carlo(count, controller)`` times, end to end, what one Monte
+Carlo case of the robustness study does for one controller: draw ``count``
+sets of all hydrodynamic coefficients (±10 %), build the Fig. 9 Diagram once
+and compile it with the plant's parameters as batch parameters, pick the
+fixed step from the closed-loop spectrum, integrate 600 s of the 3D circle
+mission for every draw and compute the mission metrics, in two chunks over
+``min(2, cores)`` processes.  ``controller`` is ``"gains"`` (the study's
+robust gain, designed once, untimed) or ``"anfsmc"`` (the tuned baseline).
+``main()`` prints ``{"monte_carlo_1000_seconds": ..}``.
 """
 
 from __future__ import annotations
@@ -29,16 +30,16 @@ from aurv_drake.scenarios import CircleScenario  # noqa: E402
 __all__ = ["time_monte_carlo_1000", "main"]
 
 
-def _job(gains, count: int, seed: int, scenario: CircleScenario) -> BatchJob:
+def _job(gains, count: int, seed: int, scenario: CircleScenario, controller: str = "gains") -> BatchJob:
     from study.robustness import metric_spec
 
     factors = factors_from_unit(unit_draws(count, seed), 10.0)
-    per_draw = {plane: np.repeat(np.asarray(K, dtype=float)[:, None], count, axis=1) for plane, K in gains.items()}
-    return BatchJob(scenario, "gains", factors, metric_spec(scenario), gains=per_draw)
+    return BatchJob(scenario, controller, factors, metric_spec(scenario),
+                    gains={plane: np.asarray(K, dtype=float) for plane, K in gains.items()})
 
 
 def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int | None = None,
-                          gains=None, seed: int = 20230277) -> float:
+                          gains=None, seed: int = 20230277, controller: str = "gains") -> float:
     """Median wall time [s] of ``count`` 600 s circle missions (Fig. 9) as one Monte Carlo batch.
 
     Parameters
@@ -47,6 +48,7 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
         Timed runs (one small untimed warm-up precedes them).
     count : int
         Missions per run.
+    controller : {"gains", "anfsmc"}
     processes : int, optional
         Worker processes (default ``min(2, cores)``).
     gains : mapping, optional
@@ -64,11 +66,12 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
         from study.robustness import default_gains
         gains = default_gains()["proposed"]
     scenario = CircleScenario()
-    run_batch_jobs([_job(gains, 4, seed, CircleScenario(duration_s=10.0, transient_s=5.0))], processes=processes)  # warm-up
+    warm_up = CircleScenario(duration_s=10.0, transient_s=5.0)
+    run_batch_jobs([_job(gains, 4, seed, warm_up, controller)], processes=processes)
     times = []
     for _ in range(repeats):
         start = time.perf_counter()
-        result = run_batch_jobs([_job(gains, count, seed, scenario)], processes=processes)[0]
+        result = run_batch_jobs([_job(gains, count, seed, scenario, controller)], processes=processes)[0]
         times.append(time.perf_counter() - start)
         if result["cross_track_rms_after_transient_m"].shape != (count,):
             raise RuntimeError("the benchmark batch returned the wrong number of missions")
