@@ -61,7 +61,7 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from multiprocessing import get_context
 from typing import Callable, Mapping, Sequence
@@ -428,7 +428,8 @@ def _concatenate(results: Sequence[dict]) -> dict[str, np.ndarray]:
     return {key: np.concatenate([r[key] for r in results]) for key in results[0]}
 
 
-def run_batch_jobs(jobs: Sequence[BatchJob], *, chunks: int = 2, processes: int | None = None) -> list[dict]:
+def run_batch_jobs(jobs: Sequence[BatchJob], *, chunks: int = 2, processes: int | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> list[dict]:
     """Run several jobs, each cut into ``chunks`` pieces, over a pool of ``processes``.
 
     Parameters
@@ -441,6 +442,8 @@ def run_batch_jobs(jobs: Sequence[BatchJob], *, chunks: int = 2, processes: int 
     processes : int, optional
         Worker processes (``fork``); default ``min(2, os.cpu_count())``;
         1 runs in this process.
+    progress : callable, optional
+        ``progress(draws_done, draws_total)``, called as each piece finishes.
 
     Returns
     -------
@@ -452,16 +455,27 @@ def run_batch_jobs(jobs: Sequence[BatchJob], *, chunks: int = 2, processes: int 
     order = sorted(range(len(pieces)), key=lambda i: -_cost(pieces[i][1]))
     processes = processes if processes is not None else min(2, os.cpu_count() or 1)
     outputs: list = [None] * len(pieces)
+    total, done = sum(part.batch for _, part in pieces), 0
+
+    def finished(i):
+        nonlocal done
+        done += pieces[i][1].batch
+        if progress is not None:
+            progress(done, total)
+
     if processes <= 1 or len(pieces) == 1:
         for i in order:
             outputs[i] = run_batch_job(pieces[i][1])
+            finished(i)
     else:
         pool = ProcessPoolExecutor(max_workers=processes, mp_context=get_context("fork"),
                                    initializer=init_worker, initargs=(os.getpid(),))
         try:
-            futures = {i: pool.submit(run_batch_job, pieces[i][1]) for i in order}
-            for i, future in futures.items():
+            futures = {pool.submit(run_batch_job, pieces[i][1]): i for i in order}
+            for future in as_completed(futures):
+                i = futures[future]
                 outputs[i] = future.result()
+                finished(i)
         except BaseException:
             # Interrupted (a signal) or a failed piece: stop the workers now rather than let
             # ``shutdown(wait=True)`` wait for the running pieces.

@@ -302,7 +302,7 @@ def robustness_section(config: RunConfig, results: dict) -> dict:
     """Beyond the paper: uncertainty sweep, Monte Carlo, disturbances (issue 7)."""
     from study.robustness import robustness_section as run_robustness
 
-    return run_robustness(gains_used(results), config.out, quick=config.quick, seed=config.seed)
+    return run_robustness(gains_used(results), config.out, quick=config.quick, seed=config.seed, progress=True)
 
 
 def assumptions_section(config: RunConfig, results: dict) -> list:

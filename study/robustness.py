@@ -257,7 +257,8 @@ def controller_summary(mission: str, draws: Mapping[str, np.ndarray], unit: np.n
 def monte_carlo_draws(gains: Mapping[str, Mapping[str, object]], *, n: int = 1000,
                       percents: Sequence[float] = PERCENTS, seed: int = DEFAULT_SEED, quick: bool = False,
                       missions: Sequence[str] = MISSIONS, controllers: Sequence[str] = CONTROLLERS,
-                      processes: int | None = None) -> dict:
+                      processes: int | None = None,
+                      progress: bool = False) -> dict:
     """Per-draw metrics of every (mission, p, controller).
 
     One batch per mission and controller family: the three state-feedback
@@ -294,7 +295,13 @@ def monte_carlo_draws(gains: Mapping[str, Mapping[str, object]], *, n: int = 100
             factors = {name: np.concatenate([f[name] for f in factor_list]) for name in HYDRODYNAMIC_COEFFICIENTS}
             jobs.append(BatchJob(scenario, "anfsmc", factors, spec))
             layout.append((mission, [("anfsmc", p) for p in percents]))
-    outputs = run_batch_jobs(jobs, chunks=CHUNKS, processes=processes)
+    meter = None
+    if progress:
+        from study.progress import Progress
+
+        meter = Progress("Monte Carlo draws", sum(job.batch for job in jobs))
+    outputs = run_batch_jobs(jobs, chunks=CHUNKS, processes=processes,
+                             progress=None if meter is None else lambda done, total: meter.update(done))
     results = {}
     for (mission, combos), output in zip(layout, outputs):
         for index, (controller, p) in enumerate(combos):
@@ -638,7 +645,7 @@ def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None)
 # ---------------------------------------------------------------- section
 def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAULT_SEED, n: int | None = None,
                        percents: Sequence[float] = PERCENTS, processes: int | None = None,
-                       include_samples: bool = False) -> dict:
+                       include_samples: bool = False, progress: bool = False) -> dict:
     """The study's robustness section (issue 7), JSON-ready (every number finite, None where n/a).
 
     Parameters
@@ -659,6 +666,8 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
         Worker processes (default min(2, cores)); the numbers do not depend on it.
     include_samples : bool
         Add the per-draw values (``samples``) for the report's own ECDF/box plots.
+    progress : bool
+        Show the Monte Carlo's progress (:class:`study.progress.Progress`).
 
     Returns
     -------
@@ -676,7 +685,8 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
     sweep = sweep_section(gains, quick=quick, processes=processes)
     timings["sweep"] = time.perf_counter() - start
     t0 = time.perf_counter()
-    draws = monte_carlo_draws(gains, n=n, percents=percents, seed=seed, quick=quick, processes=processes)
+    draws = monte_carlo_draws(gains, n=n, percents=percents, seed=seed, quick=quick, processes=processes,
+                              progress=progress)
     monte_carlo = monte_carlo_section(gains, n=n, percents=percents, seed=seed, quick=quick,
                                       include_samples=include_samples, draws=draws)
     timings["monte_carlo"] = time.perf_counter() - t0

@@ -351,14 +351,20 @@ def run_search(controllers: Sequence[str] = CONTROLLERS, conditions: Sequence[st
     jobs = [(c, p, k, s) for s in seeds for k in conditions for c in controllers for p in ("vertical", "horizontal")]
     # The slowest first (ANFSMC), so the two workers finish together.
     jobs.sort(key=lambda job: job[0] != "anfsmc")
+    import sys
+
+    from study.progress import Progress
+
     frozen = load_frozen(path) if path.exists() else {}
+    meter = Progress("tuning searches", len(jobs), stream=sys.stderr, indent="")
     with get_context("fork").Pool(processes) as pool:
-        for (seed, condition, controller, plane), result in pool.imap_unordered(_job, jobs):
+        for done, ((seed, condition, controller, plane), result) in enumerate(pool.imap_unordered(_job, jobs), 1):
             frozen.setdefault(seed, {}).setdefault(condition, {}).setdefault(controller, {})[plane] = result
             print(json.dumps({"seed": seed, "condition": condition, "controller": controller, "plane": plane,
                               "objective": result["objective"], "evaluations": result["evaluations"],
                               "wall_time_s": result["wall_time_s"]}), flush=True)
             _write(frozen, path)
+            meter.update(done)
     return frozen
 
 

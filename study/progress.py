@@ -1,0 +1,56 @@
+"""Progress of long steps: count, rate and ETA, one line per quarter of the work.
+
+A line is printed when each quarter of the work is done (and at the end), on
+a terminal and in a log alike, so a CI log stays short and a terminal's
+self-overwriting "running ... N s" ticker of ``study.reproduce`` is not
+garbled by a second redrawn line.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import TextIO
+
+__all__ = ["Progress"]
+
+
+class Progress:
+    """Report ``done`` of ``total`` units of ``label`` (e.g. "Monte Carlo draws").
+
+    Parameters
+    ----------
+    label : str
+    total : int
+    stream : text stream (default ``sys.stdout``)
+    indent : str
+        Prefix, aligned with the study's step lines.
+    """
+
+    def __init__(self, label: str, total: int, *, stream: TextIO | None = None, indent: str = "           "):
+        self.label, self.total = label, max(int(total), 1)
+        self.stream = stream or sys.stdout
+        self.indent = indent
+        self.start = time.perf_counter()
+        self._quarter = 0
+
+    def _tty(self) -> bool:
+        return bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def text(self, done: int, now: float | None = None) -> str:
+        """``"label 600/2000 (30 %), 41 /s, ETA 34 s"``."""
+        elapsed = (time.perf_counter() if now is None else now) - self.start
+        rate = done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - done) / rate if rate > 0 else float("nan")
+        eta_text = f"{eta:.0f} s" if eta == eta else "?"
+        return (f"{self.label} {done}/{self.total} ({100 * done / self.total:.0f} %), "
+                f"{rate:.3g} /s, ETA {eta_text}")
+
+    def update(self, done: int) -> None:
+        """Report ``done`` units finished (prints when a new quarter is complete)."""
+        quarter = min(4, 4 * done // self.total)
+        if quarter > self._quarter:
+            self._quarter = quarter
+            self.stream.write(f"\r\x1b[K{self.indent}{self.text(done)}\n" if self._tty() else
+                              f"{self.indent}{self.text(done)}\n")
+            self.stream.flush()

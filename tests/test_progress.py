@@ -1,0 +1,38 @@
+"""study.progress: one line per quarter, with count, rate and ETA computed from the elapsed time."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+
+from aurv_drake.monte_carlo import BatchJob, MetricSpec, factors_from_unit, run_batch_jobs, unit_draws
+from aurv_drake.scenarios import CircleScenario
+from aurv_drake.gains import proposed_gains
+from study.progress import Progress
+
+
+def test_text_states_count_rate_and_eta():
+    meter = Progress("draws", 2000, stream=io.StringIO())
+    # 600 done 15 s after the start: 40 /s, 1400 left -> 35 s.
+    assert meter.text(600, now=meter.start + 15.0) == "draws 600/2000 (30 %), 40 /s, ETA 35 s"
+
+
+def test_one_line_per_quarter():
+    stream = io.StringIO()
+    meter = Progress("draws", 100, stream=stream, indent="")
+    for done in (10, 20, 25, 26, 60, 74, 75, 99, 100):
+        meter.update(done)
+    lines = stream.getvalue().splitlines()
+    assert [line.split(" ")[1] for line in lines] == ["25/100", "60/100", "75/100", "100/100"]
+
+
+def test_batch_jobs_report_every_finished_piece():
+    scenario = CircleScenario(duration_s=10.0, transient_s=5.0)
+    job = BatchJob(scenario, "gains", factors_from_unit(unit_draws(6, 1), 10.0), MetricSpec(10.0, 5.0),
+                   gains=proposed_gains())
+    calls = []
+    results = run_batch_jobs([job, job], chunks=3, processes=1, progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(2, 12), (4, 12), (6, 12), (8, 12), (10, 12), (12, 12)]
+    np.testing.assert_array_equal(results[0]["cross_track_rms_after_transient_m"],
+                                  results[1]["cross_track_rms_after_transient_m"])
