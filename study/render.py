@@ -102,7 +102,7 @@ _COEFFICIENT_TEXT = {"Zwdot": "C<sub>Zẇ</sub>", "Mqdot": "C<sub>Mq̇</sub>", "
 _CONTROLLER_TEXT = {name: style["label"] for name, style in CONTROLLER_STYLES.items()}
 
 
-from study.report_format import ReportError, _esc, _fixed, _num, _signed  # noqa: E402 (re-exported)
+from study.report_format import ReportError, _esc, _fixed, _num, _signed, angle_text  # noqa: E402 (re-exported)
 
 
 def _scale_text(scale: float) -> str:
@@ -1013,7 +1013,7 @@ def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str,
             value = runs[controller].get(metric, "failed run" if runs[controller].get("failed") else "not measured")
             if value is None:
                 value = "never" if "time" in metric else "undefined"
-            cells.append(_num(value) if not isinstance(value, str) else _esc(value))
+            cells.append(_metric_cell(scenario, metric, value))
         rows.append(cells)
     table = _table(["metric"] + [_controller_html(c) for c in controllers], rows, element_id,
                    f"Metrics of our runs, {_esc(_condition_title(report, condition))} (results.json "
@@ -1032,6 +1032,19 @@ def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str,
                         f"{element_id}-vertices", f"The same scenario at each ±{_num(paper.UNCERTAINTY_PERCENT)} % "
                         f"vertex of the plane's polytope ({_esc(condition)} condition).", "metrics")
     return table
+
+
+def _metric_cell(scenario: str, metric: str, value) -> str:
+    """A metric for a table: angles in rad (as in results.json) with degrees in brackets."""
+    if isinstance(value, str):
+        return _esc(value)
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        label = metric_label(scenario, metric)
+        if label.endswith("[rad]"):
+            return angle_text(value)
+        if label.endswith("[rad/s]"):
+            return angle_text(value, rate=True)
+    return _num(value)
 
 
 def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix: str) -> str:
@@ -1552,7 +1565,8 @@ def _write_replay(report: ReportData) -> Path | None:
     try:
         write_replay(main_run["t"], position, attitude, path_xyz, tmp,
                      label="proposed", others=others, title=title,
-                     colours={c: s["color"] for c, s in CONTROLLER_STYLES.items() if s.get("color")})
+                     colours={c: s["color"] for c, s in CONTROLLER_STYLES.items() if s.get("color")},
+                     names=_CONTROLLER_TEXT)
         os.replace(tmp, target)               # atomic: never a partial replay page
     except BaseException:
         tmp.unlink(missing_ok=True)

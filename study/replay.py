@@ -80,7 +80,7 @@ def _resample(t: np.ndarray, values: np.ndarray, times: np.ndarray, angles: bool
 
 def write_replay(t, position, attitude, path_xyz, out_path, *, label: str = "proposed",
                  others: Mapping[str, tuple] | None = None, colours: Mapping[str, str] | None = None,
-                 frames_per_second: float = 10.0,
+                 names: Mapping[str, str] | None = None, frames_per_second: float = 10.0,
                  vehicle_length_m: float = 4.4, vehicle_diameter_m: float = 1.1, vehicle_scale: float = 3.0,
                  title: str = "3D path following replay") -> Path:
     """Record a Meshcat animation of a mission and save it as standalone HTML.
@@ -102,6 +102,8 @@ def write_replay(t, position, attitude, path_xyz, out_path, *, label: str = "pro
     others : mapping, optional
         ``{label: (position, attitude)}`` of further vehicles on the same
         times ``t`` (e.g. ANFSMC), each drawn in its own colour.
+    names : mapping, optional
+        ``{label: name}`` shown in the legend (e.g. the figures' legend labels); default the labels.
     colours : mapping, optional
         ``{label: "#rrggbb"}``: the colour of each vehicle (e.g. the report's
         :data:`study.figures.CONTROLLER_STYLES`, so a controller has one colour
@@ -187,7 +189,8 @@ def write_replay(t, position, attitude, path_xyz, out_path, *, label: str = "pro
         r, g, b, _ = (int(255 * c) for c in rgba[index])
         return f'<span style="display:inline-block;width:18px;height:4px;background:rgb({r},{g},{b})"></span>'
 
-    legend = ", ".join(f"{swatch(i)} {html.escape(tr.label)}" for i, tr in enumerate(tracks))
+    legend = ", ".join(f"{swatch(i)} {html.escape((names or {}).get(tr.label, tr.label))}"
+                       for i, tr in enumerate(tracks))
     caption = (f'<div style="position:fixed;top:8px;left:8px;z-index:10;background:rgba(255,255,255,0.85);'
                f'padding:6px 10px;font:13px sans-serif;border-radius:4px;max-width:45vw">'
                f"<b>{html.escape(title)}</b><br>black line: desired path; traces and hulls: "

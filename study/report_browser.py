@@ -27,7 +27,11 @@ import tempfile
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["CHROMIUM", "chromium", "measure", "screenshots", "main"]
+__all__ = ["CHROMIUM", "chromium", "measure", "screenshots", "results_numbers", "numbers_in", "check", "main"]
+
+#: Smallest text on the page's SVGs [px] and the raster oversampling the report promises.
+MIN_TEXT_PX = 9.0
+MIN_OVERSAMPLING = 2.0
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 _FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
@@ -167,12 +171,81 @@ def screenshots(page: str | Path, out_dir: str | Path, ids: Sequence[str] | None
     return paths
 
 
+_NUMBER = re.compile(r"(?<![\w.])([−-]?\d+(?:\.\d+)?)(?:\s*×\s*10\s*([−-]?\d+))?")
+
+
+def numbers_in(text: str) -> list[tuple[float, float]]:
+    """``(value, half a unit of its last printed digit)`` of every number in ``text`` (``1.5×10−6`` too)."""
+    found = []
+    for mantissa, exponent in _NUMBER.findall(text or ""):
+        mantissa = mantissa.replace("−", "-")
+        decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+        power = int(exponent.replace("−", "-")) if exponent else 0
+        value = float(mantissa) * 10.0 ** power
+        found.append((value, 0.5 * 10.0 ** (power - decimals)))
+    return found
+
+
+def results_numbers(results) -> list[float]:
+    """Every number (not a flag) in a loaded results.json, sorted."""
+    values = []
+
+    def walk(node):
+        if isinstance(node, dict):
+            for v in node.values():
+                walk(v)
+        elif isinstance(node, list):
+            for v in node:
+                walk(v)
+        elif isinstance(node, (int, float)) and not isinstance(node, bool):
+            values.append(float(node))
+    walk(results)
+    return sorted(values)
+
+
+def _present(value: float, tolerance: float, pool: Sequence[float]) -> bool:
+    import bisect
+
+    for candidate in (value, -value):
+        i = bisect.bisect_left(pool, candidate - tolerance * 1.0001)
+        if i < len(pool) and pool[i] <= candidate + tolerance * 1.0001:
+            return True
+    return False
+
+
+def check(found: dict, results) -> list[str]:
+    """What breaks the report's promises at the measured width: a figure without a discussion holding
+    a number of results.json (an integer below 100 does not count: figure numbers, percent levels),
+    a raster image with fewer than :data:`MIN_OVERSAMPLING` pixels per displayed pixel, SVG text below
+    :data:`MIN_TEXT_PX`."""
+    pool = results_numbers(results)
+    problems = []
+    for figure in found["figures"]:
+        name = figure["id"] or "(figure without id)"
+        numbers = [(v, t) for v, t in numbers_in(figure.get("discussion") or "")
+                   if not (float(v).is_integer() and abs(v) < 100)]
+        if not figure.get("discussion"):
+            problems.append(f"{name}: no discussion paragraph")
+        elif not any(_present(v, t, pool) for v, t in numbers):
+            problems.append(f"{name}: no number of results.json in its discussion")
+        for image in figure["images"]:
+            shown = image.get("displayed_width") or 0.0
+            if image["kind"] == "svg":
+                if image.get("min_font_px") is not None and image["min_font_px"] < MIN_TEXT_PX - 1e-6:
+                    problems.append(f"{name}: SVG text of {image['min_font_px']:.2f} px")
+            elif shown and image["natural_width"] < MIN_OVERSAMPLING * shown - 0.5:
+                problems.append(f"{name}: {image['natural_width']} px image shown {shown:.0f} px wide")
+    return problems
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m study.report_browser", description=__doc__.splitlines()[0])
     parser.add_argument("page", type=Path)
     parser.add_argument("--width", type=int, default=1400)
     parser.add_argument("--shots", type=Path, default=None, help="write one screenshot per figure here")
     parser.add_argument("--only", nargs="*", default=None, help="figure ids to shoot (default: all)")
+    parser.add_argument("--check", type=Path, default=None, metavar="RESULTS_JSON",
+                        help="check the page against results.json (exit 1 on a problem)")
     args = parser.parse_args(argv)
     found = measure(args.page, args.width)
     for figure in found["figures"]:
@@ -184,6 +257,12 @@ def main(argv=None) -> int:
     if args.shots:
         for path in screenshots(args.page, args.shots, args.only, args.width, found):
             print(path)
+    if args.check:
+        problems = check(found, json.loads(args.check.read_text()))
+        for problem in problems:
+            print("problem:", problem)
+        print(f"{len(found['figures'])} figures checked, {len(problems)} problem(s)")
+        return 1 if problems else 0
     return 0
 
 

@@ -73,6 +73,9 @@ PANEL_METRICS: dict[tuple[str, str], tuple[str, ...]] = {
     ("fig9", "d"): ("depth_settling_time_s", "max_depth_error_after_transient_m"),
 }
 
+#: Quoted when a run lacks every metric of its panel.
+FALLBACK_METRICS = ("iae_after_transient", "iae", "control_energy")
+
 _NEVER = {"settling_time_s": "never settled", "depth_settling_time_s": "never entered the band for good",
           "periodic_settling_time_s": "never settled"}
 
@@ -177,10 +180,17 @@ def panel_discussion(report, figure: str, letter: str, condition: str) -> str:
     runs = report.get("scenarios", condition, spec.scenario, default={}) or {}
     controllers = [c for c in spec.controllers if c in runs]
     sentences = [PANEL_TEXT.get((figure, letter), "")]
+    quoted = 0
     for metric in PANEL_METRICS.get((figure, letter), ()):
         text = metric_values_text(runs, spec.scenario, metric, controllers, _CONTROLLER_TEXT)
         if text:
             sentences.append(text)
+            quoted += 1
+    for metric in () if quoted else FALLBACK_METRICS:     # the run lacks the panel's own metrics
+        text = metric_values_text(runs, spec.scenario, metric, controllers, _CONTROLLER_TEXT)
+        if text:
+            sentences.append(text)
+            break
     failed = [c for c in controllers if (runs.get(c) or {}).get("failed")]
     if failed and letter == spec.panels[0].letter:
         sentences.append("Not drawn, as its run was aborted: " + "; ".join(

@@ -268,7 +268,7 @@ def _mc_discussion(monte_carlo: Mapping, mission: str) -> str:
         items = []
         for controller, s in stats.items():
             items.append(f"{_cname(controller)} {_pct(s.get('success_fraction'))}"
-                         + (f" ({_pct(s.get('completed_fraction'))} completed)"
+                         + (f" ({num(s.get('n_completed'))} of {num(s.get('n'))} completed)"
                             if s.get("completed_fraction") != s.get("success_fraction") else ""))
         parts.append(f"At ±{num(case.get('p_percent'))} % the draws succeed for " + ", ".join(items) + ".")
     never = [c for c, s in (cases[0].get("controllers") or {}).items() if s.get("n_completed") == 0]
@@ -301,6 +301,13 @@ def _mc_medians(monte_carlo: Mapping, mission: str) -> str:
 def _disturbance_discussion(disturbances: Mapping) -> str:
     cases = disturbances.get("cases") or {}
     parts = []
+    key = "cross_track_rms_after_transient_m"
+    for name in ("none", "combined"):
+        runs = (cases.get(name) or {}).get("controllers") or {}
+        values = [f"{_cname(c)} {num(r[key])} m" for c, r in runs.items() if r.get(key) is not None]
+        if values:
+            parts.append(f"{esc(metric_text(key))[:1].upper()}{esc(metric_text(key))[1:].rsplit(' [', 1)[0]}, "
+                         f"{esc(case_text(name))}: " + ", ".join(values) + ".")
     for name, case in cases.items():
         controllers = case.get("controllers") or {}
         ok = [c for c, r in controllers.items() if r.get("success")]
@@ -451,7 +458,13 @@ def _figures_html(report, section: Mapping) -> str:
         mime = "image/svg+xml" if path.suffix.lower() == ".svg" else "image/png"
         caption = (f'<a class="figlink" href="#{esc(element_id)}"><b>Fig. {number}.</b></a> {esc(title)}. '
                    f"{esc(_labelled(captions.get(key, '')))}" + _discussion_html(_figure_discussion(key, section)))
-        parts.append(_figure(element_id, path.read_bytes(), mime, caption, "wide"))
+        data = path.read_bytes()
+        html = _figure(element_id, data, mime, caption, "wide")
+        if mime == "image/png" and data[:8] == b"\x89PNG\r\n\x1a\n":
+            # Never shown wider than half its pixels: sharp on a 2x screen.
+            half = int.from_bytes(data[16:20], "big") // 2 - 4     # less the border
+            html = html.replace("<img ", f'<img style="max-width:min(100%,{half}px)" ', 1)
+        parts.append(html)
     return "".join(parts)
 
 

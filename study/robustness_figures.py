@@ -196,9 +196,10 @@ def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
                 ax.plot([d[0] for d in done], [d[1] for d in done], "o", color=_style(c)["color"],
                         label=_style(c)["label"], markersize=6)
             for xi, v in zip(x, values):
-                if v is None:  # aborted: a cross at the bottom of the axes
-                    ax.text(xi, 0.03, "×", ha="center", va="bottom", color=_style(c)["color"] or "red",
+                if v is None:  # aborted: a cross at the top of the axes
+                    ax.text(xi, 0.97, "×", ha="center", va="top", color=_style(c)["color"] or "red",
                             fontsize=11, fontweight="bold", transform=ax.get_xaxis_transform())
+        ax.margins(y=0.12)
         ax.set_yscale("log")
         _log_ticks(ax.yaxis)
         for k in range(1, len(cases)):
@@ -208,8 +209,9 @@ def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
         ax.set_xlim(-0.5, len(cases) - 0.5)
         ax.set_ylabel(METRIC_TEXT[metric])
         ax.grid(True, axis="y", linewidth=0.4, alpha=0.6)
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="lower center", ncol=len(controllers))
+    from matplotlib.lines import Line2D
+    handles = [Line2D([], [], marker="o", linestyle="", color=_style(c)["color"], markersize=6) for c in controllers]
+    fig.legend(handles, [_style(c)["label"] for c in controllers], loc="lower center", ncol=len(controllers))
     axes[0, 0].set_title("× (in the controller's colour) = run aborted: left the safety bounds")
     ax = axes[1, 1]
     for c in controllers:

@@ -137,12 +137,12 @@ def synthetic_robustness(rng) -> dict:
 
     def stats(k, completed=50):
         return {"n": 50, "n_completed": completed,
-                "cross_track_rms_after_transient_m": {"median": 1.0 + k, "p95": 2.0 + k} if completed else
+                "cross_track_rms_after_transient_m": {"median": 1.25 + k, "p95": 2.5 + k} if completed else
                 {"median": None, "p95": None},
                 "depth_iae": {"median": 3.0, "p95": 4.0}, "success_fraction": 1.0 - 0.1 * k,
                 "completed_fraction": completed / 50,
                 "failure_drivers": [{"coefficient": "Mq", "correlation": 0.4}] if k else [],
-                "samples": {"cross_track_rms_m": rng.gamma(2.0, 1.0 + k, 50).tolist()}}
+                "samples": {"cross_track_rms_after_transient_m": rng.gamma(2.0, 1.0 + k, 50).tolist()}}
 
     cases = [{"mission": "fig9_circle_3d", "p_percent": p, "duration_s": 600.0,
               "controllers": {c: stats(k, 0 if c == "paper_gain" else 50) for k, c in enumerate(CONTROLLERS)}}
@@ -323,7 +323,8 @@ def test_page_has_every_element(rendered):
                        "metrics-fig5-realistic", "metrics-fig9-realistic", "metrics-fig5-vertices", "fig9-realistic"):
         assert f'id="{element_id}"' in page, element_id
     for element_id in ("claims-table", "audit-table", "assumptions-table", "environment-table", "robustness-mc-0",
-                       "robustness-mc-0-cross_track_rms_m-ecdf", "robustness-mc-0-cross_track_rms_m-box",
+                       "robustness-mc-0-cross_track_rms_after_transient_m-ecdf",
+                       "robustness-mc-0-cross_track_rms_after_transient_m-box",
                        "robustness-sweep", "robustness-disturbances", "robustness-figure-sweep"):
         assert f'id="{element_id}"' in page, element_id
     assert "SYNTHETIC TEST DATA" in page
@@ -428,6 +429,38 @@ def test_chromium_replay_has_no_script_errors(rendered, tmp_path):
               if "GL Driver Message" not in m and "GPU stall" not in m]
     assert errors == []
     assert 'id="meshcat-pane"' in result.stdout
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install -y chromium)")
+def test_browser_figures_are_legible_and_discussed(rendered, inputs):
+    """Issue 14, done-when: at 1,400 px every figure has a discussion paragraph with a number of
+    results.json, no raster image has fewer than 2 pixels per displayed pixel, no SVG text is below
+    9 px (figures in closed <details> are opened first)."""
+    from study.report_browser import check, measure
+    found = measure(rendered, 1400)
+    ids = {f["id"] for f in found["figures"]}
+    assert set(FIGURE_IDS) | {"fig9d", "fig9d-realistic", "robustness-figure-sweep"} <= ids
+    assert all(f["visible"] for f in found["figures"])
+    svg = [i for f in found["figures"] for i in f["images"] if i["kind"] == "svg"]
+    assert len(svg) >= len(FIGURE_IDS) and all(i["text_nodes"] > 0 for i in svg)
+    assert check(found, json.loads(inputs.read_text())) == []
+    # The check does catch what it promises to.
+    broken = json.loads(json.dumps(found))
+    broken["figures"][0]["discussion"] = "a discussion with no number"
+    broken["figures"][1]["images"][0].update(kind="png", natural_width=100, displayed_width=578.0)
+    broken["figures"][2]["images"][0]["min_font_px"] = 7.5
+    problems = check(broken, json.loads(inputs.read_text()))
+    assert len(problems) == 3 and "no number" in problems[0] and "100 px image" in problems[1] and "7.50 px" in problems[2]
+
+
+def test_numbers_of_a_discussion_are_matched_to_results_at_their_precision():
+    from study.report_browser import check, numbers_in
+    assert numbers_in("0.3957 m, 1.358×10−6 m and −0.4978") == [(0.3957, 5e-05), (1.358e-06, 5e-10), (-0.4978, 5e-05)]
+    found = {"figures": [{"id": "x", "discussion": "ends 0.3957 m off, Fig. 9 at 10 %", "images": []},
+                         {"id": "y", "discussion": "ends 0.3958 m off, Fig. 9 at 10 %", "images": []}]}
+    problems = check(found, {"a": [0.39572123, True], "b": {"c": 10}})
+    assert problems == ["y: no number of results.json in its discussion"]
 
 
 def test_timeseries_from_runs_skips_failed_runs():

@@ -1,0 +1,85 @@
+"""The two results of the robustness study that looked like bugs (issue 14), checked on the model.
+
+1. ANFSMC's cross-track error on the circle is the same in every Monte Carlo draw: it is the
+   steady state of its outer loop, y = χ tan(U/(R K_ψ)), in which no plant coefficient enters.
+2. The worst-vertex IAE of the sweep falls as the uncertainty p rises: the gain is re-designed at
+   every p and grows (a stiffer loop); with the gain held fixed the IAE is flat.
+
+The report states both with the numbers of results.json (study.report_robustness); these tests check
+the mechanism on the library and the explanation's arithmetic on the committed results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+RESULTS = Path(__file__).resolve().parent.parent / "report" / "results.json"
+
+
+def _anfsmc_final_cross_track(heading_gain: float, factors=None, duration: float = 400.0) -> float:
+    from aurv_drake.anfsmc import anfsmc_controller_factory
+    from aurv_drake.parameters import InfanteParameters
+    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.simulation import simulate
+
+    scenario = dataclasses.replace(CircleScenario(), heading_gain_per_s=heading_gain, duration_s=duration)
+    parameters = InfanteParameters().scaled(factors) if factors else None
+    run = simulate(scenario, anfsmc_controller_factory(), parameters=parameters)
+    return float(abs(run.series["cross_track_error"][-1]))
+
+
+@pytest.mark.slow
+def test_anfsmc_circle_offset_is_the_outer_loop_steady_state():
+    from aurv_drake.scenarios import CircleScenario
+
+    circle = CircleScenario()
+    speed = 2.0                              # the surge speed of every scenario [m/s]
+    predicted = {k: circle.look_ahead_m * math.tan(speed / circle.radius_m / k) for k in (0.5, 0.25)}
+    nominal = _anfsmc_final_cross_track(0.5)
+    perturbed = _anfsmc_final_cross_track(0.5, {"Nr": 1.1, "Yv": 0.9, "Nds": 1.1, "Yds": 0.9, "Nrdot": 1.1})
+    halved = _anfsmc_final_cross_track(0.25)
+    # The offset is the prediction (within the sway the prediction neglects) ...
+    assert nominal == pytest.approx(predicted[0.5], rel=0.02)
+    assert halved == pytest.approx(predicted[0.25], rel=0.02)
+    # ... doubles when K_psi halves, and does not depend on the plant coefficients.
+    assert halved / nominal == pytest.approx(2.0, rel=0.01)
+    assert perturbed == pytest.approx(nominal, abs=2e-3)
+
+
+def test_sweep_gain_grows_with_the_design_uncertainty():
+    from aurv_drake.linearization import linearize_plane, polytope_vertices
+    from aurv_drake.synthesis import default_weights, design_robust_gain
+
+    for plane in ("vertical", "horizontal"):
+        nominal = linearize_plane(plane)
+        gains = [np.ravel(design_robust_gain(polytope_vertices(plane, p), (nominal.H, nominal.G),
+                                             weights=default_weights(plane)).K) for p in (0.0, 99.0)]
+        assert np.all(np.abs(gains[1]) >= np.abs(gains[0]) - 1e-9), (plane, gains)
+        assert np.linalg.norm(gains[1]) > 1.3 * np.linalg.norm(gains[0]), (plane, gains)
+
+
+@pytest.mark.skipif(not RESULTS.exists(), reason="no committed report/results.json")
+def test_explanations_hold_on_the_committed_results():
+    from study.report_robustness import anfsmc_offset_facts, sweep_facts
+
+    results = json.loads(RESULTS.read_text())
+    facts = anfsmc_offset_facts(results)
+    assert facts is not None and facts["monte_carlo"]
+    for draw in facts["monte_carlo"]:
+        if draw["p"] == 10.0:         # every draw completes at 10 %: the median is every draw's value
+            assert draw["median"] == pytest.approx(facts["predicted_default"], rel=0.02)
+            assert draw["p95"] == pytest.approx(draw["median"], rel=1e-3)
+    assert facts["drake_nominal"] == pytest.approx(facts["predicted_default"], rel=0.02)
+    if facts["scenario"]:
+        assert facts["scenario"]["measured"] == pytest.approx(facts["scenario"]["predicted"], rel=0.03)
+    for plane, f in sweep_facts(results["robustness"]["sweep"]).items():
+        first, last = f["iae_at_p"]
+        fixed_first, fixed_last = f["iae_at_10"]
+        assert last < 0.95 * first, plane                              # falls with the re-designed gain
+        assert abs(fixed_last - fixed_first) < 0.01 * fixed_first, plane   # flat with the gain held fixed
