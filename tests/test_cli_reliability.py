@@ -380,7 +380,11 @@ def test_kills_around_the_swap_leave_the_old_or_the_new_set(tmp_path, signum):
         now = _snapshot(out)
         if now == before:
             outcomes.add("old")
-            if signum == signal.SIGTERM and process.returncode != 0:
+            if signum == signal.SIGTERM and process.returncode == -signal.SIGTERM:
+                # Killed before the interpreter reached the study's first line (a loaded machine makes
+                # start-up slow): the default action, nothing written and nothing to say.
+                assert stderr == "", stderr
+            elif signum == signal.SIGTERM and process.returncode != 0:
                 assert process.returncode == 143 and len(stderr.strip().splitlines()) == 1, stderr
         else:
             results = json.loads(now["results.json"])
