@@ -397,7 +397,7 @@ def _style(controller: str) -> dict:
 FONT_SIZES = {"font.size": 9.0, "axes.titlesize": 9.5, "axes.labelsize": 9.0, "xtick.labelsize": 8.5,
               "ytick.labelsize": 8.5, "legend.fontsize": 8.0}
 #: Size of a half-width panel [in] (shown ~570 px wide on the 1,400 px page).
-PANEL_SIZE = (6.0, 3.4)
+PANEL_SIZE = (6.0, 3.9)
 #: Draw order of the controllers: the chattering ANFSMC first (underneath), ours last (on top).
 _DRAW_ORDER = ("anfsmc", "lqr", "paper_gain", "proposed_corrected", "proposed")
 
@@ -571,7 +571,7 @@ def panel_figure(series: Mapping, figure: str, letter: str, *, size=PANEL_SIZE, 
         raise KeyError(f"no controller of {spec.controllers} in the {spec.scenario!r} series")
     with plt.rc_context(FONT_SIZES):
         if panel.kind == "xyz":
-            fig = plt.figure(figsize=(size[0], size[1] * 1.45), dpi=dpi)
+            fig = plt.figure(figsize=(size[0], size[1] * 1.3), dpi=dpi)
             axes = fig.add_subplot(projection="3d")
         else:
             fig, axes = plt.subplots(figsize=size, dpi=dpi)
@@ -586,17 +586,22 @@ def panel_figure(series: Mapping, figure: str, letter: str, *, size=PANEL_SIZE, 
         axes.grid(True, linewidth=0.4, alpha=0.6)
         if panel.kind == "time":
             axes.ticklabel_format(axis="y", useOffset=False)
-        _legend(axes)
+        _legend(axes, outside=panel.kind != "xyz")
         fig.tight_layout()
     return fig
 
 
-def _legend(axes) -> None:
-    """The legend in the order of the figures everywhere: desired, then the controllers in table order."""
+def _legend(axes, outside: bool = False) -> None:
+    """The legend in the order of the figures everywhere: desired, then the controllers in table order;
+    ``outside``: under the axes, where it hides no curve."""
     handles, labels = axes.get_legend_handles_labels()
     order = [_REFERENCE_STYLE["label"]] + [s["label"] for s in CONTROLLER_STYLES.values()] + ["start", "end"]
     pairs = sorted(zip(handles, labels), key=lambda p: order.index(p[1]) if p[1] in order else len(order))
-    axes.legend([h for h, _ in pairs], [l for _, l in pairs], loc="best", framealpha=0.85)
+    if outside:
+        axes.legend([h for h, _ in pairs], [l for _, l in pairs], loc="upper center", bbox_to_anchor=(0.5, -0.2),
+                    ncol=3, frameon=False, columnspacing=1.2, handlelength=2.2)
+    else:
+        axes.legend([h for h, _ in pairs], [l for _, l in pairs], loc="best", framealpha=0.85)
 
 
 def figure_panels(series: Mapping, figure: str, **kwargs) -> list[tuple[str, str, object]]:
@@ -640,9 +645,15 @@ def _sample_groups(samples: Mapping[str, Sequence[float]]) -> list[tuple[str, np
 
 def _log_axis(axis) -> None:
     """A log axis with readable ticks: plain numbers at 1-2-5 steps, no crowded minor labels."""
+    import math
+
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0), numticks=12))
+    low, high = axis.get_view_interval()
+    decades = math.log10(high / low) if low > 0 and high > low else 1.0
+    # 1-2-5 steps over a narrow range; only powers of ten (every second one beyond six decades) otherwise.
+    subs = (1.0, 2.0, 5.0) if decades <= 2.5 else (1.0,)
+    axis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=7 if decades > 6 else 12))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
 

@@ -162,11 +162,11 @@ def screenshots(page: str | Path, out_dir: str | Path, ids: Sequence[str] | None
             box = int(round(figure["width"]))
             mini = Path(scratch) / f"{figure['id']}.html"
             mini.write_text(f'<!DOCTYPE html><html><head><meta charset="utf-8"><style>{css}</style></head>'
-                            f'<body style="max-width:none;margin:0;padding:8px"><div style="width:{box}px">'
+                            f'<body style="max-width:none;margin:0;padding:8px!important"><div style="width:{box}px">'
                             f"{match.group(0)}</div></body></html>", encoding="utf-8")
             path = out_dir / f"{figure['id']}.png"
             chromium(mini.as_uri(), f"--screenshot={path}", "--hide-scrollbars", "--virtual-time-budget=5000",
-                     window=(box + 16, int(figure["height"]) + 24))
+                     window=(box + 60, int(figure["height"]) + 160))
             paths.append(path)
     return paths
 

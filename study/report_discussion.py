@@ -91,6 +91,8 @@ def _value_text(scenario: str, metric: str, value) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     label = _label(scenario, metric)
+    if abs(float(value)) < 1e-9 and label.endswith(("[rad]", "[rad/s]", "[m]")):
+        return num(value) + " (zero to rounding)"
     if label.endswith("[rad]"):
         return angle_text(value)
     if label.endswith("[rad/s]"):
@@ -118,6 +120,8 @@ def metric_values_text(runs: Mapping, scenario: str, metric: str, controllers: S
         text = _value_text(scenario, metric, metrics[metric])
         angle = text.endswith(")") and ("rad" in text)
         suffix = "" if angle or metrics[metric] is None or unit in ("", "count") else f" {esc(unit)}"
+        if text.endswith("(zero to rounding)"):
+            text, suffix = text.replace(" (zero to rounding)", f" {esc(unit)} (zero to rounding)"), ""
         items.append(f"{esc(names.get(controller, controller))} {text}{suffix}")
     return f"{esc(label[:1].upper() + label[1:])}: " + ", ".join(items) + "." if items else ""
 
@@ -125,6 +129,7 @@ def metric_values_text(runs: Mapping, scenario: str, metric: str, controllers: S
 def claims_text(claims: Sequence[Mapping], panel_key: str, condition: str, primary: str = "paper") -> str:
     """The paper's statement(s) about ``panel_key`` (e.g. ``"6a"``) and our verdicts."""
     parts = []
+    several = sum(1 for c in claims if str(c.get("figure", "")) == panel_key) > 1
     for claim in claims:
         if str(claim.get("figure", "")) != panel_key:
             continue
@@ -139,7 +144,8 @@ def claims_text(claims: Sequence[Mapping], panel_key: str, condition: str, prima
         if sensitivity.get("points") and sensitivity.get("fraction_reproduced") is not None:
             grid = (f", {num(round(sensitivity['fraction_reproduced'] * sensitivity['points']))} of "
                     f"{num(sensitivity['points'])} grid points")
-        parts.append(f"Paper: <q>{esc(quote)}</q> Tested as “{esc(claim.get('statement', ''))}”: "
+        tested = "" if several else f" Tested as “{esc(claim.get('statement', ''))}”:"
+        parts.append(f"Paper: <q>{esc(quote)}</q>{tested} "
                      f"<b>{esc(verdict)}</b> here (over the sensitivity grid: {esc(headline)}"
                      f"{grid if ' of ' not in headline else ''}; "
                      f'<a href="#claim-{esc(claim.get("id", ""))}">ledger</a>).')

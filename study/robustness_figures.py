@@ -46,9 +46,15 @@ REDESIGNED_COLOUR = "#444444"
 
 def _log_ticks(axis) -> None:
     """Readable log ticks: plain numbers at 1-2-5 steps, no crowded minor labels."""
+    import math
+
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-    axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0), numticks=12))
+    low, high = axis.get_view_interval()
+    decades = math.log10(high / low) if low > 0 and high > low else 1.0
+    # 1-2-5 steps over a narrow range; only powers of ten (every second one beyond six decades) otherwise.
+    subs = (1.0, 2.0, 5.0) if decades <= 2.5 else (1.0,)
+    axis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=7 if decades > 6 else 12))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
 

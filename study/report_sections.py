@@ -1,0 +1,439 @@
+"""Report sections that are text and tables: header and contents, findings, study conditions, tuning,
+controllers as run, the printed gain on the circle, the claims ledger, the sensitivity grid, the
+assumptions and the environment."""
+
+from __future__ import annotations
+
+import re
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from aurv_drake import paper
+from study.claims import metric_label
+from study.report_format import ReportError, _esc, _fixed, _num, _signed, angle_text  # noqa: F401
+from study.report_base import (  # noqa: F401
+    PRIMARY_CONDITION,
+    REPLAY_FILE,
+    ReportData,
+    _condition_title,
+    _conditions,
+    _controller_html,
+    _flatten,
+    _list,
+    _missing,
+    _ordered,
+    _section,
+    _table,
+    _value_html,
+    compare_arrays,
+)
+
+
+# ----------------------------------------------------------------------
+# Sections
+def _source_citation() -> str:
+    text = paper.__doc__ or ""
+    match = re.search(r"Source:(.*?)(?:\n\s*\n|$)", text, re.S)
+    return " ".join(match.group(1).split()) if match else ""
+
+
+def header_html(report: ReportData) -> str:
+    """Title, source, provenance, run summary, verdict counts and contents."""
+    parts = ['<header id="top">',
+             "<h1>Reproduction report: robust 3D path following of the INFANTE AURV in Drake</h1>",
+             f'<p class="source">Paper: {_esc(_source_citation())}</p>']
+    if report.synthetic:
+        parts.append('<p class="banner">SYNTHETIC TEST DATA: this page was rendered from a made-up '
+                     "fixture, not from a run of the study. Its numbers and curves mean nothing.</p>")
+    if report.problems:
+        parts.append('<div class="missing"><b>Incomplete report</b> (rendered in non-strict mode):<ul>'
+                     + "".join(f"<li>{_esc(p)}</li>" for p in report.problems) + "</ul></div>")
+    environment = report.get("environment", default={}) or {}
+    facts = []
+    if "run_seconds" in environment:
+        facts.append(f"study run time {_num(environment['run_seconds'])} s")
+    if environment.get("quick"):
+        facts.append("<b>quick mode</b> (short horizons, small samples)")
+    if "seed" in environment:
+        facts.append(f"seed {_num(environment['seed'])}")
+    claims = report.get("claims", default=[]) or []
+    if claims:
+        headlines: dict[str, int] = {}
+        for claim in claims:
+            headline = claim.get("headline") or claim.get("verdict", "")
+            headlines[headline] = headlines.get(headline, 0) + 1
+        facts.append(f"{len(claims)} claims, headline verdicts: "
+                     + ", ".join(f"{n} {_esc(h)}" for h, n in sorted(headlines.items(), key=lambda i: -i[1])))
+    if facts:
+        parts.append("<p>" + "; ".join(facts) + ".</p>")
+    if (report.out_dir / REPLAY_FILE).exists():
+        parts.append(f'<p>Interactive 3D replay of Fig. 9a: <a href="{REPLAY_FILE}">{REPLAY_FILE}</a> '
+                     "(standalone Meshcat page beside this report).</p>")
+    contents = [("findings", "Findings"), ("conditions", "Study conditions"), ("tuning", "Tuning"),
+                ("fig3", "Fig. 3 controller configuration"), ("linearization", "Linearization, Tables 2-3"),
+                ("synthesis", "Gains P, Q, R, K"), ("audit", "Audit of the paper's gains"),
+                ("controllers", "Controllers as run"), ("fig5", "Fig. 5"), ("fig6", "Fig. 6"),
+                ("fig7", "Fig. 7"), ("fig8", "Fig. 8, Table 4"), ("fig9", "Fig. 9"),
+                ("paper-gain-window", "Printed gain on the circle"), ("claims", "Claims ledger"),
+                ("sensitivity", "Sensitivity grid"), ("robustness", "Robustness"),
+                ("assumptions", "Assumptions"), ("environment", "Environment")]
+    links = " · ".join(f'<a href="#{i}">{_esc(t)}</a>' for i, t in contents)
+    parts.append(f'<nav id="contents"><b>Contents</b>: {links}</nav>')
+    # The same contents, fixed at the top of the window while reading (no script: CSS position: fixed).
+    parts.append(f'<nav class="toc" aria-label="contents (fixed)"><a href="#top">↑ top</a> · {links}</nav>'
+                 "</header>")
+    return "".join(parts)
+
+
+def findings_html(report: ReportData) -> str:
+    """The findings summary (:func:`study.findings.findings`), every number read from results.json."""
+    from study.findings import findings
+
+    paragraphs = findings(report.results)
+    if not paragraphs:
+        return _section("findings", "Findings", _missing(report, "the claims and scenarios the findings summarize"))
+    items = "".join(f'<li id="finding-{_esc(p["topic"]).replace(" ", "-")}"><b>{_esc(p["topic"][:1].upper() + p["topic"][1:])}.</b> '
+                    f'{_esc(p["text"])}</li>' for p in paragraphs)
+    note = ('<p class="caption-note">Generated from results.json by <code>study.findings</code>: every number '
+            "below is read from this run (nothing is typed in); the sections that follow give the details.</p>")
+    return _section("findings", "Findings", note + f'<ul class="findings">{items}</ul>')
+
+
+def _fins_cell(value, unit: str, none_text: str) -> str:
+    return none_text if value is None else f"{_num(value)} {unit}"
+
+
+def conditions_html(report: ReportData) -> str:
+    """The study conditions (results.json "conditions") and their actuator models."""
+    conditions = report.get("conditions")
+    if not conditions:
+        return _section("conditions", "Study conditions", _missing(report, "conditions"))
+    rows = []
+    for name in _conditions(report.results):
+        entry = conditions.get(name, {})
+        fins = entry.get("fins", {}) or {}
+        series = "timeseries.npz" if name == PRIMARY_CONDITION else f"timeseries_{name}.npz"
+        rows.append([f"<b>{_esc(name)}</b>", _esc(entry.get("description", "")), _esc(entry.get("fins_text", "")),
+                     _fins_cell(fins.get("max_angle_rad"), "rad", "no saturation"),
+                     _fins_cell(fins.get("time_constant_s"), "s", "no servo (ideal: fin = saturated command)"),
+                     _fins_cell(fins.get("max_rate_rad_s"), "rad/s", "no rate limit"), _esc(series)])
+    body = ('<p>Every scenario of Figs. 5-9 runs under each condition, for every controller; the paper states no '
+            "servo, rate limit or saturation, so the condition is a choice the paper leaves open. The figures show "
+            f"the {_esc(PRIMARY_CONDITION)} condition; the others are under each figure.</p>"
+            + _table(["condition", "description", "fins", "saturation |δ|", "servo time constant", "rate limit |δ̇|",
+                      "time series"], rows, "conditions-table",
+                     f"Study conditions ({len(rows)}), from results.json conditions."))
+    return _section("conditions", "Study conditions", body)
+
+
+#: Outer-loop gains by their symbol in the paper (every other parameter is spelled out).
+_PARAMETER_TEXT = {"heading_gain_per_s": "K<sub>ψ</sub> [1/s]", "depth_gain_per_m": "K<sub>p</sub> [1/m]",
+                   "approach_angle_rad": "θ<sub>G</sub> [rad]"}
+
+
+def _parameter_name(key: str) -> str:
+    return _PARAMETER_TEXT.get(key) or _esc(key.replace("_", " "))
+
+
+def _parameters_html(parameters: Mapping | None) -> str:
+    if not parameters:
+        return "no parameter"
+    return '<div class="left">' + "<br>".join(f"{_parameter_name(k)} = {_num(v)}"
+                                              for k, v in parameters.items()) + "</div>"
+
+
+def _value_key_text(key: str) -> str:
+    """A check's value name with metric keys replaced by their labels (``settling_time_s`` -> "settling time")."""
+    def replace(match):
+        token = match.group(0)
+        text = metric_label("", token)
+        return token.replace("_", " ") if text == token.replace("_", " ") else text.rsplit(" [", 1)[0]
+    return re.sub(r"\b[a-z]+(?:_[a-z0-9]+)+\b", replace, str(key))
+
+
+def tuning_html(report: ReportData) -> str:
+    """Equal-budget tuning (results.json "tuning"): budget, and per condition and controller the
+    evaluations, objective per plane (start and tuned) and tuned parameters."""
+    tuning = report.get("tuning")
+    if not tuning:
+        return _section("tuning", "Tuning", _missing(report, "tuning"))
+    parts = []
+    budget = tuning.get("_budget") or {}
+    if budget:
+        rows = [[_esc(k.replace("_", " ")), _value_html(v)] for k, v in budget.items()]
+        parts.append(_table(["entry", "value"], rows, "tuning-budget",
+                            "The tuning budget, the same for every controller (results.json tuning._budget).",
+                            "generic"))
+    for condition in _conditions(report.results):
+        by_controller = tuning.get(condition) or {}
+        if not by_controller:
+            parts.append(_missing(report, f"tuning.{condition}"))
+            continue
+        planes = sorted({p for e in by_controller.values() for p in (e.get("parameters") or {})},
+                        key=lambda p: (p != "vertical", p))
+        rows = []
+        for controller in _ordered(by_controller):
+            entry = by_controller[controller]
+            per_plane = entry.get("evaluations_per_plane") or {}
+            row = [_controller_html(controller),
+                   _num(entry.get("evaluations")) + (" (" + ", ".join(f"{_esc(p)} {_num(n)}" for p, n in
+                                                                      per_plane.items()) + ")" if per_plane else "")]
+            for plane in planes:
+                start = (entry.get("start_objective_per_plane") or {}).get(plane)
+                tuned = (entry.get("objective_per_plane") or {}).get(plane)
+                row.append(f"{_num(start)} → {_num(tuned)}")
+            row.append(_num(entry.get("objective")))
+            row += [_parameters_html((entry.get("parameters") or {}).get(plane)) for plane in planes]
+            row.append(_num(entry.get("seed")))
+            rows.append(row)
+        evaluations = {e.get("evaluations") for e in by_controller.values()}
+        equal = (f"every controller used {_num(next(iter(evaluations)))} evaluations" if len(evaluations) == 1
+                 else '<span class="beyond">the controllers used different numbers of evaluations</span>')
+        header = (["controller", "evaluations"] + [f"objective, {_esc(p)} (start → tuned)" for p in planes]
+                  + ["objective (sum)"] + [f"tuned parameters, {_esc(p)}" for p in planes] + ["seed"])
+        parts.append(f"<h3>{_esc(_condition_title(report, condition)).capitalize()}</h3>")
+        parts.append(_table(header, rows, f"tuning-{condition}",
+                            f"Tuning under the {_esc(condition)} condition: {equal}; objective smaller is better "
+                            "(start: the untuned design).", "metrics"))
+    return _section("tuning", "Tuning (equal budget for every controller)", "".join(parts))
+
+
+def _gain_html(values) -> str:
+    return "none" if values is None else _list(values)
+
+
+def controllers_html(report: ReportData) -> str:
+    """What each controller ran with in the scenarios (results.json "controllers")."""
+    controllers = report.get("controllers")
+    if not controllers:
+        return _section("controllers", "Controllers as run in the scenarios", _missing(report, "controllers"))
+    rows = []
+    notes = []
+    for condition in _conditions(report.results):
+        for controller in _ordered(controllers.get(condition) or {}):
+            entry = controllers[condition][controller]
+            gains = entry.get("gains") or {}
+            outer = entry.get("outer_gains") or {}
+            rows.append([_esc(condition), _controller_html(controller),
+                         _gain_html(gains.get("vertical")) if entry.get("gains") is not None else
+                         "its own law (no state-feedback K)",
+                         _gain_html(gains.get("horizontal")) if entry.get("gains") is not None else "",
+                         "<br>".join(f"<code>{_esc(k)}</code> = {_num(v)}" for k, v in outer.items()) or "none",
+                         _num(bool(entry.get("corrected_laws")))])
+            if controller == "proposed" and entry.get("gains"):
+                deltas = []
+                for plane in ("vertical", "horizontal"):
+                    design = report.get("synthesis", plane, "drake", "K")
+                    if design is not None and gains.get(plane) is not None:
+                        difference = compare_arrays(np.ravel(design), np.ravel(gains[plane]), 0.0)
+                        deltas.append(f"{plane} {_num(difference.max_abs_difference)}")
+                if deltas:
+                    notes.append(f"{_esc(condition)}: max |K<sub>run</sub> − K<sub>synthesis</sub>| = "
+                                 + ", ".join(deltas))
+    body = ("<p>The proposed controller's gains in the scenarios come from the LMI synthesis with the <i>tuned</i> "
+            "Q weights (see Tuning), so they differ from the default-weight design shown in the synthesis tables "
+            "above" + (" (" + "; ".join(notes) + ")" if notes else "") + ". The printed K is the paper's, "
+            "only its outer gains are tuned.</p>"
+            + _table(["condition", "controller", "K, vertical (w, q, θ)", "K, horizontal (v, r)", "outer gains",
+                      "corrected laws"], rows, "controllers-table",
+                     "Gains each controller ran with (results.json controllers).", "metrics left"))
+    return _section("controllers", "Controllers as run in the scenarios", body)
+
+
+def paper_gain_window_html(report: ReportData) -> str:
+    """The printed gain on the Fig. 9 circle over a range of yaw gains K_ψ, per condition."""
+    window = report.get("paper_gain_window")
+    if not window:
+        return _section("paper-gain-window", "The printed gain on the Fig. 9 circle", _missing(report,
+                                                                                           "paper_gain_window"))
+    rows = []
+    for row in window.get("rows", []):
+        if row.get("failed"):
+            outcome = f'<div class="left"><span class="beyond">failed: {_esc(row.get("error", ""))}</span></div>'
+            values = ["", "", ""]
+        else:
+            outcome = "completed"
+            values = [_num(row.get("final_cross_track_error_m")), _num(row.get("max_cross_track_after_transient_m")),
+                      _num(row.get("max_abs_rudder_rad"))]
+        rows.append([_esc(row.get("condition", "")), _num(row.get("heading_gain_per_s")), outcome] + values)
+    saturations = {name: (entry.get("fins") or {}).get("max_angle_rad")
+                   for name, entry in (report.get("conditions", default={}) or {}).items()}
+    shared = (f" Every condition has the same fin saturation, ±{_num(next(iter(saturations.values())))} rad, so a "
+              "difference between the conditions comes from the servo, not from the rudder's travel."
+              if len(set(saturations.values())) == 1 and None not in saturations.values() else "")
+    body = ("<p>The paper's printed K in both planes, with the yaw gain K<sub>ψ</sub> varied, under each "
+            f"condition.{shared}</p>"
+            + _table(["condition", "K<sub>ψ</sub> [1/s]", "run", "final cross-track [m]",
+                      "max cross-track after the transient [m]", "max |δr| [rad]"], rows, "paper-gain-window-table",
+                     "Printed gain on the Fig. 9 circle (results.json paper_gain_window"
+                     + (f"; {_esc(window['note'])}" if window.get("note") else "") + ").", "metrics"))
+    return _section("paper-gain-window", "The printed gain on the Fig. 9 circle", body)
+
+
+def _measured_html(measured: Mapping) -> str:
+    items = []
+    for label, value in measured.items():
+        text = _esc(value) if isinstance(value, str) else ("absent" if value is None else _num(value))
+        items.append(f"<li>{_esc(label)}: {text}</li>")
+    return "<ul class='measured'>" + "".join(items) + "</ul>"
+
+
+_VERDICT_CSS = {"reproduced": "ok", "partly reproduced": "partly", "not reproduced": "no"}
+
+
+def _verdict_html(verdict: str) -> str:
+    css = _VERDICT_CSS.get(verdict, "none")
+    if verdict.startswith("reproduced (depends"):
+        css = "partly"
+    elif verdict == "reproduced (robust)":
+        css = "ok"
+    elif verdict == "not reproduced (robust)":
+        css = "no"
+    return f'<span class="verdict {css}">{_esc(verdict)}</span>'
+
+
+def _grid_count(entry: Mapping) -> str:
+    """"k of N grid points" from a sensitivity entry (fraction reproduced, points)."""
+    points = entry.get("points")
+    fraction = entry.get("fraction_reproduced")
+    if points is None or fraction is None:
+        return "grid: absent"
+    return f"{int(round(fraction * points))} of {_num(points)} grid points reproduced"
+
+
+_OUTCOME_CSS = {"pass": "ok", "fail": "no", "tie": "partly"}
+
+
+def _checks_html(checks: Sequence[Mapping]) -> str:
+    items = []
+    for check in checks:
+        outcome = check.get("outcome", "")
+        values = "; ".join(f"{_esc(_value_key_text(k))} = {_esc(v) if isinstance(v, str) else _num(v)}"
+                           for k, v in (check.get("values") or {}).items())
+        items.append(f'<li><span class="verdict {_OUTCOME_CSS.get(outcome, "none")}">{_esc(outcome)}</span> '
+                     f'{_esc(check.get("check", ""))}<br><small>{values}</small></li>')
+    return "<ul class='measured'>" + "".join(items) + "</ul>"
+
+
+def claims_html(report: ReportData) -> str:
+    """The claims ledger (results.json "claims", computed by :mod:`study.claims` and
+    :mod:`study.sensitivity`): per claim the headline verdict over the sensitivity grid, the
+    fraction of the grid reproduced, the flipping choices, every subject's base verdict under
+    each condition, and the checks with their values and tie tolerances."""
+    claims = report.get("claims")
+    if not claims:
+        return _missing(report, "claims")
+    conditions = report.conditions
+    subjects = list(report.get("sensitivity", "subjects", default=[]) or []) or \
+        list((claims[0].get("verdicts") or {}).keys())
+    primary = subjects[0] if subjects else "proposed"
+    rows = []
+    for claim in claims:
+        headline = claim.get("headline") or claim.get("verdict", "")
+        sensitivity = claim.get("sensitivity") or {}
+        flips = (sensitivity.get(primary) or {}).get("flips") or []
+        flipping = claim.get("flipping_choices") or []
+        head = [_verdict_html(headline),
+                f"<small>{_controller_html(primary)}: "
+                f"{_grid_count(sensitivity.get(primary) or {'points': None})}</small>"]
+        head.append("<small>flipped by: " + (_esc(", ".join(flipping)) if flipping else "no choice of the grid")
+                    + "</small>")
+        if flips:
+            head.append("<small>" + "; ".join(f"{_esc(f.get('point', ''))}: {_esc(f.get('verdict', ''))} "
+                                              f"(base {_esc(f.get('base_verdict', ''))})" for f in flips)
+                        + "</small>")
+        per_subject = []
+        for subject in subjects:
+            cells = [_controller_html(subject, short=True)]
+            for condition in conditions:
+                verdict = (((claim.get("conditions") or {}).get(condition) or {}).get("verdicts") or {}).get(subject)
+                cells.append(_verdict_html(verdict) if verdict else "absent")
+            entry = sensitivity.get(subject) or {}
+            cells.append((_verdict_html(entry["headline"]) + f"<br><small>{_grid_count(entry)}</small>"
+                          + (f"; flipped by {_esc(', '.join(entry.get('flipping_choices') or []))}"
+                             if entry.get("flipping_choices") else "")) if entry.get("headline") else "absent")
+            per_subject.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+        subject_table = ('<table class="inner"><thead><tr><th>subject</th>'
+                         + "".join(f"<th>{_esc(c)}</th>" for c in conditions)
+                         + "<th>sensitivity grid</th></tr></thead><tbody>" + "".join(per_subject) + "</tbody></table>")
+        by_condition = claim.get("conditions") or {PRIMARY_CONDITION: claim}
+        checks = [_checks_html(by_condition.get(PRIMARY_CONDITION, claim).get("checks", []))]
+        for condition in conditions:
+            if condition != PRIMARY_CONDITION and condition in by_condition:
+                checks.append(f"<details><summary>checks under the {_esc(condition)} condition</summary>"
+                              + _checks_html(by_condition[condition].get("checks", [])) + "</details>")
+        rows.append([f'<span id="claim-{_esc(claim.get("id", ""))}">{_esc(claim.get("figure", ""))}</span>',
+                     f"<q>{_esc(claim.get('paper', ''))}</q><br><i>Read as:</i> {_esc(claim.get('statement', ''))}",
+                     "<br>".join(head), subject_table, "".join(checks)])
+    n_points = len(report.get("sensitivity", "grid", default=[]) or [])
+    return _table(["Fig.", "claim (paper) and our reading", "headline verdict (sensitivity grid)",
+                   "base verdict per subject and condition; headline per subject", f"checks ({_esc(PRIMARY_CONDITION)} condition)"], rows,
+                  "claims-table",
+                  f"Claims ledger ({len(claims)} claims): every qualitative claim of Section 5 and the conclusion, "
+                  "the checks that test it and their values. The headline verdict is that of "
+                  f"{_controller_html(primary)} over the {n_points} points of the sensitivity grid: "
+                  "“reproduced (robust)” if reproduced at every point, “not reproduced (robust)” at none, "
+                  "otherwise “reproduced (depends on …)”, naming the choices that change the verdict. Base "
+                  "verdicts (study.claims): all checks pass → reproduced, none → not reproduced, otherwise "
+                  "partly; ties use the absolute and relative tolerances printed in each check.", "claims")
+
+
+def sensitivity_html(report: ReportData) -> str:
+    """The sensitivity grid (results.json "sensitivity"): its points and, per point and subject,
+    how many claims are reproduced there."""
+    section = report.get("sensitivity")
+    if not section or not section.get("grid"):
+        return _section("sensitivity", "Sensitivity grid", _missing(report, "sensitivity.grid"))
+    grid = section["grid"]
+    subjects = list(section.get("subjects") or [])
+    per_claim = section.get("claims") or {}
+    rows = []
+    for index, point in enumerate(grid):
+        counts = []
+        for subject in subjects:
+            verdicts = [(entry.get(subject) or {}).get("verdicts") or [] for entry in per_claim.values()]
+            reproduced = sum(1 for v in verdicts if index < len(v) and v[index] == "reproduced")
+            counts.append(f"{reproduced} of {len(verdicts)}")
+        rows.append([_num(index + 1), _esc(point.get("label", "")), _esc(point.get("condition", "")),
+                     _esc(point.get("axis", "")), _esc(point.get("value", "")) or "—", _esc(point.get("actuator", "")),
+                     _num(point.get("saturation_rad")), _num(point.get("gain_scale")), _num(point.get("seed"))]
+                    + counts)
+    header = (["#", "point", "condition", "axis varied", "value", "actuator", "saturation [rad]",
+               "outer-gain scale", "tuning seed"] + [f"claims reproduced, {_controller_html(s)}" for s in subjects])
+    body = ("<p>The choices the paper leaves open, varied one at a time around each condition's base point; every "
+            "claim's verdict is recomputed at every point (the ledger's headline verdicts and flipping choices "
+            "come from this grid).</p>"
+            + _table(header, rows, "sensitivity-grid", f"Sensitivity grid ({len(grid)} points; results.json "
+                     "sensitivity.grid).", "metrics"))
+    return _section("sensitivity", "Sensitivity grid", body)
+
+
+def assumptions_html(report: ReportData) -> str:
+    """The assumptions table (results.json "assumptions": item, paper, ours, reason)."""
+    assumptions = report.get("assumptions")
+    if not assumptions:
+        return _missing(report, "assumptions")
+    rows = [[_esc(a.get("item", "")), _esc(a.get("paper", "")), _esc(a.get("ours", "")), _esc(a.get("reason", ""))]
+            for a in assumptions]
+    return _table(["item", "paper", "ours", "reason"], rows, "assumptions-table",
+                  f"Assumptions and corrections ({len(rows)} entries): where the paper is silent, ambiguous or "
+                  "wrong, what we do instead and why.", "assumptions")
+
+
+def environment_html(report: ReportData, render_seconds: float | None = None) -> str:
+    """Package versions, solver, machine and run time (results.json "environment")."""
+    environment = report.get("environment")
+    if environment is None:
+        return _missing(report, "environment")
+    rows = []
+    for key, value in _flatten(environment):
+        rows.append([_esc(key.replace("_", " ").replace(".", " › ")), _value_html(value)])
+    solvers = sorted({str(report.get("synthesis", plane, stack, "solver"))
+                      for plane in ("vertical", "horizontal") for stack in ("drake", "cvxpy")
+                      if report.get("synthesis", plane, stack, "solver")})
+    if solvers:
+        rows.append(["SDP solvers (synthesis)", _esc(", ".join(solvers))])
+    if render_seconds is not None:
+        rows.append(["report render time [s]", _num(render_seconds)])
+    return _table(["entry", "value"], rows, "environment-table", "Environment of the study run.", "generic")
