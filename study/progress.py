@@ -1,9 +1,9 @@
-"""Progress of long steps: count, rate and ETA, one line per quarter of the work.
+"""Progress of long steps on a terminal: count, rate and ETA, one line per quarter of the work.
 
-A line is printed when each quarter of the work is done (and at the end), on
-a terminal and in a log alike, so a CI log stays short and a terminal's
+On a terminal a line is printed when each quarter of the work is done (so the
 self-overwriting "running ... N s" ticker of ``study.reproduce`` is not
-garbled by a second redrawn line.
+garbled by a second redrawn line); when the stream is not a terminal (a CI
+log, a pipe, a file) nothing is printed.
 """
 
 from __future__ import annotations
@@ -47,10 +47,10 @@ class Progress:
                 f"{rate:.3g} /s, ETA {eta_text}")
 
     def update(self, done: int) -> None:
-        """Report ``done`` units finished (prints when a new quarter is complete)."""
+        """Report ``done`` units finished (prints, on a terminal, when a new quarter is complete)."""
         quarter = min(4, 4 * done // self.total)
         if quarter > self._quarter:
             self._quarter = quarter
-            self.stream.write(f"\r\x1b[K{self.indent}{self.text(done)}\n" if self._tty() else
-                              f"{self.indent}{self.text(done)}\n")
-            self.stream.flush()
+            if self._tty():
+                self.stream.write(f"\r\x1b[K{self.indent}{self.text(done)}\n")
+                self.stream.flush()

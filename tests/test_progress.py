@@ -18,13 +18,20 @@ def test_text_states_count_rate_and_eta():
     assert meter.text(600, now=meter.start + 15.0) == "draws 600/2000 (30 %), 40 /s, ETA 35 s"
 
 
-def test_one_line_per_quarter():
-    stream = io.StringIO()
-    meter = Progress("draws", 100, stream=stream, indent="")
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_one_line_per_quarter_on_a_terminal_and_none_in_a_log():
+    terminal, log = _Terminal(), io.StringIO()
+    meters = [Progress("draws", 100, stream=stream, indent="") for stream in (terminal, log)]
     for done in (10, 20, 25, 26, 60, 74, 75, 99, 100):
-        meter.update(done)
-    lines = stream.getvalue().splitlines()
+        for meter in meters:
+            meter.update(done)
+    lines = terminal.getvalue().replace("\r\x1b[K", "").splitlines()
     assert [line.split(" ")[1] for line in lines] == ["25/100", "60/100", "75/100", "100/100"]
+    assert log.getvalue() == ""
 
 
 def test_batch_jobs_report_every_finished_piece():
