@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Callable, Mapping, Union
 
 from pydrake.systems.framework import DiagramBuilder, System_
+from pydrake.systems.primitives import ConstantVectorSource
 
 from aurv_drake.controllers import (
     StateFeedback,
@@ -195,13 +196,22 @@ class _Builder:
 
 def _vertical_chain(b: _Builder, scenario, controller: ControllerSpec, state_source: str,
                     plane_state_source: str, depth_reference) -> None:
-    """depth_reference -> depth_backstepping -> vertical_controller -> stern_servo."""
-    b.add("depth_reference", ReferenceSource(depth_reference, "desired_depth"))
+    """depth_reference -> depth_backstepping -> vertical_controller -> stern_servo.
+
+    A constant depth is Drake's ``ConstantVectorSource`` (output ``y0``); steps and sines are a
+    :class:`~aurv_drake.guidance.ReferenceSource` (output ``desired_depth``).
+    """
+    if isinstance(depth_reference, ConstantReference):
+        b.add("depth_reference", ConstantVectorSource([float(depth_reference.level)]))
+        reference_port = "depth_reference.y0"
+    else:
+        b.add("depth_reference", ReferenceSource(depth_reference, "desired_depth"))
+        reference_port = "depth_reference.desired_depth"
     b.add("depth_backstepping", DepthBackstepping(scenario.approach_angle_rad, scenario.depth_gain_per_m,
                                                   scenario.speed_m_s))
     b.add("vertical_controller", resolve_controller(controller, "vertical"))
     b.add("stern_servo", fin_actuator("stern_servo", scenario.fins))
-    b.connect(("depth_reference.desired_depth", "depth_backstepping.desired_depth"),
+    b.connect((reference_port, "depth_backstepping.desired_depth"),
               (state_source, "depth_backstepping.vertical_state"),
               (plane_state_source, "vertical_controller.plane_state"),
               ("depth_backstepping.reference", "vertical_controller.reference"),
@@ -344,7 +354,8 @@ def _circle_3d(scenario, controller, parameters, *, with_current: bool = False,
         inputs = {"current": "vehicle.current"}
     vehicle_series = {name: ("vehicle.state", index) for index, name in enumerate(
         ("heave", "pitch_rate", "pitch", "sway", "yaw_rate", "heading", "x", "y", "depth"))}
-    series = dict(vehicle_series, **{k: v for k, v in _VERTICAL_SERIES.items() if k not in vehicle_series},
+    vertical_series = dict(_VERTICAL_SERIES, desired_depth=("depth_reference.y0", 0))
+    series = dict(vehicle_series, **{k: v for k, v in vertical_series.items() if k not in vehicle_series},
                   **{k: v for k, v in _HORIZONTAL_SERIES.items() if k not in vehicle_series},
                   **_GUIDANCE_SERIES)
     outputs = {"state": "vehicle.state", "position": "vehicle.position", "attitude": "vehicle.attitude"}

@@ -164,8 +164,10 @@ def test_circle_diagram_with_no_arguments_is_the_fig9_mission():
     diagram, systems = MakeCircle3DDiagram()
     assert diagram.get_name() == "fig9_circle_3d"
     ours = {type(s).__name__.split("_")[0] for s in diagram.GetSystems() if type(s).__module__.startswith("aurv_drake")}
-    assert ours == {"SerretFrenetGuidance", "ReferenceSource", "DepthBackstepping", "StateFeedback", "FinServo",
+    assert ours == {"SerretFrenetGuidance", "DepthBackstepping", "StateFeedback", "FinServo",
                     "YawBackstepping", "StateSelector", "Vehicle3D"}
+    # The constant depth command is Drake's own source.
+    assert type(systems["depth_reference"]).__name__ == "ConstantVectorSource"
     vehicle_context = systems["vehicle"].GetMyContextFromRoot(diagram.CreateDefaultContext())
     np.testing.assert_array_equal(vehicle_context.get_numeric_parameter(0).CopyToVector(),
                                   coefficient_vector(InfanteParameters()))
