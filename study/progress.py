@@ -25,13 +25,16 @@ class Progress:
     stream : text stream (default ``sys.stdout``)
     indent : str
         Prefix, aligned with the study's step lines.
+    start : float, optional
+        ``time.perf_counter()`` at which the work began (default: now).
     """
 
-    def __init__(self, label: str, total: int, *, stream: TextIO | None = None, indent: str = "           "):
+    def __init__(self, label: str, total: int, *, stream: TextIO | None = None, indent: str = "           ",
+                 start: float | None = None):
         self.label, self.total = label, max(int(total), 1)
         self.stream = stream or sys.stdout
         self.indent = indent
-        self.start = time.perf_counter()
+        self.start = time.perf_counter() if start is None else float(start)
         self._quarter = 0
 
     def _tty(self) -> bool:

@@ -256,9 +256,17 @@ def sensitivity_section(config: RunConfig, results: dict) -> dict:
     from study.tuning import load_frozen
 
     points = grid_points(quick=config.quick)
-    metrics = run_grid(points, load_frozen(), reuse=results.get("scenarios"),
-                       progress=lambda text: print(("\r\x1b[K" if sys.stdout.isatty() else "") + f"           {text}",
-                                                  flush=True))
+    from study.progress import Progress
+
+    meter: list = []
+    started = time.perf_counter()
+
+    def progress(done: int, total: int) -> None:
+        if not meter:
+            meter.append(Progress("sensitivity runs", total, start=started))
+        meter[0].update(done)
+
+    metrics = run_grid(points, load_frozen(), reuse=results.get("scenarios"), progress=progress)
     return build(points, metrics, results["scenario_settings"], SUBJECTS)
 
 

@@ -128,13 +128,13 @@ def _job_key(point: GridPoint, controller: str, frozen: Mapping) -> str:
 
 
 def run_grid(points: Sequence[GridPoint], frozen: Mapping, reuse: Mapping[str, Mapping] | None = None,
-             processes: int = 2, progress: Callable[[str], None] | None = None) -> list[dict]:
+             processes: int = 2, progress: Callable[[int, int], None] | None = None) -> list[dict]:
     """Scenario metrics ``{scenario: {controller: metrics}}`` of every point.
 
     ``reuse``: ``{condition: metrics}`` of the two bases (the study's main runs).
     A controller whose runs at a point depend on nothing that differs from an
     earlier point (e.g. a tuning that does not change with the seed) is not
-    run again.
+    run again.  ``progress(done, total)`` is called as each run finishes.
     """
     from study.paper_runs import SCENARIO_CONTROLLERS
 
@@ -166,11 +166,13 @@ def run_grid(points: Sequence[GridPoint], frozen: Mapping, reuse: Mapping[str, M
                                       initargs=(os.getpid(),)) as pool:
             for done, (i, metrics) in enumerate(zip(order, pool.imap(_run_job, [jobs[i] for i in order])), start=1):
                 known[keys[i]] = metrics
-                if progress and (done % 8 == 0 or done == len(jobs)):
-                    progress(f"sensitivity runs {done}/{len(jobs)}")
+                if progress:
+                    progress(done, len(jobs))
     else:
         for done, i in enumerate(order, start=1):
             known[keys[i]] = _run_job(jobs[i])
+            if progress:
+                progress(done, len(jobs))
     results = []
     for point in points:
         merged: dict = {}
