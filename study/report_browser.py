@@ -27,7 +27,7 @@ import tempfile
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["CHROMIUM", "chromium", "measure", "screenshots", "results_numbers", "numbers_in", "check", "main"]
+__all__ = ["CHROMIUM", "chromium", "measure", "screenshots", "section_screenshot", "results_numbers", "numbers_in", "check", "main"]
 
 #: Smallest text on the page's SVGs [px] and the raster oversampling the report promises.
 MIN_TEXT_PX = 9.0
@@ -238,12 +238,37 @@ def check(found: dict, results) -> list[str]:
     return problems
 
 
+def section_screenshot(page: str | Path, element_id: str, path: str | Path, width: int = 1400) -> Path:
+    """A screenshot of the page output (one ``display`` of the notebook) that holds ``element_id``,
+    alone under the page's stylesheet at ``width`` (for looking at tables and text)."""
+    page, path = Path(page).resolve(), Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = page.read_text(encoding="utf-8")
+    style = re.search(r"<style>(.*?)</style>", text, re.S)
+    at = text.index(f'id="{element_id}"')
+    marker = '<div class="output_area">'
+    start = text.rfind(marker, 0, at)
+    end = text.find(marker, at)
+    fragment = text[start if start >= 0 else at:end if end >= 0 else len(text)]
+    with tempfile.TemporaryDirectory(prefix="aurv-section-") as scratch:
+        mini = Path(scratch) / "section.html"
+        mini.write_text(f'<!DOCTYPE html><html><head><meta charset="utf-8"><style>{style.group(1) if style else ""}'
+                        f'</style></head><body style="padding-top:8px!important">{fragment}</body></html>',
+                        encoding="utf-8")
+        height = int(measure(mini, width)["height"]) + 40
+        chromium(mini.as_uri(), f"--screenshot={path}", "--hide-scrollbars", "--virtual-time-budget=5000",
+                 window=(width, min(height, 16000)), timeout=300.0)
+    return path
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m study.report_browser", description=__doc__.splitlines()[0])
     parser.add_argument("page", type=Path)
     parser.add_argument("--width", type=int, default=1400)
     parser.add_argument("--shots", type=Path, default=None, help="write one screenshot per figure here")
     parser.add_argument("--only", nargs="*", default=None, help="figure ids to shoot (default: all)")
+    parser.add_argument("--section", nargs="*", default=None, metavar="ID",
+                        help="also shoot the page output holding each element id (into --shots)")
     parser.add_argument("--check", type=Path, default=None, metavar="RESULTS_JSON",
                         help="check the page against results.json (exit 1 on a problem)")
     args = parser.parse_args(argv)
@@ -254,7 +279,10 @@ def main(argv=None) -> int:
                            for i in figure["images"])
         print(f"{figure['id']:40s} {images}  discussion: {'yes' if figure['discussion'] else 'NO'}")
     print(f"page height {found['height']} px at {found['width']} px")
-    if args.shots:
+    if args.shots and args.section:
+        for element_id in args.section:
+            print(section_screenshot(args.page, element_id, args.shots / f"section-{element_id}.png", args.width))
+    elif args.shots:
         for path in screenshots(args.page, args.shots, args.only, args.width, found):
             print(path)
     if args.check:

@@ -37,10 +37,9 @@ def _num(value, digits: int = 4) -> str:
     if value == 0.0:
         return "0"
     magnitude = abs(value)
-    if 1e-3 <= magnitude < 1e6:
-        text = f"{value:.{digits}g}"
-    else:
-        mantissa, exponent = f"{value:.{digits - 1}e}".split("e")
+    text = f"{value:.{digits}g}" if 1e-3 <= magnitude < 1e6 else f"{value:.{digits - 1}e}"
+    if "e" in text:
+        mantissa, exponent = text.split("e")
         text = f"{mantissa}×10<sup>{int(exponent)}</sup>"
     return text.replace("-", "−")
 

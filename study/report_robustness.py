@@ -181,8 +181,9 @@ def _sweep_explanation(sweep: Mapping) -> str:
             text += (f" The re-designed gain grows from [{', '.join(num(k) for k in first)}] at p = "
                      f"{num(f['p'][0])} % to [{', '.join(num(k) for k in last)}] at {num(f['p'][1])} %.")
         if f["max_real_at_p"]:
-            text += (f" Its slowest closed-loop mode at the worst vertex moves from Re λ = "
-                     f"{num(f['max_real_at_p'][0])} to {num(f['max_real_at_p'][1])} 1/s.")
+            text += (f" Its slowest linear mode at the worst vertex does not speed up (Re λ from "
+                     f"{num(f['max_real_at_p'][0])} to {num(f['max_real_at_p'][1])} 1/s): the smaller IAE is the "
+                     "larger gain acting on the step transients.")
         rows.append(text + "</li>")
     if not rows:
         return ""
@@ -191,10 +192,10 @@ def _sweep_explanation(sweep: Mapping) -> str:
                   "re-solves the LMI at the end points of the sweep and checks that every entry of K grows in "
                   "magnitude)")
     return ('<h3 id="sweep-iae">Why the worst-vertex IAE falls as p rises</h3><p>Not a bug. The sweep re-designs '
-            "the gain at every p, and the guaranteed-cost design for a wider polytope is a higher-gain, stiffer "
-            f"loop{gains_note}: its errors decay faster, so the IAE falls although the vertices are further from "
-            "the nominal model. With the gain held fixed the IAE hardly moves, so the plant at the vertices is "
-            "not easier to control:</p><ul>" + "".join(rows) + "</ul>")
+            "the gain at every p, and the guaranteed-cost design for a wider polytope is a higher-gain loop"
+            f"{gains_note}, whose error integral over the step schedule is smaller, although the vertices are "
+            "further from the nominal model. With the gain held fixed the IAE hardly moves, so the plant at the "
+            "vertices is not easier to control:</p><ul>" + "".join(rows) + "</ul>")
 
 
 # ----------------------------------------------------------------------
@@ -228,8 +229,16 @@ def _anfsmc_explanation(results: Mapping) -> str:
     facts = anfsmc_offset_facts(results)
     if not facts or not facts["monte_carlo"]:
         return ""
-    mc = "; ".join(f"±{num(d['p'])} %: median {num(d['median'])} m, 95th percentile {num(d['p95'])} m"
-                   for d in facts["monte_carlo"] if d["median"] is not None)
+    draws = [d for d in facts["monte_carlo"] if d["median"] is not None]
+    first = draws[0] if draws else None
+    mc = ""
+    if first:
+        mc = (f"±{num(first['p'])} %: median {num(first['median'])} m, 95th percentile {num(first['p95'])} m — "
+              "the same in every draw, whatever the coefficients, as the prediction says")
+        for d in draws[1:]:
+            mc += (f"; ±{num(d['p'])} %: median {num(d['median'])} m again, while the 95th percentile, "
+                   f"{num(d['p95'])} m, comes from the draws that fail (ANFSMC succeeds in {_pct(d['success'])} of "
+                   "them)")
     text = ('<h3 id="anfsmc-offset">Why ANFSMC ends at the same offset from the circle in every draw</h3>'
             "<p>Not a bug: it is the steady state of ANFSMC's outer loop, and no plant coefficient enters it. "
         "ANFSMC's integral sliding surface drives the yaw rate r to r<sub>D</sub> exactly, and r<sub>D</sub> = "
@@ -238,9 +247,8 @@ def _anfsmc_explanation(results: Mapping) -> str:
         "the guidance law (35) holds that heading error only at the cross-track offset y = χ tan(ψ̇<sub>t</sub>/"
         f"K<sub>ψ</sub>). With the mission's χ = {num(facts['look_ahead'])} m, U = {num(facts['speed'])} m/s, "
         f"R = {num(facts['radius'])} m and the Monte Carlo's K<sub>ψ</sub> = {num(facts['default_gain'])} 1/s "
-        f"(the scenario's default), the prediction is {num(facts['predicted_default'], 3)} m. Measured:</p><ul>"
-        f"<li>Monte Carlo cross-track RMS after the transient, {mc} — the same in every draw, whatever the "
-        "coefficients, as the prediction says;</li>")
+        f"(the scenario's default), the prediction is {num(facts['predicted_default'])} m. Measured:</p><ul>"
+        f"<li>Monte Carlo cross-track RMS after the transient, {mc};</li>")
     if facts["drake_nominal"] is not None:
         text += (f"<li>nominal vehicle in Drake's simulator (disturbance case “{esc(case_text('none'))}”): "
                  f"{num(facts['drake_nominal'])} m;</li>")

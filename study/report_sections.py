@@ -62,9 +62,12 @@ def header_html(report: ReportData) -> str:
         headlines: dict[str, int] = {}
         for claim in claims:
             headline = claim.get("headline") or claim.get("verdict", "")
+            # "reproduced (depends on outer gains; 3 of 18 grid points)" -> one class per kind of verdict
+            headline = re.sub(r" \(depends on .*\)$", " (depends on a choice the paper leaves open)", headline)
             headlines[headline] = headlines.get(headline, 0) + 1
         facts.append(f"{len(claims)} claims, headline verdicts: "
-                     + ", ".join(f"{n} {_esc(h)}" for h, n in sorted(headlines.items(), key=lambda i: -i[1])))
+                     + ", ".join(f"{n} {_esc(h)}" for h, n in sorted(headlines.items(), key=lambda i: -i[1]))
+                     + ' (<a href="#claims">ledger</a>)')
     if facts:
         parts.append("<p>" + "; ".join(facts) + ".</p>")
     if (report.out_dir / REPLAY_FILE).exists():
@@ -77,6 +80,7 @@ def header_html(report: ReportData) -> str:
                 ("fig7", "Fig. 7"), ("fig8", "Fig. 8, Table 4"), ("fig9", "Fig. 9"),
                 ("paper-gain-window", "Printed gain on the circle"), ("claims", "Claims ledger"),
                 ("sensitivity", "Sensitivity grid"), ("robustness", "Robustness"),
+                ("robustness-results", "Figs. R1-R6"), ("anfsmc-offset", "Two results explained"),
                 ("assumptions", "Assumptions"), ("environment", "Environment")]
     links = " · ".join(f'<a href="#{i}">{_esc(t)}</a>' for i, t in contents)
     parts.append(f'<nav id="contents"><b>Contents</b>: {links}</nav>')

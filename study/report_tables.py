@@ -211,12 +211,17 @@ def _horizontal_sign_note(report: ReportData) -> str:
         return (f"<p class=\"legend\">Our horizontal K has the printed sign pattern {sign(printed)}.</p>")
     text = (f"<p class=\"legend\"><b>Sign of the horizontal K.</b> Ours is {_list(ours)}, sign pattern "
             f"{sign(ours)}; the printed K is {_list(printed)}, {sign(printed)}: the {', '.join(differ)} "
-            f"entr{'y' if len(differ) == 1 else 'ies'} differ in sign.")
+            + ("entry differs" if len(differ) == 1 else "entries differ") + " in sign.")
     closed = report.get("synthesis", "horizontal", "paper", "closed_loop_max_real")
-    if closed:
+    G = report.get("linearization", "horizontal", "G")
+    if closed and G is not None:
+        scale = PRINTED_SCALE["horizontal"]["G"]
+        same = not _printed_comparison(paper.HORIZONTAL["G"], G, scale).beyond.any()
         worst = max([closed["nominal"]] + list(closed["vertices"]))
-        text += (f" The printed K on our linearization (whose G<sub>T</sub> matches the printed column, see "
-                 f"above) gives a largest closed-loop real part of {_num(closed['nominal'])} 1/s at the nominal "
+        text += (f" The printed K on our linearization (whose G<sub>T</sub> "
+                 + ("matches the printed column to the printed precision" if same else
+                    "differs from the printed column, see above")
+                 + f") gives a largest closed-loop real part of {_num(closed['nominal'])} 1/s at the nominal "
                  f"model and {_num(worst)} 1/s over the vertices"
                  + (": with the printed sign the steering loop is unstable, ours is stable." if worst > 0 else "."))
     return text + "</p>"
