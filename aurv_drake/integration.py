@@ -12,7 +12,13 @@ is one numpy integration of the loop compiled from its Diagram
   Jacobian (central differences on the compiled right-hand side);
 * :func:`choose_step`: the cheapest (method, h = sample period / k) whose
   stability function (:func:`stability_function`) damps every mode the step
-  does not resolve.
+  does not resolve.  It is :func:`step_from_passes` of
+  :func:`stable_candidates`: a boolean per candidate step, True where it is
+  stable for every draw given.  A candidate is stable for a set of draws if
+  and only if it is stable for each of them, so the pass vectors of any
+  partition of a batch combine by logical AND into the pass vector of the
+  whole batch: a job's step is the same whatever its chunking (the Monte
+  Carlo engine computes the pass vector chunk by chunk and chooses once).
 
 Why a fixed step, and what it costs in accuracy, is in the docstring of
 :mod:`aurv_drake.monte_carlo`.
@@ -34,6 +40,9 @@ __all__ = [
     "stability_function",
     "closed_loop_eigenvalues",
     "choose_step",
+    "step_candidates",
+    "stable_candidates",
+    "step_from_passes",
 ]
 
 #: Right-hand-side evaluations per step of each fixed-step method.
@@ -201,7 +210,8 @@ def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
     jacobian = np.zeros((batch, n, n))
     with np.errstate(all="ignore"):
         for j in range(n):
-            delta = 1e-6 * max(1.0, float(np.nanmax(np.abs(x[j]))))
+            # Per draw (elementwise), so a draw's Jacobian does not depend on the other draws of its batch.
+            delta = 1e-6 * np.fmax(1.0, np.abs(x[j]))
             plus, minus = x.copy(), x.copy()
             plus[j] += delta
             minus[j] -= delta
@@ -214,6 +224,68 @@ def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
     return eigenvalues
 
 
+def step_candidates(sample_period: float, *, methods: Sequence[str] = ("rk3", "rk4"),
+                    max_subdivisions: int = 16) -> list[tuple[str, float, int]]:
+    """The candidate steps ``(method, h = sample_period / k, k)``, cheapest first.
+
+    Cost = right-hand-side evaluations per sample period (``k`` times the
+    method's stages); ties keep the order of ``(k, method)``.
+    """
+    if not (math.isfinite(sample_period) and sample_period > 0):
+        raise ValueError(f"sample_period must be a positive finite number of seconds, got {sample_period!r}")
+    if max_subdivisions < 1:
+        raise ValueError(f"max_subdivisions must be >= 1, got {max_subdivisions!r}")
+    for method in methods:
+        if method not in _STAGES:
+            raise ValueError(f"methods entries must be in {sorted(_STAGES)}, got {method!r}")
+    ranked = sorted((k * _STAGES[m], k, m) for m in methods for k in range(1, max_subdivisions + 1))
+    return [(method, sample_period / k, k) for _, k, method in ranked]
+
+
+def stable_candidates(eigenvalues: np.ndarray, sample_period: float, *, methods: Sequence[str] = ("rk3", "rk4"),
+                      max_subdivisions: int = 16, damping: float = 0.95) -> np.ndarray:
+    """Which of :func:`step_candidates` integrate every given mode stably.
+
+    A candidate passes if, for every eigenvalue λ with Re λ < 0 and
+    |h λ| > 1 (a mode the step does not resolve), |R(h λ)| <= ``damping``.
+
+    Returns
+    -------
+    ndarray of bool, shape (len(step_candidates(...)),)
+        The pass vector; the AND of the pass vectors of disjoint sets of
+        draws is the pass vector of their union.
+    """
+    eigenvalues = np.asarray(eigenvalues, dtype=complex).ravel()
+    eigenvalues = eigenvalues[np.isfinite(eigenvalues) & (eigenvalues.real < 0)]
+    passes = []
+    for method, h, _ in step_candidates(sample_period, methods=methods, max_subdivisions=max_subdivisions):
+        z = h * eigenvalues
+        unresolved = np.abs(z) > 1.0
+        passes.append(bool(not unresolved.any()
+                           or np.all(np.abs(stability_function(method, z[unresolved])) <= damping)))
+    return np.array(passes, dtype=bool)
+
+
+def step_from_passes(passes: np.ndarray, sample_period: float, *, methods: Sequence[str] = ("rk3", "rk4"),
+                     max_subdivisions: int = 16) -> tuple[str, float, int]:
+    """The cheapest candidate whose entry of the pass vector ``passes`` is True.
+
+    Raises
+    ------
+    ValueError
+        If none passes.
+    """
+    candidates = step_candidates(sample_period, methods=methods, max_subdivisions=max_subdivisions)
+    passes = np.asarray(passes, dtype=bool)
+    if passes.shape != (len(candidates),):
+        raise ValueError(f"passes must have shape ({len(candidates)},), got {passes.shape}")
+    for ok, candidate in zip(passes, candidates):
+        if ok:
+            return candidate
+    raise ValueError(f"no fixed step of {tuple(methods)} down to {sample_period / max_subdivisions:g} s is stable "
+                     "for every draw")
+
+
 def choose_step(eigenvalues: np.ndarray, sample_period: float, *, methods: Sequence[str] = ("rk3", "rk4"),
                 max_subdivisions: int = 16, damping: float = 0.95) -> tuple[str, float, int]:
     """The cheapest (method, h = sample_period / k) that integrates every mode stably.
@@ -222,6 +294,7 @@ def choose_step(eigenvalues: np.ndarray, sample_period: float, *, methods: Seque
     |h λ| > 1 (a mode the step does not resolve), the method damps it:
     |R(h λ)| <= ``damping``.  Resolved modes (|h λ| <= 1) are integrated
     accurately by RK3 and RK4 alike.  Cost = evaluations per sample period.
+    Equal to ``step_from_passes(stable_candidates(eigenvalues, ...))``.
 
     Returns
     -------
@@ -233,14 +306,11 @@ def choose_step(eigenvalues: np.ndarray, sample_period: float, *, methods: Seque
     ValueError
         If no candidate with k <= ``max_subdivisions`` passes.
     """
+    passes = stable_candidates(eigenvalues, sample_period, methods=methods, max_subdivisions=max_subdivisions,
+                               damping=damping)
+    if passes.any():
+        return step_from_passes(passes, sample_period, methods=methods, max_subdivisions=max_subdivisions)
     eigenvalues = np.asarray(eigenvalues, dtype=complex).ravel()
     eigenvalues = eigenvalues[np.isfinite(eigenvalues) & (eigenvalues.real < 0)]
-    candidates = sorted(((k * _STAGES[m], k, m) for m in methods for k in range(1, max_subdivisions + 1)))
-    for _, k, method in candidates:
-        h = sample_period / k
-        z = h * eigenvalues
-        unresolved = np.abs(z) > 1.0
-        if not unresolved.any() or np.all(np.abs(stability_function(method, z[unresolved])) <= damping):
-            return method, h, k
     raise ValueError(f"no fixed step of {methods} down to {sample_period / max_subdivisions:g} s is stable "
                      f"for the fastest mode |λ| = {np.abs(eigenvalues).max():.3g} 1/s")

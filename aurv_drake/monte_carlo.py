@@ -32,15 +32,20 @@ column of a parameter table (state ``(num_states, batch)``, coefficients
   sampled on the same grid (and :func:`aurv_drake.metrics.scenario_metrics`
   to a single mission);
 * :func:`run_batch_job` / :func:`run_batch_jobs`: picklable job specs, so
-  independent chunks of a batch run in separate processes (the chunking is
-  fixed by the job, never by the machine, so results do not depend on the
-  number of cores);
+  independent chunks of a batch run in separate processes.  A job's step is
+  chosen once for the whole job (:func:`job_step_passes` per chunk, combined
+  by AND, :func:`aurv_drake.integration.stable_candidates`), and every
+  operation on a draw is elementwise over the batch, so a draw's numbers do
+  not depend on the chunk it ran in, nor on the number of processes (the
+  distributed engine, :mod:`study.mc_engine`, relies on this and tests it);
 * per-draw gains: a ``"gains"`` job with K of shape (n, batch) makes the
   controllers' K a batch parameter too, so several gain designs share one batch;
 * :func:`nominal_lqr_gain`: Drake's ``LinearQuadraticRegulator`` on the
   nominal linearization (the "lqr" baseline);
 * :func:`unit_draws` / :func:`factors_from_unit`: seeded uniform draws of
-  every coefficient of :data:`~aurv_drake.parameters.HYDRODYNAMIC_COEFFICIENTS`.
+  every coefficient of :data:`~aurv_drake.parameters.HYDRODYNAMIC_COEFFICIENTS`;
+  draw ``i`` is a fixed stretch of one PCG64 stream (``start`` jumps to it),
+  so any range of draws is generated on its own, bit for bit.
 
 Metrics (per draw; units as named), defined in :mod:`aurv_drake.metrics`
 (:data:`~aurv_drake.metrics.METRIC_DEFINITIONS`):
@@ -60,10 +65,9 @@ Integrals are trapezoidal on the step grid (0.5 s, the sampling period of
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import pickle
 from dataclasses import dataclass, replace
-from multiprocessing import get_context
+from functools import lru_cache
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
@@ -76,6 +80,8 @@ from aurv_drake.integration import (  # noqa: F401 (re-exported)
     closed_loop_eigenvalues,
     integrate_fixed_step,
     stability_function,
+    stable_candidates,
+    step_from_passes,
 )
 from aurv_drake.metrics import MISSION_METRIC_NAMES, MissionStats, mission_metrics
 from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS, InfanteParameters
@@ -98,6 +104,8 @@ __all__ = [
     "run_batch_job",
     "run_batch_jobs",
     "split_job",
+    "job_step_passes",
+    "job_step",
 ]
 
 #: Per-draw metrics computed by :class:`MissionMetrics` (absent signals give NaN);
@@ -243,11 +251,25 @@ def nominal_lqr_gain(plane: str, weights=None, parameters: InfanteParameters | N
 
 
 # ---------------------------------------------------------------- draws
-def unit_draws(count: int, seed: int, names: Sequence[str] = HYDRODYNAMIC_COEFFICIENTS) -> np.ndarray:
-    """``(count, len(names))`` independent U(-1, 1) draws from ``numpy.random.default_rng(seed)``."""
-    if count < 1:
-        raise ValueError(f"count must be >= 1, got {count!r}")
-    return np.random.default_rng(seed).uniform(-1.0, 1.0, size=(count, len(names)))
+def unit_draws(count: int, seed: int, names: Sequence[str] = HYDRODYNAMIC_COEFFICIENTS, *,
+               start: int = 0) -> np.ndarray:
+    """Draws ``start ... start + count - 1``: ``(count, len(names))`` independent U(-1, 1) values.
+
+    Draw ``i`` is the values ``i * len(names) ... (i + 1) * len(names) - 1``
+    of the stream of ``numpy.random.default_rng(seed)`` (PCG64 seeded through
+    ``SeedSequence(seed)``); ``start`` jumps there with ``PCG64.advance``
+    (one double per 64-bit output), so ``unit_draws(b - a, seed, start=a)``
+    equals rows ``a:b`` of ``unit_draws(b, seed)`` bit for bit, and a chunk's
+    draws depend on the seed and the draw indices only, never on the chunking.
+    """
+    if not (isinstance(count, (int, np.integer)) and count >= 1):
+        raise ValueError(f"count must be an integer >= 1, got {count!r}")
+    if not (isinstance(start, (int, np.integer)) and start >= 0):
+        raise ValueError(f"start must be an integer >= 0, got {start!r}")
+    generator = np.random.PCG64(seed)
+    if start:
+        generator.advance(int(start) * len(names))
+    return np.random.Generator(generator).uniform(-1.0, 1.0, size=(count, len(names)))
 
 
 def factors_from_unit(unit: np.ndarray, percent: float,
@@ -289,6 +311,15 @@ class BatchJob:
         draws at the initial state.
     sample_period_s : float
         Observation grid of the metrics [s]; the step divides it.
+    current, noise : optional
+        Fig. 9 only: a :class:`~aurv_drake.disturbances.CurrentSettings` and a
+        :class:`~aurv_drake.disturbances.NoiseSettings` (systems of the
+        Diagram, deterministic functions of time, so they compile).
+    vary_gains : bool, optional
+        ``"gains"`` jobs: make the controllers' K batch parameters (True), or
+        constants of the compiled loop (False).  None (default): True when a
+        gain has more than one column.  The engine sets True, so the compiled
+        loop of a chunk does not depend on its size.
     """
 
     scenario: object
@@ -299,6 +330,9 @@ class BatchJob:
     step_s: float | None = None
     method: str | None = None
     sample_period_s: float = 0.5
+    current: object = None
+    noise: object = None
+    vary_gains: bool | None = None
 
     @property
     def batch(self) -> int:
@@ -346,32 +380,80 @@ def _parameter_table(job: BatchJob, loop: CompiledLoop) -> np.ndarray:
     coefficients = coefficient_vector(InfanteParameters().scaled(dict(job.factors)))
     table[rows.start:rows.start + len(COEFFICIENT_NAMES)] = np.broadcast_to(
         coefficients.reshape(len(COEFFICIENT_NAMES), -1), (len(COEFFICIENT_NAMES), batch))
-    if job.controller == "gains":
+    if _per_draw_gains(job):
         for plane, K in job.gains.items():
             K = np.asarray(K, dtype=float)
-            if K.ndim == 2 and K.shape[1] > 1 and f"{plane}_controller" in loop.parameter_slices:
+            if f"{plane}_controller" in loop.parameter_slices:
                 cut = loop.parameter_slices[f"{plane}_controller"]
-                table[cut.start:cut.start + K.shape[0]] = K
+                K = K.reshape(K.shape[0], -1)
+                table[cut.start:cut.start + K.shape[0]] = np.broadcast_to(K, (K.shape[0], batch))
     return table
 
 
 def _per_draw_gains(job: BatchJob) -> bool:
-    return job.controller == "gains" and any(np.ndim(K) == 2 and np.shape(K)[1] > 1 for K in job.gains.values())
+    if job.controller != "gains":
+        return False
+    if job.vary_gains is not None:
+        return bool(job.vary_gains)
+    return any(np.ndim(K) == 2 and np.shape(K)[1] > 1 for K in job.gains.values())
 
 
 def compiled_job_loop(job: BatchJob) -> tuple[CompiledLoop, dict]:
     """The job's scenario Diagram compiled with the plant's (and, for per-draw gains, the
-    controllers') numeric parameters as batch parameters; and the loop's series."""
+    controllers') numeric parameters as batch parameters; and the loop's series.
+
+    Cached per process (the chunks of one job, and the three state-feedback
+    controllers with per-draw gains, share one compiled loop): the cache key
+    is everything the Diagram is built from except the draws, and except the
+    gains when they are batch parameters (the loop's parameter defaults hold
+    the first draw's K, which the parameter table always overrides).
+    """
+    per_draw = _per_draw_gains(job)
+    gains = None
+    if job.gains is not None:
+        gains = {plane: np.asarray(K, dtype=float) for plane, K in sorted(job.gains.items())}
+        if per_draw:   # any K will do: build with a fixed one so the key does not depend on the draws
+            gains = {plane: np.zeros((K.shape[0], 1)) for plane, K in gains.items()}
+    template = replace(job, factors={}, gains=gains, step_s=None, method=None)
+    return _compiled_loop_of(pickle.dumps((template, per_draw), protocol=4))
+
+
+@lru_cache(maxsize=8)
+def _compiled_loop_of(key: bytes) -> tuple[CompiledLoop, dict]:
     from aurv_drake.compiled import compile_loop
     from aurv_drake.diagrams import scenario_loop
 
+    job, per_draw = pickle.loads(key)
     controller = _controller_of(job)
-    loop = scenario_loop(_scenario_of(job), controller)
+    disturbances = {name: value for name, value in (("current", job.current), ("noise", job.noise))
+                    if value is not None}
+    loop = scenario_loop(_scenario_of(job), controller, **disturbances)
     plant = next(name for name in loop.systems if name in ("vertical_plant", "horizontal_plant", "vehicle"))
-    vary = (plant,) + (("vertical_controller", "horizontal_controller") if _per_draw_gains(job) else ())
+    vary = (plant,) + (("vertical_controller", "horizontal_controller") if per_draw else ())
     vary = tuple(name for name in vary if name in loop.systems)
     metrics_ports = MissionMetrics(loop.series, job.spec, 1, job.sample_period_s).ports
     return compile_loop(loop, vary=vary, ports=metrics_ports), loop.series
+
+
+def job_step_passes(job: BatchJob) -> np.ndarray:
+    """The pass vector (:func:`~aurv_drake.integration.stable_candidates`) of the job's draws.
+
+    From the eigenvalues of every draw's closed-loop Jacobian at the initial
+    state; the AND over the chunks of a job is the pass vector of the job.
+    """
+    loop, _ = compiled_job_loop(job)
+    table = _parameter_table(job, loop)
+    x0 = np.array(np.broadcast_to(loop.initial_state[:, None], (loop.num_states, job.batch)))
+    return stable_candidates(closed_loop_eigenvalues(loop, x0, parameters=table), job.sample_period_s)
+
+
+def job_step(job: BatchJob, passes: np.ndarray | None = None) -> tuple[str, float]:
+    """``(method, step_s)`` of a job: its own if set, else the cheapest stable one for ``passes``
+    (default: :func:`job_step_passes` of the job)."""
+    if job.step_s is not None and job.method is not None:
+        return job.method, float(job.step_s)
+    method, step, _ = step_from_passes(job_step_passes(job) if passes is None else passes, job.sample_period_s)
+    return job.method or method, float(job.step_s if job.step_s is not None else step)
 
 
 def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
@@ -392,14 +474,8 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
     table = _parameter_table(job, loop)
     batch = job.batch
     period = job.sample_period_s
-    if job.step_s is None or job.method is None:
-        x0 = np.array(np.broadcast_to(loop.initial_state[:, None], (loop.num_states, batch)))
-        method, step, every = choose_step(closed_loop_eigenvalues(loop, x0, parameters=table), period)
-        method = job.method or method
-        if job.step_s is not None:
-            step, every = job.step_s, max(1, int(round(period / job.step_s)))
-    else:
-        method, step, every = job.method, job.step_s, max(1, int(round(period / job.step_s)))
+    method, step = job_step(job)
+    every = max(1, int(round(period / step)))
     samples = int(round(job.spec.duration_s / period))
     if abs(samples * period - job.spec.duration_s) > 1e-9 or abs(every * step - period) > 1e-9:
         raise ValueError(f"the mission length {job.spec.duration_s} s must be a multiple of the sample period "
@@ -424,106 +500,5 @@ def split_job(job: BatchJob, chunks: int) -> list[BatchJob]:
     return parts
 
 
-def _concatenate(results: Sequence[dict]) -> dict[str, np.ndarray]:
-    return {key: np.concatenate([r[key] for r in results]) for key in results[0]}
-
-
-def run_batch_jobs(jobs: Sequence[BatchJob], *, chunks: int = 2, processes: int | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> list[dict]:
-    """Run several jobs, each cut into ``chunks`` pieces, over a pool of ``processes``.
-
-    Parameters
-    ----------
-    jobs : sequence of BatchJob
-    chunks : int
-        Pieces per job.  The numbers do not depend on ``processes``; they may
-        depend (in the last bits of transcendental functions) on ``chunks``,
-        which is therefore fixed by the caller, never by the machine.
-    processes : int, optional
-        Worker processes (``fork``); default ``min(2, os.cpu_count())``;
-        1 runs in this process.
-    progress : callable, optional
-        ``progress(draws_done, draws_total)``, called as each piece finishes.
-
-    Returns
-    -------
-    list of dict
-        One ``{metric: (batch,)}`` per job, in job order.
-    """
-    pieces = [(index, part) for index, job in enumerate(jobs) for part in split_job(job, chunks)]
-    # Largest pieces first keeps the two workers busy to the end.
-    order = sorted(range(len(pieces)), key=lambda i: -_cost(pieces[i][1]))
-    processes = processes if processes is not None else min(2, os.cpu_count() or 1)
-    outputs: list = [None] * len(pieces)
-    total, done = sum(part.batch for _, part in pieces), 0
-
-    def finished(i):
-        nonlocal done
-        done += pieces[i][1].batch
-        if progress is not None:
-            progress(done, total)
-
-    if processes <= 1 or len(pieces) == 1:
-        for i in order:
-            outputs[i] = run_batch_job(pieces[i][1])
-            finished(i)
-    else:
-        pool = ProcessPoolExecutor(max_workers=processes, mp_context=get_context("fork"),
-                                   initializer=init_worker, initargs=(os.getpid(),))
-        try:
-            futures = {pool.submit(run_batch_job, pieces[i][1]): i for i in order}
-            for future in as_completed(futures):
-                i = futures[future]
-                outputs[i] = future.result()
-                finished(i)
-        except BaseException:
-            # Interrupted (a signal) or a failed piece: stop the workers now rather than let
-            # ``shutdown(wait=True)`` wait for the running pieces.
-            stop_executor(pool)
-            raise
-        pool.shutdown()
-    grouped: list[list] = [[] for _ in jobs]
-    for (index, _), output in zip(pieces, outputs):
-        grouped[index].append(output)
-    return [_concatenate(parts) for parts in grouped]
-
-
-def init_worker(parent_pid: int) -> None:
-    """Initializer of every worker pool: the parent alone handles SIGINT/SIGTERM.
-
-    A worker ignores SIGINT (Ctrl-C reaches the whole process group; the parent stops the
-    pool), takes the default action on SIGTERM (the parent's handler is not inherited), and
-    is killed when its parent dies (Linux ``PR_SET_PDEATHSIG``), so no worker outlives the
-    command even if the parent is killed with SIGKILL.
-    """
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)   # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent_pid:      # the parent died before prctl took effect
-        os._exit(1)
-
-
-def stop_executor(pool: ProcessPoolExecutor) -> None:
-    """Terminate a ProcessPoolExecutor's workers and shut it down without waiting for them."""
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    for process in processes:
-        process.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.join(timeout=5.0)
-        if process.is_alive():
-            process.kill()
-            process.join(timeout=5.0)
-
-
-def _cost(job: BatchJob) -> float:
-    """Rough relative cost (for scheduling only)."""
-    per_draw = {"anfsmc": 12.0, "corrected": 1.5}.get(job.controller, 1.0)
-    return job.spec.duration_s * (50.0 + per_draw * job.batch)
+# The in-machine pool lives in aurv_drake.batch_pool (re-exported here, where callers import it).
+from aurv_drake.batch_pool import init_worker, run_batch_jobs, stop_executor  # noqa: E402,F401

@@ -1,0 +1,145 @@
+"""The in-machine process pool of the Monte Carlo (re-exported by :mod:`aurv_drake.monte_carlo`).
+
+:func:`run_batch_jobs` runs :class:`~aurv_drake.monte_carlo.BatchJob` pieces
+over a ``fork`` pool of this machine's processes; :func:`init_worker` and
+:func:`stop_executor` make such pools safe under signals.  The distributed
+engine of the study (:mod:`study.mc_engine`, on ``dask.distributed``) runs the
+same pieces on any number of machines, resumably.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import replace
+from multiprocessing import get_context
+from typing import TYPE_CHECKING, Callable, Sequence
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from aurv_drake import monte_carlo as mc
+
+__all__ = ["run_batch_jobs", "init_worker", "stop_executor"]
+
+
+def _concatenate(results: Sequence[dict]) -> dict[str, np.ndarray]:
+    return {key: np.concatenate([r[key] for r in results]) for key in results[0]}
+
+
+def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes: int | None = None,
+                   progress: Callable[[int, int], None] | None = None) -> list[dict]:
+    """Run several jobs, each cut into ``chunks`` pieces, over a pool of ``processes``.
+
+    The in-machine pool (``fork``); :mod:`study.mc_engine` runs the same
+    pieces on Dask.  A job without a step gets one for all its pieces: the
+    pieces' pass vectors (:func:`job_step_passes`) are computed first and
+    combined, so the numbers depend neither on ``chunks`` nor on ``processes``.
+
+    Parameters
+    ----------
+    jobs : sequence of BatchJob
+    chunks : int
+        Pieces per job.
+    processes : int, optional
+        Worker processes (``fork``); default ``min(2, os.cpu_count())``;
+        1 runs in this process.
+    progress : callable, optional
+        ``progress(draws_done, draws_total)``, called as each piece finishes.
+
+    Returns
+    -------
+    list of dict
+        One ``{metric: (batch,)}`` per job, in job order.
+    """
+    from aurv_drake import monte_carlo as mc   # it re-exports this module
+
+    pieces = [(index, part) for index, job in enumerate(jobs) for part in mc.split_job(job, chunks)]
+    # Largest pieces first keeps the two workers busy to the end.
+    order = sorted(range(len(pieces)), key=lambda i: -_cost(pieces[i][1]))
+    processes = processes if processes is not None else min(2, os.cpu_count() or 1)
+    total, done = sum(part.batch for _, part in pieces), 0
+    pool = None
+    if processes > 1 and len(pieces) > 1:
+        pool = ProcessPoolExecutor(max_workers=processes, mp_context=get_context("fork"),
+                                   initializer=init_worker, initargs=(os.getpid(),))
+    try:
+        unset = [i for i in order if pieces[i][1].step_s is None or pieces[i][1].method is None]
+        passes: dict[int, np.ndarray] = {}
+        for i, value in _map(pool, mc.job_step_passes, [(i, pieces[i][1]) for i in unset]):
+            index = pieces[i][0]
+            passes[index] = value if index not in passes else passes[index] & value
+        steps = {index: mc.job_step(jobs[index], value) for index, value in passes.items()}
+        work = [(i, replace(part, method=steps[index][0], step_s=steps[index][1]) if index in steps else part)
+                for i, (index, part) in ((i, pieces[i]) for i in order)]
+        outputs: list = [None] * len(pieces)
+        for i, output in _map(pool, mc.run_batch_job, work):
+            outputs[i] = output
+            done += pieces[i][1].batch
+            if progress is not None:
+                progress(done, total)
+    except BaseException:
+        # Interrupted (a signal) or a failed piece: stop the workers now rather than let
+        # ``shutdown(wait=True)`` wait for the running pieces.
+        if pool is not None:
+            stop_executor(pool)
+        raise
+    if pool is not None:
+        pool.shutdown()
+    grouped: list[list] = [[] for _ in jobs]
+    for (index, _), output in zip(pieces, outputs):
+        grouped[index].append(output)
+    return [_concatenate(parts) for parts in grouped]
+
+
+def _map(pool, function, items):
+    """``(key, function(item))`` for ``(key, item)`` in ``items``, in this process or on ``pool``
+    (in completion order)."""
+    if pool is None:
+        for key, item in items:
+            yield key, function(item)
+        return
+    futures = {pool.submit(function, item): key for key, item in items}
+    for future in as_completed(futures):
+        yield futures[future], future.result()
+
+
+def init_worker(parent_pid: int) -> None:
+    """Initializer of every worker pool: the parent alone handles SIGINT/SIGTERM.
+
+    A worker ignores SIGINT (Ctrl-C reaches the whole process group; the parent stops the
+    pool), takes the default action on SIGTERM (the parent's handler is not inherited), and
+    is killed when its parent dies (Linux ``PR_SET_PDEATHSIG``), so no worker outlives the
+    command even if the parent is killed with SIGKILL.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent_pid:      # the parent died before prctl took effect
+        os._exit(1)
+
+
+def stop_executor(pool: ProcessPoolExecutor) -> None:
+    """Terminate a ProcessPoolExecutor's workers and shut it down without waiting for them."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    for process in processes:
+        process.terminate()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.join(timeout=5.0)
+        if process.is_alive():
+            process.kill()
+            process.join(timeout=5.0)
+
+
+def _cost(job: "mc.BatchJob") -> float:
+    """Rough relative cost (for scheduling only)."""
+    per_draw = {"anfsmc": 12.0, "corrected": 1.5}.get(job.controller, 1.0)
+    return job.spec.duration_s * (50.0 + per_draw * job.batch)
