@@ -219,7 +219,8 @@ table.claims>tbody>tr>td:nth-child(4){max-width:none;min-width:380px}
 table.claims>tbody>tr>td:nth-child(5){max-width:400px}table.claims>tbody>tr>td:nth-child(2){min-width:240px}
 table.claims>tbody>tr>td:nth-child(3){max-width:190px}
 table.inner{margin:0;font-size:.85em}table.inner td,table.inner th{padding:2px 4px}
-table.inner td .verdict{white-space:normal}
+table.inner td .verdict{white-space:normal;overflow-wrap:normal;word-break:normal}
+table.claims>tbody>tr>td:nth-child(5){max-width:260px}
 table.left td{text-align:left!important}.left{text-align:left}
 ul.measured{margin:0;padding-left:1.1em;font-size:.92em}
 table.generic td:first-child{font-family:ui-monospace,monospace;font-size:.9em}

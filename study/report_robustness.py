@@ -500,17 +500,18 @@ def robustness_html(report) -> str:
     parts.append(_figures_html(report, section))
     mc = section.get("monte_carlo") or {}
     if mc:
-        parts.append("<h4>Monte Carlo</h4>" + _mc_tables(mc) + _monte_carlo_samples_html(report, mc))
+        parts.append("<details><summary>Monte Carlo: the numbers behind Figs. R2-R5 (per mission and p)</summary>"
+                     + _mc_tables(mc) + "</details>" + _monte_carlo_samples_html(report, mc))
     if section.get("sweep"):
         sweep = section["sweep"]
-        parts.append("<h4>Uncertainty sweep</h4>"
+        parts.append("<details><summary>Uncertainty sweep: the numbers behind Fig. R1</summary>"
                      + (_sweep_table(sweep) if sweep_facts(sweep) else
-                        _auto_tables(sweep, "robustness-sweep", "Uncertainty sweep")))
+                        _auto_tables(sweep, "robustness-sweep", "Uncertainty sweep")) + "</details>")
     if section.get("disturbances"):
         disturbances = section["disturbances"]
-        parts.append("<h4>Disturbances</h4>" + (
+        parts.append("<details><summary>Disturbances: the numbers behind Fig. R6</summary>" + (
             _disturbance_table(disturbances) if isinstance(disturbances.get("cases"), Mapping) else
-            _auto_tables(disturbances, "robustness-disturbances", "Disturbances")))
+            _auto_tables(disturbances, "robustness-disturbances", "Disturbances")) + "</details>")
     gains = section.get("lqr_gains") or {}
     if gains:
         parts.append("<p>The nominal LQR (same Q and R as the robust design, nominal model only) runs with K = "

@@ -105,7 +105,11 @@ def findings_html(report: ReportData) -> str:
 
 
 def _fins_cell(value, unit: str, none_text: str) -> str:
-    return none_text if value is None else f"{_num(value)} {unit}"
+    if value is None:
+        return none_text
+    if unit in ("rad", "rad/s"):
+        return angle_text(value, rate=unit == "rad/s")
+    return f"{_num(value)} {unit}"
 
 
 def conditions_html(report: ReportData) -> str:
@@ -259,7 +263,7 @@ def paper_gain_window_html(report: ReportData) -> str:
         else:
             outcome = "completed"
             values = [_num(row.get("final_cross_track_error_m")), _num(row.get("max_cross_track_after_transient_m")),
-                      _num(row.get("max_abs_rudder_rad"))]
+                      angle_text(row["max_abs_rudder_rad"]) if row.get("max_abs_rudder_rad") is not None else "—"]
         rows.append([_esc(row.get("condition", "")), _num(row.get("heading_gain_per_s")), outcome] + values)
     saturations = {name: (entry.get("fins") or {}).get("max_angle_rad")
                    for name, entry in (report.get("conditions", default={}) or {}).items()}
@@ -269,7 +273,7 @@ def paper_gain_window_html(report: ReportData) -> str:
     body = ("<p>The paper's printed K in both planes, with the yaw gain K<sub>ψ</sub> varied, under each "
             f"condition.{shared}</p>"
             + _table(["condition", "K<sub>ψ</sub> [1/s]", "run", "final cross-track [m]",
-                      "max cross-track after the transient [m]", "max |δr| [rad]"], rows, "paper-gain-window-table",
+                      "max cross-track after the transient [m]", "max |δr|"], rows, "paper-gain-window-table",
                      "Printed gain on the Fig. 9 circle (results.json paper_gain_window"
                      + (f"; {_esc(window['note'])}" if window.get("note") else "") + ").", "metrics"))
     return _section("paper-gain-window", "The printed gain on the Fig. 9 circle", body)
@@ -362,7 +366,11 @@ def claims_html(report: ReportData) -> str:
                          + "".join(f"<th>{_esc(c)}</th>" for c in conditions)
                          + "<th>sensitivity grid</th></tr></thead><tbody>" + "".join(per_subject) + "</tbody></table>")
         by_condition = claim.get("conditions") or {PRIMARY_CONDITION: claim}
-        checks = [_checks_html(by_condition.get(PRIMARY_CONDITION, claim).get("checks", []))]
+        primary_checks = by_condition.get(PRIMARY_CONDITION, claim).get("checks", [])
+        outcomes = [c.get("outcome", "") for c in primary_checks]
+        tally = ", ".join(f"{outcomes.count(o)} {_esc(o)}" for o in dict.fromkeys(outcomes))
+        checks = [f"<details><summary>{len(primary_checks)} check{'s' if len(primary_checks) != 1 else ''}"
+                  f" ({tally})</summary>" + _checks_html(primary_checks) + "</details>"]
         for condition in conditions:
             if condition != PRIMARY_CONDITION and condition in by_condition:
                 checks.append(f"<details><summary>checks under the {_esc(condition)} condition</summary>"

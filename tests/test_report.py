@@ -637,7 +637,7 @@ def test_both_conditions_tables_show_their_values(inputs):
     from study.render import conditions_html, controllers_html, scenario_figure_html, tuning_html
     report = _report(inputs)
     conditions = _text(_element(conditions_html(report), "conditions-table", "table"))
-    assert "realistic fixture condition realistic fins of realistic 0.4 rad 0.5 s 0.2 rad/s" in conditions
+    assert "realistic fixture condition realistic fins of realistic 0.4 rad (22.9°) 0.5 s 0.2 rad/s (11.5°/s)" in conditions
     assert "no servo (ideal: fin = saturated command)" in conditions
     tuning = tuning_html(report)
     for condition in CONDITIONS:
