@@ -347,6 +347,47 @@ def _printed_gain(results: Mapping, conditions: Sequence[str]) -> list[dict]:
     return [{"topic": "printed gain on the circle", "text": text.strip()}]
 
 
+def _robustness(results: Mapping) -> list[dict]:
+    """The Monte Carlo at the paper's ±10 % and the two results that looked like bugs, in one paragraph."""
+    section = results.get("robustness") or {}
+    cases = [c for c in (section.get("monte_carlo") or {}).get("cases") or [] if isinstance(c, Mapping)]
+    if not cases:
+        return []
+    parts = []
+    for case in cases:
+        if case.get("p_percent") != 10.0:
+            continue
+        stats = case.get("controllers") or {}
+        shares = ", ".join(f"{_CONTROLLER.get(c, 'the nominal LQR' if c == 'lqr' else c)} "
+                           f"{fmt(100 * s['success_fraction'])} %"
+                           for c, s in stats.items() if s.get("success_fraction") is not None)
+        from study.report_labels import label
+        parts.append(f"{label(case.get('mission', ''))}: {shares}")
+    text = ""
+    if parts:
+        n = (section.get("monte_carlo") or {}).get("n")
+        text = (f"Over {n if isinstance(n, int) else fmt(n)} draws of all hydrodynamic coefficients within ±10 %, the share of successful "
+                "missions is " + "; ".join(parts) + ".")
+    from study.report_robustness import anfsmc_offset_facts, sweep_facts
+
+    offset = anfsmc_offset_facts(results)
+    if offset and offset["monte_carlo"]:
+        first = offset["monte_carlo"][0]
+        text += (f" ANFSMC's cross-track RMS on the circle is {fmt(first['median'], 4)} m in every draw at "
+                 f"±{fmt(first['p'])} %: not a bug, "
+                 f"its outer loop settles at χ tan(U/(R K_ψ)) = {fmt(offset['predicted_default'], 4)} m whatever "
+                 "the coefficients.")
+    facts = sweep_facts(section.get("sweep") or {})
+    falls = [(plane, f) for plane, f in facts.items() if f["iae_at_p"] and f["iae_at_10"]
+             and None not in f["iae_at_p"] + f["iae_at_10"]]
+    if falls:
+        plane, f = falls[0]
+        text += (f" The sweep's worst-vertex IAE falls with p ({plane}: {fmt(f['iae_at_p'][0], 4)} → "
+                 f"{fmt(f['iae_at_p'][1], 4)}) because the gain is re-designed, and grows, at every p; with the 10 % "
+                 f"gain held fixed it stays at {fmt(f['iae_at_10'][0], 4)} → {fmt(f['iae_at_10'][1], 4)}.")
+    return [{"topic": "robustness beyond ±10 %", "text": text.strip()}] if text else []
+
+
 def findings(results: Mapping) -> list[dict]:
     """Paragraphs ``{"topic", "text"}`` of the findings summary (see the module docstring)."""
     claims = results.get("claims") or []
@@ -362,4 +403,5 @@ def findings(results: Mapping) -> list[dict]:
     paragraphs += _corrected(results, claims, conditions)
     paragraphs += _audit(results)
     paragraphs += _printed_gain(results, conditions)
+    paragraphs += _robustness(results)
     return paragraphs

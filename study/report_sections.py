@@ -227,7 +227,7 @@ def controllers_html(report: ReportData) -> str:
                          _gain_html(gains.get("vertical")) if entry.get("gains") is not None else
                          "its own law (no state-feedback K)",
                          _gain_html(gains.get("horizontal")) if entry.get("gains") is not None else "",
-                         "<br>".join(f"<code>{_esc(k)}</code> = {_num(v)}" for k, v in outer.items()) or "none",
+                         "<br>".join(f"{_parameter_name(k)} = {_num(v)}" for k, v in outer.items()) or "no outer gain",
                          _num(bool(entry.get("corrected_laws")))])
             if controller == "proposed" and entry.get("gains"):
                 deltas = []
