@@ -1,0 +1,325 @@
+"""The Monte Carlo engine on ``dask.distributed``: chunked, resumable, the same numbers anywhere.
+
+A run is a list of jobs (:class:`DrawnJob`: a controller on a mission over
+seeded draws of every hydrodynamic coefficient; :class:`ExplicitJob`: a
+:class:`~aurv_drake.monte_carlo.BatchJob` with its own columns).  Each job is
+cut into chunks of ``chunk_size`` draws, one task per chunk.
+
+Same numbers for any chunk size, worker count or scheduler:
+
+* a chunk's draws are generated on the worker from the seed and the draw
+  indices alone (:func:`aurv_drake.monte_carlo.unit_draws` with ``start``: draw
+  ``i`` is a fixed stretch of the seed's PCG64 stream, reached with
+  ``PCG64.advance``).  This is a counter-based stream; spawning one
+  ``SeedSequence`` child per chunk would tie the draws to the chunking;
+* a job's fixed step is chosen once (first pass: every chunk's pass vector,
+  :func:`aurv_drake.monte_carlo.job_step_passes`; their AND is the job's),
+  recorded in ``steps.json`` and given to every chunk;
+* everything applied to a draw is elementwise over the batch (numpy's
+  ufuncs give a value the same bits wherever it sits in an array; tested
+  in ``tests/test_monte_carlo_engine.py``).  Across machines of different CPU
+  families (SIMD code paths of numpy's transcendental functions) the last
+  bits may differ; one cluster of identical workers, or one machine, is
+  bit-identical.
+
+Where it runs (:func:`executor`):
+
+* small runs (fewer than ``min_cluster_draws`` draws left, or ``workers=1``)
+  run in this process, with no cluster;
+* otherwise an in-process ``LocalCluster`` sized to the machine (one
+  single-threaded worker process per core), started for the run and closed
+  at its end, also on an exception, Ctrl-C or SIGTERM (the CLI turns SIGTERM
+  into an exception);
+* ``scheduler="tcp://host:8786"`` uses an existing cluster
+  (``dask scheduler`` / ``dask worker``; README "Running on a cluster").
+
+Resumable (:class:`study.mc_store.ChunkStore`): with ``out``, each finished
+chunk is written at once (Parquet, atomically) by the client as its result
+arrives; a re-run skips the chunks on disk.  A worker that dies costs its
+running chunk, which the scheduler reruns elsewhere; results are keyed by
+chunk, so none is lost or counted twice.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+from dataclasses import dataclass, replace
+from typing import Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from aurv_drake.monte_carlo import (
+    BatchJob,
+    MetricSpec,
+    factors_from_unit,
+    job_step,
+    job_step_passes,
+    run_batch_job,
+    unit_draws,
+)
+from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
+
+__all__ = ["DrawnJob", "ExplicitJob", "run_jobs", "executor", "plan_chunks", "MIN_CLUSTER_DRAWS"]
+
+#: Below this many draws left to run, the engine runs in this process (a local cluster costs seconds to start).
+MIN_CLUSTER_DRAWS = 4000
+
+
+@dataclass(frozen=True, eq=False)
+class DrawnJob:
+    """One controller on one mission over ``count`` seeded draws of every coefficient in ±``percent`` %.
+
+    Parameters
+    ----------
+    key : str
+        Name of the job in the output directory (letters, digits, ``_.=+-``, ``/``).
+    scenario : a scenario dataclass of :mod:`aurv_drake.scenarios`
+    controller : {"gains", "corrected", "anfsmc"}
+        As :class:`~aurv_drake.monte_carlo.BatchJob`; ``"gains"`` jobs make K
+        a batch parameter (one compiled loop for every state feedback).
+    spec : MetricSpec
+    percent : float
+        Uncertainty level: factor ``1 + (percent / 100) u``, u ~ U(-1, 1).
+    count : int
+        Draws 0 ... count - 1.
+    seed : int
+    gains : mapping, optional
+        ``{plane: (n,) K}`` for ``"gains"`` and ``"corrected"``.
+    current, noise : optional
+        Disturbance systems of the Fig. 9 loop (:class:`~aurv_drake.monte_carlo.BatchJob`).
+    tilt : sequence of float, optional
+        Importance sampling (:mod:`study.mc_sampling`): per coefficient, the
+        exponential tilt λ_j of the proposal; the chunk then carries a
+        ``weight`` column (likelihood ratio).  None: plain sampling.
+    """
+
+    key: str
+    scenario: object
+    controller: str
+    spec: MetricSpec
+    percent: float
+    count: int
+    seed: int
+    gains: Mapping[str, np.ndarray] | None = None
+    current: object = None
+    noise: object = None
+    tilt: tuple[float, ...] | None = None
+
+    def __post_init__(self):
+        if not (isinstance(self.count, (int, np.integer)) and self.count >= 1):
+            raise ValueError(f"DrawnJob.count must be an integer >= 1, got {self.count!r}")
+        if not (0 <= self.percent < 100):
+            raise ValueError(f"DrawnJob.percent must be in [0, 100), got {self.percent!r}")
+
+    def unit(self, start: int, stop: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Draws ``start ... stop - 1`` in [-1, 1] and their likelihood ratios (None: plain sampling)."""
+        unit = unit_draws(stop - start, self.seed, start=start)
+        if self.tilt is None:
+            return unit, None
+        from study.mc_sampling import tilted_from_unit
+
+        return tilted_from_unit(unit, self.tilt)
+
+    def piece(self, start: int, stop: int) -> BatchJob:
+        unit, _ = self.unit(start, stop)
+        factors = factors_from_unit(unit, self.percent)
+        gains = None
+        if self.gains is not None:
+            gains = {plane: np.asarray(K, dtype=float).reshape(-1) for plane, K in self.gains.items()}
+        return BatchJob(self.scenario, self.controller, factors, self.spec, gains=gains, current=self.current,
+                        noise=self.noise, vary_gains=True if self.controller == "gains" else None)
+
+    def extra_columns(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        """Columns stored with the metrics: the unit draws (``u_<coefficient>``) and the ``weight``."""
+        unit, weight = self.unit(start, stop)
+        columns = {f"u_{name}": unit[:, j] for j, name in enumerate(HYDRODYNAMIC_COEFFICIENTS)}
+        if weight is not None:
+            columns["weight"] = weight
+        return columns
+
+
+@dataclass(frozen=True, eq=False)
+class ExplicitJob:
+    """A :class:`~aurv_drake.monte_carlo.BatchJob` whose columns are given (e.g. the vertex runs of the sweep)."""
+
+    key: str
+    job: BatchJob
+
+    @property
+    def count(self) -> int:
+        return self.job.batch
+
+    def piece(self, start: int, stop: int) -> BatchJob:
+        cut = slice(start, stop)
+        gains = None if self.job.gains is None else {
+            plane: (np.asarray(K)[:, cut] if np.ndim(K) == 2 else np.asarray(K)) for plane, K in self.job.gains.items()}
+        vary = self.job.vary_gains
+        if vary is None and self.job.controller == "gains":
+            vary = any(np.ndim(K) == 2 and np.shape(K)[1] > 1 for K in self.job.gains.values())
+        return replace(self.job, factors={k: np.asarray(v)[cut] for k, v in self.job.factors.items()}, gains=gains,
+                       vary_gains=vary)
+
+    def extra_columns(self, start: int, stop: int) -> dict[str, np.ndarray]:
+        return {}
+
+
+def plan_chunks(jobs: Sequence, chunk_size: int) -> list[tuple[int, int, int]]:
+    """``(job index, start, stop)`` of every chunk, in job order."""
+    if not (isinstance(chunk_size, (int, np.integer)) and chunk_size >= 1):
+        raise ValueError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    keys = [job.key for job in jobs]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f"job keys must be distinct, got {keys}")
+    return [(i, start, min(start + chunk_size, job.count))
+            for i, job in enumerate(jobs) for start in range(0, job.count, chunk_size)]
+
+
+# ---------------------------------------------------------------- tasks (run on the workers)
+def chunk_passes(job, start: int, stop: int) -> np.ndarray:
+    """Task: the pass vector of one chunk's draws (which fixed steps are stable for all of them)."""
+    return job_step_passes(job.piece(start, stop))
+
+
+def chunk_result(job, start: int, stop: int, method: str, step: float) -> dict[str, np.ndarray]:
+    """Task: the per-draw metrics of one chunk, integrated with the job's step."""
+    piece = replace(job.piece(start, stop), method=method, step_s=step)
+    return dict(run_batch_job(piece), **job.extra_columns(start, stop))
+
+
+# ---------------------------------------------------------------- where tasks run
+class _Inline:
+    """Runs tasks in this process, in order (small runs)."""
+
+    def map(self, function, calls: Sequence[tuple]) -> Iterator[tuple[int, object]]:
+        for index, call in enumerate(calls):
+            yield index, function(*call)
+
+
+class _Dask:
+    """Runs tasks on a ``distributed.Client``, yielding results as they complete."""
+
+    def __init__(self, client):
+        self.client = client
+
+    def map(self, function, calls: Sequence[tuple]) -> Iterator[tuple[int, object]]:
+        from distributed import as_completed
+
+        futures = {}
+        for index, call in enumerate(calls):
+            future = self.client.submit(function, *call, pure=False, key=f"{function.__name__}-{os.getpid()}-"
+                                        f"{id(calls)}-{index}")
+            futures[future] = index
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            for future in futures:
+                future.release()
+
+
+@contextlib.contextmanager
+def executor(*, scheduler: str | None = None, workers: int | None = None, draws: int = 0,
+             min_cluster_draws: int = MIN_CLUSTER_DRAWS):
+    """Where the tasks of a run go (module docstring): this process, a LocalCluster, or ``scheduler``.
+
+    The LocalCluster and the client are closed when the block exits, however it exits.
+    """
+    if workers is not None and workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers!r}")
+    if scheduler is None and (draws < min_cluster_draws or workers == 1):
+        yield _Inline()
+        return
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    client = None
+    try:
+        if scheduler is None:
+            single = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+            cluster = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
+                                   dashboard_address=None, worker_dashboard_address=None, silence_logs=logging.ERROR, env=single)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler, timeout="30s")
+        yield _Dask(client)
+    finally:
+        if client is not None:
+            with contextlib.suppress(Exception):
+                client.close(timeout=10)
+        if cluster is not None:
+            with contextlib.suppress(Exception):
+                cluster.close(timeout=10)
+
+
+# ---------------------------------------------------------------- the run
+def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, store=None, scheduler: str | None = None,
+             workers: int | None = None, min_cluster_draws: int = MIN_CLUSTER_DRAWS,
+             progress: Callable[[int, int], None] | None = None) -> dict[str, dict[str, np.ndarray]]:
+    """Run ``jobs`` chunk by chunk and return every job's per-draw columns.
+
+    Parameters
+    ----------
+    jobs : sequence of DrawnJob or ExplicitJob
+    chunk_size : int
+        Draws per task; the numbers do not depend on it.
+    store : study.mc_store.ChunkStore, optional
+        Where finished chunks are written (and found again on a re-run).
+    scheduler : str, optional
+        Address of an existing Dask scheduler; default: see :func:`executor`.
+    workers : int, optional
+        Workers of the local cluster (default: one per core); 1 runs in this process.
+    min_cluster_draws : int
+        Runs with fewer draws left than this stay in this process.
+    progress : callable, optional
+        ``progress(draws_done, draws_total)`` after every finished chunk (and
+        once at the start, counting the chunks found on disk).
+
+    Returns
+    -------
+    dict
+        ``{job.key: {column: (job.count,) array}}``, draws in order.
+    """
+    chunks = plan_chunks(jobs, chunk_size)
+    results: dict[tuple[int, int, int], dict] = {}
+    if store is not None:
+        for chunk in chunks:
+            found = store.read(jobs[chunk[0]].key, chunk[1], chunk[2])
+            if found is not None:
+                results[chunk] = found
+    todo = [chunk for chunk in chunks if chunk not in results]
+    total = sum(stop - start for _, start, stop in chunks)
+    done = total - sum(stop - start for _, start, stop in todo)
+    if progress is not None:
+        progress(done, total)
+    if todo:
+        steps = dict(store.steps()) if store is not None else {}
+        needed = sorted({i for i, _, _ in todo if jobs[i].key not in steps})
+        with executor(scheduler=scheduler, workers=workers, draws=total - done,
+                      min_cluster_draws=min_cluster_draws) as pool:
+            if needed:
+                calls = [(jobs[i], start, stop) for i, start, stop in chunks if i in needed]
+                owners = [i for i, _, _ in chunks if i in needed]
+                passes: dict[int, np.ndarray] = {}
+                for index, value in pool.map(chunk_passes, calls):
+                    owner = owners[index]
+                    passes[owner] = value if owner not in passes else passes[owner] & value
+                new = {jobs[i].key: job_step(jobs[i].piece(0, 1), passes[i]) for i in needed}
+                steps.update(new)
+                if store is not None:
+                    store.set_steps(new)
+            calls = [(jobs[i], start, stop) + tuple(steps[jobs[i].key]) for i, start, stop in todo]
+            for index, value in pool.map(chunk_result, calls):
+                chunk = todo[index]
+                if store is not None:
+                    store.write(jobs[chunk[0]].key, chunk[1], chunk[2], value)
+                results[chunk] = value
+                done += chunk[2] - chunk[1]
+                if progress is not None:
+                    progress(done, total)
+    output = {}
+    for i, job in enumerate(jobs):
+        parts = [results[chunk] for chunk in chunks if chunk[0] == i]
+        output[job.key] = {name: np.concatenate([part[name] for part in parts]) for name in parts[0]}
+    return output

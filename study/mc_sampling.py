@@ -1,0 +1,90 @@
+"""Variance reduction for small failure probabilities: importance sampling toward the polytope's worst vertex.
+
+Plain sampling needs ~ 100 / P draws to see 100 failures; at P ≈ 1e-4 that is
+10⁶ missions.  Importance sampling draws from a proposal q that puts more
+mass where failures are and weights each draw by the likelihood ratio
+w = p(u) / q(u), so that E_q[w · 1(fail)] = P(fail), unbiased whatever q.
+
+The proposal here is an exponential tilt of each coordinate of the unit box:
+u_j ∈ [-1, 1] has density q_j(u) = λ_j e^(λ_j u) / (2 sinh λ_j) (λ_j = 0:
+uniform), drawn by inverting its CDF from the plain uniform draw, so a draw
+still depends only on the seed and its index (bit for bit, any chunking), and
+
+    w(u) = Π_j sinh(λ_j) / (λ_j e^(λ_j u_j)).
+
+:func:`worst_vertex_tilt` tilts toward the worst vertex of the design
+polytope: for each plane, the vertex of ±p % on its two uncertain added
+masses (:data:`aurv_drake.linearization.UNCERTAIN_COEFFICIENTS`) at which the
+closed loop of the robust gain has the largest max Re λ; the other 16
+coefficients stay uniform.  The estimate and its interval are
+:func:`study.mc_stats.weighted_proportion`; the check against plain
+sampling is in ``tests/test_monte_carlo_stats.py`` (a known probability of
+the unit box, and the model's failure probability at ±20 %).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
+
+__all__ = ["tilted_from_unit", "worst_vertex", "worst_vertex_tilt"]
+
+
+def _check_tilt(tilt: Sequence[float]) -> np.ndarray:
+    tilt = np.asarray(tilt, dtype=float)
+    if tilt.shape != (len(HYDRODYNAMIC_COEFFICIENTS),) or not np.all(np.isfinite(tilt)) or np.abs(tilt).max() > 50:
+        raise ValueError(f"tilt must be {len(HYDRODYNAMIC_COEFFICIENTS)} finite numbers in [-50, 50] "
+                         f"(one per coefficient of HYDRODYNAMIC_COEFFICIENTS), got {tilt.tolist()}")
+    return tilt
+
+
+def tilted_from_unit(unit: np.ndarray, tilt: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Map plain U(-1, 1) draws ``(n, 20)`` to the tilted proposal; return ``(draws, weights)``.
+
+    Elementwise, so a draw's value and weight do not depend on its batch.
+    """
+    tilt = _check_tilt(tilt)
+    unit = np.asarray(unit, dtype=float)
+    v = 0.5 * (unit + 1.0)                               # U(0, 1)
+    drawn = unit.copy()
+    weight = np.ones(unit.shape[0])
+    for j, lam in enumerate(tilt):
+        if lam == 0.0:
+            continue
+        low, high = math.exp(-lam), math.exp(lam)
+        u = np.log(low + v[:, j] * (high - low)) / lam
+        u = np.clip(u, -1.0, 1.0)
+        drawn[:, j] = u
+        weight = weight * (math.sinh(lam) / lam) * np.exp(-lam * u)
+    return drawn, weight
+
+
+def worst_vertex(percent: float, gains: Mapping[str, np.ndarray] | None = None) -> dict[str, float]:
+    """``{coefficient: ±1}`` of the polytope's worst vertex per plane for ``gains`` (default: the study's robust gain)."""
+    from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, polytope_vertices
+
+    if gains is None:
+        from study.robustness import default_gains
+
+        gains = default_gains()["proposed"]
+    signs = {}
+    for plane in ("vertical", "horizontal"):
+        K = np.asarray(gains[plane], dtype=float).reshape(1, -1)
+        vertices = polytope_vertices(plane, percent)
+        worst = max(range(len(vertices)), key=lambda i: np.linalg.eigvals(
+            vertices[i].H - vertices[i].G.reshape(-1, 1) @ K).real.max())
+        for name, sign in zip(UNCERTAIN_COEFFICIENTS[plane], VERTEX_ORDER[plane][worst]):
+            signs[name] = float(sign)
+    return signs
+
+
+def worst_vertex_tilt(strength: float, percent: float = 20.0, gains=None) -> tuple[float, ...]:
+    """The tilt vector: ``strength`` toward :func:`worst_vertex` on its four coefficients, 0 elsewhere."""
+    if not (math.isfinite(strength) and 0 < strength <= 50):
+        raise ValueError(f"importance strength must be in (0, 50], got {strength!r}")
+    signs = worst_vertex(percent, gains)
+    return tuple(float(strength * signs.get(name, 0.0)) for name in HYDRODYNAMIC_COEFFICIENTS)

@@ -1,0 +1,239 @@
+"""Monte Carlo of the path-following controllers on Dask: ``python -m study.monte_carlo --draws N --out DIR``.
+
+Draws every hydrodynamic coefficient of the INFANTE model uniformly in ±p %
+(independently, seeded), flies one mission per draw and controller, and
+writes the per-draw results chunk by chunk (``OUT/chunks/.../*.parquet``)
+and the statistics (``OUT/summary.json``: success and failure probabilities
+with 95 % intervals, quantiles of every mission metric with exact bootstrap
+intervals; keys in :mod:`study.mc_summary`).  Runs on the engine of
+:mod:`study.mc_engine`: in this process for small runs, on a local Dask
+cluster sized to the machine otherwise, or on ``--scheduler ADDRESS``.
+Re-running the same command resumes: finished chunks are skipped.  The
+numbers do not depend on ``--chunk-size``, ``--workers`` or the scheduler.
+
+Examples::
+
+    python -m study.monte_carlo --draws 100000 --percent 20 --controllers proposed --out /tmp/mc
+    python -m study.monte_carlo --draws 2000 --scheduler tcp://127.0.0.1:8786 --out /tmp/mc
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+__all__ = ["SCENARIOS", "build_jobs", "summarize", "run", "main"]
+
+#: ``--scenario`` choices: short name -> mission of the robustness study.
+SCENARIOS = {"circle": "fig9_circle_3d", "depth_steps": "fig5_depth_steps"}
+
+
+class UsageError(ValueError):
+    """A combination of options that cannot run (one line, naming the options)."""
+
+
+class _Terminated(BaseException):
+    """SIGTERM or SIGINT reached the CLI (a BaseException, so the engine's cleanup runs)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise(signum, frame):
+    raise _Terminated(signum)
+
+
+def _scenario(name: str, duration_s: float | None):
+    from study.robustness import mission_scenarios
+
+    scenario = mission_scenarios()[SCENARIOS[name]]
+    if duration_s is None:
+        return scenario
+    if hasattr(scenario, "transient_s"):
+        return replace(scenario, duration_s=duration_s, transient_s=min(scenario.transient_s, duration_s / 2))
+    scale = duration_s / scenario.duration_s
+    steps = tuple((start * scale, end * scale, depth) for start, end, depth in scenario.depth_steps)
+    return replace(scenario, duration_s=duration_s, depth_steps=steps)
+
+
+def _disturbance(name: str, scenario):
+    """(scenario with the case's fin rate, current settings, noise settings) of a disturbance case."""
+    from aurv_drake.disturbances import NoiseSettings
+    from study.robustness import DEFAULT_SEED, DISTURBANCE_CASES
+
+    cases = {case.name: case for case in DISTURBANCE_CASES}
+    case = cases[name]
+    if name != "none" and not hasattr(scenario, "transient_s"):
+        raise UsageError(f"--disturbance {name} applies to --scenario circle only (the disturbances are systems "
+                         "of the Fig. 9 loop); use --disturbance none")
+    if case.fin_rate_rad_s is not None:
+        scenario = replace(scenario, fins=replace(scenario.fins, max_rate_rad_s=case.fin_rate_rad_s))
+    noise = None
+    if case.noise_std is not None:
+        noise = NoiseSettings(std=(case.noise_std[1], case.noise_std[0]), indices=(5, 8), seed=DEFAULT_SEED)
+    return scenario, case.current, noise
+
+
+def build_jobs(*, draws: int, percents, controllers, scenario: str = "circle", disturbance: str = "none",
+               seed: int, duration_s: float | None = None, tilt=None) -> list:
+    """The :class:`study.mc_engine.DrawnJob` of every (p, controller), all on the same draws (paired)."""
+    from study.mc_engine import DrawnJob
+    from study.robustness import default_gains, metric_spec, study_gains
+
+    mission = _scenario(scenario, duration_s)
+    spec = metric_spec(mission)
+    mission, current, noise = _disturbance(disturbance, mission)
+    feedback = study_gains(default_gains()) if set(controllers) - {"anfsmc"} else {}
+    jobs = []
+    for p in percents:
+        for controller in controllers:
+            kind, gains = {"proposed_corrected": ("corrected", feedback.get("proposed")),
+                           "anfsmc": ("anfsmc", None)}.get(controller, ("gains", feedback.get(controller)))
+            jobs.append(DrawnJob(f"{SCENARIOS[scenario]}/{disturbance}/p{p:g}/{controller}", mission, kind, spec,
+                                 float(p), draws, seed, gains=gains, current=current, noise=noise, tilt=tilt))
+    return jobs
+
+
+def summarize(jobs, results, *, scenario: str, method: str = "wilson") -> list[dict]:
+    """``[{"percent", "controllers": {name: case_statistics}}]`` in the order of the jobs."""
+    from aurv_drake.monte_carlo import METRIC_NAMES
+    from study.mc_summary import case_statistics
+    from study.robustness import SUCCESS_BOUNDS, _success
+
+    cases: dict[float, dict] = {}
+    for job in jobs:
+        draws = results[job.key]
+        controller = job.key.rsplit("/", 1)[1]
+        entry = case_statistics(draws, _success(SCENARIOS[scenario], draws, SUCCESS_BOUNDS),
+                                {name: name for name in METRIC_NAMES}, method=method, all_quantiles=True,
+                                weights=draws.get("weight"))
+        entry["integration_steps_s"] = sorted({float(v) for v in draws["step_s"]})
+        cases.setdefault(job.percent, {})[controller] = entry
+    return [{"percent": p, "controllers": controllers} for p, controllers in cases.items()]
+
+
+def run(args) -> dict:
+    """Run the Monte Carlo of parsed ``args`` and write ``OUT/summary.json``; returns the summary."""
+    from study.atomic import write_text
+    from study.mc_engine import run_jobs
+    from study.mc_store import ChunkStore
+    from study.progress import Progress
+    from study.robustness import SUCCESS_BOUNDS
+
+    tilt = None
+    if args.importance:
+        from study.mc_sampling import worst_vertex_tilt
+
+        tilt = worst_vertex_tilt(args.importance, max(args.percent))
+    jobs = build_jobs(draws=args.draws, percents=args.percent, controllers=args.controllers, scenario=args.scenario,
+                      disturbance=args.disturbance, seed=args.seed, duration_s=args.duration, tilt=tilt)
+    identity = {"draws": args.draws, "percent": list(args.percent), "controllers": list(args.controllers),
+                "scenario": args.scenario, "disturbance": args.disturbance, "seed": args.seed,
+                "chunk_size": args.chunk_size, "duration_s": args.duration,
+                "importance": args.importance, "jobs": [job.key for job in jobs]}
+    store = ChunkStore(args.out, identity)
+    meter = Progress("Monte Carlo draws", sum(job.count for job in jobs), stream=sys.stderr, indent="")
+    start = time.perf_counter()
+    results = run_jobs(jobs, chunk_size=args.chunk_size, store=store, scheduler=args.scheduler,
+                       workers=args.workers, progress=lambda done, total: meter.update(done))
+    summary = {"identity": identity, "confidence": 0.95, "interval_method": args.interval,
+               "quantile_interval": "exact percentile bootstrap of the inverted-CDF quantile (study.mc_stats)",
+               "success_bounds": SUCCESS_BOUNDS.describe()[SCENARIOS[args.scenario]],
+               "cases": summarize(jobs, results, scenario=args.scenario, method=args.interval),
+               "elapsed_s": time.perf_counter() - start}
+    write_text(Path(args.out) / "summary.json", json.dumps(summary, indent=1, allow_nan=False))
+    return summary
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
+    return value
+
+
+def _percent(text: str) -> float:
+    value = float(text)
+    if not 0 <= value < 100:
+        raise argparse.ArgumentTypeError(f"must be in [0, 100), got {text}")
+    return value
+
+
+def _controllers(text: str) -> tuple[str, ...]:
+    from study.robustness_names import CONTROLLERS
+
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    unknown = [name for name in names if name not in CONTROLLERS]
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(f"{','.join(unknown) or 'nothing'}: allowed {','.join(CONTROLLERS)}")
+    return names
+
+
+def parser() -> argparse.ArgumentParser:
+    from study.robustness import DEFAULT_SEED, DISTURBANCE_CASES
+
+    p = argparse.ArgumentParser(prog="python -m study.monte_carlo", description=__doc__.splitlines()[0],
+                                epilog=__doc__.split("\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--draws", type=_positive_int, required=True, help="draws per controller and level")
+    p.add_argument("--percent", type=_percent, nargs="+", default=[20.0], help="uncertainty levels [%%] (default 20)")
+    p.add_argument("--controllers", type=_controllers, default=("proposed",),
+                   help="comma-separated, of proposed, proposed_corrected, paper_gain, lqr, anfsmc (default proposed)")
+    p.add_argument("--scenario", choices=sorted(SCENARIOS), default="circle", help="mission (default circle, Fig. 9)")
+    p.add_argument("--disturbance", choices=[case.name for case in DISTURBANCE_CASES], default="none",
+                   help="disturbance systems of the circle loop (default none)")
+    p.add_argument("--out", type=Path, required=True, help="output directory (resumed if it holds this run)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="existing Dask scheduler, e.g. tcp://10.0.0.1:8786 (default: local)")
+    p.add_argument("--workers", type=_positive_int, default=None, help="local cluster workers (default: cores)")
+    p.add_argument("--chunk-size", type=_positive_int, default=2000, help="draws per task (default 2000)")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    p.add_argument("--duration", type=float, default=None, help="mission length [s] (default: the mission's)")
+    p.add_argument("--interval", choices=("wilson", "exact"), default="wilson",
+                   help="interval of the proportions: Wilson or Clopper-Pearson (default wilson)")
+    p.add_argument("--importance", type=float, default=0.0, metavar="LAMBDA",
+                   help="importance sampling toward the polytope's worst vertex with tilt LAMBDA (0: plain)")
+    return p
+
+
+def main(argv=None) -> int:
+    from study.mc_store import RunMismatch
+
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            handlers[signum] = signal.signal(signum, _raise)
+    try:
+        args = parser().parse_args(argv)
+        if args.duration is not None and not (0 < args.duration <= 1e5):
+            raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration}")
+        if not (0 <= args.importance <= 50):
+            raise UsageError(f"--importance must be in [0, 50], got {args.importance}")
+        summary = run(args)
+    except _Terminated as stop:
+        name = signal.Signals(stop.signum).name
+        print(f"interrupted ({name}): finished chunks are kept in the output directory; re-run to resume",
+              file=sys.stderr, flush=True)
+        return 128 + stop.signum
+    except (UsageError, RunMismatch) as error:
+        print(f"python -m study.monte_carlo: error: {error}", file=sys.stderr)
+        return 2
+    finally:
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
+    for case in summary["cases"]:
+        for controller, entry in case["controllers"].items():
+            low, high = entry["failure_probability_ci95"]
+            print(f"±{case['percent']:g} % {controller}: failure probability {entry['failure_probability']:.4g} "
+                  f"(95 % CI {low:.3g} - {high:.3g}) over {entry['n']} draws")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
