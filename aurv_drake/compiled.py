@@ -38,10 +38,10 @@ from pydrake.symbolic import Expression, ExpressionKind, FormulaKind, MakeVector
 from pydrake.systems.framework import Diagram_
 from pydrake.systems.primitives import SymbolicVectorSystem
 
+from aurv_drake.health import PLANT_NAMES, health_indices
+
 __all__ = ["CompiledLoop", "compile_loop", "numpy_function", "diagram_state_names", "PLANT_NAMES"]
 
-#: Names of the plant systems in the scenario diagrams (their states feed the health checks).
-PLANT_NAMES = ("vertical_plant", "horizontal_plant", "vehicle")
 
 
 def diagram_state_names(diagram) -> tuple[str, ...]:
@@ -229,13 +229,8 @@ class CompiledLoop:
         return len(self.state_names)
 
     def health_indices(self) -> dict[str, int]:
-        """Indices of the plant's θ, z, q, r in the state (for the health checks)."""
-        result = {}
-        for i, name in enumerate(self.state_names):
-            system, _, state = name.partition(".")
-            if system in PLANT_NAMES and state in ("theta", "z", "q", "r"):
-                result[state] = i
-        return result
+        """Indices of the plant's θ, z, q, r in the state (:func:`aurv_drake.health.health_indices`)."""
+        return health_indices(self.state_names)
 
     def _arguments(self) -> dict:
         arguments = {"t": [self.time], "x": list(self.state_variables)}

@@ -43,6 +43,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from aurv_drake.compiled import compile_loop
 from aurv_drake.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
 from aurv_drake.gains import paper_gains, proposed_gains
+from aurv_drake.health import HealthCheck
 from aurv_drake.ops import NUMPY
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.scenarios import CircleScenario
@@ -123,25 +124,14 @@ def _config(settings) -> SimulatorConfig:
                            accuracy=settings.target_accuracy, use_error_control=True)
 
 
-def _check_state(x: np.ndarray, t: float, indices: Mapping[str, int], scenario, names) -> None:
-    if not np.all(np.isfinite(x)):
-        bad = [names[i] for i in np.flatnonzero(~np.isfinite(x))]
-        raise SimulationDiverged(f"{scenario.name}: non-finite state {bad} at t = {t:.2f} s")
-    bounds = scenario.bounds
-    if "theta" in indices and abs(x[indices["theta"]]) > bounds.max_abs_pitch_rad:
-        raise SimulationDiverged(f"{scenario.name}: |pitch| = {abs(x[indices['theta']]):.3f} rad exceeds "
-                                 f"{bounds.max_abs_pitch_rad:.3f} rad at t = {t:.2f} s")
-    if "z" in indices and not bounds.min_depth_m <= x[indices["z"]] <= bounds.max_depth_m:
-        raise SimulationDiverged(f"{scenario.name}: depth {x[indices['z']]:.2f} m outside "
-                                 f"[{bounds.min_depth_m}, {bounds.max_depth_m}] m at t = {t:.2f} s")
-    for quantity in ("q", "r"):
-        if quantity in indices and abs(x[indices[quantity]]) > bounds.max_abs_rate_rad_s:
-            raise SimulationDiverged(f"{scenario.name}: |{quantity}| = {abs(x[indices[quantity]]):.3f} rad/s "
-                                     f"exceeds {bounds.max_abs_rate_rad_s} rad/s at t = {t:.2f} s")
+def _check_state(x: np.ndarray, t: float, health: HealthCheck, scenario) -> None:
+    problem = health.violation(x, t)
+    if problem is not None:
+        raise SimulationDiverged(f"{scenario.name}: {problem}")
 
 
 def _advance(simulator: Simulator, duration: float, scenario, state_of_context: Callable,
-             indices: Mapping[str, int], names) -> int:
+             health: HealthCheck) -> int:
     """AdvanceTo in chunks with health checks; returns the number of steps."""
     integrator = simulator.get_mutable_integrator()
     budget_per_chunk = MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S
@@ -152,7 +142,7 @@ def _advance(simulator: Simulator, duration: float, scenario, state_of_context: 
             t = min(duration, t + CHECK_INTERVAL_S)
             simulator.AdvanceTo(t)
             steps = integrator.get_num_steps_taken()
-            _check_state(state_of_context(), t, indices, scenario, names)
+            _check_state(state_of_context(), t, health, scenario)
             if steps - steps_before > budget_per_chunk:
                 raise SimulationDiverged(
                     f"{scenario.name}: integrator stalled ({steps - steps_before} steps in "
@@ -251,7 +241,7 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
     builder = DiagramBuilder()
     if fast:
         compiled = compile_loop(loop)
-        indices, names = compiled.health_indices(), compiled.state_names
+        health = HealthCheck(compiled.state_names, scenario.bounds)
         system = builder.AddSystem(compiled.symbolic_system())
         logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
         diagram = builder.Build()
@@ -260,16 +250,14 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         context = simulator.get_mutable_context()
         context.SetContinuousState(compiled.initial_state)
         state_vector = context.get_continuous_state_vector()
-        steps = _advance(simulator, scenario.duration_s, scenario, state_vector.CopyToVector, indices, names)
+        steps = _advance(simulator, scenario.duration_s, scenario, state_vector.CopyToVector, health)
         log = logger.FindLog(context)
         times, states = log.sample_times().copy(), log.data().copy()
         series = _series(loop, compiled.outputs(times, states), times.size)
     else:
-        from aurv_drake.compiled import PLANT_NAMES, diagram_state_names
+        from aurv_drake.compiled import diagram_state_names
 
-        names = diagram_state_names(loop.diagram)
-        indices = {state.partition(".")[2]: i for i, state in enumerate(names)
-                   if state.partition(".")[0] in PLANT_NAMES and state.partition(".")[2] in ("theta", "z", "q", "r")}
+        health = HealthCheck(diagram_state_names(loop.diagram), scenario.bounds)
         inner = builder.AddNamedSystem(scenario.name, loop.diagram)
         for port in loop.logged_ports:
             if not inner.HasOutputPort(port):
@@ -282,7 +270,7 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         context = simulator.get_mutable_context()
         inner_context = inner.GetMyMutableContextFromRoot(context)
         steps = _advance(simulator, scenario.duration_s, scenario,
-                         lambda: inner_context.get_continuous_state_vector().CopyToVector(), indices, names)
+                         lambda: inner_context.get_continuous_state_vector().CopyToVector(), health)
         outputs = {}
         for port, logger in loggers.items():
             log = logger.FindLog(context)
