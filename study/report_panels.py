@@ -177,7 +177,8 @@ def _monte_carlo_samples_html(report: ReportData, monte_carlo: Mapping) -> str:
     parts = []
     for index, case in enumerate(monte_carlo.get("cases", [])):
         controllers = case.get("controllers", {})
-        label = f"{case.get('mission', '')}, ±{_num(case.get('p_percent'))} %"
+        from study.report_labels import label as key_label
+        label = f"{key_label(case.get('mission', ''))}, ±{_num(case.get('p_percent'))} %"
         sample_metrics = sorted({m for s in controllers.values() for m in (s.get("samples") or {})})
         if not sample_metrics:
             continue
@@ -192,10 +193,11 @@ def _monte_carlo_samples_html(report: ReportData, monte_carlo: Mapping) -> str:
                                 for c, s in controllers.items() if isinstance(s.get(metric), Mapping)
                                 and s[metric].get("median") is not None)
             note = _discussion_html(f"Medians: {medians}." if medians else "")
-            svg = figure_to_svg(ecdf_figure(samples, label_text, f"{label}: {metric}")).encode()
+            title = f"{key_label(case.get('mission', ''))}, ±{case.get('p_percent')} %"
+            svg = figure_to_svg(ecdf_figure(samples, label_text, title)).encode()
             parts.append(_figure(f"robustness-mc-{index}-{metric}-ecdf", svg, "image/svg+xml",
                                  f"ECDF of {_esc(label_text)} over the completed draws ({_esc(label)})." + note))
-            svg = figure_to_svg(box_figure(samples, label_text, f"{label}: {metric}")).encode()
+            svg = figure_to_svg(box_figure(samples, label_text, title)).encode()
             parts.append(_figure(f"robustness-mc-{index}-{metric}-box", svg, "image/svg+xml",
                                  f"Median and 5 %-95 % interval of {_esc(label_text)} ({_esc(label)})." + note))
         parts.append("</div>")

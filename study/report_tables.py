@@ -208,7 +208,8 @@ def _horizontal_sign_note(report: ReportData) -> str:
     differ = [names[i] for i in range(len(ours)) if np.sign(ours[i]) != np.sign(printed[i])]
     sign = lambda k: "(" + ", ".join("+" if v > 0 else "−" for v in k) + ")"  # noqa: E731
     if not differ:
-        return (f"<p class=\"legend\">Our horizontal K has the printed sign pattern {sign(printed)}.</p>")
+        return (f"<p class=\"legend\"><b>Sign of the horizontal K.</b> Ours, {_list(ours)}, has the printed sign "
+                f"pattern {sign(printed)}.</p>")
     text = (f"<p class=\"legend\"><b>Sign of the horizontal K.</b> Ours is {_list(ours)}, sign pattern "
             f"{sign(ours)}; the printed K is {_list(printed)}, {sign(printed)}: the {', '.join(differ)} "
             + ("entry differs" if len(differ) == 1 else "entries differ") + " in sign.")

@@ -67,7 +67,7 @@ def synthetic_results() -> dict:
         scenarios = {}
         for scenario, metrics in REQUIRED_METRICS.items():
             base = {"iae": 10.0, "ise": 5.0, "control_energy": 1.0, "max_abs_error": 2.0, "final_abs_error": 0.01,
-                    "settling_time_s": 60.0, "iae_after_transient": 4.0}
+                    "settling_time_s": 60.0, "iae_after_transient": 4.0, "max_abs_fin_rad": 0.3}
             scenarios[scenario] = {}
             for k, controller in enumerate(CONTROLLERS):
                 values = {m: base.get(m, 1.0) * (1 + 0.3 * k) * scale for m in set(metrics) | set(base)}
@@ -77,6 +77,7 @@ def synthetic_results() -> dict:
             {"vertex": f"vertex_{i}", "settling_time_s": 50.0 + i, "final_abs_error": 0.01} for i in range(1, 5)]
         scenarios["fig9_circle_3d"]["proposed"]["final_cross_track_error_m"] = 1.25 * scale
         scenarios["fig9_circle_3d"]["proposed_corrected"]["final_cross_track_error_m"] = 0.0375 * scale
+        scenarios["fig9_circle_3d"]["anfsmc"]["final_cross_track_error_m"] = -0.7589 * scale
         for spec in FIGURES.values():
             for controller in spec.controllers:
                 scenarios.setdefault(spec.scenario, {}).setdefault(controller, {"iae": 1.0})
@@ -686,3 +687,66 @@ def test_report_wording():
         for match in re.finditer(r"certif", text):
             window = text[max(0, match.start() - 200):match.end() + 100]
             assert not re.search(r"vertex[- ]eigenvalue[^.]*certified by", window), path
+
+
+# ----------------------------------------------------------------------
+# Issue 14: tables in natural scale, robustness as prose, discussions, labels
+def test_gains_in_natural_scale_and_the_sign_of_the_horizontal_k(inputs):
+    from study.render import linearization_html, synthesis_html
+    report = _report(inputs)
+    synthesis = synthesis_html(report)
+    assert "Δ" not in _text(synthesis) and "beyond" not in synthesis        # different programs: no Δ
+    assert "printed as 1 × 10" in synthesis and "<details open" in synthesis
+    note = _text(synthesis[synthesis.index("Sign of the horizontal K"):])
+    ours = np.ravel(report.get("synthesis", "horizontal", "drake", "K"))
+    if np.sign(ours[0]) == np.sign(paper.HORIZONTAL["K"][0]):
+        assert "printed sign pattern" in note
+    else:
+        assert "the v entry differs in sign" in note
+    linearization = linearization_html(report)
+    g = linearization[linearization.index("G<sub>T</sub> (nominal)"):]
+    g = g[:g.index("</table>")]
+    assert g.count("<tr>") == len(paper.VERTICAL["G"])                       # G_T as a column
+
+
+def test_robustness_reads_as_prose(inputs):
+    from study.render import robustness_html
+    page = robustness_html(_report(inputs))
+    text = _text(page)
+    for element_id in ("robustness-method", "robustness-results", "anfsmc-offset", "sweep-iae", "robustness-claim"):
+        assert f'id="{element_id}"' in page, element_id
+    assert "50 draws (seed 7) of the 2 hydrodynamic coefficients" in text and "fixture RK4" in text
+    assert "Fig. R1." in text and "Lqr gains" not in text and "Timings s" not in text
+    # The ANFSMC offset: chi tan(U/(R K_psi)) from scenario_settings, the measured medians from the Monte Carlo.
+    assert f"the prediction is {10.0 * np.tan(2.0 / 100.0 / 0.5):.4f} m" in text and "median 0.3957 m" in text
+    # The sweep: re-designed IAE falls 139.2 -> 124.6, the fixed gain's is flat 137.3 -> 137.4.
+    assert "(139.2 → 124.6)" in text and "(137.3 → 137.4)" in text
+    assert "3D circle (Fig. 9)" in text and "fig9_circle_3d" not in text
+
+
+def test_panel_discussion_quotes_the_run(inputs):
+    from study.report_discussion import anfsmc_circle_offset, panel_discussion
+    report = _report(inputs)
+    runs = report.get("scenarios", "paper", "fig9_circle_3d")
+    text = _text(panel_discussion(report, "fig9", "a", "paper"))
+    assert f"{runs['proposed']['final_cross_track_error_m']:g} m" in text
+    offset = anfsmc_circle_offset(report.results, "paper")
+    assert offset["heading_gain"] == report.get("controllers", "paper", "anfsmc", "outer_gains", "heading_gain_per_s")
+    assert "Paper: <q>" in panel_discussion(report, "fig5", "d", "paper")
+    angle = _text(panel_discussion(report, "fig7", "b", "paper"))
+    assert "rad (" in angle and "°)" in angle                              # radians as stored, with degrees
+
+
+@pytest.mark.slow
+def test_page_has_no_placeholders_or_raw_keys(rendered):
+    import html as html_module
+    page = rendered.read_text()
+    text = re.sub(r'src="data:[^"]+"', "", re.sub(r"<style>.*?</style>", "", page, flags=re.S))
+    words = html_module.unescape(re.sub(r"<[^>]+>", " ", text)).split()
+    assert "undefined" not in words and "absent" not in words and "None" not in words
+    assert "none %" not in " ".join(words) and "none / none" not in " ".join(words)
+    for key in ("cross_track_rms_after_transient_m", "settling_time_s", "current_constant", "heading_gain_per_s",
+                "success_fraction", "gain_10_worst_vertex_iae"):
+        assert key not in " ".join(words), key
+    assert re.search(r'<nav [^>]*class="toc"', page) and "position:fixed" in page      # contents stay in view
+    assert re.search(r'<a class="figlink" href="#fig5a">', page)                 # figure numbers link to themselves
