@@ -107,8 +107,8 @@ def _verdicts(results: Mapping, claims: Sequence[Mapping], conditions: Sequence[
     text = (f"Of the paper's {len(claims)} claims tested, for {_CONTROLLER.get(subject, subject)}, "
             f"{len(robust_yes)} are reproduced at every one of the {len(points)} points of the sensitivity grid "
             f"({_names(robust_yes)}); {len(robust_no)} at none ({_names(robust_no)}); {len(depends)} depend on a "
-            f"choice the paper leaves open ("
-            + "; ".join(f"{claim_name(c)}: {c.get('headline', '')}, {_grid_count((c.get('sensitivity') or {}).get(subject) or {})} points"
+            f"choice the paper leaves open (grid points where each is reproduced: "
+            + "; ".join(f"{claim_name(c)} {_grid_count((c.get('sensitivity') or {}).get(subject) or {})}"
                         for c in depends)
             + "). " + "; ".join(per_condition).capitalize() + ".")
     return [{"topic": "verdicts", "text": text}]
