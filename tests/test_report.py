@@ -195,8 +195,13 @@ def _sensitivity_and_claims(results: dict) -> tuple[dict, list]:
     for runs in changed.values():
         runs["proposed"] = {k: (2 * v if isinstance(v, float) else v) for k, v in runs["proposed"].items()}
     metrics = [results["scenarios"]["paper"], results["scenarios"]["realistic"], changed]
-    sensitivity = sensitivity_section(points, metrics, results["scenario_settings"], SUBJECTS)
-    return sensitivity, claims_section(None, dict(results, sensitivity=sensitivity))
+    sensitivity = _plain(sensitivity_section(points, metrics, results["scenario_settings"], SUBJECTS))
+    return sensitivity, _plain(claims_section(None, dict(results, sensitivity=sensitivity)))
+
+
+def _plain(section):
+    """A section's JSON payload (the study's sections may return a result object with ``to_dict``)."""
+    return section.to_dict() if hasattr(section, "to_dict") else section
 
 
 def synthetic_series() -> dict:
