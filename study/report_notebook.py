@@ -97,9 +97,11 @@ display(HTML(render.audit_html(report)))
 #
 # Each figure shows the paper's panels under the paper's condition (ideal fins) with every
 # controller: our robust gain, the same gain with the corrected laws, the paper's printed gain
-# and ANFSMC [40] (the paper compares with it in Figs. 6, 8, 9).  The realistic condition's
-# panels and metrics are in the collapsible block under each figure.  The metrics feed the
-# claims ledger.  First, the gains each controller actually ran with.
+# and ANFSMC [40] (the paper compares with it in Figs. 6, 8, 9).  Under each panel a short
+# discussion gives what it shows, the key numbers of the run and the paper's statement with
+# our verdict.  The realistic condition's panels and metrics are in the collapsible block under
+# each figure.  The metrics feed the claims ledger.  First, the gains each controller actually
+# ran with.
 
 # %%
 display(HTML(render.controllers_html(report)))
@@ -130,6 +132,9 @@ display(HTML(render.sensitivity_html(report)))
 
 # %% [markdown]
 # <h2 id="robustness">Robustness beyond the paper</h2>
+#
+# The method, Figs. R1-R6 with their discussions, the tables behind them (collapsed), the two
+# results that looked like bugs explained, and what the study means for the paper's ±10 % claim.
 
 # %%
 display(HTML(render.robustness_html(report)))
