@@ -158,7 +158,8 @@ def _actuators(results: Mapping, claims: Sequence[Mapping], conditions: Sequence
     failures = []
     for condition in conditions:
         by_scenario = (results.get("scenarios") or {}).get(condition) or {}
-        failed = [f"{scenario} {_CONTROLLER.get(controller, controller)}"
+        from study.report_labels import label
+        failed = [f"{_CONTROLLER.get(controller, controller)} on the {label(scenario)}"
                   for scenario, runs in by_scenario.items() for controller, metrics in (runs or {}).items()
                   if isinstance(metrics, Mapping) and metrics.get("failed")]
         total = sum(len(runs or {}) for runs in by_scenario.values())
