@@ -9,10 +9,11 @@ log, a pipe, a file) nothing is printed.
 from __future__ import annotations
 
 import sys
+import threading
 import time
 from typing import TextIO
 
-__all__ = ["Progress"]
+__all__ = ["Progress", "Ticker"]
 
 
 class Progress:
@@ -57,3 +58,38 @@ class Progress:
             if self._tty():
                 self.stream.write(f"\r\x1b[K{self.indent}{self.text(done)}\n")
                 self.stream.flush()
+
+
+class Ticker:
+    """On a terminal, a self-overwriting "<section> running ... N s" line while a section runs.
+
+    Off when stdout is not a terminal (logs, CI, pipes), where the one line per step stays.
+    """
+
+    def __init__(self, name: str, start: float):
+        self.name, self.start = name, start
+        self.stop = threading.Event()
+        self.thread = None
+
+    def __enter__(self):
+        if sys.stdout.isatty():
+            self.thread = threading.Thread(target=self._tick, daemon=True)
+            self.thread.start()
+        return self
+
+    def _tick(self):
+        t0 = time.perf_counter()
+        while True:
+            now = time.perf_counter()
+            sys.stdout.write(f"\r[{now - self.start:7.2f} s] {self.name:14s} running ... {now - t0:.0f} s\x1b[K")
+            sys.stdout.flush()
+            if self.stop.wait(1.0):
+                return
+
+    def __exit__(self, *exc):
+        if self.thread is not None:
+            self.stop.set()
+            self.thread.join()
+            sys.stdout.write("\r\x1b[K")
+            sys.stdout.flush()
+        return False

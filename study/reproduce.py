@@ -40,6 +40,16 @@ import numpy as np
 
 from aurv_drake.linearization import linearize_plane, polytope_vertices
 from study.plane_synthesis import synthesis_section as plane_synthesis_section
+from study.progress import Ticker
+from study.sections import (
+    JsonResult,
+    Results,
+    ScenarioSettingsResult,
+    ScenariosResult,
+    Section,
+    SensitivityResult,
+    SynthesisResult,
+)
 from aurv_drake import paper
 
 __all__ = ["RunConfig", "SECTIONS", "run", "main", "linearization_section"]
@@ -74,7 +84,7 @@ def _to_jsonable(value):
 
 
 # ---------------------------------------------------------------- sections
-def linearization_section(config: RunConfig, results: dict) -> dict:
+def linearization_section(config: RunConfig, results: Results) -> JsonResult:
     """Nominal Jacobians and polytope vertices of both planes (issue 2, Section 5)."""
     section = {}
     for plane, printed in (("vertical", paper.VERTICAL), ("horizontal", paper.HORIZONTAL)):
@@ -86,10 +96,10 @@ def linearization_section(config: RunConfig, results: dict) -> dict:
             "H": model.H, "G": model.G, "C": model.C,
             "vertices": [{"parameters": v.parameters, "H": v.H, "G": v.G} for v in vertices],
         }
-    return section
+    return JsonResult(section)
 
 
-def synthesis_section(config: RunConfig, results: dict) -> dict:
+def synthesis_section(config: RunConfig, results: Results) -> SynthesisResult:
     """Robust gains of both planes from both stacks, the audit and the margins (issue 3)."""
     import warnings
 
@@ -121,25 +131,26 @@ def synthesis_section(config: RunConfig, results: dict) -> dict:
             data[stack]["R"] = weights.R
             data[stack]["weights_rationale"] = weights.rationale
         section[plane] = data
-    return section
+    return SynthesisResult(section)
 
 
-def gains_used(results: dict) -> dict:
+def gains_used(results: Results) -> dict:
     """The gains of the robustness study: ours (Drake design, default weights) and the paper's printed ones."""
+    synthesis = results.typed("synthesis", SynthesisResult)
     return {
-        "proposed": {plane: np.asarray(results["synthesis"][plane]["drake"]["K"]) for plane in ("vertical", "horizontal")},
+        "proposed": {plane: synthesis.gain(plane) for plane in ("vertical", "horizontal")},
         "paper_gain": {"vertical": paper.VERTICAL["K"], "horizontal": paper.HORIZONTAL["K"]},
     }
 
 
-def conditions_section(config: RunConfig, results: dict) -> dict:
+def conditions_section(config: RunConfig, results: Results) -> JsonResult:
     """The two study conditions (``paper``: ideal fins; ``realistic``: a slow servo) and their actuators."""
     from study.conditions import CONDITIONS
 
-    return {name: condition.to_dict() for name, condition in CONDITIONS.items()}
+    return JsonResult({name: condition.to_dict() for name, condition in CONDITIONS.items()})
 
 
-def tuning_section(config: RunConfig, results: dict) -> dict:
+def tuning_section(config: RunConfig, results: Results) -> JsonResult:
     """``tuning[condition][controller]``: the frozen equal-budget tuning of :mod:`study.tuning`."""
     from study.tuning import EVALUATIONS, SEEDS, load_frozen, tuning_section as frozen_section
 
@@ -150,7 +161,7 @@ def tuning_section(config: RunConfig, results: dict) -> dict:
                           "training": "depth steps 0 -> 5 -> 2 m; heading steps 0 -> 0.6 -> -0.3 rad; "
                                       "straight line at 0.3 rad from 14 m off; nominal plant and the four "
                                       "±10 % vertices of each plane (none of Figs. 5-9)"}
-    return section
+    return JsonResult(section)
 
 
 def _base_setting(condition: str):
@@ -172,22 +183,20 @@ def _condition_runs(condition: str):
     return metrics, runs, setups
 
 
-def scenarios_section(config: RunConfig, results: dict) -> dict:
+def scenarios_section(config: RunConfig, results: Results) -> ScenariosResult:
     """``scenarios[condition][scenario][controller]``: Figs. 5-9 for every controller under both conditions.
 
     Saves ``timeseries.npz`` (condition ``paper``) and ``timeseries_realistic.npz`` beside
-    results.json, and records what each controller ran with in ``results["controllers"]``.
+    results.json; what each controller ran with goes to ``results.json`` ``controllers``.
     """
     from aurv_drake import simulation
     from aurv_drake.scenarios import default_scenarios
-    from study.figures import save_timeseries, timeseries_from_runs
-    from study.paper_runs import run_setting
-    from study.tuning import load_frozen
+    from multiprocessing import get_context
 
-    frozen = load_frozen()
+    from study.figures import save_timeseries, timeseries_from_runs
+
     scenarios = default_scenarios()
     section, controllers = {}, {}
-    from multiprocessing import get_context
 
     conditions = ("paper", "realistic")
     from aurv_drake.monte_carlo import init_worker
@@ -209,15 +218,14 @@ def scenarios_section(config: RunConfig, results: dict) -> dict:
         file = "timeseries.npz" if condition == "paper" else f"timeseries_{condition}.npz"
         save_timeseries(config.out / file, timeseries_from_runs(runs, rate_hz=2.0, paths=paths),
                         condition=condition)
-    results["controllers"] = controllers
-    return section
+    return ScenariosResult(section, controllers)
 
 
 #: K_ψ values of the printed-gain window on the Fig. 9 circle [1/s].
 WINDOW_HEADING_GAINS = (0.5, 1.0, 1.5, 2.0, 2.5, 3.0)
 
 
-def paper_gain_window_section(config: RunConfig, results: dict) -> dict:
+def paper_gain_window_section(config: RunConfig, results: Results) -> JsonResult:
     """The printed K (both planes) on the Fig. 9 circle over K_ψ, under both conditions' actuators.
 
     Outer gains other than K_ψ are the scenario defaults.  Shows where the printed
@@ -246,10 +254,10 @@ def paper_gain_window_section(config: RunConfig, results: dict) -> dict:
                            max_cross_track_after_transient_m=float(np.max(np.abs(run["cross_track_error"][after]))),
                            max_abs_rudder_rad=float(np.max(np.abs(run["rudder_angle"]))))
             rows.append(row)
-    return {"rows": rows, "note": "printed K in both planes; K_p, θ_G at the scenario defaults"}
+    return JsonResult({"rows": rows, "note": "printed K in both planes; K_p, θ_G at the scenario defaults"})
 
 
-def sensitivity_section(config: RunConfig, results: dict) -> dict:
+def sensitivity_section(config: RunConfig, results: Results) -> SensitivityResult:
     """Each claim's verdict over the grid of open choices (:mod:`study.sensitivity`)."""
     from study.paper_runs import SUBJECTS
     from study.sensitivity import grid_points, run_grid, sensitivity_section as build
@@ -266,27 +274,34 @@ def sensitivity_section(config: RunConfig, results: dict) -> dict:
             meter.append(Progress("sensitivity runs", total, start=started))
         meter[0].update(done)
 
-    metrics = run_grid(points, load_frozen(), reuse=results.get("scenarios"), progress=progress)
-    return build(points, metrics, results["scenario_settings"], SUBJECTS)
+    reuse = results.typed("scenarios", ScenariosResult).metrics if "scenarios" in results else None
+    metrics = run_grid(points, load_frozen(), reuse=reuse, progress=progress)
+    settings = results.typed("scenario_settings", ScenarioSettingsResult).to_dict()
+    return SensitivityResult(build(points, metrics, settings, SUBJECTS))
 
 
-def scenario_settings_section(config: RunConfig, results: dict) -> dict:
+def scenario_settings_section(config: RunConfig, results: Results) -> ScenarioSettingsResult:
     """Every field of every scenario as defined (outer gains: see ``controllers``; fins: see ``conditions``)."""
     from aurv_drake.scenarios import default_scenarios, scenario_to_dict
 
-    return {name: scenario_to_dict(scenario) for name, scenario in default_scenarios().items()}
+    return ScenarioSettingsResult({name: scenario_to_dict(scenario) for name, scenario in default_scenarios().items()})
 
 
-def claims_section(config: RunConfig, results: dict) -> list:
+def claims_section(config: RunConfig, results: Results | dict) -> JsonResult:
     """Every claim under both conditions, with its sensitivity and headline verdict (issue 10)."""
     from study.claims import evaluate_claims
     from study.paper_runs import SUBJECTS
 
-    by_condition = {condition: {c["id"]: c for c in evaluate_claims(results, condition=condition, subjects=SUBJECTS)}
-                    for condition in results["scenarios"]}
+    if not isinstance(results, Results):     # a results.json layout (a saved file, a test fixture)
+        results = Results.from_json(results)
+    scenarios = results.typed("scenarios", ScenariosResult)
+    sensitivity_result = results.typed("sensitivity", SensitivityResult)
+    view = results.as_json()      # the claims read results.json's layout (also from a saved file)
+    by_condition = {condition: {c["id"]: c for c in evaluate_claims(view, condition=condition, subjects=SUBJECTS)}
+                    for condition in scenarios.conditions}
     claims = []
     for claim_id, paper_entry in by_condition["paper"].items():
-        sensitivity = results["sensitivity"]["claims"][claim_id]
+        sensitivity = sensitivity_result.claim(claim_id)
         primary = sensitivity[SUBJECTS[0]]
         claims.append({
             **{key: paper_entry[key] for key in ("id", "figure", "statement", "paper", "metric")},
@@ -303,90 +318,25 @@ def claims_section(config: RunConfig, results: dict) -> list:
             "sensitivity": {subject: {key: value for key, value in sensitivity[subject].items() if key != "verdicts"}
                             for subject in SUBJECTS},
         })
-    return claims
+    return JsonResult(claims)
 
 
-def robustness_section(config: RunConfig, results: dict) -> dict:
+def robustness_section(config: RunConfig, results: Results) -> JsonResult:
     """Beyond the paper: uncertainty sweep, Monte Carlo, disturbances (issue 7)."""
     from study.robustness import robustness_section as run_robustness
 
-    return run_robustness(gains_used(results), config.out, quick=config.quick, seed=config.seed, progress=True)
+    return JsonResult(run_robustness(gains_used(results), config.out, quick=config.quick, seed=config.seed,
+                                     progress=True))
 
 
-def assumptions_section(config: RunConfig, results: dict) -> list:
-    """Every unstated parameter and corrected equation, with our choice and the reason."""
-    from aurv_drake import scenarios
-    from aurv_drake.parameters import IDENTIFICATION_ASSUMPTIONS
-    from aurv_drake.plant import MODEL_CORRECTIONS
-    from aurv_drake.synthesis import PAPER_CORRECTIONS
-    from study.conditions import condition_assumptions
+def assumptions_section(config: RunConfig, results: Results) -> JsonResult:
+    """Every unstated parameter and corrected equation, with our choice and the reason (:mod:`study.assumptions`)."""
+    from study.assumptions import assumption_records
 
-    records = [*IDENTIFICATION_ASSUMPTIONS, *MODEL_CORRECTIONS, *PAPER_CORRECTIONS, *scenarios.assumptions(),
-               *condition_assumptions()]
-    records.extend(_extra_assumptions())
-    return [{key: str(record[key]) for key in ("item", "paper", "ours", "reason")} for record in records]
+    return JsonResult(assumption_records())
 
 
-def _extra_assumptions() -> list:
-    """The ANFSMC reconstruction, the corrected laws and the tuning (issues 5, 10)."""
-    from aurv_drake.anfsmc import ANFSMC_ASSUMPTIONS
-    from study.tuning import EVALUATIONS
-
-    from study.tuning import SEEDS, load_frozen, tuned_parameters
-
-    # The library's ANFSMC defaults (first-round tuning) are not what the study runs: its gains
-    # come from the equal-budget tuning of each condition.
-    records = [r for r in ANFSMC_ASSUMPTIONS if r["item"] not in ("ANFSMC pitch gains", "ANFSMC yaw gains")]
-    frozen = load_frozen()
-    for condition in ("paper", "realistic"):
-        tuned = tuned_parameters(condition, "anfsmc", SEEDS[0], frozen)
-        for plane, channel in (("vertical", "pitch"), ("horizontal", "yaw")):
-            values = ", ".join(f"{name} = {value:.4g}" for name, value in tuned[plane].items())
-            records.append({"item": f"ANFSMC {channel} gains and outer gains, condition '{condition}'",
-                            "paper": "not printed", "ours": values,
-                            "reason": "python -m study.tuning (the same optimizer, budget, objective and training "
-                                      "manoeuvres as every other controller; start at the centre of the search box)"})
-    from aurv_drake.corrected import DEFAULT_MAX_YAW_RATE
-
-    records.extend([
-        {"item": "proposed_corrected: yaw law (29)", "paper": "r_D = -K_ψ ψ_E (the proof of Theorem 2 drops ψ̇_D, eq. 32)",
-         "ours": "r_D = ψ̇_D - K_ψ ψ_E, ψ̇_D = ψ̇_t - d/dt atan(y_f/t / sqrt(χ² + x_f/t²)) from eqs. (20), (35)",
-         "reason": "the backstepping step with ψ̇_E = r - ψ̇_D; the sideslip-rate term d/dt atan(v/u) is left out "
-                   "(it needs v̇, which is feedthrough from the rudder: an algebraic loop)"},
-        {"item": "proposed_corrected: trim feed-forward", "paper": "δ = -K x (eqs. 37, 50)",
-         "ours": "δ = δ*(ref) - K (x - x*(ref)), (x*, δ*) the nominal equilibrium consistent with θ_D or r_D",
-         "reason": "removes the steady depth offset of the W - B and z_B B terms and the steady-turn rudder/sway "
-                   "offset; the added masses of the polytope do not enter an equilibrium, so K and its robust "
-                   "certificate are unchanged"},
-        {"item": "proposed_corrected: yaw-rate limit of the trim target", "paper": "not stated (no trim)",
-         "ours": f"r_D clipped to ±{DEFAULT_MAX_YAW_RATE:g} rad/s inside the trim only",
-         "reason": "with the trim the inner loop tracks r_D exactly; the Fig. 8 start asks for 0.35 rad/s, whose "
-                   "steady rudder exceeds the ±0.4 rad travel of the open-loop unstable sway-yaw plant (a "
-                   "measured choice, see aurv_drake.corrected)"},
-    ])
-    for condition in ("paper", "realistic"):
-        parts = []
-        for controller in ("proposed", "proposed_corrected", "paper_gain", "anfsmc"):
-            tuned = tuned_parameters(condition, controller, SEEDS[0], frozen)
-            parts.append(f"{controller}: K_p = {tuned['vertical']['depth_gain_per_m']:.3g} 1/m, "
-                         f"θ_G = {tuned['vertical']['approach_angle_rad']:.3g} rad, "
-                         f"K_ψ = {tuned['horizontal']['heading_gain_per_s']:.3g} 1/s")
-        records.append({"item": f"outer gains K_p, θ_G (eq. 25), K_ψ (eq. 29) as run, condition '{condition}'",
-                        "paper": "not stated", "ours": "; ".join(parts),
-                        "reason": "tuned per controller by python -m study.tuning; the scenario defaults listed above "
-                                  "(K_p, θ_G, K_ψ) are the library's defaults and the first round's hand choice, "
-                                  "used by the robustness study only"})
-    records.append({"item": "tuning of every controller (Q/R weights, outer gains K_p, θ_G, K_ψ, ANFSMC gains)",
-                    "paper": "not stated (the printed P, Q, R, K only)",
-                    "ours": f"the same optimizer, {EVALUATIONS} closed-loop evaluations per plane, the same "
-                            "objective and training scenarios (none of Figs. 5-9), per condition; frozen in "
-                            "study/tuning_results.json (python -m study.tuning --search)",
-                    "reason": "verdicts must not depend on which controller got more tuning effort; the printed "
-                              "gain keeps its K and tunes only its outer gains"})
-    return records
-
-
-def environment_section(config: RunConfig, results: dict) -> dict:
+def environment_section(config: RunConfig, results: Results) -> dict:
     """Package versions and machine (timings are added by :func:`run`)."""
     from importlib.metadata import PackageNotFoundError, version
 
@@ -407,67 +357,32 @@ def environment_section(config: RunConfig, results: dict) -> dict:
     }
 
 
-#: (name, group, function, sections it needs).  Groups: "paper" reproduces the paper, "robustness" goes beyond.
-SECTIONS: tuple[tuple[str, str, Callable, tuple[str, ...]], ...] = (
-    ("linearization", "paper", linearization_section, ()),
-    ("synthesis", "paper", synthesis_section, ()),
-    ("conditions", "paper", conditions_section, ()),
-    ("tuning", "paper", tuning_section, ()),
-    ("scenario_settings", "paper", scenario_settings_section, ()),
-    ("scenarios", "paper", scenarios_section, ()),
-    ("paper_gain_window", "paper", paper_gain_window_section, ()),
-    ("sensitivity", "paper", sensitivity_section, ("scenario_settings", "scenarios")),
-    ("claims", "paper", claims_section, ("scenario_settings", "scenarios", "sensitivity")),
-    ("assumptions", "paper", assumptions_section, ()),
-    ("robustness", "robustness", robustness_section, ("synthesis",)),
+#: The study's sections in run order (:class:`study.sections.Section`: name, group, function, needs).
+SECTIONS: tuple[Section, ...] = (
+    Section("linearization", "paper", linearization_section),
+    Section("synthesis", "paper", synthesis_section),
+    Section("conditions", "paper", conditions_section),
+    Section("tuning", "paper", tuning_section),
+    Section("scenario_settings", "paper", scenario_settings_section),
+    Section("scenarios", "paper", scenarios_section),
+    Section("paper_gain_window", "paper", paper_gain_window_section),
+    Section("sensitivity", "paper", sensitivity_section, ("scenario_settings", "scenarios")),
+    Section("claims", "paper", claims_section, ("scenario_settings", "scenarios", "sensitivity")),
+    Section("assumptions", "paper", assumptions_section),
+    Section("robustness", "robustness", robustness_section, ("synthesis",)),
 )
 
 
 def _selected(only: tuple[str, ...]) -> list[tuple[str, Callable]]:
     """The sections to run for ``only`` (all if empty), with every section they need, in order."""
-    wanted = {n for n, g, _, _ in SECTIONS if not only or n in only or g in only}
-    needs = {n: set(d) for n, _, _, d in SECTIONS}
+    wanted = {s.name for s in SECTIONS if not only or s.name in only or s.group in only}
+    needs = {s.name: set(s.needs) for s in SECTIONS}
     changed = True
     while changed:
         extra = set().union(*(needs[n] for n in wanted)) - wanted
         changed = bool(extra)
         wanted |= extra
-    return [(n, f) for n, _, f, _ in SECTIONS if n in wanted]
-
-
-class _Ticker:
-    """On a terminal, a self-overwriting "<section> running ... N s" line while a section runs.
-
-    Off when stdout is not a terminal (logs, CI, pipes), where the one line per step stays.
-    """
-
-    def __init__(self, name: str, start: float):
-        self.name, self.start = name, start
-        self.stop = threading.Event()
-        self.thread = None
-
-    def __enter__(self):
-        if sys.stdout.isatty():
-            self.thread = threading.Thread(target=self._tick, daemon=True)
-            self.thread.start()
-        return self
-
-    def _tick(self):
-        t0 = time.perf_counter()
-        while True:
-            now = time.perf_counter()
-            sys.stdout.write(f"\r[{now - self.start:7.2f} s] {self.name:14s} running ... {now - t0:.0f} s\x1b[K")
-            sys.stdout.flush()
-            if self.stop.wait(1.0):
-                return
-
-    def __exit__(self, *exc):
-        if self.thread is not None:
-            self.stop.set()
-            self.thread.join()
-            sys.stdout.write("\r\x1b[K")
-            sys.stdout.flush()
-        return False
+    return [(s.name, s.run) for s in SECTIONS if s.name in wanted]
 
 
 class Interrupted(BaseException):
@@ -512,7 +427,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
     """
     from study.atomic import StagedDirectory, write_text
 
-    known = {name for name, _, _, _ in SECTIONS} | {"paper", "robustness"}
+    known = {section.name for section in SECTIONS} | {"paper", "robustness"}
     unknown = sorted(set(only) - known)
     if unknown:
         raise ValueError(f"unknown section(s) {unknown}; choose from {sorted(known)}")
@@ -523,21 +438,22 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
     try:
         config = dataclasses.replace(config, out=staged.path)
         start = time.perf_counter()
-        results: dict = {}
+        results = Results()
         timings = {}
         for name, function in selected:
             t0 = time.perf_counter()
-            with _Ticker(name, start):
-                results[name] = function(config, results)
+            with Ticker(name, start):
+                results.add(name, function(config, results))
             timings[name] = time.perf_counter() - t0
             print(f"[{time.perf_counter() - start:7.2f} s] {name:14s} done in {timings[name]:.2f} s", flush=True)
         environment = environment_section(config, results)
         environment["section_seconds"] = timings
         environment["run_seconds"] = time.perf_counter() - start
         environment["complete"] = True     # the last field: every selected section ran
-        results["environment"] = environment
+        data = results.as_json()
+        data["environment"] = environment
         path = config.out / "results.json"
-        write_text(path, json.dumps(_to_jsonable(results), indent=1) + "\n")
+        write_text(path, json.dumps(_to_jsonable(data), indent=1) + "\n")
         print(f"[{time.perf_counter() - start:7.2f} s] wrote {target / 'results.json'}", flush=True)
         if render:
             from study.render import render_report

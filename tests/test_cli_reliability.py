@@ -197,8 +197,8 @@ def test_help_explains_sections_paper_and_out(capsys):
         reproduce.main(["--help"])
     assert exit_info.value.code == 0
     text = capsys.readouterr().out
-    for name, *_ in reproduce.SECTIONS:
-        assert f"\n  {name} " in text, name
+    for section in reproduce.SECTIONS:
+        assert f"\n  {section.name} " in text, section.name
     assert "\n  paper " in text and "reproduction of the paper" in text
     assert "default: report/" in text and "--out /tmp/try" in text
     assert text.count("\n  robustness ") == 1
