@@ -435,10 +435,12 @@ def fold_layout(graph: DiagramGraph, gap: float = 18.0) -> DiagramGraph:
                  min(n.x - n.width / 2 for n in nodes if round(n.x, 6) == b)) for a, b in zip(layers, layers[1:])]
     cut = min(edges_of, key=lambda e: abs(0.5 * (e[0] + e[1]) - middle))
     cut_x = 0.5 * (cut[0] + cut[1])
-    first = {n.name for n in nodes if n.x < cut_x}
-    second = [n for n in nodes if n.name not in first]
+    first = {key for key, n in graph.nodes.items() if n.x < cut_x}
+    second = [n for key, n in graph.nodes.items() if key not in first]
     if not second or not first:
         return graph
+    for names in (first, set(graph.nodes) - first):
+        _compress(graph, names, gap)
     crossing = [e for e in graph.edges if e.source in first and e.destination not in first]
     lanes = len({(e.source, e.source_port) for e in crossing})
     feedback_lanes = len({(e.source, e.source_port) for e in graph.edges
@@ -473,6 +475,43 @@ def fold_layout(graph: DiagramGraph, gap: float = 18.0) -> DiagramGraph:
             x_in = _clear_left(graph, set(graph.nodes) - first, b[0] - _STUB - _LANE * lane, level, b[1])
             e.fold = [a, (x_out, a[1]), (x_out, level), (x_in, level), (x_in, b[1]), b]
     return graph
+
+
+def _compress(graph: DiagramGraph, names, gap: float) -> None:
+    """Close the empty horizontal bands of a row (taller than ``2 * gap``) down to ``2 * gap``: the
+    row's blocks and the waypoints of its own wires move with the map, nothing else changes."""
+    nodes = [graph.nodes[n] for n in names]
+    spans = sorted((n.y - n.height / 2, n.y + n.height / 2) for n in nodes)
+    bands = []
+    for low, high in spans:
+        if bands and low <= bands[-1][1] + 2 * gap:
+            bands[-1][1] = max(bands[-1][1], high)
+        else:
+            bands.append([low, high])
+    if len(bands) < 2:
+        return
+    # y -> y + shift(y): bands keep their size, each gap above the lowest band shrinks to 2 * gap.
+    shifts, removed = [], 0.0
+    for (low, high), (next_low, _) in zip(bands, bands[1:]):
+        removed += (next_low - high) - 2 * gap
+        shifts.append((high, next_low, removed))
+
+    def move(y: float) -> float:
+        total = 0.0
+        for high, next_low, cumulative in shifts:
+            if y >= next_low:
+                total = cumulative
+            elif y > high:       # inside a closed gap: proportionally
+                before = cumulative - ((next_low - high) - 2 * gap)
+                total = before + ((next_low - high) - 2 * gap) * (y - high) / (next_low - high)
+        return y - total
+
+    names = set(names)
+    for n in nodes:
+        n.y = move(n.y)
+    for e in graph.edges:
+        if e.source in names and e.destination in names:
+            e.waypoints = [(x, move(y)) for x, y in e.waypoints]
 
 
 def _clear_right(graph: DiagramGraph, names, x: float, y0: float, y1: float) -> float:
