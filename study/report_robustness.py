@@ -74,6 +74,17 @@ def _method_html(section: Mapping, results: Mapping) -> str:
             "A draw <i>completes</i> if it is never aborted ("
             + esc(bounds.get("all_missions", "")) + "); it <i>succeeds</i> if, in addition, "
             + "; ".join(f"{esc(label(k))}: {esc(v)}" for k, v in bounds.items() if k != "all_missions") + ".")
+        gains = {p: d.get("gain_10") for p, d in sweep.items() if isinstance(d, Mapping) and d.get("gain_10")}
+        settings = (results.get("scenario_settings") or {}).get("fig9_circle_3d") or {}
+        if gains:
+            outer = [f"{sym} = {num(settings[key])} {unit}" for key, sym, unit in (
+                ("heading_gain_per_s", "K<sub>ψ</sub>", "1/s"), ("depth_gain_per_m", "K<sub>p</sub>", "1/m"),
+                ("approach_angle_rad", "θ<sub>G</sub>", "rad")) if settings.get(key) is not None]
+            items[-1] += (" Our robust gain flies here as designed with the default weights at ±10 % ("
+                          + "; ".join(f"{esc(label(p))} K = [{', '.join(num(k) for k in K)}]" for p, K in gains.items())
+                          + ")" + (", with the scenarios' default outer gains (" + ", ".join(outer) + ")"
+                                   if outer else "")
+                          + ", not with the tuned gains of Figs. 5-9.")
         check = _drake_check(section)
         if check:
             items.append(check)
