@@ -106,6 +106,8 @@ __all__ = [
     "split_job",
     "job_step_passes",
     "job_step",
+    "loop_key",
+    "concatenate_jobs",
 ]
 
 #: Per-draw metrics computed by :class:`MissionMetrics` (absent signals give NaN);
@@ -408,6 +410,12 @@ def compiled_job_loop(job: BatchJob) -> tuple[CompiledLoop, dict]:
     gains when they are batch parameters (the loop's parameter defaults hold
     the first draw's K, which the parameter table always overrides).
     """
+    return _compiled_loop_of(loop_key(job))
+
+
+def loop_key(job: BatchJob) -> bytes:
+    """What the job's compiled loop depends on (:func:`compiled_job_loop`'s cache key): jobs with
+    equal keys (and steps) can share one batch, column by column."""
     per_draw = _per_draw_gains(job)
     gains = None
     if job.gains is not None:
@@ -415,7 +423,7 @@ def compiled_job_loop(job: BatchJob) -> tuple[CompiledLoop, dict]:
         if per_draw:   # any K will do: build with a fixed one so the key does not depend on the draws
             gains = {plane: np.zeros((K.shape[0], 1)) for plane, K in gains.items()}
     template = replace(job, factors={}, gains=gains, step_s=None, method=None)
-    return _compiled_loop_of(pickle.dumps((template, per_draw), protocol=4))
+    return pickle.dumps((template, per_draw), protocol=4)
 
 
 @lru_cache(maxsize=8)
@@ -486,6 +494,24 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
                                   bounds=safety_bounds_function(loop, job.scenario.bounds))
     return dict(metrics.result(), failed=result.failed, failure_time=result.failure_time,
                 step_s=np.full(batch, result.step_s), stages=np.full(batch, float(_STAGES[method])))
+
+
+def concatenate_jobs(jobs: Sequence[BatchJob]) -> BatchJob:
+    """One job of the columns of ``jobs`` (equal :func:`loop_key` required), in order.
+
+    Every operation on a draw is elementwise, so each draw's numbers are those of its own job.
+    """
+    first = jobs[0]
+    if any(loop_key(job) != loop_key(first) for job in jobs[1:]):
+        raise ValueError("concatenate_jobs needs jobs of one compiled loop (equal loop_key)")
+    factors = {name: np.concatenate([np.asarray(job.factors[name], dtype=float) for job in jobs])
+               for name in first.factors}
+    gains = first.gains
+    if _per_draw_gains(first):
+        gains = {plane: np.concatenate([np.broadcast_to(np.asarray(job.gains[plane], dtype=float).reshape(
+            np.shape(job.gains[plane])[0], -1), (np.shape(job.gains[plane])[0], job.batch)) for job in jobs], axis=1)
+            for plane in first.gains}
+    return replace(first, factors=factors, gains=gains)
 
 
 def split_job(job: BatchJob, chunks: int) -> list[BatchJob]:

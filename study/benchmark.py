@@ -22,6 +22,13 @@ Keys (seconds, median of the stated number of runs):
   (several minutes; ``--skip-anfsmc`` leaves it out);
 * ``monte_carlo_fixed_seconds``: a 10-draw batch, i.e. the fixed cost of a
   batch (building and compiling the Diagram, the step choice, the pool), >= 5 runs;
+* ``monte_carlo_100000_seconds``: 100,000 circle missions of 600 s, robust
+  state feedback, ±10 % on all coefficients, on the Dask engine's default
+  local cluster (one worker per core; chunks of 2,000 draws; cluster start
+  and close included), 1 run (goal on a 2-core machine: <= 90 s);
+* ``monte_carlo_scaling_efficiency``: T(1 worker) / (2 T(2 workers)) for
+  20,000 of those missions on local clusters of 1 and 2 workers, 1 run each
+  (goal >= 0.8; meaningful on an otherwise idle machine with >= 2 cores);
 * ``sdp_drake_seconds``, ``sdp_cvxpy_seconds``: the optimal robust LMI of the
   vertical plane (build + Clarabel solve) on each stack, >= 15 runs;
 * ``sdp_cvxpy_over_drake``: their ratio (> 1: the Drake stack is faster).
@@ -46,7 +53,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from aurv_drake.plant import MakeVerticalPlant
 from study.bench.mission import time_mission_3d
-from study.bench.monte_carlo import time_monte_carlo_1000
+from study.bench.monte_carlo import scaling_efficiency, time_engine, time_monte_carlo_1000
 from study.bench.synthesis import time_sdp
 
 __all__ = ["median_seconds", "plant_vertical_600s", "main"]
@@ -102,8 +109,15 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m study.benchmark", description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs per key (>= 5)")
     parser.add_argument("--skip-anfsmc", action="store_true", help="leave out monte_carlo_10000_anfsmc_seconds")
+    parser.add_argument("--only-engine", action="store_true",
+                        help="only the Dask engine's keys (monte_carlo_100000_seconds, monte_carlo_scaling_efficiency)")
     args = parser.parse_args(argv)
     repeats = max(5, args.repeats)
+    engine = {"monte_carlo_100000_seconds": lambda: time_engine(100_000),
+              "monte_carlo_scaling_efficiency": lambda: scaling_efficiency(20_000)}
+    if args.only_engine:
+        print(json.dumps({key: measure() for key, measure in engine.items()}))
+        return 0
     result = {
         "plant_vertical_600s_seconds": median_seconds(lambda: plant_vertical_600s(True), repeats),
         "plant_vertical_600s_leaf_seconds": median_seconds(lambda: plant_vertical_600s(False), repeats),
@@ -115,6 +129,7 @@ def main(argv=None) -> int:
         "sdp_cvxpy_seconds": time_sdp("cvxpy", max(15, repeats)),
     }
     result["sdp_cvxpy_over_drake"] = result["sdp_cvxpy_seconds"] / result["sdp_drake_seconds"]
+    result.update({key: measure() for key, measure in engine.items()})
     if not args.skip_anfsmc:
         result["monte_carlo_10000_anfsmc_seconds"] = time_monte_carlo_1000(1, count=10000, controller="anfsmc")
     print(json.dumps(result))

@@ -53,9 +53,11 @@ import numpy as np
 from aurv_drake.monte_carlo import (
     BatchJob,
     MetricSpec,
+    concatenate_jobs,
     factors_from_unit,
     job_step,
     job_step_passes,
+    loop_key,
     run_batch_job,
     unit_draws,
 )
@@ -151,6 +153,10 @@ class ExplicitJob:
     def count(self) -> int:
         return self.job.batch
 
+    @property
+    def controller(self) -> str:
+        return self.job.controller
+
     def piece(self, start: int, stop: int) -> BatchJob:
         cut = slice(start, stop)
         gains = None if self.job.gains is None else {
@@ -182,10 +188,53 @@ def chunk_passes(job, start: int, stop: int) -> np.ndarray:
     return job_step_passes(job.piece(start, stop))
 
 
-def chunk_result(job, start: int, stop: int, method: str, step: float) -> dict[str, np.ndarray]:
-    """Task: the per-draw metrics of one chunk, integrated with the job's step."""
-    piece = replace(job.piece(start, stop), method=method, step_s=step)
-    return dict(run_batch_job(piece), **job.extra_columns(start, stop))
+def chunk_result(parts: Sequence[tuple], method: str, step: float) -> list[dict[str, np.ndarray]]:
+    """Task: the per-draw columns of chunks ``[(job, start, stop), ...]`` of one compiled loop and step,
+    integrated as one batch (:func:`aurv_drake.monte_carlo.concatenate_jobs`), one dict per chunk."""
+    whole = replace(concatenate_jobs([job.piece(start, stop) for job, start, stop in parts]), method=method,
+                    step_s=step)
+    output = run_batch_job(whole)
+    results, offset = [], 0
+    for job, start, stop in parts:
+        cut = slice(offset, offset + stop - start)
+        results.append(dict({name: values[cut] for name, values in output.items()}, **job.extra_columns(start, stop)))
+        offset += stop - start
+    return results
+
+
+#: Relative cost of a draw per controller (for packing and ordering only).
+_DRAW_COST = {"anfsmc": 12.0, "corrected": 1.5}
+
+
+def pack_tasks(jobs: Sequence, chunks: Sequence[tuple[int, int, int]], steps: Mapping[str, tuple],
+               pack: int | None) -> list[list[tuple[int, int, int]]]:
+    """Chunks grouped into tasks: chunks of one compiled loop and step share a task up to ``pack``
+    state-feedback-equivalent draws (ANFSMC draws count 12, corrected 1.5); most expensive first."""
+    groups: dict[tuple, list] = {}
+    for chunk in chunks:
+        job = jobs[chunk[0]]
+        key = (loop_key(job.piece(0, 1)), tuple(steps[job.key]))
+        groups.setdefault(key, []).append(chunk)
+    tasks, costs = [], []
+    for members in groups.values():
+        task, cost = [], 0.0
+        for chunk in members:
+            weight = (chunk[2] - chunk[1]) * _DRAW_COST.get(jobs[chunk[0]].controller, 1.0)
+            if task and pack is not None and cost + weight > pack * (1 + 1e-9):
+                tasks.append(task)
+                costs.append(cost)
+                task, cost = [], 0.0
+            task.append(chunk)
+            cost += weight
+            if pack is None:
+                tasks.append(task)
+                costs.append(cost)
+                task, cost = [], 0.0
+        if task:
+            tasks.append(task)
+            costs.append(cost)
+    order = sorted(range(len(tasks)), key=lambda i: -costs[i])
+    return [tasks[i] for i in order]
 
 
 # ---------------------------------------------------------------- where tasks run
@@ -221,26 +270,30 @@ class _Dask:
 
 @contextlib.contextmanager
 def executor(*, scheduler: str | None = None, workers: int | None = None, draws: int = 0,
-             min_cluster_draws: int = MIN_CLUSTER_DRAWS):
+             min_cluster_draws: int = MIN_CLUSTER_DRAWS, cluster: bool | None = None):
     """Where the tasks of a run go (module docstring): this process, a LocalCluster, or ``scheduler``.
 
+    ``cluster``: None (default) decides from ``draws`` and ``workers``; True
+    always starts a local cluster (of ``workers``, even 1); False never.
     The LocalCluster and the client are closed when the block exits, however it exits.
     """
     if workers is not None and workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers!r}")
-    if scheduler is None and (draws < min_cluster_draws or workers == 1):
+    if cluster is None:
+        cluster = draws >= min_cluster_draws and workers != 1
+    if scheduler is None and not cluster:
         yield _Inline()
         return
     from distributed import Client, LocalCluster
 
-    cluster = None
+    local = None
     client = None
     try:
         if scheduler is None:
             single = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-            cluster = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
+            local = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
                                    dashboard_address=None, worker_dashboard_address=None, silence_logs=logging.ERROR, env=single)
-            client = Client(cluster)
+            client = Client(local)
         else:
             client = Client(scheduler, timeout="30s")
         yield _Dask(client)
@@ -248,14 +301,15 @@ def executor(*, scheduler: str | None = None, workers: int | None = None, draws:
         if client is not None:
             with contextlib.suppress(Exception):
                 client.close(timeout=10)
-        if cluster is not None:
+        if local is not None:
             with contextlib.suppress(Exception):
-                cluster.close(timeout=10)
+                local.close(timeout=10)
 
 
 # ---------------------------------------------------------------- the run
-def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, store=None, scheduler: str | None = None,
-             workers: int | None = None, min_cluster_draws: int = MIN_CLUSTER_DRAWS,
+def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, pack: int | None = None, store=None,
+             scheduler: str | None = None,
+             workers: int | None = None, min_cluster_draws: int = MIN_CLUSTER_DRAWS, cluster: bool | None = None,
              progress: Callable[[int, int], None] | None = None) -> dict[str, dict[str, np.ndarray]]:
     """Run ``jobs`` chunk by chunk and return every job's per-draw columns.
 
@@ -263,7 +317,14 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, store=None, scheduler: s
     ----------
     jobs : sequence of DrawnJob or ExplicitJob
     chunk_size : int
-        Draws per task; the numbers do not depend on it.
+        Draws per chunk (the unit of the output files and of resuming); the
+        numbers do not depend on it.
+    pack : int, optional
+        Chunks of one compiled loop and step (e.g. several state feedbacks,
+        or several levels) share a task, one numpy batch, up to ``pack``
+        draws (:func:`pack_tasks`): fewer, larger batches amortize the
+        per-step cost of numpy.  None: one chunk per task.  The numbers do
+        not depend on it either.
     store : study.mc_store.ChunkStore, optional
         Where finished chunks are written (and found again on a re-run).
     scheduler : str, optional
@@ -272,6 +333,8 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, store=None, scheduler: s
         Workers of the local cluster (default: one per core); 1 runs in this process.
     min_cluster_draws : int
         Runs with fewer draws left than this stay in this process.
+    cluster : bool, optional
+        Force (True) or forbid (False) the local cluster (:func:`executor`).
     progress : callable, optional
         ``progress(draws_done, draws_total)`` after every finished chunk (and
         once at the start, counting the chunks found on disk).
@@ -297,7 +360,7 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, store=None, scheduler: s
         steps = dict(store.steps()) if store is not None else {}
         needed = sorted({i for i, _, _ in todo if jobs[i].key not in steps})
         with executor(scheduler=scheduler, workers=workers, draws=total - done,
-                      min_cluster_draws=min_cluster_draws) as pool:
+                      min_cluster_draws=min_cluster_draws, cluster=cluster) as pool:
             if needed:
                 calls = [(jobs[i], start, stop) for i, start, stop in chunks if i in needed]
                 owners = [i for i, _, _ in chunks if i in needed]
@@ -309,13 +372,15 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, store=None, scheduler: s
                 steps.update(new)
                 if store is not None:
                     store.set_steps(new)
-            calls = [(jobs[i], start, stop) + tuple(steps[jobs[i].key]) for i, start, stop in todo]
-            for index, value in pool.map(chunk_result, calls):
-                chunk = todo[index]
-                if store is not None:
-                    store.write(jobs[chunk[0]].key, chunk[1], chunk[2], value)
-                results[chunk] = value
-                done += chunk[2] - chunk[1]
+            tasks = pack_tasks(jobs, todo, steps, pack)
+            calls = [([(jobs[i], start, stop) for i, start, stop in task],) + tuple(steps[jobs[task[0][0]].key])
+                     for task in tasks]
+            for index, values in pool.map(chunk_result, calls):
+                for chunk, value in zip(tasks[index], values):
+                    if store is not None:
+                        store.write(jobs[chunk[0]].key, chunk[1], chunk[2], value)
+                    results[chunk] = value
+                    done += chunk[2] - chunk[1]
                 if progress is not None:
                     progress(done, total)
     output = {}

@@ -37,7 +37,8 @@ class RunMismatch(ValueError):
 
 
 def _safe(key: str) -> str:
-    if not re.fullmatch(r"[A-Za-z0-9_.=+-]+(/[A-Za-z0-9_.=+-]+)*", key):
+    if not re.fullmatch(r"[A-Za-z0-9_.=+-]+(/[A-Za-z0-9_.=+-]+)*", key) or any(
+            part.strip(".") == "" for part in key.split("/")):
         raise ValueError(f"job key {key!r} must be letters, digits and _.=+- separated by '/'")
     return key.replace("/", "__")
 

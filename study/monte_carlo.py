@@ -141,8 +141,9 @@ def run(args) -> dict:
     store = ChunkStore(args.out, identity)
     meter = Progress("Monte Carlo draws", sum(job.count for job in jobs), stream=sys.stderr, indent="")
     start = time.perf_counter()
-    results = run_jobs(jobs, chunk_size=args.chunk_size, store=store, scheduler=args.scheduler,
-                       workers=args.workers, progress=lambda done, total: meter.update(done))
+    results = run_jobs(jobs, chunk_size=args.chunk_size, pack=args.pack, store=store, scheduler=args.scheduler,
+                       workers=args.workers, progress=lambda done, total: meter.update(done),
+                       **({} if args.min_cluster_draws is None else {"min_cluster_draws": args.min_cluster_draws}))
     summary = {"identity": identity, "confidence": 0.95, "interval_method": args.interval,
                "quantile_interval": "exact percentile bootstrap of the inverted-CDF quantile (study.mc_stats)",
                "success_bounds": SUCCESS_BOUNDS.describe()[SCENARIOS[args.scenario]],
@@ -192,7 +193,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="existing Dask scheduler, e.g. tcp://10.0.0.1:8786 (default: local)")
     p.add_argument("--workers", type=_positive_int, default=None, help="local cluster workers (default: cores)")
-    p.add_argument("--chunk-size", type=_positive_int, default=2000, help="draws per task (default 2000)")
+    p.add_argument("--chunk-size", type=_positive_int, default=2000,
+                   help="draws per chunk: per output file and per unit of resuming (default 2000)")
+    p.add_argument("--pack", type=_positive_int, default=10000,
+                   help="draws per task: chunks of one compiled loop share a batch up to this (default 10000)")
+    p.add_argument("--min-cluster-draws", type=int, default=None, metavar="N",
+                   help="without --scheduler, start a local cluster only for runs of at least N draws left "
+                        "(default 4000; 0: always)")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED)
     p.add_argument("--duration", type=float, default=None, help="mission length [s] (default: the mission's)")
     p.add_argument("--interval", choices=("wilson", "exact"), default="wilson",

@@ -50,17 +50,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, linearize_plane, polytope_vertices
-from aurv_drake.monte_carlo import (
-    METRIC_NAMES,
-    BatchJob,
-    MetricSpec,
-    factors_from_unit,
-    metrics_from_series,
-    nominal_lqr_gain,
-    run_batch_jobs,
-    safety_bounds_function,
-    unit_draws,
-)
+from aurv_drake.monte_carlo import BatchJob, MetricSpec, nominal_lqr_gain, unit_draws
 from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
 from aurv_drake.scenarios import CircleScenario, DepthStepsScenario, YawStepsScenario
 from aurv_drake.synthesis import (
@@ -100,8 +90,10 @@ __all__ = [
 DEFAULT_SEED = 20230277
 #: Uncertainty levels of the Monte Carlo [%].
 PERCENTS = (10.0, 20.0)
-#: Fixed chunking of every batch (results do not depend on the number of cores).
+#: Chunks per job (the numbers depend neither on it nor on the number of cores).
 CHUNKS = 2
+#: Draws per task of the engine: chunks of one compiled loop share a numpy batch up to this size.
+PACK = 3000
 #: Settling windows of the depth-step mission: the last 20 s of each step (ending 1 s before
 #: the next command, so the switching sample is not counted).
 SETTLE_WINDOW_S = 20.0
@@ -235,14 +227,31 @@ def _failure_drivers(unit: np.ndarray, failed: np.ndarray, top: int = 3) -> list
 
 def controller_summary(mission: str, draws: Mapping[str, np.ndarray], unit: np.ndarray,
                        bounds: SuccessBounds = SUCCESS_BOUNDS, include_samples: bool = False) -> dict:
-    """JSON-ready statistics of one controller on one Monte Carlo case."""
+    """JSON-ready statistics of one controller on one Monte Carlo case, with 95 % intervals.
+
+    Besides ``n``, ``n_completed``, ``success_fraction``, ``completed_fraction``
+    and, per reported metric, ``{"median", "p95"}`` (as before), it holds the
+    keys of :mod:`study.mc_summary`: ``n_success``, ``success_fraction_ci95``,
+    ``failure_probability`` (+ ``_ci95``), ``completed_fraction_ci95`` (Wilson
+    intervals, each with its ``*_ci95_width``) and, in every metric's entry,
+    ``median_ci95``, ``p95_ci95`` and their widths (exact percentile bootstrap).
+    """
+    from study.mc_summary import metric_entry, proportion_entry
+
     failed = np.asarray(draws["failed"], dtype=bool)
     completed = ~failed
-    entry: dict = {"n": int(failed.size), "n_completed": int(completed.sum())}
+    success = _success(mission, draws, bounds)
+    n = int(failed.size)
+    entry: dict = {"n": n, "n_completed": int(completed.sum()), "n_success": int(success.sum())}
     for key, metric in REPORTED_METRICS.items():
-        values = np.where(completed, draws[metric], np.nan)
-        entry[key] = None if np.all(np.isnan(draws[metric])) else _summary(values)
-    entry["success_fraction"] = float(_success(mission, draws, bounds).mean())
+        entry[key] = metric_entry(draws[metric], completed)
+    entry.update(proportion_entry("success_fraction", int(success.sum()), n))
+    entry["success_fraction"] = float(success.mean())
+    low, high = entry["success_fraction_ci95"]
+    entry["failure_probability"] = 1.0 - entry["success_fraction"]
+    entry["failure_probability_ci95"] = [1.0 - high, 1.0 - low]
+    entry["failure_probability_ci95_width"] = high - low
+    entry.update(proportion_entry("completed_fraction", int(completed.sum()), n))
     entry["completed_fraction"] = float(completed.mean())
     entry["failure_drivers"] = _failure_drivers(unit, failed)
     if "step_s" in draws:
@@ -254,60 +263,61 @@ def controller_summary(mission: str, draws: Mapping[str, np.ndarray], unit: np.n
 
 
 # ---------------------------------------------------------------- Monte Carlo
+def monte_carlo_jobs(gains: Mapping[str, Mapping[str, object]], *, n: int, percents: Sequence[float], seed: int,
+                     quick: bool = False, missions: Sequence[str] = MISSIONS,
+                     controllers: Sequence[str] = CONTROLLERS) -> list:
+    """The engine's jobs (:class:`study.mc_engine.DrawnJob`), one per (mission, controller, p), keyed
+    ``"mission/controller/p<p>"``; every job sees the same draws 0 ... n - 1 of ``seed`` (paired)."""
+    from study.mc_engine import DrawnJob
+
+    feedback = study_gains(gains)
+    scenarios = mission_scenarios(quick)
+    jobs = []
+    for mission in missions:
+        scenario = scenarios[mission]
+        spec = metric_spec(scenario)
+        for controller in controllers:
+            kind, job_gains = {"proposed_corrected": ("corrected", feedback["proposed"]),
+                               "anfsmc": ("anfsmc", None)}.get(controller, ("gains", feedback.get(controller)))
+            for p in percents:
+                jobs.append(DrawnJob(f"{mission}/{controller}/p{float(p):g}", scenario, kind, spec, float(p), n, seed,
+                                     gains=job_gains))
+    return jobs
+
+
 def monte_carlo_draws(gains: Mapping[str, Mapping[str, object]], *, n: int = 1000,
                       percents: Sequence[float] = PERCENTS, seed: int = DEFAULT_SEED, quick: bool = False,
                       missions: Sequence[str] = MISSIONS, controllers: Sequence[str] = CONTROLLERS,
-                      processes: int | None = None,
-                      progress: bool = False) -> dict:
-    """Per-draw metrics of every (mission, p, controller).
+                      processes: int | None = None, progress: bool = False, scheduler: str | None = None,
+                      chunk_size: int | None = None) -> dict:
+    """Per-draw metrics of every (mission, p, controller), on the engine of :mod:`study.mc_engine`.
 
-    One batch per mission and controller family: the three state-feedback
-    controllers and every p share one batch (gains per draw), ANFSMC has its
-    own; each batch runs in :data:`CHUNKS` pieces over ``processes``.
+    One job per (mission, controller, p) (:func:`monte_carlo_jobs`), each cut
+    into :data:`CHUNKS` chunks (or chunks of ``chunk_size``); the numbers do
+    not depend on the chunking, ``processes`` or ``scheduler``.
 
     Returns
     -------
     dict
         ``{"unit": (n, 20) draws, "results": {(mission, p, controller): {metric: (n,)}}}``.
     """
-    feedback = study_gains(gains)
-    unit = unit_draws(n, seed)
-    scenarios = mission_scenarios(quick)
-    jobs, layout = [], []
-    linear = [c for c in controllers if c in feedback]
-    for mission in missions:
-        scenario = scenarios[mission]
-        spec = metric_spec(scenario)
-        factor_list = [factors_from_unit(unit, p) for p in percents]
-        if linear:
-            combos = [(c, p) for c in linear for p in range(len(percents))]
-            factors = {name: np.concatenate([factor_list[p][name] for _, p in combos])
-                       for name in HYDRODYNAMIC_COEFFICIENTS}
-            job_gains = {plane: np.concatenate([np.repeat(feedback[c][plane][:, None], n, axis=1) for c, _ in combos],
-                                               axis=1) for plane in ("vertical", "horizontal")}
-            jobs.append(BatchJob(scenario, "gains", factors, spec, gains=job_gains))
-            layout.append((mission, [(c, percents[p]) for c, p in combos]))
-        if "proposed_corrected" in controllers:
-            factors = {name: np.concatenate([f[name] for f in factor_list]) for name in HYDRODYNAMIC_COEFFICIENTS}
-            jobs.append(BatchJob(scenario, "corrected", factors, spec, gains=dict(feedback["proposed"])))
-            layout.append((mission, [("proposed_corrected", p) for p in percents]))
-        if "anfsmc" in controllers:
-            factors = {name: np.concatenate([f[name] for f in factor_list]) for name in HYDRODYNAMIC_COEFFICIENTS}
-            jobs.append(BatchJob(scenario, "anfsmc", factors, spec))
-            layout.append((mission, [("anfsmc", p) for p in percents]))
+    from study.mc_engine import run_jobs
+
+    jobs = monte_carlo_jobs(gains, n=n, percents=percents, seed=seed, quick=quick, missions=missions,
+                            controllers=controllers)
     meter = None
     if progress:
         from study.progress import Progress
 
-        meter = Progress("Monte Carlo draws", sum(job.batch for job in jobs))
-    outputs = run_batch_jobs(jobs, chunks=CHUNKS, processes=processes,
-                             progress=None if meter is None else lambda done, total: meter.update(done))
+        meter = Progress("Monte Carlo draws", sum(job.count for job in jobs))
+    outputs = run_jobs(jobs, chunk_size=chunk_size or -(-n // CHUNKS), pack=PACK, workers=processes, scheduler=scheduler,
+                       progress=None if meter is None else lambda done, total: meter.update(done))
     results = {}
-    for (mission, combos), output in zip(layout, outputs):
-        for index, (controller, p) in enumerate(combos):
-            cut = slice(index * n, (index + 1) * n)
-            results[(mission, float(p), controller)] = {key: value[cut] for key, value in output.items()}
-    return {"unit": unit, "results": results}
+    for job in jobs:
+        mission, controller, _ = job.key.split("/")
+        results[(mission, job.percent, controller)] = {key: value for key, value in outputs[job.key].items()
+                                                       if not key.startswith("u_")}
+    return {"unit": unit_draws(n, seed), "results": results}
 
 
 def monte_carlo_section(gains, *, n: int = 1000, percents: Sequence[float] = PERCENTS, seed: int = DEFAULT_SEED,
@@ -331,11 +341,19 @@ def monte_carlo_section(gains, *, n: int = 1000, percents: Sequence[float] = PER
         "distribution": "each coefficient x (1 + p/100 u), u ~ U(-1, 1) independent; the same u for every "
                         "controller and both p (paired); Yvv, Yrr, Nvv, Nrr are 0 in the model, so scaling "
                         "them changes nothing",
-        "integration": f"fixed-step RK3/RK4 on numpy batches of the loop compiled from the Drake Diagram ({CHUNKS} chunks per batch); "
-                       "each chunk takes the cheapest step dividing 0.5 s that damps every unresolved "
-                       "closed-loop mode of its draws (aurv_drake.monte_carlo.choose_step); metrics on the "
+        "integration": f"fixed-step RK3/RK4 on numpy batches of the loop compiled from the Drake Diagram, one job "
+                       f"per mission, controller and p, {CHUNKS} chunks per job on the Dask engine (study.mc_engine); "
+                       "each job takes the cheapest step dividing 0.5 s that damps every unresolved "
+                       "closed-loop mode of all its draws (aurv_drake.monte_carlo.job_step); metrics on the "
                        "0.5 s grid",
         "statistics": "median and 95th percentile over the draws that completed the mission",
+        "intervals": {"confidence": 0.95,
+                      "fractions": "Wilson score interval (scipy.stats.binomtest(...).proportion_ci): keys "
+                                   "success_fraction_ci95, failure_probability_ci95, completed_fraction_ci95, "
+                                   "each with its *_ci95_width",
+                      "quantiles": "exact percentile bootstrap of the order statistic (study.mc_stats."
+                                   "quantile_interval): keys median_ci95, p95_ci95 in every metric's entry, "
+                                   "each with its *_ci95_width"},
         "success_bounds": SUCCESS_BOUNDS.describe(),
         "metrics": {key: METRIC_TEXT[key] for key in REPORTED_METRICS},
         "cases": cases,
@@ -425,7 +443,11 @@ def sweep_section(gains, *, quick: bool = False, processes: int | None = None) -
                              metric_spec(scenario), gains=job_gains))
         plans.append((plane, columns, entry))
         section[plane] = entry
-    outputs = run_batch_jobs(jobs, chunks=CHUNKS, processes=processes)
+    from study.mc_engine import ExplicitJob, run_jobs
+
+    engine_jobs = [ExplicitJob(f"sweep/{plane}", job) for job, (plane, _, _) in zip(jobs, plans)]
+    ran = run_jobs(engine_jobs, chunk_size=max(-(-job.batch // CHUNKS) for job in jobs), workers=processes)
+    outputs = [ran[job.key] for job in engine_jobs]
     for (plane, columns, entry), output in zip(plans, outputs):
         metric = "depth_iae" if plane == "vertical" else "heading_iae"
         entry["mission"] = scenarios[plane].name
@@ -446,206 +468,11 @@ def sweep_section(gains, *, quick: bool = False, processes: int | None = None) -
     return section
 
 
-# ---------------------------------------------------------------- disturbances
-@dataclass(frozen=True)
-class DisturbanceCase:
-    """One disturbance case of the 3D mission (our choice of magnitudes; the paper has none).
-
-    ``current`` is a :class:`~aurv_drake.disturbances.CurrentSettings` (or None),
-    ``noise_std`` the (depth [m], heading [rad]) standard deviations of the
-    band-limited measurement noise (or None), ``fin_rate_rad_s`` the fin
-    servo's rate limit (None: the scenario's 0.2 rad/s).
-    """
-
-    name: str
-    description: str
-    current: object = None
-    noise_std: tuple[float, float] | None = None
-    fin_rate_rad_s: float | None = None
-
-
-def _disturbance_cases() -> tuple[DisturbanceCase, ...]:
-    from aurv_drake.disturbances import CurrentSettings
-
-    constant = CurrentSettings(constant=(0.2, 0.2, 0.0))
-    varying = CurrentSettings(constant=(0.2, 0.2, 0.05), amplitude=(0.1, 0.1, 0.05), period_s=300.0)
-    return (
-        DisturbanceCase("none", "no disturbance (nominal Fig. 9)"),
-        DisturbanceCase("current_constant", "constant current 0.28 m/s towards north-east", current=constant),
-        DisturbanceCase("current_varying", "current (0.2, 0.2, 0.05) m/s + (0.1, 0.1, 0.05) m/s sinusoid of "
-                        "period 300 s, horizontal and vertical", current=varying),
-        DisturbanceCase("sensor_noise", "depth noise 0.1 m and heading noise 0.01 rad (std), band-limited to 1 Hz",
-                        noise_std=(0.1, 0.01)),
-        DisturbanceCase("fin_rate_limit", "fin servo rate limit 0.05 rad/s instead of 0.2 rad/s",
-                        fin_rate_rad_s=0.05),
-        DisturbanceCase("combined", "varying current + sensor noise + 0.05 rad/s fin rate", current=varying,
-                        noise_std=(0.1, 0.01), fin_rate_rad_s=0.05),
-    )
-
-
-#: The disturbance cases of :func:`disturbance_section`.
-DISTURBANCE_CASES = _disturbance_cases()
-
-
-def disturbed_circle_loop(case: DisturbanceCase, controller, scenario: CircleScenario | None = None,
-                          parameters=None, noise_seed: int = DEFAULT_SEED):
-    """The Fig. 9 loop with the disturbances of ``case`` as Drake systems.
-
-    * current: an :class:`~aurv_drake.disturbances.OceanCurrent_` ``current``
-      driving the vehicle's ``current`` input;
-    * sensor noise: a :class:`~aurv_drake.disturbances.MeasurementNoise_`
-      ``sensor_noise`` between ``vehicle.state`` and the plane selector
-      (noise on ψ, index 5, and z, index 8);
-    * fin rate: the scenario's :class:`~aurv_drake.controllers.FinLimits`.
-
-    Returns
-    -------
-    ScenarioLoop
-        ``series`` names as in the Fig. 9 loop; ``depth`` is the true depth
-        (``vehicle.state``), not the measured one.
-    """
-    from aurv_drake.diagrams import scenario_loop
-    from aurv_drake.disturbances import NoiseSettings
-
-    scenario = scenario or CircleScenario()
-    if case.fin_rate_rad_s is not None:
-        scenario = replace(scenario, fins=replace(scenario.fins, max_rate_rad_s=case.fin_rate_rad_s))
-    noise = None
-    if case.noise_std is not None:
-        noise = NoiseSettings(std=(case.noise_std[1], case.noise_std[0]), indices=(5, 8), seed=noise_seed)
-    return scenario_loop(scenario, controller, parameters, current=case.current, noise=noise)
-
-
-def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
-    """Run a ScenarioLoop on Drake's ``Simulator`` (its compiled ``SymbolicVectorSystem``).
-
-    The scenario's integrator settings; health checks every
-    ``check_interval_s`` on the scenario's safety bounds.
-
-    Returns
-    -------
-    dict
-        ``{"time", "series", "failed", "failure_time", "steps"}``; a run that
-        left the bounds stops there (``failed`` True).
-    """
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import LogVectorOutput
-
-    from aurv_drake.compiled import compile_loop
-
-    scenario = loop.scenario
-    compiled = compile_loop(loop)
-    settings = scenario.integrator
-    builder = DiagramBuilder()
-    system = builder.AddSystem(compiled.symbolic_system())
-    logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme=settings.scheme, max_step_size=settings.max_step_s,
-                                         accuracy=settings.target_accuracy, use_error_control=True), simulator)
-    context = simulator.get_mutable_context()
-    context.SetContinuousState(compiled.initial_state)
-    valid = safety_bounds_function(compiled, scenario.bounds)
-    failed, failure_time, t = False, None, 0.0
-    simulator.Initialize()
-    while t < scenario.duration_s - 1e-9:
-        t = min(scenario.duration_s, t + check_interval_s)
-        try:
-            simulator.AdvanceTo(t)
-        except (RuntimeError, ValueError):
-            failed, failure_time = True, context.get_time()
-            break
-        if not valid(context.get_continuous_state_vector().CopyToVector().reshape(-1, 1))[0]:
-            failed, failure_time = True, t
-            break
-    log = logger.FindLog(context)
-    times, states = log.sample_times().copy(), log.data().copy()
-    outputs = compiled.outputs(times, states)
-    series = {name: np.broadcast_to(np.asarray(outputs[port][index], dtype=float), times.shape).copy()
-              for name, (port, index) in loop.series.items()}
-    return {"time": times, "series": series, "failed": failed, "failure_time": failure_time,
-            "steps": simulator.get_mutable_integrator().get_num_steps_taken()}
-
-
-def _controller_specs(feedback: Mapping[str, Mapping[str, np.ndarray]]) -> dict:
-    from aurv_drake.anfsmc import anfsmc_controller_factory
-    from aurv_drake.diagrams import gain_controllers
-
-    from aurv_drake.corrected import corrected_controllers
-
-    specs = {name: gain_controllers(feedback[name]) for name in ("proposed", "paper_gain", "lqr")}
-    specs["proposed_corrected"] = corrected_controllers(feedback["proposed"])
-    specs["anfsmc"] = anfsmc_controller_factory()
-    return specs
-
-
-def disturbance_runs(gains, *, quick: bool = False, cases: Sequence[DisturbanceCase] = DISTURBANCE_CASES,
-                     controllers: Sequence[str] = CONTROLLERS) -> dict:
-    """``{case name: {controller: run dict of simulate_loop}}`` on the nominal vehicle."""
-    specs = _controller_specs(study_gains(gains))
-    scenario = mission_scenarios(quick)["fig9_circle_3d"]
-    runs = {}
-    for case in cases:
-        runs[case.name] = {}
-        for controller in controllers:
-            variant = scenario
-            if controller == "proposed_corrected":
-                from aurv_drake.corrected import corrected_scenario
-
-                variant = corrected_scenario(scenario)
-            runs[case.name][controller] = simulate_loop(disturbed_circle_loop(case, specs[controller], variant))
-    return runs
-
-
-def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None) -> dict:
-    """Metrics of the 3D mission per disturbance case and controller (Drake ``Simulator``).
-
-    Returns
-    -------
-    dict
-        ``{"cases": {name: {"description", "blocks", "controllers": {controller:
-        {"completed", "failure_time_s", "cross_track_rms_after_transient_m", "depth_iae", "control_energy",
-        "max_depth_error_after_transient_m", "success"}}}}, "success_bounds", ...}``.
-    """
-
-    runs = runs if runs is not None else disturbance_runs(gains, quick=quick)
-    scenario = mission_scenarios(quick)["fig9_circle_3d"]
-    spec = metric_spec(scenario)
-    cases = {}
-    for case in DISTURBANCE_CASES:
-        if case.name not in runs:
-            continue
-        blocks = (["current (OceanCurrent)"] if case.current is not None else []) + \
-                 (["sensor_noise (MeasurementNoise)"] if case.noise_std is not None else []) + \
-                 ([f"stern_servo, rudder_servo (FinServo, {case.fin_rate_rad_s:g} rad/s)"]
-                  if case.fin_rate_rad_s is not None else [])
-        entry = {"description": case.description, "blocks": blocks, "controllers": {}}
-        for controller, run in runs[case.name].items():
-            values = metrics_from_series(run["time"], run["series"], spec) if not run["failed"] else {}
-            draws = {key: np.array([values.get(key, np.nan)]) for key in METRIC_NAMES}
-            draws["failed"] = np.array([run["failed"]])
-            entry["controllers"][controller] = {
-                "completed": not run["failed"],
-                "failure_time_s": None if not run["failed"] else float(run["failure_time"]),
-                "cross_track_rms_after_transient_m": _finite_or_none(values.get("cross_track_rms_after_transient_m", np.nan)),
-                "depth_iae": _finite_or_none(values.get("depth_iae", np.nan)),
-                "control_energy": _finite_or_none(values.get("control_energy", np.nan)),
-                "max_depth_error_after_transient_m": _finite_or_none(values.get("window_depth_error_max_m", np.nan)),
-                "success": bool(_success("fig9_circle_3d", draws, SUCCESS_BOUNDS)[0]),
-                "integrator_steps": int(run["steps"]),
-            }
-        cases[case.name] = entry
-    return {"mission": scenario.name, "duration_s": scenario.duration_s,
-            "simulator": "Drake Simulator, the Diagram with its disturbance systems compiled into one "
-                         "SymbolicVectorSystem (the scenario's RK3 settings)",
-            "success_bounds": SUCCESS_BOUNDS.describe()["fig9_circle_3d"], "cases": cases}
-
-
 # ---------------------------------------------------------------- section
 def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAULT_SEED, n: int | None = None,
                        percents: Sequence[float] = PERCENTS, processes: int | None = None,
-                       include_samples: bool = False, progress: bool = False) -> dict:
+                       include_samples: bool = False, progress: bool = False,
+                       scheduler: str | None = None) -> dict:
     """The study's robustness section (issue 7), JSON-ready (every number finite, None where n/a).
 
     Parameters
@@ -668,6 +495,8 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
         Add the per-draw values (``samples``) for the report's own ECDF/box plots.
     progress : bool
         Show the Monte Carlo's progress (:class:`study.progress.Progress`).
+    scheduler : str, optional
+        Address of a Dask scheduler for the Monte Carlo (default: this machine, :mod:`study.mc_engine`).
 
     Returns
     -------
@@ -686,7 +515,7 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
     timings["sweep"] = time.perf_counter() - start
     t0 = time.perf_counter()
     draws = monte_carlo_draws(gains, n=n, percents=percents, seed=seed, quick=quick, processes=processes,
-                              progress=progress)
+                              progress=progress, scheduler=scheduler)
     monte_carlo = monte_carlo_section(gains, n=n, percents=percents, seed=seed, quick=quick,
                                       include_samples=include_samples, draws=draws)
     timings["monte_carlo"] = time.perf_counter() - t0
@@ -754,6 +583,16 @@ def main(argv=None) -> int:
     print(json.dumps(section, indent=1))
     return 0
 
+
+# Item 3 lives in study.robustness_disturbances (it reads this module's missions and bounds at call time).
+from study.robustness_disturbances import (  # noqa: E402,F401 (re-exported)
+    DISTURBANCE_CASES,
+    DisturbanceCase,
+    disturbance_runs,
+    disturbance_section,
+    disturbed_circle_loop,
+    simulate_loop,
+)
 
 if __name__ == "__main__":
     raise SystemExit(main())

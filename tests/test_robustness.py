@@ -115,10 +115,10 @@ def test_batch_matches_drake_for_anfsmc_and_the_readable_diagram(gains):
         assert batch[name][0] == pytest.approx(readable[name], rel=3e-3), name
 
 
-def test_same_seed_same_numbers_regardless_of_processes(gains):
+def test_same_seed_same_numbers_regardless_of_processes_and_chunks(gains):
     kwargs = dict(n=6, quick=True, missions=("fig9_circle_3d",), controllers=("proposed", "lqr"))
     first = monte_carlo_draws(gains, seed=11, processes=1, **kwargs)
-    again = monte_carlo_draws(gains, seed=11, processes=2, **kwargs)
+    again = monte_carlo_draws(gains, seed=11, processes=2, chunk_size=1, **kwargs)
     other = monte_carlo_draws(gains, seed=12, processes=1, **kwargs)
     assert first["results"].keys() == again["results"].keys()
     np.testing.assert_array_equal(first["unit"], again["unit"])
@@ -169,7 +169,16 @@ def test_quick_section_schema(gains, tmp_path, monkeypatch):
                 if metric == "cross_track_rms_after_transient_m" and case["mission"] == "fig5_depth_steps":
                     assert stats[metric] is None  # does not apply
                 else:
-                    assert set(stats[metric]) == {"median", "p95"}
+                    assert set(stats[metric]) == {"median", "p95", "median_ci95", "p95_ci95", "median_ci95_width",
+                                                  "p95_ci95_width"}
+                    low, high = stats[metric]["median_ci95"]
+                    assert low <= stats[metric]["median"] <= high
+                    assert stats[metric]["median_ci95_width"] == high - low
+            for fraction in ("success_fraction", "completed_fraction", "failure_probability"):
+                low, high = stats[f"{fraction}_ci95"]
+                assert 0.0 <= low <= stats[fraction] <= high <= 1.0
+            assert stats["failure_probability"] == 1.0 - stats["success_fraction"]
+            assert stats["n_success"] == round(stats["success_fraction"] * 8)
     proposed = monte_carlo["cases"][0]["controllers"]["proposed"]
     assert proposed["completed_fraction"] == 1.0 and proposed["depth_iae"]["median"] > 0
     for plane in ("vertical", "horizontal"):

@@ -9,6 +9,12 @@ mission for every draw and compute the mission metrics, in two chunks over
 ``min(2, cores)`` processes.  ``controller`` is ``"gains"`` (the study's
 robust gain, designed once, untimed) or ``"anfsmc"`` (the tuned baseline).
 ``main()`` prints ``{"monte_carlo_1000_seconds": ..}``.
+
+``time_engine(count, workers)`` times the Dask engine (:mod:`study.mc_engine`)
+on the same workload, end to end: the default local cluster started and
+closed, the chunks' draws generated on the workers, the step pass and the
+integration (keys ``monte_carlo_100000_seconds`` and, with
+:func:`scaling_efficiency`, ``monte_carlo_scaling_efficiency``).
 """
 
 from __future__ import annotations
@@ -27,7 +33,7 @@ import numpy as np  # noqa: E402
 from aurv_drake.monte_carlo import BatchJob, factors_from_unit, run_batch_jobs, unit_draws  # noqa: E402
 from aurv_drake.scenarios import CircleScenario  # noqa: E402
 
-__all__ = ["time_monte_carlo_1000", "main"]
+__all__ = ["time_monte_carlo_1000", "time_engine", "scaling_efficiency", "main"]
 
 
 def _job(gains, count: int, seed: int, scenario: CircleScenario, controller: str = "gains") -> BatchJob:
@@ -76,6 +82,38 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
         if result["cross_track_rms_after_transient_m"].shape != (count,):
             raise RuntimeError("the benchmark batch returned the wrong number of missions")
     return float(statistics.median(times))
+
+
+def time_engine(count: int = 100_000, *, workers: int | None = None, chunk_size: int = 2000, gains=None,
+                seed: int = 20230277, percent: float = 10.0) -> float:
+    """Wall time [s] of ``count`` 600 s circle missions (robust state feedback, ±``percent`` %) on the engine.
+
+    ``workers=None``: the default local cluster (one worker process per core); an explicit number
+    starts a local cluster of that many workers (even 1).  One run; includes starting and closing
+    the cluster.
+    """
+    from study.mc_engine import DrawnJob, run_jobs
+    from study.robustness import default_gains, metric_spec
+
+    if count < 1:
+        raise ValueError(f"count must be >= 1, got {count!r}")
+    gains = gains if gains is not None else default_gains()["proposed"]
+    scenario = CircleScenario()
+    job = DrawnJob("bench/circle/proposed", scenario, "gains", metric_spec(scenario), percent, count, seed,
+                   gains=gains)
+    start = time.perf_counter()
+    result = run_jobs([job], chunk_size=chunk_size, workers=workers, cluster=True)[job.key]
+    seconds = time.perf_counter() - start
+    if result["failed"].shape != (count,):
+        raise RuntimeError("the engine returned the wrong number of missions")
+    return seconds
+
+
+def scaling_efficiency(count: int = 20_000, **kwargs) -> float:
+    """T(1 worker) / (2 T(2 workers)) on the same ``count`` missions (1: perfect scaling)."""
+    one = time_engine(count, workers=1, **kwargs)
+    two = time_engine(count, workers=2, **kwargs)
+    return one / (2.0 * two)
 
 
 def main(argv=None) -> None:

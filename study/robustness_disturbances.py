@@ -1,0 +1,228 @@
+"""Disturbances as systems of the Diagram (item 3 of :mod:`study.robustness`, re-exported there).
+
+An ocean current block (constant and slowly varying, horizontal and
+vertical), band-limited measurement noise on depth and heading inserted
+between the vehicle and its consumers, and a slower fin servo (rate limit),
+each a block of the Diagram, on the nominal 3D mission, simulated by Drake's
+``Simulator`` (the loop composed into one ``SymbolicVectorSystem``).  The same
+systems compile into the Monte Carlo batch (``python -m study.monte_carlo
+--disturbance NAME``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from aurv_drake.monte_carlo import METRIC_NAMES, metrics_from_series, safety_bounds_function
+from aurv_drake.scenarios import CircleScenario
+from study.robustness_names import CONTROLLERS
+
+__all__ = ["DisturbanceCase", "DISTURBANCE_CASES", "disturbed_circle_loop", "simulate_loop", "disturbance_runs",
+           "disturbance_section"]
+
+
+def _study():
+    """:mod:`study.robustness`, looked up at call time (it imports this module; tests patch its missions)."""
+    from study import robustness
+
+    return robustness
+
+
+@dataclass(frozen=True)
+class DisturbanceCase:
+    """One disturbance case of the 3D mission (our choice of magnitudes; the paper has none).
+
+    ``current`` is a :class:`~aurv_drake.disturbances.CurrentSettings` (or None),
+    ``noise_std`` the (depth [m], heading [rad]) standard deviations of the
+    band-limited measurement noise (or None), ``fin_rate_rad_s`` the fin
+    servo's rate limit (None: the scenario's 0.2 rad/s).
+    """
+
+    name: str
+    description: str
+    current: object = None
+    noise_std: tuple[float, float] | None = None
+    fin_rate_rad_s: float | None = None
+
+
+def _disturbance_cases() -> tuple[DisturbanceCase, ...]:
+    from aurv_drake.disturbances import CurrentSettings
+
+    constant = CurrentSettings(constant=(0.2, 0.2, 0.0))
+    varying = CurrentSettings(constant=(0.2, 0.2, 0.05), amplitude=(0.1, 0.1, 0.05), period_s=300.0)
+    return (
+        DisturbanceCase("none", "no disturbance (nominal Fig. 9)"),
+        DisturbanceCase("current_constant", "constant current 0.28 m/s towards north-east", current=constant),
+        DisturbanceCase("current_varying", "current (0.2, 0.2, 0.05) m/s + (0.1, 0.1, 0.05) m/s sinusoid of "
+                        "period 300 s, horizontal and vertical", current=varying),
+        DisturbanceCase("sensor_noise", "depth noise 0.1 m and heading noise 0.01 rad (std), band-limited to 1 Hz",
+                        noise_std=(0.1, 0.01)),
+        DisturbanceCase("fin_rate_limit", "fin servo rate limit 0.05 rad/s instead of 0.2 rad/s",
+                        fin_rate_rad_s=0.05),
+        DisturbanceCase("combined", "varying current + sensor noise + 0.05 rad/s fin rate", current=varying,
+                        noise_std=(0.1, 0.01), fin_rate_rad_s=0.05),
+    )
+
+
+#: The disturbance cases of :func:`disturbance_section`.
+DISTURBANCE_CASES = _disturbance_cases()
+
+
+def disturbed_circle_loop(case: DisturbanceCase, controller, scenario: CircleScenario | None = None,
+                          parameters=None, noise_seed: int | None = None):
+    """The Fig. 9 loop with the disturbances of ``case`` as Drake systems.
+
+    * current: an :class:`~aurv_drake.disturbances.OceanCurrent_` ``current``
+      driving the vehicle's ``current`` input;
+    * sensor noise: a :class:`~aurv_drake.disturbances.MeasurementNoise_`
+      ``sensor_noise`` between ``vehicle.state`` and the plane selector
+      (noise on ψ, index 5, and z, index 8);
+    * fin rate: the scenario's :class:`~aurv_drake.controllers.FinLimits`.
+
+    Returns
+    -------
+    ScenarioLoop
+        ``series`` names as in the Fig. 9 loop; ``depth`` is the true depth
+        (``vehicle.state``), not the measured one.
+    """
+    from aurv_drake.diagrams import scenario_loop
+    from aurv_drake.disturbances import NoiseSettings
+
+    scenario = scenario or CircleScenario()
+    noise_seed = _study().DEFAULT_SEED if noise_seed is None else noise_seed
+    if case.fin_rate_rad_s is not None:
+        scenario = replace(scenario, fins=replace(scenario.fins, max_rate_rad_s=case.fin_rate_rad_s))
+    noise = None
+    if case.noise_std is not None:
+        noise = NoiseSettings(std=(case.noise_std[1], case.noise_std[0]), indices=(5, 8), seed=noise_seed)
+    return scenario_loop(scenario, controller, parameters, current=case.current, noise=noise)
+
+
+def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
+    """Run a ScenarioLoop on Drake's ``Simulator`` (its compiled ``SymbolicVectorSystem``).
+
+    The scenario's integrator settings; health checks every
+    ``check_interval_s`` on the scenario's safety bounds.
+
+    Returns
+    -------
+    dict
+        ``{"time", "series", "failed", "failure_time", "steps"}``; a run that
+        left the bounds stops there (``failed`` True).
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from aurv_drake.compiled import compile_loop
+
+    scenario = loop.scenario
+    compiled = compile_loop(loop)
+    settings = scenario.integrator
+    builder = DiagramBuilder()
+    system = builder.AddSystem(compiled.symbolic_system())
+    logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme=settings.scheme, max_step_size=settings.max_step_s,
+                                         accuracy=settings.target_accuracy, use_error_control=True), simulator)
+    context = simulator.get_mutable_context()
+    context.SetContinuousState(compiled.initial_state)
+    valid = safety_bounds_function(compiled, scenario.bounds)
+    failed, failure_time, t = False, None, 0.0
+    simulator.Initialize()
+    while t < scenario.duration_s - 1e-9:
+        t = min(scenario.duration_s, t + check_interval_s)
+        try:
+            simulator.AdvanceTo(t)
+        except (RuntimeError, ValueError):
+            failed, failure_time = True, context.get_time()
+            break
+        if not valid(context.get_continuous_state_vector().CopyToVector().reshape(-1, 1))[0]:
+            failed, failure_time = True, t
+            break
+    log = logger.FindLog(context)
+    times, states = log.sample_times().copy(), log.data().copy()
+    outputs = compiled.outputs(times, states)
+    series = {name: np.broadcast_to(np.asarray(outputs[port][index], dtype=float), times.shape).copy()
+              for name, (port, index) in loop.series.items()}
+    return {"time": times, "series": series, "failed": failed, "failure_time": failure_time,
+            "steps": simulator.get_mutable_integrator().get_num_steps_taken()}
+
+
+def _controller_specs(feedback: Mapping[str, Mapping[str, np.ndarray]]) -> dict:
+    from aurv_drake.anfsmc import anfsmc_controller_factory
+    from aurv_drake.diagrams import gain_controllers
+
+    from aurv_drake.corrected import corrected_controllers
+
+    specs = {name: gain_controllers(feedback[name]) for name in ("proposed", "paper_gain", "lqr")}
+    specs["proposed_corrected"] = corrected_controllers(feedback["proposed"])
+    specs["anfsmc"] = anfsmc_controller_factory()
+    return specs
+
+
+def disturbance_runs(gains, *, quick: bool = False, cases: Sequence[DisturbanceCase] = DISTURBANCE_CASES,
+                     controllers: Sequence[str] = CONTROLLERS) -> dict:
+    """``{case name: {controller: run dict of simulate_loop}}`` on the nominal vehicle."""
+    specs = _controller_specs(_study().study_gains(gains))
+    scenario = _study().mission_scenarios(quick)["fig9_circle_3d"]
+    runs = {}
+    for case in cases:
+        runs[case.name] = {}
+        for controller in controllers:
+            variant = scenario
+            if controller == "proposed_corrected":
+                from aurv_drake.corrected import corrected_scenario
+
+                variant = corrected_scenario(scenario)
+            runs[case.name][controller] = simulate_loop(disturbed_circle_loop(case, specs[controller], variant))
+    return runs
+
+
+def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None) -> dict:
+    """Metrics of the 3D mission per disturbance case and controller (Drake ``Simulator``).
+
+    Returns
+    -------
+    dict
+        ``{"cases": {name: {"description", "blocks", "controllers": {controller:
+        {"completed", "failure_time_s", "cross_track_rms_after_transient_m", "depth_iae", "control_energy",
+        "max_depth_error_after_transient_m", "success"}}}}, "success_bounds", ...}``.
+    """
+
+    study = _study()
+    runs = runs if runs is not None else disturbance_runs(gains, quick=quick)
+    scenario = study.mission_scenarios(quick)["fig9_circle_3d"]
+    spec = study.metric_spec(scenario)
+    cases = {}
+    for case in DISTURBANCE_CASES:
+        if case.name not in runs:
+            continue
+        blocks = (["current (OceanCurrent)"] if case.current is not None else []) + \
+                 (["sensor_noise (MeasurementNoise)"] if case.noise_std is not None else []) + \
+                 ([f"stern_servo, rudder_servo (FinServo, {case.fin_rate_rad_s:g} rad/s)"]
+                  if case.fin_rate_rad_s is not None else [])
+        entry = {"description": case.description, "blocks": blocks, "controllers": {}}
+        for controller, run in runs[case.name].items():
+            values = metrics_from_series(run["time"], run["series"], spec) if not run["failed"] else {}
+            draws = {key: np.array([values.get(key, np.nan)]) for key in METRIC_NAMES}
+            draws["failed"] = np.array([run["failed"]])
+            entry["controllers"][controller] = {
+                "completed": not run["failed"],
+                "failure_time_s": None if not run["failed"] else float(run["failure_time"]),
+                "cross_track_rms_after_transient_m": study._finite_or_none(values.get("cross_track_rms_after_transient_m", np.nan)),
+                "depth_iae": study._finite_or_none(values.get("depth_iae", np.nan)),
+                "control_energy": study._finite_or_none(values.get("control_energy", np.nan)),
+                "max_depth_error_after_transient_m": study._finite_or_none(values.get("window_depth_error_max_m", np.nan)),
+                "success": bool(study._success("fig9_circle_3d", draws, study.SUCCESS_BOUNDS)[0]),
+                "integrator_steps": int(run["steps"]),
+            }
+        cases[case.name] = entry
+    return {"mission": scenario.name, "duration_s": scenario.duration_s,
+            "simulator": "Drake Simulator, the Diagram with its disturbance systems compiled into one "
+                         "SymbolicVectorSystem (the scenario's RK3 settings)",
+            "success_bounds": study.SUCCESS_BOUNDS.describe()["fig9_circle_3d"], "cases": cases}
