@@ -23,8 +23,10 @@ ENV = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", OPENBLAS_NUM_T
 
 
 def _cli(out, *extra, draws=2000, duration=20, chunk=250):
+    """The CLI on one controller and level; one chunk per task (``--pack`` = chunk), so chunks finish one by one."""
     return [sys.executable, "-m", "study.monte_carlo", "--draws", str(draws), "--duration", str(duration),
-            "--percent", "20", "--controllers", "proposed", "--chunk-size", str(chunk), "--out", str(out), *extra]
+            "--percent", "20", "--controllers", "proposed", "--chunk-size", str(chunk), "--pack", str(chunk),
+            "--out", str(out), *extra]
 
 
 def _columns(out, draws) -> dict[str, np.ndarray]:
@@ -64,7 +66,8 @@ def _wait_for(predicate, timeout, what):
 
 
 def _chunk_files(out):
-    return sorted(Path(out).glob("chunks/*/*.parquet"))
+    """Finished chunk files (not the hidden temporary file of a chunk being written)."""
+    return sorted(path for path in Path(out).glob("chunks/*/*.parquet") if not path.name.startswith("."))
 
 
 @contextlib.contextmanager
@@ -144,6 +147,7 @@ def test_an_interrupted_run_resumes_skipping_finished_chunks(tmp_path):
     assert "re-run to resume" in (tmp_path / "first.log").read_text()
     finished = {path: path.stat().st_mtime_ns for path in _chunk_files(out)}
     assert 3 <= len(finished) < 12 and not (out / "summary.json").exists()
+    assert not [path for path in Path(out).rglob(".*")]        # no partial file left by the interruption
     again = subprocess.run(command, cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert all(path.stat().st_mtime_ns == mtime for path, mtime in finished.items())   # skipped, not rewritten
