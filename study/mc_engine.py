@@ -13,8 +13,9 @@ Same numbers for any chunk size, worker count or scheduler:
   ``PCG64.advance``).  This is a counter-based stream; spawning one
   ``SeedSequence`` child per chunk would tie the draws to the chunking;
 * a job's fixed step is chosen once (first pass: every chunk's pass vector,
-  :func:`aurv_drake.monte_carlo.job_step_passes`; their AND is the job's),
-  recorded in ``steps.json`` and given to every chunk;
+  :func:`aurv_drake.monte_carlo.job_step_passes`; their AND is the job's, or
+  that of its ``step_group``), recorded in ``steps.json`` and given to every
+  chunk;
 * everything applied to a draw is elementwise over the batch (numpy's
   ufuncs give a value the same bits wherever it sits in an array; tested
   in ``tests/test_monte_carlo_engine.py``).  Across machines of different CPU
@@ -95,6 +96,10 @@ class DrawnJob:
         Importance sampling (:mod:`study.mc_sampling`): per coefficient, the
         exponential tilt λ_j of the proposal; the chunk then carries a
         ``weight`` column (likelihood ratio).  None: plain sampling.
+    step_group : str, optional
+        Jobs of one step group share one fixed step: the cheapest stable for
+        all their draws (the AND of all their chunks' pass vectors); default:
+        the job alone.
     """
 
     key: str
@@ -108,6 +113,7 @@ class DrawnJob:
     current: object = None
     noise: object = None
     tilt: tuple[float, ...] | None = None
+    step_group: str | None = None
 
     def __post_init__(self):
         if not (isinstance(self.count, (int, np.integer)) and self.count >= 1):
@@ -148,6 +154,7 @@ class ExplicitJob:
 
     key: str
     job: BatchJob
+    step_group: str | None = None
 
     @property
     def count(self) -> int:
@@ -358,17 +365,19 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, pack: int | None = None,
         progress(done, total)
     if todo:
         steps = dict(store.steps()) if store is not None else {}
-        needed = sorted({i for i, _, _ in todo if jobs[i].key not in steps})
+        group = [job.step_group or job.key for job in jobs]
+        missing = {group[i] for i, _, _ in todo if jobs[i].key not in steps}
+        needed = [i for i in range(len(jobs)) if group[i] in missing]   # every job of those step groups
         with executor(scheduler=scheduler, workers=workers, draws=total - done,
                       min_cluster_draws=min_cluster_draws, cluster=cluster) as pool:
             if needed:
                 calls = [(jobs[i], start, stop) for i, start, stop in chunks if i in needed]
-                owners = [i for i, _, _ in chunks if i in needed]
-                passes: dict[int, np.ndarray] = {}
+                owners = [group[i] for i, _, _ in chunks if i in needed]
+                passes: dict[str, np.ndarray] = {}
                 for index, value in pool.map(chunk_passes, calls):
                     owner = owners[index]
                     passes[owner] = value if owner not in passes else passes[owner] & value
-                new = {jobs[i].key: job_step(jobs[i].piece(0, 1), passes[i]) for i in needed}
+                new = {jobs[i].key: job_step(jobs[i].piece(0, 1), passes[group[i]]) for i in needed}
                 steps.update(new)
                 if store is not None:
                     store.set_steps(new)

@@ -53,10 +53,12 @@ def _raise(signum, frame):
 def _scenario(name: str, duration_s: float | None):
     from study.robustness import mission_scenarios
 
+    from aurv_drake.scenarios import CircleScenario
+
     scenario = mission_scenarios()[SCENARIOS[name]]
     if duration_s is None:
         return scenario
-    if hasattr(scenario, "transient_s"):
+    if isinstance(scenario, CircleScenario):
         return replace(scenario, duration_s=duration_s, transient_s=min(scenario.transient_s, duration_s / 2))
     scale = duration_s / scenario.duration_s
     steps = tuple((start * scale, end * scale, depth) for start, end, depth in scenario.depth_steps)
@@ -68,9 +70,11 @@ def _disturbance(name: str, scenario):
     from aurv_drake.disturbances import NoiseSettings
     from study.robustness import DEFAULT_SEED, DISTURBANCE_CASES
 
+    from aurv_drake.scenarios import CircleScenario
+
     cases = {case.name: case for case in DISTURBANCE_CASES}
     case = cases[name]
-    if name != "none" and not hasattr(scenario, "transient_s"):
+    if name != "none" and not isinstance(scenario, CircleScenario):
         raise UsageError(f"--disturbance {name} applies to --scenario circle only (the disturbances are systems "
                          "of the Fig. 9 loop); use --disturbance none")
     if case.fin_rate_rad_s is not None:

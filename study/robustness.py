@@ -189,14 +189,6 @@ def _finite_or_none(value) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _summary(values: np.ndarray) -> dict | None:
-    values = np.asarray(values, dtype=float)
-    values = values[np.isfinite(values)]
-    if values.size == 0:
-        return {"median": None, "p95": None}
-    return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95))}
-
-
 def _success(mission: str, draws: Mapping[str, np.ndarray], bounds: SuccessBounds) -> np.ndarray:
     ok = ~np.asarray(draws["failed"], dtype=bool)
     with np.errstate(invalid="ignore"):
@@ -280,8 +272,11 @@ def monte_carlo_jobs(gains: Mapping[str, Mapping[str, object]], *, n: int, perce
             kind, job_gains = {"proposed_corrected": ("corrected", feedback["proposed"]),
                                "anfsmc": ("anfsmc", None)}.get(controller, ("gains", feedback.get(controller)))
             for p in percents:
+                # One step for the state feedbacks of a mission at every level (compared on one integrator,
+                # as when they shared one batch); corrected and ANFSMC: one per level.
+                group = f"{mission}/state_feedback" if kind == "gains" else None
                 jobs.append(DrawnJob(f"{mission}/{controller}/p{float(p):g}", scenario, kind, spec, float(p), n, seed,
-                                     gains=job_gains))
+                                     gains=job_gains, step_group=group))
     return jobs
 
 
@@ -343,9 +338,10 @@ def monte_carlo_section(gains, *, n: int = 1000, percents: Sequence[float] = PER
                         "them changes nothing",
         "integration": f"fixed-step RK3/RK4 on numpy batches of the loop compiled from the Drake Diagram, one job "
                        f"per mission, controller and p, {CHUNKS} chunks per job on the Dask engine (study.mc_engine); "
-                       "each job takes the cheapest step dividing 0.5 s that damps every unresolved "
-                       "closed-loop mode of all its draws (aurv_drake.monte_carlo.job_step); metrics on the "
-                       "0.5 s grid",
+                       "the cheapest step dividing 0.5 s that damps every unresolved closed-loop mode of all the "
+                       "draws of a step group (aurv_drake.monte_carlo.job_step): the three state feedbacks of a "
+                       "mission at both levels share one, corrected and ANFSMC have one per level; metrics on "
+                       "the 0.5 s grid",
         "statistics": "median and 95th percentile over the draws that completed the mission",
         "intervals": {"confidence": 0.95,
                       "fractions": "Wilson score interval (scipy.stats.binomtest(...).proportion_ci): keys "

@@ -107,6 +107,19 @@ def test_packing_chunks_of_several_jobs_into_one_batch_does_not_change_a_bit():
     _same(single, run_jobs(jobs, chunk_size=3, pack=1000))
 
 
+def test_a_step_group_shares_the_step_of_all_its_draws():
+    """Alone, 50 ±10 % draws of the circle take RK3 at 0.5 s and the ±20 % draws RK4; in one step group both
+    take RK4 (the AND of their pass vectors), and the ±20 % job's numbers are unchanged."""
+    from dataclasses import replace
+
+    jobs = [_job(count=50, seed=1, percent=p, key=f"circle/p{p:g}") for p in (10.0, 20.0)]   # seed 1: one stiff draw
+    alone = run_jobs(jobs, chunk_size=25)
+    grouped = run_jobs([replace(job, step_group="circle") for job in jobs], chunk_size=25)
+    assert [set(alone[job.key]["stages"]) for job in jobs] == [{3.0}, {4.0}]
+    assert [set(grouped[job.key]["stages"]) for job in jobs] == [{4.0}, {4.0}]
+    _same({"p20": alone["circle/p20"]}, {"p20": grouped["circle/p20"]})
+
+
 def test_explicit_jobs_split_their_columns():
     drawn = _job(count=9)
     explicit = ExplicitJob("explicit", drawn.piece(0, 9))

@@ -43,3 +43,13 @@ def test_batch_jobs_report_every_finished_piece():
     assert calls == [(2, 12), (4, 12), (6, 12), (8, 12), (10, 12), (12, 12)]
     np.testing.assert_array_equal(results[0]["cross_track_rms_after_transient_m"],
                                   results[1]["cross_track_rms_after_transient_m"])
+
+
+def test_the_engine_reports_draws_done_after_every_task():
+    from study.mc_engine import DrawnJob, run_jobs
+
+    scenario = CircleScenario(duration_s=10.0, transient_s=5.0)
+    job = DrawnJob("circle", scenario, "gains", MetricSpec(10.0, 5.0), 10.0, 7, 1, gains=proposed_gains())
+    calls = []
+    run_jobs([job], chunk_size=3, progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(0, 7), (3, 7), (6, 7), (7, 7)]   # once at the start, then per chunk (largest first)
