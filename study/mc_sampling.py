@@ -12,11 +12,21 @@ still depends only on the seed and its index (bit for bit, any chunking), and
 
     w(u) = Π_j sinh(λ_j) / (λ_j e^(λ_j u_j)).
 
-:func:`worst_vertex_tilt` tilts toward the worst vertex of the design
-polytope: for each plane, the vertex of ±p % on its two uncertain added
-masses (:data:`aurv_drake.linearization.UNCERTAIN_COEFFICIENTS`) at which the
-closed loop of the robust gain has the largest max Re λ; the other 16
-coefficients stay uniform.  The estimate and its interval are
+Two directions of tilt:
+
+* :func:`worst_vertex_tilt`: toward the worst vertex of the design
+  polytope: for each plane, the vertex of ±p % on its two uncertain added
+  masses (:data:`aurv_drake.linearization.UNCERTAIN_COEFFICIENTS`) at which
+  the closed loop of the robust gain has the largest max Re λ; the other 16
+  coefficients stay uniform.  Measured on the 120 s circle at ±20 %
+  (1,500 draws): 45 failures under the tilt against 44 plain, effective
+  sample size 452, so no gain: the nonlinear failures are driven by other
+  coefficients (Nv, Yv, Nr, Nds) than the linear design's worst vertex.
+* :func:`drivers_tilt`: toward the failures of a plain pilot run: λ_j =
+  strength · sign(corr(u_j, failure)) for every coefficient whose
+  point-biserial correlation with failure is at least ``threshold`` in size.
+  Same case, λ = 1: standard error 0.0020 against 0.0044 for plain
+  sampling of the same size (variance / 4.9).  The estimate and its interval are
 :func:`study.mc_stats.weighted_proportion`; the check against plain
 sampling is in ``tests/test_monte_carlo_stats.py`` (a known probability of
 the unit box, and the model's failure probability at ±20 %).
@@ -31,7 +41,7 @@ import numpy as np
 
 from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
 
-__all__ = ["tilted_from_unit", "worst_vertex", "worst_vertex_tilt"]
+__all__ = ["tilted_from_unit", "worst_vertex", "worst_vertex_tilt", "drivers_tilt"]
 
 
 def _check_tilt(tilt: Sequence[float]) -> np.ndarray:
@@ -88,3 +98,38 @@ def worst_vertex_tilt(strength: float, percent: float = 20.0, gains=None) -> tup
         raise ValueError(f"importance strength must be in (0, 50], got {strength!r}")
     signs = worst_vertex(percent, gains)
     return tuple(float(strength * signs.get(name, 0.0)) for name in HYDRODYNAMIC_COEFFICIENTS)
+
+
+def drivers_tilt(unit: np.ndarray, failed, strength: float, threshold: float = 0.1) -> tuple[float, ...]:
+    """The tilt toward the failures of a plain pilot run (module docstring).
+
+    Parameters
+    ----------
+    unit : ndarray, shape (n, 20)
+        The pilot's plain U(-1, 1) draws.
+    failed : array of bool, shape (n,)
+        Its failures (e.g. not successful).
+    strength : float
+        |λ| of the tilted coordinates, in (0, 50].
+    threshold : float
+        Smallest |correlation| tilted, in (0, 1); if none reaches it, the most correlated coefficient is.
+    """
+    if not (math.isfinite(strength) and 0 < strength <= 50):
+        raise ValueError(f"importance strength must be in (0, 50], got {strength!r}")
+    if not 0 < threshold < 1:
+        raise ValueError(f"threshold must be in (0, 1), got {threshold!r}")
+    unit = np.asarray(unit, dtype=float)
+    failed = np.asarray(failed, dtype=float)
+    if unit.shape != (failed.size, len(HYDRODYNAMIC_COEFFICIENTS)):
+        raise ValueError(f"unit must have shape ({failed.size}, {len(HYDRODYNAMIC_COEFFICIENTS)}), got {unit.shape}")
+    if failed.sum() < 3:
+        raise ValueError(f"the pilot run has {int(failed.sum())} failures; at least 3 are needed to find their "
+                         "drivers (more pilot draws, or the worst-vertex direction)")
+    correlation = np.zeros(unit.shape[1])
+    for j in range(unit.shape[1]):
+        if np.std(unit[:, j]) > 0 and np.std(failed) > 0:
+            correlation[j] = np.corrcoef(unit[:, j], failed)[0, 1]
+    chosen = np.abs(correlation) >= threshold
+    if not chosen.any():
+        chosen[np.argmax(np.abs(correlation))] = True
+    return tuple(float(strength * np.sign(c)) if pick else 0.0 for c, pick in zip(correlation, chosen))

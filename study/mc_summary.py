@@ -14,8 +14,10 @@ Used by the robustness section (:mod:`study.robustness`) and by
 * per metric, over the completed draws: ``median``, ``p95`` (and ``p05``
   with ``all_quantiles``) with ``*_ci95`` exact percentile-bootstrap
   intervals (:func:`study.mc_stats.quantile_interval`) and their widths;
-* with importance weights: ``importance`` = the weighted estimate of the
-  failure probability, its interval and the effective sample size.
+* with importance weights (``sampling`` says so): ``failure_probability`` and
+  its ``_ci95`` are the weighted estimate (``importance``: estimate, interval,
+  standard error, effective sample size); every unweighted entry above is
+  kept with the prefix ``proposal_`` (statistics of the tilted draws).
 """
 
 from __future__ import annotations
@@ -87,5 +89,14 @@ def case_statistics(draws: Mapping[str, np.ndarray], success, metrics: Mapping[s
     entry["metrics"] = {key: metric_entry(draws[column], completed, all_quantiles=all_quantiles)
                         for key, column in metrics.items()}
     if weights is not None:
-        entry["importance"] = weighted_proportion(~success, weights)
+        # The draws come from the tilted proposal: the unweighted fractions and quantiles describe it, not the
+        # model's uniform box; the failure probability is the weighted estimate.
+        importance = weighted_proportion(~success, weights)
+        entry = {"sampling": "importance: failure_probability and its interval are the weighted estimate; the "
+                             "proposal_* entries are unweighted statistics of the tilted draws",
+                 "n": n, "failure_probability": importance["estimate"],
+                 "failure_probability_ci95": importance["ci"],
+                 "failure_probability_ci95_width": importance["ci"][1] - importance["ci"][0],
+                 "importance": importance,
+                 **{f"proposal_{key}": value for key, value in entry.items() if key != "n"}}
     return entry

@@ -131,30 +131,64 @@ def run(args) -> dict:
     from study.progress import Progress
     from study.robustness import SUCCESS_BOUNDS
 
-    tilt = None
-    if args.importance:
+    identity = {"draws": args.draws, "percent": list(args.percent), "controllers": list(args.controllers),
+                "scenario": args.scenario, "disturbance": args.disturbance, "seed": args.seed,
+                "chunk_size": args.chunk_size, "duration_s": args.duration, "importance": args.importance,
+                "importance_direction": args.importance_direction if args.importance else None,
+                "pilot": args.pilot if args.importance and args.importance_direction == "drivers" else None}
+    store = ChunkStore(args.out, identity)
+    engine = dict(chunk_size=args.chunk_size, pack=args.pack, store=store, scheduler=args.scheduler,
+                  workers=args.workers,
+                  **({} if args.min_cluster_draws is None else {"min_cluster_draws": args.min_cluster_draws}))
+    start = time.perf_counter()
+    tilt, pilot = None, None
+    if args.importance and args.importance_direction == "worst_vertex":
         from study.mc_sampling import worst_vertex_tilt
 
         tilt = worst_vertex_tilt(args.importance, max(args.percent))
+    elif args.importance:
+        tilt, pilot = _pilot_tilt(args, engine)
     jobs = build_jobs(draws=args.draws, percents=args.percent, controllers=args.controllers, scenario=args.scenario,
                       disturbance=args.disturbance, seed=args.seed, duration_s=args.duration, tilt=tilt)
-    identity = {"draws": args.draws, "percent": list(args.percent), "controllers": list(args.controllers),
-                "scenario": args.scenario, "disturbance": args.disturbance, "seed": args.seed,
-                "chunk_size": args.chunk_size, "duration_s": args.duration,
-                "importance": args.importance, "jobs": [job.key for job in jobs]}
-    store = ChunkStore(args.out, identity)
     meter = Progress("Monte Carlo draws", sum(job.count for job in jobs), stream=sys.stderr, indent="")
-    start = time.perf_counter()
-    results = run_jobs(jobs, chunk_size=args.chunk_size, pack=args.pack, store=store, scheduler=args.scheduler,
-                       workers=args.workers, progress=lambda done, total: meter.update(done),
-                       **({} if args.min_cluster_draws is None else {"min_cluster_draws": args.min_cluster_draws}))
+    results = run_jobs(jobs, progress=lambda done, total: meter.update(done), **engine)
     summary = {"identity": identity, "confidence": 0.95, "interval_method": args.interval,
                "quantile_interval": "exact percentile bootstrap of the inverted-CDF quantile (study.mc_stats)",
                "success_bounds": SUCCESS_BOUNDS.describe()[SCENARIOS[args.scenario]],
+               "importance": None if tilt is None else {
+                   "direction": args.importance_direction, "strength": args.importance, "pilot": pilot,
+                   "tilt": dict(zip(_coefficients(), tilt))},
                "cases": summarize(jobs, results, scenario=args.scenario, method=args.interval),
                "elapsed_s": time.perf_counter() - start}
     write_text(Path(args.out) / "summary.json", json.dumps(summary, indent=1, allow_nan=False))
     return summary
+
+
+def _coefficients() -> tuple[str, ...]:
+    from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
+
+    return HYDRODYNAMIC_COEFFICIENTS
+
+
+def _pilot_tilt(args, engine) -> tuple[tuple[float, ...], dict]:
+    """Run the plain pilot (first controller, largest level, the draws of ``seed + 1``, independent of the
+    main ones) and tilt toward its failures (:func:`study.mc_sampling.drivers_tilt`)."""
+    import numpy as np
+
+    from study.mc_engine import run_jobs
+    from study.mc_sampling import drivers_tilt
+    from study.robustness import SUCCESS_BOUNDS, _success
+
+    (job,) = build_jobs(draws=args.pilot, percents=[max(args.percent)], controllers=args.controllers[:1],
+                        scenario=args.scenario, disturbance=args.disturbance, seed=args.seed + 1,
+                        duration_s=args.duration)
+    job = replace(job, key="pilot/" + job.key)
+    draws = run_jobs([job], **engine)[job.key]
+    failed = ~_success(SCENARIOS[args.scenario], draws, SUCCESS_BOUNDS)
+    unit = np.stack([draws[f"u_{name}"] for name in _coefficients()], axis=1)
+    tilt = drivers_tilt(unit, failed, args.importance)
+    return tilt, {"draws": args.pilot, "seed": args.seed + 1, "controller": args.controllers[0],
+                  "percent": max(args.percent), "failures": int(failed.sum())}
 
 
 def _positive_int(text: str) -> int:
@@ -209,7 +243,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--interval", choices=("wilson", "exact"), default="wilson",
                    help="interval of the proportions: Wilson or Clopper-Pearson (default wilson)")
     p.add_argument("--importance", type=float, default=0.0, metavar="LAMBDA",
-                   help="importance sampling toward the polytope's worst vertex with tilt LAMBDA (0: plain)")
+                   help="importance sampling with exponential tilt LAMBDA (0: plain sampling; study.mc_sampling)")
+    p.add_argument("--importance-direction", choices=("drivers", "worst_vertex"), default="drivers",
+                   help="tilt toward the failures of a plain pilot run (default) or the polytope's worst vertex")
+    p.add_argument("--pilot", type=_positive_int, default=2000, help="draws of the pilot run (default 2000)")
     return p
 
 

@@ -9,7 +9,7 @@ import pytest
 
 from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
 from study.mc_stats import proportion_interval, quantile_interval, quantile_summary, weighted_proportion
-from study.mc_sampling import tilted_from_unit, worst_vertex, worst_vertex_tilt
+from study.mc_sampling import drivers_tilt, tilted_from_unit, worst_vertex, worst_vertex_tilt
 from study.mc_summary import case_statistics
 
 
@@ -116,6 +116,19 @@ def test_tilted_draws_are_unbiased_and_sharper_for_a_corner_event():
         tilted_from_unit(unit[:2], [1.0])
 
 
+def test_drivers_tilt_points_at_the_pilot_failures():
+    names = list(HYDRODYNAMIC_COEFFICIENTS)
+    unit = np.random.default_rng(4).uniform(-1, 1, size=(3000, len(names)))
+    failed = (unit[:, names.index("Nv")] > 0.6) & (unit[:, names.index("Yv")] < 0.0)
+    tilt = dict(zip(names, drivers_tilt(unit, failed, 1.5)))
+    assert tilt["Nv"] == 1.5 and tilt["Yv"] == -1.5
+    assert sum(1 for value in tilt.values() if value) == 2
+    with pytest.raises(ValueError, match="at least 3 are needed"):
+        drivers_tilt(unit, np.zeros(3000, bool), 1.0)
+    with pytest.raises(ValueError, match=r"importance strength must be in \(0, 50\]"):
+        drivers_tilt(unit, failed, -1.0)
+
+
 def test_worst_vertex_tilt_points_at_a_polytope_vertex():
     signs = worst_vertex(20.0)
     assert set(signs) == {"Zwdot", "Mqdot", "Yvdot", "Nrdot"} and set(signs.values()) <= {-1.0, 1.0}
@@ -123,3 +136,44 @@ def test_worst_vertex_tilt_points_at_a_polytope_vertex():
     assert sum(1 for t in tilt if t) == 4 and {abs(t) for t in tilt if t} == {2.0}
     with pytest.raises(ValueError, match=r"importance strength must be in \(0, 50\]"):
         worst_vertex_tilt(0.0)
+
+
+@pytest.mark.slow
+def test_importance_sampling_agrees_with_plain_sampling_on_the_model():
+    """The abort probability of the robust gain on a 120 s circle at ±20 % (about 3 %): importance-sampled
+    estimates (tilt 1 toward the polytope's worst vertex; toward a pilot's failures) and plain sampling agree
+    within their combined 3 σ and the weights average to 1; the pilot's direction has a standard error below
+    0.7 times plain sampling's (measured 0.0020 against 0.0044)."""
+    from aurv_drake.monte_carlo import MetricSpec
+    from aurv_drake.scenarios import CircleScenario
+    from study.mc_engine import DrawnJob, run_jobs
+    from study.robustness import default_gains
+
+    scenario = CircleScenario(duration_s=120.0, transient_s=60.0)
+    spec = MetricSpec(120.0, 60.0, ((60.0, 120.0),))
+    gains = default_gains()["proposed"]
+    plain = DrawnJob("plain", scenario, "gains", spec, 20.0, 1500, 3, gains=gains)
+    tilted = DrawnJob("tilted", scenario, "gains", spec, 20.0, 1500, 3, gains=gains,
+                      tilt=worst_vertex_tilt(1.0, 20.0, gains))
+    results = run_jobs([plain, tilted], chunk_size=750, pack=1500)
+    check_against_plain(results, "tilted")
+    # The direction of the failures of a plain pilot (the draws of another seed): also unbiased, and sharper.
+    pilot = run_jobs([DrawnJob("pilot", scenario, "gains", spec, 20.0, 1500, 4, gains=gains)], chunk_size=1500)["pilot"]
+    unit = np.stack([pilot[f"u_{name}"] for name in HYDRODYNAMIC_COEFFICIENTS], axis=1)
+    drivers = DrawnJob("drivers", scenario, "gains", spec, 20.0, 1500, 3, gains=gains,
+                       tilt=drivers_tilt(unit, pilot["failed"].astype(bool), 1.0))
+    results.update(run_jobs([drivers], chunk_size=1500))
+    sharper = check_against_plain(results, "drivers")
+    assert sharper["standard_error"] < 0.7 * math.sqrt(sharper["plain"] * (1 - sharper["plain"]) / 1500)
+
+
+def check_against_plain(results, name):
+    aborted = results["plain"]["failed"].astype(bool)
+    k, n = int(aborted.sum()), aborted.size
+    assert k >= 10                                            # a probability plain sampling can see
+    weighted = weighted_proportion(results[name]["failed"].astype(bool), results[name]["weight"])
+    plain_error = math.sqrt(k / n * (1 - k / n) / n)
+    assert abs(weighted["estimate"] - k / n) <= 3 * math.hypot(plain_error, weighted["standard_error"])
+    assert weighted["effective_sample_size"] > 0.1 * n
+    assert results[name]["weight"].mean() == pytest.approx(1.0, abs=0.2)
+    return dict(weighted, plain=k / n)
