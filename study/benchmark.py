@@ -24,8 +24,8 @@ Keys (seconds, median of the stated number of runs):
   batch (building and compiling the Diagram, the step choice, the pool), >= 5 runs;
 * ``monte_carlo_100000_seconds``: 100,000 circle missions of 600 s, robust
   state feedback, ±10 % on all coefficients, on the Dask engine's default
-  local cluster (one worker per core; chunks of 2,000 draws; cluster start
-  and close included), 1 run (goal on a 2-core machine: <= 90 s);
+  local cluster (one worker per core; chunks of 2,500 draws, tasks of 5,000;
+  cluster start and close included), 1 run (goal on a 2-core machine: <= 90 s);
 * ``monte_carlo_scaling_efficiency``: T(1 worker) / (2 T(2 workers)) for
   20,000 of those missions on local clusters of 1 and 2 workers, 1 run each
   (goal >= 0.8; meaningful on an otherwise idle machine with >= 2 cores);

@@ -46,6 +46,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import uuid
 from dataclasses import dataclass, replace
 from typing import Callable, Iterator, Mapping, Sequence
 
@@ -263,9 +264,9 @@ class _Dask:
         from distributed import as_completed
 
         futures = {}
+        run = uuid.uuid4().hex[:12]
         for index, call in enumerate(calls):
-            future = self.client.submit(function, *call, pure=False, key=f"{function.__name__}-{os.getpid()}-"
-                                        f"{id(calls)}-{index}")
+            future = self.client.submit(function, *call, pure=False, key=f"{function.__name__}-{run}-{index}")
             futures[future] = index
         try:
             for future in as_completed(futures):
@@ -299,7 +300,7 @@ def executor(*, scheduler: str | None = None, workers: int | None = None, draws:
         if scheduler is None:
             single = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
             local = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, worker_dashboard_address=None, silence_logs=logging.ERROR, env=single)
+                                   dashboard_address=None, worker_dashboard_address=None, silence_logs=logging.CRITICAL, env=single)
             client = Client(local)
         else:
             client = Client(scheduler, timeout="30s")

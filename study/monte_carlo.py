@@ -231,10 +231,11 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="existing Dask scheduler, e.g. tcp://10.0.0.1:8786 (default: local)")
     p.add_argument("--workers", type=_positive_int, default=None, help="local cluster workers (default: cores)")
-    p.add_argument("--chunk-size", type=_positive_int, default=2000,
-                   help="draws per chunk: per output file and per unit of resuming (default 2000)")
-    p.add_argument("--pack", type=_positive_int, default=10000,
-                   help="draws per task: chunks of one compiled loop share a batch up to this (default 10000)")
+    p.add_argument("--chunk-size", type=_positive_int, default=2500,
+                   help="draws per chunk: per output file and per unit of resuming (default 2500)")
+    p.add_argument("--pack", type=_positive_int, default=5000,
+                   help="draws per task: chunks of one compiled loop share a numpy batch up to this; ~5,000 is "
+                        "the cheapest per draw (default 5000)")
     p.add_argument("--min-cluster-draws", type=int, default=None, metavar="N",
                    help="without --scheduler, start a local cluster only for runs of at least N draws left "
                         "(default 4000; 0: always)")

@@ -84,13 +84,15 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
     return float(statistics.median(times))
 
 
-def time_engine(count: int = 100_000, *, workers: int | None = None, chunk_size: int = 2000, gains=None,
+def time_engine(count: int = 100_000, *, workers: int | None = None, chunk_size: int = 2500, pack: int = 5000,
+                gains=None,
                 seed: int = 20230277, percent: float = 10.0) -> float:
     """Wall time [s] of ``count`` 600 s circle missions (robust state feedback, ±``percent`` %) on the engine.
 
     ``workers=None``: the default local cluster (one worker process per core); an explicit number
     starts a local cluster of that many workers (even 1).  One run; includes starting and closing
-    the cluster.
+    the cluster.  Tasks of ``pack`` draws (the CLI's defaults: chunks of 2,500, tasks of 5,000; the
+    CPU cost per draw is lowest near 5,000: 2.0, 1.24, 1.02, 1.14 ms at 1,000, 2,500, 5,000, 10,000).
     """
     from study.mc_engine import DrawnJob, run_jobs
     from study.robustness import default_gains, metric_spec
@@ -102,7 +104,7 @@ def time_engine(count: int = 100_000, *, workers: int | None = None, chunk_size:
     job = DrawnJob("bench/circle/proposed", scenario, "gains", metric_spec(scenario), percent, count, seed,
                    gains=gains)
     start = time.perf_counter()
-    result = run_jobs([job], chunk_size=chunk_size, workers=workers, cluster=True)[job.key]
+    result = run_jobs([job], chunk_size=chunk_size, pack=pack, workers=workers, cluster=True)[job.key]
     seconds = time.perf_counter() - start
     if result["failed"].shape != (count,):
         raise RuntimeError("the engine returned the wrong number of missions")
