@@ -19,6 +19,8 @@ LABELS = {
     "success_fraction": "successful",
     "failure_drivers": "coefficients most correlated with failure",
     "integration_steps_s": "integration step [s]",
+    "fractions": "fractions",
+    "quantiles": "quantiles",
     # disturbance runs
     "completed": "completed",
     "failure_time_s": "aborted at [s]",

@@ -41,6 +41,24 @@ def _pct(fraction) -> str:
     return "—" if fraction is None else f"{num(100.0 * float(fraction), 3)} %"
 
 
+def _pct_ci(stats: Mapping, key: str) -> str:
+    """"99.1 % (98.3-99.5 %)" of a fraction with its 95 % interval when results.json has one."""
+    text = _pct(stats.get(key))
+    interval = stats.get(f"{key}_ci95")
+    if isinstance(interval, (list, tuple)) and len(interval) == 2 and None not in interval:
+        text += f" ({num(100.0 * interval[0], 3)}–{num(100.0 * interval[1], 3)} %)"
+    return text
+
+
+def _quantile_ci(summary: Mapping, key: str) -> str:
+    """A median or 95th percentile with its 95 % interval when results.json has one."""
+    text = num(summary.get(key))
+    interval = summary.get(f"{key}_ci95")
+    if isinstance(interval, (list, tuple)) and len(interval) == 2 and None not in interval:
+        text += f" [{num(interval[0])}, {num(interval[1])}]"
+    return text
+
+
 def _cases(monte_carlo: Mapping) -> list[Mapping]:
     return [c for c in monte_carlo.get("cases") or [] if isinstance(c, Mapping)]
 
@@ -71,6 +89,7 @@ def _method_html(section: Mapping, results: Mapping) -> str:
             + " %, ±".join(num(p) for p in percents) + " %; missions "
             + ", ".join(esc(label(m)) for m in missions) + ". "
             f"Integration: {esc(mc.get('integration', ''))}. Statistics: {esc(mc.get('statistics', ''))}. "
+            + _intervals_text(mc.get("intervals")) +
             "A draw <i>completes</i> if it is never aborted ("
             + esc(bounds.get("all_missions", "")) + "); it <i>succeeds</i> if, in addition, "
             + "; ".join(f"{esc(label(k))}: {esc(v)}" for k, v in bounds.items() if k != "all_missions") + ".")
@@ -108,6 +127,18 @@ def _method_html(section: Mapping, results: Mapping) -> str:
             + "; ".join(f"{esc(case_text(n))} ({esc(c.get('description', ''))})" for n, c in cases.items())
             + f". Success: {esc(disturbances.get('success_bounds', ''))}.")
     return "<h3 id=\"robustness-method\">Method</h3>" + "".join(f"<p>{i}</p>" for i in items)
+
+
+def _intervals_text(intervals) -> str:
+    if not isinstance(intervals, Mapping) or not intervals:
+        return ""
+    # The descriptions end with the results.json keys they fill ("...: keys success_fraction_ci95, ..."):
+    # the page shows the intervals next to their values instead.
+    parts = [f"{esc(label(k))}: {esc(v.split(': keys ')[0])}" for k, v in intervals.items()
+             if k != "confidence" and isinstance(v, str)]
+    level = intervals.get("confidence")
+    return (f"Intervals ({num(100.0 * level)} %" if level is not None else "Intervals (") + "): " \
+        + "; ".join(parts) + ". "
 
 
 def _drake_check(section: Mapping) -> str:
@@ -286,7 +317,7 @@ def _mc_discussion(monte_carlo: Mapping, mission: str) -> str:
         stats = case.get("controllers") or {}
         items = []
         for controller, s in stats.items():
-            items.append(f"{_cname(controller)} {_pct(s.get('success_fraction'))}"
+            items.append(f"{_cname(controller)} {_pct_ci(s, 'success_fraction')}"
                          + (f" ({num(s.get('n_completed'))} of {num(s.get('n'))} completed)"
                             if s.get("completed_fraction") != s.get("success_fraction") else ""))
         parts.append(f"At ±{num(case.get('p_percent'))} % the draws succeed for " + ", ".join(items) + ".")
@@ -360,16 +391,18 @@ def _mc_tables(monte_carlo: Mapping) -> str:
         controllers = case.get("controllers") or {}
         shown = [m for m in metrics if any(isinstance(s.get(m), Mapping) for s in controllers.values())]
         header = (["controller", label("n"), label("completed_fraction"), label("success_fraction")]
-                  + [f"{esc(metric_text(m))}<br>median / 95th percentile" for m in shown]
+                  + [f"{esc(metric_text(m))}<br>median / 95th percentile"
+                     + (" [95 % interval]" if any(isinstance((c.get(m) or {}), Mapping) and "median_ci95" in c.get(m)
+                                                  for c in controllers.values()) else "") for m in shown]
                   + [label("failure_drivers") + " (correlation)"])
         rows = []
         for controller, s in controllers.items():
-            row = [_cname(controller), num(s.get("n")), _pct(s.get("completed_fraction")),
-                   _pct(s.get("success_fraction"))]
+            row = [_cname(controller), num(s.get("n")), _pct_ci(s, "completed_fraction"),
+                   _pct_ci(s, "success_fraction")]
             for m in shown:
                 summary = s.get(m) or {}
                 row.append("no draw completed" if summary.get("median") is None else
-                           f"{num(summary.get('median'))} / {num(summary.get('p95'))}")
+                           f"{_quantile_ci(summary, 'median')} / {_quantile_ci(summary, 'p95')}")
             drivers = s.get("failure_drivers") or []
             row.append(", ".join(f"{esc(d.get('coefficient', ''))} ({num(d.get('correlation'), 2)})"
                                  for d in drivers if isinstance(d, Mapping)) or "no failure")

@@ -149,6 +149,8 @@ def synthetic_robustness(rng) -> dict:
               "controllers": {c: stats(k, 0 if c == "paper_gain" else 50) for k, c in enumerate(CONTROLLERS)}}
              for p in (10.0, 20.0)]
     cases[0]["controllers"]["anfsmc"]["cross_track_rms_after_transient_m"] = {"median": 0.3957, "p95": 0.3958}
+    cases[0]["controllers"]["proposed"].update(success_fraction_ci95=[0.9287, 1.0])       # intervals, if present
+    cases[0]["controllers"]["proposed"]["depth_iae"].update(median_ci95=[2.75, 3.25])
     plane = {"margin_percent": 99.96, "margin_capped_by_model": True, "percent": [0.0, 10.0, 99.0],
              "feasible": [True, True, True], "cost_bound": [4.5, 4.8, 8.2],
              "worst_vertex_max_real": [-0.45, -0.44, -0.3], "gain_10_worst_vertex_max_real": [-0.46, -0.44, -0.31],
@@ -727,6 +729,7 @@ def test_robustness_reads_as_prose(inputs):
     # The sweep: re-designed IAE falls 139.2 -> 124.6, the fixed gain's is flat 137.3 -> 137.4.
     assert "(139.2 → 124.6)" in text and "(137.3 → 137.4)" in text
     assert "3D circle (Fig. 9)" in text and "fig9_circle_3d" not in text
+    assert "100 % (92.9–100 %)" in text and "3 [2.75, 3.25] / 4" in text          # 95 % intervals where given
 
 
 def test_panel_discussion_quotes_the_run(inputs):
