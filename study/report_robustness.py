@@ -9,8 +9,7 @@ Every number is read from results.json ``robustness`` (and ``scenario_settings``
 from __future__ import annotations
 
 import math
-from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Mapping
 
 from study.report_format import esc, num
 from study.report_labels import case_text, label, metric_text
@@ -436,7 +435,7 @@ def _sweep_table(sweep: Mapping) -> str:
         parts.append(_table(header, rows, f"robustness-sweep-{plane}",
                             f"Uncertainty sweep, {esc(label(plane))}: mission {esc(label(data.get('mission', '')))}.",
                             "metrics"))
-    return f'<div id="robustness-sweep">' + "".join(parts) + "</div>"
+    return '<div id="robustness-sweep">' + "".join(parts) + "</div>"
 
 
 def _disturbance_table(disturbances: Mapping) -> str:

@@ -219,7 +219,7 @@ def _horizontal_sign_note(report: ReportData) -> str:
         scale = PRINTED_SCALE["horizontal"]["G"]
         same = not _printed_comparison(paper.HORIZONTAL["G"], G, scale).beyond.any()
         worst = max([closed["nominal"]] + list(closed["vertices"]))
-        text += (f" The printed K on our linearization (whose G<sub>T</sub> "
+        text += (" The printed K on our linearization (whose G<sub>T</sub> "
                  + ("matches the printed column to the printed precision" if same else
                     "differs from the printed column, see above")
                  + f") gives a largest closed-loop real part of {_num(closed['nominal'])} 1/s at the nominal "
