@@ -64,8 +64,8 @@ def test_sweep_gain_grows_with_the_design_uncertainty():
         assert np.linalg.norm(gains[1]) > 1.3 * np.linalg.norm(gains[0]), (plane, gains)
 
 
-@pytest.mark.skipif(not RESULTS.exists(), reason="no committed report/results.json")
 def test_explanations_hold_on_the_committed_results():
+    """On the committed report (part of the repository: a missing file is a failure, not a skip)."""
     from study.report_robustness import anfsmc_offset_facts, sweep_facts
 
     results = json.loads(RESULTS.read_text())
