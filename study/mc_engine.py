@@ -300,7 +300,8 @@ def executor(*, scheduler: str | None = None, workers: int | None = None, draws:
         if scheduler is None:
             single = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
             local = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
-                                   dashboard_address=None, worker_dashboard_address=None, silence_logs=logging.CRITICAL, env=single)
+                                 dashboard_address=None, worker_dashboard_address=None,
+                                 silence_logs=logging.CRITICAL, env=single, preload=["study.mc_worker"])
             client = Client(local)
         else:
             client = Client(scheduler, timeout="30s")

@@ -162,7 +162,10 @@ def test_an_interrupted_run_resumes_skipping_finished_chunks(tmp_path):
 
 
 @pytest.mark.slow
-def test_sigterm_stops_the_local_cluster_and_leaves_no_process(tmp_path):
+@pytest.mark.parametrize("signum, group", [(signal.SIGTERM, False), (signal.SIGINT, True)])
+def test_sigterm_or_ctrl_c_stops_the_local_cluster_and_leaves_no_process(tmp_path, signum, group):
+    """SIGTERM to the CLI, or Ctrl-C (SIGINT to its whole process group, workers included): one line,
+    exit 128 + n, no worker left, no traceback."""
     out = tmp_path / "run"
     with _processes() as start:
         run = start(_cli(out, "--workers", "2", "--min-cluster-draws", "0", draws=1000, duration=300, chunk=50),
@@ -170,7 +173,12 @@ def test_sigterm_stops_the_local_cluster_and_leaves_no_process(tmp_path):
         _wait_for(lambda: len(_chunk_files(out)) >= 2, 240, "two finished chunks")
         children = psutil.Process(run.pid).children(recursive=True)
         assert len(children) >= 2                       # the cluster's worker processes
-        run.send_signal(signal.SIGTERM)
-        assert run.wait(timeout=60) == 128 + signal.SIGTERM
+        if group:
+            os.killpg(run.pid, signum)
+        else:
+            run.send_signal(signum)
+        assert run.wait(timeout=60) == 128 + signum
         gone, alive = psutil.wait_procs(children, timeout=15)
         assert alive == [], [p.pid for p in alive]
+    log = (tmp_path / "log").read_text()
+    assert "Traceback" not in log and log.strip().splitlines()[-1].startswith(f"interrupted ({signum.name})")
