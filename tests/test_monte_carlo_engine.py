@@ -186,3 +186,30 @@ def test_local_cluster_gives_the_in_process_bits():
     inline = run_jobs(jobs, chunk_size=30)
     cluster = run_jobs(jobs, chunk_size=7, workers=2, min_cluster_draws=0)
     _same(inline, cluster)
+
+
+def test_cli_writes_the_summary_with_intervals(tmp_path, capsys):
+    from study.monte_carlo import main
+
+    out = tmp_path / "mc"
+    args = ["--draws", "30", "--duration", "20", "--controllers", "proposed,lqr", "--percent", "10", "20",
+            "--chunk-size", "8", "--out", str(out), "--interval", "exact"]
+    assert main(args) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert [case["percent"] for case in summary["cases"]] == [10.0, 20.0]
+    entry = summary["cases"][1]["controllers"]["lqr"]
+    assert entry["n"] == 30 and 0 <= entry["failure_probability_ci95"][0] <= entry["failure_probability"]
+    assert entry["failure_probability_upper95"] <= entry["failure_probability_ci95"][1]
+    rms = entry["metrics"]["cross_track_rms_after_transient_m"]
+    assert rms["p05"] <= rms["median"] <= rms["p95"] and rms["p95_ci95"][0] <= rms["p95"] <= rms["p95_ci95"][1]
+    assert "failure probability" in capsys.readouterr().out
+    # Importance sampling toward the worst vertex: the weighted estimate, the unweighted statistics as proposal_*.
+    assert main(args[:-4] + ["--out", str(tmp_path / "is"), "--importance", "1",
+                             "--importance-direction", "worst_vertex"]) == 0
+    tilted = json.loads((tmp_path / "is" / "summary.json").read_text())
+    entry = tilted["cases"][0]["controllers"]["proposed"]
+    assert entry["importance"]["n"] == 30 and "proposal_success_fraction" in entry
+    assert sorted(abs(v) for v in tilted["importance"]["tilt"].values() if v) == [1.0] * 4
+    # Bad input: one line naming the option.
+    assert main(args[:-2] + ["--duration", "-1"]) == 2
+    assert "--duration must be in (0, 1e5] s" in capsys.readouterr().err
