@@ -28,7 +28,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-__all__ = ["SCENARIOS", "build_jobs", "summarize", "run", "main"]
+__all__ = ["SCENARIOS", "job_key", "build_jobs", "summarize", "run", "main"]
 
 #: ``--scenario`` choices: short name -> mission of the robustness study.
 SCENARIOS = {"circle": "fig9_circle_3d", "depth_steps": "fig5_depth_steps"}
@@ -85,6 +85,11 @@ def _disturbance(name: str, scenario):
     return scenario, case.current, noise
 
 
+def job_key(scenario: str, disturbance: str, percent: float, controller: str) -> str:
+    """Name of a job in the output directory, e.g. ``"fig9_circle_3d/none/p20/proposed"``."""
+    return f"{SCENARIOS[scenario]}/{disturbance}/p{percent:g}/{controller}"
+
+
 def build_jobs(*, draws: int, percents, controllers, scenario: str = "circle", disturbance: str = "none",
                seed: int, duration_s: float | None = None, tilt=None) -> list:
     """The :class:`study.mc_engine.DrawnJob` of every (p, controller), all on the same draws (paired)."""
@@ -100,7 +105,7 @@ def build_jobs(*, draws: int, percents, controllers, scenario: str = "circle", d
         for controller in controllers:
             kind, gains = {"proposed_corrected": ("corrected", feedback.get("proposed")),
                            "anfsmc": ("anfsmc", None)}.get(controller, ("gains", feedback.get(controller)))
-            jobs.append(DrawnJob(f"{SCENARIOS[scenario]}/{disturbance}/p{p:g}/{controller}", mission, kind, spec,
+            jobs.append(DrawnJob(job_key(scenario, disturbance, p, controller), mission, kind, spec,
                                  float(p), draws, seed, gains=gains, current=current, noise=noise, tilt=tilt))
     return jobs
 
@@ -135,7 +140,8 @@ def run(args) -> dict:
                 "scenario": args.scenario, "disturbance": args.disturbance, "seed": args.seed,
                 "chunk_size": args.chunk_size, "duration_s": args.duration, "importance": args.importance,
                 "importance_direction": args.importance_direction if args.importance else None,
-                "pilot": args.pilot if args.importance and args.importance_direction == "drivers" else None}
+                "pilot": args.pilot if args.importance and args.importance_direction == "drivers" else None,
+                "jobs": [job_key(args.scenario, args.disturbance, p, c) for p in args.percent for c in args.controllers]}
     store = ChunkStore(args.out, identity)
     engine = dict(chunk_size=args.chunk_size, pack=args.pack, store=store, scheduler=args.scheduler,
                   workers=args.workers,
