@@ -34,11 +34,13 @@ Where it runs (:func:`executor`):
 * ``scheduler="tcp://host:8786"`` uses an existing cluster
   (``dask scheduler`` / ``dask worker``; README "Running on a cluster").
 
-Resumable (:class:`study.mc_store.ChunkStore`): with ``out``, each finished
-chunk is written at once (Parquet, atomically) by the client as its result
-arrives; a re-run skips the chunks on disk.  A worker that dies costs its
-running chunk, which the scheduler reruns elsewhere; results are keyed by
-chunk, so none is lost or counted twice.
+Resumable (:class:`study.mc_store.ChunkStore`): with a store, each finished
+chunk is written at once (Parquet, atomically) by the client as its task's
+result arrives; a re-run skips the chunks on disk.  A worker that dies costs
+its running task (one chunk, or the chunks ``pack`` put in one batch), which
+the scheduler reruns elsewhere; results are keyed by chunk, so none is lost
+or counted twice.  The client writes the files, so workers on other machines
+need no shared file system.
 """
 
 from __future__ import annotations
