@@ -61,11 +61,12 @@ def test_reproduce_synthesis_section(tmp_path):
     assert synthesis["vertical"]["paper"]["common_lyapunov"] is True
 
 
-@pytest.mark.slow
-def test_reproduce_scenarios_under_both_conditions(tmp_path):
-    """``--only scenarios`` runs (it needs no other section); both conditions, every controller."""
-    assert reproduce.main(["--only", "scenarios", "--no-render", "--out", str(tmp_path)]) == 0
-    results = json.loads((tmp_path / "results.json").read_text())
+def test_only_scenarios_needs_no_other_section():
+    assert [name for name, _ in reproduce._selected(("scenarios",))] == ["scenarios"]
+
+
+def _check_scenarios(results: dict, out) -> None:
+    """Figs. 5-9 under both conditions, every controller (the scenarios section ignores --quick)."""
     assert set(results["scenarios"]) == {"paper", "realistic"}
     for condition, scenarios in results["scenarios"].items():
         assert set(scenarios) == {"fig5_depth_steps", "fig6_depth_sine", "fig7_yaw_steps", "fig8_spline",
@@ -83,8 +84,8 @@ def test_reproduce_scenarios_under_both_conditions(tmp_path):
     controllers = results["controllers"]["paper"]
     assert controllers["paper_gain"]["gains"]["horizontal"] == list(paper.HORIZONTAL["K"])
     assert controllers["proposed_corrected"]["corrected_laws"] is True
-    assert (tmp_path / "timeseries.npz").stat().st_size > 10_000
-    assert (tmp_path / "timeseries_realistic.npz").stat().st_size > 10_000
+    assert (out / "timeseries.npz").stat().st_size > 10_000
+    assert (out / "timeseries_realistic.npz").stat().st_size > 10_000
 
 
 def _without_timings(node):
@@ -98,7 +99,8 @@ def _without_timings(node):
 
 @pytest.mark.slow
 def test_only_claims_runs_what_it_needs_and_two_runs_agree(tmp_path):
-    """``--only claims`` runs the sections it needs (not the others); two runs agree apart from timings."""
+    """``--only claims`` runs the sections it needs (not the others); two runs agree apart from timings;
+    the scenarios they ran hold Figs. 5-9 under both conditions (one study run serves both checks)."""
     runs = []
     for name in ("a", "b"):
         out = tmp_path / name
@@ -106,6 +108,7 @@ def test_only_claims_runs_what_it_needs_and_two_runs_agree(tmp_path):
         runs.append(json.loads((out / "results.json").read_text()))
     assert _without_timings(runs[0]) == _without_timings(runs[1])
     results = runs[0]
+    _check_scenarios(results, tmp_path / "a")
     assert {"scenario_settings", "scenarios", "sensitivity", "claims"} <= set(results)
     assert "robustness" not in results and "synthesis" not in results
     assert {c["headline"].split(" (")[0] for c in results["claims"]} <= {"reproduced", "not reproduced"}
