@@ -46,6 +46,7 @@ need no shared file system.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import uuid
@@ -193,14 +194,44 @@ def plan_chunks(jobs: Sequence, chunk_size: int) -> list[tuple[int, int, int]]:
 
 
 # ---------------------------------------------------------------- tasks (run on the workers)
+@functools.lru_cache(maxsize=1)
+def _tune_allocator() -> bool:
+    """In a Dask worker process, undo the allocator setting ``distributed`` gives it.
+
+    A nanny spawns its worker with ``MALLOC_TRIM_THRESHOLD_=65536``, which
+    switches off glibc's dynamic mmap threshold: every numpy temporary above
+    128 kB (a (states, batch) array of a few thousand draws) is then mapped
+    and unmapped on each use.  Measured on a 3,000-draw batch of the circle
+    mission: 5.2 s in a worker against 3.9 s in a plain process, 4.3 s after
+    this call (M_MMAP_THRESHOLD 256 MB, M_TRIM_THRESHOLD 512 MB, so the
+    heap keeps the temporaries between steps).  Elsewhere (this process, a
+    non-glibc system) nothing is changed.  Returns whether it was applied.
+    """
+    try:
+        from distributed import get_worker
+
+        get_worker()
+    except (ImportError, ValueError):
+        return False
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        return bool(libc.mallopt(-3, 256 << 20)) and bool(libc.mallopt(-1, 512 << 20))  # M_MMAP_, M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        return False
+
+
 def chunk_passes(job, start: int, stop: int) -> np.ndarray:
     """Task: the pass vector of one chunk's draws (which fixed steps are stable for all of them)."""
+    _tune_allocator()
     return job_step_passes(job.piece(start, stop))
 
 
 def chunk_result(parts: Sequence[tuple], method: str, step: float) -> list[dict[str, np.ndarray]]:
     """Task: the per-draw columns of chunks ``[(job, start, stop), ...]`` of one compiled loop and step,
     integrated as one batch (:func:`aurv_drake.monte_carlo.concatenate_jobs`), one dict per chunk."""
+    _tune_allocator()
     whole = replace(concatenate_jobs([job.piece(start, stop) for job, start, stop in parts]), method=method,
                     step_s=step)
     output = run_batch_job(whole)
@@ -212,39 +243,38 @@ def chunk_result(parts: Sequence[tuple], method: str, step: float) -> list[dict[
     return results
 
 
-#: Relative cost of a draw per controller (for packing and ordering only).
-_DRAW_COST = {"anfsmc": 12.0, "corrected": 1.5}
+#: Rough CPU cost of a task per controller, (fixed [ms], per draw [ms]) on a 600 s mission (for ordering only):
+#: ANFSMC's 67-state loop costs ~7.6 s per batch plus 9.4 ms per draw, the state feedbacks ~0.7 s + 1.0 ms.
+_TASK_COST = {"gains": (700.0, 1.0), "corrected": (1000.0, 1.5), "anfsmc": (7600.0, 9.4)}
 
 
 def pack_tasks(jobs: Sequence, chunks: Sequence[tuple[int, int, int]], steps: Mapping[str, tuple],
                pack: int | None) -> list[list[tuple[int, int, int]]]:
-    """Chunks grouped into tasks: chunks of one compiled loop and step share a task up to ``pack``
-    state-feedback-equivalent draws (ANFSMC draws count 12, corrected 1.5); most expensive first."""
+    """Chunks grouped into tasks: chunks of one compiled loop and step share a task up to ``pack`` draws
+    (None: one chunk per task); the most expensive tasks first (:data:`_TASK_COST`), so that the
+    longest ones do not start last."""
     groups: dict[tuple, list] = {}
     for chunk in chunks:
         job = jobs[chunk[0]]
         key = (loop_key(job.piece(0, 1)), tuple(steps[job.key]))
         groups.setdefault(key, []).append(chunk)
-    tasks, costs = [], []
+    tasks = []
     for members in groups.values():
-        task, cost = [], 0.0
+        task, draws = [], 0
         for chunk in members:
-            weight = (chunk[2] - chunk[1]) * _DRAW_COST.get(jobs[chunk[0]].controller, 1.0)
-            if task and pack is not None and cost + weight > pack * (1 + 1e-9):
+            size = chunk[2] - chunk[1]
+            if task and (pack is None or draws + size > pack):
                 tasks.append(task)
-                costs.append(cost)
-                task, cost = [], 0.0
+                task, draws = [], 0
             task.append(chunk)
-            cost += weight
-            if pack is None:
-                tasks.append(task)
-                costs.append(cost)
-                task, cost = [], 0.0
-        if task:
-            tasks.append(task)
-            costs.append(cost)
-    order = sorted(range(len(tasks)), key=lambda i: -costs[i])
-    return [tasks[i] for i in order]
+            draws += size
+        tasks.append(task)
+
+    def cost(task):
+        fixed, per_draw = _TASK_COST.get(jobs[task[0][0]].controller, _TASK_COST["gains"])
+        return fixed + per_draw * sum(stop - start for _, start, stop in task)
+
+    return sorted(tasks, key=lambda task: -cost(task))
 
 
 # ---------------------------------------------------------------- where tasks run
