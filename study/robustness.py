@@ -26,8 +26,10 @@ shows one nominal run per figure.  This module asks how far that goes:
    vehicle and its consumers, and a slower fin servo (rate limit), each a
    block of the Diagram, on the nominal 3D mission, simulated by Drake.
 
-The Monte Carlo runs on :mod:`aurv_drake.monte_carlo` (fixed-step numpy
-batches of the loop compiled from the same Diagram, two processes); the disturbance cases on
+The Monte Carlo and the sweep run on :mod:`aurv_drake.monte_carlo` (fixed-step numpy
+batches of the loop compiled from the same Diagram) through the Dask engine of
+:mod:`study.mc_engine` (a local cluster sized to the machine; 95 % intervals of
+every fraction and quantile, :mod:`study.mc_summary`); the disturbance cases on
 Drake's ``Simulator`` (the loop composed into one ``SymbolicVectorSystem``).
 Both are tested against each other.
 
@@ -486,7 +488,8 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
     percents : sequence of float
         Monte Carlo uncertainty levels [%].
     processes : int, optional
-        Worker processes (default min(2, cores)); the numbers do not depend on it.
+        Workers of the engine's local cluster (default: one per core; 1: this process);
+        the numbers do not depend on it.
     include_samples : bool
         Add the per-draw values (``samples``) for the report's own ECDF/box plots.
     progress : bool
