@@ -401,7 +401,7 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, pack: int | None = None,
         steps = dict(store.steps()) if store is not None else {}
         group = [job.step_group or job.key for job in jobs]
         missing = {group[i] for i, _, _ in todo if jobs[i].key not in steps}
-        needed = [i for i in range(len(jobs)) if group[i] in missing]   # every job of those step groups
+        needed = {i for i in range(len(jobs)) if group[i] in missing}   # every job of those step groups
         with executor(scheduler=scheduler, workers=workers, draws=total - done,
                       min_cluster_draws=min_cluster_draws, cluster=cluster) as pool:
             if needed:
@@ -411,7 +411,7 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, pack: int | None = None,
                 for index, value in pool.map(chunk_passes, calls):
                     owner = owners[index]
                     passes[owner] = value if owner not in passes else passes[owner] & value
-                new = {jobs[i].key: job_step(jobs[i].piece(0, 1), passes[group[i]]) for i in needed}
+                new = {jobs[i].key: job_step(jobs[i].piece(0, 1), passes[group[i]]) for i in sorted(needed)}
                 steps.update(new)
                 if store is not None:
                     store.set_steps(new)
