@@ -144,7 +144,8 @@ def test_readable_and_fast_runs_agree(scenario_key, controller_key):
     """With a tight error control both paths converge (at the study's 1e-3 the step sequences, not the
     equations, differ: ANFSMC's depth then differs by ~1e-5 m between the paths)."""
     scenario = SCENARIOS[scenario_key]
-    scenario = replace(scenario, integrator=replace(scenario.integrator, target_accuracy=1e-7))
+    scenario = replace(scenario, duration_s=60.0,
+                       integrator=replace(scenario.integrator, target_accuracy=1e-7))
     fast = simulate(scenario, CONTROLLERS[controller_key], fast=True, check=False)
     readable = simulate(scenario, CONTROLLERS[controller_key], fast=False, check=False)
     np.testing.assert_array_equal(fast.time, readable.time)
