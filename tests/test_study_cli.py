@@ -121,3 +121,21 @@ def test_only_claims_runs_what_it_needs_and_two_runs_agree(tmp_path):
     # The corrected laws hold the Fig. 9 goal, so the circle claim is reproduced for them under both conditions.
     for condition in ("paper", "realistic"):
         assert by_id["fig9a_follows_circle"]["conditions"][condition]["verdicts"]["proposed_corrected"] == "reproduced"
+
+
+def test_every_data_file_of_the_packages_is_installed():
+    """``pip install .`` (not editable) must carry every data file the study reads, e.g. the frozen tuning
+    (without it a fresh install's ``python -m study.reproduce`` stops at the tuning section)."""
+    import fnmatch
+    import tomllib
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    declared = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
+    data = [path for package in ("aurv_drake", "study") for path in (root / package).rglob("*")
+            if path.is_file() and path.suffix not in (".py", ".pyc") and "__pycache__" not in path.parts]
+    assert any(path.name == "tuning_results.json" for path in data)
+    for path in data:
+        package = path.relative_to(root).parts[0]
+        relative = str(path.relative_to(root / package))
+        assert any(fnmatch.fnmatch(relative, pattern) for pattern in declared.get(package, [])), relative
