@@ -372,6 +372,10 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
                                   "OUT_DIR": str(out_dir), "STRICT": bool(strict), "REPO_ROOT": str(_REPO),
                                   "RENDER_START": time.time() - (time.perf_counter() - start)})
     notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    for index, cell in enumerate(notebook.cells):
+        # nbformat gives new cells random ids, which end up in the page: number them instead, so two
+        # runs of the same study give the same index.html apart from the timings it reports.
+        cell["id"] = f"cell-{index}"
     with tempfile.TemporaryDirectory(prefix="aurv-report-") as sockets:
         # IPC sockets in a private directory: no TCP port, nothing left behind.
         manager = KernelManager(kernel_name="python3", transport="ipc", ip=str(Path(sockets) / "kernel"))
