@@ -217,8 +217,9 @@ def _sweep_explanation(sweep: Mapping) -> str:
                 f"{num(fall, 3)} % ({num(f['iae_at_p'][0])} → {num(f['iae_at_p'][1])}); the fixed 10 % gain "
                 f"(K = [{', '.join(num(k) for k in f['gain_10'] or [])}]) at the same, ever wider vertices changes "
                 f"by {num(flat, 2)} % ({num(f['iae_at_10'][0])} → {num(f['iae_at_10'][1])}).")
-        if f["gains"]:
-            first, last = f["gains"][0], f["gains"][-1]
+        designed = [g for g in (f["gains"] or []) if g]    # None where the LMI was infeasible
+        if len(designed) >= 2:
+            first, last = designed[0], designed[-1]
             text += (f" The re-designed gain grows from [{', '.join(num(k) for k in first)}] at p = "
                      f"{num(f['p'][0])} % to [{', '.join(num(k) for k in last)}] at {num(f['p'][1])} %.")
         if f["max_real_at_p"]:

@@ -411,7 +411,7 @@ def sweep_section(gains, *, quick: bool = False, processes: int | None = None) -
         entry = {"margin_percent": margin, "margin_capped_by_model": bool(margin is not None and margin > 99.0),
                  "percent": percents, "feasible": [], "cost_bound": [], "worst_vertex_max_real": [],
                  "gain_10_worst_vertex_max_real": [], "paper_gain_worst_vertex_max_real": [],
-                 "gain_10": [float(k) for k in feedback["proposed"][plane]]}
+                 "gain_10": [float(k) for k in feedback["proposed"][plane]], "gains": []}
         designed = []
         for p in percents:
             vertices = polytope_vertices(plane, p)
@@ -426,6 +426,7 @@ def sweep_section(gains, *, quick: bool = False, processes: int | None = None) -
             entry["gain_10_worst_vertex_max_real"].append(_worst_real(feedback["proposed"][plane], vertices))
             entry["paper_gain_worst_vertex_max_real"].append(_worst_real(feedback["paper_gain"][plane], vertices))
             designed.append(feedback["proposed"][plane] if design is None else np.asarray(design.K))
+            entry["gains"].append(None if design is None else [float(k) for k in np.ravel(design.K)])
         # Nonlinear runs: (p, gain designed at p | gain at 10 %, vertex) in one batch.
         columns, factor_columns, gain_columns = [], {n: [] for n in UNCERTAIN_COEFFICIENTS[plane]}, []
         for i, p in enumerate(percents):

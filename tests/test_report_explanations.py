@@ -83,3 +83,5 @@ def test_explanations_hold_on_the_committed_results():
         fixed_first, fixed_last = f["iae_at_10"]
         assert last < 0.95 * first, plane                              # falls with the re-designed gain
         assert abs(fixed_last - fixed_first) < 0.01 * fixed_first, plane   # flat with the gain held fixed
+        gains = [np.abs(np.asarray(k)) for k in results["robustness"]["sweep"][plane]["gains"] if k]
+        assert np.all(gains[-1] >= gains[0]) and np.linalg.norm(gains[-1]) > 1.3 * np.linalg.norm(gains[0]), plane
