@@ -90,7 +90,6 @@ def _design(plane: str, multipliers: tuple[float, ...]) -> tuple[float, ...]:
 def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequence[str] = SCENARIO_CONTROLLERS
                       ) -> dict[str, ControllerSetup]:
     """The tuned controllers of ``setting`` (see the module docstring)."""
-    from aurv_drake.anfsmc import AnfsmcGains, anfsmc_controller_factory
     from aurv_drake.diagrams import gain_controllers
     from study.tuning import controller_and_overrides, tuned_parameters
 

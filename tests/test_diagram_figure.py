@@ -142,7 +142,6 @@ def test_mission_diagram(tmp_path):
 
 def test_fig3_layout_does_not_depend_on_the_process(tmp_path):
     """The same SVG in this process and in one with another hash seed and memory layout (issue 13)."""
-    import hashlib
     import os
     import subprocess
     import sys
