@@ -77,7 +77,7 @@ Structure (each element, its source, and what is reconstructed)
    continuously differentiable, and a partition of unity on [-1, 1], so the
    normalisation layer is the identity.  (Gaussians would need a division
    by the sum of 25 strengths, which multiplies the size of the symbolic
-   closed loop of :func:`aurv_drake.blocks.build_symbolic_system` several
+   closed loop (``ToSymbolic()`` of the Diagram, :mod:`aurv_drake.compiled`) several
    times over for the same shape.)
 
 4. **Boundary layer** (Slotine & Li Sec. 7.2): the network inputs are

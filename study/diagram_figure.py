@@ -142,11 +142,11 @@ class DiagramGraph:
 # ----------------------------------------------------------------------
 def system_type_name(system) -> str:
     """Short class name of a Drake system, e.g. ``"Adder"`` for
-    ``drake::systems::Adder<double>`` or ``"BlockSystem"`` for a Python
-    ``BlockSystem_[float]``."""
+    ``drake::systems::Adder<double>`` or ``"StateFeedback"`` for a Python
+    ``StateFeedback_[float]``."""
     text = system.GetSystemType()
     text = re.sub(r"<.*>$", "", text)          # C++ template arguments
-    text = re.sub(r"\[.*\]$", "", text)        # pydrake template arguments, BlockSystem_[float]
+    text = re.sub(r"\[.*\]$", "", text)        # pydrake template arguments, StateFeedback_[float]
     text = text.split("::")[-1].split(".")[-1]
     text = re.sub(r"_?𝓣.*$", "", text)          # pydrake template suffix
     return text.rstrip("_")

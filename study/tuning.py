@@ -155,7 +155,7 @@ def controller_and_overrides(controller: str, plane: str, values: Mapping[str, f
     Returns
     -------
     (spec, overrides, corrected) : the controller spec for ``plane`` (a
-    factory ``plane -> Block``), ``{scenario field: value}`` of the outer
+    factory ``plane -> Drake system``), ``{scenario field: value}`` of the outer
     gains, and whether the scenario must use the corrected yaw law.
     """
     from aurv_drake.diagrams import gain_controllers
