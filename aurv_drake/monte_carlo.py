@@ -117,24 +117,13 @@ METRIC_NAMES = MISSION_METRIC_NAMES
 def safety_bounds_function(loop: CompiledLoop, bounds) -> Callable[[np.ndarray], np.ndarray]:
     """``x -> valid (batch,)`` from a :class:`~aurv_drake.scenarios.SafetyBounds`.
 
-    The checks of :mod:`aurv_drake.simulation`: |θ| <= max_abs_pitch_rad,
-    min_depth_m <= z <= max_depth_m, |q|, |r| <= max_abs_rate_rad_s, on the
-    plant's states (:meth:`~aurv_drake.compiled.CompiledLoop.health_indices`).
+    The one health check of :mod:`aurv_drake.health` (the one the Simulator
+    runs of :mod:`aurv_drake.simulation` use): finite, |θ| <= max_abs_pitch_rad,
+    min_depth_m <= z <= max_depth_m, |q|, |r| <= max_abs_rate_rad_s on the plant's states.
     """
-    index = loop.health_indices()
+    from aurv_drake.health import HealthCheck
 
-    def valid(x):
-        ok = np.all(np.isfinite(x), axis=0)
-        if "theta" in index:
-            ok &= np.abs(x[index["theta"]]) <= bounds.max_abs_pitch_rad
-        if "z" in index:
-            ok &= (x[index["z"]] >= bounds.min_depth_m) & (x[index["z"]] <= bounds.max_depth_m)
-        for quantity in ("q", "r"):
-            if quantity in index:
-                ok &= np.abs(x[index[quantity]]) <= bounds.max_abs_rate_rad_s
-        return ok
-
-    return valid
+    return HealthCheck(loop.state_names, bounds).valid
 
 
 # ---------------------------------------------------------------- metrics
