@@ -12,6 +12,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from study.atomic import save_figure
+from study.figures import _log_axis
 from study.robustness_names import CONTROLLERS, METRIC_TEXT, MISSIONS, REPORTED_METRICS
 
 def _styles():
@@ -44,21 +45,6 @@ DPI = 240
 REDESIGNED_COLOUR = "#444444"
 
 
-def _log_ticks(axis) -> None:
-    """Readable log ticks: plain numbers at 1-2-5 steps, no crowded minor labels."""
-    import math
-
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-
-    low, high = axis.get_view_interval()
-    decades = math.log10(high / low) if low > 0 and high > low else 1.0
-    # 1-2-5 steps over a narrow range; only powers of ten (every second one beyond six decades) otherwise.
-    subs = (1.0, 2.0, 5.0) if decades <= 2.5 else (1.0,)
-    axis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=7 if decades > 6 else 12))
-    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    axis.set_minor_formatter(NullFormatter())
-
-
 def sweep_figure(sweep: Mapping, path: Path) -> Path:
     """Cost bound, worst-vertex max real part and vertex IAE against p, both planes (PNG)."""
     plt = _pyplot()
@@ -74,7 +60,7 @@ def sweep_figure(sweep: Mapping, path: Path) -> Path:
 
         ax = axes[row, 0]
         ax.semilogy(p, series("cost_bound"), "o-", color=REDESIGNED_COLOUR)
-        _log_ticks(ax.yaxis)
+        _log_axis(ax.yaxis)
         infeasible = ~np.array(data["feasible"], dtype=bool)
         if infeasible.any():
             ax.plot(p[infeasible], np.ones(infeasible.sum()), "rx", label="LMI infeasible")
@@ -159,7 +145,7 @@ def monte_carlo_figures(draws: Mapping, percents: Sequence[float], out_dir: Path
                                 x = np.sort(v)
                                 ax.step(x, np.arange(1, x.size + 1) / d["failed"].size, where="post", **_style(c))
                         ax.set_xscale("log")
-                        _log_ticks(ax.xaxis)
+                        _log_axis(ax.xaxis)
                         ax.set_ylim(0, 1.02)
                         ax.set_xlabel(METRIC_TEXT[metric])
                         ax.set_ylabel("fraction of all draws ≤ x")
@@ -207,7 +193,7 @@ def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
                             fontsize=11, fontweight="bold", transform=ax.get_xaxis_transform())
         ax.margins(y=0.12)
         ax.set_yscale("log")
-        _log_ticks(ax.yaxis)
+        _log_axis(ax.yaxis)
         for k in range(1, len(cases)):
             ax.axvline(k - 0.5, color="0.85", linewidth=0.8)
         ax.set_xticks(range(len(cases)))
