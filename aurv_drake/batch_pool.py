@@ -20,7 +20,10 @@ import numpy as np
 if TYPE_CHECKING:
     from aurv_drake import monte_carlo as mc
 
-__all__ = ["run_batch_jobs", "init_worker", "stop_executor"]
+__all__ = ["run_batch_jobs", "init_worker", "stop_executor", "MIN_PIECE_DRAWS"]
+
+#: Fewest draws in a piece of a job (smaller jobs are not cut).
+MIN_PIECE_DRAWS = 100
 
 
 def _concatenate(results: Sequence[dict]) -> dict[str, np.ndarray]:
@@ -28,7 +31,8 @@ def _concatenate(results: Sequence[dict]) -> dict[str, np.ndarray]:
 
 
 def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes: int | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> list[dict]:
+                   progress: Callable[[int, int], None] | None = None,
+                   min_piece: int = MIN_PIECE_DRAWS) -> list[dict]:
     """Run several jobs, each cut into ``chunks`` pieces, over a pool of ``processes``.
 
     The in-machine pool (``fork``); :mod:`study.mc_engine` runs the same
@@ -40,12 +44,15 @@ def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes:
     ----------
     jobs : sequence of BatchJob
     chunks : int
-        Pieces per job.
+        Pieces per job, at most: a piece has at least ``min_piece`` draws.
     processes : int, optional
         Worker processes (``fork``); default ``min(2, os.cpu_count())``;
         1 runs in this process.
     progress : callable, optional
         ``progress(draws_done, draws_total)``, called as each piece finishes.
+    min_piece : int
+        Fewest draws in a piece (default :data:`MIN_PIECE_DRAWS`): a smaller job
+        is not cut, and a single piece runs in this process.
 
     Returns
     -------
@@ -54,7 +61,10 @@ def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes:
     """
     from aurv_drake import monte_carlo as mc   # it re-exports this module
 
-    pieces = [(index, part) for index, job in enumerate(jobs) for part in mc.split_job(job, chunks)]
+    # A small job stays whole: below min_piece draws a piece costs more in per-step overhead
+    # (and a pool in start-up) than it saves; the numbers do not depend on the cut.
+    pieces = [(index, part) for index, job in enumerate(jobs)
+              for part in mc.split_job(job, max(1, min(chunks, job.batch // max(1, min_piece))))]
     # Largest pieces first keeps the two workers busy to the end.
     order = sorted(range(len(pieces)), key=lambda i: -_cost(pieces[i][1]))
     processes = processes if processes is not None else min(2, os.cpu_count() or 1)

@@ -161,7 +161,7 @@ class _Emitter:
             raise ValueError(f"numpy_function: free variable {variable.get_name()!r} is not an argument") from None
 
 
-def numpy_function(expressions: Sequence, arguments: Mapping[str, Sequence[Variable]]):
+def numpy_function(expressions: Sequence, arguments: Mapping[str, Sequence[Variable]], *, into: bool = False):
     """Compile Drake expressions into ``f(**arrays) -> list of arrays`` (numpy, broadcasting).
 
     Parameters
@@ -169,6 +169,10 @@ def numpy_function(expressions: Sequence, arguments: Mapping[str, Sequence[Varia
     expressions : sequence of Expression (or floats)
     arguments : ``{argument name: variables}``; a scalar argument is one
         variable, a vector argument is indexed (``x[i]``) in the order given.
+    into : bool
+        If True, ``f`` takes one more keyword, ``out`` (an array with one row
+        per expression), assigns row ``i`` the value of expression ``i``
+        (numpy broadcasts a constant or a smaller shape) and returns ``out``.
 
     Returns
     -------
@@ -189,8 +193,13 @@ def numpy_function(expressions: Sequence, arguments: Mapping[str, Sequence[Varia
             header.append(f"    {local} = {name}[{i}]")
     emitter = _Emitter(variables)
     results = [emitter.emit(e) for e in expressions]
-    source = "\n".join([f"def _compiled({', '.join(arguments)}):"] + header + emitter.lines
-                       + [f"    return [{', '.join(results)}]"])
+    if into:
+        signature = ", ".join(list(arguments) + ["out"])
+        tail = [f"    out[{i}] = {r}" for i, r in enumerate(results)] + ["    return out"]
+    else:
+        signature = ", ".join(arguments)
+        tail = [f"    return [{', '.join(results)}]"]
+    source = "\n".join([f"def _compiled({signature}):"] + header + emitter.lines + tail)
     namespace = {"np": np}
     exec(compile(source, "<aurv_drake.compiled>", "exec"), namespace)  # noqa: S102 (generated from expressions)
     function = namespace["_compiled"]
@@ -241,63 +250,55 @@ class CompiledLoop:
             arguments["p"] = list(self.parameter_variables)
         return arguments
 
-    def _call(self, function, t, x, p):
+    def _call(self, function, t, x, p, out):
         if self.parameter_variables:
             p = self.parameter_defaults[:, None] if p is None else np.asarray(p, dtype=float)
             if p.shape[0] != len(self.parameter_variables):
                 raise ValueError(f"p needs {len(self.parameter_variables)} rows "
                                  f"({', '.join(self.parameter_names[:4])}, ...), got shape {p.shape}")
-            return function(t=t, x=x, p=p)
-        return function(t=t, x=x)
+            return function(t=t, x=x, p=p, out=out)
+        return function(t=t, x=x, out=out)
+
+    def _function(self, key, expressions):
+        function = self._cache.get(key)
+        if function is None:
+            function = self._cache[key] = numpy_function(expressions, self._arguments(), into=True)
+        return function
 
     def rhs(self, t, x, p=None) -> np.ndarray:
         """ẋ for a batch: ``x`` (n, batch) or (n,), ``p`` (m, batch) (default: the Diagram's values)."""
-        function = self._cache.get("rhs")
-        if function is None:
-            function = self._cache["rhs"] = numpy_function(self.dynamics, self._arguments())
+        function = self._function("rhs", self.dynamics)
         x = np.asarray(x, dtype=float)
-        values = self._call(function, t, x, p)
-        shape = x.shape[1:]
-        return np.array([np.broadcast_to(v, shape) for v in values], dtype=float)
+        return self._call(function, t, x, p, np.empty((self.num_states,) + x.shape[1:]))
+
+    def _split(self, values: np.ndarray, ports, start: int) -> dict[str, np.ndarray]:
+        result = {}
+        for port in ports:
+            size = len(self.output_expressions[port])
+            result[port] = values[start:start + size]
+            start += size
+        return result
 
     def outputs(self, t, x, p=None, ports: Sequence[str] | None = None) -> dict[str, np.ndarray]:
         """``{"system.port": (size, ...) array}`` at ``(t, x)``; ``t`` may be an array of sample times."""
         ports = tuple(self.output_expressions) if ports is None else tuple(ports)
-        key = ("outputs", ports)
-        function = self._cache.get(key)
-        if function is None:
-            flat = [e for port in ports for e in self.output_expressions[port]]
-            function = self._cache[key] = numpy_function(flat, self._arguments())
+        function = self._function(("outputs", ports), [e for port in ports for e in self.output_expressions[port]])
         x = np.asarray(x, dtype=float)
         t_array = np.asarray(t, dtype=float)
-        values = self._call(function, t_array, x, p)
+        rows = sum(len(self.output_expressions[port]) for port in ports)
         shape = np.broadcast_shapes(x.shape[1:], t_array.shape)
-        result, start = {}, 0
-        for port in ports:
-            size = len(self.output_expressions[port])
-            result[port] = np.array([np.broadcast_to(v, shape) for v in values[start:start + size]], dtype=float)
-            start += size
-        return result
+        return self._split(self._call(function, t_array, x, p, np.empty((rows,) + shape)), ports, 0)
 
     def evaluate(self, t, x, p=None, ports: Sequence[str] = ()) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(ẋ, outputs of ``ports``) in one compiled function (shared sub-expressions once)."""
         ports = tuple(ports)
-        key = ("evaluate", ports)
-        function = self._cache.get(key)
-        if function is None:
-            flat = list(self.dynamics) + [e for port in ports for e in self.output_expressions[port]]
-            function = self._cache[key] = numpy_function(flat, self._arguments())
+        function = self._function(("evaluate", ports), list(self.dynamics)
+                                  + [e for port in ports for e in self.output_expressions[port]])
         x = np.asarray(x, dtype=float)
-        values = self._call(function, t, x, p)
-        shape = x.shape[1:]
         n = self.num_states
-        xdot = np.array([np.broadcast_to(v, shape) for v in values[:n]], dtype=float)
-        outputs, start = {}, n
-        for port in ports:
-            size = len(self.output_expressions[port])
-            outputs[port] = np.array([np.broadcast_to(v, shape) for v in values[start:start + size]], dtype=float)
-            start += size
-        return xdot, outputs
+        rows = n + sum(len(self.output_expressions[port]) for port in ports)
+        values = self._call(function, t, x, p, np.empty((rows,) + x.shape[1:]))
+        return values[:n], self._split(values, ports, n)
 
     def symbolic_system(self, parameters: np.ndarray | None = None):
         """A ``SymbolicVectorSystem`` of the loop whose output is its state (all C++).

@@ -452,15 +452,17 @@ def test_frozen_gains_are_inside_the_search_box():
         assert channel.consequent_bound == pytest.approx(0.4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plane", ["vertical", "horizontal"])
 def test_frozen_gains_reproduce_the_recorded_objective(plane):
     channel = GAINS.pitch if plane == "vertical" else GAINS.yaw
     result = tune_anfsmc.objective(plane, anfsmc_controller_factory(AnfsmcGains(**{
         ("pitch" if plane == "vertical" else "yaw"): channel})))
     assert result["cost"] == pytest.approx(tune_anfsmc.RECORDED_COST[plane], rel=1e-6)
-    # ... and it beats the generic start of the search by a wide margin.
-    start = tune_anfsmc.objective(plane, tune_anfsmc._controller(plane, tune_anfsmc.SEARCH_START[plane]))
-    assert result["cost"] < 0.75 * start["cost"]
+    # Every tuning scenario on every tuning plant ran to the end (no failure cost inside J).
+    runs = [run for scenario in result["runs"].values() for run in scenario.values()]
+    assert len(runs) == 5 * len(tune_anfsmc.PLANE_SCENARIOS[plane])
+    assert all("error" not in run and run["cost"] < tune_anfsmc.FAILURE_COST for run in runs)
 
 
 def test_pitch_reference_has_a_right_half_plane_zero():

@@ -268,18 +268,37 @@ def _complete_new_set(out: Path) -> bool:
     return results["environment"]["complete"] is True and set(results["scenarios"]) == {"paper", "realistic"}
 
 
-@pytest.mark.parametrize("signum, after_s", [
-    (signal.SIGTERM, 0.3),        # while importing
-    (signal.SIGTERM, 4.0),        # inside the scenario worker pool
-    (signal.SIGINT, 4.0),
-    (signal.SIGKILL, 4.0),        # no handler runs: the staging directory is left, the old set is not touched
+def _wait_for_pool(process: subprocess.Popen, timeout: float = 60.0) -> None:
+    """Until the run has started its worker pool (it has child processes), then 0.3 s into the work."""
+    import psutil
+
+    deadline = time.monotonic() + timeout
+    while process.poll() is None and time.monotonic() < deadline:
+        try:
+            if psutil.Process(process.pid).children(recursive=True):
+                break
+        except psutil.NoSuchProcess:
+            return
+        time.sleep(0.05)
+    time.sleep(0.3)
+
+
+@pytest.mark.parametrize("signum, when", [
+    (signal.SIGTERM, "importing"),
+    (signal.SIGTERM, "pool"),     # inside the scenario worker pool
+    (signal.SIGINT, "pool"),
+    (signal.SIGKILL, "pool"),     # no handler runs: the staging directory is left, the old set is not touched
 ])
-def test_killed_run_keeps_the_old_set_and_leaves_no_process(tmp_path, signum, after_s):
+@pytest.mark.slow
+def test_killed_run_keeps_the_old_set_and_leaves_no_process(tmp_path, signum, when):
     out = tmp_path / "report"
     before = _old_report(out)
     token = uuid.uuid4().hex
     process = _start(out, token)
-    time.sleep(after_s)
+    if when == "importing":
+        time.sleep(0.3)
+    else:
+        _wait_for_pool(process)
     os.kill(process.pid, signum)
     stdout, stderr = process.communicate(timeout=60)
     assert _wait_gone(token) == [], "a process outlived the command"
@@ -358,6 +377,7 @@ def test_replay_writes_quietly_and_atomically(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["replay_fig9.html"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
 def test_kills_around_the_swap_leave_the_old_or_the_new_set(tmp_path, signum):
     """A short run (``--only linearization``: imports, one section, the writes, the swap) killed at

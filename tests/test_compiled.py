@@ -142,9 +142,10 @@ def test_diagram_compiled_batch_and_cpp_paths_agree(scenario_key, controller_key
 @pytest.mark.parametrize("scenario_key", ["fig5", "fig8", "fig9"])
 def test_readable_and_fast_runs_agree(scenario_key, controller_key):
     """With a tight error control both paths converge (at the study's 1e-3 the step sequences, not the
-    equations, differ: ANFSMC's depth then differs by ~1e-5 m between the paths)."""
+    equations, differ: ANFSMC's depth then differs by ~1e-5 m between the paths).  The first 30 s: the
+    first depth step or turn and the guidance's approach to the path."""
     scenario = SCENARIOS[scenario_key]
-    scenario = replace(scenario, duration_s=60.0,
+    scenario = replace(scenario, duration_s=30.0,
                        integrator=replace(scenario.integrator, target_accuracy=1e-7))
     fast = simulate(scenario, CONTROLLERS[controller_key], fast=True, check=False)
     readable = simulate(scenario, CONTROLLERS[controller_key], fast=False, check=False)

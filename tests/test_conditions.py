@@ -115,6 +115,7 @@ def test_ideal_fins_remove_the_servo_lag_only():
 
 
 # ---------------------------------------------------------------- equal tuning
+@pytest.mark.slow
 def test_every_controller_gets_the_same_budget():
     fins = CONDITIONS["paper"].fins
     for controller, plane in (("paper_gain", "horizontal"), ("proposed", "vertical")):

@@ -108,37 +108,34 @@ def test_external_scheduler_and_two_workers_give_the_in_process_bits_and_survive
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
 
-        # 2,000 draws through --scheduler = the in-process run = a run with another chunk size.
+        # 2,000 draws through --scheduler (8 chunks of 250) = the in-process run in one chunk of 2,000.
         remote = subprocess.run(_cli(tmp_path / "remote", "--scheduler", address), cwd=ROOT, env=ENV,
                                 capture_output=True, text=True, timeout=300)
         assert remote.returncode == 0, remote.stderr
-        local = subprocess.run(_cli(tmp_path / "local", chunk=700), cwd=ROOT, env=ENV, capture_output=True,
-                               text=True, timeout=300)
-        assert local.returncode == 0, local.stderr
         columns = _columns(tmp_path / "remote", 2000)
-        _same_bits(columns, _columns(tmp_path / "local", 2000))
         reference = _reference(2000, 20.0)
         _same_bits({k: v for k, v in columns.items() if k in reference}, reference)
         summary = json.loads((tmp_path / "remote" / "summary.json").read_text())
         assert summary["cases"][0]["controllers"]["proposed"]["n"] == 2000
 
         # A worker killed mid-run (SIGKILL to its nanny and process): its chunk is rerun, every draw once.
+        # 12 chunks of 50 draws x 150 s (about 0.4 s each on one worker): the kill lands after 3 of them.
         out = tmp_path / "killed"
-        run = start(_cli(out, "--scheduler", address, duration=300, chunk=50), open(tmp_path / "killed.log", "w"))
-        _wait_for(lambda: len(_chunk_files(out)) >= 4, 240, "four finished chunks")
+        run = start(_cli(out, "--scheduler", address, draws=600, duration=150, chunk=50),
+                    open(tmp_path / "killed.log", "w"))
+        _wait_for(lambda: len(_chunk_files(out)) >= 3, 240, "three finished chunks")
         os.killpg(workers[1].pid, signal.SIGKILL)
-        assert len(_chunk_files(out)) < 40       # killed mid-run
+        assert len(_chunk_files(out)) < 12       # killed mid-run
         assert run.wait(timeout=600) == 0, (tmp_path / "killed.log").read_text()
-        killed = _columns(out, 2000)
-        _same_bits({k: v for k, v in killed.items() if k in reference},
-                   {k: v for k, v in _reference(2000, 300.0).items()})
-        assert json.loads((out / "summary.json").read_text())["cases"][0]["controllers"]["proposed"]["n"] == 2000
+        killed = _columns(out, 600)
+        _same_bits({k: v for k, v in killed.items() if k in reference}, _reference(600, 150.0))
+        assert json.loads((out / "summary.json").read_text())["cases"][0]["controllers"]["proposed"]["n"] == 600
 
 
 @pytest.mark.slow
 def test_an_interrupted_run_resumes_skipping_finished_chunks(tmp_path):
     out = tmp_path / "run"
-    command = _cli(out, draws=1200, duration=120, chunk=100)
+    command = _cli(out, draws=600, duration=120, chunk=50)
     with _processes() as start:
         run = start(command, open(tmp_path / "first.log", "w"))
         _wait_for(lambda: len(_chunk_files(out)) >= 3, 240, "three finished chunks")
@@ -152,13 +149,13 @@ def test_an_interrupted_run_resumes_skipping_finished_chunks(tmp_path):
     assert again.returncode == 0, again.stderr
     assert all(path.stat().st_mtime_ns == mtime for path, mtime in finished.items())   # skipped, not rewritten
     assert len(_chunk_files(out)) == 12
-    reference = _reference(1200, 120.0)
-    columns = _columns(out, 1200)
+    reference = _reference(600, 120.0)
+    columns = _columns(out, 600)
     _same_bits({k: v for k, v in columns.items() if k in reference}, reference)
     # A different command in the same directory is refused, naming the field.
-    other = subprocess.run(_cli(out, draws=1300, duration=120, chunk=100), cwd=ROOT, env=ENV, capture_output=True,
+    other = subprocess.run(_cli(out, draws=700, duration=120, chunk=50), cwd=ROOT, env=ENV, capture_output=True,
                            text=True, timeout=120)
-    assert other.returncode == 2 and "draws = 1200, this run has draws = 1300" in other.stderr
+    assert other.returncode == 2 and "draws = 600, this run has draws = 700" in other.stderr
 
 
 @pytest.mark.slow

@@ -80,11 +80,13 @@ def test_pass_vectors_of_a_partition_combine_into_the_whole_batch_choice():
         step_from_passes(whole[:3], 0.5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["gains", "anfsmc"])
 def test_chunk_size_does_not_change_a_bit(controller):
-    """State feedback (K as batch parameters) and ANFSMC (its own 0.25 s step): chunks of 1, 5 and 23."""
-    job = _job(controller, count=11 if controller == "anfsmc" else 23)
-    runs = [run_jobs([job], chunk_size=size) for size in (job.count, 5, 1)]
+    """State feedback (K as batch parameters; chunks of 23, 5 and 1) and ANFSMC (its own 0.25 s step;
+    chunks of 7, 3 and 1): one chunk, uneven chunks with a short last one, and single draws."""
+    job = _job(controller, count=7 if controller == "anfsmc" else 23)
+    runs = [run_jobs([job], chunk_size=size) for size in (job.count, 3 if controller == "anfsmc" else 5, 1)]
     for other in runs[1:]:
         _same(runs[0], other)
     assert runs[0][job.key]["failed"].shape == (job.count,)

@@ -35,14 +35,22 @@ def test_one_line_per_quarter_on_a_terminal_and_none_in_a_log():
 
 
 def test_batch_jobs_report_every_finished_piece():
+    """Pieces of 2 draws (``min_piece=1``): progress after each; a job of fewer than ``min_piece`` draws
+    is one piece."""
     scenario = CircleScenario(duration_s=10.0, transient_s=5.0)
     job = BatchJob(scenario, "gains", factors_from_unit(unit_draws(6, 1), 10.0), MetricSpec(10.0, 5.0),
                    gains=proposed_gains())
     calls = []
-    results = run_batch_jobs([job, job], chunks=3, processes=1, progress=lambda done, total: calls.append((done, total)))
+    results = run_batch_jobs([job, job], chunks=3, processes=1, min_piece=1,
+                             progress=lambda done, total: calls.append((done, total)))
     assert calls == [(2, 12), (4, 12), (6, 12), (8, 12), (10, 12), (12, 12)]
     np.testing.assert_array_equal(results[0]["cross_track_rms_after_transient_m"],
                                   results[1]["cross_track_rms_after_transient_m"])
+    calls.clear()
+    whole = run_batch_jobs([job], chunks=3, processes=1, progress=lambda done, total: calls.append((done, total)))
+    assert calls == [(6, 6)]
+    for name, values in whole[0].items():
+        assert values.tobytes() == results[0][name].tobytes(), name   # the cut changes no bit
 
 
 def test_the_engine_reports_draws_done_after_every_task():

@@ -29,6 +29,9 @@ TABLE_IDS = ("table2", "table3", "table4")
 CONTROLLERS = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
 CONDITIONS = ("paper", "realistic")
 
+# One worker runs this module (``--dist loadgroup``), so the rendered report below is built once, not once per worker.
+pytestmark = pytest.mark.xdist_group("rendered_report")
+
 
 # ----------------------------------------------------------------------
 # Synthetic fixture
@@ -245,9 +248,13 @@ def inputs(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def rendered(inputs, tmp_path_factory):
+    """The page rendered once for the module, through the command line (``python -m study.render``),
+    with the executed notebook saved beside it (``report.ipynb``)."""
+    from study.render import main
+
     out = tmp_path_factory.mktemp("report")
-    path = render_report(inputs, out)
-    return path
+    assert main(["--results", str(inputs), "--out", str(out), "--save-notebook", str(out / "report.ipynb")]) == 0
+    return out / "index.html"
 
 
 # ----------------------------------------------------------------------
@@ -506,15 +513,12 @@ def test_failed_run_is_reported_not_drawn(tmp_path):
 
 
 @pytest.mark.slow
-def test_command_line_and_saved_notebook(inputs, tmp_path):
+def test_command_line_and_saved_notebook(rendered, tmp_path):
     from study.render import main
-    notebook = tmp_path / "report.ipynb"
-    assert main(["--results", str(inputs), "--out", str(tmp_path / "cli"), "--no-replay",
-                 "--save-notebook", str(notebook)]) == 0
-    assert (tmp_path / "cli" / "index.html").exists()
-    executed = json.loads(notebook.read_text())
+    assert rendered.exists() and (rendered.parent / "replay_fig9.html").exists()
+    executed = json.loads((rendered.parent / "report.ipynb").read_text())
     assert any(cell.get("outputs") for cell in executed["cells"] if cell["cell_type"] == "code")
-    assert list(tmp_path.glob("**/kernel-ipc*")) == [] and not list(Path.cwd().glob("kernel-ipc*"))
+    assert list(rendered.parent.glob("**/kernel-ipc*")) == [] and not list(Path.cwd().glob("kernel-ipc*"))
     bad = tmp_path / "bad.json"
     bad.write_text("{}")
     assert main(["--results", str(bad), "--out", str(tmp_path / "bad")]) == 2

@@ -1,6 +1,7 @@
 """The study's command lines: reproduce writes the documented schema; benchmark prints JSON."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,19 +99,20 @@ def _without_timings(node):
 
 
 @pytest.mark.slow
-def test_only_claims_runs_what_it_needs_and_two_runs_agree(tmp_path):
-    """``--only claims`` runs the sections it needs (not the others); two runs agree apart from timings;
-    the scenarios they ran hold Figs. 5-9 under both conditions (one study run serves both checks)."""
-    runs = []
-    for name in ("a", "b"):
-        out = tmp_path / name
-        assert reproduce.main(["--quick", "--only", "claims", "--no-render", "--out", str(out)]) == 0
-        runs.append(json.loads((out / "results.json").read_text()))
-    assert _without_timings(runs[0]) == _without_timings(runs[1])
-    results = runs[0]
-    _check_scenarios(results, tmp_path / "a")
+def test_only_claims_runs_what_it_needs_and_agrees_with_the_committed_report(tmp_path):
+    """``--only claims`` runs the sections it needs (not the others); the scenarios it ran hold Figs. 5-9
+    under both conditions and equal, number for number, those of the committed ``report/results.json``
+    (the scenarios section ignores ``--quick``): a run in another process, on another day, gives the same
+    numbers, and the committed report is what this code produces."""
+    out = tmp_path / "run"
+    assert reproduce.main(["--quick", "--only", "claims", "--no-render", "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    _check_scenarios(results, out)
     assert {"scenario_settings", "scenarios", "sensitivity", "claims"} <= set(results)
     assert "robustness" not in results and "synthesis" not in results
+    committed = json.loads((Path(__file__).resolve().parents[1] / "report" / "results.json").read_text())
+    for section in ("scenario_settings", "scenarios", "controllers"):
+        _assert_same_numbers(_without_timings(results[section]), _without_timings(committed[section]), section)
     assert {c["headline"].split(" (")[0] for c in results["claims"]} <= {"reproduced", "not reproduced"}
     for claim in results["claims"]:
         assert set(claim["conditions"]) == {"paper", "realistic"}
@@ -123,12 +125,29 @@ def test_only_claims_runs_what_it_needs_and_two_runs_agree(tmp_path):
         assert by_id["fig9a_follows_circle"]["conditions"][condition]["verdicts"]["proposed_corrected"] == "reproduced"
 
 
+def _assert_same_numbers(ours, committed, where: str) -> None:
+    """Equal structure and strings; numbers within 1e-9 (relative, 1e-12 absolute) (NaN equals NaN)."""
+    if isinstance(ours, dict):
+        assert isinstance(committed, dict) and ours.keys() == committed.keys(), \
+            f"{where}: keys differ from report/results.json (regenerate it: python -m study.reproduce)"
+        for key in ours:
+            _assert_same_numbers(ours[key], committed[key], f"{where}.{key}")
+    elif isinstance(ours, list):
+        assert isinstance(committed, list) and len(ours) == len(committed), f"{where}: lengths differ"
+        for i, (a, b) in enumerate(zip(ours, committed)):
+            _assert_same_numbers(a, b, f"{where}[{i}]")
+    elif isinstance(ours, float) or isinstance(committed, float):
+        assert committed == pytest.approx(ours, rel=1e-9, abs=1e-12, nan_ok=True), \
+            f"{where}: {ours!r} here, {committed!r} in report/results.json (regenerate it: python -m study.reproduce)"
+    else:
+        assert ours == committed, f"{where}: {ours!r} here, {committed!r} in report/results.json"
+
+
 def test_every_data_file_of_the_packages_is_installed():
     """``pip install .`` (not editable) must carry every data file the study reads, e.g. the frozen tuning
     (without it a fresh install's ``python -m study.reproduce`` stops at the tuning section)."""
     import fnmatch
     import tomllib
-    from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
     declared = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]
