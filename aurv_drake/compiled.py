@@ -79,18 +79,27 @@ _COMPARE = {FormulaKind.Lt: "<", FormulaKind.Leq: "<=", FormulaKind.Gt: ">", For
 
 
 class _Emitter:
-    """Emits numpy statements for a DAG of Drake expressions, one per distinct sub-expression."""
+    """Emits numpy statements for a DAG of Drake expressions, one per distinct sub-expression.
 
-    def __init__(self, variables: Mapping[int, str]):
+    ``scalar=True`` emits the same operations, in the same order, for one
+    draw at a time (``np.where``, ``np.minimum``/``maximum`` and
+    ``np.logical_*`` as the scalar helpers ``_where``, ``_min``/``_max``,
+    ``_and``/``_or``/``_not``): the body of the JIT kernels of
+    :mod:`aurv_drake.kernels`.
+    """
+
+    def __init__(self, variables: Mapping[int, str], scalar: bool = False, indent: str = "    "):
         self.variables = dict(variables)   # Variable id -> python expression
         self.lines: list[str] = []
         self.memo: dict[tuple, str] = {}
+        self.scalar = scalar
+        self.indent = indent
 
     def _name(self, key: tuple, code: str) -> str:
         name = self.memo.get(key)
         if name is None:
             name = f"e{len(self.lines)}"
-            self.lines.append(f"    {name} = {code}")
+            self.lines.append(f"{self.indent}{name} = {code}")
             self.memo[key] = name
         return name
 
@@ -102,7 +111,9 @@ class _Emitter:
         kind = e.get_kind()
         if kind == ExpressionKind.Constant:
             value = e.Evaluate()
-            return repr(float(value)) if math.isfinite(value) else f"float({str(value)!r})"
+            if math.isfinite(value):
+                return repr(float(value))
+            return "np.nan" if math.isnan(value) else ("np.inf" if value > 0 else "(-np.inf)")
         if kind == ExpressionKind.Var:
             (variable,) = list(e.GetVariables())
             return self._variable(variable)
@@ -112,7 +123,7 @@ class _Emitter:
         if kind == ExpressionKind.IfThenElse:
             condition, then, otherwise = args
             c, a, b = self.emit_formula(condition), self.emit(then), self.emit(otherwise)
-            return self._name(("ite", c, a, b), f"np.where({c}, {a}, {b})")
+            return self._name(("ite", c, a, b), f"_where({c}, {a}, {b})" if self.scalar else f"np.where({c}, {a}, {b})")
         children = [self.emit(arg) for arg in args]
         if kind == ExpressionKind.Add:
             return self._name(("+",) + tuple(children), " + ".join(children))
@@ -128,6 +139,10 @@ class _Emitter:
         if kind in _UNARY:
             return self._name((_UNARY[kind],) + tuple(children), f"{_UNARY[kind]}({children[0]})")
         if kind in _BINARY:
+            if self.scalar and kind in (ExpressionKind.Min, ExpressionKind.Max):
+                # The kernel's helpers follow numpy's rule (aurv_drake.kernels): NaN and signed-zero ties as numpy's.
+                helper = "_min" if kind == ExpressionKind.Min else "_max"
+                return self._name((_BINARY[kind],) + tuple(children), f"{helper}({children[0]}, {children[1]})")
             return self._name((_BINARY[kind],) + tuple(children), f"{_BINARY[kind]}({children[0]}, {children[1]})")
         raise NotImplementedError(f"numpy_function: expression kind {kind} is not supported")
 
@@ -147,11 +162,14 @@ class _Emitter:
             op = "np.logical_and" if kind == FormulaKind.And else "np.logical_or"
             code = parts[0]
             for part in parts[1:]:
-                code = f"{op}({code}, {part})"
+                if self.scalar:
+                    code = f"{'_and' if kind == FormulaKind.And else '_or'}({code}, {part})"
+                else:
+                    code = f"{op}({code}, {part})"
             return self._name((op,) + tuple(parts), code)
         if kind == FormulaKind.Not:
             inner = self.emit_formula(args[0])
-            return self._name(("not", inner), f"np.logical_not({inner})")
+            return self._name(("not", inner), f"_not({inner})" if self.scalar else f"np.logical_not({inner})")
         raise NotImplementedError(f"numpy_function: formula kind {kind} is not supported")
 
     def _variable(self, variable) -> str:

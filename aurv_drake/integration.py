@@ -33,6 +33,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from aurv_drake.compiled import CompiledLoop
+from aurv_drake.kernels import jit_loop
 
 __all__ = [
     "FixedStepResult",
@@ -133,8 +134,13 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
     failed = np.zeros(batch, dtype=bool)
     failure_time = np.full(batch, np.inf)
 
+    # The same expressions as machine code when the batch's work repays compiling them (bit-identical).
+    jit = jit_loop(loop, ports, evaluations=steps * _STAGES[method], batch=batch)
+
     def rate(t, state, want_outputs=False):
-        if want_outputs:
+        if jit is not None:
+            xdot, outputs = jit.evaluate(t, state, p) if want_outputs else (jit.rhs(t, state, p), {})
+        elif want_outputs:
             xdot, outputs = loop.evaluate(t, state, p, ports)
         else:
             xdot, outputs = loop.rhs(t, state, p), {}

@@ -481,8 +481,11 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
     result = integrate_fixed_step(loop, job.spec.duration_s, batch, step=step, method=method,
                                   parameters=table, observers=(metrics,), observe_every=every,
                                   bounds=safety_bounds_function(loop, job.scenario.bounds))
-    return dict(metrics.result(), failed=result.failed, failure_time=result.failure_time,
-                step_s=np.full(batch, result.step_s), stages=np.full(batch, float(_STAGES[method])))
+    output = dict(metrics.result(), failed=result.failed, failure_time=result.failure_time,
+                  step_s=np.full(batch, result.step_s), stages=np.full(batch, float(_STAGES[method])))
+    # One NaN: IEEE leaves the sign of a NaN result open, and the kernel and numpy paths
+    # (aurv_drake.kernels) may differ in it; with this, a job's bits do not depend on the path.
+    return {name: np.where(np.isnan(v), np.nan, v) if v.dtype.kind == "f" else v for name, v in output.items()}
 
 
 def concatenate_jobs(jobs: Sequence[BatchJob]) -> BatchJob:

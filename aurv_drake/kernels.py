@@ -1,0 +1,356 @@
+"""The compiled loop's batch right-hand side as machine code: a numba kernel over the draws.
+
+:class:`~aurv_drake.compiled.CompiledLoop` evaluates its expressions with numpy
+on ``(n, batch)`` arrays: each distinct sub-expression is one numpy operation
+on the whole batch.  For a large loop on a modest batch that is mostly numpy's
+per-operation overhead (the Fig. 9 ANFSMC loop: about 1,100 operations per
+evaluation).  :func:`jit_loop` turns the *same* expressions, emitted by the
+same walk (:class:`aurv_drake.compiled._Emitter` with ``scalar=True``), into
+one loop over the draws compiled by numba::
+
+    for j in range(batch):
+        x_0 = x[0, j]; ...          # the draw's state and parameters
+        e0 = ...; e1 = ...          # every sub-expression once, in numpy's order
+        out[i, j] = ...
+
+Each operation is the one numpy performs on that draw (the same IEEE
+arithmetic, the same ``libm`` functions), so the kernel's results are
+bit-identical to the numpy path's (``tests/test_kernels.py``); which path a
+batch takes changes its speed, never a number.
+
+Compiling costs about 3 ms per operation (a few seconds for ANFSMC), so
+:func:`jit_loop` compiles only when the batch's work repays it (or the machine
+code is already cached), and caches the machine code on disk (numba's cache,
+in :func:`cache_directory`): a later run, or a pool worker, loads it in
+milliseconds.  ``AURV_DRAKE_JIT=0`` never compiles, ``=1`` always does.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import re
+import sys
+import tempfile
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import TYPE_CHECKING, Mapping, Sequence
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from aurv_drake.compiled import CompiledLoop
+
+__all__ = ["NUMPY_EVALUATED", "KernelPlan", "kernel_plan", "cache_directory", "is_cached", "Kernel",
+           "worth_compiling", "JitLoop", "jit_loop"]
+
+#: Measured on the study's loops (2-core machine): numpy costs about 0.4 µs per operation and call plus
+#: 1.5 ns per operation and draw; numba compiles a loop in about 1 s plus 5 ms per operation.
+_NUMPY_CALL_S, _NUMPY_DRAW_S = 0.4e-6, 1.5e-9
+_COMPILE_FIXED_S, _COMPILE_PER_OPERATION_S = 1.0, 5e-3
+_SIGNATURE = "void(float64, float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])"
+
+
+#: Functions the kernels leave to numpy: numpy's own (SIMD) implementations of these may differ from
+#: the C library's in the last bit, so they are applied by numpy, on whole rows, between kernel stages.
+#: Arithmetic, abs, sqrt, floor, ceil, min and max are exact, so the kernels evaluate them.
+NUMPY_EVALUATED = frozenset({"np.sin", "np.cos", "np.tan", "np.arcsin", "np.arccos", "np.arctan", "np.tanh",
+                             "np.exp", "np.log", "np.sinh", "np.cosh", "np.arctan2", "np.power"})
+#: The scalar helpers of the kernels (:class:`aurv_drake.compiled._Emitter`, ``scalar=True``): calls,
+#: not branches, in the kernels (numba's compile time grows fast with the branches of one function).
+#: ``_min``/``_max`` follow numpy: the first argument if it is NaN or strictly wins, else the second.
+_HELPERS = """
+_jit = numba.njit(cache=True, inline="never", error_model="numpy")
+
+
+@_jit
+def _where(c, a, b):
+    return a if c else b
+
+
+@_jit
+def _min(a, b):
+    return a if a < b or a != a else b
+
+
+@_jit
+def _max(a, b):
+    return a if a > b or a != a else b
+
+
+@_jit
+def _and(a, b):
+    return a and b
+
+
+@_jit
+def _or(a, b):
+    return a or b
+
+
+@_jit
+def _not(a):
+    return not a
+"""
+_CALL = re.compile(r"^(np\.\w+)\((.*)\)$")
+_NAME = re.compile(r"\be\d+\b")
+
+
+@dataclass(frozen=True)
+class KernelPlan:
+    """A loop's expressions as kernel stages and numpy steps (:func:`kernel_plan`).
+
+    Attributes
+    ----------
+    source : Python source defining ``stage_0`` ... ``stage_<K>``, each
+        ``(t, x, p, s, out)`` over the draws; ``s`` is the scratch array
+        (one row per value passed between stages).
+    stages : K + 1.
+    steps : per stage k >= 1, the numpy calls before it:
+        ``(function name, argument row slices, result row slice)``.
+    rows : rows of ``s``.
+    operations : distinct sub-expressions (numpy operations of the numpy path).
+    outputs : rows of ``out``.
+    """
+
+    source: str
+    stages: int
+    steps: tuple
+    rows: int
+    operations: int
+    outputs: int
+
+
+def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> KernelPlan:
+    """The kernel stages of ``expressions`` (module docstring).
+
+    ``arguments`` as in :func:`aurv_drake.compiled.numpy_function` (``"t"``:
+    one variable, ``"x"``: the state, ``"p"``: the varied parameters, if any).
+    ``x`` is ``(n, batch)``; ``p`` is ``(m, batch)`` or ``(m, 1)`` (one value
+    for every draw); ``out`` is ``(len(expressions), batch)``.
+
+    Every sub-expression gets a level: the largest level of its operands,
+    plus one if it is a :data:`NUMPY_EVALUATED` call.  Stage k computes the
+    other sub-expressions of level k; before it, numpy applies the level-k
+    calls to their arguments, gathered in blocks of rows of ``s``.
+    """
+    from aurv_drake.compiled import _Emitter
+
+    indent = " " * 8
+    variables, loads = {}, []
+    for name, group in arguments.items():
+        group = list(group)
+        if name == "t":
+            (variable,) = group
+            variables[variable.get_id()] = "t"
+            continue
+        column = "jp" if name == "p" else "j"
+        for i, variable in enumerate(group):
+            variables[variable.get_id()] = f"{name}_{i}"
+            loads.append(f"{indent}{name}_{i} = {name}[{i}, {column}]")
+    emitter = _Emitter(variables, scalar=True, indent=indent)
+    results = [emitter.emit(e) for e in expressions]
+    lines = [line.strip().split(" = ", 1) for line in emitter.lines]
+
+    level: dict[str, int] = {}
+    calls: dict[str, tuple[str, list[str]]] = {}      # name -> (numpy function, argument tokens)
+    for name, code in lines:
+        operands = _NAME.findall(code)
+        value = max((level[o] for o in operands), default=0)
+        match = _CALL.match(code)
+        if match and match.group(1) in NUMPY_EVALUATED:
+            calls[name] = (match.group(1), match.group(2).split(", "))
+            value += 1
+        level[name] = value
+    stages = max(level.values(), default=0) + 1
+
+    def level_of(token: str) -> int:
+        return level.get(token, 0)
+
+    # Rows of s: per level and function, the argument blocks then the result block.
+    rows, steps, row_of, argument_rows = 0, [[] for _ in range(stages)], {}, []
+    for k in range(1, stages):
+        by_function: dict[str, list[str]] = {}
+        for name, (function, _) in calls.items():
+            if level[name] == k:
+                by_function.setdefault(function, []).append(name)
+        for function, names in by_function.items():
+            count, blocks = len(names), []
+            for position in range(len(calls[names[0]][1])):
+                blocks.append(slice(rows, rows + count))
+                for offset, name in enumerate(names):
+                    argument_rows.append((rows + offset, calls[name][1][position]))
+                rows += count
+            for offset, name in enumerate(names):
+                row_of[name] = rows + offset
+            steps[k].append((function, tuple(blocks), slice(rows, rows + count)))
+            rows += count
+    # Values computed by a kernel stage and used by a later one.
+    stage_of = {name: level[name] for name, _ in lines if name not in calls}
+    uses: dict[int, set[str]] = {k: set() for k in range(stages)}
+    for name, code in lines:
+        if name not in calls:
+            uses[level[name]].update(_NAME.findall(code))
+    for row, token in argument_rows:
+        uses[level_of(token)].update(_NAME.findall(token))
+    uses[stages - 1].update(n for r in results for n in _NAME.findall(r))
+    for k, names in uses.items():
+        for name in sorted(names):
+            if name in stage_of and stage_of[name] < k and name not in row_of:
+                row_of[name] = rows
+                rows += 1
+
+    source = ["import numba", "import numpy as np", "", _HELPERS]
+    for k in range(stages):
+        body = [f"{indent}{name} = s[{row_of[name]}, j]" for name in sorted(uses[k], key=lambda n: int(n[1:]))
+                if (name in calls and level[name] <= k) or (name in stage_of and stage_of[name] < k)]
+        body += [f"{indent}{name} = {code}" for name, code in lines if name not in calls and level[name] == k]
+        body += [f"{indent}s[{row}, j] = {token}" for row, token in argument_rows if level_of(token) == k]
+        body += [f"{indent}s[{row_of[name]}, j] = {name}" for name, stage in stage_of.items()
+                 if stage == k and name in row_of]
+        if k == stages - 1:
+            body += [f"{indent}out[{i}, j] = {r}" for i, r in enumerate(results)]
+        source += ["", f"def stage_{k}(t, x, p, s, out):", "    wide = p.shape[1] > 1",
+                   "    for j in range(out.shape[1]):", "        jp = j if wide else 0"] + loads + body
+    return KernelPlan(source="\n".join(source) + "\n", stages=stages, steps=tuple(tuple(s) for s in steps),
+                      rows=rows, operations=len(lines), outputs=len(results))
+
+
+def cache_directory() -> Path | None:
+    """Where compiled kernels are kept: ``$AURV_DRAKE_CACHE`` or ``~/.cache/aurv_drake``, per numba and
+    Python version; None if it cannot be written (kernels are then compiled in memory only)."""
+    import numba
+
+    root = os.environ.get("AURV_DRAKE_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "aurv_drake")
+    path = Path(root) / f"kernels-numba{numba.__version__}-py{sys.version_info[0]}{sys.version_info[1]}"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if not os.access(path, os.W_OK):
+            return None
+    except OSError:
+        return None
+    return path
+
+
+def _module_name(source: str) -> str:
+    return "aurv_kernel_" + hashlib.sha256(source.encode()).hexdigest()[:24]
+
+
+def is_cached(plan: KernelPlan) -> bool:
+    """True if the machine code of every stage of ``plan`` is in numba's disk cache."""
+    directory = cache_directory()
+    if directory is None:
+        return False
+    name = _module_name(plan.source)
+    return all(any((directory / "__pycache__").glob(f"{name}.stage_{k}-*.nbi")) for k in range(plan.stages))
+
+
+@lru_cache(maxsize=32)
+def _compiled_stages(source: str, stages: int) -> tuple:
+    """The numba-compiled ``stage_k`` functions of ``source``, from the disk cache if there.
+
+    The source is written once to :func:`cache_directory` (atomically) and
+    imported from there under its hash, so numba caches the machine code beside it.
+    """
+    import numba
+
+    name = _module_name(source)
+    directory = cache_directory()
+    options = dict(error_model="numpy", nogil=True, boundscheck=False)
+    if directory is None:
+        namespace: dict = {}
+        exec(compile(source, f"<{name}>", "exec"), namespace)  # noqa: S102 (generated from expressions)
+        functions, cache = namespace, False
+    else:
+        path = directory / f"{name}.py"
+        if not path.exists() or path.read_text() != source:
+            with tempfile.NamedTemporaryFile("w", dir=directory, suffix=".tmp", delete=False) as handle:
+                handle.write(source)
+            os.replace(handle.name, path)
+        module = sys.modules.get(name)
+        if module is None:
+            spec = importlib.util.spec_from_file_location(name, path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module      # numba's cache finds the module by name when it loads
+            spec.loader.exec_module(module)
+        functions, cache = vars(module), True
+    return tuple(numba.njit(_SIGNATURE, cache=cache, **options)(functions[f"stage_{k}"]) for k in range(stages))
+
+
+class Kernel:
+    """``kernel(t, x, p, out)``: the plan's stages and numpy steps over a batch (module docstring)."""
+
+    def __init__(self, plan: KernelPlan):
+        self.plan = plan
+        self._stages = _compiled_stages(plan.source, plan.stages)
+        self._steps = [[(getattr(np, function.removeprefix("np.")), arguments, result)
+                        for function, arguments, result in steps] for steps in plan.steps]
+
+    def __call__(self, t: float, x: np.ndarray, p: np.ndarray, out: np.ndarray) -> np.ndarray:
+        s = np.empty((self.plan.rows, x.shape[1]))
+        for k, stage in enumerate(self._stages):
+            for function, arguments, result in self._steps[k]:
+                function(*(s[block] for block in arguments), out=s[result])
+            stage(t, x, p, s, out)
+        return out
+
+
+def worth_compiling(operations: int, evaluations: int, batch: int, plans: Sequence[KernelPlan] = ()) -> bool:
+    """Whether compiling repays itself on ``evaluations`` calls over ``batch`` draws (module docstring);
+    always True when every one of ``plans`` is cached on disk; ``AURV_DRAKE_JIT`` = 0 / 1 forces the
+    answer."""
+    forced = os.environ.get("AURV_DRAKE_JIT", "").strip()
+    if forced in ("0", "1"):
+        return forced == "1"
+    if forced:
+        raise ValueError(f"AURV_DRAKE_JIT must be 0, 1 or unset, got {forced!r}")
+    if plans and all(is_cached(plan) for plan in plans):
+        return True
+    numpy_s = evaluations * operations * (_NUMPY_CALL_S + _NUMPY_DRAW_S * batch)
+    return numpy_s > _COMPILE_FIXED_S + _COMPILE_PER_OPERATION_S * operations
+
+
+class JitLoop:
+    """:meth:`CompiledLoop.rhs` / :meth:`CompiledLoop.evaluate` for ``(n, batch)`` states and a scalar
+    time, in one :class:`Kernel` (ẋ and the outputs of ``ports``; :meth:`rhs` drops the outputs, which
+    costs a little per call and halves the compiling).  The numbers are the numpy path's, bit for bit."""
+
+    def __init__(self, loop: "CompiledLoop", ports: Sequence[str], plan: KernelPlan):
+        self.loop = loop
+        self.ports = tuple(ports)
+        self._kernel = Kernel(plan)
+
+    def _parameters(self, p) -> np.ndarray:
+        if not self.loop.parameter_variables:
+            return np.zeros((0, 1))
+        p = self.loop.parameter_defaults[:, None] if p is None else p
+        return np.ascontiguousarray(p, dtype=float)
+
+    def _run(self, t, x, p) -> np.ndarray:
+        x = np.ascontiguousarray(x, dtype=float)
+        return self._kernel(float(t), x, self._parameters(p), np.empty((self._kernel.plan.outputs, x.shape[1])))
+
+    def rhs(self, t: float, x: np.ndarray, p=None) -> np.ndarray:
+        return self._run(t, x, p)[:self.loop.num_states]
+
+    def evaluate(self, t: float, x: np.ndarray, p=None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        out = self._run(t, x, p)
+        n = self.loop.num_states
+        return out[:n], self.loop._split(out, self.ports, n)
+
+
+def jit_loop(loop: "CompiledLoop", ports: Sequence[str] = (), *, evaluations: int, batch: int) -> JitLoop | None:
+    """A :class:`JitLoop` of ``loop`` if compiling repays itself on ``evaluations`` calls over ``batch``
+    draws (:func:`worth_compiling`), else None (stay on numpy)."""
+    ports = tuple(ports)
+    key = ("kernel-plan", ports)
+    plan = loop._cache.get(key)
+    if plan is None:
+        flat = list(loop.dynamics) + [e for port in ports for e in loop.output_expressions[port]]
+        plan = loop._cache[key] = kernel_plan(flat, loop._arguments())
+    if not worth_compiling(plan.operations, evaluations, batch, (plan,)):
+        return None
+    return JitLoop(loop, ports, plan)

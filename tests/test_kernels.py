@@ -1,0 +1,138 @@
+"""The numba kernels of a compiled loop give the numpy path's numbers bit for bit (aurv_drake.kernels)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.symbolic import Variable, abs as sym_abs, atan, atan2, ceil, cos, exp, floor, if_then_else, log, \
+    max as sym_max, min as sym_min, pow as sym_pow, sin, sqrt, tanh, logical_and, logical_not, logical_or
+
+from aurv_drake.compiled import numpy_function
+from aurv_drake.kernels import Kernel, kernel_plan, worth_compiling
+
+
+def _same(a: np.ndarray, b: np.ndarray, what) -> None:
+    """Bit for bit, except that a NaN is any NaN: IEEE leaves the sign of a NaN result open, and the
+    C compiler may order the operands of ``*`` and ``+`` differently from numpy (no number changes)."""
+    assert np.array_equal(np.isnan(a), np.isnan(b)), what
+    assert np.where(np.isnan(a), 0.0, a).tobytes() == np.where(np.isnan(b), 0.0, b).tobytes(), what
+
+
+def _awkward_columns(n: int, batch: int, seed: int = 0) -> np.ndarray:
+    """Random values plus the ones where a scalar rule could part from numpy's: NaN, ±0, ±inf, ties."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-3.0, 3.0, (n, batch))
+    specials = [np.nan, 0.0, -0.0, np.inf, -np.inf, 1.0]
+    for column, value in enumerate(specials):
+        x[:, column] = value
+    x[0, len(specials):len(specials) + 6] = np.array(specials)       # one special against ordinary values
+    x[1, len(specials) + 6:len(specials) + 12] = np.array(specials)
+    x[:, -1] = x[0, -1]                                                # an exact tie
+    return x
+
+
+def test_every_kind_the_emitter_knows_gives_numpys_bits():
+    """Every expression and formula kind of the emitter, on NaN, signed zeros, infinities and ties."""
+    t, a, b = Variable("t"), Variable("a"), Variable("b")
+    positive = sym_abs(b) + 0.1
+    expressions = [
+        a + b * t, a * b - 2.5, a / b, sym_min(a, b), sym_max(a, b), sym_min(b, a), sym_max(b, a),
+        if_then_else(a > b, a, b), if_then_else(a <= b, 1.0, -1.0), if_then_else(a == b, a, 0.0),
+        if_then_else(logical_and(a > 0, b < 0), a, b), if_then_else(logical_or(a > 1, b > 1), 2.0, 3.0),
+        if_then_else(logical_not(a >= b), a - b, b - a), sym_abs(a), sqrt(positive), floor(a), ceil(b),
+        cos(a), sin(b), tanh(a), atan(b), atan2(a, b), exp(a), log(positive), sym_pow(positive, a), a * a,
+        cos(cos(a) + sin(b)),          # a numpy call of a numpy call: three stages
+    ]
+    arguments = {"t": [t], "x": [a, b]}
+    x = _awkward_columns(2, 97)
+    reference = numpy_function(expressions, arguments, into=True)
+    with np.errstate(all="ignore"):
+        expected = reference(t=0.75, x=x, out=np.empty((len(expressions), x.shape[1])))
+        plan = kernel_plan(expressions, arguments)
+        got = Kernel(plan)(0.75, x, np.zeros((0, 1)), np.empty((len(expressions), x.shape[1])))
+    assert plan.stages == 3 and plan.outputs == len(expressions)
+    for row in range(len(expressions)):
+        _same(got[row], expected[row], (row, str(expressions[row])))
+
+
+def test_a_parameter_of_one_column_is_every_draws():
+    t, a, k = Variable("t"), Variable("a"), Variable("k")
+    expressions = [k * a + t, cos(k) * a]
+    arguments = {"t": [t], "x": [a], "p": [k]}
+    x = np.linspace(-1.0, 1.0, 9)[None, :]
+    kernel = Kernel(kernel_plan(expressions, arguments))
+    shared = kernel(2.0, x, np.array([[0.5]]), np.empty((2, 9)))
+    wide = kernel(2.0, x, np.full((1, 9), 0.5), np.empty((2, 9)))
+    assert shared.tobytes() == wide.tobytes()
+    np.testing.assert_array_equal(shared[0], 0.5 * x[0] + 2.0)
+
+
+def test_worth_compiling_follows_the_estimate_and_the_override(monkeypatch):
+    monkeypatch.delenv("AURV_DRAKE_JIT", raising=False)
+    # 1,100 operations x 7,200 evaluations x 500 draws: numpy ~ 9 s, compiling ~ 6.5 s.
+    assert worth_compiling(1100, 7200, 500)
+    # 300 operations x 100 evaluations x 10 draws: numpy ~ 12 ms.
+    assert not worth_compiling(300, 100, 10)
+    monkeypatch.setenv("AURV_DRAKE_JIT", "1")
+    assert worth_compiling(300, 100, 10)
+    monkeypatch.setenv("AURV_DRAKE_JIT", "0")
+    assert not worth_compiling(1100, 7200, 500)
+    monkeypatch.setenv("AURV_DRAKE_JIT", "yes")
+    with pytest.raises(ValueError, match="AURV_DRAKE_JIT must be 0, 1 or unset"):
+        worth_compiling(1, 1, 1)
+
+
+def _mission_job(controller: str, count: int, duration: float = 600.0):
+    from aurv_drake.gains import proposed_gains
+    from aurv_drake.monte_carlo import BatchJob, MetricSpec, factors_from_unit, unit_draws
+    from aurv_drake.scenarios import CircleScenario
+
+    scenario = CircleScenario(duration_s=duration, transient_s=duration / 2)
+    gains = None if controller == "anfsmc" else proposed_gains()
+    return BatchJob(scenario, controller, factors_from_unit(unit_draws(count, 3), 20.0),
+                    MetricSpec(duration, duration / 2), gains=gains)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["gains", "anfsmc"])
+def test_the_fig9_loops_kernel_is_the_numpy_path_bit_for_bit(controller, monkeypatch):
+    """The Fig. 9 loop (robust state feedback; ANFSMC, about 1,100 operations) at perturbed states,
+    one draw NaN and one far off: ẋ and every metric output, bit for bit."""
+    from aurv_drake.kernels import jit_loop
+    from aurv_drake.monte_carlo import MissionMetrics, _parameter_table, compiled_job_loop
+
+    monkeypatch.setenv("AURV_DRAKE_JIT", "1")
+    job = _mission_job(controller, 40)
+    loop, series = compiled_job_loop(job)
+    table = _parameter_table(job, loop)
+    ports = MissionMetrics(series, job.spec, 1, job.sample_period_s).ports
+    rng = np.random.default_rng(1)
+    x = loop.initial_state[:, None] + 0.3 * rng.standard_normal((loop.num_states, 40))
+    x[:, 0] = np.nan
+    x[:, 1] *= 50.0
+    jit = jit_loop(loop, ports, evaluations=1, batch=40)
+    with np.errstate(all="ignore"):
+        for t in (0.0, 37.25):
+            expected, outputs = loop.evaluate(t, x, table, ports)
+            got, got_outputs = jit.evaluate(t, x, table)
+            _same(got, expected, "xdot")
+            _same(jit.rhs(t, x, table), loop.rhs(t, x, table), "rhs")
+            for port in ports:
+                _same(got_outputs[port], outputs[port], port)
+            assert np.isnan(got[:, 0]).any() and np.isfinite(got[:, 2:]).all()
+
+
+@pytest.mark.slow
+def test_a_batch_gives_the_same_bits_on_either_path(monkeypatch):
+    """ANFSMC on the circle, 60 s, 6 draws at ±20 %: every metric of run_batch_job, kernel or numpy."""
+    from aurv_drake.monte_carlo import run_batch_job
+
+    job = _mission_job("anfsmc", 6, duration=60.0)
+    runs = []
+    for flag in ("0", "1"):
+        monkeypatch.setenv("AURV_DRAKE_JIT", flag)
+        runs.append(run_batch_job(job))
+    assert runs[0].keys() == runs[1].keys()
+    for name in runs[0]:
+        assert runs[0][name].tobytes() == runs[1][name].tobytes(), name
+    assert np.isfinite(runs[0]["cross_track_rms_after_transient_m"]).any()
