@@ -20,10 +20,21 @@ import numpy as np
 if TYPE_CHECKING:
     from aurv_drake import monte_carlo as mc
 
-__all__ = ["run_batch_jobs", "init_worker", "stop_executor", "MIN_PIECE_DRAWS"]
+__all__ = ["run_batch_jobs", "init_worker", "stop_executor", "MIN_PIECE_DRAWS", "MAX_PIECE_DRAWS"]
 
 #: Fewest draws in a piece of a job (smaller jobs are not cut).
 MIN_PIECE_DRAWS = 100
+#: Most draws in a piece: a larger job is cut into more pieces than ``chunks``.  The arrays of a piece
+#: of ~1,000 draws stay in the cache (ANFSMC, 4,000 draws on 2 processes: 21.2 s in pieces of 2,000,
+#: 17.1 s of 1,000, 18.3 s of 500).
+MAX_PIECE_DRAWS = 1000
+
+
+def _pieces(batch: int, chunks: int, min_piece: int) -> int:
+    """Pieces of a job of ``batch`` draws: ``chunks``, more if a piece would exceed
+    :data:`MAX_PIECE_DRAWS`, fewer if it would have fewer than ``min_piece`` draws."""
+    wanted = max(chunks, -(-batch // MAX_PIECE_DRAWS))
+    return max(1, min(wanted, batch // max(1, min_piece)))
 
 
 def _concatenate(results: Sequence[dict]) -> dict[str, np.ndarray]:
@@ -44,7 +55,8 @@ def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes:
     ----------
     jobs : sequence of BatchJob
     chunks : int
-        Pieces per job, at most: a piece has at least ``min_piece`` draws.
+        Pieces per job: more if a piece would have over :data:`MAX_PIECE_DRAWS` draws, fewer if
+        it would have under ``min_piece``.
     processes : int, optional
         Worker processes (``fork``); default ``min(2, os.cpu_count())``;
         1 runs in this process.
@@ -64,7 +76,7 @@ def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes:
     # A small job stays whole: below min_piece draws a piece costs more in per-step overhead
     # (and a pool in start-up) than it saves; the numbers do not depend on the cut.
     pieces = [(index, part) for index, job in enumerate(jobs)
-              for part in mc.split_job(job, max(1, min(chunks, job.batch // max(1, min_piece))))]
+              for part in mc.split_job(job, _pieces(job.batch, chunks, min_piece))]
     # Largest pieces first keeps the two workers busy to the end.
     order = sorted(range(len(pieces)), key=lambda i: -_cost(pieces[i][1]))
     processes = processes if processes is not None else min(2, os.cpu_count() or 1)

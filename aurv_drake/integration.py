@@ -199,13 +199,15 @@ def stability_function(method: str, z):
 
 
 def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
-                            parameters: np.ndarray | None = None) -> np.ndarray:
+                            parameters: np.ndarray | None = None, ports: Sequence[str] = ()) -> np.ndarray:
     """Eigenvalues of the closed-loop Jacobian ∂ẋ/∂x at ``(t, x)`` for every draw.
 
     Central differences on the compiled right-hand side (2 n batch
     evaluations; only the step choice uses them, and a symbolic Jacobian of
     the ANFSMC loop costs more than the whole batch), then
-    ``numpy.linalg.eigvals`` per draw.
+    ``numpy.linalg.eigvals`` per draw.  The right-hand side is the loop's
+    kernel (:mod:`aurv_drake.kernels`) if the kernel of ``(loop, ports)`` is
+    already compiled and cached (the same numbers), else numpy.
 
     Returns
     -------
@@ -213,7 +215,9 @@ def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
     """
     x = np.asarray(x, dtype=float)
     n, batch = x.shape
-    jacobian = np.zeros((batch, n, n))
+    jit = jit_loop(loop, ports, evaluations=0, batch=batch)
+    rhs = loop.rhs if jit is None else jit.rhs
+    columns = np.empty((n, n, batch))          # columns[:, j] = ∂ẋ/∂x_j, every draw
     with np.errstate(all="ignore"):
         for j in range(n):
             # Per draw (elementwise), so a draw's Jacobian does not depend on the other draws of its batch.
@@ -221,8 +225,8 @@ def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
             plus, minus = x.copy(), x.copy()
             plus[j] += delta
             minus[j] -= delta
-            difference = loop.rhs(t, plus, parameters) - loop.rhs(t, minus, parameters)
-            jacobian[:, :, j] = (difference / (2.0 * delta)).T
+            columns[:, j] = (rhs(t, plus, parameters) - rhs(t, minus, parameters)) / (2.0 * delta)
+    jacobian = columns.transpose(2, 0, 1)
     finite = np.all(np.isfinite(jacobian), axis=(1, 2))
     eigenvalues = np.zeros((batch, n), dtype=complex)
     if finite.any():

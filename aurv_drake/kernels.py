@@ -43,7 +43,7 @@ import numpy as np
 if TYPE_CHECKING:
     from aurv_drake.compiled import CompiledLoop
 
-__all__ = ["NUMPY_EVALUATED", "KernelPlan", "kernel_plan", "cache_directory", "is_cached", "Kernel",
+__all__ = ["NUMPY_EVALUATED", "KernelPlan", "kernel_plan", "cache_directory", "kernel_name", "is_cached", "Kernel",
            "worth_compiling", "JitLoop", "jit_loop"]
 
 #: Measured on the study's loops (2-core machine): numpy costs about 0.4 µs per operation and call plus
@@ -218,14 +218,19 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> Ker
                       rows=rows, operations=len(lines), outputs=len(results))
 
 
+@lru_cache(maxsize=1)
+def _numba_version() -> str:
+    from importlib.metadata import version
+
+    return version("numba")
+
+
 def cache_directory() -> Path | None:
     """Where compiled kernels are kept: ``$AURV_DRAKE_CACHE`` or ``~/.cache/aurv_drake``, per numba and
     Python version; None if it cannot be written (kernels are then compiled in memory only)."""
-    import numba
-
     root = os.environ.get("AURV_DRAKE_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "aurv_drake")
-    path = Path(root) / f"kernels-numba{numba.__version__}-py{sys.version_info[0]}{sys.version_info[1]}"
+    path = Path(root) / f"kernels-numba{_numba_version()}-py{sys.version_info[0]}{sys.version_info[1]}"
     try:
         path.mkdir(parents=True, exist_ok=True)
         if not os.access(path, os.W_OK):
@@ -235,57 +240,61 @@ def cache_directory() -> Path | None:
     return path
 
 
-def _module_name(source: str) -> str:
-    return "aurv_kernel_" + hashlib.sha256(source.encode()).hexdigest()[:24]
+#: Part of a kernel's name: a new value retires the kernels cached by an older generator.
+_FORMAT = "staged-1"
 
 
-def is_cached(plan: KernelPlan) -> bool:
-    """True if the machine code of every stage of ``plan`` is in numba's disk cache."""
+def kernel_name(numpy_source: str) -> str:
+    """The name of the kernel of a numpy function (:func:`aurv_drake.compiled.numpy_function`'s
+    ``.source``): equal sources, equal expressions, one kernel."""
+    return "aurv_kernel_" + hashlib.sha256((_FORMAT + numpy_source).encode()).hexdigest()[:24]
+
+
+def is_cached(name: str) -> bool:
+    """True if every stage of kernel ``name`` is compiled in the disk cache (a marker written after them)."""
     directory = cache_directory()
-    if directory is None:
-        return False
-    name = _module_name(plan.source)
-    return all(any((directory / "__pycache__").glob(f"{name}.stage_{k}-*.nbi")) for k in range(plan.stages))
+    return directory is not None and (directory / f"{name}.ready").exists()
 
 
 @lru_cache(maxsize=32)
-def _compiled_stages(source: str, stages: int) -> tuple:
+def _compiled_stages(name: str, source: str, stages: int) -> tuple:
     """The numba-compiled ``stage_k`` functions of ``source``, from the disk cache if there.
 
     The source is written once to :func:`cache_directory` (atomically) and
-    imported from there under its hash, so numba caches the machine code beside it.
+    imported from there as module ``name``, so numba caches the machine code beside it.
     """
     import numba
 
-    name = _module_name(source)
     directory = cache_directory()
     options = dict(error_model="numpy", nogil=True, boundscheck=False)
     if directory is None:
         namespace: dict = {}
         exec(compile(source, f"<{name}>", "exec"), namespace)  # noqa: S102 (generated from expressions)
-        functions, cache = namespace, False
-    else:
-        path = directory / f"{name}.py"
-        if not path.exists() or path.read_text() != source:
-            with tempfile.NamedTemporaryFile("w", dir=directory, suffix=".tmp", delete=False) as handle:
-                handle.write(source)
-            os.replace(handle.name, path)
-        module = sys.modules.get(name)
-        if module is None:
-            spec = importlib.util.spec_from_file_location(name, path)
-            module = importlib.util.module_from_spec(spec)
-            sys.modules[name] = module      # numba's cache finds the module by name when it loads
-            spec.loader.exec_module(module)
-        functions, cache = vars(module), True
-    return tuple(numba.njit(_SIGNATURE, cache=cache, **options)(functions[f"stage_{k}"]) for k in range(stages))
+        return tuple(numba.njit(_SIGNATURE, cache=False, **options)(namespace[f"stage_{k}"]) for k in range(stages))
+    path = directory / f"{name}.py"
+    if not path.exists() or path.read_text() != source:
+        with tempfile.NamedTemporaryFile("w", dir=directory, suffix=".tmp", delete=False) as handle:
+            handle.write(source)
+        os.replace(handle.name, path)
+    module = sys.modules.get(name)
+    if module is None:
+        spec = importlib.util.spec_from_file_location(name, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module      # numba's cache finds the module by name when it loads
+        spec.loader.exec_module(module)
+    functions = vars(module)
+    compiled = tuple(numba.njit(_SIGNATURE, cache=True, **options)(functions[f"stage_{k}"]) for k in range(stages))
+    (directory / f"{name}.ready").touch()
+    return compiled
 
 
 class Kernel:
     """``kernel(t, x, p, out)``: the plan's stages and numpy steps over a batch (module docstring)."""
 
-    def __init__(self, plan: KernelPlan):
+    def __init__(self, plan: KernelPlan, name: str | None = None):
         self.plan = plan
-        self._stages = _compiled_stages(plan.source, plan.stages)
+        name = name or "aurv_kernel_" + hashlib.sha256(plan.source.encode()).hexdigest()[:24]
+        self._stages = _compiled_stages(name, plan.source, plan.stages)
         self._steps = [[(getattr(np, function.removeprefix("np.")), arguments, result)
                         for function, arguments, result in steps] for steps in plan.steps]
 
@@ -298,16 +307,15 @@ class Kernel:
         return out
 
 
-def worth_compiling(operations: int, evaluations: int, batch: int, plans: Sequence[KernelPlan] = ()) -> bool:
+def worth_compiling(operations: int, evaluations: int, batch: int, cached: bool = False) -> bool:
     """Whether compiling repays itself on ``evaluations`` calls over ``batch`` draws (module docstring);
-    always True when every one of ``plans`` is cached on disk; ``AURV_DRAKE_JIT`` = 0 / 1 forces the
-    answer."""
+    always True for a kernel already ``cached``; ``AURV_DRAKE_JIT`` = 0 / 1 forces the answer."""
     forced = os.environ.get("AURV_DRAKE_JIT", "").strip()
     if forced in ("0", "1"):
         return forced == "1"
     if forced:
         raise ValueError(f"AURV_DRAKE_JIT must be 0, 1 or unset, got {forced!r}")
-    if plans and all(is_cached(plan) for plan in plans):
+    if cached:
         return True
     numpy_s = evaluations * operations * (_NUMPY_CALL_S + _NUMPY_DRAW_S * batch)
     return numpy_s > _COMPILE_FIXED_S + _COMPILE_PER_OPERATION_S * operations
@@ -318,10 +326,10 @@ class JitLoop:
     time, in one :class:`Kernel` (ẋ and the outputs of ``ports``; :meth:`rhs` drops the outputs, which
     costs a little per call and halves the compiling).  The numbers are the numpy path's, bit for bit."""
 
-    def __init__(self, loop: "CompiledLoop", ports: Sequence[str], plan: KernelPlan):
+    def __init__(self, loop: "CompiledLoop", ports: Sequence[str], plan: KernelPlan, name: str | None = None):
         self.loop = loop
         self.ports = tuple(ports)
-        self._kernel = Kernel(plan)
+        self._kernel = Kernel(plan, name)
 
     def _parameters(self, p) -> np.ndarray:
         if not self.loop.parameter_variables:
@@ -344,13 +352,18 @@ class JitLoop:
 
 def jit_loop(loop: "CompiledLoop", ports: Sequence[str] = (), *, evaluations: int, batch: int) -> JitLoop | None:
     """A :class:`JitLoop` of ``loop`` if compiling repays itself on ``evaluations`` calls over ``batch``
-    draws (:func:`worth_compiling`), else None (stay on numpy)."""
+    draws, or the kernel is cached (:func:`worth_compiling`); else None (stay on numpy).
+
+    The kernel is named after the numpy function of the same outputs (which the numpy path
+    generates anyway), so deciding costs no code generation."""
     ports = tuple(ports)
+    flat = list(loop.dynamics) + [e for port in ports for e in loop.output_expressions[port]]
+    numpy_version = loop._function(("evaluate", ports), flat)
+    name = kernel_name(numpy_version.source)
+    if not worth_compiling(numpy_version.operations, evaluations, batch, is_cached(name)):
+        return None
     key = ("kernel-plan", ports)
     plan = loop._cache.get(key)
     if plan is None:
-        flat = list(loop.dynamics) + [e for port in ports for e in loop.output_expressions[port]]
         plan = loop._cache[key] = kernel_plan(flat, loop._arguments())
-    if not worth_compiling(plan.operations, evaluations, batch, (plan,)):
-        return None
-    return JitLoop(loop, ports, plan)
+    return JitLoop(loop, ports, plan, name)

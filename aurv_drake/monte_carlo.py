@@ -438,10 +438,11 @@ def job_step_passes(job: BatchJob) -> np.ndarray:
     From the eigenvalues of every draw's closed-loop Jacobian at the initial
     state; the AND over the chunks of a job is the pass vector of the job.
     """
-    loop, _ = compiled_job_loop(job)
+    loop, series = compiled_job_loop(job)
     table = _parameter_table(job, loop)
     x0 = np.array(np.broadcast_to(loop.initial_state[:, None], (loop.num_states, job.batch)))
-    return stable_candidates(closed_loop_eigenvalues(loop, x0, parameters=table), job.sample_period_s)
+    ports = MissionMetrics(series, job.spec, 1, job.sample_period_s).ports     # the integration's kernel
+    return stable_candidates(closed_loop_eigenvalues(loop, x0, parameters=table, ports=ports), job.sample_period_s)
 
 
 def job_step(job: BatchJob, passes: np.ndarray | None = None) -> tuple[str, float]:

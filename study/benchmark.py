@@ -22,6 +22,12 @@ Keys (seconds, median of the stated number of runs):
   (several minutes; ``--skip-anfsmc`` leaves it out);
 * ``monte_carlo_fixed_seconds``: a 10-draw batch, i.e. the fixed cost of a
   batch (building and compiling the Diagram, the step choice, the pool), >= 5 runs;
+* ``monte_carlo_fixed_numpy_seconds``: the same on numpy only (``AURV_DRAKE_JIT=0``).
+
+The ``monte_carlo_*`` keys time a machine whose kernel cache
+(:mod:`aurv_drake.kernels`) holds the loop: the untimed warm-up compiles it
+(as a first study run does; a few seconds, ANFSMC's about 6 s).  The batches
+decide for themselves whether to use it, as in the study.
 * ``monte_carlo_100000_seconds``: 100,000 circle missions of 600 s, robust
   state feedback, ±10 % on all coefficients, on the Dask engine's default
   local cluster (one worker per core; chunks of 2,500 draws, tasks of 5,000;
@@ -124,6 +130,7 @@ def main(argv=None) -> int:
         "mission_3d_600s_seconds": time_mission_3d(repeats),
         "monte_carlo_1000_seconds": time_monte_carlo_1000(),
         "monte_carlo_fixed_seconds": time_monte_carlo_1000(repeats, count=10),
+        "monte_carlo_fixed_numpy_seconds": time_monte_carlo_1000(repeats, count=10, jit=False),
         "monte_carlo_10000_seconds": time_monte_carlo_1000(1, count=10000),
         "sdp_drake_seconds": time_sdp("drake", max(15, repeats)),
         "sdp_cvxpy_seconds": time_sdp("cvxpy", max(15, repeats)),

@@ -338,7 +338,8 @@ def monte_carlo_section(gains, *, n: int = 1000, percents: Sequence[float] = PER
         "distribution": "each coefficient x (1 + p/100 u), u ~ U(-1, 1) independent; the same u for every "
                         "controller and both p (paired); Yvv, Yrr, Nvv, Nrr are 0 in the model, so scaling "
                         "them changes nothing",
-        "integration": f"fixed-step RK3/RK4 on numpy batches of the loop compiled from the Drake Diagram, one job "
+        "integration": f"fixed-step RK3/RK4 on numpy batches (or their bit-identical numba kernels, "
+                       f"aurv_drake.kernels) of the loop compiled from the Drake Diagram, one job "
                        f"per mission, controller and p, {CHUNKS} chunks per job on the Dask engine (study.mc_engine); "
                        "the cheapest step dividing 0.5 s that damps every unresolved closed-loop mode of all the "
                        "draws of a step group (aurv_drake.monte_carlo.job_step): the three state feedbacks of a "

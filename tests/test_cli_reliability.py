@@ -355,8 +355,13 @@ def test_stop_executor_does_not_wait_for_running_pieces():
     futures = [pool.submit(time.sleep, 60) for _ in range(3)]
     time.sleep(0.3)
     processes = list(pool._processes.values())
+    assert len(processes) == 2
     stop_executor(pool)
-    assert all(not p.is_alive() for p in processes)
+    # Every worker is gone (a loaded machine may take a moment to reap one; the pieces would sleep 60 s).
+    for process in processes:
+        process.join(timeout=20)
+    assert [p.pid for p in processes if p.is_alive()] == []
+    assert all(p.exitcode is not None and p.exitcode != 0 for p in processes)    # terminated, not finished
     # The queued piece is cancelled, or failed by the executor once its workers are gone: either way it
     # settles without running its 60 s (the executor's own thread marks it, so allow it a moment).
     from concurrent.futures import wait

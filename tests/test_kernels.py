@@ -10,6 +10,10 @@ from pydrake.symbolic import Variable, abs as sym_abs, atan, atan2, ceil, cos, e
 from aurv_drake.compiled import numpy_function
 from aurv_drake.kernels import Kernel, kernel_plan, worth_compiling
 
+# One worker runs the module, so the Fig. 9 ANFSMC kernel (about 6 s to compile on a machine that has not
+# cached it) is compiled once for the two tests that use it.
+pytestmark = pytest.mark.xdist_group("kernels")
+
 
 def _same(a: np.ndarray, b: np.ndarray, what) -> None:
     """Bit for bit, except that a NaN is any NaN: IEEE leaves the sign of a NaN result open, and the
@@ -71,6 +75,7 @@ def test_worth_compiling_follows_the_estimate_and_the_override(monkeypatch):
     monkeypatch.delenv("AURV_DRAKE_JIT", raising=False)
     # 1,100 operations x 7,200 evaluations x 500 draws: numpy ~ 9 s, compiling ~ 6.5 s.
     assert worth_compiling(1100, 7200, 500)
+    assert worth_compiling(300, 100, 10, cached=True)
     # 300 operations x 100 evaluations x 10 draws: numpy ~ 12 ms.
     assert not worth_compiling(300, 100, 10)
     monkeypatch.setenv("AURV_DRAKE_JIT", "1")

@@ -108,27 +108,20 @@ def test_external_scheduler_and_two_workers_give_the_in_process_bits_and_survive
         with Client(address, timeout="30s") as client:
             client.wait_for_workers(2, timeout=60)
 
-        # 2,000 draws through --scheduler (8 chunks of 250) = the in-process run in one chunk of 2,000.
-        remote = subprocess.run(_cli(tmp_path / "remote", "--scheduler", address), cwd=ROOT, env=ENV,
-                                capture_output=True, text=True, timeout=300)
-        assert remote.returncode == 0, remote.stderr
-        columns = _columns(tmp_path / "remote", 2000)
-        reference = _reference(2000, 20.0)
-        _same_bits({k: v for k, v in columns.items() if k in reference}, reference)
-        summary = json.loads((tmp_path / "remote" / "summary.json").read_text())
-        assert summary["cases"][0]["controllers"]["proposed"]["n"] == 2000
-
-        # A worker killed mid-run (SIGKILL to its nanny and process): its chunk is rerun, every draw once.
-        # 12 chunks of 50 draws x 150 s (about 0.4 s each on one worker): the kill lands after 3 of them.
-        out = tmp_path / "killed"
+        # 600 draws through --scheduler in 12 chunks of 50 draws x 150 s (about 0.4 s each on one worker), a
+        # worker killed after 3 of them (SIGKILL to its nanny and process): its chunk is rerun elsewhere, every
+        # draw is counted once, and the bits are those of the in-process run in one chunk of 600.
+        out = tmp_path / "remote"
         run = start(_cli(out, "--scheduler", address, draws=600, duration=150, chunk=50),
-                    open(tmp_path / "killed.log", "w"))
+                    open(tmp_path / "remote.log", "w"))
         _wait_for(lambda: len(_chunk_files(out)) >= 3, 240, "three finished chunks")
         os.killpg(workers[1].pid, signal.SIGKILL)
         assert len(_chunk_files(out)) < 12       # killed mid-run
-        assert run.wait(timeout=600) == 0, (tmp_path / "killed.log").read_text()
-        killed = _columns(out, 600)
-        _same_bits({k: v for k, v in killed.items() if k in reference}, _reference(600, 150.0))
+        assert run.wait(timeout=600) == 0, (tmp_path / "remote.log").read_text()
+        columns = _columns(out, 600)
+        reference = _reference(600, 150.0)
+        assert set(reference) <= set(columns)
+        _same_bits({k: v for k, v in columns.items() if k in reference}, reference)
         assert json.loads((out / "summary.json").read_text())["cases"][0]["controllers"]["proposed"]["n"] == 600
 
 

@@ -20,6 +20,7 @@ integration (keys ``monte_carlo_100000_seconds`` and, with
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import sys
 import time
@@ -45,7 +46,7 @@ def _job(gains, count: int, seed: int, scenario: CircleScenario, controller: str
 
 
 def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int | None = None,
-                          gains=None, seed: int = 20230277, controller: str = "gains") -> float:
+                          gains=None, seed: int = 20230277, controller: str = "gains", jit: bool = True) -> float:
     """Median wall time [s] of ``count`` 600 s circle missions (Fig. 9) as one Monte Carlo batch.
 
     Parameters
@@ -60,6 +61,10 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
     gains : mapping, optional
         ``{"vertical": K, "horizontal": K}``; default: the study's robust design at 10 %.
     seed : int
+    jit : bool
+        True: the warm-up compiles the loop's kernel (:mod:`aurv_drake.kernels`), so the timed runs
+        find it cached, as on a machine that has run the study; False: numpy only (``AURV_DRAKE_JIT=0``),
+        as on a machine that has never compiled this loop.
 
     Returns
     -------
@@ -72,15 +77,24 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
         from study.robustness import default_gains
         gains = default_gains()["proposed"]
     scenario = CircleScenario()
-    warm_up = CircleScenario(duration_s=10.0, transient_s=5.0)
-    run_batch_jobs([_job(gains, 4, seed, warm_up, controller)], processes=processes)
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = run_batch_jobs([_job(gains, count, seed, scenario, controller)], processes=processes)[0]
-        times.append(time.perf_counter() - start)
-        if result["cross_track_rms_after_transient_m"].shape != (count,):
-            raise RuntimeError("the benchmark batch returned the wrong number of missions")
+    previous = os.environ.get("AURV_DRAKE_JIT")
+    try:
+        os.environ["AURV_DRAKE_JIT"] = "1" if jit else "0"
+        run_batch_jobs([_job(gains, 4, seed, scenario, controller)], processes=1)    # warm-up (and compile)
+        if jit:
+            os.environ.pop("AURV_DRAKE_JIT")        # the timed runs decide as the study does (the kernel is cached)
+        times = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            result = run_batch_jobs([_job(gains, count, seed, scenario, controller)], processes=processes)[0]
+            times.append(time.perf_counter() - start)
+            if result["cross_track_rms_after_transient_m"].shape != (count,):
+                raise RuntimeError("the benchmark batch returned the wrong number of missions")
+    finally:
+        if previous is None:
+            os.environ.pop("AURV_DRAKE_JIT", None)
+        else:
+            os.environ["AURV_DRAKE_JIT"] = previous
     return float(statistics.median(times))
 
 
