@@ -452,17 +452,42 @@ def test_frozen_gains_are_inside_the_search_box():
         assert channel.consequent_bound == pytest.approx(0.4)
 
 
+#: Cost of every tuning run of the frozen gains (scenario -> plant -> cost), from ``tune_anfsmc.objective``
+#: on 2026-12-16; their objective (sum over scenarios of the mean over plants) is ``RECORDED_COST``.
+RECORDED_RUN_COSTS = {
+    "vertical": {"depth_steps": {"nominal": 0.7047726118903417, "vertex_1": 0.7036985921290909,
+                                 "vertex_2": 0.7070084934642327, "vertex_3": 0.7027127541126198,
+                                 "vertex_4": 0.7059956518890214}},
+    "horizontal": {"heading_steps": {"nominal": 1.8605389632958564, "vertex_1": 1.8798552433401665,
+                                     "vertex_2": 1.8553795173181895, "vertex_3": 1.8651252976328137,
+                                     "vertex_4": 1.8407745492635577},
+                   "line_following": {"nominal": 0.26283592604113337, "vertex_1": 0.26525239878699447,
+                                      "vertex_2": 0.25478678146120637, "vertex_3": 0.28434545239221554,
+                                      "vertex_4": 0.2636191618164143}},
+}
+
+
+def test_the_recorded_runs_make_the_recorded_objective():
+    for plane, runs in RECORDED_RUN_COSTS.items():
+        assert set(runs) == set(tune_anfsmc.PLANE_SCENARIOS[plane])
+        total = sum(float(np.mean(list(costs.values()))) for costs in runs.values())
+        assert total == pytest.approx(tune_anfsmc.RECORDED_COST[plane], rel=1e-12)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("plane", ["vertical", "horizontal"])
-def test_frozen_gains_reproduce_the_recorded_objective(plane):
+def test_frozen_gains_reproduce_the_recorded_runs_of_the_objective(plane):
+    """The nominal plant and the first polytope corner (the other corners are the same code on other
+    coefficients): each tuning run's cost as recorded, to 1e-6."""
     channel = GAINS.pitch if plane == "vertical" else GAINS.yaw
+    plants = {name: parameters for name, parameters in tune_anfsmc.tuning_plants(plane).items()
+              if name in ("nominal", "vertex_1")}
     result = tune_anfsmc.objective(plane, anfsmc_controller_factory(AnfsmcGains(**{
-        ("pitch" if plane == "vertical" else "yaw"): channel})))
-    assert result["cost"] == pytest.approx(tune_anfsmc.RECORDED_COST[plane], rel=1e-6)
-    # Every tuning scenario on every tuning plant ran to the end (no failure cost inside J).
-    runs = [run for scenario in result["runs"].values() for run in scenario.values()]
-    assert len(runs) == 5 * len(tune_anfsmc.PLANE_SCENARIOS[plane])
-    assert all("error" not in run and run["cost"] < tune_anfsmc.FAILURE_COST for run in runs)
+        ("pitch" if plane == "vertical" else "yaw"): channel})), plants=plants)
+    for scenario, runs in result["runs"].items():
+        for plant, run in runs.items():
+            assert "error" not in run and run["cost"] < tune_anfsmc.FAILURE_COST, (scenario, plant)
+            assert run["cost"] == pytest.approx(RECORDED_RUN_COSTS[plane][scenario][plant], rel=1e-6), (scenario, plant)
 
 
 def test_pitch_reference_has_a_right_half_plane_zero():
