@@ -28,6 +28,9 @@ evaluation 0.16 ms against 0.12 ms (robust state feedback) and 1.9-2.7 ms
 against 2.0-3.3 ms (ANFSMC), but compiled in 4 ms against 0.68 s and in
 0.13-0.17 s against 18 s; the two agree to 4e-15.  A study run compiles
 hundreds of loops, so the compile time decides, and sympy is not needed.
+Where a batch's work repays compiling, :mod:`aurv_drake.kernels` turns the
+same expressions (the same walk, ``scalar=True``) into numba kernels with
+bit-identical results.
 """
 
 from __future__ import annotations

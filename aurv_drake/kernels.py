@@ -1,28 +1,43 @@
-"""The compiled loop's batch right-hand side as machine code: a numba kernel over the draws.
+"""The compiled loop's batch right-hand side as machine code: numba kernels over the draws.
 
 :class:`~aurv_drake.compiled.CompiledLoop` evaluates its expressions with numpy
 on ``(n, batch)`` arrays: each distinct sub-expression is one numpy operation
 on the whole batch.  For a large loop on a modest batch that is mostly numpy's
-per-operation overhead (the Fig. 9 ANFSMC loop: about 1,100 operations per
+per-operation overhead (the Fig. 9 ANFSMC loop: about 1,000 operations per
 evaluation).  :func:`jit_loop` turns the *same* expressions, emitted by the
 same walk (:class:`aurv_drake.compiled._Emitter` with ``scalar=True``), into
-one loop over the draws compiled by numba::
+loops over the draws compiled by numba::
 
     for j in range(batch):
         x_0 = x[0, j]; ...          # the draw's state and parameters
         e0 = ...; e1 = ...          # every sub-expression once, in numpy's order
         out[i, j] = ...
 
-Each operation is the one numpy performs on that draw (the same IEEE
-arithmetic, the same ``libm`` functions), so the kernel's results are
-bit-identical to the numpy path's (``tests/test_kernels.py``); which path a
-batch takes changes its speed, never a number.
+The kernels do the arithmetic (the same IEEE operations in the same order, and
+``abs``, ``sqrt``, ``floor``, ``ceil``, ``min``, ``max`` with numpy's rules for
+NaN and signed zeros).  numpy's own transcendental functions (its SIMD ``exp``,
+``tanh``, ``arctan`` ... differ from the C library's in the last bit) are left
+to numpy: a sub-expression's level is the number of such calls it depends on in
+a chain, kernel stage k computes level k, and between stages numpy applies the
+calls to whole rows (:func:`kernel_plan`; the Fig. 9 ANFSMC loop has 5 stages).
+So the results are bit-identical to the numpy path's (``tests/test_kernels.py``;
+a NaN may differ in its sign bit, which no result keeps): which path a batch
+takes changes its speed, never a number.
 
-Compiling costs about 3 ms per operation (a few seconds for ANFSMC), so
-:func:`jit_loop` compiles only when the batch's work repays it (or the machine
-code is already cached), and caches the machine code on disk (numba's cache,
-in :func:`cache_directory`): a later run, or a pool worker, loads it in
-milliseconds.  ``AURV_DRAKE_JIT=0`` never compiles, ``=1`` always does.
+Measured (idle 2-core machine, per evaluation of ẋ and the metric outputs):
+
+=======================  ==========  ============  ============
+loop                     draws       numpy [ms]    kernel [ms]
+=======================  ==========  ============  ============
+Fig. 9, state feedback   10 / 1,000  0.09 / 0.27   0.014 / 0.11
+Fig. 9, ANFSMC           10 / 1,000  0.78 / 2.0    0.02 / 0.76
+=======================  ==========  ============  ============
+
+Compiling costs about 1 s plus 5 ms per operation (Fig. 9: 2.3 s, ANFSMC 6.4
+s), so :func:`jit_loop` compiles only when the batch's work repays it (or the
+kernel is already cached), and numba caches the machine code on disk (in
+:func:`cache_directory`): a later run, or a pool worker, loads it in 0.1-0.5 s.
+``AURV_DRAKE_JIT=0`` never compiles, ``=1`` always does.
 """
 
 from __future__ import annotations
