@@ -284,7 +284,8 @@ def _compiled_stages(name: str, source: str, stages: int) -> tuple:
     options = dict(error_model="numpy", nogil=True, boundscheck=False)
     if directory is None:
         namespace: dict = {}
-        exec(compile(source, f"<{name}>", "exec"), namespace)  # noqa: S102 (generated from expressions)
+        in_memory = source.replace("numba.njit(cache=True", "numba.njit(cache=False")   # the helpers too
+        exec(compile(in_memory, f"<{name}>", "exec"), namespace)  # noqa: S102 (generated from expressions)
         return tuple(numba.njit(_SIGNATURE, cache=False, **options)(namespace[f"stage_{k}"]) for k in range(stages))
     path = directory / f"{name}.py"
     if not path.exists() or path.read_text() != source:

@@ -141,3 +141,38 @@ def test_a_batch_gives_the_same_bits_on_either_path(monkeypatch):
     for name in runs[0]:
         assert runs[0][name].tobytes() == runs[1][name].tobytes(), name
     assert np.isfinite(runs[0]["cross_track_rms_after_transient_m"]).any()
+
+
+@pytest.mark.slow
+def test_kernel_cache_is_written_once_and_an_unwritable_cache_compiles_in_memory(tmp_path, monkeypatch):
+    """A kernel compiled into a fresh cache leaves its source and a ready marker; a cache that cannot be
+    written is no cache (compiled in memory, same numbers)."""
+    from aurv_drake import kernels
+
+    t, a = Variable("t"), Variable("a")
+    expressions = [cos(a) * t + _unique_constant(tmp_path), sym_max(a, 0.25 * t)]
+    arguments = {"t": [t], "x": [a]}
+    x = np.linspace(-2.0, 2.0, 11)[None, :]
+    expected = numpy_function(expressions, arguments, into=True)(t=1.5, x=x, out=np.empty((2, 11)))
+
+    monkeypatch.setenv("AURV_DRAKE_CACHE", str(tmp_path / "cache"))
+    plan = kernel_plan(expressions, arguments)
+    name = kernels.kernel_name(plan.source)
+    assert not kernels.is_cached(name)
+    got = Kernel(plan, name)(1.5, x, np.zeros((0, 1)), np.empty((2, 11)))
+    _same(got, expected, "cached kernel")
+    directory = kernels.cache_directory()
+    assert directory.parent == tmp_path / "cache" and kernels.is_cached(name)
+    assert (directory / f"{name}.py").read_text() == plan.source
+
+    blocked = tmp_path / "file"
+    blocked.write_text("not a directory")
+    monkeypatch.setenv("AURV_DRAKE_CACHE", str(blocked))
+    assert kernels.cache_directory() is None and not kernels.is_cached(name)
+    other = Kernel(kernel_plan(expressions[::-1], arguments))(1.5, x, np.zeros((0, 1)), np.empty((2, 11)))
+    _same(other[::-1], expected, "in-memory kernel")
+
+
+def _unique_constant(path) -> float:
+    """A constant that makes the test's expressions (so its kernel) new in every run."""
+    return float(abs(hash(str(path))) % 10_000) / 10_000.0
