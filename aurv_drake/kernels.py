@@ -261,7 +261,8 @@ _FORMAT = "staged-1"
 
 def kernel_name(numpy_source: str) -> str:
     """The name of the kernel of a numpy function (:func:`aurv_drake.compiled.numpy_function`'s
-    ``.source``): equal sources, equal expressions, one kernel."""
+    ``.source``; :func:`jit_loop`): equal sources, equal expressions, one kernel.  A :class:`Kernel`
+    built without a name is named after its own source the same way."""
     return "aurv_kernel_" + hashlib.sha256((_FORMAT + numpy_source).encode()).hexdigest()[:24]
 
 
@@ -309,7 +310,7 @@ class Kernel:
 
     def __init__(self, plan: KernelPlan, name: str | None = None):
         self.plan = plan
-        name = name or "aurv_kernel_" + hashlib.sha256(plan.source.encode()).hexdigest()[:24]
+        name = name or kernel_name(plan.source)
         self._stages = _compiled_stages(name, plan.source, plan.stages)
         self._steps = [[(getattr(np, function.removeprefix("np.")), arguments, result)
                         for function, arguments, result in steps] for steps in plan.steps]

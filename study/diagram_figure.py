@@ -471,8 +471,8 @@ def fold_layout(graph: DiagramGraph, gap: float = 18.0) -> DiagramGraph:
             lane = order[(e.source, e.source_port)]
             a, b = src.output_anchor(e.source_port), dst.input_anchor(e.destination_port)
             level = row1_bottom - gap - (lane + 1) * _LANE
-            x_out = _clear_right(graph, first, a[0] + _STUB + _LANE * lane, a[1], level)
-            x_in = _clear_left(graph, set(graph.nodes) - first, b[0] - _STUB - _LANE * lane, level, b[1])
+            x_out = _clear(graph, first, a[0] + _STUB + _LANE * lane, a[1], level, 4.0)
+            x_in = _clear(graph, set(graph.nodes) - first, b[0] - _STUB - _LANE * lane, level, b[1], -4.0)
             e.fold = [a, (x_out, a[1]), (x_out, level), (x_in, level), (x_in, b[1]), b]
     return graph
 
@@ -514,8 +514,9 @@ def _compress(graph: DiagramGraph, names, gap: float) -> None:
             e.waypoints = [(x, move(y)) for x, y in e.waypoints]
 
 
-def _clear_right(graph: DiagramGraph, names, x: float, y0: float, y1: float) -> float:
-    """``x`` moved right until a vertical from ``y0`` to ``y1`` crosses no block of ``names``."""
+def _clear(graph: DiagramGraph, names, x: float, y0: float, y1: float, step: float) -> float:
+    """``x`` moved right (``step`` > 0) or left (< 0) until a vertical from ``y0`` to ``y1`` crosses no
+    block of ``names``; each move clears the blocks hit by ``|step|``."""
     lo, hi = min(y0, y1), max(y0, y1)
     for _ in range(len(graph.nodes)):
         hit = [n for n in (graph.nodes[k] for k in names)
@@ -523,20 +524,7 @@ def _clear_right(graph: DiagramGraph, names, x: float, y0: float, y1: float) -> 
                and n.y + n.height / 2 > lo + 0.5]
         if not hit:
             return x
-        x = max(n.x + n.width / 2 for n in hit) + 4.0
-    return x
-
-
-def _clear_left(graph: DiagramGraph, names, x: float, y0: float, y1: float) -> float:
-    """``x`` moved left until a vertical from ``y0`` to ``y1`` crosses no block of ``names``."""
-    lo, hi = min(y0, y1), max(y0, y1)
-    for _ in range(len(graph.nodes)):
-        hit = [n for n in (graph.nodes[k] for k in names)
-               if n.x - n.width / 2 - 2 < x < n.x + n.width / 2 + 2 and n.y - n.height / 2 < hi - 0.5
-               and n.y + n.height / 2 > lo + 0.5]
-        if not hit:
-            return x
-        x = min(n.x - n.width / 2 for n in hit) - 4.0
+        x = (max(n.x + n.width / 2 for n in hit) if step > 0 else min(n.x - n.width / 2 for n in hit)) + step
     return x
 
 

@@ -40,22 +40,24 @@ def _pct(fraction) -> str:
     return "—" if fraction is None else f"{num(100.0 * float(fraction), 3)} %"
 
 
+def _interval(record: Mapping, key: str):
+    """The 95 % interval ``record[key + "_ci95"]`` if results.json has one, else None."""
+    interval = record.get(f"{key}_ci95")
+    return interval if isinstance(interval, (list, tuple)) and len(interval) == 2 and None not in interval else None
+
+
 def _pct_ci(stats: Mapping, key: str) -> str:
     """"99.1 % (98.3-99.5 %)" of a fraction with its 95 % interval when results.json has one."""
+    interval = _interval(stats, key)
     text = _pct(stats.get(key))
-    interval = stats.get(f"{key}_ci95")
-    if isinstance(interval, (list, tuple)) and len(interval) == 2 and None not in interval:
-        text += f" ({num(100.0 * interval[0], 3)}–{num(100.0 * interval[1], 3)} %)"
-    return text
+    return text if interval is None else text + f" ({num(100.0 * interval[0], 3)}–{num(100.0 * interval[1], 3)} %)"
 
 
 def _quantile_ci(summary: Mapping, key: str) -> str:
     """A median or 95th percentile with its 95 % interval when results.json has one."""
+    interval = _interval(summary, key)
     text = num(summary.get(key))
-    interval = summary.get(f"{key}_ci95")
-    if isinstance(interval, (list, tuple)) and len(interval) == 2 and None not in interval:
-        text += f" [{num(interval[0])}, {num(interval[1])}]"
-    return text
+    return text if interval is None else text + f" [{num(interval[0])}, {num(interval[1])}]"
 
 
 def _cases(monte_carlo: Mapping) -> list[Mapping]:
