@@ -13,7 +13,9 @@
 From those expressions a :class:`CompiledLoop` gives
 
 * :meth:`CompiledLoop.symbolic_system`: a ``SymbolicVectorSystem``
-  (evaluated in C++) for the single-mission fast path on Drake's ``Simulator``;
+  (evaluated in C++) for the single-mission fast path on Drake's ``Simulator``
+  (for large loops its bit-identical numba kernel,
+  :class:`aurv_drake.kernel_system.KernelSystem`);
 * :meth:`CompiledLoop.rhs` and :meth:`CompiledLoop.outputs`: numpy functions
   of ``(t, x, p)`` with the state ``(n, batch)`` and the varied parameters
   ``(m, batch)``: the batch evaluator of the Monte Carlo and the series of
@@ -89,14 +91,35 @@ class _Emitter:
     ``np.logical_*`` as the scalar helpers ``_where``, ``_min``/``_max``,
     ``_and``/``_or``/``_not``): the body of the JIT kernels of
     :mod:`aurv_drake.kernels`.
+
+    ``constants=True`` emits every finite constant as ``c_k`` (one ``k`` per
+    distinct value, in :attr:`constants`) instead of a literal, and every
+    power as ``math.pow`` (the C library's, as Drake's evaluator): the code
+    then depends only on the expressions' structure, loops that differ only
+    in their constants (gains, limits) share it, and it computes what Drake's
+    ``Expression::Evaluate`` computes, bit for bit
+    (:mod:`aurv_drake.kernel_system`).
     """
 
-    def __init__(self, variables: Mapping[int, str], scalar: bool = False, indent: str = "    "):
+    def __init__(self, variables: Mapping[int, str], scalar: bool = False, indent: str = "    ",
+                 constants: bool = False):
         self.variables = dict(variables)   # Variable id -> python expression
         self.lines: list[str] = []
         self.memo: dict[tuple, str] = {}
         self.scalar = scalar
         self.indent = indent
+        self.constants: list[float] | None = [] if constants else None
+        self._constant_index: dict[str, int] = {}
+
+    def _constant(self, value: float) -> str:
+        literal = repr(float(value))
+        if self.constants is None:
+            return literal
+        index = self._constant_index.get(literal)      # repr tells -0.0 from 0.0
+        if index is None:
+            index = self._constant_index[literal] = len(self.constants)
+            self.constants.append(float(value))
+        return f"c_{index}"
 
     def _name(self, key: tuple, code: str) -> str:
         name = self.memo.get(key)
@@ -108,14 +131,14 @@ class _Emitter:
 
     def emit(self, e) -> str:
         if isinstance(e, (int, float)):
-            return repr(float(e))
+            return self._constant(e) if math.isfinite(e) else self.emit(Expression(float(e)))
         if isinstance(e, Variable):
             return self._variable(e)
         kind = e.get_kind()
         if kind == ExpressionKind.Constant:
             value = e.Evaluate()
             if math.isfinite(value):
-                return repr(float(value))
+                return self._constant(value)
             return "np.nan" if math.isnan(value) else ("np.inf" if value > 0 else "(-np.inf)")
         if kind == ExpressionKind.Var:
             (variable,) = list(e.GetVariables())
@@ -136,6 +159,10 @@ class _Emitter:
             return self._name(("/",) + tuple(children), f"{children[0]} / {children[1]}")
         if kind == ExpressionKind.Pow:
             base, exponent = children
+            if self.constants is not None:
+                # Drake's evaluator: the C library's pow for every exponent (pow(v, 2) is not always v * v);
+                # the exponent a constant c_k, so the compiler cannot rewrite it either.
+                return self._name(("pow", base, exponent), f"math.pow({base}, {exponent})")
             if exponent in ("2.0",):
                 return self._name(("**2", base), f"{base} * {base}")
             return self._name(("**", base, exponent), f"np.power({base}, {exponent})")

@@ -59,7 +59,7 @@ if TYPE_CHECKING:
     from aurv_drake.compiled import CompiledLoop
 
 __all__ = ["NUMPY_EVALUATED", "KernelPlan", "kernel_plan", "cache_directory", "kernel_name", "is_cached", "Kernel",
-           "worth_compiling", "JitLoop", "jit_loop"]
+           "worth_compiling", "JitLoop", "jit_loop", "compiled_functions", "HELPERS", "jit_forced"]
 
 #: Measured on the study's loops (2-core machine): numpy costs about 0.4 µs per operation and call plus
 #: 1.5 ns per operation and draw; numba compiles a loop in about 1 s plus 5 ms per operation.
@@ -76,7 +76,7 @@ NUMPY_EVALUATED = frozenset({"np.sin", "np.cos", "np.tan", "np.arcsin", "np.arcc
 #: The scalar helpers of the kernels (:class:`aurv_drake.compiled._Emitter`, ``scalar=True``): calls,
 #: not branches, in the kernels (numba's compile time grows fast with the branches of one function).
 #: ``_min``/``_max`` follow numpy: the first argument if it is NaN or strictly wins, else the second.
-_HELPERS = """
+HELPERS = """
 _jit = numba.njit(cache=True, inline="never", error_model="numpy")
 
 
@@ -217,7 +217,7 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> Ker
                 row_of[name] = rows
                 rows += 1
 
-    source = ["import numba", "import numpy as np", "", _HELPERS]
+    source = ["import numba", "import numpy as np", "", HELPERS]
     for k in range(stages):
         body = [f"{indent}{name} = s[{row_of[name]}, j]" for name in sorted(uses[k], key=lambda n: int(n[1:]))
                 if (name in calls and level[name] <= k) or (name in stage_of and stage_of[name] < k)]
@@ -272,12 +272,14 @@ def is_cached(name: str) -> bool:
     return directory is not None and (directory / f"{name}.ready").exists()
 
 
-@lru_cache(maxsize=32)
-def _compiled_stages(name: str, source: str, stages: int) -> tuple:
-    """The numba-compiled ``stage_k`` functions of ``source``, from the disk cache if there.
+@lru_cache(maxsize=64)
+def compiled_functions(name: str, source: str, functions: tuple[str, ...], signature: str) -> tuple:
+    """The numba-compiled ``functions`` of the generated module ``source``, from the disk cache if there.
 
     The source is written once to :func:`cache_directory` (atomically) and
-    imported from there as module ``name``, so numba caches the machine code beside it.
+    imported from there as module ``name``, so numba caches the machine code
+    beside it; a ``.ready`` marker is written after every function compiled
+    (:func:`is_cached`).  Without a writable cache they are compiled in memory.
     """
     import numba
 
@@ -287,7 +289,7 @@ def _compiled_stages(name: str, source: str, stages: int) -> tuple:
         namespace: dict = {}
         in_memory = source.replace("numba.njit(cache=True", "numba.njit(cache=False")   # the helpers too
         exec(compile(in_memory, f"<{name}>", "exec"), namespace)  # noqa: S102 (generated from expressions)
-        return tuple(numba.njit(_SIGNATURE, cache=False, **options)(namespace[f"stage_{k}"]) for k in range(stages))
+        return tuple(numba.njit(signature, cache=False, **options)(namespace[f]) for f in functions)
     path = directory / f"{name}.py"
     if not path.exists() or path.read_text() != source:
         with tempfile.NamedTemporaryFile("w", dir=directory, suffix=".tmp", delete=False) as handle:
@@ -299,8 +301,8 @@ def _compiled_stages(name: str, source: str, stages: int) -> tuple:
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module      # numba's cache finds the module by name when it loads
         spec.loader.exec_module(module)
-    functions = vars(module)
-    compiled = tuple(numba.njit(_SIGNATURE, cache=True, **options)(functions[f"stage_{k}"]) for k in range(stages))
+    namespace = vars(module)
+    compiled = tuple(numba.njit(signature, cache=True, **options)(namespace[f]) for f in functions)
     (directory / f"{name}.ready").touch()
     return compiled
 
@@ -311,7 +313,7 @@ class Kernel:
     def __init__(self, plan: KernelPlan, name: str | None = None):
         self.plan = plan
         name = name or kernel_name(plan.source)
-        self._stages = _compiled_stages(name, plan.source, plan.stages)
+        self._stages = compiled_functions(name, plan.source, tuple(f"stage_{k}" for k in range(plan.stages)), _SIGNATURE)
         self._steps = [[(getattr(np, function.removeprefix("np.")), arguments, result)
                         for function, arguments, result in steps] for steps in plan.steps]
 
@@ -324,14 +326,22 @@ class Kernel:
         return out
 
 
-def worth_compiling(operations: int, evaluations: int, batch: int, cached: bool = False) -> bool:
-    """Whether compiling repays itself on ``evaluations`` calls over ``batch`` draws (module docstring);
-    always True for a kernel already ``cached``; ``AURV_DRAKE_JIT`` = 0 / 1 forces the answer."""
+def jit_forced() -> bool | None:
+    """``AURV_DRAKE_JIT``: 0 (never compile) False, 1 (always) True, unset None; else ValueError."""
     forced = os.environ.get("AURV_DRAKE_JIT", "").strip()
     if forced in ("0", "1"):
         return forced == "1"
     if forced:
         raise ValueError(f"AURV_DRAKE_JIT must be 0, 1 or unset, got {forced!r}")
+    return None
+
+
+def worth_compiling(operations: int, evaluations: int, batch: int, cached: bool = False) -> bool:
+    """Whether compiling repays itself on ``evaluations`` calls over ``batch`` draws (module docstring);
+    always True for a kernel already ``cached``; ``AURV_DRAKE_JIT`` = 0 / 1 forces the answer."""
+    forced = jit_forced()
+    if forced is not None:
+        return forced
     if cached:
         return True
     numpy_s = evaluations * operations * (_NUMPY_CALL_S + _NUMPY_DRAW_S * batch)

@@ -4,8 +4,10 @@
 
 * the fast path (``fast=True``): the scenario's Diagram compiled
   (:func:`aurv_drake.compiled.compile_loop`: ``ToSymbolic()`` of the
-  Diagram) into one ``SymbolicVectorSystem`` (evaluated in C++), whose
-  output is the closed-loop state, sampled by a ``VectorLogSink``; every
+  Diagram) into one system whose output is the closed-loop state, sampled
+  by a ``VectorLogSink``: a ``SymbolicVectorSystem`` (evaluated in C++) or,
+  for large loops, its bit-identical numba kernel
+  (:func:`aurv_drake.kernel_system.fast_system`); every
   named series is then evaluated from the sampled states by the compiled
   output expressions of the same Diagram, or
 * the readable path (``fast=False``): the Diagram of named systems itself
@@ -44,6 +46,7 @@ from aurv_drake.compiled import compile_loop
 from aurv_drake.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
 from aurv_drake.gains import paper_gains, proposed_gains
 from aurv_drake.health import HealthCheck
+from aurv_drake.kernel_system import fast_system
 from aurv_drake.ops import NUMPY
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.scenarios import CircleScenario
@@ -217,7 +220,7 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         (the interface of :mod:`aurv_drake.controllers`), e.g.
         ``gain_controllers({"vertical": K_v, "horizontal": K_h})``; default:
         the proposed robust state feedback.
-    fast : the compiled ``SymbolicVectorSystem`` path (default) or the readable Diagram.
+    fast : the compiled path (default; :func:`~aurv_drake.kernel_system.fast_system`) or the readable Diagram.
     label : controller label stored in the result.
     parameters : plant coefficients (default: nominal INFANTE).
     exported_input_values : ``{"current": [c_x, c_y, c_z]}``, a constant
@@ -242,7 +245,7 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
     if fast:
         compiled = compile_loop(loop)
         health = HealthCheck(compiled.state_names, scenario.bounds)
-        system = builder.AddSystem(compiled.symbolic_system())
+        system = builder.AddSystem(fast_system(compiled))
         logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
         diagram = builder.Build()
         simulator = Simulator(diagram)

@@ -102,7 +102,7 @@ def disturbed_circle_loop(case: DisturbanceCase, controller, scenario: CircleSce
 
 
 def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
-    """Run a ScenarioLoop on Drake's ``Simulator`` (its compiled ``SymbolicVectorSystem``).
+    """Run a ScenarioLoop on Drake's ``Simulator`` (its compiled fast system, :func:`~aurv_drake.kernel_system.fast_system`).
 
     The scenario's integrator settings; health checks every
     ``check_interval_s`` on the scenario's safety bounds.
@@ -118,12 +118,13 @@ def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
     from pydrake.systems.primitives import LogVectorOutput
 
     from aurv_drake.compiled import compile_loop
+    from aurv_drake.kernel_system import fast_system
 
     scenario = loop.scenario
     compiled = compile_loop(loop)
     settings = scenario.integrator
     builder = DiagramBuilder()
-    system = builder.AddSystem(compiled.symbolic_system())
+    system = builder.AddSystem(fast_system(compiled))
     logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
     diagram = builder.Build()
     simulator = Simulator(diagram)

@@ -1,0 +1,152 @@
+"""The single-mission fast path in machine code: the compiled loop as one LeafSystem.
+
+:meth:`CompiledLoop.symbolic_system <aurv_drake.compiled.CompiledLoop.symbolic_system>`
+hands the closed loop's right-hand side to Drake as a ``SymbolicVectorSystem``.
+Drake evaluates such an expression node by node, and a sub-expression shared
+by several parents once per parent: the Fig. 9 loop with ANFSMC has 963
+distinct operations but costs 178 µs per evaluation (the robust state
+feedback: 103 operations, 9 µs).
+
+:class:`KernelSystem` evaluates the *same* expressions as one numba function
+``rhs(t, x, c, out)``, emitted by the walk of :mod:`aurv_drake.compiled`
+(each distinct sub-expression once, scalar code).  Its constants ``c`` (gains,
+limits, coefficients folded by ``ToSymbolic()``) are a numeric parameter of
+its Context, not literals of the code, so loops that differ only in their
+values share one kernel: the source depends on the expressions' structure
+only (:func:`kernel_source`).  Each operation is the IEEE operation Drake's
+evaluator performs, in the same order, and the transcendental functions are
+the C library's in both, so ẋ is bit-for-bit that of the
+``SymbolicVectorSystem`` (``tests/test_kernel_system.py``): the error-controlled
+integrator takes the same steps and every sampled state is the same.  Which
+of the two a run uses changes its speed, never a number.
+
+Measured (2-core machine, one evaluation of ẋ through the LeafSystem's Python
+callback): Fig. 9 with ANFSMC 4.0 µs against 178 µs; with the robust state
+feedback 3.3 µs against 9.0 µs.  Compiling takes about 0.5 s plus 2 ms per
+operation (ANFSMC 2.2 s) and is cached on disk like the batch kernels
+(:func:`aurv_drake.kernels.cache_directory`), so :func:`fast_system` compiles
+a loop only when it is large (:data:`MIN_OPERATIONS`, where one mission on
+the ``SymbolicVectorSystem`` costs about as much as compiling) or its kernel
+is already cached; ``AURV_DRAKE_JIT=0`` / ``=1`` forces the choice.
+
+The system is for ``float`` only: the readable Diagram of
+:func:`aurv_drake.diagrams.scenario_loop` (and the ``SymbolicVectorSystem``)
+convert to AutoDiff and symbolic scalars.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import TYPE_CHECKING
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from aurv_drake.kernels import HELPERS, compiled_functions, is_cached, jit_forced
+
+if TYPE_CHECKING:
+    from aurv_drake.compiled import CompiledLoop
+
+__all__ = ["MIN_OPERATIONS", "KernelSource", "kernel_source", "KernelSystem", "kernel_system", "fast_system"]
+
+#: Loops with at least this many distinct operations are compiled on first use (the Fig. 9 ANFSMC
+#: loop has 963; the state-feedback loops of the study 60-250, which stay on the
+#: SymbolicVectorSystem unless their kernel is cached).
+MIN_OPERATIONS = 400
+_SIGNATURE = "void(float64, float64[::1], float64[::1], float64[::1])"
+#: Part of a kernel's name: a new value retires the kernels cached by an older generator.
+_FORMAT = "rhs-2"
+
+
+class KernelSource:
+    """The kernel of a loop's ẋ: ``source`` (a module defining ``rhs``), its ``name`` (from the
+    source), the ``constants`` it reads as ``c`` and its number of ``operations``."""
+
+    def __init__(self, source: str, constants: np.ndarray, operations: int):
+        self.source = source
+        self.constants = constants
+        self.operations = operations
+        self.name = "aurv_rhs_" + hashlib.sha256((_FORMAT + source).encode()).hexdigest()[:24]
+
+
+def _dynamics(compiled: "CompiledLoop") -> list:
+    dynamics = list(compiled.dynamics)
+    if compiled.parameter_variables:      # the varied parameters at their values, as symbolic_system does
+        environment = {v: float(compiled.parameter_defaults[i]) for i, v in enumerate(compiled.parameter_variables)}
+        dynamics = [e.Substitute(environment) for e in dynamics]
+    return dynamics
+
+
+def kernel_source(compiled: "CompiledLoop") -> KernelSource:
+    """The scalar code of ``compiled``'s ẋ with its constants as the argument ``c`` (module docstring)."""
+    from aurv_drake.compiled import _Emitter
+
+    cached = compiled._cache.get("kernel-source")
+    if cached is not None:
+        return cached
+    indent = "    "
+    variables = {compiled.time.get_id(): "t"}
+    variables.update({v.get_id(): f"x_{i}" for i, v in enumerate(compiled.state_variables)})
+    emitter = _Emitter(variables, scalar=True, indent=indent, constants=True)
+    results = [emitter.emit(e) for e in _dynamics(compiled)]
+    body = ([f"{indent}x_{i} = x[{i}]" for i in range(compiled.num_states)]
+            + [f"{indent}c_{k} = c[{k}]" for k in range(len(emitter.constants))] + emitter.lines
+            + [f"{indent}out[{i}] = {r}" for i, r in enumerate(results)])
+    source = "\n".join(["import math", "import numba", "import numpy as np", "", HELPERS, "", "def rhs(t, x, c, out):"] + body)
+    kernel = KernelSource(source + "\n", np.array(emitter.constants, dtype=float), len(emitter.lines))
+    compiled._cache["kernel-source"] = kernel
+    return kernel
+
+
+class KernelSystem(LeafSystem):
+    """The closed loop compiled from its Diagram, ẋ evaluated by a numba kernel (module docstring).
+
+    Ports
+    -----
+    output ``"state"``: the closed-loop state (the Diagram's continuous state, Context order).
+
+    Context
+    -------
+    continuous state: the loop's state (default: the Diagram's default state);
+    numeric parameter 0, ``"constants"``: the values the kernel reads as ``c``.
+
+    Parameters
+    ----------
+    compiled : the :class:`~aurv_drake.compiled.CompiledLoop`.
+    source : its :func:`kernel_source` (computed if not given).
+    """
+
+    def __init__(self, compiled: "CompiledLoop", source: KernelSource | None = None):
+        super().__init__()
+        source = source or kernel_source(compiled)
+        (self._rhs,) = compiled_functions(source.name, source.source, ("rhs",), _SIGNATURE)
+        self.state_names = compiled.state_names
+        self.parameter_names = {0: tuple(f"c{i}" for i in range(source.constants.size))}
+        self._size = compiled.num_states
+        state = self.DeclareContinuousState(BasicVector(np.asarray(compiled.initial_state, dtype=float)))
+        self.DeclareNumericParameter(BasicVector(source.constants if source.constants.size else np.zeros(0)))
+        self.DeclareStateOutputPort("state", state)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        out = np.empty(self._size)
+        self._rhs(context.get_time(), context.get_continuous_state_vector().CopyToVector(),
+                  context.get_numeric_parameter(0).CopyToVector(), out)
+        derivatives.SetFromVector(out)
+
+
+def kernel_system(compiled: "CompiledLoop") -> KernelSystem | None:
+    """A :class:`KernelSystem` of ``compiled`` if compiling pays (module docstring), else None."""
+    forced = jit_forced()
+    if forced is False:
+        return None
+    source = kernel_source(compiled)
+    if forced or source.operations >= MIN_OPERATIONS or is_cached(source.name):
+        return KernelSystem(compiled, source)
+    return None
+
+
+def fast_system(compiled: "CompiledLoop"):
+    """The single-mission fast path's system: a :class:`KernelSystem` where compiling pays, else
+    :meth:`compiled.symbolic_system() <aurv_drake.compiled.CompiledLoop.symbolic_system>`; the same
+    numbers either way.  Its one output port is the closed-loop state."""
+    return kernel_system(compiled) or compiled.symbolic_system()

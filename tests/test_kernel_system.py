@@ -1,0 +1,146 @@
+"""The single-mission kernel system computes what Drake's SymbolicVectorSystem computes, bit for bit
+(aurv_drake.kernel_system)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from pydrake.symbolic import Variable, pow as sym_pow, sqrt, tanh
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LinearSystem, SymbolicVectorSystem
+
+from aurv_drake.anfsmc import AnfsmcGains, anfsmc_controller_factory
+from aurv_drake.compiled import _Emitter, compile_loop
+from aurv_drake.diagrams import ScenarioLoop, gain_controllers, scenario_loop
+from aurv_drake.disturbances import CurrentSettings, NoiseSettings
+from aurv_drake.gains import proposed_gains
+from aurv_drake.kernel_system import MIN_OPERATIONS, KernelSystem, fast_system, kernel_source, kernel_system
+from aurv_drake.scenarios import CircleScenario, DepthStepsScenario, SplineScenario
+from aurv_drake.simulation import simulate
+
+
+def _derivatives(system, state, t, parameter=None):
+    context = system.CreateDefaultContext()
+    context.SetTime(t)
+    context.SetContinuousState(state)
+    if parameter is not None:
+        context.get_mutable_numeric_parameter(0).SetFromVector(parameter)
+    return system.EvalTimeDerivatives(context).CopyToVector()
+
+
+def test_a_linear_loop_by_hand():
+    """ẋ = A x of a LinearSystem: the kernel's derivatives, its state output and its Context."""
+    a = np.array([[-6.0, 1.0], [0.5, -0.25]])
+    builder = DiagramBuilder()
+    linear = builder.AddNamedSystem("linear", LinearSystem(a, np.zeros((2, 0)), np.eye(2), np.zeros((2, 0))))
+    linear.configure_default_state([1.0, -2.0])
+    compiled = compile_loop(ScenarioLoop(None, builder.Build(), {"linear": linear}, {}), ports=())
+    source = kernel_source(compiled)
+    system = KernelSystem(compiled, source)
+    context = system.CreateDefaultContext()
+    np.testing.assert_array_equal(context.get_continuous_state_vector().CopyToVector(), [1.0, -2.0])
+    np.testing.assert_array_equal(context.get_numeric_parameter(0).CopyToVector(), source.constants)
+    context.SetContinuousState([3.0, 4.0])
+    np.testing.assert_array_equal(system.EvalTimeDerivatives(context).CopyToVector(),
+                                  [-6.0 * 3.0 + 1.0 * 4.0, 0.5 * 3.0 - 0.25 * 4.0])
+    np.testing.assert_array_equal(system.GetOutputPort("state").Eval(context), [3.0, 4.0])
+    assert system.state_names == ("linear.x0", "linear.x1")
+    # Another A of the same pattern: the same kernel, its constants read from the Context.
+    b = np.array([[-7.0, 1.0], [0.75, -0.5]])
+    builder = DiagramBuilder()
+    other = builder.AddNamedSystem("linear", LinearSystem(b, np.zeros((2, 0)), np.eye(2), np.zeros((2, 0))))
+    other_source = kernel_source(compile_loop(ScenarioLoop(None, builder.Build(), {"linear": other}, {}), ports=()))
+    assert other_source.name == source.name
+    context.get_mutable_numeric_parameter(0).SetFromVector(other_source.constants)
+    np.testing.assert_array_equal(system.EvalTimeDerivatives(context).CopyToVector(),
+                                  [-7.0 * 3.0 + 1.0 * 4.0, 0.75 * 3.0 - 0.5 * 4.0])
+
+
+def test_powers_are_the_c_librarys_like_drakes_evaluator():
+    """pow(v, 2) of the C library is not always v * v; the kernel calls pow as Drake's evaluator does."""
+    x, y = Variable("x"), Variable("y")
+    dynamics = [sym_pow(x + y, 2) + sym_pow(x, 3) * tanh(y), sqrt(sym_pow(x, 2) + 1.0)]
+    system = SymbolicVectorSystem(state=[x, y], dynamics=dynamics, output=[x, y])
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("symbolic", system)
+    compiled = compile_loop(ScenarioLoop(None, builder.Build(), {}, {}), ports=())
+    kernel = KernelSystem(compiled)
+    rng = np.random.default_rng(3)
+    states = rng.standard_normal((400, 2)) * 3.0
+    squares_differ = sum(math.pow(a + b, 2) != (a + b) * (a + b) for a, b in states)
+    assert squares_differ > 0          # the case the kernel must get right is among the samples
+    for state in states:
+        np.testing.assert_array_equal(_derivatives(kernel, state, 0.0), _derivatives(system, state, 0.0))
+    emitter = _Emitter({x.get_id(): "x"}, scalar=True, constants=True)
+    emitter.emit(sym_pow(x, 2) * 3.0)
+    assert emitter.lines == ["    e0 = math.pow(x, c_1)", "    e1 = c_0 * e0"] and emitter.constants == [3.0, 2.0]
+
+
+_LOOPS = {
+    "fig9 robust state feedback": lambda: scenario_loop(CircleScenario(duration_s=60.0), gain_controllers(proposed_gains())),
+    "fig9 ANFSMC": lambda: scenario_loop(CircleScenario(duration_s=60.0), anfsmc_controller_factory()),
+    "fig8 ANFSMC": lambda: scenario_loop(SplineScenario(duration_s=60.0), anfsmc_controller_factory()),
+    "fig5 robust state feedback": lambda: scenario_loop(DepthStepsScenario(duration_s=60.0),
+                                                        gain_controllers(proposed_gains())),
+    "fig9 current and noise": lambda: scenario_loop(
+        CircleScenario(duration_s=60.0), gain_controllers(proposed_gains()),
+        current=CurrentSettings(constant=(0.1, -0.05, 0.0), amplitude=(0.05, 0.05, 0.0)),
+        noise=NoiseSettings(std=(0.01, 0.01), indices=(5, 8), seed=2)),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(_LOOPS))
+def test_kernel_derivatives_are_the_symbolic_systems_bit_for_bit(name):
+    """At perturbed states and times: every entry of ẋ equal to the SymbolicVectorSystem's."""
+    compiled = compile_loop(_LOOPS[name]())
+    kernel, symbolic = KernelSystem(compiled), compiled.symbolic_system()
+    rng = np.random.default_rng(0)
+    scale = np.maximum(1.0, np.abs(compiled.initial_state))
+    for k in range(60):
+        state = compiled.initial_state + 0.05 * scale * rng.standard_normal(compiled.num_states)
+        t = float(rng.uniform(0.0, 60.0))
+        np.testing.assert_array_equal(_derivatives(kernel, state, t), _derivatives(symbolic, state, t), err_msg=name)
+
+
+@pytest.mark.slow
+def test_a_mission_is_the_same_on_either_system(monkeypatch):
+    """Fig. 8 with ANFSMC (powers of the path polynomial, IfThenElse, tanh), 120 s: every sample of every
+    series and the step count, either way; a loop that differs only in its gains shares the kernel."""
+    scenario = SplineScenario(duration_s=120.0)
+    runs = {}
+    for flag in ("0", "1"):
+        monkeypatch.setenv("AURV_DRAKE_JIT", flag)
+        runs[flag] = simulate(scenario, anfsmc_controller_factory())
+    assert runs["0"].steps == runs["1"].steps
+    np.testing.assert_array_equal(runs["0"].state, runs["1"].state)
+    for series in runs["0"].series:
+        np.testing.assert_array_equal(runs["0"][series], runs["1"][series], err_msg=series)
+    gains = AnfsmcGains()
+    gains = dataclasses.replace(gains, yaw=dataclasses.replace(gains.yaw, surface_slope=1.5 * gains.yaw.surface_slope))
+    other = compile_loop(scenario_loop(scenario, anfsmc_controller_factory(gains)))
+    base = compile_loop(scenario_loop(scenario, anfsmc_controller_factory()))
+    a, b = kernel_source(base), kernel_source(other)
+    assert a.name == b.name and not np.array_equal(a.constants, b.constants)
+    # The other loop's constants in the first loop's kernel: the other loop's ẋ, bit for bit.
+    kernel = KernelSystem(base, a)
+    state = base.initial_state + 0.01
+    np.testing.assert_array_equal(_derivatives(kernel, state, 3.0, b.constants),
+                                  _derivatives(other.symbolic_system(), state, 3.0))
+
+
+def test_which_system_a_mission_gets(monkeypatch):
+    """Large loops get the kernel, small ones the SymbolicVectorSystem unless cached; AURV_DRAKE_JIT forces."""
+    small = compile_loop(scenario_loop(DepthStepsScenario(duration_s=10.0), gain_controllers(proposed_gains())))
+    assert kernel_source(small).operations < MIN_OPERATIONS
+    monkeypatch.setenv("AURV_DRAKE_JIT", "0")
+    assert kernel_system(small) is None
+    assert type(fast_system(small)).__name__.startswith("SymbolicVectorSystem")
+    monkeypatch.setenv("AURV_DRAKE_JIT", "1")
+    assert isinstance(fast_system(small), KernelSystem)
+    monkeypatch.setenv("AURV_DRAKE_JIT", "sometimes")
+    with pytest.raises(ValueError, match="AURV_DRAKE_JIT must be 0, 1 or unset"):
+        fast_system(small)
