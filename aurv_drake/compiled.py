@@ -92,23 +92,26 @@ class _Emitter:
     ``_and``/``_or``/``_not``): the body of the JIT kernels of
     :mod:`aurv_drake.kernels`.
 
-    ``constants=True`` emits every finite constant as ``c_k`` (one ``k`` per
-    distinct value, in :attr:`constants`) instead of a literal, and every
-    power as ``math.pow`` (the C library's, as Drake's evaluator): the code
-    then depends only on the expressions' structure, loops that differ only
-    in their constants (gains, limits) share it, and it computes what Drake's
-    ``Expression::Evaluate`` computes, bit for bit
-    (:mod:`aurv_drake.kernel_system`).
+    ``drake=True`` emits what Drake's ``Expression::Evaluate`` computes, in
+    its order (:mod:`aurv_drake.kernel_system`): every power by the C
+    library's ``math.pow`` (not ``v * v``), every sum as Drake's
+    ``constant + term * coefficient + ...``, and every finite constant as
+    ``c_k`` (one ``k`` per distinct value, in :attr:`constants`) instead of a
+    literal, so the code depends only on the expressions' structure and loops
+    that differ only in their constants (gains, limits) share it.
     """
 
     def __init__(self, variables: Mapping[int, str], scalar: bool = False, indent: str = "    ",
-                 constants: bool = False):
+                 drake: bool = False):
         self.variables = dict(variables)   # Variable id -> python expression
         self.lines: list[str] = []
         self.memo: dict[tuple, str] = {}
         self.scalar = scalar
         self.indent = indent
-        self.constants: list[float] | None = [] if constants else None
+        self.drake = drake
+        self.constants: list[float] | None = [] if drake else None
+        self._constant_index: dict[str, int] = {}
+        self.emitted: dict[str, str] = {}     # text of a sub-expression -> its code
         self._constant_index: dict[str, int] = {}
 
     def _constant(self, value: float) -> str:
@@ -130,10 +133,25 @@ class _Emitter:
         return name
 
     def emit(self, e) -> str:
+        """The code of ``e``; a sub-tree met again (equal text) is not walked again.
+
+        pydrake gives an expression no identity, so a shared sub-tree is
+        recognised by its text (``to_string``, computed in C++: the variables
+        by name, the constants to 17 digits), which is unique given distinct
+        variable names (:func:`numpy_function` checks them).  That cuts the
+        Fig. 9 ANFSMC walk from 20,000 visits to about 2,000.
+        """
         if isinstance(e, (int, float)):
             return self._constant(e) if math.isfinite(e) else self.emit(Expression(float(e)))
         if isinstance(e, Variable):
             return self._variable(e)
+        text = e.to_string()
+        code = self.emitted.get(text)
+        if code is None:
+            code = self.emitted[text] = self._emit(e)
+        return code
+
+    def _emit(self, e) -> str:
         kind = e.get_kind()
         if kind == ExpressionKind.Constant:
             value = e.Evaluate()
@@ -150,6 +168,8 @@ class _Emitter:
             condition, then, otherwise = args
             c, a, b = self.emit_formula(condition), self.emit(then), self.emit(otherwise)
             return self._name(("ite", c, a, b), f"_where({c}, {a}, {b})" if self.scalar else f"np.where({c}, {a}, {b})")
+        if kind == ExpressionKind.Add and self.drake:
+            return self._drake_sum(args)
         children = [self.emit(arg) for arg in args]
         if kind == ExpressionKind.Add:
             return self._name(("+",) + tuple(children), " + ".join(children))
@@ -159,7 +179,7 @@ class _Emitter:
             return self._name(("/",) + tuple(children), f"{children[0]} / {children[1]}")
         if kind == ExpressionKind.Pow:
             base, exponent = children
-            if self.constants is not None:
+            if self.drake:
                 # Drake's evaluator: the C library's pow for every exponent (pow(v, 2) is not always v * v);
                 # the exponent a constant c_k, so the compiler cannot rewrite it either.
                 return self._name(("pow", base, exponent), f"math.pow({base}, {exponent})")
@@ -175,6 +195,29 @@ class _Emitter:
                 return self._name((_BINARY[kind],) + tuple(children), f"{helper}({children[0]}, {children[1]})")
             return self._name((_BINARY[kind],) + tuple(children), f"{_BINARY[kind]}({children[0]}, {children[1]})")
         raise NotImplementedError(f"numpy_function: expression kind {kind} is not supported")
+
+    def _drake_sum(self, args) -> str:
+        """A sum as Drake evaluates it: ``constant + term_1 * coefficient_1 + ...`` in the map's order.
+
+        pydrake's ``Unapply`` hands each term over multiplied out, as
+        ``coefficient * factor_1 * factor_2 ...``; Drake multiplies the factors
+        first and the coefficient last, which rounds differently, so such a
+        product is taken apart again.
+        """
+        parts = [self.emit(args[0])]
+        for arg in args[1:]:
+            if isinstance(arg, Expression) and arg.get_kind() == ExpressionKind.Mul:
+                _, (coefficient, *factors) = arg.Unapply()
+                if len(factors) > 1:
+                    codes = tuple(self.emit(f) for f in factors)
+                    term = self._name(("*",) + codes, " * ".join(codes))
+                    if float(coefficient) != 1.0:
+                        c = self.emit(coefficient)
+                        term = self._name(("*", term, c), f"{term} * {c}")
+                    parts.append(term)
+                    continue
+            parts.append(self.emit(arg))
+        return self._name(("+",) + tuple(parts), " + ".join(parts))
 
     def emit_formula(self, f) -> str:
         kind = f.get_kind()
@@ -209,6 +252,17 @@ class _Emitter:
             raise ValueError(f"numpy_function: free variable {variable.get_name()!r} is not an argument") from None
 
 
+def check_distinct_names(variables) -> None:
+    """Raise ValueError unless the ``variables`` have distinct names (the emitter tells sub-trees apart
+    by their text, :meth:`_Emitter.emit`)."""
+    seen: dict[str, int] = {}
+    for variable in variables:
+        other = seen.setdefault(variable.get_name(), variable.get_id())
+        if other != variable.get_id():
+            raise ValueError(f"two distinct variables are named {variable.get_name()!r}; the compiled code "
+                             "needs distinct names")
+
+
 def numpy_function(expressions: Sequence, arguments: Mapping[str, Sequence[Variable]], *, into: bool = False):
     """Compile Drake expressions into ``f(**arrays) -> list of arrays`` (numpy, broadcasting).
 
@@ -229,6 +283,7 @@ def numpy_function(expressions: Sequence, arguments: Mapping[str, Sequence[Varia
         per expression; each sub-expression is computed once.  The source is
         ``f.source``.
     """
+    check_distinct_names(v for group in arguments.values() for v in group)
     variables, header = {}, []
     for name, group in arguments.items():
         group = list(group)

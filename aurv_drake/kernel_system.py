@@ -14,8 +14,10 @@ limits, coefficients folded by ``ToSymbolic()``) are a numeric parameter of
 its Context, not literals of the code, so loops that differ only in their
 values share one kernel: the source depends on the expressions' structure
 only (:func:`kernel_source`).  Each operation is the IEEE operation Drake's
-evaluator performs, in the same order, and the transcendental functions are
-the C library's in both, so ẋ is bit-for-bit that of the
+evaluator performs, in the same order (a sum as ``constant + term *
+coefficient + ...``, every power by the C library's ``pow``: the emitter's
+``drake=True`` mode), and the transcendental functions are the C library's
+in both, so ẋ is bit-for-bit that of the
 ``SymbolicVectorSystem`` (``tests/test_kernel_system.py``): the error-controlled
 integrator takes the same steps and every sampled state is the same.  Which
 of the two a run uses changes its speed, never a number.
@@ -24,7 +26,8 @@ Measured (2-core machine, one evaluation of ẋ through the LeafSystem's Python
 callback): Fig. 9 with ANFSMC 4.0 µs against 178 µs; with the robust state
 feedback 3.3 µs against 9.0 µs.  Compiling takes about 0.5 s plus 2 ms per
 operation (ANFSMC 2.2 s) and is cached on disk like the batch kernels
-(:func:`aurv_drake.kernels.cache_directory`), so :func:`fast_system` compiles
+(:func:`aurv_drake.kernels.cache_directory`; loading takes 0.3 s for a
+process's first kernel, numba's start, then 5-15 ms), so :func:`fast_system` compiles
 a loop only when it is large (:data:`MIN_OPERATIONS`, where one mission on
 the ``SymbolicVectorSystem`` costs about as much as compiling) or its kernel
 is already cached; ``AURV_DRAKE_JIT=0`` / ``=1`` forces the choice.
@@ -55,7 +58,7 @@ __all__ = ["MIN_OPERATIONS", "KernelSource", "kernel_source", "KernelSystem", "k
 MIN_OPERATIONS = 400
 _SIGNATURE = "void(float64, float64[::1], float64[::1], float64[::1])"
 #: Part of a kernel's name: a new value retires the kernels cached by an older generator.
-_FORMAT = "rhs-2"
+_FORMAT = "rhs-3"
 
 
 class KernelSource:
@@ -79,15 +82,16 @@ def _dynamics(compiled: "CompiledLoop") -> list:
 
 def kernel_source(compiled: "CompiledLoop") -> KernelSource:
     """The scalar code of ``compiled``'s ẋ with its constants as the argument ``c`` (module docstring)."""
-    from aurv_drake.compiled import _Emitter
+    from aurv_drake.compiled import _Emitter, check_distinct_names
 
     cached = compiled._cache.get("kernel-source")
     if cached is not None:
         return cached
     indent = "    "
+    check_distinct_names([compiled.time, *compiled.state_variables])
     variables = {compiled.time.get_id(): "t"}
     variables.update({v.get_id(): f"x_{i}" for i, v in enumerate(compiled.state_variables)})
-    emitter = _Emitter(variables, scalar=True, indent=indent, constants=True)
+    emitter = _Emitter(variables, scalar=True, indent=indent, drake=True)
     results = [emitter.emit(e) for e in _dynamics(compiled)]
     body = ([f"{indent}x_{i} = x[{i}]" for i in range(compiled.num_states)]
             + [f"{indent}c_{k} = c[{k}]" for k in range(len(emitter.constants))] + emitter.lines

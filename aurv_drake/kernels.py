@@ -151,8 +151,9 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> Ker
     other sub-expressions of level k; before it, numpy applies the level-k
     calls to their arguments, gathered in blocks of rows of ``s``.
     """
-    from aurv_drake.compiled import _Emitter
+    from aurv_drake.compiled import _Emitter, check_distinct_names
 
+    check_distinct_names(v for group in arguments.values() for v in group)
     indent = " " * 8
     variables, loads = {}, []
     for name, group in arguments.items():

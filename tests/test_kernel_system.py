@@ -59,10 +59,11 @@ def test_a_linear_loop_by_hand():
                                   [-7.0 * 3.0 + 1.0 * 4.0, 0.75 * 3.0 - 0.5 * 4.0])
 
 
-def test_powers_are_the_c_librarys_like_drakes_evaluator():
-    """pow(v, 2) of the C library is not always v * v; the kernel calls pow as Drake's evaluator does."""
+def test_the_kernel_rounds_as_drakes_evaluator():
+    """Where the order of the operations changes the rounding, the kernel takes Drake's: the C library's
+    pow(v, 2) (not always v * v), and a sum's term ``0.01 * x * y`` as (x * y) * 0.01 (not (0.01 * x) * y)."""
     x, y = Variable("x"), Variable("y")
-    dynamics = [sym_pow(x + y, 2) + sym_pow(x, 3) * tanh(y), sqrt(sym_pow(x, 2) + 1.0)]
+    dynamics = [sym_pow(x + y, 2) + sym_pow(x, 3) * tanh(y), sqrt(sym_pow(x, 2) + 1.0) + 0.01 * x * y * tanh(x)]
     system = SymbolicVectorSystem(state=[x, y], dynamics=dynamics, output=[x, y])
     builder = DiagramBuilder()
     builder.AddNamedSystem("symbolic", system)
@@ -70,13 +71,16 @@ def test_powers_are_the_c_librarys_like_drakes_evaluator():
     kernel = KernelSystem(compiled)
     rng = np.random.default_rng(3)
     states = rng.standard_normal((400, 2)) * 3.0
-    squares_differ = sum(math.pow(a + b, 2) != (a + b) * (a + b) for a, b in states)
-    assert squares_differ > 0          # the case the kernel must get right is among the samples
+    # The cases the kernel must get right are among the samples:
+    assert sum(math.pow(a + b, 2) != (a + b) * (a + b) for a, b in states) > 0
+    assert sum((0.01 * a) * b * math.tanh(a) != (a * b * math.tanh(a)) * 0.01 for a, b in states) > 0
     for state in states:
         np.testing.assert_array_equal(_derivatives(kernel, state, 0.0), _derivatives(system, state, 0.0))
-    emitter = _Emitter({x.get_id(): "x"}, scalar=True, constants=True)
-    emitter.emit(sym_pow(x, 2) * 3.0)
-    assert emitter.lines == ["    e0 = math.pow(x, c_1)", "    e1 = c_0 * e0"] and emitter.constants == [3.0, 2.0]
+    emitter = _Emitter({x.get_id(): "x", y.get_id(): "y"}, scalar=True, drake=True)
+    emitter.emit(sym_pow(x, 2) * 3.0 + 0.01 * x * y)
+    assert emitter.lines == ["    e0 = x * y", "    e1 = e0 * c_1", "    e2 = math.pow(x, c_3)", "    e3 = c_2 * e2",
+                             "    e4 = c_0 + e1 + e3"], emitter.lines
+    assert emitter.constants == [0.0, 0.01, 3.0, 2.0]
 
 
 _LOOPS = {
@@ -106,19 +110,42 @@ def test_kernel_derivatives_are_the_symbolic_systems_bit_for_bit(name):
         np.testing.assert_array_equal(_derivatives(kernel, state, t), _derivatives(symbolic, state, t), err_msg=name)
 
 
+def _corrected_fig9_with_a_fast_servo():
+    from aurv_drake.corrected import corrected_controllers, corrected_scenario
+    from aurv_drake.controllers import FinLimits
+
+    scenario = corrected_scenario(CircleScenario(duration_s=60.0))
+    scenario = dataclasses.replace(scenario, fins=FinLimits(max_angle_rad=0.4, max_rate_rad_s=None, time_constant_s=0.1),
+                                   integrator=dataclasses.replace(scenario.integrator, max_step_s=0.1))
+    return scenario, corrected_controllers(proposed_gains())
+
+
+_MISSIONS = {
+    # powers of the path polynomial, IfThenElse, tanh
+    "fig8 ANFSMC": lambda: (SplineScenario(duration_s=120.0), anfsmc_controller_factory()),
+    # sums with products of several factors times a coefficient: Drake's order of rounding
+    "fig9 corrected law, servo 0.1 s": _corrected_fig9_with_a_fast_servo,
+}
+
+
 @pytest.mark.slow
-def test_a_mission_is_the_same_on_either_system(monkeypatch):
-    """Fig. 8 with ANFSMC (powers of the path polynomial, IfThenElse, tanh), 120 s: every sample of every
-    series and the step count, either way; a loop that differs only in its gains shares the kernel."""
-    scenario = SplineScenario(duration_s=120.0)
+@pytest.mark.parametrize("name", list(_MISSIONS))
+def test_a_mission_is_the_same_on_either_system(name, monkeypatch):
+    """Every sample of every series and the step count, on the SymbolicVectorSystem or the kernel."""
+    scenario, controller = _MISSIONS[name]()
     runs = {}
     for flag in ("0", "1"):
         monkeypatch.setenv("AURV_DRAKE_JIT", flag)
-        runs[flag] = simulate(scenario, anfsmc_controller_factory())
+        runs[flag] = simulate(scenario, controller)
     assert runs["0"].steps == runs["1"].steps
     np.testing.assert_array_equal(runs["0"].state, runs["1"].state)
     for series in runs["0"].series:
         np.testing.assert_array_equal(runs["0"][series], runs["1"][series], err_msg=series)
+
+
+def test_loops_that_differ_in_their_values_share_a_kernel():
+    """A loop that differs only in its gains: the same kernel; its constants give its ẋ, bit for bit."""
+    scenario = SplineScenario(duration_s=120.0)
     gains = AnfsmcGains()
     gains = dataclasses.replace(gains, yaw=dataclasses.replace(gains.yaw, surface_slope=1.5 * gains.yaw.surface_slope))
     other = compile_loop(scenario_loop(scenario, anfsmc_controller_factory(gains)))
