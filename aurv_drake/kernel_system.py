@@ -22,15 +22,21 @@ in both, so ẋ is bit-for-bit that of the
 integrator takes the same steps and every sampled state is the same.  Which
 of the two a run uses changes its speed, never a number.
 
-Measured (2-core machine, one evaluation of ẋ through the LeafSystem's Python
-callback): Fig. 9 with ANFSMC 4.0 µs against 178 µs; with the robust state
-feedback 3.3 µs against 9.0 µs.  Compiling takes about 0.5 s plus 2 ms per
+Measured (2-core machine, one evaluation of ẋ, kernel against
+``SymbolicVectorSystem``): Fig. 9 with ANFSMC 9.9 against 157 µs, Fig. 7 with
+ANFSMC 5.1 against 51 µs, Fig. 8 with the corrected law 7.6 against 63 µs,
+Fig. 9 with the robust state feedback 7.7 against 9.1 µs, Fig. 5 with it 4.7
+against 1.6 µs: the kernel's cost is mostly its Python callback, Drake's
+grows with the expressions.  Compiling takes about 0.5 s plus 2 ms per
 operation (ANFSMC 2.2 s) and is cached on disk like the batch kernels
 (:func:`aurv_drake.kernels.cache_directory`; loading takes 0.3 s for a
-process's first kernel, numba's start, then 5-15 ms), so :func:`fast_system` compiles
-a loop only when it is large (:data:`MIN_OPERATIONS`, where one mission on
-the ``SymbolicVectorSystem`` costs about as much as compiling) or its kernel
-is already cached; ``AURV_DRAKE_JIT=0`` / ``=1`` forces the choice.
+process's first kernel, numba's start, then 5-15 ms).  So :func:`fast_system`
+measures the ``SymbolicVectorSystem`` (30 evaluations) and takes the kernel
+only where it is faster, compiling it only where it is much faster
+(:data:`KERNEL_US`, :data:`COMPILE_US`).  On the study's sensitivity grid (16
+jobs per controller, 13 missions each): the robust state feedback 5.8 s on the
+``SymbolicVectorSystem`` against 9.3 s with every kernel forced, ANFSMC 50 s
+against 6.3 s.
 
 The system is for ``float`` only: the readable Diagram of
 :func:`aurv_drake.diagrams.scenario_loop` (and the ``SymbolicVectorSystem``)
@@ -40,6 +46,8 @@ convert to AutoDiff and symbolic scalars.
 from __future__ import annotations
 
 import hashlib
+import math
+import time
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -50,12 +58,15 @@ from aurv_drake.kernels import HELPERS, compiled_functions, is_cached, jit_force
 if TYPE_CHECKING:
     from aurv_drake.compiled import CompiledLoop
 
-__all__ = ["MIN_OPERATIONS", "KernelSource", "kernel_source", "KernelSystem", "kernel_system", "fast_system"]
+__all__ = ["KERNEL_US", "COMPILE_US", "symbolic_cost_us", "KernelSource", "kernel_source", "KernelSystem", "fast_system"]
 
-#: Loops with at least this many distinct operations are compiled on first use (the Fig. 9 ANFSMC
-#: loop has 963; the state-feedback loops of the study 60-250, which stay on the
-#: SymbolicVectorSystem unless their kernel is cached).
-MIN_OPERATIONS = 400
+#: One evaluation through the kernel's Python callback [µs] (measured: 5-10 µs on the study's loops):
+#: a loop whose SymbolicVectorSystem is cheaper stays on it.
+KERNEL_US = 8.0
+#: A loop whose SymbolicVectorSystem costs at least this [µs] per evaluation is compiled: the study's
+#: ANFSMC loops (50-160 µs) and those of the corrected law on Figs. 8-9 and of the state feedback on
+#: Fig. 8 (20-65 µs), whose missions it runs dozens of times; compiling costs 0.5-2.5 s once per machine.
+COMPILE_US = 20.0
 _SIGNATURE = "void(float64, float64[::1], float64[::1], float64[::1])"
 #: Part of a kernel's name: a new value retires the kernels cached by an older generator.
 _FORMAT = "rhs-3"
@@ -138,19 +149,40 @@ class KernelSystem(LeafSystem):
         derivatives.SetFromVector(out)
 
 
-def kernel_system(compiled: "CompiledLoop") -> KernelSystem | None:
-    """A :class:`KernelSystem` of ``compiled`` if compiling pays (module docstring), else None."""
-    forced = jit_forced()
-    if forced is False:
-        return None
-    source = kernel_source(compiled)
-    if forced or source.operations >= MIN_OPERATIONS or is_cached(source.name):
-        return KernelSystem(compiled, source)
-    return None
+def symbolic_cost_us(system, state) -> float:
+    """The measured cost [µs] of one evaluation of ẋ on ``system`` (a ``SymbolicVectorSystem``) at
+    ``state``: the best of three rounds of ten."""
+    context = system.CreateDefaultContext()
+    context.SetContinuousState(state)
+    derivatives = system.AllocateTimeDerivatives()
+    best = math.inf
+    for _ in range(3):
+        start = time.perf_counter()
+        for _ in range(10):
+            system.CalcTimeDerivatives(context, derivatives)
+        best = min(best, (time.perf_counter() - start) / 10)
+    return best * 1e6
 
 
 def fast_system(compiled: "CompiledLoop"):
-    """The single-mission fast path's system: a :class:`KernelSystem` where compiling pays, else
+    """The single-mission fast path's system: a :class:`KernelSystem` where it is faster, else
     :meth:`compiled.symbolic_system() <aurv_drake.compiled.CompiledLoop.symbolic_system>`; the same
-    numbers either way.  Its one output port is the closed-loop state."""
-    return kernel_system(compiled) or compiled.symbolic_system()
+    numbers either way.  Its one output port is the closed-loop state.
+
+    The ``SymbolicVectorSystem``'s cost per evaluation is measured
+    (:func:`symbolic_cost_us`); where it is below :data:`KERNEL_US` it is
+    kept, where it is at least :data:`COMPILE_US` the kernel is compiled (or
+    loaded), in between the kernel is used if it is cached.
+    ``AURV_DRAKE_JIT=0`` / ``=1`` forces the answer.
+    """
+    forced = jit_forced()
+    if forced is not None:
+        return KernelSystem(compiled) if forced else compiled.symbolic_system()
+    symbolic = compiled.symbolic_system()
+    cost = symbolic_cost_us(symbolic, compiled.initial_state)
+    if cost <= KERNEL_US:
+        return symbolic
+    source = kernel_source(compiled)
+    if cost >= COMPILE_US or is_cached(source.name):
+        return KernelSystem(compiled, source)
+    return symbolic

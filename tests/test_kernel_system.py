@@ -17,7 +17,7 @@ from aurv_drake.compiled import _Emitter, compile_loop
 from aurv_drake.diagrams import ScenarioLoop, gain_controllers, scenario_loop
 from aurv_drake.disturbances import CurrentSettings, NoiseSettings
 from aurv_drake.gains import proposed_gains
-from aurv_drake.kernel_system import MIN_OPERATIONS, KernelSystem, fast_system, kernel_source, kernel_system
+from aurv_drake.kernel_system import KernelSystem, fast_system, kernel_source
 from aurv_drake.scenarios import CircleScenario, DepthStepsScenario, SplineScenario
 from aurv_drake.simulation import simulate
 
@@ -159,15 +159,37 @@ def test_loops_that_differ_in_their_values_share_a_kernel():
                                   _derivatives(other.symbolic_system(), state, 3.0))
 
 
-def test_which_system_a_mission_gets(monkeypatch):
-    """Large loops get the kernel, small ones the SymbolicVectorSystem unless cached; AURV_DRAKE_JIT forces."""
+def test_which_system_a_mission_gets(monkeypatch, tmp_path):
+    """The kernel where the SymbolicVectorSystem costs at least COMPILE_US per evaluation (compiled), or
+    more than KERNEL_US and the kernel is cached; never where it is cheaper, even if cached;
+    AURV_DRAKE_JIT forces either.  The costs are set here (the policy is tested, not this machine's
+    speed); an empty kernel cache of its own."""
+    import aurv_drake.kernel_system as kernel_system
+    from aurv_drake.kernels import compiled_functions, is_cached
+
+    monkeypatch.setenv("AURV_DRAKE_CACHE", str(tmp_path))
+    compiled_functions.cache_clear()
     small = compile_loop(scenario_loop(DepthStepsScenario(duration_s=10.0), gain_controllers(proposed_gains())))
-    assert kernel_source(small).operations < MIN_OPERATIONS
-    monkeypatch.setenv("AURV_DRAKE_JIT", "0")
-    assert kernel_system(small) is None
-    assert type(fast_system(small)).__name__.startswith("SymbolicVectorSystem")
+    middle = compile_loop(scenario_loop(CircleScenario(duration_s=10.0), gain_controllers(proposed_gains())))
+    large = compile_loop(scenario_loop(CircleScenario(duration_s=10.0), anfsmc_controller_factory()))
+    measured = kernel_system.symbolic_cost_us(large.symbolic_system(), large.initial_state)
+    assert 0.0 < measured < math.inf
+    costs = {small.num_states: 0.5 * kernel_system.KERNEL_US, middle.num_states: 1.5 * kernel_system.KERNEL_US,
+             large.num_states: 2.0 * kernel_system.COMPILE_US}
+    assert len(costs) == 3
+    monkeypatch.setattr(kernel_system, "symbolic_cost_us", lambda system, state: costs[len(state)])
+
+    def kind(loop):
+        return "kernel" if isinstance(fast_system(loop), KernelSystem) else "symbolic"
+
+    assert (kind(small), kind(middle), kind(large)) == ("symbolic", "symbolic", "kernel")
+    assert is_cached(kernel_source(large).name) and not is_cached(kernel_source(middle).name)
     monkeypatch.setenv("AURV_DRAKE_JIT", "1")
-    assert isinstance(fast_system(small), KernelSystem)
+    assert (kind(small), kind(middle)) == ("kernel", "kernel")         # forced; now cached
+    monkeypatch.setenv("AURV_DRAKE_JIT", "0")
+    assert kind(large) == "symbolic"
+    monkeypatch.delenv("AURV_DRAKE_JIT")
+    assert (kind(small), kind(middle), kind(large)) == ("symbolic", "kernel", "kernel")   # small: cached, but dearer
     monkeypatch.setenv("AURV_DRAKE_JIT", "sometimes")
     with pytest.raises(ValueError, match="AURV_DRAKE_JIT must be 0, 1 or unset"):
         fast_system(small)
