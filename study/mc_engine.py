@@ -246,13 +246,17 @@ def chunk_result(parts: Sequence[tuple], method: str, step: float) -> list[dict[
 #: Rough CPU cost of a task per controller, (fixed [ms], per draw [ms]) on a 600 s mission (for ordering only):
 #: ANFSMC's 67-state loop costs ~7.6 s per batch plus 9.4 ms per draw, the state feedbacks ~0.7 s + 1.0 ms.
 _TASK_COST = {"gains": (700.0, 1.0), "corrected": (1000.0, 1.5), "anfsmc": (7600.0, 9.4)}
+#: At most this many draws of a controller in one task, whatever ``pack`` allows: two levels of ANFSMC
+#: on the circle packed in one task of 2,000 draws kept one worker busy 19 s while the other had
+#: finished everything else (the study's Monte Carlo: 25.2 s; 1,000 draws per task: see README).
+_MAX_TASK_DRAWS = {"anfsmc": 1000}
 
 
 def pack_tasks(jobs: Sequence, chunks: Sequence[tuple[int, int, int]], steps: Mapping[str, tuple],
                pack: int | None) -> list[list[tuple[int, int, int]]]:
     """Chunks grouped into tasks: chunks of one compiled loop and step share a task up to ``pack`` draws
-    (None: one chunk per task); the most expensive tasks first (:data:`_TASK_COST`), so that the
-    longest ones do not start last."""
+    (None: one chunk per task; at most :data:`_MAX_TASK_DRAWS` for an expensive controller); the most
+    expensive tasks first (:data:`_TASK_COST`), so that the longest ones do not start last."""
     groups: dict[tuple, list] = {}
     for chunk in chunks:
         job = jobs[chunk[0]]
@@ -261,9 +265,10 @@ def pack_tasks(jobs: Sequence, chunks: Sequence[tuple[int, int, int]], steps: Ma
     tasks = []
     for members in groups.values():
         task, draws = [], 0
+        limit = None if pack is None else min(pack, _MAX_TASK_DRAWS.get(jobs[members[0][0]].controller, pack))
         for chunk in members:
             size = chunk[2] - chunk[1]
-            if task and (pack is None or draws + size > pack):
+            if task and (limit is None or draws + size > limit):
                 tasks.append(task)
                 task, draws = [], 0
             task.append(chunk)

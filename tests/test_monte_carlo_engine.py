@@ -109,6 +109,18 @@ def test_packing_chunks_of_several_jobs_into_one_batch_does_not_change_a_bit():
     _same(single, run_jobs(jobs, chunk_size=3, pack=1000))
 
 
+def test_an_expensive_controller_is_not_packed_beyond_its_cap():
+    """ANFSMC chunks of one loop and step go in tasks of at most _MAX_TASK_DRAWS draws, whatever ``pack``;
+    the state feedbacks' up to ``pack``; the dearest tasks first."""
+    cap = mc_engine._MAX_TASK_DRAWS["anfsmc"]
+    jobs = [DrawnJob(f"circle/anfsmc/p{p:g}", SCENARIO, "anfsmc", SPEC, p, cap, 4) for p in (10.0, 20.0)]
+    jobs += [_job(count=cap, percent=p, key=f"circle/proposed/p{p:g}") for p in (10.0, 20.0)]
+    steps = {job.key: ("rk3", 0.25) for job in jobs}
+    tasks = mc_engine.pack_tasks(jobs, plan_chunks(jobs, cap // 2), steps, 3 * cap)
+    sizes = [(jobs[task[0][0]].controller, sum(b - a for _, a, b in task)) for task in tasks]
+    assert sizes == [("anfsmc", cap), ("anfsmc", cap), ("gains", 2 * cap)]
+
+
 def test_a_step_group_shares_the_step_of_all_its_draws():
     """Alone, 50 ±10 % draws of the circle take RK3 at 0.5 s and the ±20 % draws RK4; in one step group both
     take RK4 (the AND of their pass vectors), and the ±20 % job's numbers are unchanged."""
