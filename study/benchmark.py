@@ -9,7 +9,12 @@ Keys (seconds, median of the stated number of runs):
 * ``mission_3d_600s_seconds``: the 600 s circle mission of Fig. 9 (both
   planes, guidance, backstepping, robust feedback, fin servos) on the fast
   path, complete :func:`aurv_drake.simulation.simulate` calls
-  (:func:`study.bench.mission.time_mission_3d`), >= 5 runs;
+  (:func:`study.bench.mission.time_mission_3d`), >= 5 runs, as the fast path
+  chooses (:func:`aurv_drake.kernel_system.fast_system`: for this loop the
+  ``SymbolicVectorSystem``, about 9 µs per evaluation, unless its kernel is
+  cached);
+* ``mission_3d_600s_kernel_seconds``: the same on its kernel
+  (``AURV_DRAKE_JIT=1``; the warm-up compiles it), >= 5 runs;
 * ``monte_carlo_1000_seconds``: 1,000 circle missions of 600 s over seeded
   draws of every hydrodynamic coefficient (the Diagram compiled to a numpy
   batch, two chunks on ``min(2, cores)`` processes), robust state feedback,
@@ -40,7 +45,7 @@ decide for themselves whether to use it, as in the study.
 * ``sdp_cvxpy_over_drake``: their ratio (> 1: the Drake stack is faster).
 
 Speed is measured here and only here: the unit tests assert no wall time
-(the mission's 60 ms target is ``mission_3d_600s_seconds``, the stacks'
+(the mission's 40 ms target is ``mission_3d_600s_seconds``, the stacks'
 ordering ``sdp_cvxpy_over_drake``).
 """
 
@@ -128,6 +133,7 @@ def main(argv=None) -> int:
         "plant_vertical_600s_seconds": median_seconds(lambda: plant_vertical_600s(True), repeats),
         "plant_vertical_600s_leaf_seconds": median_seconds(lambda: plant_vertical_600s(False), repeats),
         "mission_3d_600s_seconds": time_mission_3d(repeats),
+        "mission_3d_600s_kernel_seconds": time_mission_3d(repeats, jit=True),
         "monte_carlo_1000_seconds": time_monte_carlo_1000(),
         "monte_carlo_fixed_seconds": time_monte_carlo_1000(repeats, count=10),
         "monte_carlo_fixed_numpy_seconds": time_monte_carlo_1000(repeats, count=10, jit=False),

@@ -7,6 +7,7 @@ calls on the fast path; ``main()`` prints ``{"mission_3d_600s_seconds": ..}``.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time as _time
 from pathlib import Path
@@ -25,24 +26,36 @@ __all__ = ["time_mission_3d", "main"]
 
 
 def time_mission_3d(repeats: int = 5, gains: Mapping[str, object] | None = None,
-                    scenario: CircleScenario | None = None) -> float:
+                    scenario: CircleScenario | None = None, jit: bool | None = None) -> float:
     """Median wall time [s] of the 600 s circle mission (Fig. 9) on the fast path.
 
     Each repeat is a complete :func:`simulate` call: wiring, symbolic
     composition, simulator set-up, integration, and evaluation of every
     named series.  ``gains`` default to the vertical and horizontal gains of
-    :func:`proposed_gains`.
+    :func:`proposed_gains`.  ``jit``: None, the fast path's own choice
+    (:func:`aurv_drake.kernel_system.fast_system`: for this loop the
+    ``SymbolicVectorSystem`` unless its kernel is cached); True, the kernel
+    (``AURV_DRAKE_JIT=1``; the warm-up compiles it); False, never the kernel.
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     controller = gain_controllers(gains or proposed_gains())
     scenario = scenario or CircleScenario()
-    simulate(scenario, controller)  # warm-up (imports, first-call caches)
-    times = []
-    for _ in range(repeats):
-        start = _time.perf_counter()
-        simulate(scenario, controller)
-        times.append(_time.perf_counter() - start)
+    previous = os.environ.get("AURV_DRAKE_JIT")
+    try:
+        if jit is not None:
+            os.environ["AURV_DRAKE_JIT"] = "1" if jit else "0"
+        simulate(scenario, controller)  # warm-up (imports, first-call caches, the kernel)
+        times = []
+        for _ in range(repeats):
+            start = _time.perf_counter()
+            simulate(scenario, controller)
+            times.append(_time.perf_counter() - start)
+    finally:
+        if previous is None:
+            os.environ.pop("AURV_DRAKE_JIT", None)
+        else:
+            os.environ["AURV_DRAKE_JIT"] = previous
     return float(np.median(times))
 
 
@@ -52,7 +65,8 @@ def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
-    print(json.dumps({"mission_3d_600s_seconds": time_mission_3d(args.repeats)}))
+    print(json.dumps({"mission_3d_600s_seconds": time_mission_3d(args.repeats),
+                      "mission_3d_600s_kernel_seconds": time_mission_3d(args.repeats, jit=True)}))
 
 
 if __name__ == "__main__":
