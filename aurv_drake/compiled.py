@@ -14,8 +14,8 @@ From those expressions a :class:`CompiledLoop` gives
 
 * :meth:`CompiledLoop.symbolic_system`: a ``SymbolicVectorSystem``
   (evaluated in C++) for the single-mission fast path on Drake's ``Simulator``
-  (for large loops its bit-identical numba kernel,
-  :class:`aurv_drake.kernel_system.KernelSystem`);
+  (where Drake's evaluator is measured dearer, e.g. the ANFSMC loops, its
+  bit-identical numba kernel, :class:`aurv_drake.kernel_system.KernelSystem`);
 * :meth:`CompiledLoop.rhs` and :meth:`CompiledLoop.outputs`: numpy functions
   of ``(t, x, p)`` with the state ``(n, batch)`` and the varied parameters
   ``(m, batch)``: the batch evaluator of the Monte Carlo and the series of
@@ -114,7 +114,6 @@ class _Emitter:
         self.constants: list[float] | None = [] if drake else None
         self._constant_index: dict[str, int] = {}
         self.emitted: dict[str, str] = {}     # text of a sub-expression -> its code
-        self._constant_index: dict[str, int] = {}
 
     def _constant(self, value: float) -> str:
         literal = repr(float(value))

@@ -139,7 +139,7 @@ class KernelSystem(LeafSystem):
         self.parameter_names = {0: tuple(f"c{i}" for i in range(source.constants.size))}
         self._size = compiled.num_states
         state = self.DeclareContinuousState(BasicVector(np.asarray(compiled.initial_state, dtype=float)))
-        self.DeclareNumericParameter(BasicVector(source.constants if source.constants.size else np.zeros(0)))
+        self.DeclareNumericParameter(BasicVector(np.asarray(source.constants, dtype=float)))
         self.DeclareStateOutputPort("state", state)
 
     def DoCalcTimeDerivatives(self, context, derivatives):

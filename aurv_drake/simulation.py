@@ -6,8 +6,8 @@
   (:func:`aurv_drake.compiled.compile_loop`: ``ToSymbolic()`` of the
   Diagram) into one system whose output is the closed-loop state, sampled
   by a ``VectorLogSink``: a ``SymbolicVectorSystem`` (evaluated in C++) or,
-  for large loops, its bit-identical numba kernel
-  (:func:`aurv_drake.kernel_system.fast_system`); every
+  where Drake's evaluator is measured dearer (the ANFSMC loops), its
+  bit-identical numba kernel (:func:`aurv_drake.kernel_system.fast_system`); every
   named series is then evaluated from the sampled states by the compiled
   output expressions of the same Diagram, or
 * the readable path (``fast=False``): the Diagram of named systems itself
