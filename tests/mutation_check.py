@@ -51,6 +51,9 @@ f    synthesis.py ``design_robust_gain``: Drake   test_synthesis.py::test_design
                                                   test_synthesis.py::test_objective_equal_across_stacks (4) +,
                                                   test_synthesis.py::test_failed_certificate_is_never_returned,
                                                   test_synthesis.py::test_csdp_matches_clarabel
+g    compiled.py ``_Emitter`` (``drake=True``):   test_kernel_system.py::test_the_kernel_rounds_as_drakes_evaluator +,
+     sums in pydrake's multiplied-out order       test_kernel_system.py::test_a_mission_is_the_same_on_either_system
+                                                  [fig9 corrected law, servo 0.1 s] +
 ===  ===========================================  ==========================================================
 
 Mutation e has two anchors (the settling-time code of ``aurv_drake.metrics``
@@ -117,6 +120,11 @@ MUTATIONS = (
              'solve = _solve_drake if backend == "drake" else _solve_cvxpy',
              'solve = _solve_cvxpy if backend == "drake" else _solve_drake',
              ("tests/test_synthesis.py",)),
+    Mutation("g", "single-mission kernel: sums in pydrake's multiplied-out order, not Drake's evaluation order",
+             "aurv_drake/compiled.py",
+             "if kind == ExpressionKind.Add and self.drake:",
+             "if kind == ExpressionKind.Add and self.drake and False:",
+             ("tests/test_kernel_system.py",)),
 )
 
 
