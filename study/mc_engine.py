@@ -338,6 +338,8 @@ def executor(*, scheduler: str | None = None, workers: int | None = None, draws:
             single = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
             local = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
                                  dashboard_address=None, worker_dashboard_address=None,
+                                 # its HTTP server (health routes) on a free port, not 8787 (taken: a warning)
+                                 scheduler_kwargs={"dashboard_address": ":0"},
                                  silence_logs=logging.CRITICAL, env=single, preload=["study.mc_worker"])
             client = Client(local)
         else:

@@ -195,11 +195,22 @@ def test_store_refuses_another_run_and_keeps_bits(tmp_path):
 
 @pytest.mark.slow
 def test_local_cluster_gives_the_in_process_bits():
-    """The default LocalCluster (two worker processes) against this process, other chunk sizes."""
+    """The default LocalCluster (two worker processes) against this process, other chunk sizes; with
+    port 8787 (Dask's default for the scheduler's HTTP server) taken, it starts without a warning."""
+    import socket
+    import warnings
+
     jobs = [_job(count=30), _job("corrected", count=30, key="circle/corrected")]
     inline = run_jobs(jobs, chunk_size=30)
-    cluster = run_jobs(jobs, chunk_size=7, workers=2, min_cluster_draws=0)
+    with socket.socket() as taken, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            taken.bind(("", 8787))
+        except OSError:
+            pass                    # already taken by another process: the same situation
+        cluster = run_jobs(jobs, chunk_size=7, workers=2, min_cluster_draws=0)
     _same(inline, cluster)
+    assert not [w for w in caught if "8787" in str(w.message)], [str(w.message) for w in caught]
 
 
 def test_cli_writes_the_summary_with_intervals(tmp_path, capsys):
