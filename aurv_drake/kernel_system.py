@@ -32,11 +32,10 @@ operation (ANFSMC 2.2 s) and is cached on disk like the batch kernels
 (:func:`aurv_drake.kernels.cache_directory`; loading takes 0.3 s for a
 process's first kernel, numba's start, then 5-15 ms).  So :func:`fast_system`
 measures the ``SymbolicVectorSystem`` (30 evaluations) and takes the kernel
-only where it is faster, compiling it only where it is much faster
-(:data:`KERNEL_US`, :data:`COMPILE_US`).  On the study's sensitivity grid (16
-jobs per controller, 13 missions each): the robust state feedback 5.8 s on the
-``SymbolicVectorSystem`` against 9.3 s with every kernel forced, ANFSMC 50 s
-against 6.3 s.
+only where it is much faster (:data:`COMPILE_US`).  On the study's
+sensitivity grid (16 jobs per controller, 13 missions each): the robust state
+feedback 5.8 s on the ``SymbolicVectorSystem`` against 9.3 s with every
+kernel forced, ANFSMC 50 s against 6.3 s.
 
 The system is for ``float`` only: the readable Diagram of
 :func:`aurv_drake.diagrams.scenario_loop` (and the ``SymbolicVectorSystem``)
@@ -53,19 +52,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from aurv_drake.kernels import HELPERS, compiled_functions, is_cached, jit_forced
+from aurv_drake.kernels import HELPERS, compiled_functions, jit_forced
 
 if TYPE_CHECKING:
     from aurv_drake.compiled import CompiledLoop
 
-__all__ = ["KERNEL_US", "COMPILE_US", "symbolic_cost_us", "KernelSource", "kernel_source", "KernelSystem", "fast_system"]
+__all__ = ["COMPILE_US", "symbolic_cost_us", "KernelSource", "kernel_source", "KernelSystem", "fast_system"]
 
-#: One evaluation through the kernel's Python callback [µs] (measured: 5-10 µs on the study's loops):
-#: a loop whose SymbolicVectorSystem is cheaper stays on it.
-KERNEL_US = 8.0
-#: A loop whose SymbolicVectorSystem costs at least this [µs] per evaluation is compiled: the study's
-#: ANFSMC loops (50-160 µs) and those of the corrected law on Figs. 8-9 and of the state feedback on
-#: Fig. 8 (20-65 µs), whose missions it runs dozens of times; compiling costs 0.5-2.5 s once per machine.
+#: A loop whose SymbolicVectorSystem costs at least this [µs] per evaluation runs on its kernel
+#: (compiled once per machine, 0.5-2.5 s, then loaded): the study's ANFSMC loops (50-160 µs) and those
+#: of the corrected law on Figs. 8-9 and of the state feedback on Fig. 8 (20-65 µs), whose missions it
+#: runs dozens of times.  Below, the kernel (5-10 µs, mostly its Python callback) gains too little:
+#: the state feedback on Figs. 5-7 costs 1.6 µs on Drake's evaluator, on Fig. 9 9 µs.
 COMPILE_US = 20.0
 _SIGNATURE = "void(float64, float64[::1], float64[::1], float64[::1])"
 #: Part of a kernel's name: a new value retires the kernels cached by an older generator.
@@ -170,19 +168,15 @@ def fast_system(compiled: "CompiledLoop"):
     numbers either way.  Its one output port is the closed-loop state.
 
     The ``SymbolicVectorSystem``'s cost per evaluation is measured
-    (:func:`symbolic_cost_us`); where it is below :data:`KERNEL_US` it is
-    kept, where it is at least :data:`COMPILE_US` the kernel is compiled (or
-    loaded), in between the kernel is used if it is cached.
-    ``AURV_DRAKE_JIT=0`` / ``=1`` forces the answer.
+    (:func:`symbolic_cost_us`); where it is at least :data:`COMPILE_US` the
+    kernel is compiled (or loaded from the cache), else the
+    ``SymbolicVectorSystem`` is kept.  ``AURV_DRAKE_JIT=0`` / ``=1`` forces
+    the answer.
     """
     forced = jit_forced()
     if forced is not None:
         return KernelSystem(compiled) if forced else compiled.symbolic_system()
     symbolic = compiled.symbolic_system()
-    cost = symbolic_cost_us(symbolic, compiled.initial_state)
-    if cost <= KERNEL_US:
+    if symbolic_cost_us(symbolic, compiled.initial_state) < COMPILE_US:
         return symbolic
-    source = kernel_source(compiled)
-    if cost >= COMPILE_US or is_cached(source.name):
-        return KernelSystem(compiled, source)
-    return symbolic
+    return KernelSystem(compiled)

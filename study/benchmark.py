@@ -11,8 +11,7 @@ Keys (seconds, median of the stated number of runs):
   path, complete :func:`aurv_drake.simulation.simulate` calls
   (:func:`study.bench.mission.time_mission_3d`), >= 5 runs, as the fast path
   chooses (:func:`aurv_drake.kernel_system.fast_system`: for this loop the
-  ``SymbolicVectorSystem``, about 9 µs per evaluation, unless its kernel is
-  cached);
+  ``SymbolicVectorSystem``, about 9 µs per evaluation);
 * ``mission_3d_600s_kernel_seconds``: the same on its kernel
   (``AURV_DRAKE_JIT=1``; the warm-up compiles it), >= 5 runs;
 * ``monte_carlo_1000_seconds``: 1,000 circle missions of 600 s over seeded

@@ -160,36 +160,34 @@ def test_loops_that_differ_in_their_values_share_a_kernel():
 
 
 def test_which_system_a_mission_gets(monkeypatch, tmp_path):
-    """The kernel where the SymbolicVectorSystem costs at least COMPILE_US per evaluation (compiled), or
-    more than KERNEL_US and the kernel is cached; never where it is cheaper, even if cached;
-    AURV_DRAKE_JIT forces either.  The costs are set here (the policy is tested, not this machine's
-    speed); an empty kernel cache of its own."""
+    """The kernel where the SymbolicVectorSystem costs at least COMPILE_US per evaluation (compiled
+    once, then loaded), else the SymbolicVectorSystem, even with the kernel cached; AURV_DRAKE_JIT
+    forces either.  The costs are set here (the policy is tested, not this machine's speed); an
+    empty kernel cache of its own."""
     import aurv_drake.kernel_system as kernel_system
     from aurv_drake.kernels import compiled_functions, is_cached
 
     monkeypatch.setenv("AURV_DRAKE_CACHE", str(tmp_path))
     compiled_functions.cache_clear()
     small = compile_loop(scenario_loop(DepthStepsScenario(duration_s=10.0), gain_controllers(proposed_gains())))
-    middle = compile_loop(scenario_loop(CircleScenario(duration_s=10.0), gain_controllers(proposed_gains())))
     large = compile_loop(scenario_loop(CircleScenario(duration_s=10.0), anfsmc_controller_factory()))
     measured = kernel_system.symbolic_cost_us(large.symbolic_system(), large.initial_state)
     assert 0.0 < measured < math.inf
-    costs = {small.num_states: 0.5 * kernel_system.KERNEL_US, middle.num_states: 1.5 * kernel_system.KERNEL_US,
-             large.num_states: 2.0 * kernel_system.COMPILE_US}
-    assert len(costs) == 3
+    costs = {small.num_states: 0.5 * kernel_system.COMPILE_US, large.num_states: 2.0 * kernel_system.COMPILE_US}
     monkeypatch.setattr(kernel_system, "symbolic_cost_us", lambda system, state: costs[len(state)])
 
     def kind(loop):
         return "kernel" if isinstance(fast_system(loop), KernelSystem) else "symbolic"
 
-    assert (kind(small), kind(middle), kind(large)) == ("symbolic", "symbolic", "kernel")
-    assert is_cached(kernel_source(large).name) and not is_cached(kernel_source(middle).name)
+    assert (kind(small), kind(large)) == ("symbolic", "kernel")
+    assert is_cached(kernel_source(large).name) and not is_cached(kernel_source(small).name)
     monkeypatch.setenv("AURV_DRAKE_JIT", "1")
-    assert (kind(small), kind(middle)) == ("kernel", "kernel")         # forced; now cached
+    assert kind(small) == "kernel"                    # forced; now cached
+    assert is_cached(kernel_source(small).name)
     monkeypatch.setenv("AURV_DRAKE_JIT", "0")
     assert kind(large) == "symbolic"
     monkeypatch.delenv("AURV_DRAKE_JIT")
-    assert (kind(small), kind(middle), kind(large)) == ("symbolic", "kernel", "kernel")   # small: cached, but dearer
+    assert (kind(small), kind(large)) == ("symbolic", "kernel")     # small: cached, but not worth it
     monkeypatch.setenv("AURV_DRAKE_JIT", "sometimes")
     with pytest.raises(ValueError, match="AURV_DRAKE_JIT must be 0, 1 or unset"):
         fast_system(small)

@@ -34,7 +34,7 @@ def time_mission_3d(repeats: int = 5, gains: Mapping[str, object] | None = None,
     named series.  ``gains`` default to the vertical and horizontal gains of
     :func:`proposed_gains`.  ``jit``: None, the fast path's own choice
     (:func:`aurv_drake.kernel_system.fast_system`: for this loop the
-    ``SymbolicVectorSystem`` unless its kernel is cached); True, the kernel
+    ``SymbolicVectorSystem``); True, the kernel
     (``AURV_DRAKE_JIT=1``; the warm-up compiles it); False, never the kernel.
     """
     if repeats < 1:
