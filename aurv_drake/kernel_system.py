@@ -127,6 +127,19 @@ class KernelSystem(LeafSystem):
     ----------
     compiled : the :class:`~aurv_drake.compiled.CompiledLoop`.
     source : its :func:`kernel_source` (computed if not given).
+
+    Examples
+    --------
+    Any closed loop without free inputs, e.g. Fig. 9 with ANFSMC, on Drake's ``Simulator``:
+
+    >>> from pydrake.systems.analysis import Simulator
+    >>> from aurv_drake.anfsmc import anfsmc_controller_factory
+    >>> from aurv_drake.compiled import compile_loop
+    >>> from aurv_drake.diagrams import scenario_loop
+    >>> from aurv_drake.scenarios import CircleScenario
+    >>> compiled = compile_loop(scenario_loop(CircleScenario(), anfsmc_controller_factory()))
+    >>> simulator = Simulator(KernelSystem(compiled))      # compiles once, then loads from the cache
+    >>> simulator.AdvanceTo(10.0)                           # doctest: +SKIP
     """
 
     def __init__(self, compiled: "CompiledLoop", source: KernelSource | None = None):
