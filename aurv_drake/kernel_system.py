@@ -190,6 +190,8 @@ def fast_system(compiled: "CompiledLoop"):
     if forced is not None:
         return KernelSystem(compiled) if forced else compiled.symbolic_system()
     symbolic = compiled.symbolic_system()
-    if symbolic_cost_us(symbolic, compiled.initial_state) < COMPILE_US:
+    try:
+        cost = symbolic_cost_us(symbolic, compiled.initial_state)
+    except (RuntimeError, ValueError):     # e.g. Drake's "Division by zero": the run reports it as it fails
         return symbolic
-    return KernelSystem(compiled)
+    return symbolic if cost < COMPILE_US else KernelSystem(compiled)

@@ -191,3 +191,21 @@ def test_which_system_a_mission_gets(monkeypatch, tmp_path):
     monkeypatch.setenv("AURV_DRAKE_JIT", "sometimes")
     with pytest.raises(ValueError, match="AURV_DRAKE_JIT must be 0, 1 or unset"):
         fast_system(small)
+
+
+def test_a_loop_that_fails_at_its_initial_state_is_left_to_the_simulator():
+    """Drake's evaluator refuses 1 / 0 at the initial state: the fast path's choice does not raise, the
+    run does (a SimulationDiverged naming the failure, as without the choice)."""
+    from aurv_drake.simulation import SimulationDiverged, _advance
+    from aurv_drake.health import HealthCheck
+    from pydrake.systems.analysis import Simulator
+
+    x = Variable("x")
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("symbolic", SymbolicVectorSystem(state=[x], dynamics=[1.0 / x], output=[x]))
+    compiled = compile_loop(ScenarioLoop(None, builder.Build(), {}, {}), ports=())
+    system = fast_system(compiled)
+    assert type(system).__name__.startswith("SymbolicVectorSystem")
+    scenario = DepthStepsScenario(duration_s=10.0)
+    with pytest.raises(SimulationDiverged, match="Division by zero"):
+        _advance(Simulator(system), 10.0, scenario, lambda: np.zeros(1), HealthCheck(compiled.state_names, scenario.bounds))
