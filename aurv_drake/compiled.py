@@ -404,18 +404,21 @@ class CompiledLoop:
         values = self._call(function, t, x, p, np.empty((rows,) + x.shape[1:]))
         return values[:n], self._split(values, ports, n)
 
-    def symbolic_system(self, parameters: np.ndarray | None = None):
-        """A ``SymbolicVectorSystem`` of the loop whose output is its state (all C++).
-
-        Varied parameters, if any, are substituted by ``parameters`` (default: the Diagram's values).
-        """
+    def dynamics_at(self, parameters: np.ndarray | None = None) -> list:
+        """ẋ as expressions of (t, x) only: the varied parameters, if any, substituted by
+        ``parameters`` (default: the Diagram's values)."""
         dynamics = list(self.dynamics)
         if self.parameter_variables:
             values = self.parameter_defaults if parameters is None else np.asarray(parameters, dtype=float)
             environment = {v: float(values[i]) for i, v in enumerate(self.parameter_variables)}
             dynamics = [e.Substitute(environment) for e in dynamics]
-        return SymbolicVectorSystem(time=self.time, state=list(self.state_variables), dynamics=dynamics,
-                                    output=list(self.state_variables))
+        return dynamics
+
+    def symbolic_system(self, parameters: np.ndarray | None = None):
+        """A ``SymbolicVectorSystem`` of the loop whose output is its state (all C++), of
+        :meth:`dynamics_at` ``parameters``."""
+        return SymbolicVectorSystem(time=self.time, state=list(self.state_variables),
+                                    dynamics=self.dynamics_at(parameters), output=list(self.state_variables))
 
 
 def _expression(value) -> Expression:

@@ -47,6 +47,7 @@ from __future__ import annotations
 import hashlib
 import math
 import time
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -70,23 +71,18 @@ _SIGNATURE = "void(float64, float64[::1], float64[::1], float64[::1])"
 _FORMAT = "rhs-3"
 
 
+@dataclass(frozen=True, eq=False)
 class KernelSource:
-    """The kernel of a loop's ẋ: ``source`` (a module defining ``rhs``), its ``name`` (from the
-    source), the ``constants`` it reads as ``c`` and its number of ``operations``."""
+    """The kernel of a loop's ẋ: ``source`` (a module defining ``rhs``), the ``constants`` it reads
+    as ``c`` and its number of ``operations``; its :attr:`name` comes from the source."""
 
-    def __init__(self, source: str, constants: np.ndarray, operations: int):
-        self.source = source
-        self.constants = constants
-        self.operations = operations
-        self.name = "aurv_rhs_" + hashlib.sha256((_FORMAT + source).encode()).hexdigest()[:24]
+    source: str
+    constants: np.ndarray
+    operations: int
 
-
-def _dynamics(compiled: "CompiledLoop") -> list:
-    dynamics = list(compiled.dynamics)
-    if compiled.parameter_variables:      # the varied parameters at their values, as symbolic_system does
-        environment = {v: float(compiled.parameter_defaults[i]) for i, v in enumerate(compiled.parameter_variables)}
-        dynamics = [e.Substitute(environment) for e in dynamics]
-    return dynamics
+    @property
+    def name(self) -> str:
+        return "aurv_rhs_" + hashlib.sha256((_FORMAT + self.source).encode()).hexdigest()[:24]
 
 
 def kernel_source(compiled: "CompiledLoop") -> KernelSource:
@@ -101,7 +97,7 @@ def kernel_source(compiled: "CompiledLoop") -> KernelSource:
     variables = {compiled.time.get_id(): "t"}
     variables.update({v.get_id(): f"x_{i}" for i, v in enumerate(compiled.state_variables)})
     emitter = _Emitter(variables, scalar=True, indent=indent, drake=True)
-    results = [emitter.emit(e) for e in _dynamics(compiled)]
+    results = [emitter.emit(e) for e in compiled.dynamics_at()]
     body = ([f"{indent}x_{i} = x[{i}]" for i in range(compiled.num_states)]
             + [f"{indent}c_{k} = c[{k}]" for k in range(len(emitter.constants))] + emitter.lines
             + [f"{indent}out[{i}] = {r}" for i, r in enumerate(results)])

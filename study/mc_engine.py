@@ -55,6 +55,7 @@ from typing import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
+from aurv_drake.batch_pool import MAX_PIECE_DRAWS
 from aurv_drake.monte_carlo import (
     BatchJob,
     MetricSpec,
@@ -246,10 +247,11 @@ def chunk_result(parts: Sequence[tuple], method: str, step: float) -> list[dict[
 #: Rough CPU cost of a task per controller, (fixed [ms], per draw [ms]) on a 600 s mission (for ordering only):
 #: ANFSMC's 67-state loop costs ~7.6 s per batch plus 9.4 ms per draw, the state feedbacks ~0.7 s + 1.0 ms.
 _TASK_COST = {"gains": (700.0, 1.0), "corrected": (1000.0, 1.5), "anfsmc": (7600.0, 9.4)}
-#: At most this many draws of a controller in one task, whatever ``pack`` allows: two levels of ANFSMC
-#: on the circle packed in one task of 2,000 draws kept one worker busy 19 s while the other had
-#: finished everything else (the study's Monte Carlo: 25.2 s; 1,000 draws per task: see README).
-_MAX_TASK_DRAWS = {"anfsmc": 1000}
+#: At most this many draws of a controller in one task, whatever ``pack`` allows: the in-machine
+#: pool's piece cap (:data:`aurv_drake.batch_pool.MAX_PIECE_DRAWS`).  Two levels of ANFSMC on the
+#: circle packed in one task of 2,000 draws kept one worker busy 19 s while the other had finished
+#: everything else (the study's Monte Carlo: 26.0 s, against 24.0 s with tasks of 1,000).
+_MAX_TASK_DRAWS = {"anfsmc": MAX_PIECE_DRAWS}
 
 
 def pack_tasks(jobs: Sequence, chunks: Sequence[tuple[int, int, int]], steps: Mapping[str, tuple],

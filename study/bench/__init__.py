@@ -6,3 +6,24 @@
 
 Each module also runs on its own, e.g. ``python -m study.bench.synthesis``.
 """
+
+import contextlib
+import os
+
+
+@contextlib.contextmanager
+def jit_environment(value: str | None):
+    """``AURV_DRAKE_JIT`` set to ``value`` ("0", "1"; "" unsets it; None leaves it) inside the block,
+    restored after it."""
+    previous = os.environ.get("AURV_DRAKE_JIT")
+    try:
+        if value == "":
+            os.environ.pop("AURV_DRAKE_JIT", None)
+        elif value is not None:
+            os.environ["AURV_DRAKE_JIT"] = value
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop("AURV_DRAKE_JIT", None)
+        else:
+            os.environ["AURV_DRAKE_JIT"] = previous

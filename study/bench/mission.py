@@ -7,7 +7,6 @@ calls on the fast path; ``main()`` prints ``{"mission_3d_600s_seconds": ..}``.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time as _time
 from pathlib import Path
@@ -21,6 +20,7 @@ import numpy as np  # noqa: E402
 from aurv_drake.diagrams import gain_controllers  # noqa: E402
 from aurv_drake.scenarios import CircleScenario  # noqa: E402
 from aurv_drake.simulation import proposed_gains, simulate  # noqa: E402
+from study.bench import jit_environment  # noqa: E402
 
 __all__ = ["time_mission_3d", "main"]
 
@@ -41,21 +41,13 @@ def time_mission_3d(repeats: int = 5, gains: Mapping[str, object] | None = None,
         raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     controller = gain_controllers(gains or proposed_gains())
     scenario = scenario or CircleScenario()
-    previous = os.environ.get("AURV_DRAKE_JIT")
-    try:
-        if jit is not None:
-            os.environ["AURV_DRAKE_JIT"] = "1" if jit else "0"
+    with jit_environment(None if jit is None else ("1" if jit else "0")):
         simulate(scenario, controller)  # warm-up (imports, first-call caches, the kernel)
         times = []
         for _ in range(repeats):
             start = _time.perf_counter()
             simulate(scenario, controller)
             times.append(_time.perf_counter() - start)
-    finally:
-        if previous is None:
-            os.environ.pop("AURV_DRAKE_JIT", None)
-        else:
-            os.environ["AURV_DRAKE_JIT"] = previous
     return float(np.median(times))
 
 

@@ -20,7 +20,6 @@ integration (keys ``monte_carlo_100000_seconds`` and, with
 from __future__ import annotations
 
 import json
-import os
 import statistics
 import sys
 import time
@@ -33,6 +32,7 @@ import numpy as np  # noqa: E402
 
 from aurv_drake.monte_carlo import BatchJob, factors_from_unit, run_batch_jobs, unit_draws  # noqa: E402
 from aurv_drake.scenarios import CircleScenario  # noqa: E402
+from study.bench import jit_environment  # noqa: E402
 
 __all__ = ["time_monte_carlo_1000", "time_engine", "scaling_efficiency", "main"]
 
@@ -77,24 +77,17 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
         from study.robustness import default_gains
         gains = default_gains()["proposed"]
     scenario = CircleScenario()
-    previous = os.environ.get("AURV_DRAKE_JIT")
-    try:
-        os.environ["AURV_DRAKE_JIT"] = "1" if jit else "0"
+    with jit_environment("1" if jit else "0"):
         run_batch_jobs([_job(gains, 4, seed, scenario, controller)], processes=1)    # warm-up (and compile)
-        if jit:
-            os.environ.pop("AURV_DRAKE_JIT")        # the timed runs decide as the study does (the kernel is cached)
-        times = []
+    times = []
+    # The timed runs decide as the study does (the kernel is cached), or stay on numpy.
+    with jit_environment("" if jit else "0"):
         for _ in range(repeats):
             start = time.perf_counter()
             result = run_batch_jobs([_job(gains, count, seed, scenario, controller)], processes=processes)[0]
             times.append(time.perf_counter() - start)
             if result["cross_track_rms_after_transient_m"].shape != (count,):
                 raise RuntimeError("the benchmark batch returned the wrong number of missions")
-    finally:
-        if previous is None:
-            os.environ.pop("AURV_DRAKE_JIT", None)
-        else:
-            os.environ["AURV_DRAKE_JIT"] = previous
     return float(statistics.median(times))
 
 
