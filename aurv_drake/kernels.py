@@ -19,10 +19,17 @@ NaN and signed zeros).  numpy's own transcendental functions (its SIMD ``exp``,
 ``tanh``, ``arctan`` ... differ from the C library's in the last bit) are left
 to numpy: a sub-expression's level is the number of such calls it depends on in
 a chain, kernel stage k computes level k, and between stages numpy applies the
-calls to whole rows (:func:`kernel_plan`; the Fig. 9 ANFSMC loop has 5 stages).
-So the results are bit-identical to the numpy path's (``tests/test_kernels.py``;
-a NaN may differ in its sign bit, which no result keeps): which path a batch
-takes changes its speed, never a number.
+calls to whole rows (:func:`kernel_plan`).  Where numpy's function *is* the C
+library's (on the study's machine ``np.cos`` and ``np.sin``, scalar libm calls
+of about 15 ns each, 26 of the 33 such values per draw of the Fig. 9 ANFSMC
+loop), the kernels call it themselves (:func:`kernel_evaluated` checks this
+per machine), and a call whose argument is a clamp such as ``π · min(max(u,
+-1), 1)`` takes numpy's value at the clamp's bounds from a table instead of
+computing it again (about half of the ANFSMC loop's cosines are saturated
+fuzzy memberships; :func:`saturation_values`).  So the results are
+bit-identical to the numpy path's (``tests/test_kernels.py``; a NaN may differ
+in its sign bit, which no result keeps): which path a batch takes changes its
+speed, never a number.
 
 Measured (idle 2-core machine, per evaluation of ẋ and the metric outputs):
 
@@ -42,8 +49,11 @@ kernel is already cached), and numba caches the machine code on disk (in
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib.util
+import math
+import operator
 import os
 import re
 import sys
@@ -58,7 +68,7 @@ import numpy as np
 if TYPE_CHECKING:
     from aurv_drake.compiled import CompiledLoop
 
-__all__ = ["NUMPY_EVALUATED", "KernelPlan", "kernel_plan", "cache_directory", "kernel_name", "is_cached", "Kernel",
+__all__ = ["NUMPY_EVALUATED", "kernel_evaluated", "saturation_values", "KernelPlan", "kernel_plan", "cache_directory", "kernel_name", "is_cached", "Kernel",
            "worth_compiling", "JitLoop", "jit_loop", "compiled_functions", "HELPERS", "jit_forced"]
 
 #: Measured on the study's loops (2-core machine): numpy costs about 0.4 µs per operation and call plus
@@ -112,6 +122,108 @@ def _not(a):
 _CALL = re.compile(r"^(np\.\w+)\((.*)\)$")
 _NAME = re.compile(r"\be\d+\b")
 
+#: The unary functions of :data:`NUMPY_EVALUATED` a kernel may evaluate itself (:func:`kernel_evaluated`).
+_UNARY = ("np.sin", "np.cos", "np.tan", "np.arcsin", "np.arccos", "np.arctan", "np.tanh", "np.exp", "np.log",
+          "np.sinh", "np.cosh")
+#: The kernels' own evaluation of :data:`_UNARY` (numba's scalar functions: the C library's), row k = _UNARY[k].
+_UNARY_TABLE_SOURCE = "import numpy as np\n\n\ndef unary_table(x, out):\n    for i in range(x.shape[0]):\n" \
+    "        v = x[i]\n" + "".join(f"        out[{k}, i] = {f}(v)\n" for k, f in enumerate(_UNARY))
+#: Saturation values kept per call (:func:`saturation_values`); a clamp has two.
+_MAX_SATURATION_VALUES = 4
+
+
+def _unary_sample() -> np.ndarray:
+    """The values :func:`kernel_evaluated` compares on: 2^17 random ones over every scale, and the special ones."""
+    rng = np.random.default_rng(20230277)
+    n = 1 << 15
+    magnitudes = 10.0 ** rng.uniform(-300.0, 300.0, n) * rng.choice([-1.0, 1.0], n)
+    specials = [0.0, -0.0, np.inf, -np.inf, np.nan, np.pi, -np.pi, np.pi / 2, 1.0, -1.0, 710.0, -745.0]
+    return np.concatenate([rng.uniform(-1.0, 1.0, n), rng.uniform(-np.pi, np.pi, n), rng.uniform(-50.0, 50.0, n),
+                           magnitudes, specials])
+
+
+@lru_cache(maxsize=1)
+def kernel_evaluated() -> frozenset[str]:
+    """The functions of :data:`NUMPY_EVALUATED` that the kernels evaluate themselves on this machine.
+
+    A unary function qualifies if numpy's value equals the kernel's (numba's
+    scalar function, which is the C library's) on every value of
+    :func:`_unary_sample` (131,084 values, uniform and log-uniform over every
+    scale, ±0, ±inf, NaN; a NaN equals any NaN).  numpy's float64 ``cos`` and
+    ``sin`` call the C library, its SIMD ``tanh``, ``arctan`` and ``exp``
+    differ from it in 0.1-25 % of the values, so on the study's machine this
+    is ``{"np.cos", "np.sin"}``.  The set is part of each kernel's name
+    (:func:`kernel_name`).  ``AURV_DRAKE_JIT_LIBM=0`` makes it empty.
+    """
+    if os.environ.get("AURV_DRAKE_JIT_LIBM", "").strip() == "0":
+        return frozenset()
+    name = "aurv_unary_" + hashlib.sha256(_UNARY_TABLE_SOURCE.encode()).hexdigest()[:24]
+    (table,) = compiled_functions(name, _UNARY_TABLE_SOURCE, ("unary_table",), "void(float64[::1], float64[:, ::1])")
+    x = _unary_sample()
+    kernel = np.empty((len(_UNARY), x.size))
+    with np.errstate(all="ignore"):
+        table(x, kernel)
+        agree = []
+        for row, function in enumerate(_UNARY):
+            reference = getattr(np, function.removeprefix("np."))(x)
+            nan = np.isnan(reference)
+            if np.array_equal(nan, np.isnan(kernel[row])) and \
+                    np.where(nan, 0.0, reference).tobytes() == np.where(nan, 0.0, kernel[row]).tobytes():
+                agree.append(function)
+    return frozenset(agree)
+
+
+_OPERATORS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
+
+
+def saturation_values(lines: Sequence[tuple[str, str]]) -> dict[str, tuple[float, ...]]:
+    """Per kernel line ``(name, code)``: values the sub-expression takes exactly wherever a clamp saturates.
+
+    ``min(a, b)`` and ``max(a, b)`` (and ``where(c, a, b)``) take the values of
+    either operand, so a literal bound is one; arithmetic with literals maps
+    them (``π · min(max(u, -1), 1)``: ``{-π, π}``).  Only finite nonzero values
+    are kept (a table lookup compares with ``==``, which does not tell ±0
+    apart), at most :data:`_MAX_SATURATION_VALUES` per line.  The values are a
+    guess of which arguments repeat: a wrong guess costs one comparison, never
+    a bit, because a hit returns numpy's value of that very number.
+    """
+    found: dict[str, frozenset] = {}
+
+    def values(node) -> frozenset:
+        if isinstance(node, ast.Constant) and type(node.value) in (int, float):
+            return frozenset({float(node.value)})
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+            return frozenset(-v for v in values(node.operand))
+        if isinstance(node, ast.Name):
+            return found.get(node.id, frozenset())
+        if isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+            left, right = values(node.left), values(node.right)
+            if not left or not right or len(left) * len(right) > _MAX_SATURATION_VALUES:
+                return frozenset()
+            apply = _OPERATORS[type(node.op)]
+            try:
+                return frozenset(apply(a, b) for a in left for b in right)
+            except (ZeroDivisionError, OverflowError):
+                return frozenset()
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("_min", "_max", "_where"):
+            operands = node.args[1:] if node.func.id == "_where" else node.args
+            union = frozenset().union(*(values(a) for a in operands))
+            return union if len(union) <= _MAX_SATURATION_VALUES else frozenset()
+        return frozenset()
+
+    for name, code in lines:
+        v = values(ast.parse(code, mode="eval").body)
+        if v:
+            found[name] = v
+    return {name: tuple(sorted(x for x in v if math.isfinite(x) and x != 0.0)) for name, v in found.items()}
+
+
+def _table_helper(function: str, count: int) -> str:
+    """Source of ``_at_<f>_<count>(a, v0, r0, ...)``: ``r_i`` if ``a == v_i``, else ``f(a)``."""
+    arguments = ", ".join(f"v{i}, r{i}" for i in range(count))
+    tests = "".join(f"    if a == v{i}:\n        return r{i}\n" for i in range(count))
+    return f"\n\n@_jit\ndef _at_{function[3:]}_{count}(a, {arguments}):\n{tests}    return {function}(a)\n"
+
 
 @dataclass(frozen=True)
 class KernelPlan:
@@ -138,7 +250,32 @@ class KernelPlan:
     outputs: int
 
 
-def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> KernelPlan:
+def _look_up_saturation(lines: list, in_kernel: frozenset[str]) -> tuple[list, list[str]]:
+    """``lines`` with each in-kernel call of an argument with :func:`saturation_values` as a table
+    lookup (``_at_cos_2(e, -π, cos(-π), π, cos(π))``, numpy's values), and the helpers' sources."""
+    saturated = saturation_values(lines)
+    helpers: dict[tuple[str, int], str] = {}
+    rewritten = []
+    for name, code in lines:
+        match = _CALL.match(code)
+        if match and match.group(1) in in_kernel and match.group(2) in saturated and saturated[match.group(2)]:
+            function, points = match.group(1), saturated[match.group(2)]
+            with np.errstate(all="ignore"):
+                results = getattr(np, function.removeprefix("np."))(np.array(points))
+            points, results = zip(*[(v, r) for v, r in zip(points, results) if np.isfinite(r)] or [((), ())])
+            if not points:
+                rewritten.append([name, code])
+                continue
+            key = (function, len(points))
+            helpers.setdefault(key, _table_helper(*key))
+            table = ", ".join(f"{v!r}, {float(r)!r}" for v, r in zip(points, results))
+            code = f"_at_{function[3:]}_{len(points)}({match.group(2)}, {table})"
+        rewritten.append([name, code])
+    return rewritten, [helpers[key] for key in sorted(helpers)]
+
+
+def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence],
+                in_kernel: frozenset[str] | None = None) -> KernelPlan:
     """The kernel stages of ``expressions`` (module docstring).
 
     ``arguments`` as in :func:`aurv_drake.compiled.numpy_function` (``"t"``:
@@ -147,9 +284,12 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> Ker
     for every draw); ``out`` is ``(len(expressions), batch)``.
 
     Every sub-expression gets a level: the largest level of its operands,
-    plus one if it is a :data:`NUMPY_EVALUATED` call.  Stage k computes the
-    other sub-expressions of level k; before it, numpy applies the level-k
-    calls to their arguments, gathered in blocks of rows of ``s``.
+    plus one if it is a :data:`NUMPY_EVALUATED` call not in ``in_kernel``
+    (default :func:`kernel_evaluated`).  Stage k computes the other
+    sub-expressions of level k; before it, numpy applies the level-k calls to
+    their arguments, gathered in blocks of rows of ``s``.  A call the kernel
+    evaluates itself whose argument has :func:`saturation_values` looks those
+    up first (numpy's values of them, computed here).
     """
     from aurv_drake.compiled import _Emitter, check_distinct_names
 
@@ -169,6 +309,8 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> Ker
     emitter = _Emitter(variables, scalar=True, indent=indent)
     results = [emitter.emit(e) for e in expressions]
     lines = [line.strip().split(" = ", 1) for line in emitter.lines]
+    in_kernel = kernel_evaluated() if in_kernel is None else frozenset(in_kernel)
+    lines, helpers = _look_up_saturation(lines, in_kernel)
 
     level: dict[str, int] = {}
     calls: dict[str, tuple[str, list[str]]] = {}      # name -> (numpy function, argument tokens)
@@ -176,7 +318,7 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> Ker
         operands = _NAME.findall(code)
         value = max((level[o] for o in operands), default=0)
         match = _CALL.match(code)
-        if match and match.group(1) in NUMPY_EVALUATED:
+        if match and match.group(1) in NUMPY_EVALUATED and match.group(1) not in in_kernel:
             calls[name] = (match.group(1), match.group(2).split(", "))
             value += 1
         level[name] = value
@@ -218,7 +360,7 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> Ker
                 row_of[name] = rows
                 rows += 1
 
-    source = ["import numba", "import numpy as np", "", HELPERS]
+    source = ["import numba", "import numpy as np", "", HELPERS + "".join(helpers)]
     for k in range(stages):
         body = [f"{indent}{name} = s[{row_of[name]}, j]" for name in sorted(uses[k], key=lambda n: int(n[1:]))
                 if (name in calls and level[name] <= k) or (name in stage_of and stage_of[name] < k)]
@@ -257,14 +399,16 @@ def cache_directory() -> Path | None:
 
 
 #: Part of a kernel's name: a new value retires the kernels cached by an older generator.
-_FORMAT = "staged-1"
+_FORMAT = "staged-2"
 
 
 def kernel_name(numpy_source: str) -> str:
     """The name of the kernel of a numpy function (:func:`aurv_drake.compiled.numpy_function`'s
-    ``.source``; :func:`jit_loop`): equal sources, equal expressions, one kernel.  A :class:`Kernel`
-    built without a name is named after its own source the same way."""
-    return "aurv_kernel_" + hashlib.sha256((_FORMAT + numpy_source).encode()).hexdigest()[:24]
+    ``.source``; :func:`jit_loop`): equal sources, equal expressions and equal
+    :func:`kernel_evaluated` functions, one kernel.  A :class:`Kernel` built
+    without a name is named after its own source the same way."""
+    key = _FORMAT + ",".join(sorted(kernel_evaluated())) + "\n" + numpy_source
+    return "aurv_kernel_" + hashlib.sha256(key.encode()).hexdigest()[:24]
 
 
 def is_cached(name: str) -> bool:
@@ -384,6 +528,8 @@ def jit_loop(loop: "CompiledLoop", ports: Sequence[str] = (), *, evaluations: in
 
     The kernel is named after the numpy function of the same outputs (which the numpy path
     generates anyway), so deciding costs no code generation."""
+    if jit_forced() is False:           # AURV_DRAKE_JIT=0: not even the name (it loads numba)
+        return None
     ports = tuple(ports)
     flat = list(loop.dynamics) + [e for port in ports for e in loop.output_expressions[port]]
     numpy_version = loop._function(("evaluate", ports), flat)

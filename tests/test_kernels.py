@@ -8,7 +8,7 @@ from pydrake.symbolic import Variable, abs as sym_abs, atan, atan2, ceil, cos, e
     max as sym_max, min as sym_min, pow as sym_pow, sin, sqrt, tanh, logical_and, logical_not, logical_or
 
 from aurv_drake.compiled import numpy_function
-from aurv_drake.kernels import Kernel, kernel_plan, worth_compiling
+from aurv_drake.kernels import Kernel, kernel_evaluated, kernel_plan, saturation_values, worth_compiling
 
 # One worker runs the module, so the Fig. 9 ANFSMC kernel (about 6 s to compile on a machine that has not
 # cached it) is compiled once for the two tests that use it.
@@ -45,7 +45,7 @@ def test_every_kind_the_emitter_knows_gives_numpys_bits():
         if_then_else(logical_and(a > 0, b < 0), a, b), if_then_else(logical_or(a > 1, b > 1), 2.0, 3.0),
         if_then_else(logical_not(a >= b), a - b, b - a), sym_abs(a), sqrt(positive), floor(a), ceil(b),
         cos(a), sin(b), tanh(a), atan(b), atan2(a, b), exp(a), log(positive), sym_pow(positive, a), a * a,
-        cos(cos(a) + sin(b)),          # a numpy call of a numpy call: three stages
+        cos(cos(a) + sin(b)),          # a call of a call: three stages where numpy evaluates cos
     ]
     arguments = {"t": [t], "x": [a, b]}
     x = _awkward_columns(2, 97)
@@ -54,7 +54,8 @@ def test_every_kind_the_emitter_knows_gives_numpys_bits():
         expected = reference(t=0.75, x=x, out=np.empty((len(expressions), x.shape[1])))
         plan = kernel_plan(expressions, arguments)
         got = Kernel(plan)(0.75, x, np.zeros((0, 1)), np.empty((len(expressions), x.shape[1])))
-    assert plan.stages == 3 and plan.outputs == len(expressions)
+    # tanh, arctan, ... are one numpy step; cos(cos(a) + sin(b)) two more unless the kernel computes cos itself.
+    assert plan.stages == (2 if "np.cos" in kernel_evaluated() else 3) and plan.outputs == len(expressions)
     for row in range(len(expressions)):
         _same(got[row], expected[row], (row, str(expressions[row])))
 
@@ -69,6 +70,52 @@ def test_a_parameter_of_one_column_is_every_draws():
     wide = kernel(2.0, x, np.full((1, 9), 0.5), np.empty((2, 9)))
     assert shared.tobytes() == wide.tobytes()
     np.testing.assert_array_equal(shared[0], 0.5 * x[0] + 2.0)
+
+
+def test_saturation_values_follow_clamps_through_arithmetic_with_literals():
+    lines = [("e1", "_max(x_0, -1.0)"), ("e2", "_min(e1, 1.0)"), ("e3", "3.0 * e2"), ("e4", "e3 + x_1"),
+             ("e5", "_where(e9, 0.0, 2.0)"), ("e6", "-1.0 * e5 / 4.0"), ("e7", "np.sqrt(e2)"), ("e8", "e2 * e3")]
+    assert saturation_values(lines) == {"e1": (-1.0,), "e2": (-1.0, 1.0), "e3": (-3.0, 3.0), "e5": (2.0,),
+                                        "e6": (-0.5,), "e8": (-3.0, 3.0)}   # e8: every pair of {-1, 1}, {-3, 3}
+
+
+def test_the_kernels_own_functions_are_numpys_and_a_saturated_call_is_a_lookup_of_numpys_value():
+    """kernel_evaluated() holds only functions whose kernel values are numpy's; a clamped argument's
+    bounds are looked up (numpy's values), at the bounds, inside, beyond, and on NaN, ±0, ±inf."""
+    from aurv_drake.kernels import NUMPY_EVALUATED
+
+    t, a = Variable("t"), Variable("a")
+    assert kernel_evaluated() <= NUMPY_EVALUATED
+    clamp = sym_min(sym_max(a, -1.0), 1.0)
+    expressions = [cos(np.pi * clamp), sin(0.5 * sym_max(a, 0.25)), cos(a), sin(a), tanh(np.pi * clamp)]
+    arguments = {"t": [t], "x": [a]}
+    rng = np.random.default_rng(7)
+    values = np.concatenate([[-1.0, 1.0, -0.999, 0.999, 0.25, 0.0, -0.0, np.nan, np.inf, -np.inf],
+                             rng.uniform(-3.0, 3.0, 4000), 10.0 ** rng.uniform(-8, 8, 2000)])
+    x = values[None, :]
+    with np.errstate(all="ignore"):
+        expected = numpy_function(expressions, arguments, into=True)(t=0.0, x=x, out=np.empty((5, x.shape[1])))
+        plans = {"default": kernel_plan(expressions, arguments), "numpy": kernel_plan(expressions, arguments,
+                                                                                        in_kernel=frozenset())}
+        for label, plan in plans.items():
+            got = Kernel(plan)(0.0, x, np.zeros((0, 1)), np.empty((5, x.shape[1])))
+            for row in range(len(expressions)):
+                _same(got[row], expected[row], (label, row))
+    assert "_at_" not in plans["numpy"].source and plans["numpy"].stages == 2
+    if "np.cos" in kernel_evaluated():
+        assert "_at_cos_2(e" in plans["default"].source and "-3.141592653589793, -1.0" in plans["default"].source
+    assert np.count_nonzero(np.abs(np.pi * np.clip(values, -1, 1)) == np.pi) > 1000     # the lookups are taken
+
+
+def test_kernel_evaluated_can_be_switched_off(monkeypatch):
+    from aurv_drake import kernels
+
+    kernels.kernel_evaluated.cache_clear()
+    monkeypatch.setenv("AURV_DRAKE_JIT_LIBM", "0")
+    try:
+        assert kernels.kernel_evaluated() == frozenset()
+    finally:
+        kernels.kernel_evaluated.cache_clear()
 
 
 def test_worth_compiling_follows_the_estimate_and_the_override(monkeypatch):
