@@ -453,21 +453,52 @@ def compiled_functions(name: str, source: str, functions: tuple[str, ...], signa
 
 
 class Kernel:
-    """``kernel(t, x, p, out)``: the plan's stages and numpy steps over a batch (module docstring)."""
+    """``kernel(t, x, p, out)``: the plan's stages and numpy steps over a batch (module docstring).
 
-    def __init__(self, plan: KernelPlan, name: str | None = None):
+    The stages are SIMD code (:mod:`aurv_drake.vector_kernels`) if ``vector``
+    (default: unless ``AURV_DRAKE_VECTOR=0``) and the plan is in its subset,
+    else numba loops; the numbers are the same.  ``x``, ``p`` and ``out`` are
+    C-contiguous float64; ``p`` may have one column for every draw.
+    """
+
+    def __init__(self, plan: KernelPlan, name: str | None = None, vector: bool | None = None):
+        from aurv_drake.vector_kernels import vector_enabled, vector_stages
+
         self.plan = plan
         name = name or kernel_name(plan.source)
-        self._stages = compiled_functions(name, plan.source, tuple(f"stage_{k}" for k in range(plan.stages)), _SIGNATURE)
+        self.vector = vector_enabled() if vector is None else bool(vector)
+        if self.vector:
+            try:
+                self._stages = vector_stages(name, plan.source, plan.stages, cache_directory())
+            except NotImplementedError:
+                self.vector = False
+        if self.vector:
+            directory = cache_directory()
+            if directory is not None:
+                (directory / f"{name}.ready").touch()
+        else:
+            self._stages = compiled_functions(name, plan.source, tuple(f"stage_{k}" for k in range(plan.stages)),
+                                              _SIGNATURE)
         self._steps = [[(getattr(np, function.removeprefix("np.")), arguments, result)
                         for function, arguments, result in steps] for steps in plan.steps]
 
     def __call__(self, t: float, x: np.ndarray, p: np.ndarray, out: np.ndarray) -> np.ndarray:
-        s = np.empty((self.plan.rows, x.shape[1]))
+        n = x.shape[1]
+        s = np.empty((self.plan.rows, n))
+        if self.vector:
+            if p.shape[1] != n:
+                p = np.ascontiguousarray(np.broadcast_to(p, (p.shape[0], n)))
+            for name, array in (("x", x), ("p", p), ("out", out)):
+                if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape[1] != n:
+                    raise ValueError(f"kernel: {name} must be C-contiguous float64 with {n} columns")
+            addresses = (x.ctypes.data, p.ctypes.data, s.ctypes.data, out.ctypes.data)
         for k, stage in enumerate(self._stages):
             for function, arguments, result in self._steps[k]:
                 function(*(s[block] for block in arguments), out=s[result])
-            stage(t, x, p, s, out)
+            if self.vector:
+                stage(t, *addresses, n)
+            else:
+                stage(t, x, p, s, out)
         return out
 
 

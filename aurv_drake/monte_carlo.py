@@ -95,6 +95,7 @@ __all__ = [
     "safety_bounds_function",
     "MetricSpec",
     "MissionMetrics",
+    "block_draws",
     "metrics_from_series",
     "METRIC_NAMES",
     "nominal_lqr_gain",
@@ -454,12 +455,29 @@ def job_step(job: BatchJob, passes: np.ndarray | None = None) -> tuple[str, floa
     return job.method or method, float(job.step_s if job.step_s is not None else step)
 
 
+#: The arrays of a block of draws that :func:`run_batch_job` integrates together (about eight of the
+#: state's size per draw) should fit a core's L2 cache.  The Fig. 9 ANFSMC loop (67 states) on the
+#: study's machine (2 MB L2): 6.0-6.7 ms per mission in one block of 1,000 draws, 4.6-4.8 ms in
+#: blocks of 250; the state feedback (12 states) is fastest whole.
+_BLOCK_BYTES = 1 << 20
+#: Fewest draws in a block: smaller blocks cost more in per-step overhead than they save.
+_MIN_BLOCK_DRAWS = 100
+
+
+def block_draws(num_states: int) -> int:
+    """Most draws :func:`run_batch_job` integrates in one block, for a loop of ``num_states``."""
+    return max(_MIN_BLOCK_DRAWS, _BLOCK_BYTES // (64 * max(1, num_states)))
+
+
 def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
     """Integrate one job.
 
     The scenario's Diagram is built once and compiled
     (:func:`aurv_drake.compiled.compile_loop`) with the plant's coefficients
-    as batch parameters; each draw is a column of the parameter table.
+    as batch parameters; each draw is a column of the parameter table.  The
+    step is chosen for the whole job; a job of more than
+    :func:`block_draws` draws is then integrated block by block (every
+    operation on a draw is elementwise, so no number depends on the blocks).
 
     Returns
     -------
@@ -468,11 +486,23 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
         ``failure_time`` [s], and the ``step_s`` [s] and ``stages`` (3: RK3,
         4: RK4) used, per draw.
     """
+    loop, _ = compiled_job_loop(job)
+    method, step = job_step(job)
+    job = replace(job, method=method, step_s=step)
+    block = block_draws(loop.num_states)
+    if job.batch <= block:
+        return _run_block(job)
+    results = [_run_block(part) for part in split_job(job, -(-job.batch // block))]
+    return {name: np.concatenate([r[name] for r in results]) for name in results[0]}
+
+
+def _run_block(job: BatchJob) -> dict[str, np.ndarray]:
+    """:func:`run_batch_job` of a job with its step set, in one integration."""
     loop, series = compiled_job_loop(job)
     table = _parameter_table(job, loop)
     batch = job.batch
     period = job.sample_period_s
-    method, step = job_step(job)
+    method, step = job.method, float(job.step_s)
     every = max(1, int(round(period / step)))
     samples = int(round(job.spec.duration_s / period))
     if abs(samples * period - job.spec.duration_s) > 1e-9 or abs(every * step - period) > 1e-9:

@@ -163,6 +163,7 @@ def test_the_fig9_loops_kernel_is_the_numpy_path_bit_for_bit(controller, monkeyp
     x[:, 0] = np.nan
     x[:, 1] *= 50.0
     jit = jit_loop(loop, ports, evaluations=1, batch=40)
+    assert jit._kernel.vector          # the SIMD stages (aurv_drake.vector_kernels) translate the whole loop
     with np.errstate(all="ignore"):
         for t in (0.0, 37.25):
             expected, outputs = loop.evaluate(t, x, table, ports)
@@ -204,13 +205,19 @@ def test_kernel_cache_is_written_once_and_an_unwritable_cache_compiles_in_memory
 
     monkeypatch.setenv("AURV_DRAKE_CACHE", str(tmp_path / "cache"))
     plan = kernel_plan(expressions, arguments)
-    name = kernels.kernel_name(plan.source)
-    assert not kernels.is_cached(name)
-    got = Kernel(plan, name)(1.5, x, np.zeros((0, 1)), np.empty((2, 11)))
-    _same(got, expected, "cached kernel")
     directory = kernels.cache_directory()
-    assert directory.parent == tmp_path / "cache" and kernels.is_cached(name)
-    assert (directory / f"{name}.py").read_text() == plan.source
+    assert directory.parent == tmp_path / "cache"
+    for vector in (False, True):
+        name = kernels.kernel_name(plan.source + str(vector))
+        assert not kernels.is_cached(name)
+        kernel = Kernel(plan, name, vector=vector)
+        assert kernel.vector == vector
+        _same(kernel(1.5, x, np.zeros((0, 1)), np.empty((2, 11))), expected, ("cached kernel", vector))
+        assert kernels.is_cached(name)
+        if vector:      # the machine code, per CPU
+            assert len(list(directory.glob(f"{name}.vector-*.o"))) == 1
+        else:           # the source, beside numba's cache
+            assert (directory / f"{name}.py").read_text() == plan.source
 
     blocked = tmp_path / "file"
     blocked.write_text("not a directory")
