@@ -72,9 +72,12 @@ __all__ = ["NUMPY_EVALUATED", "kernel_evaluated", "saturation_values", "KernelPl
            "worth_compiling", "JitLoop", "jit_loop", "compiled_functions", "HELPERS", "jit_forced"]
 
 #: Measured on the study's loops (2-core machine): numpy costs about 0.4 µs per operation and call plus
-#: 1.5 ns per operation and draw; numba compiles a loop in about 1 s plus 5 ms per operation.
+#: 1.5 ns per operation and draw; numba compiles a loop in about 1 s plus 5 ms per operation, the vector
+#: stages (:mod:`aurv_drake.vector_kernels`) in about 0.05 s plus 0.65 ms (state feedback, 120
+#: operations: 0.11 s; ANFSMC, 985: 0.64-0.70 s).
 _NUMPY_CALL_S, _NUMPY_DRAW_S = 0.4e-6, 1.5e-9
 _COMPILE_FIXED_S, _COMPILE_PER_OPERATION_S = 1.0, 5e-3
+_VECTOR_COMPILE_FIXED_S, _VECTOR_COMPILE_PER_OPERATION_S = 0.05, 0.65e-3
 _SIGNATURE = "void(float64, float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])"
 
 
@@ -520,7 +523,11 @@ def worth_compiling(operations: int, evaluations: int, batch: int, cached: bool 
         return forced
     if cached:
         return True
+    from aurv_drake.vector_kernels import vector_enabled
+
     numpy_s = evaluations * operations * (_NUMPY_CALL_S + _NUMPY_DRAW_S * batch)
+    if vector_enabled():
+        return numpy_s > _VECTOR_COMPILE_FIXED_S + _VECTOR_COMPILE_PER_OPERATION_S * operations
     return numpy_s > _COMPILE_FIXED_S + _COMPILE_PER_OPERATION_S * operations
 
 

@@ -125,6 +125,11 @@ def test_worth_compiling_follows_the_estimate_and_the_override(monkeypatch):
     assert worth_compiling(300, 100, 10, cached=True)
     # 300 operations x 100 evaluations x 10 draws: numpy ~ 12 ms.
     assert not worth_compiling(300, 100, 10)
+    # x 4,000 evaluations: numpy ~ 0.5 s, against 0.25 s for the vector stages and 2.5 s for numba's.
+    assert worth_compiling(300, 4000, 10)
+    monkeypatch.setenv("AURV_DRAKE_VECTOR", "0")
+    assert not worth_compiling(300, 4000, 10) and worth_compiling(1100, 7200, 500)
+    monkeypatch.delenv("AURV_DRAKE_VECTOR")
     monkeypatch.setenv("AURV_DRAKE_JIT", "1")
     assert worth_compiling(300, 100, 10)
     monkeypatch.setenv("AURV_DRAKE_JIT", "0")
