@@ -18,6 +18,7 @@ import numpy as np
 
 from aurv_drake.metrics import (  # noqa: F401
     MISSION_METRIC_NAMES,
+    WINDOW_SLACK_S,
     WindowedStats,
     _scalar,
     _stats,
@@ -69,9 +70,12 @@ class MissionStats:
         self._heading = WindowedStats(shape)
         self._cross = WindowedStats(shape)
         self._fins = {name: WindowedStats(shape) for name in ("stern_angle", "rudder_angle")}
+        self._started = False       # every statistic has a previous sample
 
     def update(self, t, series: Mapping[str, np.ndarray]) -> "MissionStats":
         """Add samples at times ``t`` (scalar or (k,)); ``series[name]`` of shape ``shape`` (+ ``(k,)``)."""
+        if isinstance(t, float) and self._started:
+            return self._update_one(t, series)
         t = np.atleast_1d(np.asarray(t, dtype=float))
         if {"depth", "desired_depth"} <= self.signals:
             error = np.asarray(series["depth"], dtype=float) - np.asarray(series["desired_depth"], dtype=float)
@@ -85,6 +89,24 @@ class MissionStats:
         for name, stats in self._fins.items():
             if name in self.signals:
                 stats.update(t, series[name])
+        self._started = self._started or t.size > 0
+        return self
+
+    def _update_one(self, t: float, series: Mapping[str, np.ndarray]) -> "MissionStats":
+        """:meth:`update` of one more sample (the Monte Carlo's streaming case): the same
+        :meth:`WindowedStats._update_one` arithmetic, without the conversions of a general update."""
+        if {"depth", "desired_depth"} <= self.signals:
+            error = series["depth"] - series["desired_depth"]
+            self._depth._update_one(t, error, True)
+            if self.depth_windows:
+                self._depth_window._update_one(t, error, _inside(t, self.depth_windows, closed=True))
+        if "heading_error" in self.signals:
+            self._heading._update_one(t, series["heading_error"], True)
+        if "cross_track_error" in self.signals:
+            self._cross._update_one(t, series["cross_track_error"], _inside(t, ((self.transient_s, math.inf),)))
+        for name, stats in self._fins.items():
+            if name in self.signals:
+                stats._update_one(t, series[name], True)
         return self
 
     def result(self) -> dict[str, np.ndarray]:
@@ -107,6 +129,12 @@ class MissionStats:
                                          else nan.copy()),
             "window_cross_track_max_m": self._cross.max_abs.copy() if has_cross else nan.copy(),
         }
+
+
+def _inside(t: float, intervals, closed: bool = False) -> bool:
+    """:func:`~aurv_drake.metrics.window_mask` of one sample time."""
+    return any(t >= t0 - WINDOW_SLACK_S and (t <= t1 + WINDOW_SLACK_S if closed else t < t1 - WINDOW_SLACK_S)
+               for t0, t1 in intervals)
 
 
 def mission_metrics(time, series: Mapping[str, np.ndarray], transient_s: float = 0.0,

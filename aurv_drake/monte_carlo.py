@@ -475,9 +475,10 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
     The scenario's Diagram is built once and compiled
     (:func:`aurv_drake.compiled.compile_loop`) with the plant's coefficients
     as batch parameters; each draw is a column of the parameter table.  The
-    step is chosen for the whole job; a job of more than
-    :func:`block_draws` draws is then integrated block by block (every
-    operation on a draw is elementwise, so no number depends on the blocks).
+    step is chosen for the whole job; a job of more than about
+    :func:`block_draws` draws is then integrated in nearly equal blocks of
+    about that many (every operation on a draw is elementwise, so no number
+    depends on the blocks).
 
     Returns
     -------
@@ -489,10 +490,10 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
     loop, _ = compiled_job_loop(job)
     method, step = job_step(job)
     job = replace(job, method=method, step_s=step)
-    block = block_draws(loop.num_states)
-    if job.batch <= block:
+    blocks = max(1, round(job.batch / block_draws(loop.num_states)))
+    if blocks == 1:
         return _run_block(job)
-    results = [_run_block(part) for part in split_job(job, -(-job.batch // block))]
+    results = [_run_block(part) for part in split_job(job, blocks)]
     return {name: np.concatenate([r[name] for r in results]) for name in results[0]}
 
 

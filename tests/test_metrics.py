@@ -184,6 +184,26 @@ def test_streaming_equals_whole_series():
     assert stream.duration == pytest.approx(whole.duration) == pytest.approx(20.0 - 0.5 + 15.0)
 
 
+def test_mission_stats_of_one_float_sample_at_a_time_are_the_general_updates_bits():
+    """The Monte Carlo's streaming fast path (a float time per sample) against update() of (1,) arrays,
+    with the transient and a closed depth window whose edges fall on samples."""
+    from aurv_drake.mission_metrics import MissionStats
+
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 40.5, 0.5)
+    names = ("depth", "desired_depth", "heading_error", "cross_track_error", "stern_angle", "rudder_angle")
+    series = {name: rng.normal(size=(3, t.size)) for name in names}
+    runs = []
+    for fast in (True, False):
+        stats = MissionStats(names, transient_s=10.0, depth_windows=((5.0, 12.5), (30.0, 40.0)), shape=(3,))
+        for k in range(t.size):
+            stats.update(float(t[k]) if fast else t[k:k + 1], {name: v[:, k] for name, v in series.items()})
+        runs.append(stats.result())
+    for name in runs[0]:
+        assert runs[0][name].tobytes() == runs[1][name].tobytes(), name
+    assert np.isfinite(runs[0]["window_depth_error_max_m"]).all()
+
+
 def test_batch_functions_equal_the_single_run_functions():
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 100.5, 0.5)

@@ -93,6 +93,26 @@ def test_chunk_size_does_not_change_a_bit(controller):
     assert len(set(runs[0][job.key]["step_s"].tolist())) == 1
 
 
+@pytest.mark.slow
+def test_a_job_integrated_in_cache_sized_blocks_gives_the_same_bits(monkeypatch):
+    """run_batch_job cuts a job into blocks of about block_draws(states) draws; ANFSMC (67 states),
+    17 draws in blocks of 4 and in one."""
+    from aurv_drake import monte_carlo as mc
+
+    job = mc.BatchJob(SCENARIO, "anfsmc", mc.factors_from_unit(unit_draws(17, 2), 20.0), SPEC)
+    whole = mc.run_batch_job(job)
+    monkeypatch.setattr(mc, "_MIN_BLOCK_DRAWS", 1)
+    monkeypatch.setattr(mc, "_BLOCK_BYTES", 4 * 64 * 67)
+    assert mc.block_draws(67) == 4 and mc.block_draws(12) == 22
+    sizes, run_block = [], mc._run_block
+    monkeypatch.setattr(mc, "_run_block", lambda part: sizes.append(part.batch) or run_block(part))
+    blocks = mc.run_batch_job(job)
+    assert sorted(sizes) == [4, 4, 4, 5]
+    assert whole.keys() == blocks.keys()
+    for name in whole:
+        assert whole[name].tobytes() == blocks[name].tobytes(), name
+
+
 def test_packing_chunks_of_several_jobs_into_one_batch_does_not_change_a_bit():
     """Two state feedbacks and two levels share one compiled loop: packed into shared batches or not."""
     from aurv_drake.monte_carlo import nominal_lqr_gain
