@@ -49,6 +49,48 @@ __all__ = [
 #: Right-hand-side evaluations per step of each fixed-step method.
 _STAGES = {"rk4": 4, "rk3": 3}
 
+#: The Runge-Kutta combinations as single passes over the arrays (numba), for batches on a kernel
+#: (:mod:`aurv_drake.kernels`): each is the numpy expression of :func:`integrate_fixed_step`'s numpy
+#: path, operation for operation (no fused multiply-add), so the two paths give the same bits.
+_COMBINATIONS = """
+def axpy(x, a, b, c, h, out):          # x + h * a
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            out[i, j] = x[i, j] + h * a[i, j]
+
+
+def rk3_third(x, a, b, c, h, out):     # x + h * (2 b - a)
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            out[i, j] = x[i, j] + h * (2.0 * b[i, j] - a[i, j])
+
+
+def rk3_step(x, a, b, c, h, out):      # x + h * (a + 4 b + c)
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            out[i, j] = x[i, j] + h * (a[i, j] + 4.0 * b[i, j] + c[i, j])
+
+
+def rk4_step(x, a, b, c, h, out):      # x + h * (a + 2 b + c), b = k2 + k3
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            out[i, j] = x[i, j] + h * (a[i, j] + 2.0 * b[i, j] + c[i, j])
+"""
+
+
+def _combinations() -> dict:
+    """The compiled :data:`_COMBINATIONS` (disk-cached with the kernels)."""
+    import hashlib
+
+    from aurv_drake.kernels import compiled_functions
+
+    names = ("axpy", "rk3_third", "rk3_step", "rk4_step")
+    source = "import numpy as np\n" + _COMBINATIONS
+    array = "float64[:, ::1]"
+    signature = f"void({array}, {array}, {array}, {array}, float64, {array})"
+    name = "aurv_rk_" + hashlib.sha256(source.encode()).hexdigest()[:24]
+    return dict(zip(names, compiled_functions(name, source, names, signature)))
+
 
 @dataclass(frozen=True)
 class FixedStepResult:
@@ -150,6 +192,9 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
             xdot[:, failed] = 0.0
         return xdot, outputs
 
+    fused = _combinations() if jit is not None else None
+    scratch = np.empty((n, batch)) if fused is not None else None
+
     def flag(bad, t):
         new = bad & ~failed
         if new.any():
@@ -172,7 +217,9 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
                     observer.observe(k // observe_every, t, x, outputs, failed)
             if k == steps:
                 break
-            if method == "rk4":
+            if fused is not None:
+                new_x = _fused_step(fused, rate, method, t, h, x, k1, scratch)
+            elif method == "rk4":
                 k2, _ = rate(t + 0.5 * h, x + (0.5 * h) * k1)
                 k3, _ = rate(t + 0.5 * h, x + (0.5 * h) * k2)
                 k4, _ = rate(t + h, x + h * k3)
@@ -186,6 +233,25 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
                 new_x[:, broken] = x[:, broken]
             x = new_x
     return FixedStepResult(final_state=x, failed=failed, failure_time=failure_time, steps=steps, step_s=h)
+
+
+def _fused_step(fused: dict, rate, method: str, t: float, h: float, x, k1, scratch):
+    """One step of :func:`integrate_fixed_step` with the :data:`_COMBINATIONS` (the same bits)."""
+    zero = x      # an unused argument
+    fused["axpy"](x, k1, zero, zero, 0.5 * h, scratch)
+    k2, _ = rate(t + 0.5 * h, scratch)
+    new_x = np.empty_like(x)
+    if method == "rk4":
+        fused["axpy"](x, k2, zero, zero, 0.5 * h, scratch)
+        k3, _ = rate(t + 0.5 * h, scratch)
+        fused["axpy"](x, k3, zero, zero, h, scratch)
+        k4, _ = rate(t + h, scratch)
+        fused["rk4_step"](x, k1, k2 + k3, k4, h / 6.0, new_x)
+    else:
+        fused["rk3_third"](x, k1, k2, zero, h, scratch)
+        k3, _ = rate(t + h, scratch)
+        fused["rk3_step"](x, k1, k2, k3, h / 6.0, new_x)
+    return new_x
 
 
 def stability_function(method: str, z):

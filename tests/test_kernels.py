@@ -197,6 +197,25 @@ def test_a_batch_gives_the_same_bits_on_either_path(monkeypatch):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("method", ["rk3", "rk4"])
+def test_the_fused_runge_kutta_combinations_give_the_numpy_paths_bits(method, monkeypatch):
+    """State feedback on the circle, 30 s, 5 draws at ±20 %, either method: the kernel path (with the
+    fused combinations of aurv_drake.integration) and the numpy path, every metric bit for bit."""
+    from dataclasses import replace
+
+    from aurv_drake.monte_carlo import run_batch_job
+
+    job = replace(_mission_job("gains", 5, duration=30.0), method=method, step_s=0.25)
+    runs = []
+    for flag in ("0", "1"):
+        monkeypatch.setenv("AURV_DRAKE_JIT", flag)
+        runs.append(run_batch_job(job))
+    for name in runs[0]:
+        assert runs[0][name].tobytes() == runs[1][name].tobytes(), (method, name)
+    assert (runs[0]["stages"] == {"rk3": 3.0, "rk4": 4.0}[method]).all()
+
+
+@pytest.mark.slow
 def test_kernel_cache_is_written_once_and_an_unwritable_cache_compiles_in_memory(tmp_path, monkeypatch):
     """A kernel compiled into a fresh cache leaves its source and a ready marker; a cache that cannot be
     written is no cache (compiled in memory, same numbers)."""
