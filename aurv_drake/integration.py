@@ -283,10 +283,28 @@ def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
     n, batch = x.shape
     jit = jit_loop(loop, ports, evaluations=0, batch=batch)
     rhs = loop.rhs if jit is None else jit.rhs
+    p = None if parameters is None else np.asarray(parameters, dtype=float)
+    p = None if p is None else p.reshape(p.shape[0], -1)
+    eigenvalues = np.zeros((batch, n), dtype=complex)
+    # In blocks of draws: a draw's Jacobian does not depend on the other draws (every operation is
+    # elementwise), and the arrays of a block are reused memory (one of 1,000 draws of the ANFSMC loop,
+    # 36 MB, is fresh pages every time: 0.5 s of page faults on the study's machine).
+    for start in range(0, batch, _EIGENVALUE_BLOCK):
+        cut = slice(start, min(batch, start + _EIGENVALUE_BLOCK))
+        block_p = p if p is None or p.shape[1] == 1 else p[:, cut]
+        eigenvalues[cut] = _block_eigenvalues(rhs, t, x[:, cut], block_p)
+    return eigenvalues
+
+
+#: Draws per block of :func:`closed_loop_eigenvalues`.
+_EIGENVALUE_BLOCK = 128
+
+
+def _block_eigenvalues(rhs, t: float, x: np.ndarray, parameters) -> np.ndarray:
+    n, batch = x.shape
     columns = np.empty((n, n, batch))          # columns[:, j] = ∂ẋ/∂x_j, every draw
     with np.errstate(all="ignore"):
         for j in range(n):
-            # Per draw (elementwise), so a draw's Jacobian does not depend on the other draws of its batch.
             delta = 1e-6 * np.fmax(1.0, np.abs(x[j]))
             plus, minus = x.copy(), x.copy()
             plus[j] += delta
