@@ -58,6 +58,7 @@ import os
 import re
 import sys
 import tempfile
+import threading
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -484,24 +485,38 @@ class Kernel:
                                               _SIGNATURE)
         self._steps = [[(getattr(np, function.removeprefix("np.")), arguments, result)
                         for function, arguments, result in steps] for steps in plan.steps]
+        self._local = threading.local()
+
+    def _scratch(self, n: int):
+        """This thread's scratch array ``s`` for ``n`` draws, with the numpy steps' views of it."""
+        local = self._local
+        if getattr(local, "n", None) != n:
+            s = np.empty((self.plan.rows, n))
+            local.n, local.s, local.address = n, s, s.ctypes.data
+            local.steps = [[(function, tuple(s[block] for block in arguments), s[result])
+                            for function, arguments, result in steps] for steps in self._steps]
+            local.parameters = local.parameters_address = None
+        return local
 
     def __call__(self, t: float, x: np.ndarray, p: np.ndarray, out: np.ndarray) -> np.ndarray:
         n = x.shape[1]
-        s = np.empty((self.plan.rows, n))
+        scratch = self._scratch(n)
         if self.vector:
             if p.shape[1] != n:
                 p = np.ascontiguousarray(np.broadcast_to(p, (p.shape[0], n)))
             for name, array in (("x", x), ("p", p), ("out", out)):
                 if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape[1] != n:
                     raise ValueError(f"kernel: {name} must be C-contiguous float64 with {n} columns")
-            addresses = (x.ctypes.data, p.ctypes.data, s.ctypes.data, out.ctypes.data)
+            if p is not scratch.parameters:      # the same parameter table on every call of a batch
+                scratch.parameters, scratch.parameters_address = p, p.ctypes.data
+            addresses = (x.ctypes.data, scratch.parameters_address, scratch.address, out.ctypes.data)
         for k, stage in enumerate(self._stages):
-            for function, arguments, result in self._steps[k]:
-                function(*(s[block] for block in arguments), out=s[result])
+            for function, arguments, result in scratch.steps[k]:
+                function(*arguments, out=result)
             if self.vector:
                 stage(t, *addresses, n)
             else:
-                stage(t, x, p, s, out)
+                stage(t, x, p, scratch.s, out)
         return out
 
 
