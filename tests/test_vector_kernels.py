@@ -116,3 +116,26 @@ def test_the_switch_and_the_array_checks(monkeypatch):
         kernel(0.0, x, np.ones((1, 8)), np.empty((len(expressions), 16))[:, ::2])
     with pytest.raises(ValueError, match="x must be C-contiguous float64"):
         kernel(0.0, np.asfortranarray(x), np.ones((1, 8)), np.empty((len(expressions), 8)))
+
+
+def test_threads_calling_one_kernel_do_not_share_its_scratch():
+    """ctypes releases the GIL during a vector stage, so two threads run one kernel at once; each has
+    its own scratch array (and a parameter table of its own), so each gets its own numbers."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    expressions, arguments = _expressions()
+    kernel = Kernel(kernel_plan(expressions, arguments), vector=True)
+    rows = len(expressions)
+    inputs = [(_columns(64, seed), np.full((1, 64), float(seed))) for seed in range(8)]
+    with np.errstate(all="ignore"):
+        expected = [kernel(0.5, x, p, np.empty((rows, 64))) for x, p in inputs]
+
+        def run(index):
+            x, p = inputs[index]
+            return [kernel(0.5, x, p, np.empty((rows, 64))) for _ in range(30)]
+
+        with ThreadPoolExecutor(4) as pool:
+            results = list(pool.map(run, range(8)))
+    for index, runs in enumerate(results):
+        for got in runs:
+            _same(got, expected[index], index)
