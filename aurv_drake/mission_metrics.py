@@ -12,6 +12,7 @@ module only applies them to a mission's signals and windows.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -97,16 +98,16 @@ class MissionStats:
         :meth:`WindowedStats._update_one` arithmetic, without the conversions of a general update."""
         if {"depth", "desired_depth"} <= self.signals:
             error = series["depth"] - series["desired_depth"]
-            self._depth._update_one(t, error, True)
+            _stream(self._depth, t, error, True)
             if self.depth_windows:
-                self._depth_window._update_one(t, error, _inside(t, self.depth_windows, closed=True))
+                _stream(self._depth_window, t, error, _inside(t, self.depth_windows, closed=True))
         if "heading_error" in self.signals:
-            self._heading._update_one(t, series["heading_error"], True)
+            _stream(self._heading, t, series["heading_error"], True)
         if "cross_track_error" in self.signals:
-            self._cross._update_one(t, series["cross_track_error"], _inside(t, ((self.transient_s, math.inf),)))
+            _stream(self._cross, t, series["cross_track_error"], _inside(t, ((self.transient_s, math.inf),)))
         for name, stats in self._fins.items():
             if name in self.signals:
-                stats._update_one(t, series[name], True)
+                _stream(stats, t, series[name], True)
         return self
 
     def result(self) -> dict[str, np.ndarray]:
@@ -129,6 +130,63 @@ class MissionStats:
                                          else nan.copy()),
             "window_cross_track_max_m": self._cross.max_abs.copy() if has_cross else nan.copy(),
         }
+
+
+#: :meth:`WindowedStats._update_one` of a batch in one pass (numba): the numpy expressions' operations
+#: in their order, and ``np.maximum``'s NaN rule (a NaN maximum stays NaN; a NaN value makes it NaN).
+_STREAM_SOURCE = """
+def stream(left, right, in0, in1, dt, rates, integral, abs_integral, square_integral, max_abs, rate_square,
+           max_abs_rate):
+    for j in range(right.shape[0]):
+        r = right[j]
+        if in1:
+            a = abs(r)
+            m = max_abs[j]
+            if m == m and (a != a or a > m):
+                max_abs[j] = a
+        if in0 and in1:
+            v = left[j]
+            integral[j] += 0.5 * (v + r) * dt
+            abs_integral[j] += 0.5 * (abs(v) + abs(r)) * dt
+            square_integral[j] += 0.5 * (v * v + r * r) * dt
+            if rates:
+                rate = (r - v) / dt
+                rate_square[j] += rate * rate * dt
+                a = abs(rate)
+                m = max_abs_rate[j]
+                if m == m and (a != a or a > m):
+                    max_abs_rate[j] = a
+"""
+
+
+@lru_cache(maxsize=1)
+def _stream_kernel():
+    import hashlib
+
+    from aurv_drake.kernels import compiled_functions
+
+    vector = "float64[::1]"
+    signature = f"void({vector}, {vector}, boolean, boolean, float64, boolean, " + ", ".join([vector] * 6) + ")"
+    name = "aurv_stream_" + hashlib.sha256(_STREAM_SOURCE.encode()).hexdigest()[:24]
+    return compiled_functions(name, _STREAM_SOURCE, ("stream",), signature)[0]
+
+
+def _stream(stats: WindowedStats, t1: float, right: np.ndarray, in1: bool) -> None:
+    """``stats._update_one(t1, right, in1)``, in one compiled pass for a batch of float64 draws."""
+    t0, left, in0 = stats._previous
+    arrays = (left, right, stats.integral, stats.abs_integral, stats.square_integral, stats.max_abs,
+              stats.rate_square_integral, stats.max_abs_rate)
+    if right.ndim != 1 or not all(isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
+                                  and a.flags.writeable and a.shape == right.shape for a in arrays):
+        stats._update_one(t1, right, in1)
+        return
+    dt = t1 - t0
+    _stream_kernel()(left, right, bool(in0), bool(in1), dt, bool(stats.rates), *arrays[2:])
+    if in1:
+        stats.samples += 1
+    if in0 and in1:
+        stats.duration += dt
+    stats._previous = (t1, right.copy(), in1)
 
 
 def _inside(t: float, intervals, closed: bool = False) -> bool:

@@ -195,7 +195,10 @@ class MissionMetrics:
     def observe(self, k, t, x, outputs, failed):
         signals = {}
         for name, (port, index) in self._sources.items():
-            signals[name] = np.broadcast_to(np.asarray(outputs[port][index], dtype=float), (self._batch,))
+            value = outputs[port][index]
+            if not (isinstance(value, np.ndarray) and value.shape == (self._batch,) and value.dtype == np.float64):
+                value = np.broadcast_to(np.asarray(value, dtype=float), (self._batch,))
+            signals[name] = value
         self._stats.update(float(t), signals)
 
     def result(self) -> dict[str, np.ndarray]:

@@ -204,6 +204,30 @@ def test_mission_stats_of_one_float_sample_at_a_time_are_the_general_updates_bit
     assert np.isfinite(runs[0]["window_depth_error_max_m"]).all()
 
 
+def test_the_compiled_streaming_update_is_windowed_stats_bit_for_bit():
+    """mission_metrics._stream (one compiled pass per statistic) against WindowedStats._update_one, with
+    rates, samples in and out of the window, NaN, ±inf and ±0 among the values."""
+    from aurv_drake.mission_metrics import _stream
+
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 20.5, 0.5)
+    y = rng.normal(size=(9, t.size))
+    y[0, 5], y[1, 7], y[2, 9:12], y[3, 3], y[4, :] = np.nan, np.inf, -np.inf, -0.0, 0.0
+    inside = (t < 4.0) | (t >= 6.5)
+    stats = [WindowedStats((9,), rates=True) for _ in range(2)]
+    for s in stats:
+        s.update(t[:1], y[:, :1], inside[:1])
+    for k in range(1, t.size):
+        stats[0]._update_one(float(t[k]), y[:, k].copy(), bool(inside[k]))
+        _stream(stats[1], float(t[k]), y[:, k].copy(), bool(inside[k]))
+    for name in ("integral", "abs_integral", "square_integral", "max_abs", "rate_square_integral", "max_abs_rate"):
+        a, b = getattr(stats[0], name), getattr(stats[1], name)
+        assert np.array_equal(np.isnan(a), np.isnan(b)) and \
+            np.where(np.isnan(a), 0, a).tobytes() == np.where(np.isnan(b), 0, b).tobytes(), name
+    assert stats[0].samples == stats[1].samples and stats[0].duration == stats[1].duration
+    assert np.isnan(stats[1].max_abs[0]) and np.isinf(stats[1].max_abs[1])
+
+
 def test_batch_functions_equal_the_single_run_functions():
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 100.5, 0.5)
