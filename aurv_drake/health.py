@@ -10,6 +10,7 @@ batch of states (the Monte Carlo of :mod:`aurv_drake.monte_carlo`, a mask).
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Sequence
 
 import numpy as np
@@ -43,10 +44,20 @@ class HealthCheck:
         self.state_names = tuple(state_names)
         self.bounds = bounds
         self.indices = health_indices(self.state_names)
+        self._rows = np.array([self.indices.get(q, -1) for q in ("theta", "z", "q", "r")], dtype=np.int64)
+        self._limits = np.array([bounds.max_abs_pitch_rad, bounds.min_depth_m, bounds.max_depth_m,
+                                 bounds.max_abs_rate_rad_s], dtype=float)
 
     def valid(self, x: np.ndarray) -> np.ndarray:
-        """``(batch,)`` True where the state column ``x[:, k]`` is healthy (``x`` is (n,) or (n, batch))."""
+        """``(batch,)`` True where the state column ``x[:, k]`` is healthy (``x`` is (n,) or (n, batch)).
+
+        A batch of :data:`_COMPILED_FROM` draws or more is checked in one compiled pass
+        (:data:`_VALID_SOURCE`, the same comparisons)."""
         x = np.asarray(x, dtype=float)
+        if x.ndim == 2 and x.shape[1] >= _COMPILED_FROM and x.flags.c_contiguous:
+            ok = np.empty(x.shape[1], dtype=bool)
+            _valid_kernel()(x, self._rows, self._limits, ok)
+            return ok
         index, bounds = self.indices, self.bounds
         ok = np.all(np.isfinite(x), axis=0)
         if "theta" in index:
@@ -76,3 +87,42 @@ class HealthCheck:
                 return (f"|{quantity}| = {abs(x[index[quantity]]):.3f} rad/s exceeds {bounds.max_abs_rate_rad_s} "
                         f"rad/s at t = {t:.2f} s")
         return None
+
+
+#: Draws from which :meth:`HealthCheck.valid` uses :data:`_VALID_SOURCE`.
+_COMPILED_FROM = 32
+#: :meth:`HealthCheck.valid` of a batch in one pass (numba): finite, then the same comparisons as the
+#: numpy code (a NaN fails each); ``rows`` are θ, z, q, r (-1: absent), ``limits`` max |θ|, min z,
+#: max z, max |rate|.
+_VALID_SOURCE = """
+import numpy as np
+
+
+def valid_columns(x, rows, limits, out):
+    for j in range(x.shape[1]):
+        out[j] = True
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            if not np.isfinite(x[i, j]):
+                out[j] = False
+    for j in range(x.shape[1]):
+        if rows[0] >= 0 and not abs(x[rows[0], j]) <= limits[0]:
+            out[j] = False
+        if rows[1] >= 0 and not (x[rows[1], j] >= limits[1] and x[rows[1], j] <= limits[2]):
+            out[j] = False
+        for k in (2, 3):
+            if rows[k] >= 0 and not abs(x[rows[k], j]) <= limits[3]:
+                out[j] = False
+"""
+
+
+@lru_cache(maxsize=1)
+def _valid_kernel():
+    import hashlib
+
+    from aurv_drake.kernels import compiled_functions
+
+    name = "aurv_valid_" + hashlib.sha256(_VALID_SOURCE.encode()).hexdigest()[:24]
+    signature = "void(float64[:, ::1], int64[::1], float64[::1], boolean[::1])"
+    return compiled_functions(name, _VALID_SOURCE, ("valid_columns",), signature)[0]
+

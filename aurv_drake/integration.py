@@ -78,18 +78,34 @@ def rk4_step(x, a, b, c, h, out):      # x + h * (a + 2 b + c), b = k2 + k3
 """
 
 
+#: ``np.all(np.isfinite(x), axis=0)`` in one pass.
+_FINITE_COLUMNS = """
+def finite_columns(x, out):
+    for j in range(x.shape[1]):
+        out[j] = True
+    for i in range(x.shape[0]):
+        for j in range(x.shape[1]):
+            if not np.isfinite(x[i, j]):
+                out[j] = False
+"""
+
+
 def _combinations() -> dict:
-    """The compiled :data:`_COMBINATIONS` (disk-cached with the kernels)."""
+    """The compiled :data:`_COMBINATIONS` and :data:`_FINITE_COLUMNS` (disk-cached with the kernels)."""
     import hashlib
 
     from aurv_drake.kernels import compiled_functions
 
-    names = ("axpy", "rk3_third", "rk3_step", "rk4_step")
-    source = "import numpy as np\n" + _COMBINATIONS
     array = "float64[:, ::1]"
-    signature = f"void({array}, {array}, {array}, {array}, float64, {array})"
-    name = "aurv_rk_" + hashlib.sha256(source.encode()).hexdigest()[:24]
-    return dict(zip(names, compiled_functions(name, source, names, signature)))
+    compiled = {}
+    for code, names, signature in (
+            (_COMBINATIONS, ("axpy", "rk3_third", "rk3_step", "rk4_step"),
+             f"void({array}, {array}, {array}, {array}, float64, {array})"),
+            (_FINITE_COLUMNS, ("finite_columns",), f"void({array}, boolean[::1])")):
+        source = "import numpy as np\n" + code
+        name = "aurv_rk_" + hashlib.sha256(source.encode()).hexdigest()[:24]
+        compiled.update(zip(names, compiled_functions(name, source, names, signature)))
+    return compiled
 
 
 @dataclass(frozen=True)
@@ -195,6 +211,13 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
     fused = _combinations() if jit is not None else None
     scratch = np.empty((n, batch)) if fused is not None else None
 
+    def finite_columns(a):
+        if fused is None or not a.flags.c_contiguous:
+            return np.all(np.isfinite(a), axis=0)
+        finite = np.empty(a.shape[1], dtype=bool)
+        fused["finite_columns"](a, finite)
+        return finite
+
     def flag(bad, t):
         new = bad & ~failed
         if new.any():
@@ -207,7 +230,7 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
             t = k * h
             observed = k % observe_every == 0
             k1, outputs = rate(t, x, want_outputs=bool(observers) and observed)
-            bad = ~np.all(np.isfinite(k1), axis=0)
+            bad = ~finite_columns(k1)
             if bounds is not None:
                 bad |= ~bounds(x)
             if flag(bad, t).any():
@@ -228,7 +251,7 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
                 k2, _ = rate(t + 0.5 * h, x + (0.5 * h) * k1)
                 k3, _ = rate(t + h, x + h * (2.0 * k2 - k1))
                 new_x = x + (h / 6.0) * (k1 + 4.0 * k2 + k3)
-            broken = flag(~np.all(np.isfinite(new_x), axis=0), t + h)
+            broken = flag(~finite_columns(new_x), t + h)
             if broken.any():
                 new_x[:, broken] = x[:, broken]
             x = new_x

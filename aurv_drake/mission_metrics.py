@@ -174,14 +174,14 @@ def _stream_kernel():
 def _stream(stats: WindowedStats, t1: float, right: np.ndarray, in1: bool) -> None:
     """``stats._update_one(t1, right, in1)``, in one compiled pass for a batch of float64 draws."""
     t0, left, in0 = stats._previous
-    arrays = (left, right, stats.integral, stats.abs_integral, stats.square_integral, stats.max_abs,
-              stats.rate_square_integral, stats.max_abs_rate)
-    if right.ndim != 1 or not all(isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
-                                  and a.flags.writeable and a.shape == right.shape for a in arrays):
+    # The statistics' own arrays are float64 of the batch's shape (WindowedStats); the values must match.
+    if not all(isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == np.float64 and a.flags.c_contiguous
+               and a.flags.writeable and a.shape == stats.max_abs.shape for a in (left, right)):
         stats._update_one(t1, right, in1)
         return
     dt = t1 - t0
-    _stream_kernel()(left, right, bool(in0), bool(in1), dt, bool(stats.rates), *arrays[2:])
+    _stream_kernel()(left, right, bool(in0), bool(in1), dt, bool(stats.rates), stats.integral, stats.abs_integral,
+                     stats.square_integral, stats.max_abs, stats.rate_square_integral, stats.max_abs_rate)
     if in1:
         stats.samples += 1
     if in0 and in1:

@@ -215,6 +215,58 @@ def test_the_fused_runge_kutta_combinations_give_the_numpy_paths_bits(method, mo
     assert (runs[0]["stages"] == {"rk3": 3.0, "rk4": 4.0}[method]).all()
 
 
+def test_the_compiled_health_check_is_the_numpy_one():
+    """HealthCheck.valid of a batch (one compiled pass) against its numpy code: NaN and inf anywhere,
+    every bound exactly met and just broken, absent quantities."""
+    from aurv_drake import health
+    from aurv_drake.scenarios import SafetyBounds
+
+    bounds = SafetyBounds()
+    rng = np.random.default_rng(2)
+    for names in (["v.w", "vehicle.q", "vehicle.theta", "vehicle.z", "vehicle.r", "c.x"], ["vertical_plant.z", "c.y"]):
+        check = health.HealthCheck(names, bounds)
+        x = rng.normal(size=(len(names), 300))
+        rows = check.indices
+        if "z" in rows:
+            x[rows["z"]] = rng.uniform(bounds.min_depth_m - 5.0, bounds.max_depth_m + 5.0, 300)
+            x[rows["z"], 2:4] = bounds.min_depth_m, bounds.max_depth_m
+            x[rows["z"], 4:6] = np.nextafter(bounds.min_depth_m, -np.inf), np.nextafter(bounds.max_depth_m, np.inf)
+        if "theta" in rows:
+            x[rows["theta"], 6:8] = bounds.max_abs_pitch_rad, -np.nextafter(bounds.max_abs_pitch_rad, np.inf)
+            x[rows["r"], 8] = np.nan
+        x[0, 0], x[-1, 1] = np.nan, -np.inf
+        compiled = check.valid(x)
+        numpy = health.HealthCheck(names, bounds).valid(np.asfortranarray(x))      # not C-contiguous: numpy
+        assert compiled.dtype == bool and np.array_equal(compiled, numpy), names
+        assert not compiled[:2].any() and compiled.any() and not compiled.all()
+
+
+@pytest.mark.slow
+def test_failing_draws_are_flagged_alike_on_either_path(monkeypatch):
+    """The Fig. 9 state feedback from a NaN state, a state outside the safety bounds and ordinary ones:
+    failed, failure time and final state bit for bit, kernel path or numpy."""
+    from aurv_drake.integration import integrate_fixed_step
+    from aurv_drake.monte_carlo import _parameter_table, compiled_job_loop, safety_bounds_function
+
+    job = _mission_job("gains", 40, duration=20.0)
+    loop, _ = compiled_job_loop(job)
+    table = _parameter_table(job, loop)
+    x0 = np.array(np.broadcast_to(loop.initial_state[:, None], (loop.num_states, 40)))
+    x0[:, 0] = np.nan
+    x0[:, 1] *= 1e3
+    x0[loop.state_names.index("vehicle.theta"), 2] = 1.5
+    runs = []
+    for flag in ("0", "1"):
+        monkeypatch.setenv("AURV_DRAKE_JIT", flag)
+        runs.append(integrate_fixed_step(loop, 20.0, 40, step=0.25, method="rk3", initial_state=x0,
+                                         parameters=table, bounds=safety_bounds_function(loop, job.scenario.bounds)))
+    numpy, kernel = runs
+    assert numpy.failed[:3].all() and not numpy.failed[3:].any()
+    assert numpy.failed.tobytes() == kernel.failed.tobytes()
+    assert numpy.failure_time.tobytes() == kernel.failure_time.tobytes()
+    _same(kernel.final_state, numpy.final_state, "final state")
+
+
 @pytest.mark.slow
 def test_kernel_cache_is_written_once_and_an_unwritable_cache_compiles_in_memory(tmp_path, monkeypatch):
     """A kernel compiled into a fresh cache leaves its source and a ready marker; a cache that cannot be
