@@ -37,7 +37,6 @@ import tempfile
 from functools import lru_cache
 from pathlib import Path
 
-import numpy as np
 
 __all__ = ["WIDTH", "stage_ir", "module_ir", "vector_stages", "vector_enabled"]
 
