@@ -125,6 +125,14 @@ MUTATIONS = (
              "if kind == ExpressionKind.Add and self.drake:",
              "if kind == ExpressionKind.Add and self.drake and False:",
              ("tests/test_kernel_system.py",)),
+    Mutation("h", "SIMD kernel stages: min/max without numpy's NaN rule", "aurv_drake/vector_kernels.py",
+             'self.lines.append(f"  {either} = or {self.B} {wins}, {nan}")',
+             'self.lines.append(f"  {either} = or {self.B} {wins}, {wins}")',
+             ("tests/test_vector_kernels.py",)),
+    Mutation("i", "saturation lookup: a hit returns the other bound's value", "aurv_drake/kernel_libm.py",
+             'table = ", ".join(f"{v!r}, {float(r)!r}" for v, r in zip(points, results))',
+             'table = ", ".join(f"{v!r}, {float(r)!r}" for v, r in zip(points, results[::-1]))',
+             ("tests/test_kernels.py", "tests/test_vector_kernels.py")),
 )
 
 

@@ -87,18 +87,19 @@ def test_the_kernels_own_functions_are_numpys_and_a_saturated_call_is_a_lookup_o
     t, a = Variable("t"), Variable("a")
     assert kernel_evaluated() <= NUMPY_EVALUATED
     clamp = sym_min(sym_max(a, -1.0), 1.0)
-    expressions = [cos(np.pi * clamp), sin(0.5 * sym_max(a, 0.25)), cos(a), sin(a), tanh(np.pi * clamp)]
+    expressions = [cos(np.pi * clamp), sin(0.5 * sym_max(a, 0.25)), cos(a), sin(a), tanh(np.pi * clamp),
+                   cos(0.5 + clamp)]      # bounds of different cosines: -0.5 and 1.5
     arguments = {"t": [t], "x": [a]}
     rng = np.random.default_rng(7)
     values = np.concatenate([[-1.0, 1.0, -0.999, 0.999, 0.25, 0.0, -0.0, np.nan, np.inf, -np.inf],
                              rng.uniform(-3.0, 3.0, 4000), 10.0 ** rng.uniform(-8, 8, 2000)])
     x = values[None, :]
     with np.errstate(all="ignore"):
-        expected = numpy_function(expressions, arguments, into=True)(t=0.0, x=x, out=np.empty((5, x.shape[1])))
+        expected = numpy_function(expressions, arguments, into=True)(t=0.0, x=x, out=np.empty((6, x.shape[1])))
         plans = {"default": kernel_plan(expressions, arguments), "numpy": kernel_plan(expressions, arguments,
                                                                                         in_kernel=frozenset())}
         for label, plan in plans.items():
-            got = Kernel(plan)(0.0, x, np.zeros((0, 1)), np.empty((5, x.shape[1])))
+            got = Kernel(plan)(0.0, x, np.zeros((0, 1)), np.empty((6, x.shape[1])))
             for row in range(len(expressions)):
                 _same(got[row], expected[row], (label, row))
     assert "_at_" not in plans["numpy"].source and plans["numpy"].stages == 2

@@ -28,7 +28,7 @@ def _expressions():
         if_then_else(a > b, a, b), if_then_else(a <= b, 1.0, -1.0), if_then_else(a == b, a, 0.0),
         if_then_else(a != b, a, 0.0), if_then_else(logical_and(a > 0, b < 0), a, b),
         if_then_else(logical_or(a > 1, b > 1), 2.0, 3.0), if_then_else(logical_not(a >= b), a - b, b - a),
-        sym_abs(a), sqrt(sym_abs(b) + 0.1), floor(a), ceil(b), cos(a), sin(b), cos(np.pi * clamp),
+        sym_abs(a), sqrt(sym_abs(b) + 0.1), floor(a), ceil(b), cos(a), sin(b), cos(np.pi * clamp), cos(0.5 + clamp),
         tanh(a) * k, cos(tanh(b) + sin(a)) + k * t,
     ]
     return expressions, {"t": [t], "x": [a, b], "p": [k]}
