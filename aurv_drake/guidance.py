@@ -88,7 +88,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from aurv_drake.leaf import positive
@@ -357,9 +358,14 @@ def SerretFrenetGuidance_(T):  # noqa: N802
             self.DeclareVectorInputPort("horizontal_state", 5)
             self.DeclareContinuousState(BasicVector_[T]([float(initial_parameter)]))
             self.state_names = ("path_parameter",)
+            # All outputs come from one computation (eqs. 20, 35, 36), cached once per Context value.
+            outputs = self.DeclareCacheEntry(
+                "guidance outputs", ValueProducer(allocate=lambda: AbstractValue.Make({}),
+                                                  calc=lambda c, v: v.set_value(self._outputs(c))))
             for name, size in GUIDANCE_OUTPUTS:
                 self.DeclareVectorOutputPort(
-                    name, size, lambda c, o, name=name: o.SetFromVector(np.array(self._outputs(c)[name])))
+                    name, size, lambda c, o, name=name: o.SetFromVector(np.array(outputs.Eval(c)[name])),
+                    prerequisites_of_calc={outputs.ticket()})
             self.description = (f"Serret-Frenet guidance, ψ_D eq. (35), ċ_a eq. (36) / |p'(c_a)| "
                                 f"(χ = {chi:g} m, {type(path).__name__})")
 

@@ -288,6 +288,25 @@ def test_guidance_system_is_scalar_generic():
         np.testing.assert_allclose(values, numeric[port], rtol=1e-12)
 
 
+def test_guidance_outputs_are_computed_once_per_context_value(monkeypatch):
+    """The seven output ports read one cache entry: one computation for all of them, redone (with the
+    new numbers) after the state changes; numeric and symbolic scalars alike."""
+    for system in (SerretFrenetGuidance(CIRCLE, CHI), SerretFrenetGuidance(CIRCLE, CHI).ToSymbolic()):
+        calls = []
+        impl = type(system)
+        original = impl._outputs
+        monkeypatch.setattr(impl, "_outputs", lambda self, c: calls.append(1) or original(self, c))
+        context = system.CreateDefaultContext()
+        system.get_input_port(0).FixValue(context, np.array([0.1, 0.02, 0.4, 8.0, 9.0]))
+        first = [system.get_output_port(i).Eval(context) for i in range(system.num_output_ports())]
+        assert system.num_output_ports() == 7 and len(calls) == 1
+        context.SetContinuousState([35.0])
+        second = [system.get_output_port(i).Eval(context) for i in range(system.num_output_ports())]
+        assert len(calls) == 2
+        assert str(first[2][0]) != str(second[2][0])            # path_parameter follows the state
+        monkeypatch.undo()
+
+
 # ---------------------------------------------------------------- ψ̇_D of eq. (35), the corrected eq. (29)
 def _flow(path, c, state):
     """(ċ_a, ẋ, ẏ) of the guidance update (36) and the NED kinematics (10)-(11) at constant u."""
