@@ -15,7 +15,7 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["PLANT_NAMES", "health_indices", "HealthCheck"]
+__all__ = ["PLANT_NAMES", "health_indices", "HealthCheck", "finite_columns"]
 
 #: Names of the plant systems in the scenario diagrams (their states are checked).
 PLANT_NAMES = ("vertical_plant", "horizontal_plant", "vehicle")
@@ -51,12 +51,13 @@ class HealthCheck:
     def valid(self, x: np.ndarray) -> np.ndarray:
         """``(batch,)`` True where the state column ``x[:, k]`` is healthy (``x`` is (n,) or (n, batch)).
 
-        A batch of :data:`_COMPILED_FROM` draws or more is checked in one compiled pass
-        (:data:`_VALID_SOURCE`, the same comparisons)."""
+        A batch of :data:`_COMPILED_FROM` draws or more is checked in two compiled passes
+        (:func:`finite_columns`, :data:`_BOUNDS_SOURCE`: the same comparisons)."""
         x = np.asarray(x, dtype=float)
         if x.ndim == 2 and x.shape[1] >= _COMPILED_FROM and x.flags.c_contiguous:
-            ok = np.empty(x.shape[1], dtype=bool)
-            _valid_kernel()(x, self._rows, self._limits, ok)
+            ok = finite_columns(x)
+            _compiled(_BOUNDS_SOURCE, "bounds_columns",
+                      "void(float64[:, ::1], int64[::1], float64[::1], boolean[::1])")(x, self._rows, self._limits, ok)
             return ok
         index, bounds = self.indices, self.bounds
         ok = np.all(np.isfinite(x), axis=0)
@@ -89,22 +90,26 @@ class HealthCheck:
         return None
 
 
-#: Draws from which :meth:`HealthCheck.valid` uses :data:`_VALID_SOURCE`.
+#: Draws from which :meth:`HealthCheck.valid` and :func:`finite_columns` use their compiled passes.
 _COMPILED_FROM = 32
-#: :meth:`HealthCheck.valid` of a batch in one pass (numba): finite, then the same comparisons as the
-#: numpy code (a NaN fails each); ``rows`` are θ, z, q, r (-1: absent), ``limits`` max |θ|, min z,
-#: max z, max |rate|.
-_VALID_SOURCE = """
+#: ``np.all(np.isfinite(x), axis=0)`` of a batch in one pass (numba).
+_FINITE_SOURCE = """
 import numpy as np
 
 
-def valid_columns(x, rows, limits, out):
+def finite_columns(x, out):
     for j in range(x.shape[1]):
         out[j] = True
     for i in range(x.shape[0]):
         for j in range(x.shape[1]):
             if not np.isfinite(x[i, j]):
                 out[j] = False
+"""
+#: The bounds of :meth:`HealthCheck.valid` ANDed into ``out`` in one pass (numba): the same comparisons
+#: as the numpy code (a NaN fails each); ``rows`` are θ, z, q, r (-1: absent), ``limits`` max |θ|,
+#: min z, max z, max |rate|.
+_BOUNDS_SOURCE = """
+def bounds_columns(x, rows, limits, out):
     for j in range(x.shape[1]):
         if rows[0] >= 0 and not abs(x[rows[0], j]) <= limits[0]:
             out[j] = False
@@ -116,13 +121,20 @@ def valid_columns(x, rows, limits, out):
 """
 
 
-@lru_cache(maxsize=1)
-def _valid_kernel():
+@lru_cache(maxsize=2)
+def _compiled(source: str, function: str, signature: str):
     import hashlib
 
     from aurv_drake.kernels import compiled_functions
 
-    name = "aurv_valid_" + hashlib.sha256(_VALID_SOURCE.encode()).hexdigest()[:24]
-    signature = "void(float64[:, ::1], int64[::1], float64[::1], boolean[::1])"
-    return compiled_functions(name, _VALID_SOURCE, ("valid_columns",), signature)[0]
+    name = "aurv_health_" + hashlib.sha256(source.encode()).hexdigest()[:24]
+    return compiled_functions(name, source, (function,), signature)[0]
 
+
+def finite_columns(x: np.ndarray) -> np.ndarray:
+    """``np.all(np.isfinite(x), axis=0)``; one compiled pass for a C-contiguous float64 batch."""
+    if x.ndim == 2 and x.shape[1] >= _COMPILED_FROM and x.dtype == np.float64 and x.flags.c_contiguous:
+        finite = np.empty(x.shape[1], dtype=bool)
+        _compiled(_FINITE_SOURCE, "finite_columns", "void(float64[:, ::1], boolean[::1])")(x, finite)
+        return finite
+    return np.all(np.isfinite(x), axis=0)

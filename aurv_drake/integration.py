@@ -33,6 +33,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from aurv_drake.compiled import CompiledLoop
+from aurv_drake.health import finite_columns as health_finite_columns
 from aurv_drake.kernels import jit_loop
 
 __all__ = [
@@ -78,34 +79,18 @@ def rk4_step(x, a, b, c, h, out):      # x + h * (a + 2 b + c), b = k2 + k3
 """
 
 
-#: ``np.all(np.isfinite(x), axis=0)`` in one pass.
-_FINITE_COLUMNS = """
-def finite_columns(x, out):
-    for j in range(x.shape[1]):
-        out[j] = True
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            if not np.isfinite(x[i, j]):
-                out[j] = False
-"""
-
-
 def _combinations() -> dict:
-    """The compiled :data:`_COMBINATIONS` and :data:`_FINITE_COLUMNS` (disk-cached with the kernels)."""
+    """The compiled :data:`_COMBINATIONS` (disk-cached with the kernels)."""
     import hashlib
 
     from aurv_drake.kernels import compiled_functions
 
+    names = ("axpy", "rk3_third", "rk3_step", "rk4_step")
+    source = "import numpy as np\n" + _COMBINATIONS
     array = "float64[:, ::1]"
-    compiled = {}
-    for code, names, signature in (
-            (_COMBINATIONS, ("axpy", "rk3_third", "rk3_step", "rk4_step"),
-             f"void({array}, {array}, {array}, {array}, float64, {array})"),
-            (_FINITE_COLUMNS, ("finite_columns",), f"void({array}, boolean[::1])")):
-        source = "import numpy as np\n" + code
-        name = "aurv_rk_" + hashlib.sha256(source.encode()).hexdigest()[:24]
-        compiled.update(zip(names, compiled_functions(name, source, names, signature)))
-    return compiled
+    signature = f"void({array}, {array}, {array}, {array}, float64, {array})"
+    name = "aurv_rk_" + hashlib.sha256(source.encode()).hexdigest()[:24]
+    return dict(zip(names, compiled_functions(name, source, names, signature)))
 
 
 @dataclass(frozen=True)
@@ -211,12 +196,8 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
     fused = _combinations() if jit is not None else None
     scratch = np.empty((n, batch)) if fused is not None else None
 
-    def finite_columns(a):
-        if fused is None or not a.flags.c_contiguous:
-            return np.all(np.isfinite(a), axis=0)
-        finite = np.empty(a.shape[1], dtype=bool)
-        fused["finite_columns"](a, finite)
-        return finite
+    def finite_columns(a):      # compiled on the kernel path (the same answer)
+        return health_finite_columns(a) if fused is not None else np.all(np.isfinite(a), axis=0)
 
     def flag(bad, t):
         new = bad & ~failed
