@@ -353,6 +353,11 @@ def module_ir(source: str, stages: int) -> str:
 def _target():
     import llvmlite.binding as llvm
 
+    needed = ("create_pass_builder", "create_pipeline_tuning_options", "ObjectFileRef", "create_mcjit_compiler")
+    if llvm.llvm_version_info[0] < 15 or not all(hasattr(llvm, name) for name in needed):
+        # Opaque pointers (LLVM 15) and the new pass manager's API (tested with llvmlite 0.50, LLVM 22).
+        raise NotImplementedError(f"vector kernels need llvmlite with LLVM >= 15 and {', '.join(needed)}; "
+                                  f"found LLVM {llvm.llvm_version_info}")
     llvm.initialize_native_target()
     llvm.initialize_native_asmprinter()
     cpu, features = llvm.get_host_cpu_name(), llvm.get_host_cpu_features().flatten()

@@ -139,3 +139,20 @@ def test_threads_calling_one_kernel_do_not_share_its_scratch():
     for index, runs in enumerate(results):
         for got in runs:
             _same(got, expected[index], index)
+
+
+def test_an_llvmlite_without_the_needed_api_keeps_the_numba_stages(monkeypatch):
+    import llvmlite.binding as llvm
+
+    expressions, arguments = _expressions()
+    plan = kernel_plan(expressions + [sin(Variable("a")) * 3.25], arguments)     # a plan compiled nowhere yet
+    vector_kernels._target.cache_clear()
+    monkeypatch.setattr(llvm, "llvm_version_info", (14, 0, 1))        # typed pointers only
+    try:
+        with pytest.raises(NotImplementedError, match="vector kernels need llvmlite"):
+            vector_kernels._target()
+        assert not Kernel(plan).vector
+    finally:
+        monkeypatch.undo()
+        vector_kernels._target.cache_clear()
+    assert Kernel(plan).vector
