@@ -142,13 +142,11 @@ def look_up_saturation(lines: list, in_kernel: frozenset[str]) -> tuple[list, li
             function, points = match.group(1), saturated[match.group(2)]
             with np.errstate(all="ignore"):
                 results = getattr(np, function.removeprefix("np."))(np.array(points))
-            points, results = zip(*[(v, r) for v, r in zip(points, results) if np.isfinite(r)] or [((), ())])
-            if not points:
-                rewritten.append([name, code])
-                continue
-            key = (function, len(points))
-            helpers.setdefault(key, _table_helper(*key))
-            table = ", ".join(f"{v!r}, {float(r)!r}" for v, r in zip(points, results))
-            code = f"_at_{function[3:]}_{len(points)}({match.group(2)}, {table})"
+            pairs = [(v, float(r)) for v, r in zip(points, results) if np.isfinite(r)]
+            if pairs:
+                key = (function, len(pairs))
+                helpers.setdefault(key, _table_helper(*key))
+                table = ", ".join(f"{v!r}, {r!r}" for v, r in pairs)
+                code = f"_at_{function[3:]}_{len(pairs)}({match.group(2)}, {table})"
         rewritten.append([name, code])
     return rewritten, [helpers[key] for key in sorted(helpers)]

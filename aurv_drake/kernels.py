@@ -352,16 +352,15 @@ class Kernel:
         self.plan = plan
         name = name or kernel_name(plan.source)
         self.vector = vector_enabled() if vector is None else bool(vector)
+        directory = cache_directory()
         if self.vector:
             try:
-                self._stages = vector_stages(name, plan.source, plan.stages, cache_directory())
+                self._stages = vector_stages(name, plan.source, plan.stages, directory)
+                if directory is not None:
+                    (directory / f"{name}.ready").touch()
             except NotImplementedError:
                 self.vector = False
-        if self.vector:
-            directory = cache_directory()
-            if directory is not None:
-                (directory / f"{name}.ready").touch()
-        else:
+        if not self.vector:
             self._stages = compiled_functions(name, plan.source, tuple(f"stage_{k}" for k in range(plan.stages)),
                                               _SIGNATURE)
         self._steps = [[(getattr(np, function.removeprefix("np.")), arguments, result)

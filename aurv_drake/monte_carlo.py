@@ -460,8 +460,10 @@ def job_step(job: BatchJob, passes: np.ndarray | None = None) -> tuple[str, floa
 
 #: The arrays of a block of draws that :func:`run_batch_job` integrates together (about eight of the
 #: state's size per draw) should fit a core's L2 cache.  The Fig. 9 ANFSMC loop (67 states) on the
-#: study's machine (2 MB L2): 6.0-6.7 ms per mission in one block of 1,000 draws, 4.6-4.8 ms in
-#: blocks of 250; the state feedback (12 states) is fastest whole.
+#: study's machine (2 MB L2), on the vector stages before the compiled metric and health passes:
+#: 5.8 ms per mission in one block of 1,000 draws, 4.8 in blocks of 500, 4.4 of 250, 5.3 of 125 (best
+#: of 3); the state feedback (12 states) is fastest whole (10,000 missions: 4.4 s in pieces of 1,000,
+#: 8.4 s of 250).
 _BLOCK_BYTES = 1 << 20
 #: Fewest draws in a block: smaller blocks cost more in per-step overhead than they save.
 _MIN_BLOCK_DRAWS = 100

@@ -130,8 +130,8 @@ MUTATIONS = (
              'self.lines.append(f"  {either} = or {self.B} {wins}, {wins}")',
              ("tests/test_vector_kernels.py",)),
     Mutation("i", "saturation lookup: a hit returns the other bound's value", "aurv_drake/kernel_libm.py",
-             'table = ", ".join(f"{v!r}, {float(r)!r}" for v, r in zip(points, results))',
-             'table = ", ".join(f"{v!r}, {float(r)!r}" for v, r in zip(points, results[::-1]))',
+             'table = ", ".join(f"{v!r}, {r!r}" for v, r in pairs)',
+             'table = ", ".join(f"{v!r}, {r!r}" for (v, _), (_, r) in zip(pairs, pairs[::-1]))',
              ("tests/test_kernels.py", "tests/test_vector_kernels.py")),
 )
 
