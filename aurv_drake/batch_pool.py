@@ -148,17 +148,33 @@ def init_worker(parent_pid: int) -> None:
         os._exit(1)
 
 
-def stop_executor(pool: ProcessPoolExecutor) -> None:
-    """Terminate a ProcessPoolExecutor's workers and shut it down without waiting for them."""
+def stop_executor(pool: ProcessPoolExecutor, timeout: float = 5.0) -> None:
+    """Terminate a ProcessPoolExecutor's workers and shut it down without waiting for their pieces.
+
+    The executor's manager thread reaps the workers: it joins them once it sees them die.
+    Joining them here as well would race it for ``waitpid``; the loser gets ``ECHILD``, and
+    its ``Process.is_alive()`` then stays True for a worker that is gone.  So this waits for
+    the manager thread, and kills (SIGKILL) only a worker that has no exit code after
+    ``timeout`` seconds.
+    """
     processes = list((getattr(pool, "_processes", None) or {}).values())
+    manager = getattr(pool, "_executor_manager_thread", None)     # shutdown() forgets it
     for process in processes:
         process.terminate()
     pool.shutdown(wait=False, cancel_futures=True)
+
+    def settle() -> None:
+        if manager is not None:
+            manager.join(timeout)
+        else:                   # no manager thread (another Python): reap them here
+            for process in processes:
+                process.join(timeout)
+
+    settle()
     for process in processes:
-        process.join(timeout=5.0)
-        if process.is_alive():
+        if process.exitcode is None:
             process.kill()
-            process.join(timeout=5.0)
+    settle()
 
 
 def _cost(job: "mc.BatchJob") -> float:

@@ -346,28 +346,31 @@ def test_pool_workers_do_not_outlive_a_killed_parent(signum):
 
 
 def test_stop_executor_does_not_wait_for_running_pieces():
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, wait
     from multiprocessing import get_context
 
     from aurv_drake.monte_carlo import init_worker, stop_executor
 
-    pool = ProcessPoolExecutor(2, mp_context=get_context("fork"), initializer=init_worker, initargs=(os.getpid(),))
-    futures = [pool.submit(time.sleep, 60) for _ in range(3)]
-    time.sleep(0.3)
-    processes = list(pool._processes.values())
-    assert len(processes) == 2
-    stop_executor(pool)
-    # Every worker is gone (a loaded machine may take a moment to reap one; the pieces would sleep 60 s).
-    for process in processes:
-        process.join(timeout=20)
-    assert [p.pid for p in processes if p.is_alive()] == []
-    assert all(p.exitcode is not None and p.exitcode != 0 for p in processes)    # terminated, not finished
-    # The queued piece is cancelled, or failed by the executor once its workers are gone: either way it
-    # settles without running its 60 s (the executor's own thread marks it, so allow it a moment).
-    from concurrent.futures import wait
-
-    wait(futures[2:], timeout=20)
-    assert all(f.cancelled() or f.done() for f in futures[2:])
+    # Five pools: joining the workers beside the executor's manager thread raced it for
+    # waitpid, and the loser's is_alive() stayed True for a reaped worker (about 1 pool in 13
+    # on an idle machine, and the CI failure of session 6).
+    for _ in range(5):
+        pool = ProcessPoolExecutor(2, mp_context=get_context("fork"), initializer=init_worker, initargs=(os.getpid(),))
+        futures = [pool.submit(time.sleep, 60) for _ in range(3)]
+        time.sleep(0.2)
+        processes = list(pool._processes.values())
+        assert len(processes) == 2
+        manager = pool._executor_manager_thread
+        stop_executor(pool)
+        assert not manager.is_alive()   # nothing is left to reap a worker after it returns
+        # Every worker is reaped when it returns (the pieces would sleep 60 s), with the exit
+        # code of a terminated process, not a finished one.
+        assert [p.pid for p in processes if p.is_alive()] == []
+        assert all(p.exitcode is not None and p.exitcode != 0 for p in processes)
+        # The queued piece is cancelled, or failed by the executor once its workers are gone:
+        # either way it settles without running its 60 s.
+        wait(futures[2:], timeout=20)
+        assert all(f.cancelled() or f.done() for f in futures[2:])
 
 
 def test_replay_writes_quietly_and_atomically(tmp_path):
