@@ -47,6 +47,7 @@ from aurv_drake.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
 from aurv_drake.gains import paper_gains, proposed_gains
 from aurv_drake.health import HealthCheck
 from aurv_drake.kernel_system import fast_system
+from aurv_drake.mission_kernels import mission_available, run_mission
 from aurv_drake.ops import NUMPY
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.scenarios import CircleScenario
@@ -127,17 +128,21 @@ def _config(settings) -> SimulatorConfig:
                            accuracy=settings.target_accuracy, use_error_control=True)
 
 
-def _check_state(x: np.ndarray, t: float, health: HealthCheck, scenario) -> None:
+def _check_chunk(x: np.ndarray, t: float, steps: int, health: HealthCheck, scenario) -> None:
+    """The checks after a chunk ending at ``t`` in state ``x`` that took ``steps`` integrator steps."""
     problem = health.violation(x, t)
     if problem is not None:
         raise SimulationDiverged(f"{scenario.name}: {problem}")
+    if steps > MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S:
+        raise SimulationDiverged(
+            f"{scenario.name}: integrator stalled ({steps} steps in "
+            f"{CHECK_INTERVAL_S:g} s before t = {t:.2f} s; chattering or a stiff divergence)")
 
 
 def _advance(simulator: Simulator, duration: float, scenario, state_of_context: Callable,
              health: HealthCheck) -> int:
     """AdvanceTo in chunks with health checks; returns the number of steps."""
     integrator = simulator.get_mutable_integrator()
-    budget_per_chunk = MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S
     t, steps_before = 0.0, 0
     try:
         simulator.Initialize()
@@ -145,11 +150,7 @@ def _advance(simulator: Simulator, duration: float, scenario, state_of_context: 
             t = min(duration, t + CHECK_INTERVAL_S)
             simulator.AdvanceTo(t)
             steps = integrator.get_num_steps_taken()
-            _check_state(state_of_context(), t, health, scenario)
-            if steps - steps_before > budget_per_chunk:
-                raise SimulationDiverged(
-                    f"{scenario.name}: integrator stalled ({steps - steps_before} steps in "
-                    f"{CHECK_INTERVAL_S:g} s before t = {t:.2f} s; chattering or a stiff divergence)")
+            _check_chunk(state_of_context(), t, steps - steps_before, health, scenario)
             steps_before = steps
     except SimulationDiverged:
         raise
@@ -206,6 +207,23 @@ def _loop_kwargs(scenario, exported_input_values) -> dict:
     return {"current": CurrentSettings(constant=tuple(float(v) for v in exported_input_values["current"]))}
 
 
+def _simulate_compiled(compiled, scenario, health: HealthCheck) -> tuple[np.ndarray, np.ndarray, int]:
+    """``(times, states, steps)`` of ``compiled`` on Drake's ``Simulator`` (:func:`fast_system`)."""
+    settings = scenario.integrator
+    builder = DiagramBuilder()
+    system = builder.AddSystem(fast_system(compiled))
+    logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(_config(settings), simulator)
+    context = simulator.get_mutable_context()
+    context.SetContinuousState(compiled.initial_state)
+    state_vector = context.get_continuous_state_vector()
+    steps = _advance(simulator, scenario.duration_s, scenario, state_vector.CopyToVector, health)
+    log = logger.FindLog(context)
+    return log.sample_times().copy(), log.data().copy(), steps
+
+
 # ---------------------------------------------------------------- simulate
 def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, label: str = "",
              parameters: InfanteParameters | None = None,
@@ -241,26 +259,25 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         loop = scenario_loop(scenario, controller, parameters, export_series=not fast,
                              **_loop_kwargs(scenario, exported_input_values))
     settings = scenario.integrator
-    builder = DiagramBuilder()
     if fast:
         compiled = compile_loop(loop)
         health = HealthCheck(compiled.state_names, scenario.bounds)
-        system = builder.AddSystem(fast_system(compiled))
-        logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
-        diagram = builder.Build()
-        simulator = Simulator(diagram)
-        ApplySimulatorConfig(_config(settings), simulator)
-        context = simulator.get_mutable_context()
-        context.SetContinuousState(compiled.initial_state)
-        state_vector = context.get_continuous_state_vector()
-        steps = _advance(simulator, scenario.duration_s, scenario, state_vector.CopyToVector, health)
-        log = logger.FindLog(context)
-        times, states = log.sample_times().copy(), log.data().copy()
+        run = None
+        if mission_available(compiled, settings):
+            run = run_mission(compiled, scenario.duration_s, settings, CHECK_INTERVAL_S,
+                              MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S)
+        if run is not None:     # Drake's steps in machine code: the same samples (aurv_drake.mission_kernels)
+            for t, x, chunk_steps in zip(run.chunk_times, run.chunk_states, run.chunk_steps):
+                _check_chunk(x, float(t), int(chunk_steps), health, scenario)
+            times, states, steps = run.times, run.states, run.steps
+        else:
+            times, states, steps = _simulate_compiled(compiled, scenario, health)
         series = _series(loop, compiled.outputs(times, states), times.size)
     else:
         from aurv_drake.compiled import diagram_state_names
 
         health = HealthCheck(diagram_state_names(loop.diagram), scenario.bounds)
+        builder = DiagramBuilder()
         inner = builder.AddNamedSystem(scenario.name, loop.diagram)
         for port in loop.logged_ports:
             if not inner.HasOutputPort(port):

@@ -54,6 +54,12 @@ f    synthesis.py ``design_robust_gain``: Drake   test_synthesis.py::test_design
 g    compiled.py ``_Emitter`` (``drake=True``):   test_kernel_system.py::test_the_kernel_rounds_as_drakes_evaluator +,
      sums in pydrake's multiplied-out order       test_kernel_system.py::test_a_mission_is_the_same_on_either_system
                                                   [fig9 corrected law, servo 0.1 s] +
+h    vector_kernels.py: SIMD min/max without      test_vector_kernels.py (every construct against numba and numpy)
+     numpy's NaN rule
+i    kernel_libm.py: a saturation lookup          test_kernels.py, test_vector_kernels.py (a clamp whose bounds
+     returns the other bound's value              have different cosines)
+j    mission_kernels.py: the RK3 update summed    test_mission_kernels.py::test_a_mission_takes_drakes_steps
+     as BasicVector would (x + k1 h/6 + ...)      (all 8 of its missions)
 ===  ===========================================  ==========================================================
 
 Mutation e has two anchors (the settling-time code of ``aurv_drake.metrics``
@@ -133,6 +139,11 @@ MUTATIONS = (
              'table = ", ".join(f"{v!r}, {r!r}" for v, r in pairs)',
              'table = ", ".join(f"{v!r}, {r!r}" for (v, _), (_, r) in zip(pairs, pairs[::-1]))',
              ("tests/test_kernels.py", "tests/test_vector_kernels.py")),
+    Mutation("j", "mission kernel: the RK3 update summed as BasicVector would, x + k1 h/6 + ...",
+             "aurv_drake/mission_kernels.py",
+             "x1[i] = x[i] + (((0.0 + k1[i] * h6) + ka[i] * (4 * h6)) + kb[i] * h6)",
+             "x1[i] = ((x[i] + k1[i] * h6) + ka[i] * (4 * h6)) + kb[i] * h6",
+             ("tests/test_mission_kernels.py",)),
 )
 
 

@@ -131,16 +131,26 @@ _MISSIONS = {
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(_MISSIONS))
 def test_a_mission_is_the_same_on_either_system(name, monkeypatch):
-    """Every sample of every series and the step count, on the SymbolicVectorSystem or the kernel."""
+    """Every sample of every series and the step count, on the SymbolicVectorSystem and on the kernel
+    (both on Drake's Simulator), and as a mission kernel (aurv_drake.mission_kernels)."""
+    from aurv_drake.health import HealthCheck
+    from aurv_drake.simulation import _simulate_compiled
+
     scenario, controller = _MISSIONS[name]()
     runs = {}
-    for flag in ("0", "1"):
+    for flag in ("0", "1"):         # 0: the SymbolicVectorSystem; 1: the mission kernel
         monkeypatch.setenv("AURV_DRAKE_JIT", flag)
         runs[flag] = simulate(scenario, controller)
     assert runs["0"].steps == runs["1"].steps
     np.testing.assert_array_equal(runs["0"].state, runs["1"].state)
     for series in runs["0"].series:
         np.testing.assert_array_equal(runs["0"][series], runs["1"][series], err_msg=series)
+    compiled = compile_loop(scenario_loop(scenario, controller))
+    assert isinstance(fast_system(compiled), KernelSystem)          # forced by AURV_DRAKE_JIT=1
+    times, states, steps = _simulate_compiled(compiled, scenario, HealthCheck(compiled.state_names, scenario.bounds))
+    assert steps == runs["0"].steps
+    np.testing.assert_array_equal(times, runs["0"].time)
+    np.testing.assert_array_equal(states, runs["0"].state)
 
 
 def test_loops_that_differ_in_their_values_share_a_kernel():
