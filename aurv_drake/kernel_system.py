@@ -1,4 +1,10 @@
-"""The single-mission fast path in machine code: the compiled loop as one LeafSystem.
+"""The compiled loop's ẋ in machine code, as one LeafSystem for Drake's ``Simulator``.
+
+(A fast-path mission usually runs as a whole in machine code instead,
+:mod:`aurv_drake.mission_kernels`, which calls the same kernel ``rhs``; this
+system is the fast path on Drake's ``Simulator``: another integration
+scheme, a loop whose mission kernel is not compiled yet, or a mission Drake
+must run itself.)
 
 :meth:`CompiledLoop.symbolic_system <aurv_drake.compiled.CompiledLoop.symbolic_system>`
 hands the closed loop's right-hand side to Drake as a ``SymbolicVectorSystem``.

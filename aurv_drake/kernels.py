@@ -302,9 +302,11 @@ def is_cached(name: str) -> bool:
     return directory is not None and (directory / f"{name}.ready").exists()
 
 
-@lru_cache(maxsize=64)
-def compiled_functions(name: str, source: str, functions: tuple[str, ...], signature: str) -> tuple:
+@lru_cache(maxsize=512)
+def compiled_functions(name: str, source: str, functions: tuple[str, ...], signature) -> tuple:
     """The numba-compiled ``functions`` of the generated module ``source``, from the disk cache if there.
+
+    ``signature`` is numba's, as a string or as types (e.g. with a ``types.FunctionType`` argument).
 
     The source is written once to :func:`cache_directory` (atomically) and
     imported from there as module ``name``, so numba caches the machine code

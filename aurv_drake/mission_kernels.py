@@ -13,7 +13,7 @@ function is the loop's kernel ``rhs`` (:func:`~aurv_drake.kernel_system.kernel_s
 bit for bit the ``SymbolicVectorSystem``'s ẋ) followed by :data:`_MISSION`.
 :data:`_MISSION` performs Drake's (v1.51.1) operations in Drake's order:
 
-* ``Simulator::AdvanceTo`` in the chunks of :func:`aurv_drake.simulation._advance`:
+* ``Simulator::AdvanceTo`` to each end of the chunks in which :mod:`aurv_drake.simulation` checks a run:
   the next publish time from ``LeafSystem``'s ``GetNextSampleTime``
   (``ceil(t / period) * period``, one period later if not after t), then
   ``IntegratorBase::IntegrateNoFurtherThanTime``: the target (publish or
@@ -41,8 +41,13 @@ leaves its treatment open), a step below the working minimum (Drake
 throws), a chunk over the step budget of the stall check (Drake finishes the
 chunk first), or more samples than expected.
 
-Measured (2-core machine, per mission, Drake's ``Simulator`` against this):
-see :func:`run_mission`'s notes and the README's timing table.
+Measured (2-core machine, warm kernel cache): the integration of a Fig. 9
+mission with the robust state feedback takes 0.8 ms here against about 60 ms
+in Drake's ``Simulator``, of Fig. 5 0.3 against 37-74 ms; a complete
+``simulate()`` of the 600 s Fig. 9 mission 19 against 60 ms (building and
+compiling the Diagram is now most of it; benchmark key
+``mission_3d_600s_seconds``).  The study's sensitivity grid (664 missions)
+went from 25 to 12 s on one core.
 """
 
 from __future__ import annotations
@@ -65,27 +70,25 @@ __all__ = ["MissionRun", "mission_available", "run_mission", "COMPILE_AFTER_SIGH
 #: Status of a mission: every chunk integrated / Drake's Simulator must run it (module docstring).
 OK, FALLBACK = 0, 1
 #: Part of a mission kernel's name: a new value retires the kernels of an older generator.
-_FORMAT = "mission-1"
-_SIGNATURE = "void(float64[::1], float64[::1], float64[::1], float64[:, ::1], float64[::1], float64[:, ::1], int64[::1], int64[::1])"
+_FORMAT = "mission-2"
 #: The sightings of a loop after which its mission kernel is compiled (see :func:`mission_available`).
 COMPILE_AFTER_SIGHTINGS = 2
 
-_MISSION = '''
+_MISSION = '''import math
 
-_rhs = numba.njit(cache=True, error_model="numpy", nogil=True, boundscheck=False)(rhs)
+import numpy as np
 
 
-def mission(x0, c, settings, states, times, chunk_states, chunk_steps, info):
-    """One mission: ``settings`` = [duration, sample period, h_max, accuracy, chunk, step budget per
-    chunk, 1 / error order]; the samples go to ``times``/``states`` (sample, state), the state and
-    steps of every chunk to ``chunk_states``/``chunk_steps``; ``info`` = [status, samples, steps]."""
-    duration = settings[0]
-    period = settings[1]
-    max_h = settings[2]
-    accuracy = settings[3]
-    chunk = settings[4]
-    budget = settings[5]
-    exponent = settings[6]
+def mission(rhs, x0, c, ends, settings, states, times, chunk_states, chunk_steps, info):
+    """One mission of the loop kernel ``rhs`` with constants ``c``, AdvanceTo each of ``ends`` in turn:
+    ``settings`` = [sample period, h_max, accuracy,
+    step budget per chunk, 1 / error order]; the samples go to ``times``/``states`` (sample, state), the
+    state and steps of every chunk to ``chunk_states``/``chunk_steps``; ``info`` = [status, samples, steps]."""
+    period = settings[0]
+    max_h = settings[1]
+    accuracy = settings[2]
+    budget = settings[3]
+    exponent = settings[4]
     n = x0.shape[0]
     x = x0.copy()
     k1 = np.empty(n)
@@ -102,13 +105,9 @@ def mission(x0, c, settings, states, times, chunk_states, chunk_steps, info):
     times[0] = 0.0
     samples = 1
     steps = 0
-    boundary = 0.0
-    chunks = 0
     info[0] = 0
-    while boundary < duration:
-        boundary = boundary + chunk
-        if duration < boundary:
-            boundary = duration
+    for chunks in range(ends.shape[0]):
+        boundary = ends[chunks]
         chunk_start = steps
         while True:
             # LeafSystem GetNextSampleTime (offset 0)
@@ -147,14 +146,14 @@ def mission(x0, c, settings, states, times, chunk_states, chunk_steps, info):
                     step = max_h
                 h = step
                 # RungeKutta3Integrator::DoStep(h)
-                _rhs(t0, x, c, k1)
+                rhs(t0, x, c, k1)
                 for i in range(n):
                     xs[i] = x[i] + (0.0 + k1[i] * (h / 2))
-                _rhs(t0 + h / 2, xs, c, ka)
+                rhs(t0 + h / 2, xs, c, ka)
                 for i in range(n):
                     xs[i] = x[i] + ((0.0 + k1[i] * (-h)) + ka[i] * (2 * h))
                 t1 = t0 + h
-                _rhs(t1, xs, c, kb)
+                rhs(t1, xs, c, kb)
                 h6 = h / 6.0
                 error = 0.0
                 finite = True
@@ -241,7 +240,6 @@ def mission(x0, c, settings, states, times, chunk_states, chunk_steps, info):
         for i in range(n):
             chunk_states[chunks, i] = x[i]
         chunk_steps[chunks] = steps - chunk_start
-        chunks += 1
     info[1] = samples
     info[2] = steps
 '''
@@ -250,24 +248,27 @@ def mission(x0, c, settings, states, times, chunk_states, chunk_steps, info):
 @dataclass(frozen=True)
 class MissionRun:
     """A mission run by :func:`run_mission`: ``times`` (samples), ``states`` (state × sample, as
-    Drake's log), ``steps`` (integrator steps), and per chunk the ``chunk_times``, ``chunk_states``
-    (chunk × state) and ``chunk_steps``."""
+    Drake's log), ``steps`` (integrator steps), and per chunk end the ``chunk_states`` (chunk × state)
+    and ``chunk_steps``."""
 
     times: np.ndarray
     states: np.ndarray
     steps: int
-    chunk_times: np.ndarray
     chunk_states: np.ndarray
     chunk_steps: np.ndarray
 
 
-def _mission_source(compiled: "CompiledLoop") -> tuple[str, str, np.ndarray]:
-    """``(name, source, constants)`` of ``compiled``'s mission kernel: its loop kernel, then :data:`_MISSION`."""
-    from aurv_drake.kernel_system import kernel_source
+def _mission_function():
+    """The mission integrator, compiled once per machine (its first argument: any loop kernel ``rhs``)."""
+    from numba import types
 
-    kernel = kernel_source(compiled)
-    source = kernel.source + _MISSION
-    return "aurv_mission_" + hashlib.sha256((_FORMAT + source).encode()).hexdigest()[:24], source, kernel.constants
+    name = "aurv_mission_" + hashlib.sha256((_FORMAT + _MISSION).encode()).hexdigest()[:24]
+    vector, matrix = types.float64[::1], types.float64[:, ::1]
+    rhs = types.FunctionType(types.void(types.float64, vector, vector, vector))
+    signature = types.void(rhs, vector, vector, vector, vector, matrix, vector, matrix, types.int64[::1],
+                           types.int64[::1])
+    (mission,) = compiled_functions(name, _MISSION, ("mission",), signature)
+    return mission
 
 
 def _settings_supported(settings: "IntegratorSettings") -> bool:
@@ -292,7 +293,9 @@ def mission_available(compiled: "CompiledLoop", settings: "IntegratorSettings") 
     forced = jit_forced()
     if forced is not None:
         return forced
-    name, _, _ = _mission_source(compiled)
+    from aurv_drake.kernel_system import kernel_source
+
+    name = kernel_source(compiled).name
     if is_cached(name):
         return True
     directory = cache_directory()
@@ -306,40 +309,40 @@ def mission_available(compiled: "CompiledLoop", settings: "IntegratorSettings") 
     return True
 
 
-def run_mission(compiled: "CompiledLoop", duration_s: float, settings: "IntegratorSettings",
-                chunk_s: float, max_steps_per_chunk: float) -> MissionRun | None:
-    """``compiled`` from its initial state over ``duration_s`` as Drake's ``Simulator`` runs it (module
-    docstring), in chunks of ``chunk_s``; None where Drake's ``Simulator`` must run it instead.
+def run_mission(compiled: "CompiledLoop", ends, settings: "IntegratorSettings",
+                max_steps_per_chunk: float) -> MissionRun | None:
+    """``compiled`` from its initial state at t = 0 as Drake's ``Simulator`` runs it (module docstring)
+    with ``AdvanceTo`` each of the chunk ``ends`` [s] in turn; None where Drake's ``Simulator`` must run
+    it instead (``max_steps_per_chunk``: a chunk with more steps is one).
 
     Raises
     ------
     ValueError
-        A scheme other than ``runge_kutta3``.
+        A scheme other than ``runge_kutta3``, or ``ends`` not increasing from above 0.
     """
     if not _settings_supported(settings):
         raise ValueError(f"run_mission: IntegratorSettings.scheme must be 'runge_kutta3', got {settings.scheme!r}")
-    name, source, constants = _mission_source(compiled)
-    (mission,) = compiled_functions(name, source, ("mission",), _SIGNATURE)
+    ends = np.ascontiguousarray(ends, dtype=float)
+    if ends.ndim != 1 or not ends.size or not (ends[0] > 0.0 and np.all(np.diff(ends) > 0.0)):
+        raise ValueError(f"run_mission: ends must increase from above 0 s, got {ends!r}")
+    from aurv_drake.kernel_system import _SIGNATURE, kernel_source
+
+    kernel = kernel_source(compiled)
+    (rhs,) = compiled_functions(kernel.name, kernel.source, ("rhs",), _SIGNATURE)
+    mission = _mission_function()
     x0 = np.ascontiguousarray(compiled.initial_state, dtype=float)
     period = float(settings.sample_period_s)
-    capacity = int(math.ceil(duration_s / period)) + 2
-    chunks = int(math.ceil(duration_s / chunk_s)) + 1
+    capacity = int(math.ceil(ends[-1] / period)) + 2
     states = np.empty((capacity, x0.size))
     times = np.empty(capacity)
-    chunk_states = np.empty((chunks, x0.size))
-    chunk_steps = np.zeros(chunks, dtype=np.int64)
+    chunk_states = np.empty((ends.size, x0.size))
+    chunk_steps = np.zeros(ends.size, dtype=np.int64)
     info = np.zeros(3, dtype=np.int64)
-    values = np.array([duration_s, period, settings.max_step_s, settings.target_accuracy, chunk_s,
-                       max_steps_per_chunk, 1.0 / 3], dtype=float)
-    mission(x0, np.ascontiguousarray(constants, dtype=float), values, states, times, chunk_states,
-            chunk_steps, info)
+    values = np.array([period, settings.max_step_s, settings.target_accuracy, max_steps_per_chunk, 1.0 / 3])
+    mission(rhs, x0, np.ascontiguousarray(kernel.constants, dtype=float), ends, values, states, times,
+            chunk_states, chunk_steps, info)
     if info[0] != OK:
         return None
     samples = int(info[1])
-    boundaries, t = [], 0.0
-    while t < duration_s:
-        t = min(duration_s, t + chunk_s)
-        boundaries.append(t)
     return MissionRun(times=times[:samples].copy(), states=states[:samples].T.copy(), steps=int(info[2]),
-                      chunk_times=np.array(boundaries), chunk_states=chunk_states[:len(boundaries)].copy(),
-                      chunk_steps=chunk_steps[:len(boundaries)].copy())
+                      chunk_states=chunk_states, chunk_steps=chunk_steps)

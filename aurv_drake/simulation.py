@@ -4,12 +4,15 @@
 
 * the fast path (``fast=True``): the scenario's Diagram compiled
   (:func:`aurv_drake.compiled.compile_loop`: ``ToSymbolic()`` of the
-  Diagram) into one system whose output is the closed-loop state, sampled
-  by a ``VectorLogSink``: a ``SymbolicVectorSystem`` (evaluated in C++) or,
-  where Drake's evaluator is measured dearer (the ANFSMC loops), its
-  bit-identical numba kernel (:func:`aurv_drake.kernel_system.fast_system`); every
-  named series is then evaluated from the sampled states by the compiled
-  output expressions of the same Diagram, or
+  Diagram) into the closed loop's ẋ, integrated by its mission kernel
+  (:mod:`aurv_drake.mission_kernels`: Drake's RK3 steps in machine code,
+  the samples of Drake's ``Simulator`` bit for bit) or by Drake's
+  ``Simulator`` on one system whose output is the closed-loop state,
+  sampled by a ``VectorLogSink``: a ``SymbolicVectorSystem`` (evaluated in
+  C++) or, where Drake's evaluator is measured dearer (the ANFSMC loops),
+  its bit-identical numba kernel (:func:`aurv_drake.kernel_system.fast_system`);
+  every named series is then evaluated from the sampled states by the
+  compiled output expressions of the same Diagram, or
 * the readable path (``fast=False``): the Diagram of named systems itself
   (:func:`~aurv_drake.diagrams.scenario_loop`), with one ``VectorLogSink``
   per logged output port.
@@ -55,6 +58,9 @@ from aurv_drake.scenarios import CircleScenario
 __all__ = [
     "CHECK_INTERVAL_S",
     "MAX_STEPS_PER_SECOND",
+    "chunk_ends",
+    "ChunkedRun",
+    "run_compiled",
     "SimulationError",
     "SimulationDiverged",
     "SimulationResult",
@@ -128,36 +134,118 @@ def _config(settings) -> SimulatorConfig:
                            accuracy=settings.target_accuracy, use_error_control=True)
 
 
-def _check_chunk(x: np.ndarray, t: float, steps: int, health: HealthCheck, scenario) -> None:
-    """The checks after a chunk ending at ``t`` in state ``x`` that took ``steps`` integrator steps."""
-    problem = health.violation(x, t)
-    if problem is not None:
-        raise SimulationDiverged(f"{scenario.name}: {problem}")
-    if steps > MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S:
-        raise SimulationDiverged(
-            f"{scenario.name}: integrator stalled ({steps} steps in "
-            f"{CHECK_INTERVAL_S:g} s before t = {t:.2f} s; chattering or a stiff divergence)")
+def chunk_ends(duration_s: float, interval_s: float = CHECK_INTERVAL_S) -> list[float]:
+    """The times a run is checked at: every ``interval_s`` [s] and at ``duration_s``."""
+    ends, t = [], 0.0
+    while t < duration_s:
+        t = min(duration_s, t + interval_s)
+        ends.append(t)
+    return ends
 
 
-def _advance(simulator: Simulator, duration: float, scenario, state_of_context: Callable,
-             health: HealthCheck) -> int:
-    """AdvanceTo in chunks with health checks; returns the number of steps."""
+@dataclass(frozen=True)
+class ChunkedRun:
+    """How a run in chunks ended: its integrator ``steps``; the chunk end at which its check stopped it
+    (``stopped_at``), or Drake's integrator ``error`` at ``error_time``; both None: it ran to the end."""
+
+    steps: int
+    stopped_at: float | None = None
+    error: BaseException | None = None
+    error_time: float | None = None
+
+
+def _advance(simulator: Simulator, ends: Sequence[float], state_of_context: Callable,
+             stop: Callable[[np.ndarray, float, int], bool]) -> ChunkedRun:
+    """Initialize, then AdvanceTo each of ``ends``; after each, ``stop(x, t, steps in the chunk)``
+    (True: stop there; it may also raise)."""
     integrator = simulator.get_mutable_integrator()
-    t, steps_before = 0.0, 0
+
+    def failed(error: BaseException) -> ChunkedRun:
+        return ChunkedRun(integrator.get_num_steps_taken(), error=error, error_time=simulator.get_context().get_time())
+
     try:
         simulator.Initialize()
-        while t < duration:
-            t = min(duration, t + CHECK_INTERVAL_S)
-            simulator.AdvanceTo(t)
-            steps = integrator.get_num_steps_taken()
-            _check_chunk(state_of_context(), t, steps - steps_before, health, scenario)
-            steps_before = steps
-    except SimulationDiverged:
-        raise
     except (RuntimeError, ValueError) as error:
-        now = simulator.get_context().get_time()
-        raise SimulationDiverged(f"{scenario.name}: integration failed at t = {now:.2f} s: {error}") from error
-    return integrator.get_num_steps_taken()
+        return failed(error)
+    steps_before = 0
+    for t in ends:
+        try:
+            simulator.AdvanceTo(t)
+        except (RuntimeError, ValueError) as error:
+            return failed(error)
+        steps = integrator.get_num_steps_taken()
+        if stop(state_of_context(), t, steps - steps_before):
+            return ChunkedRun(steps, stopped_at=t)
+        steps_before = steps
+    return ChunkedRun(integrator.get_num_steps_taken())
+
+
+def _run_on_simulator(compiled, scenario, ends: Sequence[float], stop: Callable) -> tuple[np.ndarray, np.ndarray, ChunkedRun]:
+    """:func:`run_compiled` on Drake's ``Simulator`` (:func:`fast_system`)."""
+    settings = scenario.integrator
+    builder = DiagramBuilder()
+    system = builder.AddSystem(fast_system(compiled))
+    logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(_config(settings), simulator)
+    context = simulator.get_mutable_context()
+    context.SetContinuousState(compiled.initial_state)
+    state_vector = context.get_continuous_state_vector()
+    outcome = _advance(simulator, ends, state_vector.CopyToVector, stop)
+    log = logger.FindLog(context)
+    return log.sample_times().copy(), log.data().copy(), outcome
+
+
+def run_compiled(compiled, scenario, ends: Sequence[float], stop: Callable[[np.ndarray, float, int], bool]
+                 ) -> tuple[np.ndarray, np.ndarray, ChunkedRun]:
+    """Run the compiled loop ``compiled`` of ``scenario`` from its initial state in the chunks ending at
+    ``ends`` (:func:`chunk_ends`), under ``scenario.integrator``, as Drake's ``Simulator`` runs it.
+
+    After each chunk ``stop(x, t, steps)`` sees the state, the time and the chunk's integrator steps; it
+    returns True to stop the run there (or raises).  The run is its mission kernel
+    (:mod:`aurv_drake.mission_kernels`) where :func:`~aurv_drake.mission_kernels.mission_available`,
+    else Drake's ``Simulator``; the samples are the same bit for bit.
+
+    Returns
+    -------
+    (times, states, outcome) : the sample times, the sampled states (state × sample) up to where the run
+        ended, and a :class:`ChunkedRun`.
+    """
+    settings = scenario.integrator
+    if mission_available(compiled, settings):
+        run = run_mission(compiled, ends, settings, MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S)
+        if run is not None:
+            steps = 0
+            for t, x, chunk_steps in zip(ends, run.chunk_states, run.chunk_steps):
+                steps += int(chunk_steps)
+                if stop(x, t, int(chunk_steps)):
+                    kept = run.times <= t
+                    return run.times[kept], run.states[:, kept], ChunkedRun(steps, stopped_at=t)
+            return run.times, run.states, ChunkedRun(run.steps)
+    return _run_on_simulator(compiled, scenario, ends, stop)
+
+
+def _checks(health: HealthCheck, scenario) -> Callable[[np.ndarray, float, int], bool]:
+    """The checks after a chunk ending at ``t`` in state ``x`` that took ``steps`` integrator steps."""
+
+    def check(x: np.ndarray, t: float, steps: int) -> bool:
+        problem = health.violation(x, t)
+        if problem is not None:
+            raise SimulationDiverged(f"{scenario.name}: {problem}")
+        if steps > MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S:
+            raise SimulationDiverged(
+                f"{scenario.name}: integrator stalled ({steps} steps in "
+                f"{CHECK_INTERVAL_S:g} s before t = {t:.2f} s; chattering or a stiff divergence)")
+        return False
+
+    return check
+
+
+def _raise_on_error(outcome: ChunkedRun, scenario) -> None:
+    if outcome.error is not None:
+        raise SimulationDiverged(f"{scenario.name}: integration failed at t = {outcome.error_time:.2f} s: "
+                                 f"{outcome.error}") from outcome.error
 
 
 def check_result(result: SimulationResult) -> SimulationResult:
@@ -207,23 +295,6 @@ def _loop_kwargs(scenario, exported_input_values) -> dict:
     return {"current": CurrentSettings(constant=tuple(float(v) for v in exported_input_values["current"]))}
 
 
-def _simulate_compiled(compiled, scenario, health: HealthCheck) -> tuple[np.ndarray, np.ndarray, int]:
-    """``(times, states, steps)`` of ``compiled`` on Drake's ``Simulator`` (:func:`fast_system`)."""
-    settings = scenario.integrator
-    builder = DiagramBuilder()
-    system = builder.AddSystem(fast_system(compiled))
-    logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(_config(settings), simulator)
-    context = simulator.get_mutable_context()
-    context.SetContinuousState(compiled.initial_state)
-    state_vector = context.get_continuous_state_vector()
-    steps = _advance(simulator, scenario.duration_s, scenario, state_vector.CopyToVector, health)
-    log = logger.FindLog(context)
-    return log.sample_times().copy(), log.data().copy(), steps
-
-
 # ---------------------------------------------------------------- simulate
 def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, label: str = "",
              parameters: InfanteParameters | None = None,
@@ -262,16 +333,10 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
     if fast:
         compiled = compile_loop(loop)
         health = HealthCheck(compiled.state_names, scenario.bounds)
-        run = None
-        if mission_available(compiled, settings):
-            run = run_mission(compiled, scenario.duration_s, settings, CHECK_INTERVAL_S,
-                              MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S)
-        if run is not None:     # Drake's steps in machine code: the same samples (aurv_drake.mission_kernels)
-            for t, x, chunk_steps in zip(run.chunk_times, run.chunk_states, run.chunk_steps):
-                _check_chunk(x, float(t), int(chunk_steps), health, scenario)
-            times, states, steps = run.times, run.states, run.steps
-        else:
-            times, states, steps = _simulate_compiled(compiled, scenario, health)
+        times, states, outcome = run_compiled(compiled, scenario, chunk_ends(scenario.duration_s),
+                                              _checks(health, scenario))
+        _raise_on_error(outcome, scenario)
+        steps = outcome.steps
         series = _series(loop, compiled.outputs(times, states), times.size)
     else:
         from aurv_drake.compiled import diagram_state_names
@@ -289,8 +354,10 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         ApplySimulatorConfig(_config(settings), simulator)
         context = simulator.get_mutable_context()
         inner_context = inner.GetMyMutableContextFromRoot(context)
-        steps = _advance(simulator, scenario.duration_s, scenario,
-                         lambda: inner_context.get_continuous_state_vector().CopyToVector(), health)
+        outcome = _advance(simulator, chunk_ends(scenario.duration_s),
+                           lambda: inner_context.get_continuous_state_vector().CopyToVector(), _checks(health, scenario))
+        _raise_on_error(outcome, scenario)
+        steps = outcome.steps
         outputs = {}
         for port, logger in loggers.items():
             log = logger.FindLog(context)

@@ -10,10 +10,10 @@ Keys (seconds, median of the stated number of runs):
   planes, guidance, backstepping, robust feedback, fin servos) on the fast
   path, complete :func:`aurv_drake.simulation.simulate` calls
   (:func:`study.bench.mission.time_mission_3d`), >= 5 runs, as the fast path
-  chooses (:func:`aurv_drake.kernel_system.fast_system`: for this loop the
-  ``SymbolicVectorSystem``, about 9 µs per evaluation);
-* ``mission_3d_600s_kernel_seconds``: the same on its kernel
-  (``AURV_DRAKE_JIT=1``; the warm-up compiles it), >= 5 runs;
+  chooses (the mission kernel of :mod:`aurv_drake.mission_kernels`: Drake's
+  steps in machine code; the two untimed warm-ups compile it);
+* ``mission_3d_600s_simulator_seconds``: the same on Drake's ``Simulator``
+  (``AURV_DRAKE_JIT=0``: the ``SymbolicVectorSystem``), >= 5 runs, the same samples;
 * ``monte_carlo_1000_seconds``: 1,000 circle missions of 600 s over seeded
   draws of every hydrodynamic coefficient (the Diagram compiled to a numpy
   batch, two chunks on ``min(2, cores)`` processes), robust state feedback,
@@ -132,7 +132,7 @@ def main(argv=None) -> int:
         "plant_vertical_600s_seconds": median_seconds(lambda: plant_vertical_600s(True), repeats),
         "plant_vertical_600s_leaf_seconds": median_seconds(lambda: plant_vertical_600s(False), repeats),
         "mission_3d_600s_seconds": time_mission_3d(repeats),
-        "mission_3d_600s_kernel_seconds": time_mission_3d(repeats, jit=True),
+        "mission_3d_600s_simulator_seconds": time_mission_3d(repeats, jit=False),
         "monte_carlo_1000_seconds": time_monte_carlo_1000(),
         "monte_carlo_fixed_seconds": time_monte_carlo_1000(repeats, count=10),
         "monte_carlo_fixed_numpy_seconds": time_monte_carlo_1000(repeats, count=10, jit=False),

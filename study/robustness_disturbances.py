@@ -102,7 +102,8 @@ def disturbed_circle_loop(case: DisturbanceCase, controller, scenario: CircleSce
 
 
 def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
-    """Run a ScenarioLoop on Drake's ``Simulator`` (its compiled fast system, :func:`~aurv_drake.kernel_system.fast_system`).
+    """Run a ScenarioLoop's compiled loop as the fast path does (:func:`aurv_drake.simulation.run_compiled`:
+    its mission kernel or Drake's ``Simulator``, the same samples).
 
     The scenario's integrator settings; health checks every
     ``check_interval_s`` on the scenario's safety bounds.
@@ -113,45 +114,25 @@ def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
         ``{"time", "series", "failed", "failure_time", "steps"}``; a run that
         left the bounds stops there (``failed`` True).
     """
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import LogVectorOutput
-
     from aurv_drake.compiled import compile_loop
-    from aurv_drake.kernel_system import fast_system
+    from aurv_drake.simulation import run_compiled
 
     scenario = loop.scenario
     compiled = compile_loop(loop)
-    settings = scenario.integrator
-    builder = DiagramBuilder()
-    system = builder.AddSystem(fast_system(compiled))
-    logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme=settings.scheme, max_step_size=settings.max_step_s,
-                                         accuracy=settings.target_accuracy, use_error_control=True), simulator)
-    context = simulator.get_mutable_context()
-    context.SetContinuousState(compiled.initial_state)
     valid = safety_bounds_function(compiled, scenario.bounds)
-    failed, failure_time, t = False, None, 0.0
-    simulator.Initialize()
+    ends, t = [], 0.0
     while t < scenario.duration_s - 1e-9:
         t = min(scenario.duration_s, t + check_interval_s)
-        try:
-            simulator.AdvanceTo(t)
-        except (RuntimeError, ValueError):
-            failed, failure_time = True, context.get_time()
-            break
-        if not valid(context.get_continuous_state_vector().CopyToVector().reshape(-1, 1))[0]:
-            failed, failure_time = True, t
-            break
-    log = logger.FindLog(context)
-    times, states = log.sample_times().copy(), log.data().copy()
+        ends.append(t)
+    times, states, outcome = run_compiled(compiled, scenario, ends,
+                                          lambda x, t, steps: not valid(x.reshape(-1, 1))[0])
+    failed = outcome.stopped_at is not None or outcome.error is not None
+    failure_time = outcome.stopped_at if outcome.stopped_at is not None else outcome.error_time
     outputs = compiled.outputs(times, states)
     series = {name: np.broadcast_to(np.asarray(outputs[port][index], dtype=float), times.shape).copy()
               for name, (port, index) in loop.series.items()}
     return {"time": times, "series": series, "failed": failed, "failure_time": failure_time,
-            "steps": simulator.get_mutable_integrator().get_num_steps_taken()}
+            "steps": outcome.steps}
 
 
 def _controller_specs(feedback: Mapping[str, Mapping[str, np.ndarray]]) -> dict:

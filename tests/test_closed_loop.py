@@ -323,7 +323,7 @@ def test_time_mission_3d(gains, monkeypatch):
     ticks = iter([0.0, 0.5, 1.0, 3.0, 10.0, 10.25])  # three runs of 0.5 s, 2 s and 0.25 s
     monkeypatch.setattr(mission, "_time", types.SimpleNamespace(perf_counter=lambda: next(ticks)))
     assert time_mission_3d(repeats=3, gains=gains) == 0.5
-    assert len(runs) == 4  # one untimed warm-up, then the three timed runs
+    assert len(runs) == 5  # two untimed warm-ups (the second compiles the mission kernel), then three timed runs
     assert all(scenario == CircleScenario() and scenario.duration_s == 600.0 for scenario, _ in runs)
     with pytest.raises(ValueError, match="repeats"):
         time_mission_3d(repeats=0, gains=gains)

@@ -133,8 +133,7 @@ _MISSIONS = {
 def test_a_mission_is_the_same_on_either_system(name, monkeypatch):
     """Every sample of every series and the step count, on the SymbolicVectorSystem and on the kernel
     (both on Drake's Simulator), and as a mission kernel (aurv_drake.mission_kernels)."""
-    from aurv_drake.health import HealthCheck
-    from aurv_drake.simulation import _simulate_compiled
+    from aurv_drake.simulation import _run_on_simulator, chunk_ends
 
     scenario, controller = _MISSIONS[name]()
     runs = {}
@@ -147,8 +146,9 @@ def test_a_mission_is_the_same_on_either_system(name, monkeypatch):
         np.testing.assert_array_equal(runs["0"][series], runs["1"][series], err_msg=series)
     compiled = compile_loop(scenario_loop(scenario, controller))
     assert isinstance(fast_system(compiled), KernelSystem)          # forced by AURV_DRAKE_JIT=1
-    times, states, steps = _simulate_compiled(compiled, scenario, HealthCheck(compiled.state_names, scenario.bounds))
-    assert steps == runs["0"].steps
+    times, states, outcome = _run_on_simulator(compiled, scenario, chunk_ends(scenario.duration_s),
+                                               lambda x, t, steps: False)
+    assert outcome.steps == runs["0"].steps and outcome.stopped_at is None and outcome.error is None
     np.testing.assert_array_equal(times, runs["0"].time)
     np.testing.assert_array_equal(states, runs["0"].state)
 
@@ -203,12 +203,11 @@ def test_which_system_a_mission_gets(monkeypatch, tmp_path):
         fast_system(small)
 
 
-def test_a_loop_that_fails_at_its_initial_state_is_left_to_the_simulator():
+def test_a_loop_that_fails_at_its_initial_state_is_left_to_the_simulator(monkeypatch):
     """Drake's evaluator refuses 1 / 0 at the initial state: the fast path's choice does not raise, the
-    run does (a SimulationDiverged naming the failure, as without the choice)."""
-    from aurv_drake.simulation import SimulationDiverged, _advance
-    from aurv_drake.health import HealthCheck
-    from pydrake.systems.analysis import Simulator
+    run does (Drake's error; simulate() raises it as a SimulationDiverged), on the mission kernel's path
+    too (its ẋ is inf there, so it leaves the run to Drake's Simulator)."""
+    from aurv_drake.simulation import run_compiled, chunk_ends
 
     x = Variable("x")
     builder = DiagramBuilder()
@@ -217,5 +216,9 @@ def test_a_loop_that_fails_at_its_initial_state_is_left_to_the_simulator():
     system = fast_system(compiled)
     assert type(system).__name__.startswith("SymbolicVectorSystem")
     scenario = DepthStepsScenario(duration_s=10.0)
-    with pytest.raises(SimulationDiverged, match="Division by zero"):
-        _advance(Simulator(system), 10.0, scenario, lambda: np.zeros(1), HealthCheck(compiled.state_names, scenario.bounds))
+    for flag in ("0", "1"):
+        monkeypatch.setenv("AURV_DRAKE_JIT", flag)
+        if flag == "1":
+            monkeypatch.setattr("aurv_drake.kernel_system.jit_forced", lambda: False)   # Drake's evaluator
+        times, states, outcome = run_compiled(compiled, scenario, chunk_ends(10.0), lambda x, t, steps: False)
+        assert "Division by zero" in str(outcome.error) and outcome.error_time == 0.0 and outcome.steps == 0

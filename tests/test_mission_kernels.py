@@ -19,7 +19,7 @@ from aurv_drake.gains import paper_gains, proposed_gains
 from aurv_drake.mission_kernels import COMPILE_AFTER_SIGHTINGS, mission_available, run_mission
 from aurv_drake.scenarios import (CircleScenario, DepthSineScenario, DepthStepsScenario, IntegratorSettings,
                                   SplineScenario, YawStepsScenario)
-from aurv_drake.simulation import CHECK_INTERVAL_S, MAX_STEPS_PER_SECOND, SimulationDiverged, simulate
+from aurv_drake.simulation import CHECK_INTERVAL_S, MAX_STEPS_PER_SECOND, SimulationDiverged, chunk_ends, simulate
 
 _BUDGET = MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S
 
@@ -39,12 +39,16 @@ def test_a_constant_rate_by_hand():
     x = Variable("x")
     compiled = _symbolic_loop([x], [1.0 + 0.0 * x])
     settings = IntegratorSettings(max_step_s=0.5, sample_period_s=0.5)
-    run = run_mission(compiled, 5.0, settings, CHECK_INTERVAL_S, _BUDGET)
+    run = run_mission(compiled, chunk_ends(5.0), settings, _BUDGET)
     assert run.steps == 12
     np.testing.assert_array_equal(run.times, np.arange(11) * 0.5)
     np.testing.assert_allclose(run.states[0], run.times, rtol=0, atol=1e-15)
-    np.testing.assert_array_equal(run.chunk_times, [5.0])
     np.testing.assert_array_equal(run.chunk_steps, [12])
+    # Chunks ending at 2 and 5 s: the step that would pass 2 s is cut there (chunk end, no sample).
+    run = run_mission(compiled, [2.0, 5.0], settings, _BUDGET)
+    np.testing.assert_array_equal(run.times, np.arange(11) * 0.5)
+    np.testing.assert_allclose(run.chunk_states[:, 0], [2.0, 5.0], rtol=0, atol=1e-15)
+    assert run.chunk_steps.sum() == run.steps
 
 
 _MISSIONS = {
@@ -92,9 +96,10 @@ def test_a_mission_takes_drakes_steps(name, monkeypatch):
     for series in drake.series:
         np.testing.assert_array_equal(mission[series], drake[series], err_msg=series)
     compiled = compile_loop(scenario_loop(scenario, controller))
-    run = run_mission(compiled, scenario.duration_s, scenario.integrator, CHECK_INTERVAL_S, _BUDGET)
+    ends = chunk_ends(scenario.duration_s)
+    run = run_mission(compiled, ends, scenario.integrator, _BUDGET)
     assert int(run.chunk_steps.sum()) == run.steps == drake.steps
-    for t, x in zip(run.chunk_times, run.chunk_states):
+    for t, x in zip(ends, run.chunk_states):
         at = np.flatnonzero(run.times == t)
         if at.size:
             np.testing.assert_array_equal(x, run.states[:, at[0]])
@@ -106,10 +111,10 @@ def test_what_drake_would_decide_otherwise_goes_to_drake(monkeypatch):
     x = Variable("x")
     compiled = _symbolic_loop([x], [-sqrt(x + 1.0)])     # x + 1 = (1 - t/2)², then the sqrt of x + 1 < 0
     settings = IntegratorSettings()
-    assert run_mission(compiled, 10.0, settings, CHECK_INTERVAL_S, _BUDGET) is None
+    assert run_mission(compiled, chunk_ends(10.0), settings, _BUDGET) is None
     fig5 = compile_loop(scenario_loop(DepthStepsScenario(duration_s=20.0), gain_controllers(proposed_gains())))
-    assert run_mission(fig5, 20.0, settings, CHECK_INTERVAL_S, _BUDGET) is not None
-    assert run_mission(fig5, 20.0, settings, CHECK_INTERVAL_S, 5) is None    # Drake finishes the chunk
+    assert run_mission(fig5, chunk_ends(20.0), settings, _BUDGET) is not None
+    assert run_mission(fig5, chunk_ends(20.0), settings, 5) is None    # Drake finishes the chunk first
     # Failing runs: the same error on either path.
     tight = DepthStepsScenario(duration_s=60.0)
     tight = dataclasses.replace(tight, bounds=dataclasses.replace(tight.bounds, max_abs_pitch_rad=0.05))
@@ -135,7 +140,7 @@ def test_which_missions_get_a_kernel(monkeypatch, tmp_path):
     compiled = compile_loop(scenario_loop(scenario, gain_controllers(proposed_gains())))
     assert not mission_available(compiled, scenario.integrator)          # first sighting
     assert mission_available(compiled, scenario.integrator)              # second: compile
-    assert run_mission(compiled, 10.0, scenario.integrator, CHECK_INTERVAL_S, _BUDGET) is not None
+    assert run_mission(compiled, chunk_ends(10.0), scenario.integrator, _BUDGET) is not None
     assert list(tmp_path.rglob("aurv_mission_*.ready"))
     assert mission_available(compiled, scenario.integrator)              # cached
     monkeypatch.setenv("AURV_DRAKE_JIT", "0")
@@ -144,5 +149,7 @@ def test_which_missions_get_a_kernel(monkeypatch, tmp_path):
     other = IntegratorSettings(scheme="runge_kutta2")
     assert not mission_available(compiled, other)
     with pytest.raises(ValueError, match="IntegratorSettings.scheme must be 'runge_kutta3'"):
-        run_mission(compiled, 10.0, other, CHECK_INTERVAL_S, _BUDGET)
+        run_mission(compiled, chunk_ends(10.0), other, _BUDGET)
+    with pytest.raises(ValueError, match="ends must increase from above 0 s"):
+        run_mission(compiled, [5.0, 5.0], scenario.integrator, _BUDGET)
     compiled_functions.cache_clear()

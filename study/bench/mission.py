@@ -30,19 +30,21 @@ def time_mission_3d(repeats: int = 5, gains: Mapping[str, object] | None = None,
     """Median wall time [s] of the 600 s circle mission (Fig. 9) on the fast path.
 
     Each repeat is a complete :func:`simulate` call: wiring, symbolic
-    composition, simulator set-up, integration, and evaluation of every
-    named series.  ``gains`` default to the vertical and horizontal gains of
-    :func:`proposed_gains`.  ``jit``: None, the fast path's own choice
-    (:func:`aurv_drake.kernel_system.fast_system`: for this loop the
-    ``SymbolicVectorSystem``); True, the kernel
-    (``AURV_DRAKE_JIT=1``; the warm-up compiles it); False, never the kernel.
+    composition, integration, and evaluation of every named series.
+    ``gains`` default to the vertical and horizontal gains of
+    :func:`proposed_gains`.  ``jit``: None, the fast path's own choice (the
+    mission kernel of :mod:`aurv_drake.mission_kernels`; the two untimed
+    warm-ups compile it on a machine that has not); True, the same forced
+    (``AURV_DRAKE_JIT=1``); False, Drake's ``Simulator`` on the
+    ``SymbolicVectorSystem`` (``AURV_DRAKE_JIT=0``).
     """
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     controller = gain_controllers(gains or proposed_gains())
     scenario = scenario or CircleScenario()
     with jit_environment(None if jit is None else ("1" if jit else "0")):
-        simulate(scenario, controller)  # warm-up (imports, first-call caches, the kernel)
+        for _ in range(2):      # warm-ups: imports, first-call caches, a loop's second sighting compiles it
+            simulate(scenario, controller)
         times = []
         for _ in range(repeats):
             start = _time.perf_counter()
@@ -58,7 +60,7 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
     print(json.dumps({"mission_3d_600s_seconds": time_mission_3d(args.repeats),
-                      "mission_3d_600s_kernel_seconds": time_mission_3d(args.repeats, jit=True)}))
+                      "mission_3d_600s_simulator_seconds": time_mission_3d(args.repeats, jit=False)}))
 
 
 if __name__ == "__main__":
