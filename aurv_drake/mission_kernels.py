@@ -8,10 +8,13 @@ own stepping and event code, and in the loop's ẋ: 16-45 ms for the robust
 state feedback's missions, 50-180 ms for ANFSMC's (through
 :class:`~aurv_drake.kernel_system.KernelSystem`'s Python callback).
 
-:func:`run_mission` runs the same mission as one numba function.  The
-function is the loop's kernel ``rhs`` (:func:`~aurv_drake.kernel_system.kernel_source`,
-bit for bit the ``SymbolicVectorSystem``'s ẋ) followed by :data:`_MISSION`.
-:data:`_MISSION` performs Drake's (v1.51.1) operations in Drake's order:
+:func:`run_mission` runs the same mission as one call of a numba function,
+:data:`_MISSION`, compiled once per machine.  Its first argument is the
+loop's kernel ``rhs`` (:func:`~aurv_drake.kernel_system.kernel_source`, bit
+for bit the ``SymbolicVectorSystem``'s ẋ; the very kernel a
+:class:`~aurv_drake.kernel_system.KernelSystem` calls, passed as a numba
+first-class function).  :data:`_MISSION` performs Drake's (v1.51.1)
+operations in Drake's order:
 
 * ``Simulator::AdvanceTo`` to each end of the chunks in which :mod:`aurv_drake.simulation` checks a run:
   the next publish time from ``LeafSystem``'s ``GetNextSampleTime``
@@ -42,10 +45,11 @@ throws), a chunk over the step budget of the stall check (Drake finishes the
 chunk first), or more samples than expected.
 
 Measured (2-core machine, warm kernel cache): the integration of a Fig. 9
-mission with the robust state feedback takes 0.8 ms here against about 60 ms
-in Drake's ``Simulator``, of Fig. 5 0.3 against 37-74 ms; a complete
-``simulate()`` of the 600 s Fig. 9 mission 19 against 60 ms (building and
-compiling the Diagram is now most of it; benchmark key
+mission with the robust state feedback takes 1.4 ms here against about 60 ms
+in Drake's ``Simulator``, of Fig. 5 0.4 against 35-70 ms (0.8 and 0.3 ms
+with the kernel inlined, which would compile the integrator once per loop);
+a complete ``simulate()`` of the 600 s Fig. 9 mission 14 against 40 ms
+(building and compiling the Diagram is now most of it; benchmark key
 ``mission_3d_600s_seconds``).  The study's sensitivity grid (664 missions)
 went from 25 to 12 s on one core.
 """
@@ -279,11 +283,13 @@ def mission_available(compiled: "CompiledLoop", settings: "IntegratorSettings") 
     """Whether :func:`run_mission` runs ``compiled`` (else Drake's ``Simulator`` does, same numbers).
 
     For the ``runge_kutta3`` scheme only.  ``AURV_DRAKE_JIT=0`` / ``=1``
-    forces the answer.  Otherwise a loop's mission kernel is compiled on
-    its :data:`COMPILE_AFTER_SIGHTINGS`-th sighting on this machine
-    (counted by marker files in the kernel cache, so every process of a
-    study counts the same loops) and used once compiled.  Compiling takes
-    0.5-3 s, once per machine; a mission then costs a few milliseconds
+    forces the answer.  Otherwise the loop's kernel is compiled on its
+    :data:`COMPILE_AFTER_SIGHTINGS`-th sighting on this machine (counted by
+    marker files in the kernel cache, so every process of a study counts
+    the same loops), and used whenever it is compiled (a
+    :class:`~aurv_drake.kernel_system.KernelSystem` compiles the same one).
+    Compiling takes 0.3-0.6 s for the state feedback's loops and 2-6 s for
+    ANFSMC's, once per machine; a mission then costs a few milliseconds
     instead of Drake's 16-180, so a loop seen once (a test, the report's
     replay) is not worth it, and one seen again (the study's grid runs each
     setting's loops at four polytope vertices and both conditions) is.

@@ -373,6 +373,11 @@ SECTIONS: tuple[Section, ...] = (
 )
 
 
+#: Sections run in their own process (:mod:`study.background`) beside the sections that follow, once
+#: the sections they need have run: the robustness section, as soon as the synthesis has.
+BACKGROUND = ("robustness",)
+
+
 def _selected(only: tuple[str, ...]) -> list[tuple[str, Callable]]:
     """The sections to run for ``only`` (all if empty), with every section they need, in order."""
     wanted = {s.name for s in SECTIONS if not only or s.name in only or s.group in only}
@@ -426,12 +431,14 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         ``config.out``; :class:`study.render.ReportError` (a ValueError) for the report.
     """
     from study.atomic import StagedDirectory, write_text
+    from study.background import BackgroundSection
 
     known = {section.name for section in SECTIONS} | {"paper", "robustness"}
     unknown = sorted(set(only) - known)
     if unknown:
         raise ValueError(f"unknown section(s) {unknown}; choose from {sorted(known)}")
     selected = _selected(only)
+    running: list = []      # study.background.BackgroundSection
     staged = StagedDirectory(config.out)
     target = config.out
     existed = staged.target.exists()
@@ -440,12 +447,34 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         start = time.perf_counter()
         results = Results()
         timings = {}
-        for name, function in selected:
+
+        def done(name: str) -> None:
+            print(f"[{time.perf_counter() - start:7.2f} s] {name:14s} done in {timings[name]:.2f} s", flush=True)
+
+        needs = {section.name: section.needs for section in SECTIONS}
+        foreground = [(name, function) for name, function in selected if name not in BACKGROUND]
+        waiting = [(name, function) for name, function in selected if name in BACKGROUND]
+        for name, function in foreground:
+            for item in [item for item in waiting if all(need in results for need in needs[item[0]])]:
+                waiting.remove(item)        # its needs have run and other sections follow: beside them
+                running.append(BackgroundSection(item[0], item[1], config, results))
             t0 = time.perf_counter()
             with Ticker(name, start):
                 results.add(name, function(config, results))
             timings[name] = time.perf_counter() - t0
-            print(f"[{time.perf_counter() - start:7.2f} s] {name:14s} done in {timings[name]:.2f} s", flush=True)
+            done(name)
+        for name, function in waiting:
+            t0 = time.perf_counter()
+            with Ticker(name, start):
+                results.add(name, function(config, results))
+            timings[name] = time.perf_counter() - t0
+            done(name)
+        for section in running:
+            with Ticker(section.name, start):
+                value, timings[section.name] = section.result()
+            results.add(section.name, value)
+            done(section.name)
+        running.clear()
         environment = environment_section(config, results)
         environment["section_seconds"] = timings
         environment["run_seconds"] = time.perf_counter() - start
@@ -464,6 +493,8 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
                   f" -> {target / 'index.html'}", flush=True)
         staged.commit()
     except BaseException as error:
+        for section in running:
+            section.stop()
         if not staged.committed:
             staged.discard()
         # A signal that lands inside an import surfaces as ImportError("initialization failed")

@@ -1,0 +1,106 @@
+"""A study section run in its own process beside the sections that follow it.
+
+``python -m study.reproduce`` runs the robustness section (the Monte Carlo on
+its Dask workers, the sweep, the disturbance runs and their figures) as soon as
+the synthesis it needs has run, in a forked child process, while the parent
+runs the paper's sections.  Each side leaves idle cores to the other (the
+report's figures and the disturbance runs use one core, the pools two), so
+the study takes less wall time; the numbers are the same, since every
+section's numbers depend only on its inputs.
+
+The child inherits the parent's results so far (fork), ignores SIGINT (a
+Ctrl-C reaches the whole process group; the parent stops the child), stops
+on SIGTERM as the parent does (``Interrupted``: its pools and cluster shut
+down), and gets SIGTERM if the parent dies (Linux ``PR_SET_PDEATHSIG``).  Its
+result, or its exception, comes back through a pipe.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import signal
+import time
+import traceback
+from typing import Callable
+
+__all__ = ["BackgroundSection", "BackgroundSectionError"]
+
+
+class BackgroundSectionError(RuntimeError):
+    """A background section failed with an exception that could not be sent back as it was."""
+
+
+def _child(send, function: Callable, config, results, parent_pid: int) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent_pid:          # the parent died before prctl took effect
+        os._exit(1)
+    start = time.perf_counter()
+    try:
+        message = ("result", function(config, results), time.perf_counter() - start)
+    except BaseException as error:  # noqa: BLE001 (sent to the parent, which raises it)
+        message = ("error", error, traceback.format_exc())
+    try:
+        send.send_bytes(pickle.dumps(message))
+    except Exception:  # noqa: BLE001 (the exception itself does not pickle)
+        send.send_bytes(pickle.dumps(("error", None, message[2] if message[0] == "error" else traceback.format_exc())))
+    send.close()
+
+
+class BackgroundSection:
+    """Run ``function(config, results)`` (a section) in a forked child; :meth:`result` waits for it.
+
+    Parameters
+    ----------
+    name : the section's name (for messages).
+    function, config, results : what :func:`study.reproduce.run` would call in this process.
+    """
+
+    def __init__(self, name: str, function: Callable, config, results):
+        from multiprocessing import get_context
+
+        context = get_context("fork")
+        self.name = name
+        self._receive, send = context.Pipe(duplex=False)
+        self.process = context.Process(target=_child, args=(send, function, config, results, os.getpid()),
+                                       name=f"aurv-drake {name}")
+        self.process.start()
+        send.close()
+
+    def result(self):
+        """``(section result, seconds)`` once the child is done; re-raises the child's exception here.
+
+        Raises
+        ------
+        BackgroundSectionError
+            The child died without a result, or its exception could not be sent back.
+        """
+        try:
+            kind, value, extra = pickle.loads(self._receive.recv_bytes())
+        except EOFError:
+            self.process.join()
+            raise BackgroundSectionError(f"section {self.name!r} ended without a result "
+                                         f"(its process exited with code {self.process.exitcode})") from None
+        finally:
+            self._receive.close()
+        self.process.join()
+        if kind == "result":
+            return value, extra
+        if value is not None:
+            raise value
+        raise BackgroundSectionError(f"section {self.name!r} failed:\n{extra}")
+
+    def stop(self, timeout: float = 30.0) -> None:
+        """Stop the child if it still runs: SIGTERM (its pools and cluster shut down), then SIGKILL."""
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(timeout)
+            if self.process.is_alive():
+                self.process.kill()
+                self.process.join(5.0)
