@@ -18,6 +18,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 __all__ = [
+    "draw_panels",
+    "load_panels",
     "SCHEMA_VERSION",
     "PATH_ENTRY",
     "CONTROLLER_STYLES",
@@ -491,3 +493,97 @@ def box_figure(samples: Mapping[str, Sequence[float]], ylabel: str, title: str =
         axes.grid(True, axis="y", linewidth=0.4, alpha=0.6)
         fig.tight_layout()
     return fig
+
+
+# ----------------------------------------------------------------------
+# Panels drawn ahead of the report (python -m study.reproduce draws them on two processes while the
+# robustness section still runs; the report's notebook then only reads them).
+def _timeseries_files(timeseries_path) -> dict:
+    """``{condition: file}``: the primary condition's ``timeseries.npz`` and its ``timeseries_<condition>.npz``."""
+    from pathlib import Path
+
+    from study.report_base import PRIMARY_CONDITION
+
+    path = Path(timeseries_path)
+    files = {PRIMARY_CONDITION: path} if path.exists() else {}
+    for other in sorted(path.parent.glob("timeseries_*.npz")):
+        files[other.stem[len("timeseries_"):]] = other
+    return files
+
+
+def _digest(path) -> str:
+    import hashlib
+    from pathlib import Path
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _draw_part(series: Mapping, keys: Sequence[tuple], send, parent_pid: int) -> None:
+    from aurv_drake.batch_pool import init_worker
+
+    init_worker(parent_pid)
+    drawn = []
+    for figure, letter, condition, note in keys:
+        try:
+            svg = figure_to_svg(panel_figure(series[condition], figure, letter, title_note=note))
+        except KeyError:            # series absent: the report says so where it draws the panel
+            continue
+        drawn.append([figure, letter, condition, note, svg])
+    import json
+
+    send.send_bytes(json.dumps(drawn).encode())
+    send.close()
+
+
+def draw_panels(timeseries_path, out_path, processes: int = 2):
+    """Draw every panel of Figs. 5-9 from the time series of every condition (``timeseries_path`` and its
+    ``timeseries_<condition>.npz`` siblings) on ``processes`` forked processes, into the JSON file
+    ``out_path`` that :meth:`study.report_base.ReportData.load` reads (``panels=``): the same SVG
+    :meth:`~study.report_base.ReportData.panel_svg` draws, with a digest of each time series file."""
+    import json
+    import os
+    from multiprocessing import get_context
+    from pathlib import Path
+
+    from study.report_base import PRIMARY_CONDITION
+
+    files = _timeseries_files(timeseries_path)
+    series = {condition: load_timeseries(path).series for condition, path in files.items()}
+    keys = [(figure, panel.letter, condition, "" if condition == PRIMARY_CONDITION else condition)
+            for condition in series for figure, spec in FIGURES.items() for panel in spec.panels]
+    context = get_context("fork")
+    pipes, children = [], []
+    try:
+        for part in (keys[i::processes] for i in range(max(1, processes))):
+            receive, send = context.Pipe(duplex=False)
+            child = context.Process(target=_draw_part, args=(series, part, send, os.getpid()))
+            child.start()
+            send.close()
+            pipes.append(receive)
+            children.append(child)
+        drawn = [entry for receive in pipes for entry in json.loads(receive.recv_bytes())]
+    finally:
+        for child in children:
+            child.join(5.0)
+            if child.is_alive():
+                child.kill()
+                child.join()
+    payload = {"digests": {condition: _digest(path) for condition, path in files.items()}, "panels": drawn}
+    Path(out_path).write_text(json.dumps(payload))
+    return Path(out_path)
+
+
+def load_panels(path, files: Mapping) -> dict:
+    """``{(figure, letter, condition, note): SVG bytes}`` of :func:`draw_panels`'s file ``path`` if it was
+    drawn from exactly these time series ``files`` (``{condition: path}``, compared by digest), else {}."""
+    import json
+    from pathlib import Path
+
+    try:
+        payload = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+    digests = payload.get("digests", {})
+    if set(digests) != set(files) or any(digests[c] != _digest(p) for c, p in files.items()):
+        return {}
+    return {tuple(entry[:4]): entry[4].encode() for entry in payload.get("panels", [])}

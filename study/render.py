@@ -316,7 +316,7 @@ def _inject_parameters(notebook, parameters: Mapping[str, Any]) -> None:
 
 
 def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool = True, replay: bool = True,
-                  timeout: float = 600.0, notebook_path=None) -> Path:
+                  timeout: float = 600.0, notebook_path=None, panels=None) -> Path:
     """Render ``out_dir/index.html`` (and ``out_dir/replay_fig9.html``) from ``results.json``.
 
     Parameters
@@ -336,6 +336,9 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
         Per-cell execution timeout [s].
     notebook_path : str or Path, optional
         Also save the executed notebook (``.ipynb``, with its outputs) there.
+    panels : str or Path, optional
+        The panels of Figs. 5-9 already drawn from these time series (:func:`study.figures.draw_panels`);
+        the notebook draws any it does not find there (or all, if their time series differ).
 
     Returns
     -------
@@ -370,6 +373,7 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
     notebook = jupytext.read(NOTEBOOK)
     _inject_parameters(notebook, {"RESULTS_PATH": str(results_path), "TIMESERIES_PATH": str(timeseries_path),
                                   "OUT_DIR": str(out_dir), "STRICT": bool(strict), "REPO_ROOT": str(_REPO),
+                                  "PANELS_PATH": str(Path(panels).resolve()) if panels else "",
                                   "RENDER_START": time.time() - (time.perf_counter() - start)})
     notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     for index, cell in enumerate(notebook.cells):

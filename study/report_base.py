@@ -215,11 +215,16 @@ class ReportData:
     strict: bool = True
     problems: list = field(default_factory=list)
     condition_series: dict = field(default_factory=dict)
+    panel_svgs: dict = field(default_factory=dict)
 
     @classmethod
-    def load(cls, results_path, timeseries_path=None, out_dir=None, strict: bool = True) -> "ReportData":
+    def load(cls, results_path, timeseries_path=None, out_dir=None, strict: bool = True,
+             panels=None) -> "ReportData":
         """Load results.json and the time series (default: ``timeseries.npz`` beside it,
         ``timeseries_<condition>.npz`` for the other conditions).
+
+        ``panels``: a file of :func:`study.figures.draw_panels`, the figure panels already drawn
+        from these time series (used where its digests match the files loaded here).
 
         Raises
         ------
@@ -241,10 +246,11 @@ class ReportData:
         conditions = _conditions(results)
         if PRIMARY_CONDITION not in conditions:
             problems.append(f"results.json scenarios has no {PRIMARY_CONDITION!r} condition")
-        series_by_condition, meta = {}, {}
+        series_by_condition, meta, files = {}, {}, {}
         for condition in conditions:
             path = timeseries_path if condition == PRIMARY_CONDITION else \
                 timeseries_path.with_name(f"timeseries_{condition}.npz")
+            files[condition] = path
             if path.exists():
                 try:
                     loaded = load_timeseries(path)
@@ -280,8 +286,21 @@ class ReportData:
         out_dir = Path(out_dir) if out_dir else results_path.parent
         if strict and problems:
             raise ReportError("the report is incomplete:\n  " + "\n  ".join(problems))
+        from study.figures import load_panels
+
+        drawn = load_panels(panels, {c: p for c, p in files.items() if c in series_by_condition}) if panels else {}
         return cls(results, results_path, series_by_condition.get(PRIMARY_CONDITION, {}), meta, out_dir, strict,
-                   problems, series_by_condition)
+                   problems, series_by_condition, drawn)
+
+    def panel_svg(self, figure: str, letter: str, condition: str, note: str = "") -> bytes:
+        """The SVG of a panel of ``figure`` drawn from ``condition``'s time series (already drawn if in
+        :attr:`panel_svgs`); ``KeyError`` if its series are absent."""
+        from study.figures import figure_to_svg, panel_figure
+
+        drawn = self.panel_svgs.get((figure, letter, condition, note))
+        if drawn is not None:
+            return drawn
+        return figure_to_svg(panel_figure(self.series_for(condition), figure, letter, title_note=note)).encode()
 
     @property
     def synthetic(self) -> bool:

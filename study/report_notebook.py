@@ -29,6 +29,7 @@ RESULTS_PATH = os.environ.get("AURV_RESULTS", os.path.join(REPO_ROOT, "report", 
 TIMESERIES_PATH = os.environ.get("AURV_TIMESERIES", "")   # default: timeseries.npz beside results.json
 OUT_DIR = os.environ.get("AURV_REPORT_DIR", "")           # default: the directory of results.json
 STRICT = os.environ.get("AURV_STRICT", "1") != "0"        # 0: show what is missing instead of failing
+PANELS_PATH = ""      # figure panels drawn ahead (study.figures.draw_panels); "" draws them here
 RENDER_START = None
 
 # %%
@@ -42,7 +43,8 @@ from IPython.display import HTML, display
 
 from study import render
 
-report = render.ReportData.load(RESULTS_PATH, TIMESERIES_PATH or None, OUT_DIR or None, strict=STRICT)
+report = render.ReportData.load(RESULTS_PATH, TIMESERIES_PATH or None, OUT_DIR or None, strict=STRICT,
+                                panels=PANELS_PATH or None)
 display(HTML(render.header_html(report)))
 display(HTML(render.findings_html(report)))
 

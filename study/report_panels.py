@@ -83,7 +83,7 @@ def _metric_cell(scenario: str, metric: str, value) -> str:
 
 
 def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix: str) -> str:
-    from study.figures import FIGURES, figure_to_svg, missing_signals, panel_figure
+    from study.figures import FIGURES, missing_signals
     from study.report_discussion import panel_discussion
 
     spec = FIGURES[figure]
@@ -107,7 +107,7 @@ def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix:
                  f"{_esc(panel.title)}" + (" (ours, not a panel of the paper)" if panel.ours else "")
                  + (f" ({_esc(condition)} condition)" if note else ""))
         try:
-            svg = figure_to_svg(panel_figure(series, figure, panel.letter, title_note=note)).encode()
+            svg = report.panel_svg(figure, panel.letter, condition, note)
         except KeyError as error:
             parts.append(f'<figure id="{element_id}"><figcaption>{title}</figcaption>'
                          + _missing(report, f"time series for {element_id} ({error})") + "</figure>")

@@ -431,7 +431,11 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         ``config.out``; :class:`study.render.ReportError` (a ValueError) for the report.
     """
     from study.atomic import StagedDirectory, write_text
+    import shutil
+    import tempfile
+
     from study.background import BackgroundSection
+    from study.figures import draw_panels
 
     known = {section.name for section in SECTIONS} | {"paper", "robustness"}
     unknown = sorted(set(only) - known)
@@ -439,6 +443,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         raise ValueError(f"unknown section(s) {unknown}; choose from {sorted(known)}")
     selected = _selected(only)
     running: list = []      # study.background.BackgroundSection
+    panels = None           # the report's figure panels, drawn ahead (study.figures.draw_panels)
     staged = StagedDirectory(config.out)
     target = config.out
     existed = staged.target.exists()
@@ -469,6 +474,9 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
                 results.add(name, function(config, results))
             timings[name] = time.perf_counter() - t0
             done(name)
+        if running and render:      # while they run: draw the report's figure panels on the idle cores
+            panels = Path(tempfile.mkdtemp(prefix="aurv-panels-")) / "panels.json"
+            draw_panels(config.out / "timeseries.npz", panels)
         for section in running:
             with Ticker(section.name, start):
                 value, timings[section.name] = section.result()
@@ -488,7 +496,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
             from study.render import render_report
 
             t0 = time.perf_counter()
-            render_report(path, config.out, strict=not only)
+            render_report(path, config.out, strict=not only, panels=panels)
             print(f"[{time.perf_counter() - start:7.2f} s] report         done in {time.perf_counter() - t0:.2f} s"
                   f" -> {target / 'index.html'}", flush=True)
         staged.commit()
@@ -511,6 +519,9 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
             name = str(target) + str(error.filename)[len(str(staged.path)):]
             raise OSError(error.errno, error.strerror or str(error), name) from error
         raise
+    finally:
+        if panels is not None:
+            shutil.rmtree(panels.parent, ignore_errors=True)
     return results
 
 

@@ -515,19 +515,23 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
     sweep = sweep_section(gains, quick=quick, processes=processes)
     timings["sweep"] = time.perf_counter() - start
     t0 = time.perf_counter()
+    # The disturbance runs (one core) before the Monte Carlo (every core): in a study run the paper's
+    # sections still use the other core then (study.background).
+    runs = disturbance_runs(gains, quick=quick)
+    disturbances = disturbance_section(gains, quick=quick, runs=runs)
+    timings["disturbances"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sweep_png = sweep_figure(sweep, out_dir / "robustness_sweep.png").name
+    disturbances_png = disturbance_figure(disturbances, runs, out_dir / "robustness_disturbances.png").name
+    figure_seconds = time.perf_counter() - t0
+    t0 = time.perf_counter()
     draws = monte_carlo_draws(gains, n=n, percents=percents, seed=seed, quick=quick, processes=processes,
                               progress=progress, scheduler=scheduler)
     monte_carlo = monte_carlo_section(gains, n=n, percents=percents, seed=seed, quick=quick,
                                       include_samples=include_samples, draws=draws)
     timings["monte_carlo"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    runs = disturbance_runs(gains, quick=quick)
-    disturbances = disturbance_section(gains, quick=quick, runs=runs)
-    timings["disturbances"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    figures = {"sweep": sweep_figure(sweep, out_dir / "robustness_sweep.png").name}
-    figures.update(monte_carlo_figures(draws, percents, out_dir))
-    figures["disturbances"] = disturbance_figure(disturbances, runs, out_dir / "robustness_disturbances.png").name
+    figures = {"sweep": sweep_png, **monte_carlo_figures(draws, percents, out_dir), "disturbances": disturbances_png}
     captions = {
         "sweep": "Uncertainty sweep, both planes: guaranteed-cost bound of the optimal robust LMI, worst-vertex "
                  "closed-loop max Re λ (gain designed at p, gain designed at 10 %, printed gain) and the nonlinear "
@@ -541,7 +545,7 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
             "completed (log scale), for each uncertainty level.")
         captions[f"monte_carlo_ecdf_{mission}"] = (
             f"Monte Carlo, {mission}: empirical CDFs over all draws (a curve ending below 1 = aborted draws).")
-    timings["figures"] = time.perf_counter() - t0
+    timings["figures"] = figure_seconds + time.perf_counter() - t0
     timings["total"] = time.perf_counter() - start
     return _jsonable({"sweep": sweep, "monte_carlo": monte_carlo, "disturbances": disturbances,
                       "lqr_gains": {plane: [float(k) for k in nominal_lqr_gain(plane)]

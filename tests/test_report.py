@@ -762,3 +762,39 @@ def test_page_has_no_placeholders_or_raw_keys(rendered):
         assert key not in " ".join(words), key
     assert re.search(r'<nav [^>]*class="toc"', page) and "position:fixed" in page      # contents stay in view
     assert re.search(r'<a class="figlink" href="#fig5a">', page)                 # figure numbers link to themselves
+
+
+def test_panels_drawn_ahead_are_the_panels_the_report_draws(inputs, tmp_path):
+    """study.figures.draw_panels on two processes gives, for every panel of Figs. 5-9 and both
+    conditions, the SVG the report draws itself; a page rendered with them is the same page; the file
+    is ignored once a time series file changes (its digest)."""
+    import re
+
+    from study.figures import FIGURES, draw_panels
+    from study.render import ReportData, render_report
+
+    panels = draw_panels(inputs.with_name("timeseries.npz"), tmp_path / "panels.json")
+    ahead = ReportData.load(inputs, strict=False, panels=panels)
+    here = ReportData.load(inputs, strict=False)
+    assert here.panel_svgs == {}
+    expected = {(figure, panel.letter, condition, "" if condition == "paper" else condition)
+                for condition in ("paper", "realistic") for figure, spec in FIGURES.items() for panel in spec.panels}
+    assert set(ahead.panel_svgs) == expected
+    for figure, letter, condition, note in sorted(expected)[::7]:
+        assert ahead.panel_svgs[(figure, letter, condition, note)] == here.panel_svg(figure, letter, condition, note)
+    pages = {}
+    for name, given in (("ahead", panels), ("here", None)):
+        out = tmp_path / name
+        pages[name] = render_report(inputs, out, strict=False, replay=False, panels=given).read_text()
+    images = {name: re.findall(r"data:image/[^\"']+", page) for name, page in pages.items()}
+    assert len(images["here"]) > 20 and images["ahead"] == images["here"]
+    # Everything before the environment table (which gives the render time) is the same.
+    assert pages["ahead"].split('id="environment-table"')[0] == pages["here"].split('id="environment-table"')[0]
+    # Another time series: the panels drawn ahead are not used.
+    copy = tmp_path / "other"
+    copy.mkdir()
+    for path in inputs.parent.iterdir():
+        (copy / path.name).write_bytes(path.read_bytes())
+    with open(copy / "timeseries_realistic.npz", "ab") as handle:
+        handle.write(b"\0")
+    assert ReportData.load(copy / "results.json", strict=False, panels=panels).panel_svgs == {}
