@@ -20,7 +20,7 @@ import numpy as np
 if TYPE_CHECKING:
     from aurv_drake import monte_carlo as mc
 
-__all__ = ["run_batch_jobs", "init_worker", "stop_executor", "MIN_PIECE_DRAWS", "MAX_PIECE_DRAWS"]
+__all__ = ["run_batch_jobs", "init_worker", "follow_parent", "stop_executor", "MIN_PIECE_DRAWS", "MAX_PIECE_DRAWS"]
 
 #: Fewest draws in a piece of a job (smaller jobs are not cut).
 MIN_PIECE_DRAWS = 100
@@ -131,17 +131,23 @@ def init_worker(parent_pid: int) -> None:
 
     A worker ignores SIGINT (Ctrl-C reaches the whole process group; the parent stops the
     pool), takes the default action on SIGTERM (the parent's handler is not inherited), and
-    is killed when its parent dies (Linux ``PR_SET_PDEATHSIG``), so no worker outlives the
+    is killed when its parent dies (:func:`follow_parent`), so no worker outlives the
     command even if the parent is killed with SIGKILL.
     """
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    follow_parent(parent_pid, signal.SIGKILL)
+
+
+def follow_parent(parent_pid: int, death_signal: int) -> None:
+    """In a forked child of ``parent_pid``: get ``death_signal`` when the parent dies (Linux
+    ``PR_SET_PDEATHSIG``), and exit now if it already has."""
     try:
         import ctypes
 
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL, 0, 0, 0)   # PR_SET_PDEATHSIG
+        ctypes.CDLL(None, use_errno=True).prctl(1, death_signal, 0, 0, 0)   # PR_SET_PDEATHSIG
     except (OSError, AttributeError):
         pass
     if os.getppid() != parent_pid:      # the parent died before prctl took effect

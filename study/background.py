@@ -32,15 +32,10 @@ class BackgroundSectionError(RuntimeError):
 
 
 def _child(send, function: Callable, config, results, parent_pid: int) -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        import ctypes
+    from aurv_drake.batch_pool import follow_parent
 
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)   # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-    if os.getppid() != parent_pid:          # the parent died before prctl took effect
-        os._exit(1)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    follow_parent(parent_pid, signal.SIGTERM)     # SIGTERM: its own handler stops its pools and cluster
     start = time.perf_counter()
     try:
         message = ("result", function(config, results), time.perf_counter() - start)
