@@ -24,7 +24,7 @@ import time
 import traceback
 from typing import Callable
 
-__all__ = ["BackgroundSection", "BackgroundSectionError"]
+__all__ = ["BackgroundSection", "BackgroundSectionError", "map_forked"]
 
 
 class BackgroundSectionError(RuntimeError):
@@ -99,3 +99,60 @@ class BackgroundSection:
             if self.process.is_alive():
                 self.process.kill()
                 self.process.join(5.0)
+
+
+def _map_part(function: Callable, items: list, send, parent_pid: int) -> None:
+    from aurv_drake.batch_pool import init_worker
+
+    init_worker(parent_pid)
+    try:
+        message = ("result", [function(item) for item in items])
+    except BaseException:  # noqa: BLE001 (sent to the parent, which raises it)
+        message = ("error", traceback.format_exc())
+    send.send_bytes(pickle.dumps(message))
+    send.close()
+
+
+def map_forked(function: Callable, items, processes: int = 2) -> list:
+    """``[function(item) for item in items]`` on ``processes`` forked processes (items ``i::processes``
+    each), e.g. figures drawn on both cores.  ``function`` and the items are inherited (fork), not
+    pickled; the results come back pickled, in the items' order.
+
+    Raises
+    ------
+    BackgroundSectionError
+        A call failed (with its traceback) or a process died.
+    """
+    from multiprocessing import get_context
+
+    items = list(items)
+    if processes <= 1 or len(items) <= 1:
+        return [function(item) for item in items]
+    context = get_context("fork")
+    parts = [list(range(len(items)))[i::processes] for i in range(processes)]
+    pipes, children = [], []
+    results: list = [None] * len(items)
+    try:
+        for part in parts:
+            receive, send = context.Pipe(duplex=False)
+            child = context.Process(target=_map_part, args=(function, [items[i] for i in part], send, os.getpid()))
+            child.start()
+            send.close()
+            pipes.append(receive)
+            children.append(child)
+        for part, receive in zip(parts, pipes):
+            try:
+                kind, value = pickle.loads(receive.recv_bytes())
+            except EOFError:
+                raise BackgroundSectionError("a forked process died without its results") from None
+            if kind == "error":
+                raise BackgroundSectionError(f"a forked call failed:\n{value}")
+            for index, result in zip(part, value):
+                results[index] = result
+    finally:
+        for child in children:
+            child.join(5.0)
+            if child.is_alive():
+                child.kill()
+                child.join()
+    return results

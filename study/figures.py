@@ -518,56 +518,30 @@ def _digest(path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _draw_part(series: Mapping, keys: Sequence[tuple], send, parent_pid: int) -> None:
-    from aurv_drake.batch_pool import init_worker
-
-    init_worker(parent_pid)
-    drawn = []
-    for figure, letter, condition, note in keys:
-        try:
-            svg = figure_to_svg(panel_figure(series[condition], figure, letter, title_note=note))
-        except KeyError:            # series absent: the report says so where it draws the panel
-            continue
-        drawn.append([figure, letter, condition, note, svg])
-    import json
-
-    send.send_bytes(json.dumps(drawn).encode())
-    send.close()
-
-
 def draw_panels(timeseries_path, out_path, processes: int = 2):
     """Draw every panel of Figs. 5-9 from the time series of every condition (``timeseries_path`` and its
     ``timeseries_<condition>.npz`` siblings) on ``processes`` forked processes, into the JSON file
     ``out_path`` that :meth:`study.report_base.ReportData.load` reads (``panels=``): the same SVG
     :meth:`~study.report_base.ReportData.panel_svg` draws, with a digest of each time series file."""
     import json
-    import os
-    from multiprocessing import get_context
     from pathlib import Path
 
+    from study.background import map_forked
     from study.report_base import PRIMARY_CONDITION
 
     files = _timeseries_files(timeseries_path)
     series = {condition: load_timeseries(path).series for condition, path in files.items()}
     keys = [(figure, panel.letter, condition, "" if condition == PRIMARY_CONDITION else condition)
             for condition in series for figure, spec in FIGURES.items() for panel in spec.panels]
-    context = get_context("fork")
-    pipes, children = [], []
-    try:
-        for part in (keys[i::processes] for i in range(max(1, processes))):
-            receive, send = context.Pipe(duplex=False)
-            child = context.Process(target=_draw_part, args=(series, part, send, os.getpid()))
-            child.start()
-            send.close()
-            pipes.append(receive)
-            children.append(child)
-        drawn = [entry for receive in pipes for entry in json.loads(receive.recv_bytes())]
-    finally:
-        for child in children:
-            child.join(5.0)
-            if child.is_alive():
-                child.kill()
-                child.join()
+
+    def draw(key):
+        figure, letter, condition, note = key
+        try:
+            return [*key, figure_to_svg(panel_figure(series[condition], figure, letter, title_note=note))]
+        except KeyError:            # series absent: the report says so where it draws the panel
+            return None
+
+    drawn = [entry for entry in map_forked(draw, keys, processes) if entry is not None]
     payload = {"digests": {condition: _digest(path) for condition, path in files.items()}, "panels": drawn}
     Path(out_path).write_text(json.dumps(payload))
     return Path(out_path)

@@ -38,6 +38,7 @@ import argparse
 import re
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -351,6 +352,34 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
         Incomplete inputs (strict), a notebook cell failing, or a page that
         is not self-contained or contains NaN.
     """
+    start = time.perf_counter()
+    results_path = Path(results_path).resolve()
+    out_dir = Path(out_dir).resolve()
+    timeseries_path = Path(timeseries_path).resolve() if timeseries_path else results_path.with_name("timeseries.npz")
+    report = ReportData.load(results_path, timeseries_path, out_dir, strict)   # fail fast, before the kernel
+    if report.synthetic and out_dir == (_REPO / "report").resolve():
+        raise ReportError("synthetic (test) data must not be rendered into the published report/ directory")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    replaying = None
+    if replay:      # Meshcat records the replay in this process while the kernel runs the notebook
+        replay_thread = ThreadPoolExecutor(1, thread_name_prefix="aurv-replay")
+        replaying = replay_thread.submit(_write_replay, report)
+        replay_thread.shutdown(wait=False)
+    try:
+        page = _execute_and_export(report, results_path, timeseries_path, out_dir, strict, timeout, notebook_path,
+                                   panels, start)
+    except BaseException:
+        if replaying is not None:
+            wait([replaying])       # not left writing; the page's error is the one raised
+        raise
+    if replaying is not None:
+        replaying.result()          # written (or its error raised) before the page is returned
+    return page
+
+
+def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, timeout, notebook_path, panels,
+                        start) -> Path:
+    """The rest of :func:`render_report`: execute the notebook, export and check the page, write it."""
     import tempfile
 
     import jupytext
@@ -360,16 +389,6 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
     from nbclient.exceptions import CellExecutionError, DeadKernelError
     from nbconvert import HTMLExporter
 
-    start = time.perf_counter()
-    results_path = Path(results_path).resolve()
-    out_dir = Path(out_dir).resolve()
-    timeseries_path = Path(timeseries_path).resolve() if timeseries_path else results_path.with_name("timeseries.npz")
-    report = ReportData.load(results_path, timeseries_path, out_dir, strict)   # fail fast, before the kernel
-    if report.synthetic and out_dir == (_REPO / "report").resolve():
-        raise ReportError("synthetic (test) data must not be rendered into the published report/ directory")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    if replay:
-        _write_replay(report)
     notebook = jupytext.read(NOTEBOOK)
     _inject_parameters(notebook, {"RESULTS_PATH": str(results_path), "TIMESERIES_PATH": str(timeseries_path),
                                   "OUT_DIR": str(out_dir), "STRICT": bool(strict), "REPO_ROOT": str(_REPO),

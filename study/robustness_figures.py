@@ -104,65 +104,70 @@ def _mc_metrics(mission: str) -> list[str]:
     return [k for k in REPORTED_METRICS if not (mission == "fig5_depth_steps" and k == "cross_track_rms_after_transient_m")]
 
 
-def monte_carlo_figures(draws: Mapping, percents: Sequence[float], out_dir: Path) -> dict[str, str]:
-    """Violin/box plots and empirical CDFs per mission (PNG); ``{name: file name}``."""
-    plt = _pyplot()
-    files = {}
+def monte_carlo_figures(draws: Mapping, percents: Sequence[float], out_dir: Path, processes: int = 2) -> dict[str, str]:
+    """Violin/box plots and empirical CDFs per mission (PNG), drawn on ``processes`` forked processes;
+    ``{name: file name}``."""
+    from study.background import map_forked
+
     results = draws["results"]
-    for mission in MISSIONS:
-        metrics = _mc_metrics(mission)
-        controllers = [c for c in CONTROLLERS if (mission, float(percents[0]), c) in results]
-        if not controllers:
-            continue
-        for kind in ("box", "ecdf"):
-            fig, axes = plt.subplots(len(percents), len(metrics), figsize=(4.2 * len(metrics), 3.2 * len(percents)),
-                                     dpi=DPI, squeeze=False)
-            for row, p in enumerate(percents):
-                for col, metric in enumerate(metrics):
-                    ax = axes[row, col]
-                    groups = []
-                    for c in controllers:
-                        d = results[(mission, float(p), c)]
-                        values = np.asarray(d[REPORTED_METRICS[metric]])[~np.asarray(d["failed"], dtype=bool)]
-                        values = values[np.isfinite(values)]
-                        groups.append((c, values))
-                    if kind == "box":
-                        present = [(c, v) for c, v in groups if v.size]
-                        if present:
-                            positive = all(np.all(v > 0) for _, v in present)
-                            data = [np.log10(v) if positive else v for _, v in present]
-                            parts = ax.violinplot(data, showmedians=False, showextrema=False)
-                            for body, (c, _) in zip(parts["bodies"], present):
-                                body.set_facecolor(_style(c)["color"] or "#cccccc")
-                                body.set_alpha(0.35)
-                            ax.boxplot(data, whis=(5, 95), showfliers=False, widths=0.25)
-                            ax.set_xticks(range(1, len(present) + 1))
-                            ax.set_xticklabels([f"{_SHORT.get(c, c)}\n({v.size})" for c, v in present])
-                            ax.set_ylabel(("log10 " if positive else "") + METRIC_TEXT[metric])
-                    else:
-                        for c, v in groups:
-                            if v.size:
-                                x = np.sort(v)
-                                ax.step(x, np.arange(1, x.size + 1) / d["failed"].size, where="post", **_style(c))
-                        ax.set_xscale("log")
-                        _log_axis(ax.xaxis)
-                        ax.set_ylim(0, 1.02)
-                        ax.set_xlabel(METRIC_TEXT[metric])
-                        ax.set_ylabel("fraction of all draws ≤ x")
-                        if row == 0 and col == 0:
-                            ax.legend(loc="lower right")
-                    none = [c for c, v in groups if not v.size]
-                    ax.set_title(f"{_MISSION_TEXT.get(mission, mission)}, ±{p:g} %"
-                                 + (f"; no completed draw: {', '.join(_SHORT.get(c, c) for c in none)}" if none else ""))
-                    ax.grid(True, linewidth=0.4, alpha=0.6)
-            fig.suptitle("Monte Carlo: " + ("distributions (violin + 5-95 % box; draws that completed)" if kind == "box"
-                                            else "empirical CDFs over all draws (aborted draws never reach 1)"))
-            fig.tight_layout()
-            name = f"monte_carlo_{kind}_{mission}"
-            save_figure(fig, out_dir / f"{name}.png")
-            plt.close(fig)
-            files[name] = f"{name}.png"
-    return files
+    figures = [(mission, kind) for mission in MISSIONS
+               if any((mission, float(percents[0]), c) in results for c in CONTROLLERS) for kind in ("box", "ecdf")]
+    names = map_forked(lambda figure: _monte_carlo_figure(results, percents, *figure, out_dir), figures, processes)
+    return {name: f"{name}.png" for name in names}
+
+
+def _monte_carlo_figure(results: Mapping, percents: Sequence[float], mission: str, kind: str, out_dir: Path) -> str:
+    """One of :func:`monte_carlo_figures` (``kind`` ``"box"`` or ``"ecdf"``); its name."""
+    plt = _pyplot()
+    metrics = _mc_metrics(mission)
+    controllers = [c for c in CONTROLLERS if (mission, float(percents[0]), c) in results]
+    fig, axes = plt.subplots(len(percents), len(metrics), figsize=(4.2 * len(metrics), 3.2 * len(percents)),
+                             dpi=DPI, squeeze=False)
+    for row, p in enumerate(percents):
+        for col, metric in enumerate(metrics):
+            ax = axes[row, col]
+            groups = []
+            for c in controllers:
+                d = results[(mission, float(p), c)]
+                values = np.asarray(d[REPORTED_METRICS[metric]])[~np.asarray(d["failed"], dtype=bool)]
+                values = values[np.isfinite(values)]
+                groups.append((c, values))
+            if kind == "box":
+                present = [(c, v) for c, v in groups if v.size]
+                if present:
+                    positive = all(np.all(v > 0) for _, v in present)
+                    data = [np.log10(v) if positive else v for _, v in present]
+                    parts = ax.violinplot(data, showmedians=False, showextrema=False)
+                    for body, (c, _) in zip(parts["bodies"], present):
+                        body.set_facecolor(_style(c)["color"] or "#cccccc")
+                        body.set_alpha(0.35)
+                    ax.boxplot(data, whis=(5, 95), showfliers=False, widths=0.25)
+                    ax.set_xticks(range(1, len(present) + 1))
+                    ax.set_xticklabels([f"{_SHORT.get(c, c)}\n({v.size})" for c, v in present])
+                    ax.set_ylabel(("log10 " if positive else "") + METRIC_TEXT[metric])
+            else:
+                for c, v in groups:
+                    if v.size:
+                        x = np.sort(v)
+                        ax.step(x, np.arange(1, x.size + 1) / d["failed"].size, where="post", **_style(c))
+                ax.set_xscale("log")
+                _log_axis(ax.xaxis)
+                ax.set_ylim(0, 1.02)
+                ax.set_xlabel(METRIC_TEXT[metric])
+                ax.set_ylabel("fraction of all draws ≤ x")
+                if row == 0 and col == 0:
+                    ax.legend(loc="lower right")
+            none = [c for c, v in groups if not v.size]
+            ax.set_title(f"{_MISSION_TEXT.get(mission, mission)}, ±{p:g} %"
+                         + (f"; no completed draw: {', '.join(_SHORT.get(c, c) for c in none)}" if none else ""))
+            ax.grid(True, linewidth=0.4, alpha=0.6)
+    fig.suptitle("Monte Carlo: " + ("distributions (violin + 5-95 % box; draws that completed)" if kind == "box"
+                                    else "empirical CDFs over all draws (aborted draws never reach 1)"))
+    fig.tight_layout()
+    name = f"monte_carlo_{kind}_{mission}"
+    save_figure(fig, out_dir / f"{name}.png")
+    plt.close(fig)
+    return name
 
 
 def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:

@@ -59,3 +59,16 @@ def test_stop_ends_a_running_child_and_it_ignores_sigint():
     assert section.process.is_alive()
     section.stop()
     assert not section.process.is_alive() and section.process.exitcode == -signal.SIGTERM
+
+
+def test_map_forked_keeps_the_order_and_raises_a_failed_call():
+    from study.background import map_forked
+
+    scale = 3       # inherited by the forked processes, not pickled
+    assert map_forked(lambda item: (item * scale, os.getpid()), range(7), 2)[3][0] == 9
+    results = map_forked(lambda item: (item * scale, os.getpid()), range(7), 2)
+    assert [value for value, _ in results] == [3 * i for i in range(7)]
+    assert len({pid for _, pid in results}) == 2 and os.getpid() not in {pid for _, pid in results}
+    assert map_forked(lambda item: item + 1, [41], 2) == [42]          # one item: in this process
+    with pytest.raises(BackgroundSectionError, match="ZeroDivisionError"):
+        map_forked(lambda item: 1 / item, [1, 0, 2], 2)
