@@ -436,6 +436,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
 
     from study.background import BackgroundSection
     from study.figures import draw_panels
+    from study.render import warm_up as render_warm_up
 
     known = {section.name for section in SECTIONS} | {"paper", "robustness"}
     unknown = sorted(set(only) - known)
@@ -477,6 +478,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         if running and render:      # while they run: draw the report's figure panels on the idle cores
             panels = Path(tempfile.mkdtemp(prefix="aurv-panels-")) / "panels.json"
             draw_panels(config.out / "timeseries.npz", panels)
+            render_warm_up()
         for section in running:
             with Ticker(section.name, start):
                 value, timings[section.name] = section.result()
