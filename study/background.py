@@ -11,7 +11,9 @@ section's numbers depend only on its inputs.
 The child inherits the parent's results so far (fork), ignores SIGINT (a
 Ctrl-C reaches the whole process group; the parent stops the child), stops
 on SIGTERM as the parent does (``Interrupted``: its pools and cluster shut
-down), and gets SIGTERM if the parent dies (Linux ``PR_SET_PDEATHSIG``).  Its
+down), and is killed if the parent dies (Linux ``PR_SET_PDEATHSIG``; its pool
+workers follow it the same way, its Dask workers when their nanny's pipe
+closes: all gone within 0.5 s of a SIGKILL to the parent, measured).  Its
 result, or its exception, comes back through a pipe.
 """
 
@@ -35,7 +37,7 @@ def _child(send, function: Callable, config, results, parent_pid: int) -> None:
     from aurv_drake.batch_pool import follow_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    follow_parent(parent_pid, signal.SIGTERM)     # SIGTERM: its own handler stops its pools and cluster
+    follow_parent(parent_pid, signal.SIGKILL)     # its pools and Dask workers follow it (PDEATHSIG, pipes)
     start = time.perf_counter()
     try:
         message = ("result", function(config, results), time.perf_counter() - start)

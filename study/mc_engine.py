@@ -337,12 +337,17 @@ def executor(*, scheduler: str | None = None, workers: int | None = None, draws:
     client = None
     try:
         if scheduler is None:
+            import dask
+
             single = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-            local = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
-                                 dashboard_address=None, worker_dashboard_address=None,
-                                 # its HTTP server (health routes) on a free port, not 8787 (taken: a warning)
-                                 scheduler_kwargs={"dashboard_address": ":0"},
-                                 silence_logs=logging.CRITICAL, env=single, preload=["study.mc_worker"])
+            # Workers forked from this process, which has imported and loaded what they run: 0.3 s
+            # to start two, against 1.3-1.5 s spawned (measured on the study's Monte Carlo).
+            with dask.config.set({"distributed.worker.multiprocessing-method": "fork"}):
+                local = LocalCluster(n_workers=workers or (os.cpu_count() or 1), threads_per_worker=1, processes=True,
+                                     dashboard_address=None, worker_dashboard_address=None,
+                                     # its HTTP server (health routes) on a free port, not 8787 (taken: a warning)
+                                     scheduler_kwargs={"dashboard_address": ":0"},
+                                     silence_logs=logging.CRITICAL, env=single, preload=["study.mc_worker"])
             client = Client(local)
         else:
             client = Client(scheduler, timeout="30s")
