@@ -374,8 +374,10 @@ SECTIONS: tuple[Section, ...] = (
 
 
 #: Sections run in their own process (:mod:`study.background`) beside the sections that follow, once
-#: the sections they need have run: the robustness section, as soon as the synthesis has.
-BACKGROUND = ("robustness",)
+#: the sections they need have run, and collected when a section needs them: the scenarios from the
+#: start (they read no other section; the sensitivity grid needs them), the robustness section as
+#: soon as the synthesis has run.
+BACKGROUND = ("scenarios", "robustness")
 
 
 def _selected(only: tuple[str, ...]) -> list[tuple[str, Callable]]:
@@ -460,10 +462,19 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         needs = {section.name: section.needs for section in SECTIONS}
         foreground = [(name, function) for name, function in selected if name not in BACKGROUND]
         waiting = [(name, function) for name, function in selected if name in BACKGROUND]
+        def collect(section) -> None:
+            with Ticker(section.name, start):
+                value, timings[section.name] = section.result()
+            results.add(section.name, value)
+            running.remove(section)
+            done(section.name)
+
         for name, function in foreground:
             for item in [item for item in waiting if all(need in results for need in needs[item[0]])]:
                 waiting.remove(item)        # its needs have run and other sections follow: beside them
                 running.append(BackgroundSection(item[0], item[1], config, results))
+            for section in [section for section in running if section.name in needs[name]]:
+                collect(section)
             t0 = time.perf_counter()
             with Ticker(name, start):
                 results.add(name, function(config, results))
@@ -479,12 +490,12 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
             panels = Path(tempfile.mkdtemp(prefix="aurv-panels-")) / "panels.json"
             draw_panels(config.out / "timeseries.npz", panels)
             render_warm_up()
-        for section in running:
-            with Ticker(section.name, start):
-                value, timings[section.name] = section.result()
-            results.add(section.name, value)
-            done(section.name)
-        running.clear()
+        for section in list(running):
+            collect(section)
+        ordered = Results()         # results.json and the timings in the sections' order
+        for name, _ in selected:
+            ordered.add(name, results[name])
+        results, timings = ordered, {name: timings[name] for name, _ in selected}
         environment = environment_section(config, results)
         environment["section_seconds"] = timings
         environment["run_seconds"] = time.perf_counter() - start
