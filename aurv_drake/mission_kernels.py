@@ -84,10 +84,12 @@ import numpy as np
 
 
 def mission(rhs, x0, c, ends, settings, states, times, chunk_states, chunk_steps, info):
-    """One mission of the loop kernel ``rhs`` with constants ``c``, AdvanceTo each of ``ends`` in turn:
-    ``settings`` = [sample period, h_max, accuracy,
-    step budget per chunk, 1 / error order]; the samples go to ``times``/``states`` (sample, state), the
-    state and steps of every chunk to ``chunk_states``/``chunk_steps``; ``info`` = [status, samples, steps]."""
+    """One mission of the loop kernel ``rhs`` with constants ``c``, AdvanceTo each of ``ends`` in turn.
+
+    ``settings`` = [sample period, h_max, accuracy, step budget per chunk, 1 / error order]; the
+    samples go to ``times``/``states`` (sample, state), the state and steps of every chunk to
+    ``chunk_states``/``chunk_steps``; ``info`` = [status, samples, steps].
+    """
     period = settings[0]
     max_h = settings[1]
     accuracy = settings[2]

@@ -432,10 +432,10 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         An unknown section; :class:`study.atomic.OutputError` (a ValueError) for an unusable
         ``config.out``; :class:`study.render.ReportError` (a ValueError) for the report.
     """
-    from study.atomic import StagedDirectory, write_text
     import shutil
     import tempfile
 
+    from study.atomic import StagedDirectory, write_text
     from study.background import BackgroundSection
     from study.figures import draw_panels
     from study.render import warm_up as render_warm_up
@@ -462,6 +462,14 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         needs = {section.name: section.needs for section in SECTIONS}
         foreground = [(name, function) for name, function in selected if name not in BACKGROUND]
         waiting = [(name, function) for name, function in selected if name in BACKGROUND]
+
+        def run_here(name: str, function: Callable) -> None:
+            t0 = time.perf_counter()
+            with Ticker(name, start):
+                results.add(name, function(config, results))
+            timings[name] = time.perf_counter() - t0
+            done(name)
+
         def collect(section) -> None:
             with Ticker(section.name, start):
                 value, timings[section.name] = section.result()
@@ -475,17 +483,12 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
                 running.append(BackgroundSection(item[0], item[1], config, results))
             for section in [section for section in running if section.name in needs[name]]:
                 collect(section)
-            t0 = time.perf_counter()
-            with Ticker(name, start):
-                results.add(name, function(config, results))
-            timings[name] = time.perf_counter() - t0
-            done(name)
-        for name, function in waiting:
-            t0 = time.perf_counter()
-            with Ticker(name, start):
-                results.add(name, function(config, results))
-            timings[name] = time.perf_counter() - t0
-            done(name)
+            for item in [item for item in waiting if item[0] in needs[name]]:
+                waiting.remove(item)        # needed before it could start beside the others
+                run_here(*item)
+            run_here(name, function)
+        for item in waiting:
+            run_here(*item)
         if running and render:      # while they run: draw the report's figure panels on the idle cores
             panels = Path(tempfile.mkdtemp(prefix="aurv-panels-")) / "panels.json"
             draw_panels(config.out / "timeseries.npz", panels)
