@@ -53,7 +53,12 @@ def test_a_child_that_dies_without_a_result_is_an_error_naming_it():
 
 def test_stop_ends_a_running_child_and_it_ignores_sigint():
     section = BackgroundSection("robustness", _sleeps, {}, Results())
-    time.sleep(0.5)
+    for _ in range(200):        # until the child ignores SIGINT (its SigIgn mask in /proc)
+        with open(f"/proc/{section.process.pid}/status") as status:
+            ignored = int(next(line for line in status if line.startswith("SigIgn:")).split()[1], 16)
+        if ignored & (1 << (signal.SIGINT - 1)):
+            break
+        time.sleep(0.05)
     os.kill(section.process.pid, signal.SIGINT)      # Ctrl-C reaches the group; the parent decides
     time.sleep(0.5)
     assert section.process.is_alive()
