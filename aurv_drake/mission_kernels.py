@@ -105,7 +105,6 @@ def mission(rhs, x0, c, ends, settings, states, times, chunk_states, chunk_steps
     t = 0.0
     ideal = np.nan
     initial = max_h * 0.1
-    samples = 0
     for i in range(n):
         states[0, i] = x[i]
     times[0] = 0.0

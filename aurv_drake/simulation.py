@@ -78,6 +78,7 @@ __all__ = [
 CHECK_INTERVAL_S = 5.0
 #: Step budget: more integrator steps per simulated second means a stalled run.
 MAX_STEPS_PER_SECOND = 400.0
+_STEP_BUDGET = MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S      # per chunk
 #: Slack on the fin limit in the final check: the servo state may overshoot
 #: its clip by the integration error (target accuracy 1e-3).
 FIN_TOLERANCE_RAD = 1e-3
@@ -214,7 +215,7 @@ def run_compiled(compiled, scenario, ends: Sequence[float], stop: Callable[[np.n
     """
     settings = scenario.integrator
     if mission_available(compiled, settings):
-        run = run_mission(compiled, ends, settings, MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S)
+        run = run_mission(compiled, ends, settings, _STEP_BUDGET)
         if run is not None:
             steps = 0
             for t, x, chunk_steps in zip(ends, run.chunk_states, run.chunk_steps):
@@ -233,7 +234,7 @@ def _checks(health: HealthCheck, scenario) -> Callable[[np.ndarray, float, int],
         problem = health.violation(x, t)
         if problem is not None:
             raise SimulationDiverged(f"{scenario.name}: {problem}")
-        if steps > MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S:
+        if steps > _STEP_BUDGET:
             raise SimulationDiverged(
                 f"{scenario.name}: integrator stalled ({steps} steps in "
                 f"{CHECK_INTERVAL_S:g} s before t = {t:.2f} s; chattering or a stiff divergence)")

@@ -437,8 +437,6 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
 
     from study.atomic import StagedDirectory, write_text
     from study.background import BackgroundSection
-    from study.figures import draw_panels
-    from study.render import warm_up as render_warm_up
 
     known = {section.name for section in SECTIONS} | {"paper", "robustness"}
     unknown = sorted(set(only) - known)
@@ -490,6 +488,9 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
         for item in waiting:
             run_here(*item)
         if running and render:      # while they run: draw the report's figure panels on the idle cores
+            from study.figures import draw_panels
+            from study.render import warm_up as render_warm_up
+
             panels = Path(tempfile.mkdtemp(prefix="aurv-panels-")) / "panels.json"
             draw_panels(config.out / "timeseries.npz", panels)
             render_warm_up()

@@ -115,16 +115,12 @@ def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
         left the bounds stops there (``failed`` True).
     """
     from aurv_drake.compiled import compile_loop
-    from aurv_drake.simulation import run_compiled
+    from aurv_drake.simulation import chunk_ends, run_compiled
 
     scenario = loop.scenario
     compiled = compile_loop(loop)
     valid = safety_bounds_function(compiled, scenario.bounds)
-    ends, t = [], 0.0
-    while t < scenario.duration_s - 1e-9:
-        t = min(scenario.duration_s, t + check_interval_s)
-        ends.append(t)
-    times, states, outcome = run_compiled(compiled, scenario, ends,
+    times, states, outcome = run_compiled(compiled, scenario, chunk_ends(scenario.duration_s, check_interval_s),
                                           lambda x, t, steps: not valid(x.reshape(-1, 1))[0])
     failed = outcome.stopped_at is not None or outcome.error is not None
     failure_time = outcome.stopped_at if outcome.stopped_at is not None else outcome.error_time

@@ -70,8 +70,8 @@ def test_map_forked_keeps_the_order_and_raises_a_failed_call():
     from study.background import map_forked
 
     scale = 3       # inherited by the forked processes, not pickled
-    assert map_forked(lambda item: (item * scale, os.getpid()), range(7), 2)[3][0] == 9
     results = map_forked(lambda item: (item * scale, os.getpid()), range(7), 2)
+    assert results[3][0] == 9
     assert [value for value, _ in results] == [3 * i for i in range(7)]
     assert len({pid for _, pid in results}) == 2 and os.getpid() not in {pid for _, pid in results}
     assert map_forked(lambda item: item + 1, [41], 2) == [42]          # one item: in this process
