@@ -134,9 +134,8 @@ from typing import Callable
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake.leaf import named_values
+from aurv_drake.leaf import named_values, template_system
 from aurv_drake.ops import DRAKE, NUMPY, Ops
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.plant import COEFFICIENT_NAMES, SURGE_SPEED, coefficient_vector, horizontal_rates, vertical_rates
@@ -435,7 +434,7 @@ def _consequent_names() -> tuple[str, ...]:
 GAIN_NAMES = tuple(f.name for f in fields(ChannelGains))
 
 
-@TemplateSystem.define("AnfsmcChannel_")
+@template_system("AnfsmcChannel_")
 def AnfsmcChannel_(T):  # noqa: N802
     """One ANFSMC channel (module docstring): pitch (``plane="vertical"``) or yaw (``"horizontal"``).
 

@@ -32,9 +32,9 @@ import numpy as np
 
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
 from pydrake.systems.primitives import FirstOrderLowPassFilter, Saturation
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from aurv_drake.ops import DRAKE
+from aurv_drake.leaf import template_system
 
 __all__ = [
     "PLANES",
@@ -182,7 +182,7 @@ def gain_vector(K, plane: str) -> np.ndarray:
     return gain
 
 
-@TemplateSystem.define("StateFeedback_")
+@template_system("StateFeedback_")
 def StateFeedback_(T):  # noqa: N802
     """Robust state feedback δ = -K (x - x_ref), eqs. (37)/(50) [rad].
 
@@ -225,7 +225,7 @@ def StateFeedback_(T):  # noqa: N802
 StateFeedback = StateFeedback_[None]
 
 
-@TemplateSystem.define("FinServo_")
+@template_system("FinServo_")
 def FinServo_(T):  # noqa: N802
     """Fin servo with saturated command and rate, δ̇ = clip((clip(δ_cmd, ±δ_max) - δ)/τ, ±δ̇_max).
 
@@ -298,7 +298,7 @@ def fin_actuator(name: str, limits: FinLimits | None = None):
     return diagram
 
 
-@TemplateSystem.define("StateSelector_")
+@template_system("StateSelector_")
 def StateSelector_(T):  # noqa: N802
     """Named views of one vector input: ``StateSelector(input_name, input_size, {output: indices})``.
 

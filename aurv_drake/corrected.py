@@ -90,12 +90,12 @@ from typing import Callable, Mapping
 import numpy as np
 
 from pydrake.systems.framework import BasicVector_, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from aurv_drake.controllers import PLANE_STATE_NAMES, gain_vector, plane_state_size
 from aurv_drake.ops import DRAKE, NUMPY, Ops
 from aurv_drake.parameters import InfanteParameters
 from aurv_drake.plant import SURGE_SPEED, horizontal_rates, vertical_kinematics, vertical_rates
+from aurv_drake.leaf import template_system
 
 __all__ = [
     "DEFAULT_MAX_YAW_RATE",
@@ -261,7 +261,7 @@ def level_flight_trim(parameters: InfanteParameters | None = None, speed: float 
 
 
 # ---------------------------------------------------------------- the system
-@TemplateSystem.define("CorrectedStateFeedback_")
+@template_system("CorrectedStateFeedback_")
 def CorrectedStateFeedback_(T):  # noqa: N802
     """State feedback with trim feed-forward, δ = δ*(x_D) - K (x - x*(x_D)) [rad].
 

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pydrake.systems.framework import BasicVector_, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
 from aurv_drake.ops import DRAKE
+from aurv_drake.leaf import template_system
 
 __all__ = ["CurrentSettings", "NoiseSettings", "OceanCurrent_", "OceanCurrent", "ocean_current",
            "MeasurementNoise_", "MeasurementNoise", "measurement_noise"]
@@ -79,7 +79,7 @@ class NoiseSettings:
             raise ValueError(f"NoiseSettings.components must be in [1, 256], got {self.components!r}")
 
 
-@TemplateSystem.define("OceanCurrent_")
+@template_system("OceanCurrent_")
 def OceanCurrent_(T):  # noqa: N802
     """Earth-fixed current [m/s] as a function of time: output ``current`` (3, NED).
 
@@ -121,7 +121,7 @@ def ocean_current(settings: CurrentSettings, name: str = "current"):
     return system
 
 
-@TemplateSystem.define("MeasurementNoise_")
+@template_system("MeasurementNoise_")
 def MeasurementNoise_(T):  # noqa: N802
     """Pass-through of ``clean`` (``size``) with noise added on ``settings.indices`` (output ``measured``).
 

@@ -90,9 +90,8 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
-from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake.leaf import positive
+from aurv_drake.leaf import positive, template_system
 from aurv_drake.ops import DRAKE, Ops
 from aurv_drake.paths import PlanarPath, ScalarReference
 from aurv_drake.plant import SURGE_SPEED
@@ -216,7 +215,7 @@ def desired_heading_rate(tangent_rate, along_track, cross_track, along_rate, cro
 
 
 # ---------------------------------------------------------------- systems
-@TemplateSystem.define("DepthBackstepping_")
+@template_system("DepthBackstepping_")
 def DepthBackstepping_(T):  # noqa: N802
     """Theorem 1, eq. (25): the desired pitch of the vertical plane.
 
@@ -269,7 +268,7 @@ def DepthBackstepping_(T):  # noqa: N802
 DepthBackstepping = DepthBackstepping_[None]
 
 
-@TemplateSystem.define("YawBackstepping_")
+@template_system("YawBackstepping_")
 def YawBackstepping_(T):  # noqa: N802
     """Theorem 2, eq. (29): the desired yaw rate of the horizontal plane.
 
@@ -327,7 +326,7 @@ GUIDANCE_OUTPUTS = (("desired_heading", 1), ("path_errors", 2), ("path_parameter
                     ("path_tangent", 2), ("path_heading_rate", 1), ("desired_heading_rate", 1))
 
 
-@TemplateSystem.define("SerretFrenetGuidance_")
+@template_system("SerretFrenetGuidance_")
 def SerretFrenetGuidance_(T):  # noqa: N802
     """Path-following guidance, eqs. (35)-(36), with the path parameter as state.
 
@@ -406,7 +405,7 @@ def SerretFrenetGuidance_(T):  # noqa: N802
 SerretFrenetGuidance = SerretFrenetGuidance_[None]
 
 
-@TemplateSystem.define("ReferenceSource_")
+@template_system("ReferenceSource_")
 def ReferenceSource_(T):  # noqa: N802
     """A stateless source: output ``output_name`` (1) = ``reference.value(t)``.
 

@@ -24,9 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake.leaf import named_values, positive
+from aurv_drake.leaf import named_values, positive, template_system
 from aurv_drake.ops import DRAKE, Ops
 from aurv_drake.parameters import InfanteParameters
 
@@ -192,7 +191,7 @@ class _PlantBase:
         return np.array(self._init[2])
 
 
-@TemplateSystem.define("VerticalPlant_")
+@template_system("VerticalPlant_")
 def VerticalPlant_(T):  # noqa: N802 (Drake template style)
     """INFANTE vertical plane, eqs. (1)-(3), (7)-(9): state (w, q, θ, x, z), input ``stern_angle``.
 
@@ -222,7 +221,7 @@ def VerticalPlant_(T):  # noqa: N802 (Drake template style)
     return Impl
 
 
-@TemplateSystem.define("HorizontalPlant_")
+@template_system("HorizontalPlant_")
 def HorizontalPlant_(T):  # noqa: N802
     """INFANTE horizontal plane, eqs. (10)-(12), (16)-(18): state (v, r, ψ, x, y), input ``rudder_angle``.
 
@@ -250,7 +249,7 @@ def HorizontalPlant_(T):  # noqa: N802
     return Impl
 
 
-@TemplateSystem.define("Vehicle3D_")
+@template_system("Vehicle3D_")
 def Vehicle3D_(T):  # noqa: N802
     """Combined 3D vehicle: state (w, q, θ, v, r, ψ, x, y, z), roll neglected (Assumptions 1-2).
 
