@@ -46,6 +46,7 @@ import numpy as np
 
 from study.atomic import write_text
 from study.figures import CONTROLLER_STYLES
+from study.report_kernel import ReportKernel, keep_signal_handlers
 
 from study.report_base import (  # noqa: F401,E402 (re-exported: the report's API)
     REQUIRED_SECTIONS,
@@ -336,7 +337,7 @@ def _inject_parameters(notebook, parameters: Mapping[str, Any]) -> None:
 
 
 def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool = True, replay: bool = True,
-                  timeout: float = 600.0, notebook_path=None, panels=None) -> Path:
+                  timeout: float = 600.0, notebook_path=None, panels=None, kernel=None) -> Path:
     """Render ``out_dir/index.html`` (and ``out_dir/replay_fig9.html``) from ``results.json``.
 
     Parameters
@@ -359,6 +360,9 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
     panels : str or Path, optional
         The panels of Figs. 5-9 already drawn from these time series (:func:`study.figures.draw_panels`);
         the notebook draws any it does not find there (or all, if their time series differ).
+    kernel : study.report_kernel.ReportKernel, optional
+        A kernel started ahead (``ReportKernel(warm=True)``) to run the notebook in; it is closed
+        afterwards, whatever happens.  Default: one started now.
 
     Returns
     -------
@@ -371,6 +375,14 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
         Incomplete inputs (strict), a notebook cell failing, or a page that
         is not self-contained or contains NaN.
     """
+    try:
+        return _render(results_path, out_dir, timeseries_path, strict, replay, timeout, notebook_path, panels, kernel)
+    finally:
+        if kernel is not None:
+            kernel.close()      # also when the render failed before the notebook ran
+
+
+def _render(results_path, out_dir, timeseries_path, strict, replay, timeout, notebook_path, panels, kernel) -> Path:
     start = time.perf_counter()
     results_path = Path(results_path).resolve()
     out_dir = Path(out_dir).resolve()
@@ -386,7 +398,7 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
         replay_thread.shutdown(wait=False)
     try:
         page = _execute_and_export(report, results_path, timeseries_path, out_dir, strict, timeout, notebook_path,
-                                   panels, start)
+                                   panels, start, kernel)
     except BaseException:
         if replaying is not None:
             wait([replaying])       # not left writing; the page's error is the one raised
@@ -397,13 +409,10 @@ def render_report(results_path, out_dir, *, timeseries_path=None, strict: bool =
 
 
 def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, timeout, notebook_path, panels,
-                        start) -> Path:
+                        start, kernel) -> Path:
     """The rest of :func:`render_report`: execute the notebook, export and check the page, write it."""
-    import tempfile
-
     import jupytext
     import nbformat
-    from jupyter_client.manager import KernelManager
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError, DeadKernelError
     from nbconvert import HTMLExporter
@@ -418,25 +427,20 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
         # nbformat gives new cells random ids, which end up in the page: number them instead, so two
         # runs of the same study give the same index.html apart from the timings it reports.
         cell["id"] = f"cell-{index}"
-    with tempfile.TemporaryDirectory(prefix="aurv-report-") as sockets:
-        # IPC sockets in a private directory: no TCP port, nothing left behind.
-        manager = KernelManager(kernel_name="python3", transport="ipc", ip=str(Path(sockets) / "kernel"))
-        client = NotebookClient(notebook, km=manager, timeout=timeout, kernel_name="python3",
+    kernel = kernel if kernel is not None else ReportKernel()
+    client = None
+    try:
+        client = NotebookClient(notebook, km=kernel.manager, timeout=timeout, kernel_name="python3",
                                 resources={"metadata": {"path": str(_REPO)}})
-        # The kernel's own log (e.g. "Parent appears to have exited" if this process is killed) goes to a
-        # file, never to the terminal after the command has returned; it is quoted if the kernel dies.
-        kernel_log = Path(sockets) / "kernel.log"
-        try:
-            with open(kernel_log, "w") as log:
-                _keep_signal_handlers()
-                client.execute(stderr=log, stdout=log)
-        except CellExecutionError as error:
-            raise ReportError(f"the report notebook failed:\n{error}") from None
-        except DeadKernelError as error:
-            tail = "; ".join(kernel_log.read_text(errors="replace").strip().splitlines()[-3:])
-            raise ReportError(f"the report kernel died ({error}){': ' + tail if tail else ''}") from None
-        finally:
-            _stop_kernel(client, manager)
+        keep_signal_handlers()
+        client.execute()
+    except CellExecutionError as error:
+        raise ReportError(f"the report notebook failed:\n{error}") from None
+    except DeadKernelError as error:
+        tail = kernel.log_tail()
+        raise ReportError(f"the report kernel died ({error}){': ' + tail if tail else ''}") from None
+    finally:
+        kernel.close(client)
     if notebook_path is not None:
         write_text(notebook_path, nbformat.writes(notebook))
     exporter = HTMLExporter(template_name="basic")
@@ -453,53 +457,6 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
     path = out_dir / "index.html"
     write_text(path, page)
     return path
-
-
-def _keep_signal_handlers() -> None:
-    """Keep the caller's SIGINT/SIGTERM handlers while nbclient runs.
-
-    nbclient installs event-loop signal handlers that only shut the kernel down and
-    swallow the signal; the study's handlers (``study.reproduce``) must see it instead.
-    """
-    from jupyter_core.utils import ensure_event_loop
-
-    loop = ensure_event_loop()
-
-    def refuse(*args, **kwargs):
-        raise RuntimeError("signals are handled by the caller")
-
-    loop.add_signal_handler = refuse
-
-
-def _stop_kernel(client, manager) -> None:
-    """Stop the client's channels and the kernel now (nbclient leaves a kernel it does not own running,
-    which later prints "Parent appears to have exited"); kill it if that fails."""
-    import atexit
-
-    with _suppressed():
-        atexit.unregister(client._cleanup_kernel)
-    with _suppressed():
-        if client.kc is not None:
-            client.kc.stop_channels()
-    try:
-        if manager.has_kernel:
-            manager.shutdown_kernel(now=True)
-    except Exception:
-        process = getattr(getattr(manager, "provisioner", None), "process", None)
-        if process is not None:
-            with _suppressed():
-                process.kill()
-                process.wait(timeout=5)
-    with _suppressed():
-        manager.cleanup_resources()
-    with _suppressed():
-        manager.context.destroy(linger=0)
-
-
-def _suppressed():
-    import contextlib
-
-    return contextlib.suppress(Exception)
 
 
 def main(argv=None) -> int:

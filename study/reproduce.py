@@ -445,6 +445,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
     selected = _selected(only)
     running: list = []      # study.background.BackgroundSection
     panels = None           # the report's figure panels, drawn ahead (study.figures.draw_panels)
+    kernel = None           # the report's kernel, started ahead (study.report_kernel.ReportKernel)
     staged = StagedDirectory(config.out)
     target = config.out
     existed = staged.target.exists()
@@ -487,10 +488,12 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
             run_here(name, function)
         for item in waiting:
             run_here(*item)
-        if running and render:      # while they run: draw the report's figure panels on the idle cores
+        if running and render:      # while they run: start the report's kernel, draw its figure panels
             from study.figures import draw_panels
             from study.render import warm_up as render_warm_up
+            from study.report_kernel import ReportKernel
 
+            kernel = ReportKernel(warm=True)
             panels = Path(tempfile.mkdtemp(prefix="aurv-panels-")) / "panels.json"
             draw_panels(config.out / "timeseries.npz", panels)
             render_warm_up()
@@ -513,7 +516,8 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
             from study.render import render_report
 
             t0 = time.perf_counter()
-            render_report(path, config.out, strict=not only, panels=panels)
+            render_report(path, config.out, strict=not only, panels=panels, kernel=kernel)
+            kernel = None
             print(f"[{time.perf_counter() - start:7.2f} s] report         done in {time.perf_counter() - t0:.2f} s"
                   f" -> {target / 'index.html'}", flush=True)
         staged.commit()
@@ -537,6 +541,8 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
             raise OSError(error.errno, error.strerror or str(error), name) from error
         raise
     finally:
+        if kernel is not None:
+            kernel.close()
         if panels is not None:
             shutil.rmtree(panels.parent, ignore_errors=True)
     return results

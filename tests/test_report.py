@@ -798,3 +798,34 @@ def test_panels_drawn_ahead_are_the_panels_the_report_draws(inputs, tmp_path):
     with open(copy / "timeseries_realistic.npz", "ab") as handle:
         handle.write(b"\0")
     assert ReportData.load(copy / "results.json", strict=False, panels=panels).panel_svgs == {}
+
+
+def test_a_kernel_started_ahead_renders_the_same_page_and_is_closed(inputs, tmp_path):
+    """study.report_kernel.ReportKernel(warm=True), as the study starts it while its last section runs:
+    the page is the one a fresh kernel renders (apart from the render time), the executed notebook's
+    execution counts still start at 1, and the kernel, its sockets and its log are gone afterwards,
+    also when the render fails before the notebook runs."""
+    import nbformat
+
+    from study.render import ReportError, render_report
+    from study.report_kernel import ReportKernel
+
+    kernel = ReportKernel(warm=True)
+    directory = kernel.log_path.parent
+    assert kernel.manager.is_alive()
+    pages = {}
+    for name, given in (("ahead", kernel), ("fresh", None)):
+        out = tmp_path / name
+        pages[name] = render_report(inputs, out, strict=False, replay=False, kernel=given,
+                                    notebook_path=out / "report.ipynb").read_text()
+    assert pages["ahead"].split('id="environment-table"')[0] == pages["fresh"].split('id="environment-table"')[0]
+    counts = [cell.get("execution_count") for cell in nbformat.read(tmp_path / "ahead" / "report.ipynb", 4).cells
+              if cell.cell_type == "code"]
+    assert counts[0] == 1 and counts == list(range(1, len(counts) + 1))
+    assert not kernel.manager.has_kernel and not directory.exists()
+    kernel.close()      # idempotent
+
+    failing = ReportKernel()
+    with pytest.raises(ReportError):
+        render_report(tmp_path / "missing.json", tmp_path / "none", kernel=failing)
+    assert not failing.manager.has_kernel and not failing.log_path.parent.exists()

@@ -1,0 +1,134 @@
+"""The Jupyter kernel that executes the report notebook (:func:`study.render.render_report`).
+
+A :class:`ReportKernel` is a ``python3`` kernel on IPC sockets in a private
+temporary directory (no TCP port, nothing left behind), started in the
+repository root, its own log in a file there (quoted if the kernel dies,
+never printed on the terminal).  It serves one notebook and is closed after
+it.
+
+``ReportKernel(warm=True)`` also has the kernel import the report's modules
+right away, silently (no output, no execution count), so that a render
+started later finds a kernel that is up and warm: ``python -m
+study.reproduce`` starts one while its last section still runs, which takes
+the kernel's start (about 0.5 s) and the notebook's imports (about 1 s) off
+the end of the run.  The notebook then runs as in a fresh kernel: its first
+cells import the same modules again (already loaded), and execution counts
+start at 1.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import tempfile
+from pathlib import Path
+
+from study.report_base import _REPO
+
+__all__ = ["ReportKernel", "keep_signal_handlers"]
+
+#: What the notebook's first cells import (``study/report_notebook.py``), with the same ``sys.path``.
+_WARM_UP = f"""\
+import sys
+if {str(_REPO)!r} not in sys.path:
+    sys.path.insert(0, {str(_REPO)!r})
+from IPython.display import HTML, display
+from study import render
+"""
+
+
+class ReportKernel:
+    """A started ``python3`` kernel for one report notebook (module docstring).
+
+    Parameters
+    ----------
+    warm : bool
+        Import the report's modules in the kernel now (silently).
+
+    Use it as a context manager, or call :meth:`close` (idempotent).
+    """
+
+    def __init__(self, warm: bool = False):
+        from jupyter_client.manager import KernelManager
+
+        self._directory = tempfile.TemporaryDirectory(prefix="aurv-report-")
+        self.log_path = Path(self._directory.name) / "kernel.log"
+        self._log = open(self.log_path, "w")
+        self._clients: list = []
+        self._closed = False
+        self.manager = KernelManager(kernel_name="python3", transport="ipc",
+                                     ip=str(Path(self._directory.name) / "kernel"))
+        try:
+            self.manager.start_kernel(cwd=str(_REPO), stdout=self._log, stderr=self._log)
+            if warm:
+                client = self.manager.client()
+                self._clients.append(client)
+                client.start_channels()
+                client.execute(_WARM_UP, silent=True, store_history=False)
+        except BaseException:
+            self.close()
+            raise
+
+    def log_tail(self, lines: int = 3) -> str:
+        """The last ``lines`` lines of the kernel's log, joined by "; "."""
+        with contextlib.suppress(OSError):
+            self._log.flush()
+            return "; ".join(self.log_path.read_text(errors="replace").strip().splitlines()[-lines:])
+        return ""
+
+    def close(self, notebook_client=None) -> None:
+        """Stop the clients' channels (``notebook_client``'s too: nbclient leaves a kernel it did not start
+        running, which later prints "Parent appears to have exited") and the kernel now; kill it if that
+        fails; remove the sockets and the log."""
+        if notebook_client is not None:
+            import atexit
+
+            with contextlib.suppress(Exception):
+                atexit.unregister(notebook_client._cleanup_kernel)
+            if notebook_client.kc is not None:
+                self._clients.append(notebook_client.kc)
+        if self._closed:
+            return
+        self._closed = True
+        for client in self._clients:
+            with contextlib.suppress(Exception):
+                client.stop_channels()
+        manager = self.manager
+        try:
+            if manager.has_kernel:
+                manager.shutdown_kernel(now=True)
+        except Exception:
+            process = getattr(getattr(manager, "provisioner", None), "process", None)
+            if process is not None:
+                with contextlib.suppress(Exception):
+                    process.kill()
+                    process.wait(timeout=5)
+        with contextlib.suppress(Exception):
+            manager.cleanup_resources()
+        with contextlib.suppress(Exception):
+            manager.context.destroy(linger=0)
+        with contextlib.suppress(Exception):
+            self._log.close()
+        with contextlib.suppress(Exception):
+            self._directory.cleanup()
+
+    def __enter__(self) -> "ReportKernel":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def keep_signal_handlers() -> None:
+    """Keep the caller's SIGINT/SIGTERM handlers while nbclient runs.
+
+    nbclient installs event-loop signal handlers that only shut the kernel down and
+    swallow the signal; the study's handlers (``study.reproduce``) must see it instead.
+    """
+    from jupyter_core.utils import ensure_event_loop
+
+    loop = ensure_event_loop()
+
+    def refuse(*args, **kwargs):
+        raise RuntimeError("signals are handled by the caller")
+
+    loop.add_signal_handler = refuse
