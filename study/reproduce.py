@@ -630,5 +630,24 @@ def _one_line(error: BaseException) -> str:
     return "; ".join(lines)
 
 
+def exit_now(code: int) -> None:
+    """End the process with ``code`` once its exit handlers (``atexit``) have run and its output is
+    flushed, without the interpreter's teardown of its modules.
+
+    The study's process holds pydrake Diagrams, hundreds of compiled kernels and LLVM modules, whose
+    teardown at exit took 0.4-0.7 s after every run, output complete (measured from the last line
+    printed to the process's end: 0.03 s with this).  Every child process has ended by then.
+    """
+    import atexit
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):       # a closed pipe or stream: nothing more can reach it
+            pass
+    os._exit(code)
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    exit_now(main())
