@@ -324,6 +324,46 @@ def _write_replay(report: ReportData) -> Path | None:
     return target
 
 
+def _export(notebook) -> str:
+    """The outputs of the executed ``notebook`` as HTML (nbconvert's ``HTMLExporter``, template ``basic``,
+    no inputs, no prompts).
+
+    The exporter parses its whole result with BeautifulSoup to add what its JupyterLab templates need
+    (alt text for images without one, ``tabindex`` on ``jp-`` cells) and writes it out again: 0.3 s of
+    every render on the report's 5 MB.  Each ``text/html`` output goes in as a short placeholder
+    element and is put back in the exporter's result: the same document (``tests/test_report.py``
+    checks that BeautifulSoup reads it as exactly the exporter's own page), in 0.1 s.
+    """
+    from nbconvert import HTMLExporter
+
+    exporter = HTMLExporter(template_name="basic")
+    exporter.exclude_input = True
+    exporter.exclude_input_prompt = True
+    exporter.exclude_output_prompt = True
+    outputs: dict[str, str] = {}
+    held = []
+    for cell in notebook.cells:
+        for output in cell.get("outputs", []):
+            html = output.get("data", {}).get("text/html")
+            if html is not None:
+                token = f'<div data-aurv-output="{len(outputs)}"></div>'
+                outputs[token] = html if isinstance(html, str) else "".join(html)
+                held.append((output, html))
+                output["data"]["text/html"] = token
+    try:
+        body, _ = exporter.from_notebook_node(notebook)
+    finally:
+        for output, html in held:
+            output["data"]["text/html"] = html
+    if outputs:
+        pattern = re.compile("|".join(re.escape(token) for token in outputs))
+        found = pattern.findall(body)
+        if sorted(found) != sorted(outputs):
+            raise ReportError("the page export lost or repeated a notebook output")
+        body = pattern.sub(lambda match: outputs[match.group(0)], body)
+    return body
+
+
 def _inject_parameters(notebook, parameters: Mapping[str, Any]) -> None:
     import nbformat
     source = "# Parameters injected by study.render.render_report\n" + "".join(
@@ -415,7 +455,6 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
     import nbformat
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError, DeadKernelError
-    from nbconvert import HTMLExporter
 
     notebook = jupytext.read(NOTEBOOK)
     _inject_parameters(notebook, {"RESULTS_PATH": str(results_path), "TIMESERIES_PATH": str(timeseries_path),
@@ -427,7 +466,7 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
         # nbformat gives new cells random ids, which end up in the page: number them instead, so two
         # runs of the same study give the same index.html apart from the timings it reports.
         cell["id"] = f"cell-{index}"
-    kernel = kernel if kernel is not None else ReportKernel()
+    kernel = kernel.ready() if kernel is not None else ReportKernel()
     client = None
     try:
         client = NotebookClient(notebook, km=kernel.manager, timeout=timeout, kernel_name="python3",
@@ -443,12 +482,7 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
         kernel.close(client)
     if notebook_path is not None:
         write_text(notebook_path, nbformat.writes(notebook))
-    exporter = HTMLExporter(template_name="basic")
-    exporter.exclude_input = True
-    exporter.exclude_input_prompt = True
-    exporter.exclude_output_prompt = True
-    body, _ = exporter.from_notebook_node(notebook)
-    page = wrap_page(body)
+    page = wrap_page(_export(notebook))
     problems = check_self_contained(page)
     if problems:
         raise ReportError("the page is not self-contained: " + "; ".join(problems))

@@ -7,8 +7,10 @@ never printed on the terminal).  It serves one notebook and is closed after
 it.
 
 ``ReportKernel(warm=True)`` also has the kernel import the report's modules
-right away, silently (no output, no execution count), so that a render
-started later finds a kernel that is up and warm: ``python -m
+right away (in a thread: once the kernel answers, one silent request, no
+output and no execution count), so that a render started later finds a
+kernel that is up and warm (:meth:`ReportKernel.ready` waits for the
+warm-up): ``python -m
 study.reproduce`` starts one while its last section still runs, which takes
 the kernel's start (about 0.5 s) and the notebook's imports (about 1 s) off
 the end of the run.  The notebook then runs as in a fresh kernel: its first
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import tempfile
+import threading
 from pathlib import Path
 
 from study.report_base import _REPO
@@ -42,7 +45,7 @@ class ReportKernel:
     Parameters
     ----------
     warm : bool
-        Import the report's modules in the kernel now (silently).
+        Import the report's modules in the kernel now (silently, from a thread; :meth:`ready`).
 
     Use it as a context manager, or call :meth:`close` (idempotent).
     """
@@ -55,18 +58,36 @@ class ReportKernel:
         self._log = open(self.log_path, "w")
         self._clients: list = []
         self._closed = False
+        self._warming = None
         self.manager = KernelManager(kernel_name="python3", transport="ipc",
                                      ip=str(Path(self._directory.name) / "kernel"))
         try:
             self.manager.start_kernel(cwd=str(_REPO), stdout=self._log, stderr=self._log)
             if warm:
-                client = self.manager.client()
-                self._clients.append(client)
-                client.start_channels()
-                client.execute(_WARM_UP, silent=True, store_history=False)
+                self._warming = threading.Thread(target=self._warm_up, name="aurv-report-kernel", daemon=True)
+                self._warming.start()
         except BaseException:
             self.close()
             raise
+
+    def _warm_up(self) -> None:
+        """In a thread: the kernel ready, then the report's imports run in it, then this client gone, one
+        step after the other (a second client connecting while the first one's request was still on its
+        way could wait for the kernel's reply forever)."""
+        with contextlib.suppress(Exception):     # a kernel that does not warm up still runs the notebook
+            client = self.manager.client()
+            self._clients.append(client)
+            client.start_channels()
+            client.wait_for_ready(timeout=60)
+            client.execute_interactive(_WARM_UP, silent=True, store_history=False, timeout=120,
+                                       output_hook=lambda message: None)
+            client.stop_channels()
+
+    def ready(self) -> "ReportKernel":
+        """This kernel once its warm-up (if any) has ended."""
+        if self._warming is not None:
+            self._warming.join()
+        return self
 
     def log_tail(self, lines: int = 3) -> str:
         """The last ``lines`` lines of the kernel's log, joined by "; "."""
@@ -89,6 +110,8 @@ class ReportKernel:
         if self._closed:
             return
         self._closed = True
+        if self._warming is not None:
+            self._warming.join(timeout=5)
         for client in self._clients:
             with contextlib.suppress(Exception):
                 client.stop_channels()

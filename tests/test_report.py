@@ -9,6 +9,7 @@ carries a banner, and it never lands in report/.
 from __future__ import annotations
 
 import base64
+import html
 import json
 import re
 import shutil
@@ -319,7 +320,8 @@ def test_non_strict_render_shows_missing_parts(tmp_path):
     path = tmp_path / "results.json"
     path.write_text(json.dumps(results))
     page = render_report(path, tmp_path / "out", strict=False, replay=False).read_text()
-    assert "Incomplete report" in page and "no 'assumptions' section" in page
+    text = html.unescape(page)          # the page's own entities (&#x27; for ')
+    assert "Incomplete report" in text and "no 'assumptions' section" in text
     assert 'id="fig5a"' in page          # everything that is there is still drawn
 
 
@@ -829,3 +831,24 @@ def test_a_kernel_started_ahead_renders_the_same_page_and_is_closed(inputs, tmp_
     with pytest.raises(ReportError):
         render_report(tmp_path / "missing.json", tmp_path / "none", kernel=failing)
     assert not failing.manager.has_kernel and not failing.log_path.parent.exists()
+
+
+def test_the_export_is_the_exporters_own_page(rendered):
+    """study.render._export (each HTML output put back after nbconvert's pass) gives the document
+    nbconvert's HTMLExporter writes itself: BeautifulSoup reads it as exactly that page."""
+    import nbformat
+    from bs4 import BeautifulSoup
+    from nbconvert import HTMLExporter
+
+    from study.render import _export
+
+    notebook = nbformat.read(rendered.with_name("report.ipynb"), 4)
+    exporter = HTMLExporter(template_name="basic")
+    exporter.exclude_input = exporter.exclude_input_prompt = exporter.exclude_output_prompt = True
+    reference, _ = exporter.from_notebook_node(notebook)
+    ours = _export(notebook)
+    assert str(BeautifulSoup(ours, features="html.parser")) == reference
+    assert ours.count('class="output_html rendered_html output_subarea"') > 20
+    assert "data-aurv-output" not in ours
+    # The notebook is left as it was.
+    assert nbformat.writes(notebook) == nbformat.writes(nbformat.read(rendered.with_name("report.ipynb"), 4))
