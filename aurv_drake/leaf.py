@@ -18,11 +18,14 @@ source line included, for every frame of the caller's stack, and resolves
 each frame's module through ``inspect.getmodule``.  A frame without a source
 file (``<frozen importlib._bootstrap>``, which an import stack is full of)
 makes ``getmodule`` scan all of ``sys.modules`` again.  Defining the
-package's 14 templates and instantiating them on demand took 5.6 CPU-s of a
-full study run (sampled with py-spy), 1.4 s of it in the study's start-up.
-:func:`template_system` passes the module itself, and while it instantiates
-it gives pydrake the same answer (``inspect.getmodule`` of the same frame)
-from that one frame; the classes are those of ``TemplateSystem.define``.
+package's 14 templates and instantiating them on demand cost a full study run
+3.4 CPU-s and 1.6 s (an interleaved comparison of three runs each; py-spy
+put 1.4 s of it in the study's start-up).  :func:`template_system` passes the
+module itself, and while it defines and instantiates a template it replaces
+pydrake's private ``cpp_template._get_module_from_stack`` (under a lock, put
+back in any case) by :func:`_module_of_frame`, which gives the same answer,
+``inspect.getmodule`` of the same frame, without the rest of the stack; the
+classes are those of ``TemplateSystem.define`` (``tests/test_leaf.py``).
 Instantiating every scalar type at definition also means that a process
 forked later (the study's sections and Monte Carlo workers) inherits them.
 """
