@@ -6,7 +6,7 @@ batch of runs alike: a signal is an array whose *last* axis is time (shape
 ``t`` of shape ``(N,)``).  On a 1-D signal the functions return Python
 floats (``None`` for a time never reached); on a batch, arrays (NaN for a
 time never reached).  The Monte Carlo (:mod:`aurv_drake.monte_carlo`) feeds
-its batch to :class:`WindowedStats` / :class:`MissionStats` one sample at a
+its batch to :class:`WindowedStats` (:class:`aurv_drake.mission_metrics.MissionStats`) one sample at a
 time (so no time series is stored); the functions below feed a whole series
 at once to the same classes, so both paths compute the same numbers.
 
@@ -38,7 +38,8 @@ change of the sign of the fin's motion by more than
 noise does not count).
 
 :data:`METRIC_DEFINITIONS` documents every key with its unit;
-:func:`scenario_metrics` computes the set that applies to a run.  A settling
+:func:`aurv_drake.mission_metrics.scenario_metrics` computes the set that applies to a run
+(:mod:`aurv_drake.mission_metrics` applies these definitions to whole missions).  A settling
 time that does not exist (|e| is outside the band at the last sample of its
 interval) is ``None``.
 """
@@ -58,8 +59,6 @@ __all__ = [
     "window_mask",
     "after_transient_intervals",
     "WindowedStats",
-    "MissionStats",
-    "mission_metrics",
     "integral",
     "iae",
     "ise",
@@ -75,7 +74,6 @@ __all__ = [
     "band_settling_time",
     "periodic_settling_time",
     "periodic_error_amplitude",
-    "scenario_metrics",
 ]
 
 #: A fin reversal counts once the fin has moved back by more than this from its last extreme [rad].
@@ -141,7 +139,7 @@ METRIC_DEFINITIONS: dict[str, tuple[str, str]] = {
                                    "depth_settling_band_m (Fig. 9; None: never)"),
     "stern_energy": ("rad² s", "∫ δs² dt (Fig. 9)"),
     "rudder_energy": ("rad² s", "∫ δr² dt (Fig. 9)"),
-    # Monte Carlo missions only (aurv_drake.monte_carlo; MissionStats)
+    # Monte Carlo missions only (aurv_drake.monte_carlo; aurv_drake.mission_metrics.MissionStats)
     "heading_iae": ("rad s", "∫ |wrap(ψ - ψ_D)| dt over the run (Monte Carlo missions)"),
     "window_depth_error_max_m": ("m", "max |z - z_D| over the mission's check windows (closed intervals; "
                                       "Monte Carlo missions)"),
@@ -149,7 +147,8 @@ METRIC_DEFINITIONS: dict[str, tuple[str, str]] = {
                                       "= max_cross_track_after_transient_m)"),
 }
 
-#: Per-draw metrics of the Monte Carlo missions (:class:`MissionStats`; absent signals give NaN).
+#: Per-draw metrics of the Monte Carlo missions (:class:`aurv_drake.mission_metrics.MissionStats`; absent
+#: signals give NaN).
 MISSION_METRIC_NAMES = ("depth_iae", "heading_iae", "cross_track_rms_after_transient_m", "control_energy",
                         "window_depth_error_max_m", "window_cross_track_max_m")
 
@@ -549,7 +548,3 @@ def periodic_settling_time(t, error, period: float, margin: float = 0.05):
     result = np.where(outside.any(axis=-1), t[np.minimum(last + 1, t.size - 1)] - t[0], 0.0)
     return _scalar(result)
 
-
-# The metrics of whole missions (streaming Monte Carlo statistics, per-scenario summaries) are
-# built from the definitions above in :mod:`aurv_drake.mission_metrics`; re-exported here.
-from aurv_drake.mission_metrics import MissionStats, mission_metrics, scenario_metrics  # noqa: E402,F401

@@ -27,9 +27,9 @@ column of a parameter table (state ``(num_states, batch)``, coefficients
   at their last valid state and flagged.
 * :class:`MissionMetrics`: an observer that accumulates the mission metrics
   on line at every step (no time series is stored, so memory does not grow
-  with the mission length) with :class:`aurv_drake.metrics.MissionStats`,
+  with the mission length) with :class:`aurv_drake.mission_metrics.MissionStats`,
   the same definitions :func:`metrics_from_series` applies to a Drake run
-  sampled on the same grid (and :func:`aurv_drake.metrics.scenario_metrics`
+  sampled on the same grid (and :func:`aurv_drake.mission_metrics.scenario_metrics`
   to a single mission);
 * :func:`run_batch_job` / :func:`run_batch_jobs`: picklable job specs, so
   independent chunks of a batch run in separate processes.  A job's step is
@@ -83,7 +83,8 @@ from aurv_drake.integration import (  # noqa: F401 (re-exported)
     stable_candidates,
     step_from_passes,
 )
-from aurv_drake.metrics import MISSION_METRIC_NAMES, MissionStats, mission_metrics
+from aurv_drake.metrics import MISSION_METRIC_NAMES
+from aurv_drake.mission_metrics import MissionStats, mission_metrics
 from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS, InfanteParameters
 
 __all__ = [
@@ -166,7 +167,7 @@ class MissionMetrics:
     """On-line accumulation of the mission metrics (module docstring) for a batch.
 
     An adapter: it reads the signals from the system outputs at each
-    observation and feeds them to :class:`aurv_drake.metrics.MissionStats`,
+    observation and feeds them to :class:`aurv_drake.mission_metrics.MissionStats`,
     where the metrics are defined.
 
     Parameters
@@ -213,7 +214,7 @@ def metrics_from_series(time: np.ndarray, series: Mapping[str, np.ndarray], spec
     :class:`~aurv_drake.simulation.SimulationResult` (``depth``,
     ``desired_depth`` ...), time on the last axis; ``time`` should be the
     grid of the batch (e.g. a Drake run logged every 0.5 s).  Same
-    definitions (:func:`aurv_drake.metrics.mission_metrics`) and windows.
+    definitions (:func:`aurv_drake.mission_metrics.mission_metrics`) and windows.
     """
     return mission_metrics(time, series, spec.transient_s, spec.depth_windows)
 

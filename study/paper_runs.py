@@ -149,7 +149,7 @@ def vertex_metrics(scenario, setup: ControllerSetup, fins: FinLimits) -> dict:
     ``{"worst_vertex_settling_time_s": float or None, "worst_vertex_final_abs_error": float,
     "vertex_runs": [{"vertex", "settling_time_s", "final_abs_error"} or {"vertex", "failed", "error"}]}``
     """
-    from aurv_drake.metrics import scenario_metrics
+    from aurv_drake.mission_metrics import scenario_metrics
     from aurv_drake.simulation import SimulationError, simulate
     from study.tune_anfsmc import tuning_plants
 
@@ -188,7 +188,7 @@ def run_setting(setting: RunSetting, frozen: Mapping, scenarios: Mapping[str, ob
     ``{scenario: {controller: SimulationResult or exception}}`` (empty unless ``keep_runs``), and the
     :class:`ControllerSetup` of each controller.
     """
-    from aurv_drake.metrics import scenario_metrics
+    from aurv_drake.mission_metrics import scenario_metrics
     from aurv_drake.scenarios import default_scenarios
     from aurv_drake.simulation import SimulationError, simulate
 

@@ -3,7 +3,7 @@
 :func:`scenario_runs` runs each scenario of
 :func:`~aurv_drake.scenarios.default_scenarios` with the proposed gains, the
 printed gains and any extra controllers; :func:`scenarios_section` turns the
-runs into a JSON-ready table of :func:`aurv_drake.metrics.scenario_metrics`.
+runs into a JSON-ready table of :func:`aurv_drake.mission_metrics.scenario_metrics`.
 (The study's own ``scenarios`` section, per condition, is
 :func:`study.reproduce.scenarios_section`.)
 """
@@ -62,7 +62,7 @@ def scenarios_section(gains: Mapping[str, object], extra_controllers: Mapping[st
     "fig9_circle_3d": {...}}``; a failed run gives ``{"failed": True, "error": message}``.
     Pass ``runs`` (from :func:`scenario_runs`) to reuse simulations, e.g. for the figures.
     """
-    from aurv_drake.metrics import scenario_metrics
+    from aurv_drake.mission_metrics import scenario_metrics
 
     runs = runs if runs is not None else scenario_runs(gains, extra_controllers, scenarios)
     section = {}

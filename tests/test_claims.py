@@ -10,7 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from aurv_drake.metrics import scenario_metrics
+from aurv_drake.mission_metrics import scenario_metrics
 from aurv_drake.scenarios import default_scenarios, scenario_to_dict
 from study.claims import (
     CLAIMS,

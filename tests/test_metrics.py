@@ -26,11 +26,11 @@ from aurv_drake.metrics import (
     periodic_error_amplitude,
     periodic_settling_time,
     rms,
-    scenario_metrics,
     settling_time,
     step_settling_times,
     window_mask,
 )
+from aurv_drake.mission_metrics import scenario_metrics
 from aurv_drake.scenarios import DepthSineScenario, default_scenarios
 
 T = np.linspace(0.0, 10.0, 10001)
@@ -404,3 +404,14 @@ def test_a_run_shorter_than_its_transient_is_an_error():
                             series={k: v[keep] for k, v in result.series.items()})
     with pytest.raises(ValueError, match=r"fig9_circle_3d: fewer than two samples after the transient"):
         scenario_metrics(short)
+
+
+def test_either_metrics_module_imports_first():
+    """aurv_drake.mission_metrics builds on aurv_drake.metrics, which does not import it back: each
+    imports first in a fresh interpreter (it used to be a circular import)."""
+    import subprocess
+    import sys
+
+    for module in ("aurv_drake.mission_metrics", "aurv_drake.metrics"):
+        done = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr[-500:]
