@@ -10,10 +10,9 @@ it.
 right away (in a thread: once the kernel answers, one silent request, no
 output and no execution count), so that a render started later finds a
 kernel that is up and warm (:meth:`ReportKernel.ready` waits for the
-warm-up): ``python -m
-study.reproduce`` starts one while its last section still runs, which takes
-the kernel's start (about 0.5 s) and the notebook's imports (about 1 s) off
-the end of the run.  The notebook then runs as in a fresh kernel: its first
+warm-up).  ``python -m study.reproduce`` starts one while its last section
+still runs, which takes the kernel's start (about 0.5 s) and the notebook's
+imports (about 1 s) off the end of the run.  The notebook then runs as in a fresh kernel: its first
 cells import the same modules again (already loaded), and execution counts
 start at 1.
 """
@@ -91,7 +90,7 @@ class ReportKernel:
 
     def log_tail(self, lines: int = 3) -> str:
         """The last ``lines`` lines of the kernel's log, joined by "; "."""
-        with contextlib.suppress(OSError):
+        with contextlib.suppress(OSError, ValueError):      # ValueError: the log is closed
             self._log.flush()
             return "; ".join(self.log_path.read_text(errors="replace").strip().splitlines()[-lines:])
         return ""

@@ -1,6 +1,5 @@
 """aurv_drake.leaf: the shared helpers of the package's LeafSystems."""
 
-import numpy as np
 import pytest
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common import cpp_template
