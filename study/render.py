@@ -238,22 +238,19 @@ summary{cursor:pointer;font-weight:600;font-size:.95em}
 
 
 def warm_up() -> None:
-    """Import what :func:`render_report` uses and run the HTML export once on a two-cell notebook (its
-    lazy imports: templates, Markdown, HTML parsing), so that a later render starts warm; ``python -m
-    study.reproduce`` calls it while the robustness section still runs."""
+    """Import what :func:`render_report` uses and run the page export (:func:`_export`) once on a
+    two-cell notebook (its lazy imports: templates, Markdown, HTML parsing), so that a later render
+    starts warm; ``python -m study.reproduce`` calls it while the robustness section still runs."""
     import jupytext  # noqa: F401
     import nbformat
     from jupyter_client.manager import KernelManager  # noqa: F401
     from nbclient import NotebookClient  # noqa: F401
-    from nbconvert import HTMLExporter
 
     notebook = nbformat.v4.new_notebook()
     notebook.cells = [nbformat.v4.new_markdown_cell("*warm-up*"),
                       nbformat.v4.new_code_cell("", outputs=[nbformat.v4.new_output(
                           "display_data", data={"text/html": "<p>warm-up</p>"})])]
-    exporter = HTMLExporter(template_name="basic")
-    exporter.exclude_input = True
-    exporter.from_notebook_node(notebook)
+    _export(notebook)
 
 
 def wrap_page(body: str, title: str = "aurv-drake reproduction report") -> str:

@@ -815,6 +815,16 @@ def test_a_kernel_started_ahead_renders_the_same_page_and_is_closed(inputs, tmp_
     kernel = ReportKernel(warm=True)
     directory = kernel.log_path.parent
     assert kernel.manager.is_alive()
+    # The warm-up ran in the kernel: the report's modules are loaded there before any notebook cell.
+    probe = kernel.ready().manager.client()
+    probe.start_channels()
+    try:
+        probe.wait_for_ready(timeout=60)
+        reply = probe.execute_interactive("", silent=True, store_history=False, timeout=60,
+                                          user_expressions={"loaded": "'study.render' in sys.modules"})
+    finally:
+        probe.stop_channels()
+    assert reply["content"]["user_expressions"]["loaded"]["data"]["text/plain"] == "True"
     pages = {}
     for name, given in (("ahead", kernel), ("fresh", None)):
         out = tmp_path / name
