@@ -58,23 +58,23 @@ error that the printed laws leave on the Fig. 9 circle (Section 5.2).
 3. Yaw-rate reference limit (not in the paper; needed once the trim is in).
    Without the trim the inner loop tracks only about 30 % of r_D (its DC
    gain r/r_D with the proposed gain is 0.30).  With the trim it tracks r_D
-   exactly, so the yaw loop asks for what the outer law (29) commands.  At
-   the Fig. 8 start this is r_D = K_ψ ψ_E ≈ 0.35 rad/s, and its steady
-   rudder δr*(0.35) = 0.53 rad is beyond the ±0.4 rad fin travel.  The
-   open-loop sway-yaw dynamics are unstable (eigenvalue +0.14 1/s of H_T,
-   Section 5), so with the rudder saturated |r| runs away past 2 rad/s and
-   the run aborts.  The trim target therefore uses
-   r_D,lim = clip(r_D, ±r_max) with r_max = :data:`DEFAULT_MAX_YAW_RATE`
-   = 0.1 rad/s: five times the circle's 0.02 rad/s, with δr*(r_max) =
-   0.15 rad, 38 % of the travel, leaving the rest to the stabilising
-   feedback.  The value is a measured choice: with r_max = 0.13 rad/s the
-   Fig. 8 run with the 0.2 rad/s servo ends 0.8 m off the path, and with
-   0.2 rad/s it ends 1 m (servo) or 20 m (near-ideal servo) off.  With
-   0.08 or 0.1 rad/s both end within 1 mm.  The limit acts on the
-   reference only: the error dynamics about x*(r_lim), and so the
-   certificate, are unchanged.  The Fig. 9 circle needs r = U/R =
-   0.02 rad/s.  The Fig. 8 quartic needs up to 0.14 rad/s near c = 15,
-   where the limit holds r below the path rate for a few seconds.
+   exactly, so the yaw loop asks for what the outer law (29) commands.  A
+   large heading error then asks for a steady rudder δr*(r_D) beyond the
+   fin travel; the open-loop sway-yaw dynamics are unstable (eigenvalue
+   +0.14 1/s of H_T, Section 5), so with the rudder saturated |r| can run
+   away.  The law therefore clips the inner loop's whole yaw-rate reference:
+   r_lim = clip(r_D, ±r_max) replaces r_D both in the target state
+   x* = [v*(r_lim), r_lim] and in the trim δr*(r_lim), so that
+   δr = δr*(r_lim) - K_v (v - v*(r_lim)) - K_r (r - r_lim).  The error
+   dynamics about x*(r_lim), and so the certificate, are unchanged.
+
+   r_max is a parameter.  The library default :data:`DEFAULT_MAX_YAW_RATE`
+   comes from physics alone: the yaw rate whose steady rudder is half the
+   fin travel on the nominal model (:func:`yaw_rate_at_rudder_fraction`;
+   0.13 rad/s for ±0.4 rad), leaving the other half to the stabilising
+   feedback.  The study tunes r_max on its training manoeuvres like any
+   other parameter (:mod:`study.tuning`), in the box of 10 % to 100 % of
+   the travel; no value is read off Figs. 5-9.
 
 All of these are written once with :class:`~aurv_drake.ops.Ops`, so the block
 evaluates on Drake symbolic Expressions, AutoDiff and numpy batch arrays.
@@ -99,6 +99,7 @@ from aurv_drake.leaf import template_system
 
 __all__ = [
     "DEFAULT_MAX_YAW_RATE",
+    "yaw_rate_at_rudder_fraction",
     "TrimMaps",
     "trim_maps",
     "trim_point",
@@ -113,8 +114,6 @@ __all__ = [
 
 _QUADRATIC_DAMPING = ("Yvv", "Yrr", "Nvv", "Nrr")
 
-#: r_max of the yaw-rate reference limit [rad/s] (module docstring, item 3).
-DEFAULT_MAX_YAW_RATE = 0.1
 
 
 @dataclass(frozen=True)
@@ -198,6 +197,31 @@ def trim_maps(parameters: InfanteParameters | None = None, speed: float = SURGE_
         sway_per_rate=(force_r * b22 - b12 * moment_r) / det_h,
         rudder_per_rate=(b11 * moment_r - b21 * force_r) / det_h,
     )
+
+
+def yaw_rate_at_rudder_fraction(fraction: float, max_angle_rad: float = 0.4,
+                                parameters: InfanteParameters | None = None, speed: float = SURGE_SPEED) -> float:
+    """The steady yaw rate r whose trim rudder δr*(r) is ``fraction`` of the travel ``max_angle_rad`` [rad/s].
+
+    r = fraction · δ_max / |δr*/r| with the linear horizontal trim map of
+    :func:`trim_maps` (eqs. 17-18 at v̇ = ṙ = 0).
+
+    Raises
+    ------
+    ValueError
+        If ``fraction`` is not in (0, 1] or ``max_angle_rad`` is not > 0.
+    """
+    if not (0.0 < float(fraction) <= 1.0):
+        raise ValueError(f"yaw_rate_at_rudder_fraction: fraction must be in (0, 1], got {fraction!r}")
+    if not (math.isfinite(max_angle_rad) and max_angle_rad > 0):
+        raise ValueError(f"yaw_rate_at_rudder_fraction: max_angle_rad must be finite and > 0, got {max_angle_rad!r}")
+    slope = abs(float(trim_maps(parameters, speed).rudder_per_rate))
+    return float(fraction) * float(max_angle_rad) / slope
+
+
+#: r_max of the yaw-rate reference limit [rad/s] (module docstring, item 3): the yaw rate whose
+#: steady rudder is half the ±0.4 rad travel on the nominal model.
+DEFAULT_MAX_YAW_RATE = yaw_rate_at_rudder_fraction(0.5, 0.4)
 
 
 def trim_point(plane: str, reference, parameters: InfanteParameters | None = None,

@@ -110,6 +110,7 @@ METRIC_DEFINITIONS: dict[str, tuple[str, str]] = {
     # vehicle rates and fins
     "pitch_rate_rms": ("rad/s", "RMS of the pitch rate q over the run (Figs. 5, 6)"),
     "pitch_rate_rms_after_transient": ("rad/s", "RMS of the pitch rate q " + _AFTER + " (Figs. 5, 6)"),
+    "max_abs_pitch_rate_rad_s": ("rad/s", "max |q| of the pitch rate over the run (Figs. 5, 6)"),
     "control_energy": ("rad² s", "∫ δ² dt over the run (sum over the fins of the scenario)"),
     "max_abs_fin_rad": ("rad", "max |δ| over the fins of the scenario"),
     "fin_rate_rms_after_transient_rad_s": ("rad/s", "sqrt(Σ_fins ∫ δ̇² dt / window length), δ̇ the finite "
@@ -119,6 +120,12 @@ METRIC_DEFINITIONS: dict[str, tuple[str, str]] = {
     "fin_reversals_after_transient": ("count", "direction reversals of the fin angle (hysteresis "
                                                f"{REVERSAL_HYSTERESIS_RAD:g} rad), summed over the fins, "
                                                "counted within each part of the window " + _AFTER),
+    "fin_rate_rms_rad_s": ("rad/s", "sqrt(Σ_fins ∫ δ̇² dt / T), δ̇ the finite difference of the samples, "
+                                    "over the run (the after-transient metric's definition on the whole run)"),
+    "max_abs_fin_rate_rad_s": ("rad/s", "max |δ̇| over the fins (finite differences of the samples) over the run"),
+    "fin_reversals": ("count", "direction reversals of the fin angle (hysteresis "
+                               f"{REVERSAL_HYSTERESIS_RAD:g} rad), summed over the fins, counted over the whole "
+                               "run as one series (step changes included)"),
     # path following (Figs. 8, 9)
     "cross_track_rms_m": ("m", "RMS of y_f/t over the run (time weighted)"),
     "final_cross_track_error_m": ("m", "|y_f/t| at the last sample"),
@@ -139,6 +146,8 @@ METRIC_DEFINITIONS: dict[str, tuple[str, str]] = {
                                    "depth_settling_band_m (Fig. 9; None: never)"),
     "stern_energy": ("rad² s", "∫ δs² dt (Fig. 9)"),
     "rudder_energy": ("rad² s", "∫ δr² dt (Fig. 9)"),
+    "stern_rate_rms_rad_s": ("rad/s", "sqrt(∫ δ̇s² dt / duration) over the run, δ̇s the finite difference of the "
+                                      "samples: how much the stern plane moves (Fig. 9)"),
     # Monte Carlo missions only (aurv_drake.monte_carlo; aurv_drake.mission_metrics.MissionStats)
     "heading_iae": ("rad s", "∫ |wrap(ψ - ψ_D)| dt over the run (Monte Carlo missions)"),
     "window_depth_error_max_m": ("m", "max |z - z_D| over the mission's check windows (closed intervals; "

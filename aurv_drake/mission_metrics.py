@@ -211,10 +211,40 @@ def _fins(series: Mapping[str, np.ndarray]) -> list[np.ndarray]:
     return [series[name] for name in ("stern_angle", "rudder_angle") if name in series]
 
 
+def _fin_smoothness(t, fins, window, suffix: str) -> dict:
+    """Fin-rate and reversal metrics of ``fins`` over ``window`` (``None``: the whole run).
+
+    Parameters
+    ----------
+    t : (N,) array
+        Sample times [s].
+    fins : list of (N,) arrays
+        Fin angles after the servo [rad].
+    window : intervals or None
+        The after-transient intervals, or ``None`` for the whole run.
+    suffix : str
+        ``"_after_transient"`` or ``""``: the keys are ``fin_rate_rms{suffix}_rad_s`` [rad/s],
+        ``max_abs_fin_rate{suffix}_rad_s`` [rad/s] and ``fin_reversals{suffix}`` [count].
+    """
+    fin_stats = [_stats(t, f, window, rates=True) for f in fins]
+    return {
+        f"fin_rate_rms{suffix}_rad_s": float(math.sqrt(sum(float(s.rate_square_integral) for s in fin_stats)
+                                                       / fin_stats[0].duration)),
+        f"max_abs_fin_rate{suffix}_rad_s": float(max(float(s.max_abs_rate) for s in fin_stats)),
+        f"fin_reversals{suffix}": int(sum(direction_reversals(t, f, window) for f in fins)),
+    }
+
+
+def _pitch_rate(t, series, window) -> dict:
+    """Pitch-rate metrics [rad/s] of Figs. 5, 6: RMS over the run and after the transient, max |q| over the run."""
+    q = series["pitch_rate"]
+    return {"pitch_rate_rms": rms(t, q), "pitch_rate_rms_after_transient": rms(t, q, window=window),
+            "max_abs_pitch_rate_rad_s": max_abs_error(q, t)}
+
+
 def _basic(t, error, fins, window) -> dict:
     whole = _stats(t, error)
     after = _stats(t, error, window)
-    fin_stats = [_stats(t, f, window, rates=True) for f in fins]
     return {
         "iae": _scalar(whole.abs_integral),
         "ise": _scalar(whole.square_integral),
@@ -227,10 +257,8 @@ def _basic(t, error, fins, window) -> dict:
         "ise_after_transient": _scalar(after.square_integral),
         "rms_after_transient": after.rms(),
         "max_abs_error_after_transient": after.maximum(),
-        "fin_rate_rms_after_transient_rad_s": float(math.sqrt(sum(float(s.rate_square_integral) for s in fin_stats)
-                                                              / fin_stats[0].duration)),
-        "max_abs_fin_rate_after_transient_rad_s": float(max(float(s.max_abs_rate) for s in fin_stats)),
-        "fin_reversals_after_transient": int(sum(direction_reversals(t, f, window) for f in fins)),
+        **_fin_smoothness(t, fins, window, "_after_transient"),
+        **_fin_smoothness(t, fins, None, ""),
     }
 
 
@@ -265,8 +293,7 @@ def scenario_metrics(result) -> dict:
         metrics = _basic(t, error, fins, window)
         metrics["settling_time_s"] = settling_time(
             t, error, scenario.settling_band_m, [step[0] for step in scenario.depth_steps])
-        metrics["pitch_rate_rms"] = rms(t, series["pitch_rate"])
-        metrics["pitch_rate_rms_after_transient"] = rms(t, series["pitch_rate"], window=window)
+        metrics.update(_pitch_rate(t, series, window))
     elif name == "fig6_depth_sine":
         error = series["depth_error"]
         metrics = _basic(t, error, fins, window)
@@ -274,8 +301,7 @@ def scenario_metrics(result) -> dict:
                                                         hold=scenario.sine_period_s)
         metrics["periodic_settling_time_s"] = periodic_settling_time(t, error, scenario.sine_period_s)
         metrics["periodic_error_amplitude_m"] = periodic_error_amplitude(t, error, scenario.sine_period_s)
-        metrics["pitch_rate_rms"] = rms(t, series["pitch_rate"])
-        metrics["pitch_rate_rms_after_transient"] = rms(t, series["pitch_rate"], window=window)
+        metrics.update(_pitch_rate(t, series, window))
     elif name == "fig7_yaw_steps":
         error = series["heading_error"]
         metrics = _basic(t, error, fins, window)
@@ -302,6 +328,7 @@ def scenario_metrics(result) -> dict:
             "depth_settling_time_s": band_settling_time(t, depth_error, scenario.depth_settling_band_m),
             "stern_energy": control_energy(t, series["stern_angle"]),
             "rudder_energy": control_energy(t, series["rudder_angle"]),
+            "stern_rate_rms_rad_s": _stats(t, series["stern_angle"], rates=True).rate_rms(),
         })
     else:
         raise ValueError(f"no metrics defined for scenario {name!r}")

@@ -40,6 +40,10 @@ column of a parameter table (state ``(num_states, batch)``, coefficients
   distributed engine, :mod:`study.mc_engine`, relies on this and tests it);
 * per-draw gains: a ``"gains"`` job with K of shape (n, batch) makes the
   controllers' K a batch parameter too, so several gain designs share one batch;
+  everything else a job flies (the scenario's outer gains and fins, ANFSMC's
+  ``anfsmc`` gains, the corrected laws' ``max_yaw_rate``) is built into the
+  compiled loop and is part of its cache key (:func:`loop_key`), so no loop or
+  result is shared between different controllers;
 * :func:`nominal_lqr_gain`: Drake's ``LinearQuadraticRegulator`` on the
   nominal linearization (the "lqr" baseline);
 * :func:`unit_draws` / :func:`factors_from_unit`: seeded uniform draws of
@@ -73,6 +77,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from aurv_drake.compiled import CompiledLoop
+from aurv_drake.corrected import DEFAULT_MAX_YAW_RATE
 from aurv_drake.integration import (  # noqa: F401 (re-exported)
     _STAGES,
     FixedStepResult,
@@ -282,6 +287,10 @@ def factors_from_unit(unit: np.ndarray, percent: float,
 
 
 # ---------------------------------------------------------------- jobs
+#: The inner controllers a :class:`BatchJob` can fly.
+_JOB_CONTROLLERS = ("gains", "corrected", "anfsmc")
+
+
 @dataclass(frozen=True, eq=False)
 class BatchJob:
     """One batch mission, picklable (so chunks can run in other processes).
@@ -289,13 +298,17 @@ class BatchJob:
     Parameters
     ----------
     scenario : a scenario dataclass of :mod:`aurv_drake.scenarios`
-        Its loop comes from :func:`aurv_drake.diagrams.scenario_loop`.
+        Its loop comes from :func:`aurv_drake.diagrams.scenario_loop`.  Its
+        outer gains K_p, θ_G, K_ψ and fins are its fields (a study's tuned
+        values are applied with :func:`dataclasses.replace`); they are part
+        of the compiled loop, so of :func:`loop_key`.
     controller : {"gains", "corrected", "anfsmc"}
         ``"gains"``: :func:`aurv_drake.diagrams.gain_controllers` of ``gains``;
         ``"corrected"``: :func:`aurv_drake.corrected.corrected_controllers` of
-        ``gains`` (one gain for all draws) with the corrected yaw law;
-        ``"anfsmc"``: :func:`aurv_drake.anfsmc.anfsmc_controller_factory`
-        (nominal model, tuned gains).
+        ``gains`` (one gain for all draws) and ``max_yaw_rate`` with the
+        corrected yaw law; ``"anfsmc"``:
+        :func:`aurv_drake.anfsmc.anfsmc_controller_factory` of ``anfsmc``
+        (nominal model).
     factors : mapping
         ``{coefficient: (batch,) scale factors}`` of the plant.
     spec : MetricSpec
@@ -316,6 +329,19 @@ class BatchJob:
         constants of the compiled loop (False).  None (default): True when a
         gain has more than one column.  The engine sets True, so the compiled
         loop of a chunk does not depend on its size.
+    anfsmc : AnfsmcGains, optional
+        ``"anfsmc"`` jobs: the gains of both channels
+        (:class:`aurv_drake.anfsmc.AnfsmcGains`); None (default): its defaults.
+    max_yaw_rate : float or None
+        ``"corrected"`` jobs: r_max of the yaw-rate reference limit [rad/s]
+        (None: no limit); default
+        :data:`aurv_drake.corrected.DEFAULT_MAX_YAW_RATE`.
+
+    Raises
+    ------
+    ValueError
+        If ``controller`` is not one of the three, ``anfsmc`` is not an
+        ``AnfsmcGains`` or ``max_yaw_rate`` is not None or a finite number > 0.
     """
 
     scenario: object
@@ -329,6 +355,23 @@ class BatchJob:
     current: object = None
     noise: object = None
     vary_gains: bool | None = None
+    anfsmc: object = None
+    max_yaw_rate: float | None = DEFAULT_MAX_YAW_RATE
+
+    def __post_init__(self):
+        if self.controller not in _JOB_CONTROLLERS:
+            raise ValueError(f"BatchJob.controller must be one of {_JOB_CONTROLLERS}, got {self.controller!r}")
+        if self.anfsmc is not None:
+            from aurv_drake.anfsmc import AnfsmcGains
+
+            if not isinstance(self.anfsmc, AnfsmcGains):
+                raise ValueError(f"BatchJob.anfsmc must be an AnfsmcGains or None, got {self.anfsmc!r}")
+        if self.max_yaw_rate is not None:
+            rate = self.max_yaw_rate
+            if isinstance(rate, bool) or not isinstance(rate, (int, float, np.floating, np.integer)) \
+                    or not (math.isfinite(float(rate)) and float(rate) > 0):
+                raise ValueError(f"BatchJob.max_yaw_rate must be None or a finite number > 0 [rad/s], got {rate!r}")
+            object.__setattr__(self, "max_yaw_rate", float(rate))
 
     @property
     def batch(self) -> int:
@@ -346,13 +389,13 @@ def _controller_of(job: BatchJob):
                                  for plane, K in job.gains.items()})
     if job.controller == "anfsmc":
         from aurv_drake.anfsmc import anfsmc_controller_factory
-        return anfsmc_controller_factory()
+        return anfsmc_controller_factory(job.anfsmc)
     if job.controller == "corrected":
         if not job.gains:
             raise ValueError("a 'corrected' job needs gains={plane: (n,) array}")
         from aurv_drake.corrected import corrected_controllers
 
-        return corrected_controllers(job.gains)
+        return corrected_controllers(job.gains, max_yaw_rate=job.max_yaw_rate)
     raise ValueError(f"BatchJob.controller must be 'gains', 'corrected' or 'anfsmc', got {job.controller!r}")
 
 
@@ -409,14 +452,22 @@ def compiled_job_loop(job: BatchJob) -> tuple[CompiledLoop, dict]:
 
 def loop_key(job: BatchJob) -> bytes:
     """What the job's compiled loop depends on (:func:`compiled_job_loop`'s cache key): jobs with
-    equal keys (and steps) can share one batch, column by column."""
+    equal keys (and steps) can share one batch, column by column.
+
+    Everything the Diagram is built from is in it: the scenario (with its outer gains K_p, θ_G,
+    K_ψ, fins and corrected-law flag), the controller kind, the gains unless they are batch
+    parameters, the ANFSMC gains, the corrected laws' r_max, the metric spec and the disturbances.
+    """
     per_draw = _per_draw_gains(job)
     gains = None
     if job.gains is not None:
         gains = {plane: np.asarray(K, dtype=float) for plane, K in sorted(job.gains.items())}
         if per_draw:   # any K will do: build with a fixed one so the key does not depend on the draws
             gains = {plane: np.zeros((K.shape[0], 1)) for plane, K in gains.items()}
-    template = replace(job, factors={}, gains=gains, step_s=None, method=None)
+    # Fields a controller does not read are set to their defaults, so they cannot split equal loops.
+    template = replace(job, factors={}, gains=gains, step_s=None, method=None,
+                       anfsmc=job.anfsmc if job.controller == "anfsmc" else None,
+                       max_yaw_rate=job.max_yaw_rate if job.controller == "corrected" else DEFAULT_MAX_YAW_RATE)
     return pickle.dumps((template, per_draw), protocol=4)
 
 

@@ -316,17 +316,19 @@ class YawStepsScenario(_Common):
     duration_s: float = _field(600.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
                                item="Fig. 7 duration", reason="as Fig. 5 (600 s)")
     heading_steps: tuple[tuple[float, float, float], ...] = _field(
-        ((0.0, 200.0, 0.2), (200.0, 400.0, 0.4), (400.0, 600.0, 0.3)), "s, s, rad",
+        ((0.0, 200.0, 0.5), (200.0, 400.0, 1.0), (400.0, 600.0, 0.75)), "s, s, rad",
         paper_value=NOT_STATED, item="Fig. 7 yaw schedule",
-        reason="the pattern of the Fig. 5 depths (4, 8, 6) scaled to 0.2, 0.4, 0.3 rad at 0, 200, 400 s; "
-               "steps of <= 0.2 rad keep the printed horizontal gain out of the rudder saturation in "
-               "which it diverges (0.5 rad steps do)")
+        reason="the pattern of the Fig. 5 depths (4, 8, 6) scaled to 0.5, 1.0, 0.75 rad at 0, 200, 400 s, the "
+               "first choice, made before any run (a later revision shrank the steps to 0.2, 0.4, 0.3 rad "
+               "after seeing the printed gain diverge on these; reverted: a test figure must not be chosen by "
+               "its outcome)")
     initial_heading_rad: float = _field(0.0, "rad", lo=-math.pi, hi=math.pi, paper_value=NOT_STATED,
                                         item="Fig. 7 initial heading", reason="north, at rest")
     heading_gain_per_s: float = _field(_K_PSI, "1/s", lo=0.0, hi=100.0, lo_open=True,
                                        paper_value=NOT_STATED, item="K_ψ (eq. 29)", reason=_K_PSI_REASON)
-    settling_band_rad: float = _field(0.01, "rad", lo=0.0, hi=1.0, lo_open=True, paper_value=NOT_STATED,
-                                      item="Fig. 7 settling band", reason="about 0.6°, 5 % of the 0.2 rad steps")
+    settling_band_rad: float = _field(0.02, "rad", lo=0.0, hi=1.0, lo_open=True, paper_value=NOT_STATED,
+                                      item="Fig. 7 settling band", reason="about 1°, 4 % of the 0.5 rad step "
+                                                                          "(the first choice, before any run)")
     transient_s: float = _field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 7 transient after each step, excluded from 'after transient' "
                                      "metrics",

@@ -21,14 +21,14 @@ duration_s: 600.0
 heading_steps:
 - - 0.0
   - 200.0
-  - 0.2
+  - 0.5
 - - 200.0
   - 400.0
-  - 0.4
+  - 1.0
 - - 400.0
   - 600.0
-  - 0.3
+  - 0.75
 initial_heading_rad: 0.0
 heading_gain_per_s: 0.5
-settling_band_rad: 0.01
+settling_band_rad: 0.02
 transient_s: 60.0

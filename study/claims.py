@@ -23,15 +23,27 @@ Verdict logic (:func:`verdict`), from the outcomes of a claim's checks:
   recorded as failed (``{"failed": true, "error": ...}``: it diverged or left
   the safety bounds) reproduces nothing, so it loses every comparison against
   a completed run and fails every threshold, and two failed runs tie;
-* all checks pass -> ``"reproduced"``; all fail -> ``"not reproduced"``;
-  any other mix (including ties) -> ``"partly reproduced"``; any missing
-  metric -> ``"not evaluated"``.
+* the verdict of a claim under one condition (:func:`verdict`), from its
+  checks' outcomes: ``"reproduced"`` (every check passes), ``"not
+  distinguished"`` (no check fails and at least one ties: the data cannot
+  tell the controllers apart), ``"mixed"`` (some checks pass and some
+  fail), ``"not reproduced"`` (some check fails and none passes); any
+  missing metric gives ``"not evaluated"``;
+* a claim that the paper's set-up cannot test (``Claim.untestable`` states
+  why, e.g. a time to reach the desired depth on a mission that starts at
+  it) is ``"not testable as set up"``; its checks are still measured and
+  shown, and where a natural variant of the set-up tests it, a separate
+  claim on that variant (labelled ours) carries the verdict.
 
 No verdict on *tracking* is decided by the initial transient: tracking
 checks read the after-transient metrics of :mod:`aurv_drake.metrics`
 (each scenario declares its ``transient_s``).  Claims that are about the
 transient itself (settling, the time to reach the desired depth) read times
-to reach a band.
+to reach a band.  Claims about a signal the paper shows over the whole run
+(the smooth stern input of Fig. 5b, the pitch rate of Fig. 6c) read the
+whole run: after the transient the fins hold still, and a check there could
+not fail; where the window changes the outcome (Fig. 6c) the after-transient
+value is a second, labelled check.
 
 The paper compares its controller; we have realizations of it: our
 re-synthesized gain (``"proposed"``, the primary subject), the paper's
@@ -56,6 +68,7 @@ __all__ = [
     "ERROR_TOLERANCE",
     "INTEGRAL_TOLERANCE_SPAN_S",
     "VERDICTS",
+    "NOT_TESTABLE",
     "NEVER",
     "FAILED",
     "SUBJECTS",
@@ -81,15 +94,19 @@ TIE_TOLERANCE = 0.01
 ERROR_TOLERANCE = {"m": 0.005, "rad": 1e-3}
 #: Integrals of the error (IAE, ISE) tie within the integral of the error tolerance held this long [s].
 INTEGRAL_TOLERANCE_SPAN_S = 100.0
-#: The possible verdicts, best first.
-VERDICTS = ("reproduced", "partly reproduced", "not reproduced", "not evaluated")
+#: The verdict of a claim that the paper's set-up cannot test (``Claim.untestable``).
+NOT_TESTABLE = "not testable as set up"
+#: The possible verdicts of a claim under one condition, best first.
+VERDICTS = ("reproduced", "not distinguished", "mixed", "not reproduced", NOT_TESTABLE, "not evaluated")
 #: Default subject controllers (realizations of the paper's method); the first gives ``verdict``.
 SUBJECTS = ("proposed", "paper_gain", "proposed_corrected")
 
+#: Key of our variant of Fig. 9 started 2 m above its depth (= study.paper_runs.DEPTH_APPROACH).
+_APPROACH_NAME = "ours_fig9_depth_approach"
 #: Unit of the tracking error of each scenario (metrics inherit it).
 _ERROR_UNIT = {
     "fig5_depth_steps": "m", "fig6_depth_sine": "m", "fig7_yaw_steps": "rad",
-    "fig8_spline": "m", "fig9_circle_3d": "m",
+    "fig8_spline": "m", "fig9_circle_3d": "m", _APPROACH_NAME: "m",
 }
 
 # Absolute tie tolerances: "e" = the scenario's error tolerance (ERROR_TOLERANCE), "e·s" = e times
@@ -113,13 +130,15 @@ _METRIC_TEXT: dict[str, tuple[str, str, Union[str, float]]] = {
     "control_energy": ("control energy ∫δ² dt", "rad²·s", _ENERGY),
     "rudder_energy": ("rudder energy ∫δr² dt", "rad²·s", _ENERGY),
     "stern_energy": ("stern-plane energy ∫δs² dt", "rad²·s", _ENERGY),
+    "stern_rate_rms_rad_s": ("RMS stern-plane rate over the run", "rad/s", _RATE),
     "max_abs_error": ("largest |error|", "{e}", _E),
     "final_abs_error": ("final |error|", "{e}", _E),
     "settling_time_s": ("settling time", "s", _SECOND),
     "periodic_settling_time_s": ("end of the transient to the periodic steady state", "s", _SECOND),
     "periodic_error_amplitude_m": ("periodic error amplitude (max |error| over the last period)", "m", _POSITION),
-    "pitch_rate_rms": ("RMS pitch rate", "rad/s", _RATE),
+    "pitch_rate_rms": ("RMS pitch rate over the whole run", "rad/s", _RATE),
     "pitch_rate_rms_after_transient": ("RMS pitch rate after the transient", "rad/s", _RATE),
+    "max_abs_pitch_rate_rad_s": ("largest |pitch rate| over the whole run", "rad/s", _RATE),
     "cross_track_rms_m": ("RMS cross-track error", "m", _POSITION),
     "final_cross_track_error_m": ("final |y-axis (cross-track) path error|", "m", _POSITION),
     "final_along_track_error_m": ("final |x-axis (along-track) path error|", "m", _POSITION),
@@ -141,6 +160,9 @@ _METRIC_TEXT: dict[str, tuple[str, str, Union[str, float]]] = {
     "fin_rate_rms_after_transient_rad_s": ("RMS fin rate after the transient", "rad/s", _RATE),
     "max_abs_fin_rate_after_transient_rad_s": ("largest |fin rate| after the transient", "rad/s", _RATE),
     "fin_reversals_after_transient": ("fin direction reversals after the transient", "count", 0.0),
+    "fin_rate_rms_rad_s": ("RMS fin rate over the whole run", "rad/s", _RATE),
+    "max_abs_fin_rate_rad_s": ("largest |fin rate| over the whole run", "rad/s", _RATE),
+    "fin_reversals": ("fin direction reversals over the whole run", "count", 0.0),
     "worst_vertex_settling_time_s": ("settling time, worst of the four ±10 % vertices", "s", _SECOND),
     "worst_vertex_final_abs_error": ("final |error|, worst of the four ±10 % vertices", "{e}", _E),
     # Monte Carlo missions (aurv_drake.monte_carlo), for the report's robustness tables
@@ -237,16 +259,26 @@ Check = Union[Comparison, Threshold]
 
 @dataclass(frozen=True)
 class Claim:
-    """One qualitative claim of the paper and the checks that test it."""
+    """One qualitative claim of the paper and the checks that test it.
+
+    ``untestable``: why the paper's set-up cannot test the claim (its verdict
+    is then :data:`NOT_TESTABLE`, the checks are only shown); empty if it can.
+    ``ours``: the claim is tested on a variant of the set-up of our own
+    (:func:`study.paper_runs.our_variants`), not on the paper's.
+    """
 
     id: str
     figure: str
     statement: str
     paper: str
     checks: tuple[Check, ...]
+    untestable: str = ""
+    ours: bool = False
 
 
 def _short(scenario: str) -> str:
+    if scenario == _APPROACH_NAME:
+        return "Fig. 9 from 2 m above (ours)"
     return "Fig. " + scenario[3] if scenario.startswith("fig") else scenario
 
 
@@ -268,13 +300,14 @@ def _fmt(value) -> str:
 
 # ----------------------------------------------------------------------
 # Our limits for the claims the paper states without a number (the paper gives none).
-#: Fig. 5b "smooth control input", after the transient: RMS stern rate [rad/s] (2.5 % of the
-#: 0.2 rad/s servo rate limit we assume in the realistic condition).
+#: Fig. 5b "smooth control input", over the whole run (the figure shows the whole run, the step
+#: transients included): RMS stern rate [rad/s] (2.5 % of the 0.2 rad/s servo rate limit we assume in
+#: the realistic condition; derived from that limit, not read from any figure).
 SMOOTH_FIN_RATE_RMS_RAD_S = 0.005
-#: ... largest stern rate [rad/s] (10 % of that rate limit).
+#: ... largest stern rate over the whole run [rad/s] (10 % of that rate limit).
 SMOOTH_MAX_FIN_RATE_RAD_S = 0.02
-#: ... direction reversals of the stern angle over the three steps (one per step: an overshoot may
-#: turn the fin back once; a chattering input reverses at every sample).
+#: ... direction reversals of the stern angle over the whole run, three steps (one per step: an
+#: overshoot may turn the fin back once; a chattering input reverses at every sample) [count].
 SMOOTH_MAX_REVERSALS = 3
 #: Fig. 9a "tracks the desired circular path": RMS cross-track after the transient [m]
 #: (1 % of the 100 m radius, a tenth of the 10 m look-ahead distance).
@@ -287,7 +320,13 @@ _STEPS_YAW = Threshold("fig7_yaw_steps", "settling_time_s", ("heading_steps", 20
 _BAND_DEPTH = ("settling_band_m", 0.1)
 _BAND_YAW = ("settling_band_rad", 0.01)
 
-#: Every qualitative claim of Section 5 and of the conclusion (Section 6).
+_APPROACH = _APPROACH_NAME    # study.paper_runs.DEPTH_APPROACH (our variant of Fig. 9)
+_FIG9_DEPTH_SENTENCE = ("While in the case of ANFSMC control, it is seen that the AURV is taking more time to "
+                        "reach the desired depth in tracking the desired circular path.")
+_FIG9_FINS_SENTENCE = ("Figure 9b,c present the rudder and stern movement respectively. In both cases, the "
+                       "proposed control algorithm performs better compared to ANFSMC.")
+
+#: Every qualitative claim of Section 5 and of the conclusion (Section 6), and our variants' claims.
 CLAIMS: tuple[Claim, ...] = (
     Claim("fig5d_error_to_zero", "5d",
           "The depth error settles to zero within each step of the depth schedule.",
@@ -296,18 +335,23 @@ CLAIMS: tuple[Claim, ...] = (
           (_STEPS_DEPTH,
            Threshold("fig5_depth_steps", "final_abs_error", _BAND_DEPTH, "the settling band"))),
     Claim("fig5b_smooth_input", "5b",
-          "Once the depth is tracked, the stern-plane input is smooth: after the transient of every step "
-          f"its RMS rate is at most {SMOOTH_FIN_RATE_RMS_RAD_S:g} rad/s, its largest rate at most "
+          "The stern-plane input of the depth steps is smooth over the whole run (Fig. 5b shows the whole "
+          "run, the step transients included, so the whole run is what the claim is about): its RMS rate is "
+          f"at most {SMOOTH_FIN_RATE_RMS_RAD_S:g} rad/s, its largest rate at most "
           f"{SMOOTH_MAX_FIN_RATE_RAD_S:g} rad/s, and it reverses direction at most {SMOOTH_MAX_REVERSALS} "
-          "times (hysteresis 1e-3 rad) over the three steps (our limits; the paper gives none).",
+          "times (hysteresis 1e-3 rad) over the three steps (our limits, derived from the 0.2 rad/s servo "
+          "rate limit of the realistic condition, not from any figure; the paper gives none).  The same "
+          "metrics after the transient of every step stay in the scenario metrics but are no check: once a "
+          "step is tracked the stern holds still for any controller that does not chatter, so they would "
+          "pass whenever the depth settles (Fig. 5d) and the claim could not fail.",
           "Once the desired depth can track, it leads to the smooth control input signal as shown in "
           "Figure 5b.",
-          (Threshold("fig5_depth_steps", "fin_rate_rms_after_transient_rad_s", SMOOTH_FIN_RATE_RMS_RAD_S,
-                     "our smoothness limit (2.5 % of a 0.2 rad/s servo rate limit)"),
-           Threshold("fig5_depth_steps", "max_abs_fin_rate_after_transient_rad_s", SMOOTH_MAX_FIN_RATE_RAD_S,
-                     "our smoothness limit (10 % of a 0.2 rad/s servo rate limit)"),
-           Threshold("fig5_depth_steps", "fin_reversals_after_transient", SMOOTH_MAX_REVERSALS,
-                     "our limit, one per step"))),
+          (Threshold("fig5_depth_steps", "fin_rate_rms_rad_s", SMOOTH_FIN_RATE_RMS_RAD_S,
+                     "our smoothness limit, whole run (2.5 % of a 0.2 rad/s servo rate limit)"),
+           Threshold("fig5_depth_steps", "max_abs_fin_rate_rad_s", SMOOTH_MAX_FIN_RATE_RAD_S,
+                     "our smoothness limit, whole run (10 % of a 0.2 rad/s servo rate limit)"),
+           Threshold("fig5_depth_steps", "fin_reversals", SMOOTH_MAX_REVERSALS,
+                     "our limit, whole run, one per step"))),
     Claim("fig5_robust_vertices", "5",
           "At every vertex of the ±10 % polytope (C_Zẇ, C_Mq̇) the depth steps still settle within each "
           "step, and the final depth error stays within the settling band.",
@@ -327,16 +371,24 @@ CLAIMS: tuple[Claim, ...] = (
           "the energy consumption is more in the case of the proposed optimal state feedback controller.",
           (Comparison("fig6_depth_sine", "control_energy", "greater"),)),
     Claim("fig6_settling_time", "6",
-          "On the sine, the proposed controller settles faster than ANFSMC (settled: |error| stays within "
-          "the absolute settling band, the phase lag counting as error).",
+          "On the sine, the proposed controller settles faster than ANFSMC, measured two ways: the end of the "
+          "transient towards the periodic steady state (|error| within 1.05 times its last-period maximum, "
+          "the phase lag counting as settled), and the time after which |error| stays within the absolute "
+          "settling band (the phase lag counting as error; a controller whose lag exceeds the band never "
+          "settles, and two such controllers tie).",
           "However, the settling time is less for the case of the proposed optimal state feedback control "
           "when compared with the ANFSMC design.",
-          (Comparison("fig6_depth_sine", "settling_time_s"),)),
+          (Comparison("fig6_depth_sine", "periodic_settling_time_s"),
+           Comparison("fig6_depth_sine", "settling_time_s"))),
     Claim("fig6c_pitch_rate", "6c",
-          "On the sine, after the transient, the proposed controller needs a smaller pitch rate than ANFSMC.",
+          "On the sine, the proposed controller needs a smaller pitch rate than ANFSMC over the whole run "
+          "(RMS and largest |q|): Fig. 6c shows the whole run, so the whole run is what the claim is about.  "
+          "Shown beside it as a separate check: the RMS pitch rate after the transient.",
           "Figure 6c indicates an improved pitch rate by the proposed optimal state feedback control when "
           "compared with the ANFSMC control.",
-          (Comparison("fig6_depth_sine", "pitch_rate_rms_after_transient"),)),
+          (Comparison("fig6_depth_sine", "pitch_rate_rms"),
+           Comparison("fig6_depth_sine", "max_abs_pitch_rate_rad_s"),
+           Comparison("fig6_depth_sine", "pitch_rate_rms_after_transient"))),
     Claim("fig7d_error_to_zero", "7d",
           "The yaw error settles to zero within each step of the heading schedule.",
           "Figure 7d indicates the error signal for an uncertainty of 10%. Less amount of time is "
@@ -386,10 +438,18 @@ CLAIMS: tuple[Claim, ...] = (
     Claim("fig9a_depth", "9a",
           "On the 3D circle, ANFSMC takes longer than the proposed controller to reach the desired depth "
           "(to enter the depth band for good) and accumulates more depth error.",
-          "While in the case of ANFSMC control, it is seen that the AURV is taking more time to reach the "
-          "desired depth in tracking the desired circular path.",
+          _FIG9_DEPTH_SENTENCE,
           (Comparison("fig9_circle_3d", "depth_settling_time_s"),
-           Comparison("fig9_circle_3d", "depth_iae"))),
+           Comparison("fig9_circle_3d", "depth_iae")),
+          untestable="the paper's Fig. 9 starts at the desired depth ([0, 0, 10], z_D = 10 m), so the time to "
+                     "reach it is 0 s for every controller; see the variant started 2 m above (ours)"),
+    Claim("fig9a_depth_approach", "9a (ours)",
+          "Our variant of Fig. 9 started 2 m above the circle's depth: ANFSMC takes longer than the proposed "
+          "controller to reach the desired depth (to enter the depth band for good) and accumulates more "
+          "depth error.",
+          _FIG9_DEPTH_SENTENCE,
+          (Comparison(_APPROACH, "depth_settling_time_s"),
+           Comparison(_APPROACH, "depth_iae")), ours=True),
     Claim("fig9a_path_deviation", "9a",
           "On the 3D circle, after the approach transient, ANFSMC deviates more from the path than the "
           "proposed controller.",
@@ -398,14 +458,20 @@ CLAIMS: tuple[Claim, ...] = (
           (Comparison("fig9_circle_3d", "cross_track_rms_after_transient_m"),)),
     Claim("fig9b_rudder", "9b",
           "On the 3D circle, the proposed controller's rudder activity is smaller than ANFSMC's.",
-          "Figure 9b,c present the rudder and stern movement respectively. In both cases, the proposed "
-          "control algorithm performs better compared to ANFSMC.",
+          _FIG9_FINS_SENTENCE,
           (Comparison("fig9_circle_3d", "rudder_energy"),)),
     Claim("fig9c_stern", "9c",
           "On the 3D circle, the proposed controller's stern-plane activity is smaller than ANFSMC's.",
-          "Figure 9b,c present the rudder and stern movement respectively. In both cases, the proposed "
-          "control algorithm performs better compared to ANFSMC.",
-          (Comparison("fig9_circle_3d", "stern_energy"),)),
+          _FIG9_FINS_SENTENCE,
+          (Comparison("fig9_circle_3d", "stern_energy"),),
+          untestable="at the constant depth of Fig. 9 the stern plane holds its trim angle, so ∫δs² dt is the "
+                     "trim held for the whole run, the same for every controller that holds the depth; see the "
+                     "variant started 2 m above (ours)"),
+    Claim("fig9c_stern_approach", "9c (ours)",
+          "Our variant of Fig. 9 started 2 m above the circle's depth: the proposed controller's stern plane "
+          "moves less than ANFSMC's (RMS stern rate over the run).",
+          _FIG9_FINS_SENTENCE,
+          (Comparison(_APPROACH, "stern_rate_rms_rad_s"),), ours=True),
     Claim("conclusion_effort", "6, 8, 9",
           "Across the compared missions, the proposed controller needs less control effort than ANFSMC.",
           "From the results, it is observed that the control effort generated by the control algorithm is "
@@ -528,11 +594,14 @@ def verdict(outcomes: Sequence[str]) -> str:
         raise ValueError(f"unknown check outcome(s) {sorted(unknown)}")
     if "missing" in outcomes or FAILED in outcomes:
         return "not evaluated"
+    passes, fails = "pass" in outcomes, "fail" in outcomes
+    if passes and fails:
+        return "mixed"
+    if fails:
+        return "not reproduced"
     if all(o == "pass" for o in outcomes):
         return "reproduced"
-    if all(o == "fail" for o in outcomes):
-        return "not reproduced"
-    return "partly reproduced"
+    return "not distinguished"          # ties, and passes if any: nothing fails, not everything passes
 
 
 def evaluate_claim(claim: Claim, scenarios: Mapping, settings: Mapping | None = None,
@@ -557,6 +626,7 @@ def evaluate_claim(claim: Claim, scenarios: Mapping, settings: Mapping | None = 
             outcome["values"] = {k: _jsonable(v) for k, v in outcome["values"].items()}
             measured.update(outcome["values"])
     primary = per_subject[subjects[0]]
+    verdicts = {s: _claim_verdict(claim, [o["outcome"] for o in per_subject[s]]) for s in subjects}
     return {
         "id": claim.id,
         "figure": claim.figure,
@@ -564,10 +634,17 @@ def evaluate_claim(claim: Claim, scenarios: Mapping, settings: Mapping | None = 
         "paper": claim.paper,
         "metric": "; ".join(o["check"] for o in primary),
         "measured": measured,
-        "verdict": verdict([o["outcome"] for o in primary]),
-        "verdicts": {s: verdict([o["outcome"] for o in per_subject[s]]) for s in subjects},
+        "verdict": verdicts[subjects[0]],
+        "verdicts": verdicts,
         "checks": primary,
+        "untestable": claim.untestable,
+        "ours": claim.ours,
     }
+
+
+def _claim_verdict(claim: Claim, outcomes: Sequence[str]) -> str:
+    """:func:`verdict` of the outcomes, or :data:`NOT_TESTABLE` for a claim the set-up cannot test."""
+    return NOT_TESTABLE if claim.untestable else verdict(outcomes)
 
 
 def evaluate_claims_on(scenarios: Mapping, settings: Mapping | None = None, claims: Sequence[Claim] = CLAIMS,
@@ -583,7 +660,7 @@ def evaluate_claims_on(scenarios: Mapping, settings: Mapping | None = None, clai
 def claim_verdicts(scenarios: Mapping, settings: Mapping | None = None, claims: Sequence[Claim] = CLAIMS,
                    subject: str = "proposed") -> dict[str, str]:
     """``{claim id: verdict}`` of one subject, without descriptions (for sensitivity grids)."""
-    return {claim.id: verdict([_outcome(c, scenarios, settings, subject)[0] for c in claim.checks])
+    return {claim.id: _claim_verdict(claim, [_outcome(c, scenarios, settings, subject)[0] for c in claim.checks])
             for claim in claims}
 
 

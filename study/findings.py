@@ -6,8 +6,11 @@ from the results of the run (or, for the failure cost of the tuning
 objective, from :data:`study.tune_anfsmc.FAILURE_COST`); nothing is typed
 in, so a change of the study changes the summary with it.  Topics, in order:
 
-1. ``verdicts`` -- how many claims are reproduced on the whole sensitivity
-   grid, on none of it, or depending on a choice, and which ones;
+0. :func:`bottom_line` (shown above the paragraphs, ``id="bottom-line"``):
+   what works, what the printed design gets wrong, which comparisons hold;
+1. ``verdicts`` -- the claims per headline class over the sensitivity grid
+   (:data:`study.sensitivity.HEADLINE_CLASSES`) with k of N, and the
+   verdicts at each condition's base point;
 2. ``what decides the verdicts`` -- the choices of the grid that flip
    verdicts (actuator, saturation, outer gains, tuning seed, the condition);
 3. ``actuators`` -- what the two study conditions (ideal fins vs a servo)
@@ -15,6 +18,10 @@ in, so a change of the study changes the summary with it.  Topics, in order:
 4. ``tuning`` -- the equal budget and what it bought each controller;
 5. ``the dropped ψ̇_D term and the trim`` -- the paper's laws against the
    corrected laws on the Fig. 9 circle, and the claims the correction turns;
+   before it ``the Fig. 8 divergence`` (:func:`study.fig8_diagnosis.diagnosis_sentence`),
+   after it ``what the corrected laws' exact zeros depend on`` -- the same laws on
+   a plant off their nominal model (:mod:`study.model_error`), in the Monte
+   Carlo and under disturbances;
 6. ``audit of the printed gains`` -- P, K and the stability margins of the
    printed design;
 7. ``printed gain on the circle`` -- the printed K over the yaw-gain window.
@@ -28,7 +35,7 @@ import math
 from collections import Counter
 from typing import Mapping, Sequence
 
-__all__ = ["findings", "fmt", "claim_name"]
+__all__ = ["findings", "bottom_line", "fmt", "claim_name"]
 
 _CONTROLLER = {"proposed": "our robust gain", "proposed_corrected": "the corrected laws",
                "paper_gain": "the printed gain", "anfsmc": "ANFSMC"}
@@ -93,25 +100,78 @@ def _grid_count(entry: Mapping) -> str:
 
 
 # ----------------------------------------------------------------------
+def _headline_class(claim: Mapping, subject: str) -> str:
+    return ((claim.get("sensitivity") or {}).get(subject) or {}).get("headline_class") or "not evaluated"
+
+
 def _verdicts(results: Mapping, claims: Sequence[Mapping], conditions: Sequence[str], subject: str) -> list[dict]:
-    robust_yes = [c for c in claims if c.get("headline") == "reproduced (robust)"]
-    robust_no = [c for c in claims if c.get("headline") == "not reproduced (robust)"]
-    depends = [c for c in claims if c not in robust_yes and c not in robust_no]
+    from study.sensitivity import HEADLINE_CLASSES
+
     points = (results.get("sensitivity") or {}).get("grid") or []
+    by_class: dict[str, list] = {}
+    for claim in claims:
+        by_class.setdefault(_headline_class(claim, subject), []).append(claim)
+    order = [k for k in HEADLINE_CLASSES if k in by_class] + [k for k in by_class if k not in HEADLINE_CLASSES]
+    classes = "; ".join(
+        f"{len(by_class[k])} {k} (" + ", ".join(
+            f"{claim_name(c)}" + ("" if k == "not testable as set up" else
+                                  f" {_grid_count((c.get('sensitivity') or {}).get(subject) or {})}")
+            for c in by_class[k]) + ")" for k in order)
     per_condition = []
+    from study.claims import VERDICTS
+
     for condition in conditions:
         counts = Counter(_base_verdict(c, condition, subject) for c in claims)
-        per_condition.append(f"at the {condition} condition's base point {counts.get('reproduced', 0)} reproduced, "
-                             f"{counts.get('partly reproduced', 0)} partly, {counts.get('not reproduced', 0)} not "
-                             f"reproduced, {counts.get('not evaluated', 0)} not evaluated")
-    text = (f"Of the paper's {len(claims)} claims tested, for {_CONTROLLER.get(subject, subject)}, "
-            f"{len(robust_yes)} are reproduced at every one of the {len(points)} points of the sensitivity grid "
-            f"({_names(robust_yes)}); {len(robust_no)} at none ({_names(robust_no)}); {len(depends)} depend on a "
-            f"choice the paper leaves open (grid points where each is reproduced: "
-            + "; ".join(f"{claim_name(c)} {_grid_count((c.get('sensitivity') or {}).get(subject) or {})}"
-                        for c in depends)
-            + "). " + "; ".join(per_condition).capitalize() + ".")
+        per_condition.append(f"at the {condition} condition's base point "
+                             + ", ".join(f"{counts[v]} {v}" for v in VERDICTS if counts.get(v)))
+    text = (f"Of the {len(claims)} claims tested ({sum(bool(c.get('ours')) for c in claims)} of them on our variant "
+            f"of a set-up the paper's cannot test), for {_CONTROLLER.get(subject, subject)}, over the "
+            f"{len(points)} points of the sensitivity grid (k of {len(points)}: points where the claim is "
+            f"reproduced): " + classes + ". " + "; ".join(per_condition).capitalize() + ".")
     return [{"topic": "verdicts", "text": text}]
+
+
+def bottom_line(results: Mapping) -> str:
+    """The report's bottom line (15-120 words): what works, what the printed design gets wrong, which claims hold.
+
+    Every number and name is read from ``results``; "" when the claims are absent.
+    """
+    claims = results.get("claims") or []
+    if not claims:
+        return ""
+    subjects = (results.get("sensitivity") or {}).get("subjects") or ["proposed"]
+    subject = subjects[0]
+    points = len((results.get("sensitivity") or {}).get("grid") or [])
+    testable = [c for c in claims if not c.get("untestable")]
+    comparative = [c for c in testable if any("ANFSMC" in str(check.get("check", "")) for check in c.get("checks") or [])]
+    own = [c for c in testable if c not in comparative]
+    strong = ("reproduced (robust)", "mostly reproduced")
+    holding = [c for c in comparative if _headline_class(c, subject) in strong]
+    failing = [c for c in comparative if _headline_class(c, subject) in ("not reproduced (robust)", "rarely reproduced")]
+    works = [c for c in own if _headline_class(c, subject) in strong]
+    synthesis = results.get("synthesis") or {}
+    horizontal = (synthesis.get("horizontal") or {}).get("paper") or {}
+    eig = horizontal.get("P_eigenvalues") or []
+    nominal = (horizontal.get("closed_loop_max_real") or {}).get("nominal")
+    verb = "works" if own and 3 * len(works) >= 2 * len(own) else "works only in part"
+    wrong = []
+    if eig and min(eig) <= 0:
+        wrong.append("its horizontal P is not positive definite")
+    if nominal is not None and nominal > 0:
+        wrong.append("its K leaves the sway-yaw loop unstable")
+    text = (f"The paper's method {verb}: our re-derived robust gain reproduces {len(works)} of the {len(own)} claims "
+            f"that need no comparison on at least two thirds of the {points}-point grid. "
+            + (f"The printed design does not: {' and '.join(wrong)}. " if wrong else
+               "The printed design passes our audit. ")
+            + f"Of the {len(comparative)} comparisons with ANFSMC (equal tuning effort), {len(holding)} "
+            f"{'holds' if len(holding) == 1 else 'hold'} on at least two thirds of the grid"
+            + (f" ({_names(holding)})" if holding else "")
+            + f" and {len(failing)} on under a third" + (f" ({_names(failing)})" if failing else "") + ".")
+    if len(text.split()) > 120:      # the names of the failing comparisons go first, then those that hold
+        text = text.replace(f" ({_names(failing)})", "")
+    if len(text.split()) > 120:
+        text = text.replace(f" ({_names(holding)})", "")
+    return text
 
 
 def _deciders(claims: Sequence[Mapping], subject: str) -> list[dict]:
@@ -188,10 +248,12 @@ def _tuning(results: Mapping, conditions: Sequence[str]) -> list[dict]:
         entries = {c: e for c, e in by_controller.items() if isinstance(e, Mapping) and "objective" in e}
         if not entries:
             continue
-        evaluations = sorted({e.get("evaluations") for e in entries.values()}, key=lambda v: (v is None, v))
-        equal = (f"{fmt(evaluations[0])} evaluations each" if len(evaluations) == 1
-                 else "unequal evaluations (" + ", ".join(f"{c} {fmt(e.get('evaluations'))}"
-                                                          for c, e in entries.items()) + ")")
+        ratios = {round(n / (e["tuned_parameter_count"][plane] + 1), 9) for e in entries.values()
+                  for plane, n in (e.get("evaluations_per_plane") or {}).items()
+                  if (e.get("tuned_parameter_count") or {}).get(plane)}
+        equal = (f"{fmt(next(iter(ratios)))} × (n + 1) evaluations per plane of n tuned parameters for every "
+                 "controller" if len(ratios) == 1 else
+                 "unequal effort (" + ", ".join(f"{c} {fmt(e.get('evaluations'))}" for c, e in entries.items()) + ")")
         rows.append(f"{condition} ({equal}): " + ", ".join(
             f"{_CONTROLLER.get(c, c)} J {_start_objective(e)} → "
             f"{fmt(e['objective'])}" for c, e in entries.items()))
@@ -203,7 +265,7 @@ def _tuning(results: Mapping, conditions: Sequence[str]) -> list[dict]:
     if not rows:
         return []
     text = (f"Every controller is tuned with the same optimizer ({budget.get('optimizer', 'not recorded')}), "
-            f"{fmt(budget.get('evaluations_per_plane'))} closed-loop evaluations per plane, the same objective and "
+            f"{budget.get('rule', 'budget not recorded')}, the same objective and "
             f"the same training manoeuvres ({budget.get('training', 'not recorded')}). Objective J (smaller is "
             "better, summed over the planes), untuned → tuned: " + "; ".join(rows) + ".")
     if diverged:
@@ -263,7 +325,8 @@ def _corrected(results: Mapping, claims: Sequence[Mapping], conditions: Sequence
                  else "the " + " and ".join(conditions_in_group) + " condition")
         text += (f" Under {where} the corrected laws reproduce {len(better)} claims our gain with the paper's laws "
                  f"does not ({_names(better)})" + (f" and lose {len(worse)} ({_names(worse)})" if worse else "") + ".")
-    headlines = Counter(((c.get("sensitivity") or {}).get("proposed_corrected") or {}).get("headline") for c in claims)
+    headlines = Counter(((c.get("sensitivity") or {}).get("proposed_corrected") or {}).get("headline_class")
+                        for c in claims)
     headlines.pop(None, None)
     if headlines:
         text += (" Over the sensitivity grid the corrected laws' headlines are: "
@@ -369,24 +432,91 @@ def _robustness(results: Mapping) -> list[dict]:
         n = (section.get("monte_carlo") or {}).get("n")
         text = (f"Over {n if isinstance(n, int) else fmt(n)} draws of all hydrodynamic coefficients within ±10 %, the share of successful "
                 "missions is " + "; ".join(parts) + ".")
-    from study.report_robustness import anfsmc_offset_facts, sweep_facts
+    from study.report_robustness import PREDICTION_TOLERANCE, SAME_IN_EVERY_DRAW, anfsmc_offset_facts, sweep_facts
 
     offset = anfsmc_offset_facts(results)
-    if offset and offset["monte_carlo"]:
+    if offset and offset["monte_carlo"] and offset["monte_carlo"][0].get("median") is not None:
         first = offset["monte_carlo"][0]
-        text += (f" ANFSMC's cross-track RMS on the circle is {fmt(first['median'], 4)} m in every draw at "
-                 f"±{fmt(first['p'])} %: not a bug, "
-                 f"its outer loop settles at χ tan(U/(R K_ψ)) = {fmt(offset['predicted_default'], 4)} m whatever "
-                 "the coefficients.")
+        predicted = offset["predicted_default"]
+        same = (first.get("p95") is not None
+                and abs(first["p95"] - first["median"]) <= SAME_IN_EVERY_DRAW * abs(first["median"]))
+        near = abs(first["median"] - predicted) <= PREDICTION_TOLERANCE * abs(predicted)
+        text += (f" ANFSMC's cross-track RMS on the circle at ±{fmt(first['p'])} % has median "
+                 f"{fmt(first['median'], 4)} m and 95th percentile {fmt(first.get('p95'), 4)} m; its outer loop "
+                 f"alone would settle at χ tan(U/(R K_ψ)) = {fmt(predicted, 4)} m"
+                 + (", the same in every draw, whatever the coefficients (not a bug)." if same and near else
+                    ", which " + ("the median matches" if near else "the median does not match")
+                    + ("" if same else ", and the draws spread") + "."))
     facts = sweep_facts(section.get("sweep") or {})
-    falls = [(plane, f) for plane, f in facts.items() if f["iae_at_p"] and f["iae_at_10"]
-             and None not in f["iae_at_p"] + f["iae_at_10"]]
-    if falls:
-        plane, f = falls[0]
-        text += (f" The sweep's worst-vertex IAE falls with p ({plane}: {fmt(f['iae_at_p'][0], 4)} → "
-                 f"{fmt(f['iae_at_p'][1], 4)}) because the gain is re-designed, and grows, at every p; with the 10 % "
-                 f"gain held fixed it stays at {fmt(f['iae_at_10'][0], 4)} → {fmt(f['iae_at_10'][1], 4)}.")
+    complete = [(plane, f) for plane, f in facts.items() if f["iae_at_p"] and f["iae_at_10"]
+                and None not in f["iae_at_p"] + f["iae_at_10"]]
+    if complete:
+        plane, f = complete[0]
+        trend = "falls" if f["iae_at_p"][1] < f["iae_at_p"][0] else "rises"
+        text += (f" The sweep's worst-vertex IAE of the gain re-designed at each p {trend} from p = {fmt(f['p'][0])} "
+                 f"to {fmt(f['p'][1])} % ({plane}: {fmt(f['iae_at_p'][0], 4)} → {fmt(f['iae_at_p'][1], 4)}); with "
+                 f"the 10 % gain held fixed it goes {fmt(f['iae_at_10'][0], 4)} → {fmt(f['iae_at_10'][1], 4)}.")
     return [{"topic": "robustness beyond ±10 %", "text": text.strip()}] if text else []
+
+
+def _model_error(results: Mapping) -> list[dict]:
+    """What the corrected laws' exact zeros depend on: model error (study.model_error) and the Monte Carlo."""
+    section = results.get("model_error") or {}
+    worst: dict[str, dict] = {}
+    for case in section.get("cases") or []:
+        kind = str(case.get("case", "")).rsplit(" × ", 1)[0]
+        entry = worst.setdefault(kind, {"failed": False, "corrected": {}, "paper": {}})
+        for controller, key in (("proposed_corrected", "corrected"), ("proposed", "paper")):
+            run = (case.get("controllers") or {}).get(controller) or {}
+            if run.get("failed"):
+                entry["failed"] = True
+                continue
+            for metric in ("final_depth_error_m", "cross_track_rms_after_transient_m"):
+                if run.get(metric) is not None:
+                    entry[key][metric] = max(entry[key].get(metric, 0.0), run[metric])
+    parts = [f"{kind} off: " + ("a run fails; " if entry["failed"] else "")
+             + f"final depth error up to {fmt(entry['corrected'].get('final_depth_error_m'))} m "
+             f"(paper's laws {fmt(entry['paper'].get('final_depth_error_m'))} m), cross-track RMS up to "
+             f"{fmt(entry['corrected'].get('cross_track_rms_after_transient_m'))} m "
+             f"(paper's laws {fmt(entry['paper'].get('cross_track_rms_after_transient_m'))} m)"
+             for kind, entry in worst.items()]
+    text = ""
+    if parts:
+        text = ("The corrected laws' zero offsets on the circle hold only where the plant equals their nominal model: "
+                "their trim feed-forward uses W − B, z_B·B and the steady-turn coefficients, which the paper's "
+                "polytope (added masses only) does not vary. On the Fig. 9 circle with the plant off that model, "
+                "worst of both signs and both conditions: " + "; ".join(parts) + ".")
+    monte_carlo = (results.get("robustness") or {}).get("monte_carlo") or {}
+    shares = []
+    for case in monte_carlo.get("cases") or []:
+        stats = case.get("controllers") or {}
+        if "proposed_corrected" in stats and "proposed" in stats:
+            from study.report_labels import label
+
+            shares.append(f"{label(case.get('mission', ''))} at ±{fmt(case.get('p_percent'))} %: "
+                          f"{fmt(100 * stats['proposed_corrected']['success_fraction'])} % corrected vs "
+                          f"{fmt(100 * stats['proposed']['success_fraction'])} % with the paper's laws")
+    if shares:
+        text += (" Over the Monte Carlo draws of every coefficient the share of successful missions is "
+                 + "; ".join(shares) + ".")
+    disturbances = ((results.get("robustness") or {}).get("disturbances") or {}).get("cases") or {}
+    aborted = [name for name, case in disturbances.items()
+               if not (((case.get("controllers") or {}).get("proposed_corrected") or {}).get("completed", True))]
+    if disturbances:
+        text += (" In the disturbance cases the corrected laws abort in "
+                 + (", ".join(aborted) if aborted else "none") + ".")
+    return [{"topic": "what the corrected laws' exact zeros depend on", "text": text.strip()}] if text else []
+
+
+def _fig8_divergence(results: Mapping) -> list[dict]:
+    """The Fig. 8 run of our gain: diverges or completes, and why (:mod:`study.fig8_diagnosis`)."""
+    entry = results.get("fig8_diagnosis")
+    if not entry:
+        return []
+    from study.fig8_diagnosis import diagnosis_sentence
+
+    text = diagnosis_sentence(entry)
+    return [{"topic": "the Fig. 8 divergence", "text": text}] if text else []
 
 
 def findings(results: Mapping) -> list[dict]:
@@ -401,7 +531,9 @@ def findings(results: Mapping) -> list[dict]:
         paragraphs += _deciders(claims, subject)
         paragraphs += _actuators(results, claims, conditions)
     paragraphs += _tuning(results, conditions)
+    paragraphs += _fig8_divergence(results)
     paragraphs += _corrected(results, claims, conditions)
+    paragraphs += _model_error(results)
     paragraphs += _audit(results)
     paragraphs += _printed_gain(results, conditions)
     paragraphs += _robustness(results)

@@ -56,6 +56,7 @@ from typing import Callable, Iterator, Mapping, Sequence
 import numpy as np
 
 from aurv_drake.batch_pool import MAX_PIECE_DRAWS
+from aurv_drake.corrected import DEFAULT_MAX_YAW_RATE
 from aurv_drake.monte_carlo import (
     BatchJob,
     MetricSpec,
@@ -105,6 +106,15 @@ class DrawnJob:
         Jobs of one step group share one fixed step: the cheapest stable for
         all their draws (the AND of all their chunks' pass vectors); default:
         the job alone.
+    anfsmc : AnfsmcGains, optional
+        ``"anfsmc"`` jobs: both channels' gains (default: the library's).
+    max_yaw_rate : float or None
+        ``"corrected"`` jobs: r_max [rad/s] (default: the library's; None: no limit).
+
+    The scenario carries the outer gains and fins flown (e.g.
+    :func:`study.paper_runs.scenario_for`); everything that builds the
+    compiled loop, the outer gains included, is in the loop key of the
+    chunks (:func:`aurv_drake.monte_carlo.loop_key`).
     """
 
     key: str
@@ -119,6 +129,8 @@ class DrawnJob:
     noise: object = None
     tilt: tuple[float, ...] | None = None
     step_group: str | None = None
+    anfsmc: object = None
+    max_yaw_rate: float | None = DEFAULT_MAX_YAW_RATE
 
     def __post_init__(self):
         if not (isinstance(self.count, (int, np.integer)) and self.count >= 1):
@@ -142,7 +154,8 @@ class DrawnJob:
         if self.gains is not None:
             gains = {plane: np.asarray(K, dtype=float).reshape(-1) for plane, K in self.gains.items()}
         return BatchJob(self.scenario, self.controller, factors, self.spec, gains=gains, current=self.current,
-                        noise=self.noise, vary_gains=True if self.controller == "gains" else None)
+                        noise=self.noise, vary_gains=True if self.controller == "gains" else None,
+                        anfsmc=self.anfsmc, max_yaw_rate=self.max_yaw_rate)
 
     def extra_columns(self, start: int, stop: int) -> dict[str, np.ndarray]:
         """Columns stored with the metrics: the unit draws (``u_<coefficient>``) and the ``weight``."""

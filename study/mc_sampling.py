@@ -74,13 +74,14 @@ def tilted_from_unit(unit: np.ndarray, tilt: Sequence[float]) -> tuple[np.ndarra
 
 
 def worst_vertex(percent: float, gains: Mapping[str, np.ndarray] | None = None) -> dict[str, float]:
-    """``{coefficient: ±1}`` of the polytope's worst vertex per plane for ``gains`` (default: the study's robust gain)."""
+    """``{coefficient: ±1}`` of the polytope's worst vertex per plane for ``gains`` (default: the ledger's
+    proposed gain of :data:`study.setups.ROBUSTNESS_CONDITION`, the gain the study's Monte Carlo flies)."""
     from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, polytope_vertices
 
     if gains is None:
-        from study.robustness import default_gains
+        from study.setups import ROBUSTNESS_CONDITION, condition_setup
 
-        gains = default_gains()["proposed"]
+        gains = condition_setup(ROBUSTNESS_CONDITION, controllers=("proposed",))["proposed"].gains
     signs = {}
     for plane in ("vertical", "horizontal"):
         K = np.asarray(gains[plane], dtype=float).reshape(1, -1)

@@ -1,7 +1,8 @@
 """Monte Carlo of the path-following controllers on Dask: ``python -m study.monte_carlo --draws N --out DIR``.
 
 Draws every hydrodynamic coefficient of the INFANTE model uniformly in ±p %
-(independently, seeded), flies one mission per draw and controller, and
+(independently, seeded), flies one mission per draw and controller (the
+ledger's tuned controllers of ``--condition``, :mod:`study.setups`), and
 writes the per-draw results chunk by chunk (``OUT/chunks/.../*.parquet``)
 and the statistics (``OUT/summary.json``: success and failure probabilities
 with 95 % intervals, quantiles of every mission metric with exact bootstrap
@@ -91,22 +92,33 @@ def job_key(scenario: str, disturbance: str, percent: float, controller: str) ->
 
 
 def build_jobs(*, draws: int, percents, controllers, scenario: str = "circle", disturbance: str = "none",
-               seed: int, duration_s: float | None = None, tilt=None) -> list:
-    """The :class:`study.mc_engine.DrawnJob` of every (p, controller), all on the same draws (paired)."""
-    from study.mc_engine import DrawnJob
-    from study.robustness import default_gains, metric_spec, study_gains
+               seed: int, duration_s: float | None = None, tilt=None, condition: str | None = None,
+               setup=None) -> list:
+    """The :class:`study.mc_engine.DrawnJob` of every (p, controller), all on the same draws (paired).
 
-    mission = _scenario(scenario, duration_s)
-    spec = metric_spec(mission)
-    mission, current, noise = _disturbance(disturbance, mission)
-    feedback = study_gains(default_gains()) if set(controllers) - {"anfsmc"} else {}
+    Every controller flies the ledger's tuned set-up of ``condition`` (default
+    :data:`study.setups.ROBUSTNESS_CONDITION`; or the given ``setup``, a
+    :class:`study.setups.ConditionSetup`), as the study's Monte Carlo does: its
+    gains, ANFSMC channel gains, corrected laws' r_max and, in the mission, its
+    outer gains and the condition's fins (a disturbance case's fin rate then
+    replaces the fins' rate).
+    """
+    from study.mc_engine import DrawnJob
+    from study.robustness import metric_spec
+    from study.setups import ROBUSTNESS_CONDITION, batch_controller, condition_setup
+
+    setup = setup if setup is not None else condition_setup(condition or ROBUSTNESS_CONDITION,
+                                                            controllers=tuple(controllers))
+    base = _scenario(scenario, duration_s)
+    spec = metric_spec(base)
     jobs = []
     for p in percents:
         for controller in controllers:
-            kind, gains = {"proposed_corrected": ("corrected", feedback.get("proposed")),
-                           "anfsmc": ("anfsmc", None)}.get(controller, ("gains", feedback.get(controller)))
+            mission, current, noise = _disturbance(disturbance, setup.scenario(base, controller))
+            fields = batch_controller(setup[controller])
+            kind = fields.pop("controller")
             jobs.append(DrawnJob(job_key(scenario, disturbance, p, controller), mission, kind, spec,
-                                 float(p), draws, seed, gains=gains, current=current, noise=noise, tilt=tilt))
+                                 float(p), draws, seed, current=current, noise=noise, tilt=tilt, **fields))
     return jobs
 
 
@@ -136,7 +148,12 @@ def run(args) -> dict:
     from study.progress import Progress
     from study.robustness import SUCCESS_BOUNDS
 
+    from study.setups import condition_setup
+
+    setup = condition_setup(args.condition, controllers=tuple(args.controllers))
     identity = {"draws": args.draws, "percent": list(args.percent), "controllers": list(args.controllers),
+                # What the controllers fly: a re-run after the tuning changed must not reuse the chunks.
+                "condition": args.condition, "setups": {name: setup.record(name) for name in args.controllers},
                 "scenario": args.scenario, "disturbance": args.disturbance, "seed": args.seed,
                 "chunk_size": args.chunk_size, "duration_s": args.duration, "importance": args.importance,
                 "importance_direction": args.importance_direction if args.importance else None,
@@ -151,11 +168,12 @@ def run(args) -> dict:
     if args.importance and args.importance_direction == "worst_vertex":
         from study.mc_sampling import worst_vertex_tilt
 
-        tilt = worst_vertex_tilt(args.importance, max(args.percent))
+        proposed = condition_setup(args.condition, controllers=("proposed",))["proposed"]
+        tilt = worst_vertex_tilt(args.importance, max(args.percent), gains=proposed.gains)
     elif args.importance:
         tilt, pilot = _pilot_tilt(args, engine)
     jobs = build_jobs(draws=args.draws, percents=args.percent, controllers=args.controllers, scenario=args.scenario,
-                      disturbance=args.disturbance, seed=args.seed, duration_s=args.duration, tilt=tilt)
+                      disturbance=args.disturbance, seed=args.seed, duration_s=args.duration, tilt=tilt, setup=setup)
     meter = Progress("Monte Carlo draws", sum(job.count for job in jobs), stream=sys.stderr, indent="")
     results = run_jobs(jobs, progress=lambda done, total: meter.update(done), **engine)
     summary = {"identity": identity, "confidence": 0.95, "interval_method": args.interval,
@@ -187,7 +205,7 @@ def _pilot_tilt(args, engine) -> tuple[tuple[float, ...], dict]:
 
     (job,) = build_jobs(draws=args.pilot, percents=[max(args.percent)], controllers=args.controllers[:1],
                         scenario=args.scenario, disturbance=args.disturbance, seed=args.seed + 1,
-                        duration_s=args.duration)
+                        duration_s=args.duration, condition=args.condition)
     job = replace(job, key="pilot/" + job.key)
     draws = run_jobs([job], **engine)[job.key]
     failed = ~_success(SCENARIOS[args.scenario], draws, SUCCESS_BOUNDS)
@@ -222,7 +240,9 @@ def _controllers(text: str) -> tuple[str, ...]:
 
 
 def parser() -> argparse.ArgumentParser:
+    from study.conditions import CONDITIONS
     from study.robustness import DEFAULT_SEED, DISTURBANCE_CASES
+    from study.setups import ROBUSTNESS_CONDITION
 
     p = argparse.ArgumentParser(prog="python -m study.monte_carlo", description=__doc__.splitlines()[0],
                                 epilog=__doc__.split("\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -233,6 +253,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="circle", help="mission (default circle, Fig. 9)")
     p.add_argument("--disturbance", choices=[case.name for case in DISTURBANCE_CASES], default="none",
                    help="disturbance systems of the circle loop (default none)")
+    p.add_argument("--condition", choices=list(CONDITIONS), default=ROBUSTNESS_CONDITION,
+                   help="whose tuned controllers (study/tuning_results.json) and fins are flown "
+                        "(default %(default)s, as the study's Monte Carlo)")
     p.add_argument("--out", type=Path, required=True, help="output directory (resumed if it holds this run)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="existing Dask scheduler, e.g. tcp://10.0.0.1:8786 (default: local)")

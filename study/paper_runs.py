@@ -37,8 +37,9 @@ import numpy as np
 from aurv_drake import paper
 from aurv_drake.controllers import FinLimits, PLANE_STATE_NAMES
 
-__all__ = ["SCENARIO_CONTROLLERS", "SUBJECTS", "VERTEX_SCENARIOS", "RunSetting", "ControllerSetup",
-           "controller_setups", "scenario_for", "run_setting", "vertex_metrics"]
+__all__ = ["SCENARIO_CONTROLLERS", "SUBJECTS", "VERTEX_SCENARIOS", "DEPTH_APPROACH", "RunSetting",
+           "ControllerSetup", "our_variants", "study_scenarios", "controller_setups", "scenario_for", "run_setting",
+           "vertex_metrics"]
 
 #: Every controller of the scenarios, in the report's order.
 SCENARIO_CONTROLLERS = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
@@ -46,6 +47,33 @@ SCENARIO_CONTROLLERS = ("proposed", "proposed_corrected", "paper_gain", "anfsmc"
 SUBJECTS = ("proposed", "paper_gain", "proposed_corrected")
 #: Step scenarios also run at the polytope vertices, and the plane of each.
 VERTEX_SCENARIOS = {"fig5_depth_steps": "vertical", "fig7_yaw_steps": "horizontal"}
+
+#: Name of our variant of Fig. 9 that starts 2 m above the circle's depth (:func:`our_variants`).
+DEPTH_APPROACH = "ours_fig9_depth_approach"
+
+
+def our_variants() -> dict[str, object]:
+    """Our variants of the paper's scenarios, run beside them for claims the paper's set-up cannot test.
+
+    ``ours_fig9_depth_approach``: the Fig. 9 circle started 2 m above its
+    depth (z = z_D - 2 m; z is positive down), so that "the time to reach the
+    desired depth" and the stern-plane movement are measurable: the paper's
+    Fig. 9 starts at the desired depth ([0, 0, 10], Section 5.2), where both
+    are the same for every controller.
+    """
+    from aurv_drake.scenarios import CircleScenario
+
+    circle = CircleScenario()
+    x, y, _ = circle.start_xyz_m
+    return {DEPTH_APPROACH: dataclasses.replace(circle, start_xyz_m=(x, y, circle.depth_m - 2.0))}
+
+
+def study_scenarios() -> dict[str, object]:
+    """``{key: scenario}``: the paper's Figs. 5-9 (:func:`aurv_drake.scenarios.default_scenarios`) and :func:`our_variants`."""
+    from aurv_drake.scenarios import default_scenarios
+
+    return {**default_scenarios(), **our_variants()}
+
 
 _OUTER_FIELDS = {"vertical": ("depth_gain_per_m", "approach_angle_rad"), "horizontal": ("heading_gain_per_s",)}
 _MAX_APPROACH = 1.2   # rad: a scaled θ_G stays below the |θ| abort bound of the scenarios
@@ -78,6 +106,10 @@ class ControllerSetup:
     overrides: Mapping[str, float]
     corrected: bool
     gains: Mapping[str, list] | None     # state feedback gains per plane (None for ANFSMC)
+    #: ANFSMC only: both channels' gains as flown (an :class:`aurv_drake.anfsmc.AnfsmcGains`), else None.
+    anfsmc: object = None
+    #: Corrected laws only: r_max of the yaw-rate reference limit as flown [rad/s], else None.
+    max_yaw_rate: float | None = None
 
 
 @lru_cache(maxsize=256)
@@ -95,6 +127,7 @@ def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequenc
 
     setups = {}
     for label in controllers:
+        anfsmc, max_yaw_rate = None, None
         tuned = tuned_parameters(setting.condition, label, setting.seed, frozen)
         overrides = {}
         for plane, fields in _OUTER_FIELDS.items():
@@ -110,7 +143,8 @@ def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequenc
             else:
                 from aurv_drake.corrected import corrected_controllers
 
-                spec = corrected_controllers(gains)
+                max_yaw_rate = float(tuned["horizontal"]["max_yaw_rate_rad_s"])
+                spec = corrected_controllers(gains, max_yaw_rate=max_yaw_rate)
         elif label == "paper_gain":
             gains = {"vertical": np.asarray(paper.VERTICAL["K"], dtype=float),
                      "horizontal": np.asarray(paper.HORIZONTAL["K"], dtype=float)}
@@ -121,11 +155,26 @@ def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequenc
                 plane_spec, _, _ = controller_and_overrides("anfsmc", plane, tuned[plane])
                 channels[key] = plane_spec   # factory of a one-channel AnfsmcGains
             spec = {"vertical": channels["pitch"], "horizontal": channels["yaw"]}
+            anfsmc = _flown_anfsmc_gains(spec)
         else:
             raise ValueError(f"unknown controller {label!r}; choose from {SCENARIO_CONTROLLERS}")
         setups[label] = ControllerSetup(label, spec, overrides, label == "proposed_corrected",
-                                        None if gains is None else {p: [float(v) for v in k] for p, k in gains.items()})
+                                        None if gains is None else {p: [float(v) for v in k] for p, k in gains.items()},
+                                        anfsmc=anfsmc if label == "anfsmc" else None,
+                                        max_yaw_rate=max_yaw_rate if label == "proposed_corrected" else None)
     return setups
+
+
+def _flown_anfsmc_gains(spec: Mapping[str, object]):
+    """The :class:`~aurv_drake.anfsmc.AnfsmcGains` that the per-plane ANFSMC factories of ``spec`` fly, read
+    from each built channel's gain parameter (numeric parameter 0, :data:`aurv_drake.anfsmc.GAIN_NAMES`)."""
+    from aurv_drake.anfsmc import GAIN_NAMES, AnfsmcGains, ChannelGains
+
+    channels = {}
+    for plane, key in (("vertical", "pitch"), ("horizontal", "yaw")):
+        values = spec[plane](plane).CreateDefaultContext().get_numeric_parameter(0).CopyToVector()
+        channels[key] = ChannelGains(**{name: float(v) for name, v in zip(GAIN_NAMES, values)})
+    return AnfsmcGains(**channels)
 
 
 def scenario_for(scenario, setup: ControllerSetup, fins: FinLimits):
@@ -180,7 +229,7 @@ def vertex_metrics(scenario, setup: ControllerSetup, fins: FinLimits) -> dict:
 def run_setting(setting: RunSetting, frozen: Mapping, scenarios: Mapping[str, object] | None = None,
                 controllers: Sequence[str] = SCENARIO_CONTROLLERS, *, vertices: bool = True,
                 keep_runs: bool = False):
-    """Every scenario with every controller under ``setting``.
+    """Every scenario (default: :func:`study_scenarios`) with every controller under ``setting``.
 
     Returns
     -------
@@ -189,10 +238,9 @@ def run_setting(setting: RunSetting, frozen: Mapping, scenarios: Mapping[str, ob
     :class:`ControllerSetup` of each controller.
     """
     from aurv_drake.mission_metrics import scenario_metrics
-    from aurv_drake.scenarios import default_scenarios
     from aurv_drake.simulation import SimulationError, simulate
 
-    scenarios = scenarios or default_scenarios()
+    scenarios = scenarios or study_scenarios()
     setups = controller_setups(setting, frozen, controllers)
     metrics: dict = {}
     runs: dict = {}

@@ -215,7 +215,7 @@ figure.wide{flex-basis:100%}figure.wide img{width:100%}
 figure.diagram{flex-basis:100%}figure.diagram img{width:900px;max-width:100%;display:block;margin:0 auto}
 figcaption{font-size:.88em;color:#333;margin-top:2px}
 .verdict{font-weight:600;overflow-wrap:anywhere}.verdict.ok{color:#1e7b34}.verdict.partly{color:#a66a00}
-.verdict.no{color:#b0281d}.verdict.none{color:#777}
+.verdict.no{color:#b0281d}.verdict.none{color:#777}.verdict.tie{color:#3a5a9b}
 table.claims td{max-width:330px}table.claims q{font-style:italic;color:#333}
 table.claims>tbody>tr>td:nth-child(4){max-width:none;min-width:380px}
 table.claims>tbody>tr>td:nth-child(5){max-width:400px}table.claims>tbody>tr>td:nth-child(2){min-width:240px}

@@ -119,6 +119,9 @@ display(HTML(render.scenario_figure_html(report, "fig7")))
 
 # %%
 display(HTML(render.scenario_figure_html(report, "fig8")))
+from study.report_fig8 import fig8_diagnosis_html  # noqa: E402 (the diagnosis of the proposed gain's runs)
+
+display(HTML(fig8_diagnosis_html(report)))
 display(HTML(render.table4_html(report)))
 
 # %%

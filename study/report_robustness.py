@@ -14,7 +14,8 @@ from typing import Mapping
 from study.report_format import esc, num
 from study.report_labels import case_text, label, metric_text
 
-__all__ = ["robustness_html", "sweep_facts", "anfsmc_offset_facts", "ROBUSTNESS_FIGURES"]
+__all__ = ["robustness_html", "sweep_facts", "anfsmc_offset_facts", "ROBUSTNESS_FIGURES", "SAME_IN_EVERY_DRAW",
+           "PREDICTION_TOLERANCE"]
 
 #: Numbered robustness figures: (results.json figures key, number, short title).
 ROBUSTNESS_FIGURES = (
@@ -78,6 +79,9 @@ def _method_html(section: Mapping, results: Mapping) -> str:
     sweep = section.get("sweep") or {}
     disturbances = section.get("disturbances") or {}
     items = []
+    set_up = _setup_html(section, results)
+    if set_up:
+        items.append(set_up)
     if mc:
         coefficients = mc.get("coefficients") or []
         percents = sorted({float(c["p_percent"]) for c in _cases(mc) if c.get("p_percent") is not None})
@@ -94,17 +98,6 @@ def _method_html(section: Mapping, results: Mapping) -> str:
             "A draw <i>completes</i> if it is never aborted ("
             + esc(bounds.get("all_missions", "")) + "); it <i>succeeds</i> if, in addition, "
             + "; ".join(f"{esc(label(k))}: {esc(v)}" for k, v in bounds.items() if k != "all_missions") + ".")
-        gains = {p: d.get("gain_10") for p, d in sweep.items() if isinstance(d, Mapping) and d.get("gain_10")}
-        settings = (results.get("scenario_settings") or {}).get("fig9_circle_3d") or {}
-        if gains:
-            outer = [f"{sym} = {num(settings[key])} {unit}" for key, sym, unit in (
-                ("heading_gain_per_s", "K<sub>ψ</sub>", "1/s"), ("depth_gain_per_m", "K<sub>p</sub>", "1/m"),
-                ("approach_angle_rad", "θ<sub>G</sub>", "rad")) if settings.get(key) is not None]
-            items[-1] += (" Our robust gain flies here as designed with the default weights at ±10 % ("
-                          + "; ".join(f"{esc(label(p))} K = [{', '.join(num(k) for k in K)}]" for p, K in gains.items())
-                          + ")" + (", with the scenarios' default outer gains (" + ", ".join(outer) + ")"
-                                   if outer else "")
-                          + ", not with the tuned gains of Figs. 5-9.")
         check = _drake_check(section)
         if check:
             items.append(check)
@@ -128,6 +121,65 @@ def _method_html(section: Mapping, results: Mapping) -> str:
             + "; ".join(f"{esc(case_text(n))} ({esc(c.get('description', ''))})" for n, c in cases.items())
             + f". Success: {esc(disturbances.get('success_bounds', ''))}.")
     return "<h3 id=\"robustness-method\">Method</h3>" + "".join(f"<p>{i}</p>" for i in items)
+
+
+_OUTER_SYMBOLS = (("depth_gain_per_m", "K<sub>p</sub>", "1/m"), ("approach_angle_rad", "θ<sub>G</sub>", "rad"),
+                  ("heading_gain_per_s", "K<sub>ψ</sub>", "1/s"))
+
+
+def setup_records(section: Mapping) -> dict:
+    """``{controller: record}`` of what the robustness runs flew (results.json ``robustness.setups``, else the
+    records in the first Monte Carlo case), each with ``gains``, ``outer_gains``, ``ledger`` ..."""
+    records = section.get("setups")
+    if isinstance(records, Mapping) and records:
+        return {name: r for name, r in records.items() if isinstance(r, Mapping)}
+    for case in _cases(section.get("monte_carlo") or {}):
+        found = {name: stats for name, stats in (case.get("controllers") or {}).items()
+                 if isinstance(stats, Mapping) and "outer_gains" in stats}
+        if found:
+            return found
+    return {}
+
+
+def _condition_of(section: Mapping) -> str | None:
+    for source in (section, section.get("monte_carlo") or {}, section.get("sweep") or {},
+                   section.get("disturbances") or {}):
+        if isinstance(source, Mapping) and isinstance(source.get("condition"), str):
+            return source["condition"]
+    return None
+
+
+def _setup_html(section: Mapping, results: Mapping) -> str:
+    """Which set-up the runs fly: the condition and the ledger's tuned controllers (with their numbers)."""
+    condition = _condition_of(section)
+    records = setup_records(section)
+    if condition is None and not records:
+        return ""
+    fins = ((results.get("conditions") or {}).get(condition) or {}).get("fins_text") if condition else None
+    rows = []
+    for name, record in records.items():
+        parts = []
+        for plane, K in (record.get("gains") or {}).items():
+            parts.append(f"{esc(label(plane))} K = [{', '.join(num(k) for k in K)}]")
+        outer = record.get("outer_gains") or {}
+        parts += [f"{sym} = {num(outer[key])} {unit}" for key, sym, unit in _OUTER_SYMBOLS if key in outer]
+        if record.get("max_yaw_rate_rad_s") is not None:
+            parts.append(f"r<sub>max</sub> = {num(record['max_yaw_rate_rad_s'])} rad/s")
+        if record.get("anfsmc_gains"):
+            parts.append("its tuned channel gains (results.json robustness.setups.anfsmc.anfsmc_gains)")
+        text = f"{_cname(name)}: " + ", ".join(parts)
+        if record.get("ledger") is False:
+            text += f" — {esc(record.get('reason', 'not in the ledger'))}"
+        rows.append(text)
+    where = f"condition “{esc(condition)}”" if condition else "one condition"
+    return (f"<b>Set-up.</b> Every run of this section (Monte Carlo, uncertainty sweep, disturbances) flies the "
+            f"ledger's tuned controllers of {where}"
+            + (f" (fins: {esc(fins)})" if fins else "")
+            + ", the same controllers as Figs. 5-9 under that condition (results.json controllers): tuned "
+            "state-feedback gains, outer gains, ANFSMC's channel gains and the corrected laws with their tuned "
+            "yaw-rate limit. The uncertainty sweep's gain re-designed at each p uses the proposed controller's "
+            "tuned weights, and both sweep gains fly with its tuned outer gains"
+            + (". As flown: " + "; ".join(rows) + "." if rows else "."))
 
 
 def _intervals_text(intervals) -> str:
@@ -205,32 +257,44 @@ def _sweep_discussion(sweep: Mapping) -> str:
 
 
 def _sweep_explanation(sweep: Mapping) -> str:
-    """Why the worst-vertex IAE falls as p rises (it is the re-designed gain, not the plant)."""
+    """Why the worst-vertex IAE falls as p rises (it is the re-designed gain, not the plant), when it
+    falls in every plane; otherwise how it moves, without the explanation."""
     facts = sweep_facts(sweep)
     if not facts:
         return ""
-    rows = []
+    rows, falls = [], []
     for plane, f in facts.items():
         if not (f["iae_at_p"] and f["iae_at_10"]) or None in f["iae_at_p"] + f["iae_at_10"]:
             continue
         fall = 100.0 * (f["iae_at_p"][0] - f["iae_at_p"][1]) / f["iae_at_p"][0]
+        falls.append(fall > 0)
         flat = 100.0 * (f["iae_at_10"][1] - f["iae_at_10"][0]) / f["iae_at_10"][0]
-        text = (f"<li>{esc(label(plane)).capitalize()}: the re-designed gain's worst-vertex IAE falls by "
-                f"{num(fall, 3)} % ({num(f['iae_at_p'][0])} → {num(f['iae_at_p'][1])}); the fixed 10 % gain "
+        text = (f"<li>{esc(label(plane)).capitalize()}: the re-designed gain's worst-vertex IAE "
+                f"{'falls' if fall > 0 else 'rises'} by "
+                f"{num(abs(fall), 3)} % ({num(f['iae_at_p'][0])} → {num(f['iae_at_p'][1])}); the fixed 10 % gain "
                 f"(K = [{', '.join(num(k) for k in f['gain_10'] or [])}]) at the same, ever wider vertices changes "
                 f"by {num(flat, 2)} % ({num(f['iae_at_10'][0])} → {num(f['iae_at_10'][1])}).")
         designed = [g for g in (f["gains"] or []) if g]    # None where the LMI was infeasible
         if len(designed) >= 2:
             first, last = designed[0], designed[-1]
-            text += (f" The re-designed gain grows from [{', '.join(num(k) for k in first)}] at p = "
+            text += (f" The re-designed gain goes from [{', '.join(num(k) for k in first)}] at p = "
                      f"{num(f['p'][0])} % to [{', '.join(num(k) for k in last)}] at {num(f['p'][1])} %.")
-        if f["max_real_at_p"]:
+        if f["max_real_at_p"] and fall > 0:
             text += (f" Its slowest linear mode at the worst vertex does not speed up (Re λ from "
                      f"{num(f['max_real_at_p'][0])} to {num(f['max_real_at_p'][1])} 1/s): the smaller IAE is the "
                      "larger gain acting on the step transients.")
+        elif f["max_real_at_p"]:
+            text += (f" Its slowest linear mode at the worst vertex: Re λ from {num(f['max_real_at_p'][0])} to "
+                     f"{num(f['max_real_at_p'][1])} 1/s.")
         rows.append(text + "</li>")
     if not rows:
         return ""
+    if not all(falls):
+        return ('<h3 id="sweep-iae">How the worst-vertex IAE moves with p</h3><p>The sweep re-designs the gain at '
+                "every p (the guaranteed-cost design for a wider polytope), and flies it, and the fixed 10 % gain, at "
+                "the vertices of that p with the tuned outer gains and the fin servo of the set-up; the nonlinear "
+                "IAE over the step schedule need not follow the linear design's cost:</p><ul>"
+                + "".join(rows) + "</ul>")
     gains_note = ("" if any(f["gains"] for f in facts.values()) else
                   " (results.json does not record the re-designed gains per p; tests/test_report_explanations.py "
                   "re-solves the LMI at the end points of the sweep and checks that every entry of K grows in "
@@ -250,7 +314,10 @@ def anfsmc_offset_facts(results: Mapping) -> dict | None:
 
     section = results.get("robustness") or {}
     settings = (results.get("scenario_settings") or {}).get("fig9_circle_3d") or {}
-    needed = [settings.get(k) for k in ("look_ahead_m", "radius_m", "speed_m_s", "heading_gain_per_s")]
+    # The K_ψ the Monte Carlo's ANFSMC flew: its record (the ledger's tuned value), else the scenario's field.
+    flown = ((setup_records(section).get("anfsmc") or {}).get("outer_gains") or {}).get("heading_gain_per_s")
+    needed = [settings.get(k) for k in ("look_ahead_m", "radius_m", "speed_m_s")] + [
+        flown if flown is not None else settings.get("heading_gain_per_s")]
     if any(v is None for v in needed):
         return None
     chi, radius, speed, default_gain = (float(v) for v in needed)
@@ -265,8 +332,30 @@ def anfsmc_offset_facts(results: Mapping) -> dict | None:
     nominal = ((((section.get("disturbances") or {}).get("cases") or {}).get("none") or {}).get("controllers")
                or {}).get("anfsmc", {}).get(key)
     return {"look_ahead": chi, "radius": radius, "speed": speed, "default_gain": default_gain,
+            "gain_source": "tuned" if flown is not None else "scenario default",
             "predicted_default": chi * math.tan(speed / radius / default_gain), "monte_carlo": draws,
             "drake_nominal": nominal, "scenario": anfsmc_circle_offset(results)}
+
+
+#: The explanation of ANFSMC's offset is shown when the data bear it out: at the smallest level the 95th
+#: percentile within this fraction of the median (the same value in every draw), and the median within
+#: :data:`PREDICTION_TOLERANCE` of the prediction.
+SAME_IN_EVERY_DRAW = 0.01
+PREDICTION_TOLERANCE = 0.03
+
+
+def _offset_gap_text(first: Mapping | None, predicted: float) -> str:
+    """Why the explanation is not shown: the spread over the draws and the gap to the prediction."""
+    if first is None or first.get("median") is None:
+        return "No Monte Carlo draw completed the circle, so the prediction cannot be checked."
+    parts = []
+    if first.get("p95") is not None:
+        spread = 100.0 * (first["p95"] - first["median"]) / abs(first["median"])
+        parts.append(f"at ±{num(first['p'])} % the 95th percentile is {num(spread, 2)} % above the median")
+    gap = 100.0 * (first["median"] - predicted) / abs(predicted)
+    parts.append(f"the median is {num(gap, 2)} % from the prediction")
+    return ("Not the same offset in every draw at the predicted value (" + "; ".join(parts) + "), so this run "
+            "does not show a coefficient-free offset.")
 
 
 def _anfsmc_explanation(results: Mapping) -> str:
@@ -275,6 +364,19 @@ def _anfsmc_explanation(results: Mapping) -> str:
         return ""
     draws = [d for d in facts["monte_carlo"] if d["median"] is not None]
     first = draws[0] if draws else None
+    predicted = facts["predicted_default"]
+    if first is None or first["p95"] is None or abs(first["p95"] - first["median"]) > SAME_IN_EVERY_DRAW * abs(
+            first["median"]) or abs(first["median"] - predicted) > PREDICTION_TOLERANCE * abs(predicted):
+        # The data do not show one offset for every draw at the predicted value: the numbers, no explanation.
+        return ('<h3 id="anfsmc-offset">ANFSMC\'s cross-track offset on the circle</h3><p>The steady state of '
+                "ANFSMC's outer loop with r tracking r<sub>D</sub> exactly would be the offset χ tan(U/(R "
+                f"K<sub>ψ</sub>)) = {num(predicted)} m (K<sub>ψ</sub> = {num(facts['default_gain'])} 1/s, "
+                f"{'tuned' if facts.get('gain_source') == 'tuned' else 'the scenario default'}). Measured: "
+                + "; ".join(f"±{num(d['p'])} %: median {num(d['median'])} m, 95th percentile {num(d['p95'])} m"
+                            for d in draws)
+                + (f"; nominal vehicle in Drake's simulator {num(facts['drake_nominal'])} m"
+                   if facts["drake_nominal"] is not None else "")
+                + ". " + _offset_gap_text(first, predicted) + "</p>")
     mc = ""
     if first:
         mc = (f"±{num(first['p'])} %: median {num(first['median'])} m, 95th percentile {num(first['p95'])} m — "
@@ -291,7 +393,9 @@ def _anfsmc_explanation(results: Mapping) -> str:
         "the guidance law (35) holds that heading error only at the cross-track offset y = χ tan(ψ̇<sub>t</sub>/"
         f"K<sub>ψ</sub>). With the mission's χ = {num(facts['look_ahead'])} m, U = {num(facts['speed'])} m/s, "
         f"R = {num(facts['radius'])} m and the Monte Carlo's K<sub>ψ</sub> = {num(facts['default_gain'])} 1/s "
-        f"(the scenario's default), the prediction is {num(facts['predicted_default'])} m. Measured:</p><ul>"
+        + ("(ANFSMC's tuned value, the set-up flown)" if facts.get("gain_source") == "tuned" else
+           "(the scenario's default)")
+        + f", the prediction is {num(facts['predicted_default'])} m. Measured:</p><ul>"
         f"<li>Monte Carlo cross-track RMS after the transient, {mc};</li>")
     if facts["drake_nominal"] is not None:
         text += (f"<li>nominal vehicle in Drake's simulator (disturbance case “{esc(case_text('none'))}”): "
@@ -560,7 +664,8 @@ def robustness_html(report) -> str:
             _auto_tables(disturbances, "robustness-disturbances", "Disturbances")) + "</details>")
     gains = section.get("lqr_gains") or {}
     if gains:
-        parts.append("<p>The nominal LQR (same Q and R as the robust design, nominal model only) runs with K = "
+        parts.append("<p>The nominal LQR (the proposed controller's tuned Q and R, nominal model only, flown with "
+                     "the proposed controller's tuned outer gains) runs with K = "
                      + "; ".join(f"{esc(label(p))} [{', '.join(num(k) for k in K)}]" for p, K in gains.items())
                      + ".</p>")
     parts.append(_anfsmc_explanation(results))
@@ -570,7 +675,8 @@ def robustness_html(report) -> str:
     if timings:
         parts.append('<p class="caption-note">Run time of the robustness study: '
                      + ", ".join(f"{esc(label(k))} {num(v, 3)} s" for k, v in timings.items()) + ".</p>")
-    known = {"monte_carlo", "sweep", "disturbances", "figures", "figure_captions", "lqr_gains", "timings_s"}
+    known = {"monte_carlo", "sweep", "disturbances", "figures", "figure_captions", "lqr_gains", "timings_s",
+             "setups", "condition"}
     for key, value in section.items():
         if key not in known and isinstance(value, Mapping) and value:
             parts.append(f"<h4>{esc(label(key)).capitalize()}</h4>"

@@ -59,14 +59,15 @@ def header_html(report: ReportData) -> str:
         facts.append(f"seed {_num(environment['seed'])}")
     claims = report.get("claims", default=[]) or []
     if claims:
+        from study.sensitivity import HEADLINE_CLASSES
+
         headlines: dict[str, int] = {}
         for claim in claims:
-            headline = claim.get("headline") or claim.get("verdict", "")
-            # "reproduced (depends on outer gains; 3 of 18 grid points)" -> one class per kind of verdict
-            headline = re.sub(r" \(depends on .*\)$", " (depends on a choice the paper leaves open)", headline)
+            headline = claim.get("headline_class") or claim.get("verdict", "")
             headlines[headline] = headlines.get(headline, 0) + 1
-        facts.append(f"{len(claims)} claims, headline verdicts: "
-                     + ", ".join(f"{n} {_esc(h)}" for h, n in sorted(headlines.items(), key=lambda i: -i[1]))
+        order = [h for h in HEADLINE_CLASSES if h in headlines] + [h for h in headlines if h not in HEADLINE_CLASSES]
+        facts.append(f"{len(claims)} claims, headline verdicts over the sensitivity grid: "
+                     + ", ".join(f"{headlines[h]} {_esc(h)}" for h in order)
                      + ' (<a href="#claims">ledger</a>)')
     if facts:
         parts.append("<p>" + "; ".join(facts) + ".</p>")
@@ -92,16 +93,18 @@ def header_html(report: ReportData) -> str:
 
 def findings_html(report: ReportData) -> str:
     """The findings summary (:func:`study.findings.findings`), every number read from results.json."""
-    from study.findings import findings
+    from study.findings import bottom_line, findings
 
     paragraphs = findings(report.results)
     if not paragraphs:
         return _section("findings", "Findings", _missing(report, "the claims and scenarios the findings summarize"))
+    bottom = bottom_line(report.results)
+    bottom_html = f'<p id="bottom-line"><b>Bottom line.</b> {_esc(bottom)}</p>' if bottom else ""
     items = "".join(f'<li id="finding-{_esc(p["topic"]).replace(" ", "-")}"><b>{_esc(p["topic"][:1].upper() + p["topic"][1:])}.</b> '
                     f'{_esc(p["text"])}</li>' for p in paragraphs)
     note = ('<p class="caption-note">Generated from results.json by <code>study.findings</code>: every number '
             "below is read from this run (nothing is typed in); the sections that follow give the details.</p>")
-    return _section("findings", "Findings", note + f'<ul class="findings">{items}</ul>')
+    return _section("findings", "Findings", bottom_html + note + f'<ul class="findings">{items}</ul>')
 
 
 def _fins_cell(value, unit: str, none_text: str) -> str:
@@ -184,9 +187,13 @@ def tuning_html(report: ReportData) -> str:
         for controller in _ordered(by_controller):
             entry = by_controller[controller]
             per_plane = entry.get("evaluations_per_plane") or {}
+            counts = entry.get("tuned_parameter_count") or {}
             row = [_controller_html(controller),
-                   _num(entry.get("evaluations")) + (" (" + ", ".join(f"{_esc(p)} {_num(n)}" for p, n in
-                                                                      per_plane.items()) + ")" if per_plane else "")]
+                   _num(entry.get("evaluations")) + (" (" + ", ".join(
+                       f"{_esc(p)} {_num(n)}" + (f" = {_num(n / (counts[p] + 1))} × ({_num(counts[p])} + 1)"
+                                                  if counts.get(p) else "")
+                       for p, n in per_plane.items()) + ")" if per_plane else "")
+                   + _tuning_flags_html(entry)]
             for plane in planes:
                 start = (entry.get("start_objective_per_plane") or {}).get(plane)
                 tuned = (entry.get("objective_per_plane") or {}).get(plane)
@@ -195,16 +202,70 @@ def tuning_html(report: ReportData) -> str:
             row += [_parameters_html((entry.get("parameters") or {}).get(plane)) for plane in planes]
             row.append(_num(entry.get("seed")))
             rows.append(row)
-        evaluations = {e.get("evaluations") for e in by_controller.values()}
-        equal = (f"every controller used {_num(next(iter(evaluations)))} evaluations" if len(evaluations) == 1
-                 else '<span class="beyond">the controllers used different numbers of evaluations</span>')
+        ratios = {round(n / (e["tuned_parameter_count"][p] + 1), 9) for e in by_controller.values()
+                  for p, n in (e.get("evaluations_per_plane") or {}).items() if (e.get("tuned_parameter_count") or {}).get(p)}
+        equal = (f"every controller and plane used {_num(next(iter(ratios)))} × (n + 1) evaluations for its n tuned "
+                 "parameters" if len(ratios) == 1 else
+                 '<span class="beyond">the evaluations per tuned parameter differ between controllers</span>')
         header = (["controller", "evaluations"] + [f"objective, {_esc(p)} (start → tuned)" for p in planes]
                   + ["objective (sum)"] + [f"tuned parameters, {_esc(p)}" for p in planes] + ["seed"])
         parts.append(f"<h3>{_esc(_condition_title(report, condition)).capitalize()}</h3>")
         parts.append(_table(header, rows, f"tuning-{condition}",
                             f"Tuning under the {_esc(condition)} condition: {equal}; objective smaller is better "
-                            "(start: the untuned design).", "metrics"))
+                            "(start: the centre of each parameter's box, recorded with the box in results.json "
+                            "tuning).", "metrics"))
+        parts.append(_tuning_convergence_html(condition, by_controller, budget.get("evaluations_per_dimension")))
     return _section("tuning", "Tuning (equal budget for every controller)", "".join(parts))
+
+
+def _tuning_flags_html(entry: Mapping) -> str:
+    """Warnings of a tuning record: a flat landscape, parameters on a bound, seeds that change nothing."""
+    flags = []
+    for plane, flat in (entry.get("all_evaluations_failed") or {}).items():
+        if flat:
+            flags.append(f"{_esc(plane)}: <b>flat landscape</b>, every evaluation had a failed run, so the "
+                         "tuned values are the start point (the box centre) and say nothing about the controller")
+    for plane, names in (entry.get("on_bound") or {}).items():
+        if names:
+            flags.append(f"{_esc(plane)}: on a bound of its box: " + ", ".join(_esc(n) for n in names))
+    for plane, seeds in (entry.get("seeds_giving_other_tunings") or {}).items():
+        if seeds == []:
+            flags.append(f"{_esc(plane)}: every seed gives the same tuning")
+    return ('<br><small class="beyond">' + "; ".join(flags) + "</small>") if flags else ""
+
+
+def _tuning_convergence_html(condition: str, by_controller: Mapping, per_dimension=None) -> str:
+    """Best objective against evaluations, per controller and plane (results.json tuning best_objective_trace)."""
+    traces = {c: e.get("best_objective_trace") or {} for c, e in by_controller.items() if isinstance(e, Mapping)}
+    planes = sorted({p for t in traces.values() for p in t if t.get(p)}, key=lambda p: (p != "vertical", p))
+    if not planes:
+        return ""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from study.figures import figure_to_svg
+
+    fig, axes = plt.subplots(1, len(planes), figsize=(4.2 * len(planes), 3.0), squeeze=False)
+    for ax, plane in zip(axes[0], planes):
+        for controller in _ordered(traces):
+            trace = traces[controller].get(plane)
+            if trace:
+                ax.step(range(1, len(trace) + 1), trace, where="post", label=controller)
+        ax.set_yscale("log")
+        ax.set_xlabel("closed-loop evaluations")
+        ax.set_ylabel("best objective J so far")
+        ax.set_title(f"{plane} plane", fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    svg = figure_to_svg(fig)
+    return (f'<figure id="tuning-convergence-{_esc(condition)}">{svg}<figcaption>Tuning under the '
+            f"{_esc(condition)} condition: the best objective after each closed-loop evaluation, per controller "
+            f"and plane (each search ends at its own budget, {_num(per_dimension)} × (n + 1) for n tuned "
+            "parameters; a flat line at "
+            "the top is a landscape where every evaluation had a failed run).</figcaption></figure>")
 
 
 def _gain_html(values) -> str:
@@ -259,10 +320,11 @@ def paper_gain_window_html(report: ReportData) -> str:
     for row in window.get("rows", []):
         if row.get("failed"):
             outcome = f'<div class="left"><span class="beyond">failed: {_esc(row.get("error", ""))}</span></div>'
-            values = ["", "", ""]
+            values = ["", "", "", "", ""]
         else:
             outcome = "completed"
             values = [_num(row.get("final_cross_track_error_m")), _num(row.get("max_cross_track_after_transient_m")),
+                      _num(row.get("final_depth_error_m")), _num(row.get("max_depth_error_after_transient_m")),
                       angle_text(row["max_abs_rudder_rad"]) if row.get("max_abs_rudder_rad") is not None else "—"]
         rows.append([_esc(row.get("condition", "")), _num(row.get("heading_gain_per_s")), outcome] + values)
     saturations = {name: (entry.get("fins") or {}).get("max_angle_rad")
@@ -273,7 +335,8 @@ def paper_gain_window_html(report: ReportData) -> str:
     body = ("<p>The paper's printed K in both planes, with the yaw gain K<sub>ψ</sub> varied, under each "
             f"condition.{shared}</p>"
             + _table(["condition", "K<sub>ψ</sub> [1/s]", "run", "final cross-track [m]",
-                      "max cross-track after the transient [m]", "max |δr|"], rows, "paper-gain-window-table",
+                      "max cross-track after the transient [m]", "final |depth error| [m]",
+                      "max |depth error| after the transient [m]", "max |δr|"], rows, "paper-gain-window-table",
                      "Printed gain on the Fig. 9 circle (results.json paper_gain_window"
                      + (f"; {_esc(window['note'])}" if window.get("note") else "") + ").", "metrics"))
     return _section("paper-gain-window", "The printed gain on the Fig. 9 circle", body)
@@ -287,17 +350,17 @@ def _measured_html(measured: Mapping) -> str:
     return "<ul class='measured'>" + "".join(items) + "</ul>"
 
 
-_VERDICT_CSS = {"reproduced": "ok", "partly reproduced": "partly", "not reproduced": "no"}
+#: CSS class of each verdict word (claims under one condition, and headline classes over the grid).
+_VERDICT_CSS = {"reproduced": "ok", "reproduced (robust)": "ok", "mostly reproduced": "ok",
+                "mixed": "partly", "rarely reproduced": "no", "not reproduced": "no",
+                "not reproduced (robust)": "no", "not distinguished": "tie", "not distinguished (robust)": "tie",
+                "not testable as set up": "none", "not evaluated": "none"}
 
 
 def _verdict_html(verdict: str) -> str:
-    css = _VERDICT_CSS.get(verdict, "none")
-    if verdict.startswith("reproduced (depends"):
-        css = "partly"
-    elif verdict == "reproduced (robust)":
-        css = "ok"
-    elif verdict == "not reproduced (robust)":
-        css = "no"
+    """A verdict, coloured by its class: the longest verdict word it starts with (a headline adds "(k of N; …)")."""
+    word = max((w for w in _VERDICT_CSS if verdict.startswith(w)), key=len, default="")
+    css = _VERDICT_CSS.get(word, "none")
     return f'<span class="verdict {css}">{_esc(verdict)}</span>'
 
 
@@ -310,7 +373,7 @@ def _grid_count(entry: Mapping) -> str:
     return f"{int(round(fraction * points))} of {_num(points)} grid points reproduced"
 
 
-_OUTCOME_CSS = {"pass": "ok", "fail": "no", "tie": "partly"}
+_OUTCOME_CSS = {"pass": "ok", "fail": "no", "tie": "tie"}
 
 
 def _checks_html(checks: Sequence[Mapping]) -> str:
@@ -375,20 +438,27 @@ def claims_html(report: ReportData) -> str:
             if condition != PRIMARY_CONDITION and condition in by_condition:
                 checks.append(f"<details><summary>checks under the {_esc(condition)} condition</summary>"
                               + _checks_html(by_condition[condition].get("checks", [])) + "</details>")
+        untestable = (f"<br><i>Not testable as set up:</i> {_esc(claim['untestable'])}"
+                      if claim.get("untestable") else "")
         rows.append([f'<span id="claim-{_esc(claim.get("id", ""))}">{_esc(claim.get("figure", ""))}</span>',
-                     f"<q>{_esc(claim.get('paper', ''))}</q><br><i>Read as:</i> {_esc(claim.get('statement', ''))}",
+                     f"<q>{_esc(claim.get('paper', ''))}</q><br><i>Read as:</i> {_esc(claim.get('statement', ''))}"
+                     + untestable,
                      "<br>".join(head), subject_table, "".join(checks)])
     n_points = len(report.get("sensitivity", "grid", default=[]) or [])
     return _table(["Fig.", "claim (paper) and our reading", "headline verdict (sensitivity grid)",
                    "base verdict per subject and condition; headline per subject", f"checks ({_esc(PRIMARY_CONDITION)} condition)"], rows,
                   "claims-table",
                   f"Claims ledger ({len(claims)} claims): every qualitative claim of Section 5 and the conclusion, "
-                  "the checks that test it and their values. The headline verdict is that of "
-                  f"{_controller_html(primary)} over the {n_points} points of the sensitivity grid: "
-                  "“reproduced (robust)” if reproduced at every point, “not reproduced (robust)” at none, "
-                  "otherwise “reproduced (depends on …)”, naming the choices that change the verdict. Base "
-                  "verdicts (study.claims): all checks pass → reproduced, none → not reproduced, otherwise "
-                  "partly; ties use the absolute and relative tolerances printed in each check.", "claims")
+                  "the checks that test it and their values. Verdict under one condition (study.claims): every "
+                  "check passes → reproduced; none fails and at least one ties → not distinguished; passes and "
+                  "fails → mixed; a fail and no pass → not reproduced; a claim the paper's set-up cannot test → "
+                  "not testable as set up (tested instead on our variant, marked “ours”). Ties use the absolute "
+                  "and relative tolerances printed in each check. The headline is that of "
+                  f"{_controller_html(primary)} over the {n_points} points of the sensitivity grid, with f the "
+                  "fraction of points where the claim is reproduced: reproduced (robust) f = 1; mostly "
+                  "reproduced f ≥ 2/3; mixed 1/3 ≤ f < 2/3; rarely reproduced 0 < f < 1/3; not reproduced "
+                  "(robust) f = 0 with a fail; not distinguished (robust) when every point ties; each headline "
+                  "gives k of N and the base-point verdict per condition.", "claims")
 
 
 def sensitivity_html(report: ReportData) -> str:

@@ -135,12 +135,14 @@ def synthesis_section(config: RunConfig, results: Results) -> SynthesisResult:
 
 
 def gains_used(results: Results) -> dict:
-    """The gains of the robustness study: ours (Drake design, default weights) and the paper's printed ones."""
-    synthesis = results.typed("synthesis", SynthesisResult)
-    return {
-        "proposed": {plane: synthesis.gain(plane) for plane in ("vertical", "horizontal")},
-        "paper_gain": {"vertical": paper.VERTICAL["K"], "horizontal": paper.HORIZONTAL["K"]},
-    }
+    """The state-feedback gains the robustness study flies, ``{controller: {plane: K}}``: the ledger's tuned
+    controllers of :data:`study.setups.ROBUSTNESS_CONDITION` and the nominal LQR (:mod:`study.setups`).
+
+    ``results`` is not read: the gains come from the ledger (study/tuning_results.json), as in Figs. 5-9.
+    """
+    from study.setups import ROBUSTNESS_CONDITION, condition_setup
+
+    return condition_setup(ROBUSTNESS_CONDITION).feedback_gains()
 
 
 def conditions_section(config: RunConfig, results: Results) -> JsonResult:
@@ -152,12 +154,16 @@ def conditions_section(config: RunConfig, results: Results) -> JsonResult:
 
 def tuning_section(config: RunConfig, results: Results) -> JsonResult:
     """``tuning[condition][controller]``: the frozen equal-budget tuning of :mod:`study.tuning`."""
-    from study.tuning import EVALUATIONS, SEEDS, load_frozen, tuning_section as frozen_section
+    from study.tuning import EVALUATIONS_PER_DIMENSION, SEEDS, load_frozen, tuning_section as frozen_section
 
     section = frozen_section(load_frozen(), SEEDS[0])
-    section["_budget"] = {"evaluations_per_plane": EVALUATIONS, "seeds": list(SEEDS),
-                          "optimizer": "start point + scrambled Sobol sample + restarted Nelder-Mead "
-                                       "(scipy), log-scale parameters",
+    section["_budget"] = {"evaluations_per_dimension": EVALUATIONS_PER_DIMENSION,
+                          "rule": f"{EVALUATIONS_PER_DIMENSION} × (n + 1) closed-loop evaluations per plane for n "
+                                  "tuned parameters, the same for every controller",
+                          "seeds": list(SEEDS),
+                          "optimizer": "the centre of the box, a scrambled Sobol sample of 2 (n + 1) points, then "
+                                       "Nelder-Mead restarted from the best point on halving simplices whose "
+                                       "orientation the seed draws (scipy), log-scale parameters",
                           "training": "depth steps 0 -> 5 -> 2 m; heading steps 0 -> 0.6 -> -0.3 rad; "
                                       "straight line at 0.3 rad from 14 m off; nominal plant and the four "
                                       "±10 % vertices of each plane (none of Figs. 5-9)"}
@@ -190,12 +196,12 @@ def scenarios_section(config: RunConfig, results: Results) -> ScenariosResult:
     results.json; what each controller ran with goes to ``results.json`` ``controllers``.
     """
     from aurv_drake import simulation
-    from aurv_drake.scenarios import default_scenarios
     from multiprocessing import get_context
 
     from study.figures import save_timeseries, timeseries_from_runs
+    from study.paper_runs import study_scenarios
 
-    scenarios = default_scenarios()
+    scenarios = study_scenarios()
     section, controllers = {}, {}
 
     conditions = ("paper", "realistic")
@@ -230,6 +236,10 @@ def paper_gain_window_section(config: RunConfig, results: Results) -> JsonResult
 
     Outer gains other than K_ψ are the scenario defaults.  Shows where the printed
     horizontal gain follows the circle at all (a narrow K_ψ window with ideal fins).
+    Each completed row reports the cross-track error (final, and largest after the
+    transient) and the depth error |z - z_D| (``depth_error`` series: final, and
+    largest after the transient), so a K_ψ that follows the circle in the horizontal
+    plane but not in depth shows.
     """
     import dataclasses
 
@@ -252,9 +262,22 @@ def paper_gain_window_section(config: RunConfig, results: Results) -> JsonResult
                 after = run.time >= scenario.transient_s
                 row.update(failed=False, final_cross_track_error_m=float(abs(run["cross_track_error"][-1])),
                            max_cross_track_after_transient_m=float(np.max(np.abs(run["cross_track_error"][after]))),
+                           final_depth_error_m=float(abs(run["depth_error"][-1])),
+                           max_depth_error_after_transient_m=float(np.max(np.abs(run["depth_error"][after]))),
                            max_abs_rudder_rad=float(np.max(np.abs(run["rudder_angle"]))))
             rows.append(row)
     return JsonResult({"rows": rows, "note": "printed K in both planes; K_p, θ_G at the scenario defaults"})
+
+
+def fig8_diagnosis_section(config: RunConfig, results: Results) -> JsonResult:
+    """Why the proposed gain aborts or completes on Fig. 8 under each condition (:mod:`study.fig8_diagnosis`).
+
+    Runs its own Fig. 8 missions (the scenarios section keeps its runs in its workers; these cost a few
+    seconds) and draws ``fig8_divergence.png`` beside results.json.
+    """
+    from study.fig8_diagnosis import fig8_diagnosis_section as diagnose
+
+    return JsonResult(diagnose(config.out, quick=config.quick))
 
 
 def sensitivity_section(config: RunConfig, results: Results) -> SensitivityResult:
@@ -282,9 +305,10 @@ def sensitivity_section(config: RunConfig, results: Results) -> SensitivityResul
 
 def scenario_settings_section(config: RunConfig, results: Results) -> ScenarioSettingsResult:
     """Every field of every scenario as defined (outer gains: see ``controllers``; fins: see ``conditions``)."""
-    from aurv_drake.scenarios import default_scenarios, scenario_to_dict
+    from aurv_drake.scenarios import scenario_to_dict
+    from study.paper_runs import study_scenarios
 
-    return ScenarioSettingsResult({name: scenario_to_dict(scenario) for name, scenario in default_scenarios().items()})
+    return ScenarioSettingsResult({name: scenario_to_dict(scenario) for name, scenario in study_scenarios().items()})
 
 
 def claims_section(config: RunConfig, results: Results | dict) -> JsonResult:
@@ -306,7 +330,12 @@ def claims_section(config: RunConfig, results: Results | dict) -> JsonResult:
         claims.append({
             **{key: paper_entry[key] for key in ("id", "figure", "statement", "paper", "metric")},
             "headline": primary["headline"],
+            "headline_class": primary["headline_class"],
             "fraction_reproduced": primary["fraction_reproduced"],
+            "reproduced_points": primary["reproduced_points"],
+            "points": primary["points"],
+            "untestable": paper_entry["untestable"],
+            "ours": paper_entry["ours"],
             "flipping_choices": primary["flipping_choices"],
             "verdict": paper_entry["verdict"],            # condition "paper", primary subject
             "verdicts": paper_entry["verdicts"],
@@ -322,11 +351,21 @@ def claims_section(config: RunConfig, results: Results | dict) -> JsonResult:
 
 
 def robustness_section(config: RunConfig, results: Results) -> JsonResult:
-    """Beyond the paper: uncertainty sweep, Monte Carlo, disturbances (issue 7)."""
+    """Beyond the paper: uncertainty sweep, Monte Carlo, disturbances (issue 7), flying the ledger's tuned
+    controllers of :data:`study.setups.ROBUSTNESS_CONDITION` (:func:`gains_used`, checked there)."""
     from study.robustness import robustness_section as run_robustness
+    from study.setups import ROBUSTNESS_CONDITION
 
     return JsonResult(run_robustness(gains_used(results), config.out, quick=config.quick, seed=config.seed,
-                                     progress=True))
+                                     progress=True, condition=ROBUSTNESS_CONDITION))
+
+
+def model_error_section(config: RunConfig, results: Results) -> JsonResult:
+    """The corrected laws' exact zeros against a plant that differs from their model (:mod:`study.model_error`)."""
+    from study.model_error import model_error_section as run_model_error
+    from study.tuning import load_frozen
+
+    return JsonResult(run_model_error(load_frozen(), quick=config.quick))
 
 
 def assumptions_section(config: RunConfig, results: Results) -> JsonResult:
@@ -366,8 +405,10 @@ SECTIONS: tuple[Section, ...] = (
     Section("scenario_settings", "paper", scenario_settings_section),
     Section("scenarios", "paper", scenarios_section),
     Section("paper_gain_window", "paper", paper_gain_window_section),
+    Section("fig8_diagnosis", "paper", fig8_diagnosis_section),
     Section("sensitivity", "paper", sensitivity_section, ("scenario_settings", "scenarios")),
     Section("claims", "paper", claims_section, ("scenario_settings", "scenarios", "sensitivity")),
+    Section("model_error", "paper", model_error_section),
     Section("assumptions", "paper", assumptions_section),
     Section("robustness", "robustness", robustness_section, ("synthesis",)),
 )
@@ -557,9 +598,12 @@ sections (in run order; --only runs a section with every section it needs):
   scenario_settings  every field of every scenario (Figs. 5-9)
   scenarios          Figs. 5-9 for every controller under both conditions (writes timeseries*.npz)
   paper_gain_window  the printed gain on the Fig. 9 circle over K_psi
+  fig8_diagnosis     why the proposed gain aborts or completes on Fig. 8 under each condition
+                     (writes fig8_divergence.png)
   sensitivity        each claim's verdict over the grid of open choices
                      (needs scenario_settings, scenarios)
   claims             the claims ledger with verdicts (needs scenario_settings, scenarios, sensitivity)
+  model_error        the corrected laws on a plant off their nominal model (Fig. 9 circle)
   assumptions        every unstated parameter and corrected equation, our choice and why
   robustness         beyond the paper: uncertainty sweep, Monte Carlo, disturbances (needs synthesis;
                      the longest step, minutes in a full run)

@@ -1,7 +1,15 @@
 """Robustness beyond the paper (issue 7): uncertainty sweep, Monte Carlo, disturbances.
 
 The paper designs for ±10 % on two added-mass coefficients per plane and
-shows one nominal run per figure.  This module asks how far that goes:
+shows one nominal run per figure.  This module asks how far that goes.
+
+Every run flies one set-up (:mod:`study.setups`): the ledger's tuned
+controllers of one condition, :data:`study.setups.ROBUSTNESS_CONDITION`
+(``"realistic"``: its fins are the missions' default fins), exactly as
+Figs. 5-9 fly them under that condition -- tuned state-feedback gains, outer
+gains K_p, θ_G, K_ψ, ANFSMC's channel gains, the corrected laws with their
+tuned r_max.  The nominal LQR, not in the ledger, is designed with the
+proposed controller's tuned Q and R and flown with its tuned outer gains.
 
 1. **Uncertainty sweep** (:func:`sweep_section`).  For p = 0 ... the LMI
    margin (about 100 %, where an added mass would change sign) and each
@@ -9,14 +17,16 @@ shows one nominal run per figure.  This module asks how far that goes:
    :func:`aurv_drake.synthesis.design_robust_gain` is feasible, its cost
    bound, the worst-vertex closed-loop max real part, and the nonlinear
    closed-loop performance at the four vertex parameter sets (depth-step
-   IAE, vertical; yaw-step IAE, horizontal) for the gain designed at p and
-   for the study's gain designed at 10 %.
+   IAE, vertical; yaw-step IAE, horizontal) for the gain designed at p (with
+   the proposed controller's tuned weights) and for the ledger's gain designed
+   at 10 %, both with the proposed controller's tuned outer gains.
 2. **Monte Carlo** (:func:`monte_carlo_section`).  N seeded draws of *all*
    hydrodynamic coefficients, each uniform in ±p % independently, on the 3D
-   circle (Fig. 9) and depth-step (Fig. 5) missions, for four controllers:
-   ``proposed`` (our robust gain), ``paper_gain`` (the printed gains),
-   ``lqr`` (Drake's ``LinearQuadraticRegulator`` on the nominal
-   linearization, same Q, R as the robust design) and ``anfsmc``.  All
+   circle (Fig. 9) and depth-step (Fig. 5) missions, for five controllers:
+   ``proposed`` (our robust gain), ``proposed_corrected`` (with the corrected
+   laws), ``paper_gain`` (the printed gains), ``lqr`` (Drake's
+   ``LinearQuadraticRegulator`` on the nominal linearization, same Q, R as
+   the robust design) and ``anfsmc``.  All
    controllers and both uncertainty levels see the same unit draws (paired
    comparison).  Statistics are over the draws that completed the mission;
    the success fraction is over all draws, against :data:`SUCCESS_BOUNDS`.
@@ -33,7 +43,7 @@ every fraction and quantile, :mod:`study.mc_summary`); the disturbance cases on
 Drake's ``Simulator`` (the loop composed into one ``SymbolicVectorSystem``).
 Both are tested against each other.
 
-``python -m study.robustness --out DIR [--quick] [--seed S] [--n N]``
+``python -m study.robustness --out DIR [--quick] [--seed S] [--n N] [--condition C]``
 writes the figures and prints the JSON section.
 """
 
@@ -52,7 +62,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, linearize_plane, polytope_vertices
-from aurv_drake.monte_carlo import BatchJob, MetricSpec, nominal_lqr_gain, unit_draws
+from aurv_drake.monte_carlo import BatchJob, MetricSpec, unit_draws
 from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
 from aurv_drake.scenarios import CircleScenario, DepthStepsScenario, YawStepsScenario
 from aurv_drake.synthesis import (
@@ -78,8 +88,9 @@ __all__ = [
     "disturbance_runs",
     "mission_scenarios",
     "metric_spec",
-    "study_gains",
     "default_gains",
+    "sweep_scenarios",
+    "monte_carlo_jobs",
     "monte_carlo_draws",
     "monte_carlo_section",
     "sweep_section",
@@ -152,27 +163,13 @@ def metric_spec(scenario) -> MetricSpec:
     return MetricSpec(scenario.duration_s)
 
 
-def _gain_dict(gains: Mapping[str, object]) -> dict[str, np.ndarray]:
-    return {plane: np.asarray(gains[plane], dtype=float).reshape(-1) for plane in ("vertical", "horizontal")}
-
-
-def study_gains(gains: Mapping[str, Mapping[str, object]]) -> dict[str, dict[str, np.ndarray]]:
-    """The three state-feedback controllers: ``gains`` plus the nominal LQR.
-
-    Parameters
-    ----------
-    gains : ``{"proposed": {"vertical": K, "horizontal": K}, "paper_gain": {...}}``
-    """
-    missing = [name for name in ("proposed", "paper_gain") if name not in gains]
-    if missing:
-        raise KeyError(f"gains needs entries {missing} (each {{'vertical': K, 'horizontal': K}})")
-    result = {name: _gain_dict(gains[name]) for name in ("proposed", "paper_gain")}
-    result["lqr"] = {plane: nominal_lqr_gain(plane) for plane in ("vertical", "horizontal")}
-    return result
-
-
 def default_gains() -> dict[str, dict[str, np.ndarray]]:
-    """``{"proposed", "paper_gain"}`` as the study uses them: the Drake design at 10 % and the printed gains."""
+    """``{"proposed", "paper_gain"}`` with the library's defaults: the Drake design at 10 % with the default
+    weights, and the printed gains.
+
+    Not what the study flies (its runs fly the ledger's tuned controllers, :mod:`study.setups`); kept
+    for the benchmarks and tests of the batch integrator, which need a fixed gain independent of the tuning.
+    """
     from aurv_drake import paper
 
     proposed = {}
@@ -257,32 +254,74 @@ def controller_summary(mission: str, draws: Mapping[str, np.ndarray], unit: np.n
 
 
 # ---------------------------------------------------------------- Monte Carlo
-def monte_carlo_jobs(gains: Mapping[str, Mapping[str, object]], *, n: int, percents: Sequence[float], seed: int,
+def _setup(setup, condition: str | None = None):
+    """``setup`` as a :class:`study.setups.ConditionSetup`.
+
+    A ConditionSetup is used as it is; a condition name gives the ledger's controllers of it; a mapping
+    ``{controller: {plane: K}}`` of state-feedback gains gives the ledger's controllers of ``condition``
+    (default :data:`study.setups.ROBUSTNESS_CONDITION`), after checking that those gains are the ledger's.
+    """
+    from study.setups import ROBUSTNESS_CONDITION, ConditionSetup, condition_setup
+
+    if isinstance(setup, ConditionSetup):
+        if condition is not None and condition != setup.condition:
+            raise ValueError(f"condition {condition!r} differs from the set-up's condition {setup.condition!r}")
+        return setup
+    if isinstance(setup, str):
+        if condition is not None and condition != setup:
+            raise ValueError(f"condition {condition!r} differs from the set-up's condition {setup!r}")
+        return condition_setup(setup)
+    if not isinstance(setup, Mapping):
+        raise TypeError("the robustness study flies the ledger's controllers: pass a study.setups.ConditionSetup, "
+                        f"a condition name or the ledger's gains {{controller: {{plane: K}}}}, got "
+                        f"{type(setup).__name__}")
+    built = condition_setup(condition or ROBUSTNESS_CONDITION)
+    ledger = built.feedback_gains()
+    for name, planes in setup.items():
+        if name not in ledger:
+            raise ValueError(f"gains: controller {name!r} has no state-feedback gains in the set-up; allowed "
+                             f"{tuple(ledger)}")
+        for plane, K in planes.items():
+            if plane not in ledger[name] or not np.array_equal(np.ravel(np.asarray(K, dtype=float)), ledger[name][plane]):
+                raise ValueError(f"gains[{name!r}][{plane!r}] = {np.ravel(K).tolist()} is not the gain the ledger's "
+                                 f"set-up flies under condition {built.condition!r} "
+                                 f"({ledger[name].get(plane, np.array([])).tolist()}): the robustness study flies "
+                                 "the ledger's controllers only")
+    return built
+
+
+def monte_carlo_jobs(setup, *, n: int, percents: Sequence[float], seed: int,
                      quick: bool = False, missions: Sequence[str] = MISSIONS,
                      controllers: Sequence[str] = CONTROLLERS) -> list:
     """The engine's jobs (:class:`study.mc_engine.DrawnJob`), one per (mission, controller, p), keyed
-    ``"mission/controller/p<p>"``; every job sees the same draws 0 ... n - 1 of ``seed`` (paired)."""
-    from study.mc_engine import DrawnJob
+    ``"mission/controller/p<p>"``; every job sees the same draws 0 ... n - 1 of ``seed`` (paired).
 
-    feedback = study_gains(gains)
+    Each controller flies as ``setup`` has it (:class:`study.setups.ConditionSetup`, or a condition
+    name): its tuned gains (ANFSMC's channel gains, the corrected laws' r_max) and, in the mission
+    scenario, its tuned outer gains and the condition's fins (:meth:`~study.setups.ConditionSetup.scenario`).
+    """
+    from study.mc_engine import DrawnJob
+    from study.setups import batch_controller
+
+    setup = _setup(setup)
     scenarios = mission_scenarios(quick)
     jobs = []
     for mission in missions:
-        scenario = scenarios[mission]
-        spec = metric_spec(scenario)
+        spec = metric_spec(scenarios[mission])
         for controller in controllers:
-            kind, job_gains = {"proposed_corrected": ("corrected", feedback["proposed"]),
-                               "anfsmc": ("anfsmc", None)}.get(controller, ("gains", feedback.get(controller)))
+            fields = batch_controller(setup[controller])
+            scenario = setup.scenario(scenarios[mission], controller)
+            kind = fields.pop("controller")
             for p in percents:
-                # One step for the state feedbacks of a mission at every level (compared on one integrator,
-                # as when they shared one batch); corrected and ANFSMC: one per level.
+                # One step for the state feedbacks of a mission at every level (compared on one integrator);
+                # corrected and ANFSMC: one per level.
                 group = f"{mission}/state_feedback" if kind == "gains" else None
                 jobs.append(DrawnJob(f"{mission}/{controller}/p{float(p):g}", scenario, kind, spec, float(p), n, seed,
-                                     gains=job_gains, step_group=group))
+                                     step_group=group, **fields))
     return jobs
 
 
-def monte_carlo_draws(gains: Mapping[str, Mapping[str, object]], *, n: int = 1000,
+def monte_carlo_draws(setup, *, n: int = 1000,
                       percents: Sequence[float] = PERCENTS, seed: int = DEFAULT_SEED, quick: bool = False,
                       missions: Sequence[str] = MISSIONS, controllers: Sequence[str] = CONTROLLERS,
                       processes: int | None = None, progress: bool = False, scheduler: str | None = None,
@@ -300,7 +339,7 @@ def monte_carlo_draws(gains: Mapping[str, Mapping[str, object]], *, n: int = 100
     """
     from study.mc_engine import run_jobs
 
-    jobs = monte_carlo_jobs(gains, n=n, percents=percents, seed=seed, quick=quick, missions=missions,
+    jobs = monte_carlo_jobs(setup, n=n, percents=percents, seed=seed, quick=quick, missions=missions,
                             controllers=controllers)
     meter = None
     if progress:
@@ -317,23 +356,30 @@ def monte_carlo_draws(gains: Mapping[str, Mapping[str, object]], *, n: int = 100
     return {"unit": unit_draws(n, seed), "results": results}
 
 
-def monte_carlo_section(gains, *, n: int = 1000, percents: Sequence[float] = PERCENTS, seed: int = DEFAULT_SEED,
+def monte_carlo_section(setup, *, n: int = 1000, percents: Sequence[float] = PERCENTS, seed: int = DEFAULT_SEED,
                         quick: bool = False, processes: int | None = None, include_samples: bool = False,
                         draws: dict | None = None) -> dict:
-    """The ``monte_carlo`` entry of :func:`robustness_section` (see there)."""
-    draws = draws or monte_carlo_draws(gains, n=n, percents=percents, seed=seed, quick=quick, processes=processes)
+    """The ``monte_carlo`` entry of :func:`robustness_section` (see there).
+
+    Every controller's entry of every case also holds the record of what it flew
+    (:func:`study.setups.setup_record`: ``gains``, ``outer_gains``, ``corrected_laws``, ``ledger``, ...).
+    """
+    setup = _setup(setup)
+    draws = draws or monte_carlo_draws(setup, n=n, percents=percents, seed=seed, quick=quick, processes=processes)
     scenarios = mission_scenarios(quick)
     cases = []
     for mission in MISSIONS:
         for p in percents:
-            controllers = {c: controller_summary(mission, draws["results"][(mission, float(p), c)], draws["unit"],
-                                                 include_samples=include_samples)
+            controllers = {c: dict(controller_summary(mission, draws["results"][(mission, float(p), c)], draws["unit"],
+                                                      include_samples=include_samples), **setup.record(c))
                            for c in CONTROLLERS if (mission, float(p), c) in draws["results"]}
             if not controllers:
                 continue
             cases.append({"mission": mission, "p_percent": float(p), "duration_s": scenarios[mission].duration_s,
                           "controllers": controllers})
     return {
+        "condition": setup.condition, "tuning_seed": int(setup.seed),
+        "set_up": _set_up_text(setup),
         "seed": int(seed), "n": int(n), "coefficients": list(HYDRODYNAMIC_COEFFICIENTS),
         "distribution": "each coefficient x (1 + p/100 u), u ~ U(-1, 1) independent; the same u for every "
                         "controller and both p (paired); Yvv, Yrr, Nvv, Nrr are 0 in the model, so scaling "
@@ -364,7 +410,9 @@ _SWEEP_GRID = (0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 9
 _SWEEP_GRID_QUICK = (0.0, 10.0, 50.0, 90.0)
 
 
-def _sweep_scenarios(quick: bool) -> dict[str, object]:
+def sweep_scenarios(quick: bool = False) -> dict[str, object]:
+    """The sweep's nonlinear missions ``{plane: scenario}`` (depth steps, yaw steps; ``quick``: 120 s), before
+    the set-up's outer gains and fins are applied."""
     depth, yaw = DepthStepsScenario(), YawStepsScenario()
     if quick:
         depth = replace(depth, duration_s=120.0, depth_steps=((0.0, 60.0, 4.0), (60.0, 120.0, 8.0)))
@@ -383,26 +431,34 @@ def _worst_real(K, vertices) -> float:
     return float(max(np.linalg.eigvals(v.H - v.G.reshape(-1, 1) @ K).real.max() for v in vertices))
 
 
-def sweep_section(gains, *, quick: bool = False, processes: int | None = None) -> dict:
+def sweep_section(setup, *, quick: bool = False, processes: int | None = None) -> dict:
     """LMI feasibility and closed-loop performance against p, both planes (module docstring, item 1).
+
+    The gain designed at p uses the proposed controller's tuned weights
+    (:func:`study.setups.tuned_weights`); "the gain at 10 %" is the ledger's
+    proposed gain; both fly the missions with the proposed controller's tuned
+    outer gains and the condition's fins (``setup``: a
+    :class:`study.setups.ConditionSetup` or a condition name).
 
     Returns
     -------
     dict
-        ``{plane: {"margin_percent", "percent": [...], "feasible": [...], "cost_bound": [...],
+        ``{"condition", "setup": record of "proposed" (study.setups.setup_record),
+        plane: {"margin_percent", "percent": [...], "feasible": [...], "cost_bound": [...],
         "worst_vertex_max_real": [...], "gain_10_worst_vertex_max_real": [...],
         "paper_gain_worst_vertex_max_real": [...], "mission", "metric",
         "worst_vertex_iae": [...], "gain_10_worst_vertex_iae": [...],
         "vertex_failures": [...], "gain_10_vertex_failures": [...]}}``; None where the
         LMI is infeasible or no vertex run completed.
     """
-    feedback = study_gains(gains)
+    setup = _setup(setup)
+    feedback = setup.feedback_gains()
     grid = _SWEEP_GRID_QUICK if quick else _SWEEP_GRID
-    scenarios = _sweep_scenarios(quick)
+    scenarios = {plane: setup.scenario(scenario, "proposed") for plane, scenario in sweep_scenarios(quick).items()}
     section, jobs, plans = {}, [], []
     for plane in ("vertical", "horizontal"):
         nominal = linearize_plane(plane)
-        weights = default_weights(plane)
+        weights = setup.weights[plane]
         vertices_at = lambda p, plane=plane: polytope_vertices(plane, p)  # noqa: E731
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UncertaintyCapWarning)
@@ -465,21 +521,29 @@ def sweep_section(gains, *, quick: bool = False, processes: int | None = None) -
                 worst = [w if feasible else None for w, feasible in zip(worst, entry["feasible"])]
             entry[label] = worst
             entry["vertex_failures" if which == "at_p" else "gain_10_vertex_failures"] = failures
-    return section
+    return {"condition": setup.condition, "setup": setup.record("proposed"), **section}
 
 
 # ---------------------------------------------------------------- section
-def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAULT_SEED, n: int | None = None,
+def robustness_section(setup, out_dir, *, quick: bool = False, seed: int = DEFAULT_SEED, n: int | None = None,
                        percents: Sequence[float] = PERCENTS, processes: int | None = None,
                        include_samples: bool = False, progress: bool = False,
-                       scheduler: str | None = None) -> dict:
+                       scheduler: str | None = None, condition: str | None = None) -> dict:
     """The study's robustness section (issue 7), JSON-ready (every number finite, None where n/a).
+
+    Every run (Monte Carlo, sweep, disturbances) flies the ledger's tuned
+    controllers of one condition (:mod:`study.setups`): state-feedback gains,
+    outer gains, ANFSMC's channel gains, the corrected laws with their tuned
+    r_max, the condition's fins; plus the nominal LQR (tuned Q, R and outer
+    gains of ``"proposed"``, :func:`study.setups.lqr_setup`).
 
     Parameters
     ----------
-    gains : mapping
-        ``{"proposed": {"vertical": K, "horizontal": K}, "paper_gain": {...}}``
-        (the "lqr" gains are designed here).
+    setup : ConditionSetup, str or mapping
+        What the runs fly: a :class:`study.setups.ConditionSetup`; a condition
+        name (the ledger's controllers of it); or the state-feedback gains
+        ``{controller: {plane: K}}`` the caller expects, which must be those
+        of the ledger under ``condition`` (ValueError otherwise).
     out_dir : path
         Where the PNG figures are written (created if needed).
     quick : bool
@@ -498,36 +562,48 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
         Show the Monte Carlo's progress (:class:`study.progress.Progress`).
     scheduler : str, optional
         Address of a Dask scheduler for the Monte Carlo (default: this machine, :mod:`study.mc_engine`).
+    condition : str, optional
+        The condition of a ``setup`` given as gains (default :data:`study.setups.ROBUSTNESS_CONDITION`).
 
     Returns
     -------
     dict
-        ``{"sweep": {plane: ...}, "monte_carlo": {"seed", "cases": [{"mission", "p_percent",
+        ``{"condition", "setups": {name: record}, "sweep": {"condition", "setup", plane: ...},
+        "monte_carlo": {"condition", "seed", "cases": [{"mission", "p_percent",
         "controllers": {name: {"n", "cross_track_rms_after_transient_m": {"median", "p95"} or None,
-        "depth_iae", "control_energy", "success_fraction", ...}}}]}, "disturbances": {...},
-        "figures": {name: file name}, "timings_s": {...}}``.
+        "depth_iae", "control_energy", "success_fraction", ..., "gains", "outer_gains", ...}}}]},
+        "disturbances": {"condition", ...}, "figures": {name: file name}, "timings_s": {...}}``; a
+        record is :func:`study.setups.setup_record`.
+
+    Raises
+    ------
+    ValueError
+        If ``setup`` is given as gains that are not the ledger's, or ``condition`` is unknown.
+    TypeError
+        If ``setup`` is none of the three.
     """
+    setup = _setup(setup, condition)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     n = n if n is not None else (20 if quick else 1000)
     timings = {}
     start = time.perf_counter()
-    sweep = sweep_section(gains, quick=quick, processes=processes)
+    sweep = sweep_section(setup, quick=quick, processes=processes)
     timings["sweep"] = time.perf_counter() - start
     t0 = time.perf_counter()
     # The disturbance runs (one core) before the Monte Carlo (every core): in a study run the paper's
     # sections still use the other core then (study.background).
-    runs = disturbance_runs(gains, quick=quick)
-    disturbances = disturbance_section(gains, quick=quick, runs=runs)
+    runs = disturbance_runs(setup, quick=quick)
+    disturbances = disturbance_section(setup, quick=quick, runs=runs)
     timings["disturbances"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     sweep_png = sweep_figure(sweep, out_dir / "robustness_sweep.png").name
     disturbances_png = disturbance_figure(disturbances, runs, out_dir / "robustness_disturbances.png").name
     figure_seconds = time.perf_counter() - t0
     t0 = time.perf_counter()
-    draws = monte_carlo_draws(gains, n=n, percents=percents, seed=seed, quick=quick, processes=processes,
+    draws = monte_carlo_draws(setup, n=n, percents=percents, seed=seed, quick=quick, processes=processes,
                               progress=progress, scheduler=scheduler)
-    monte_carlo = monte_carlo_section(gains, n=n, percents=percents, seed=seed, quick=quick,
+    monte_carlo = monte_carlo_section(setup, n=n, percents=percents, seed=seed, quick=quick,
                                       include_samples=include_samples, draws=draws)
     timings["monte_carlo"] = time.perf_counter() - t0
     t0 = time.perf_counter()
@@ -547,9 +623,9 @@ def robustness_section(gains, out_dir, *, quick: bool = False, seed: int = DEFAU
             f"Monte Carlo, {mission}: empirical CDFs over all draws (a curve ending below 1 = aborted draws).")
     timings["figures"] = figure_seconds + time.perf_counter() - t0
     timings["total"] = time.perf_counter() - start
-    return _jsonable({"sweep": sweep, "monte_carlo": monte_carlo, "disturbances": disturbances,
-                      "lqr_gains": {plane: [float(k) for k in nominal_lqr_gain(plane)]
-                                    for plane in ("vertical", "horizontal")},
+    return _jsonable({"condition": setup.condition, "setups": {name: setup.record(name) for name in setup},
+                      "sweep": sweep, "monte_carlo": monte_carlo, "disturbances": disturbances,
+                      "lqr_gains": setup["lqr"].gains,
                       "figures": figures,
                       "figure_captions": {name: captions[name] for name in figures if name in captions},
                       "timings_s": timings})
@@ -577,14 +653,38 @@ def _jsonable(value):
     return value
 
 
+def _condition_names() -> tuple[str, ...]:
+    from study.conditions import CONDITIONS
+
+    return tuple(CONDITIONS)
+
+
+def _robustness_condition() -> str:
+    from study.setups import ROBUSTNESS_CONDITION
+
+    return ROBUSTNESS_CONDITION
+
+
+def _set_up_text(setup) -> str:
+    """One line on what the runs fly (results.json ``monte_carlo.set_up``)."""
+    from study.setups import LQR_REASON
+
+    return (f"the ledger's tuned controllers of condition {setup.condition!r} (study/tuning_results.json, tuning "
+            f"seed {setup.seed}; fins: {setup.fins.describe()}): state-feedback gains, outer gains K_p, θ_G, K_ψ, "
+            f"ANFSMC's channel gains and the corrected laws with their tuned r_max, as results.json controllers."
+            f"{setup.condition} records them; lqr: {LQR_REASON}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m study.robustness", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("report"), help="directory for the figures")
     parser.add_argument("--quick", action="store_true", help="20 draws, 120 s missions")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--n", type=int, default=None, help="draws per case")
+    parser.add_argument("--condition", choices=_condition_names(), default=_robustness_condition(),
+                        help="whose tuned controllers and fins the runs fly (default %(default)s)")
     args = parser.parse_args(argv)
-    section = robustness_section(default_gains(), args.out, quick=args.quick, seed=args.seed, n=args.n)
+    section = robustness_section(args.condition, args.out, quick=args.quick, seed=args.seed, n=args.n)
     print(json.dumps(section, indent=1))
     return 0
 

@@ -6,13 +6,16 @@ between the vehicle and its consumers, and a slower fin servo (rate limit),
 each a block of the Diagram, on the nominal 3D mission, simulated by Drake's
 ``Simulator`` (the loop composed into one ``SymbolicVectorSystem``).  The same
 systems compile into the Monte Carlo batch (``python -m study.monte_carlo
---disturbance NAME``).
+--disturbance NAME``).  Every controller flies the set-up of the robustness
+study (:mod:`study.setups`): the ledger's tuned controllers of one condition,
+with their outer gains and that condition's fins; the fin-rate cases replace
+the fins' rate limit only.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
@@ -38,7 +41,8 @@ class DisturbanceCase:
     ``current`` is a :class:`~aurv_drake.disturbances.CurrentSettings` (or None),
     ``noise_std`` the (depth [m], heading [rad]) standard deviations of the
     band-limited measurement noise (or None), ``fin_rate_rad_s`` the fin
-    servo's rate limit (None: the scenario's 0.2 rad/s).
+    servo's rate limit (None: the set-up's fins, 0.2 rad/s under the
+    ``realistic`` condition).
     """
 
     name: str
@@ -131,49 +135,41 @@ def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
             "steps": outcome.steps}
 
 
-def _controller_specs(feedback: Mapping[str, Mapping[str, np.ndarray]]) -> dict:
-    from aurv_drake.anfsmc import anfsmc_controller_factory
-    from aurv_drake.diagrams import gain_controllers
-
-    from aurv_drake.corrected import corrected_controllers
-
-    specs = {name: gain_controllers(feedback[name]) for name in ("proposed", "paper_gain", "lqr")}
-    specs["proposed_corrected"] = corrected_controllers(feedback["proposed"])
-    specs["anfsmc"] = anfsmc_controller_factory()
-    return specs
-
-
-def disturbance_runs(gains, *, quick: bool = False, cases: Sequence[DisturbanceCase] = DISTURBANCE_CASES,
+def disturbance_runs(setup, *, quick: bool = False, cases: Sequence[DisturbanceCase] = DISTURBANCE_CASES,
                      controllers: Sequence[str] = CONTROLLERS) -> dict:
-    """``{case name: {controller: run dict of simulate_loop}}`` on the nominal vehicle."""
-    specs = _controller_specs(_study().study_gains(gains))
-    scenario = _study().mission_scenarios(quick)["fig9_circle_3d"]
+    """``{case name: {controller: run dict of simulate_loop}}`` on the nominal vehicle.
+
+    Each controller flies as ``setup`` has it (a :class:`study.setups.ConditionSetup` or a condition
+    name): its inner controller and, in the circle scenario, its tuned outer gains, corrected-law flag and
+    the condition's fins; a case's fin rate limit then replaces the fins' rate.
+    """
+    study = _study()
+    setup = study._setup(setup)
+    mission = study.mission_scenarios(quick)["fig9_circle_3d"]
     runs = {}
     for case in cases:
         runs[case.name] = {}
         for controller in controllers:
-            variant = scenario
-            if controller == "proposed_corrected":
-                from aurv_drake.corrected import corrected_scenario
-
-                variant = corrected_scenario(scenario)
-            runs[case.name][controller] = simulate_loop(disturbed_circle_loop(case, specs[controller], variant))
+            scenario = setup.scenario(mission, controller)
+            runs[case.name][controller] = simulate_loop(disturbed_circle_loop(case, setup[controller].spec, scenario))
     return runs
 
 
-def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None) -> dict:
+def disturbance_section(setup, *, quick: bool = False, runs: dict | None = None) -> dict:
     """Metrics of the 3D mission per disturbance case and controller (Drake ``Simulator``).
 
     Returns
     -------
     dict
-        ``{"cases": {name: {"description", "blocks", "controllers": {controller:
+        ``{"condition", "cases": {name: {"description", "blocks", "controllers": {controller:
         {"completed", "failure_time_s", "cross_track_rms_after_transient_m", "depth_iae", "control_energy",
-        "max_depth_error_after_transient_m", "success"}}}}, "success_bounds", ...}``.
+        "max_depth_error_after_transient_m", "success", "gains", "outer_gains", ...}}}}, "success_bounds", ...}``;
+        each controller's entry also holds the record of what it flew (:func:`study.setups.setup_record`).
     """
 
     study = _study()
-    runs = runs if runs is not None else disturbance_runs(gains, quick=quick)
+    setup = study._setup(setup)
+    runs = runs if runs is not None else disturbance_runs(setup, quick=quick)
     scenario = study.mission_scenarios(quick)["fig9_circle_3d"]
     spec = study.metric_spec(scenario)
     cases = {}
@@ -198,9 +194,10 @@ def disturbance_section(gains, *, quick: bool = False, runs: dict | None = None)
                 "max_depth_error_after_transient_m": study._finite_or_none(values.get("window_depth_error_max_m", np.nan)),
                 "success": bool(study._success("fig9_circle_3d", draws, study.SUCCESS_BOUNDS)[0]),
                 "integrator_steps": int(run["steps"]),
+                **setup.record(controller),
             }
         cases[case.name] = entry
-    return {"mission": scenario.name, "duration_s": scenario.duration_s,
+    return {"condition": setup.condition, "mission": scenario.name, "duration_s": scenario.duration_s,
             "simulator": "Drake Simulator, the Diagram with its disturbance systems compiled into one "
                          "SymbolicVectorSystem (the scenario's RK3 settings)",
             "success_bounds": study.SUCCESS_BOUNDS.describe()["fig9_circle_3d"], "cases": cases}

@@ -19,8 +19,23 @@ The tuning (parameters of every controller) is that of the base condition,
 except along the seed axis, so each point differs from its base in exactly one
 choice.  For every claim and subject the section reports the fraction of the
 grid in which the claim is reproduced, the choices that flip its verdict
-against the base, and a headline: ``"reproduced (robust)"``,
-``"reproduced (depends on …)"`` or ``"not reproduced (robust)"``.
+against the base, and a headline class (:func:`headline_class`) from the
+fraction f of grid points where the claim is reproduced:
+
+==============================  ==========================================
+``reproduced (robust)``         f = 1
+``mostly reproduced``           2/3 ≤ f < 1
+``mixed``                       1/3 ≤ f < 2/3
+``rarely reproduced``           0 < f < 1/3
+``not reproduced (robust)``     f = 0 and some check fails somewhere
+``not distinguished (robust)``  every point "not distinguished" (ties)
+``not distinguished``           f = 0, nothing fails, not every point ties
+``not testable as set up``      the claim's set-up cannot test it
+==============================  ==========================================
+
+The headline text adds k of N and the verdict at each condition's base
+point, e.g. ``"mostly reproduced (13 of 18; base: paper reproduced,
+realistic mixed)"``.
 """
 
 from __future__ import annotations
@@ -29,11 +44,15 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
-__all__ = ["GAIN_SCALES", "GridPoint", "grid_points", "run_grid", "claim_sensitivity", "headline",
-           "sensitivity_section"]
+__all__ = ["GAIN_SCALES", "HEADLINE_CLASSES", "GridPoint", "grid_points", "run_grid", "claim_sensitivity",
+           "headline_class", "headline", "sensitivity_section"]
 
 #: Factors on the tuned outer gains (1 is the base).
 GAIN_SCALES = (0.7, 1.0, 1.4)
+#: The headline classes over the grid, best first (module docstring).
+HEADLINE_CLASSES = ("reproduced (robust)", "mostly reproduced", "mixed", "rarely reproduced",
+                    "not reproduced (robust)", "not distinguished (robust)", "not distinguished",
+                    "not testable as set up")
 
 
 @dataclass(frozen=True)
@@ -107,11 +126,10 @@ def _compared_scenarios(controller: str) -> set[str] | None:
 
 def _run_job(args):
     point, controller, frozen = args
-    from aurv_drake.scenarios import default_scenarios
-    from study.paper_runs import run_setting
+    from study.paper_runs import run_setting, study_scenarios
 
     wanted = _compared_scenarios(controller)
-    scenarios = {name: s for name, s in default_scenarios().items() if wanted is None or name in wanted}
+    scenarios = {name: s for name, s in study_scenarios().items() if wanted is None or name in wanted}
     metrics, _, _ = run_setting(point.setting(), frozen, scenarios, controllers=(controller,))
     return metrics
 
@@ -183,18 +201,45 @@ def run_grid(points: Sequence[GridPoint], frozen: Mapping, reuse: Mapping[str, M
     return results
 
 
-def headline(reproduced: int, points: int, flips: Sequence[str]) -> str:
-    """The ledger's headline verdict from the grid points reproduced and the flipping choices.
+def headline_class(verdicts: Sequence[str]) -> str:
+    """The headline class of a claim from its verdicts at every grid point (module docstring)."""
+    from study.claims import NOT_TESTABLE
 
-    ``"reproduced (robust)"`` on every point, ``"not reproduced (robust)"`` on none,
-    else ``"reproduced (depends on X; k of N grid points)"``.
-    """
-    if reproduced >= points:
+    verdicts = list(verdicts)
+    if not verdicts:
+        raise ValueError("headline_class needs the verdict of at least one grid point")
+    if all(v == NOT_TESTABLE for v in verdicts):
+        return "not testable as set up"
+    fraction = sum(v == "reproduced" for v in verdicts) / len(verdicts)
+    if fraction == 1.0:
         return "reproduced (robust)"
-    if reproduced <= 0:
+    if fraction >= 2.0 / 3.0:
+        return "mostly reproduced"
+    if fraction >= 1.0 / 3.0:
+        return "mixed"
+    if fraction > 0.0:
+        return "rarely reproduced"
+    if any(v in ("not reproduced", "mixed") for v in verdicts):
         return "not reproduced (robust)"
-    choices = sorted(set(flips)) or ["the condition"]
-    return f"reproduced (depends on {', '.join(choices)}; {reproduced} of {points} grid points)"
+    if all(v == "not distinguished" for v in verdicts):
+        return "not distinguished (robust)"
+    return "not distinguished"
+
+
+def headline(verdicts: Sequence[str], base_verdicts: Mapping[str, str]) -> str:
+    """The ledger's headline: the class, k of N grid points reproduced and the base verdict per condition.
+
+    Examples
+    --------
+    >>> headline(["reproduced", "mixed", "reproduced"], {"paper": "reproduced", "realistic": "mixed"})
+    'mostly reproduced (2 of 3; base: paper reproduced, realistic mixed)'
+    """
+    kind = headline_class(verdicts)
+    if kind == "not testable as set up":
+        return kind
+    k = sum(v == "reproduced" for v in verdicts)
+    bases = ", ".join(f"{condition} {verdict}" for condition, verdict in base_verdicts.items())
+    return f"{kind} ({k} of {len(verdicts)}; base: {bases})"
 
 
 def claim_sensitivity(points: Sequence[GridPoint], verdicts: Sequence[str]) -> dict:
@@ -212,12 +257,12 @@ def claim_sensitivity(points: Sequence[GridPoint], verdicts: Sequence[str]) -> d
     if len(set(base_verdict.values())) > 1:
         flip_axes.append("the condition (paper vs realistic)")
     reproduced = sum(v == "reproduced" for v in verdicts)
-    partly = sum(v == "partly reproduced" for v in verdicts)
-    fraction = reproduced / len(verdicts)
-    return {"fraction_reproduced": fraction, "fraction_partly": partly / len(verdicts),
-            "points": len(verdicts), "base_verdicts": base_verdict, "flips": flips,
+    counts = {v: sum(x == v for x in verdicts) for v in dict.fromkeys(verdicts)}
+    return {"fraction_reproduced": reproduced / len(verdicts), "reproduced_points": reproduced,
+            "points": len(verdicts), "verdict_counts": counts, "base_verdicts": base_verdict, "flips": flips,
             "flipping_choices": sorted(set(flip_axes)),
-            "headline": headline(reproduced, len(verdicts), flip_axes),
+            "headline_class": headline_class(verdicts),
+            "headline": headline(verdicts, base_verdict),
             "verdicts": list(verdicts)}
 
 

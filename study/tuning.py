@@ -9,16 +9,27 @@ every controller is tuned
   budget is spent), on the logarithms of its parameters; every controller
   starts at the centre of its box, none from values tuned for it (the first
   round's ANFSMC gains, found with about 180 evaluations, are not used);
-* with the **same number of closed-loop evaluations**,
-  :data:`EVALUATIONS` per plane (one evaluation = every training scenario of
-  the plane on the five training plants);
+* with the **same effort per tuned parameter**: a plane with n tuned
+  parameters gets :data:`EVALUATIONS_PER_DIMENSION` × (n + 1) closed-loop
+  evaluations (:func:`budget`; one evaluation = every training scenario of
+  the plane on the five training plants), so a controller with more knobs is
+  not left further from its optimum by the same absolute count;
 * on the **same objective** and the **same training scenarios**, those of
   :mod:`study.tune_anfsmc` (depth steps 0 -> 5 -> 2 m; heading steps
   0 -> 0.6 -> -0.3 rad plus a straight line at 0.3 rad), none of Figs. 5-9,
   over the nominal plant and the four ±10 % vertices of the plane;
 * **separately for each condition** of :mod:`study.conditions` (the fins
   of the training scenarios are the condition's) and for each seed of
-  :data:`SEEDS` (the seed only scrambles the Sobol sample).
+  :data:`SEEDS` (the seed scrambles the Sobol sample and orients every
+  Nelder-Mead start simplex, so different seeds search differently even when
+  no Sobol point beats the centre).
+
+Each record keeps what a referee needs to judge the search: the start point
+(the box centre) and the bounds, the best objective after each evaluation
+(``best_objective_trace``), the parameters that ended on a bound
+(``on_bound``), and ``all_evaluations_failed`` when every evaluation had a
+failed run (a flat landscape: the "tuned" value is then the start point,
+the box centre, and says nothing about the controller).
 
 What each controller may change (the *parameters*, per plane):
 
@@ -27,7 +38,7 @@ controller             vertical                                  horizontal
 =====================  ========================================  ==================
 proposed               Q diagonal (3, relative to the default;   Q diagonal (2), K_ψ
                        R fixed: only Q/R matters), K_p, θ_G
-proposed_corrected     as proposed                               as proposed
+proposed_corrected     as proposed                               as proposed, and r_max
 paper_gain             K_p, θ_G (K stays as printed)             K_ψ
 anfsmc                 its 8 channel gains, K_p, θ_G              8 channel gains, K_ψ
 =====================  ========================================  ==================
@@ -41,6 +52,13 @@ five plants of
     J = (1/T) ∫ e² dt / e_0²  +  (1/T) ∫ δ² dt / δ_max²  +  (1/T) ∫ δ̇² dt / δ̇_0²
 
 and :data:`study.tune_anfsmc.FAILURE_COST` for a run that diverges.
+
+r_max, the yaw-rate reference limit of the corrected laws
+(:mod:`aurv_drake.corrected`, item 3), is tuned like any other parameter, in
+a box from physics alone: the yaw rates whose steady rudder δr*(r) is 10 %
+and 100 % of the fin travel on the nominal model
+(:func:`aurv_drake.corrected.yaw_rate_at_rudder_fraction`), so no value is
+read off Figs. 5-9.
 
 Results are frozen in ``study/tuning_results.json`` (written by
 ``--search``; the search is deterministic, so re-running it reproduces the
@@ -68,7 +86,7 @@ from aurv_drake.controllers import FinLimits
 from aurv_drake.scenarios import IntegratorSettings
 
 __all__ = [
-    "CONTROLLERS", "SEEDS", "EVALUATIONS", "SOBOL_POINTS", "FIN_RATE_SCALE", "TRAINING_INTEGRATOR",
+    "CONTROLLERS", "SEEDS", "EVALUATIONS_PER_DIMENSION", "budget", "sobol_count", "FIN_RATE_SCALE", "TRAINING_INTEGRATOR",
     "RESULTS_PATH", "Parameter", "parameter_space", "controller_and_overrides", "evaluate", "search",
     "load_frozen", "tuned_parameters", "tuning_section", "main",
 ]
@@ -77,10 +95,21 @@ __all__ = [
 CONTROLLERS = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
 #: Tuning seeds; the first one is the study's, the others feed the sensitivity grid.
 SEEDS = (20230207, 20230208, 20230209)
-#: Closed-loop evaluations per plane, controller, condition and seed (the start point included).
-EVALUATIONS = 48
-#: Sobol points of stage 1 (after the start point).
-SOBOL_POINTS = 15
+#: Closed-loop evaluations per tuned parameter (plus one) and plane: B of the budget B × (n + 1).
+EVALUATIONS_PER_DIMENSION = 8
+
+
+def budget(dimension: int) -> int:
+    """Closed-loop evaluations of a plane with ``dimension`` tuned parameters (the start point included)."""
+    if dimension < 1:
+        raise ValueError(f"budget: a search needs at least one parameter, got dimension {dimension}")
+    return EVALUATIONS_PER_DIMENSION * (dimension + 1)
+
+
+def sobol_count(dimension: int) -> int:
+    """Sobol points of stage 1 (after the start point): 2 (n + 1), a quarter of the budget."""
+    return 2 * (dimension + 1)
+
 #: δ̇_0 of the objective's fin-rate term [rad/s]: the realistic servo's rate limit, for both conditions.
 FIN_RATE_SCALE = 0.2
 #: Integrator of the training runs (coarser than the figures' for speed; deterministic).
@@ -112,6 +141,15 @@ class Parameter:
         return math.sqrt(self.lo * self.hi)
 
 
+def _max_yaw_rate() -> Parameter:
+    """r_max of the corrected laws: the yaw rates whose steady rudder is 10 % and 100 % of the travel."""
+    from aurv_drake.corrected import DEFAULT_MAX_YAW_RATE, yaw_rate_at_rudder_fraction
+
+    travel = FinLimits().max_angle_rad
+    return Parameter("max_yaw_rate_rad_s", yaw_rate_at_rudder_fraction(0.1, travel),
+                     yaw_rate_at_rudder_fraction(1.0, travel), DEFAULT_MAX_YAW_RATE, "rad/s")
+
+
 def _outer(plane: str) -> list[Parameter]:
     if plane == "vertical":
         return [Parameter("depth_gain_per_m", 0.05, 1.0, _DEFAULT_OUTER["depth_gain_per_m"], "1/m"),
@@ -127,6 +165,8 @@ def parameter_space(controller: str, plane: str) -> list[Parameter]:
 
     if controller in ("proposed", "proposed_corrected"):
         weights = [Parameter(f"q_{state}", 1e-2, 1e2, 1.0, "× default Q") for state in PLANE_STATE_NAMES[plane]]
+        if controller == "proposed_corrected" and plane == "horizontal":
+            return weights + _outer(plane) + [_max_yaw_rate()]
         return weights + _outer(plane)
     if controller == "paper_gain":
         return _outer(plane)
@@ -169,7 +209,7 @@ def controller_and_overrides(controller: str, plane: str, values: Mapping[str, f
             return gain_controllers({plane: K}), overrides, False
         from aurv_drake.corrected import corrected_controllers
 
-        return corrected_controllers({plane: K}), overrides, True
+        return corrected_controllers({plane: K}, max_yaw_rate=values.get("max_yaw_rate_rad_s")), overrides, True
     if controller == "paper_gain":
         K = paper.VERTICAL["K"] if plane == "vertical" else paper.HORIZONTAL["K"]
         return gain_controllers({plane: np.asarray(K, dtype=float)}), overrides, False
@@ -257,23 +297,40 @@ class _BudgetSpent(Exception):
     pass
 
 
-def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluations: int = EVALUATIONS,
-           sobol_points: int = SOBOL_POINTS, log: Callable[[str], None] | None = None) -> dict:
+def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluations: int | None = None,
+           sobol_points: int | None = None, log: Callable[[str], None] | None = None) -> dict:
     """Tune one controller in one plane: exactly ``evaluations`` distinct closed-loop evaluations.
+
+    Stage 0 evaluates the box centre; stage 1 a scrambled Sobol sample
+    (``sobol_points``, default :func:`sobol_count`); stage 2 Nelder-Mead from
+    the best point so far, restarted on a halved simplex whenever it
+    converges onto a point already seen, the simplex's direction along each
+    axis drawn from ``seed``; what the budget leaves after that goes to
+    further Sobol points.  ``evaluations`` defaults to :func:`budget` of the
+    number of parameters.
 
     Returns
     -------
-    ``{"evaluations", "objective", "parameters", "seed", "start_objective"}``
-    (``parameters`` in natural units).
+    dict
+        ``{"evaluations", "objective", "parameters", "seed", "start_objective",
+        "start_parameters", "bounds", "best_objective_trace", "on_bound",
+        "all_evaluations_failed"}`` (parameters in natural units; the trace
+        holds the best objective after each evaluation).
     """
     from scipy.optimize import minimize
     from scipy.stats import qmc
 
+    from study.tune_anfsmc import FAILURE_COST
+
     space = parameter_space(controller, plane)
+    evaluations = budget(len(space)) if evaluations is None else int(evaluations)
+    n_sobol = sobol_count(len(space)) if sobol_points is None else int(sobol_points)
     lower = np.log([p.lo for p in space])
     upper = np.log([p.hi for p in space])
+    rng = np.random.default_rng(seed)
     cache: dict[tuple, float] = {}
     evaluated: dict[tuple, np.ndarray] = {}     # the exact point behind each (rounded) cache key
+    trace: list[float] = []
 
     def values_of(z):
         return {p.name: float(math.exp(zi)) for p, zi in zip(space, z)}
@@ -286,6 +343,7 @@ def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluatio
                 raise _BudgetSpent
             cache[key] = evaluate(controller, plane, values_of(z), fins)
             evaluated[key] = z
+            trace.append(min(cache[key], trace[-1]) if trace else cache[key])
             if log:
                 log(f"[{controller} {plane} {len(cache):3d}] J = {cache[key]:.6g}")
         return cache[key]
@@ -297,18 +355,22 @@ def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluatio
         warnings.simplefilter("ignore", UserWarning)     # Sobol balance warning for n != 2^m
         engine = qmc.Sobol(d=len(space), scramble=True, seed=seed)
         try:
-            for z in lower + engine.random(sobol_points) * (upper - lower):
+            for z in lower + engine.random(n_sobol) * (upper - lower):
                 j = cost(z)
                 if j < best_j:
                     best_z, best_j = z, j
             step = 0.5   # half a log unit per coordinate (a factor of 1.65)
             while step >= 1e-3:
-                eye = np.eye(len(space))
-                simplex = np.array([best_z] + [best_z + (step if best_z[i] + step <= upper[i] else -step) * eye[i]
-                                               for i in range(len(space))])
+                signs = rng.choice((-1.0, 1.0), size=len(space))
+                vertices = [best_z]
+                for i in range(len(space)):
+                    move = signs[i] * step
+                    if not lower[i] <= best_z[i] + move <= upper[i]:
+                        move = -move          # stay inside the box
+                    vertices.append(best_z + move * np.eye(len(space))[i])
                 before = len(cache)
                 result = minimize(cost, best_z, method="Nelder-Mead",
-                                  options={"initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-7,
+                                  options={"initial_simplex": np.array(vertices), "xatol": 1e-3, "fatol": 1e-7,
                                            "maxfev": 10 * evaluations})
                 z = np.clip(result.x, lower, upper)
                 if cost(z) < best_j:
@@ -316,7 +378,7 @@ def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluatio
                 if len(cache) == before:
                     step /= 2.0    # converged to a point already seen: restart on a smaller simplex
             # Nelder-Mead has converged for good: spend the rest of the budget on further Sobol points,
-            # so that every controller gets exactly the same number of evaluations.
+            # so that every controller gets exactly its budget.
             while True:
                 z = lower + engine.random(1)[0] * (upper - lower)
                 j = cost(z)
@@ -328,8 +390,15 @@ def search(controller: str, plane: str, fins: FinLimits, seed: int, *, evaluatio
         if j < best_j:
             best_z, best_j = evaluated[key], j
     best_z = evaluated[tuple(np.round(np.clip(best_z, lower, upper), 9))]   # the point that was evaluated
+    on_bound = [p.name for p, zi, lo, hi in zip(space, best_z, lower, upper)
+                if abs(zi - lo) <= 1e-6 or abs(zi - hi) <= 1e-6]
     return {"evaluations": len(cache), "objective": float(best_j), "start_objective": float(start_j),
-            "parameters": values_of(best_z), "seed": int(seed)}
+            "parameters": values_of(best_z), "seed": int(seed),
+            "start_parameters": {p.name: p.start for p in space},
+            "bounds": {p.name: [p.lo, p.hi] for p in space},
+            "best_objective_trace": [float(v) for v in trace],
+            "on_bound": on_bound,
+            "all_evaluations_failed": bool(min(cache.values()) >= FAILURE_COST)}
 
 
 # ---------------------------------------------------------------- frozen results
@@ -416,7 +485,25 @@ def tuning_section(frozen: Mapping | None = None, seed: int = SEEDS[0]) -> dict:
                 "parameters": {p: planes[p]["parameters"] for p in ("vertical", "horizontal")},
                 "seed": int(seed),
             }
+            for key in ("start_parameters", "bounds", "best_objective_trace", "on_bound",
+                        "all_evaluations_failed"):
+                section[condition][controller][key] = {p: planes[p].get(key) for p in ("vertical", "horizontal")}
+            section[condition][controller]["tuned_parameter_count"] = {
+                p: len(parameter_space(controller, p)) for p in ("vertical", "horizontal")}
+            section[condition][controller]["seeds_giving_other_tunings"] = _seeds_differing(
+                frozen, condition, controller, seed)
     return section
+
+
+def _seeds_differing(frozen: Mapping, condition: str, controller: str, seed: int) -> dict[str, list[int]]:
+    """Per plane, the other seeds of ``frozen`` whose tuned parameters differ from ``seed``'s."""
+    base = frozen[str(seed)][condition][controller]
+    differing: dict[str, list[int]] = {}
+    for plane in ("vertical", "horizontal"):
+        differing[plane] = sorted(int(other) for other, by_condition in frozen.items() if other != str(seed)
+                                  and controller in by_condition.get(condition, {})
+                                  and by_condition[condition][controller][plane]["parameters"] != base[plane]["parameters"])
+    return differing
 
 
 def main(argv: Sequence[str] | None = None) -> int:

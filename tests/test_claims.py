@@ -71,9 +71,12 @@ def test_verdict_table():
     assert verdict(["pass", "pass"]) == "reproduced"
     assert verdict(["fail"]) == "not reproduced"
     assert verdict(["fail", "fail"]) == "not reproduced"
-    assert verdict(["pass", "fail"]) == "partly reproduced"
-    assert verdict(["tie"]) == "partly reproduced"
-    assert verdict(["pass", "tie"]) == "partly reproduced"
+    assert verdict(["pass", "fail"]) == "mixed"
+    assert verdict(["pass", "fail", "tie"]) == "mixed"
+    assert verdict(["tie"]) == "not distinguished"
+    assert verdict(["tie", "tie"]) == "not distinguished"
+    assert verdict(["pass", "tie"]) == "not distinguished"
+    assert verdict(["fail", "tie"]) == "not reproduced"
     assert verdict(["pass", "missing"]) == "not evaluated"
     with pytest.raises(ValueError):
         verdict([])
@@ -168,12 +171,15 @@ def test_all_better_reproduces_every_less_claim():
     # Sine energy is the one claim that expects the proposed controller to be *greater*.
     assert evaluated["fig6b_sine_energy"]["verdict"] == "not reproduced"
     for claim_id in ("fig6a_sine_tracking", "fig8a_spline_tracking", "fig8b_spline_energy", "fig8c_x_error",
-                     "fig8d_y_error", "fig9a_depth", "fig9a_path_deviation", "fig9b_rudder", "fig9c_stern",
+                     "fig8d_y_error", "fig9a_depth_approach", "fig9a_path_deviation", "fig9b_rudder",
+                     "fig9c_stern_approach",
                      "conclusion_effort", "conclusion_error", "fig6_settling_time", "fig6c_pitch_rate"):
         assert evaluated[claim_id]["verdict"] == "reproduced", claim_id
     # Thresholds: value 1.0 <= 200 s passes the settling times, 1.0 > 0.1 m band fails.
-    assert evaluated["fig5d_error_to_zero"]["verdict"] == "partly reproduced"
-    assert evaluated["fig5_robust_vertices"]["verdict"] == "partly reproduced"
+    assert evaluated["fig5d_error_to_zero"]["verdict"] == "mixed"
+    assert evaluated["fig5_robust_vertices"]["verdict"] == "mixed"
+    # The paper's Fig. 9 starts at the desired depth: those two claims are not testable as set up.
+    assert evaluated["fig9a_depth"]["verdict"] == evaluated["fig9c_stern"]["verdict"] == "not testable as set up"
     # 1 rad/s fin rates are not smooth; 1 reversal is fine.
     assert [c["outcome"] for c in evaluated["fig5b_smooth_input"]["checks"]] == ["fail", "fail", "pass"]
     # 1 m cross-track RMS is at the limit (passes), 1 m depth error is outside the 0.1 m band.
@@ -187,7 +193,7 @@ def test_all_worse_and_mixed():
     mixed = _results(proposed=1.0, anfsmc=2.0)
     mixed["scenarios"]["paper"]["fig8_spline"]["proposed"]["control_energy"] = 3.0
     claim = _by_id(evaluate_claims(mixed))["conclusion_effort"]
-    assert claim["verdict"] == "partly reproduced"
+    assert claim["verdict"] == "mixed"
     assert [c["outcome"] for c in claim["checks"]] == ["pass", "fail", "pass"]
 
 
@@ -197,7 +203,8 @@ def test_conditions_are_evaluated_separately():
     realistic = _by_id(evaluate_claims(results, condition="realistic"))
     assert paper["fig8b_spline_energy"]["verdict"] == "reproduced"
     assert realistic["fig8b_spline_energy"]["verdict"] == "not reproduced"
-    assert {c["verdict"] for c in evaluate_claims(results, condition="other")} == {"not evaluated"}
+    assert {c["verdict"] for c in evaluate_claims(results, condition="other")
+            if not c["untestable"]} == {"not evaluated"}
 
 
 def test_pure_evaluation_and_fast_verdicts_agree():
@@ -225,7 +232,7 @@ def test_missing_metric_is_not_evaluated():
     claim = _by_id(evaluate_claims(results))["fig9b_rudder"]
     assert claim["verdict"] == "not evaluated"
     assert claim["measured"]["Fig. 9 rudder_energy anfsmc"] is None
-    assert {c["verdict"] for c in evaluate_claims({})} == {"not evaluated"}
+    assert {c["verdict"] for c in evaluate_claims({}) if not c["untestable"]} == {"not evaluated"}
 
 
 def test_a_failed_run_loses_and_is_named():
@@ -244,7 +251,7 @@ def test_a_failed_run_loses_and_is_named():
     claims = _by_id(evaluate_claims(results))
     assert claims["fig8b_spline_energy"]["verdict"] == "not reproduced"
     assert claims["fig8b_spline_energy"]["measured"]["Fig. 8 control_energy proposed"] == FAILED
-    # Both diverge: a tie, so the claim is at most partly reproduced.
+    # Both diverge: a tie, so the claim is at most not distinguished.
     results["scenarios"]["paper"]["fig8_spline"]["anfsmc"] = {"failed": True, "error": "diverged"}
     assert _by_id(evaluate_claims(results))["fig8b_spline_energy"]["checks"][0]["outcome"] == "tie"
     assert verdict(["pass", FAILED]) == "not evaluated"
@@ -257,11 +264,12 @@ def test_output_is_json_ready():
     text = json.dumps(evaluated, allow_nan=False)     # no inf / NaN
     assert NEVER in text
     claim = _by_id(evaluated)["fig6_settling_time"]
-    assert claim["measured"] == {"Fig. 6 settling_time_s proposed": 1.0, "Fig. 6 settling_time_s anfsmc": NEVER,
-                                 "Fig. 6 settling_time_s paper_gain": 1.0,
-                                 "Fig. 6 settling_time_s proposed_corrected": 1.0}
-    assert claim["metric"] == ("Fig. 6: settling time [s], proposed (our gain) < ANFSMC "
-                               "(tie if |Δ| ≤ max(1 s, 1%))")
+    absolute = {k: v for k, v in claim["measured"].items() if k.startswith("Fig. 6 settling_time_s")}
+    assert absolute == {"Fig. 6 settling_time_s proposed": 1.0, "Fig. 6 settling_time_s anfsmc": NEVER,
+                        "Fig. 6 settling_time_s paper_gain": 1.0,
+                        "Fig. 6 settling_time_s proposed_corrected": 1.0}
+    assert claim["metric"].endswith("Fig. 6: settling time [s], proposed (our gain) < ANFSMC "
+                                    "(tie if |Δ| ≤ max(1 s, 1%))")
     assert len({c["id"] for c in evaluated}) == len(evaluated)
 
 
@@ -298,7 +306,14 @@ def test_sine_tracking_verdict_is_not_decided_by_the_start():
     assert check_outcome(old, scenarios)["outcome"] == "fail"
     # And the sine's settling time counts the phase lag: A settles, B (0.3 m > 0.1 m band) never does.
     assert a["settling_time_s"] is not None and b["settling_time_s"] is None
-    assert check_outcome(_claim("fig6_settling_time").checks[0], scenarios)["outcome"] == "pass"
+    settling = _claim("fig6_settling_time")
+    assert [c.metric for c in settling.checks] == ["periodic_settling_time_s", "settling_time_s"]
+    assert check_outcome(settling.checks[1], scenarios)["outcome"] == "pass"
+    # A's 6 m start makes its transient towards the periodic steady state the longer one: the two
+    # measures of "settles faster" disagree, and the claim is mixed.
+    assert a["periodic_settling_time_s"] > b["periodic_settling_time_s"] + 1.0
+    assert check_outcome(settling.checks[0], scenarios)["outcome"] == "fail"
+    assert evaluate_claims_on(scenarios, claims=[settling], subjects=("proposed",))[0]["verdict"] == "mixed"
 
 
 def test_circle_deviation_verdict_is_not_decided_by_the_approach():
@@ -348,14 +363,13 @@ def _verdict_of(claim_id: str, proposed: dict, scenario: str, settings=None) -> 
 
 
 def test_fig5b_smooth_input_passes_and_fails():
-    smooth = {"fin_rate_rms_after_transient_rad_s": 0.001, "max_abs_fin_rate_after_transient_rad_s": 0.005,
-              "fin_reversals_after_transient": 2}
+    # The claim reads the whole run (Fig. 5b shows it), not only after the transients.
+    smooth = {"fin_rate_rms_rad_s": 0.001, "max_abs_fin_rate_rad_s": 0.005, "fin_reversals": 2}
     assert _verdict_of("fig5b_smooth_input", smooth, "fig5_depth_steps") == "reproduced"
-    chattering = {"fin_rate_rms_after_transient_rad_s": 0.05, "max_abs_fin_rate_after_transient_rad_s": 0.2,
-                  "fin_reversals_after_transient": 400}
+    chattering = {"fin_rate_rms_rad_s": 0.05, "max_abs_fin_rate_rad_s": 0.2, "fin_reversals": 400}
     assert _verdict_of("fig5b_smooth_input", chattering, "fig5_depth_steps") == "not reproduced"
-    wobbly = dict(smooth, fin_reversals_after_transient=SMOOTH_MAX_REVERSALS + 1)
-    assert _verdict_of("fig5b_smooth_input", wobbly, "fig5_depth_steps") == "partly reproduced"
+    wobbly = dict(smooth, fin_reversals=SMOOTH_MAX_REVERSALS + 1)
+    assert _verdict_of("fig5b_smooth_input", wobbly, "fig5_depth_steps") == "mixed"
     description = " ".join(c["check"] for c in
                            check_outcome_all(_claim("fig5b_smooth_input"), {"fig5_depth_steps": {"proposed": smooth}}))
     for limit in (SMOOTH_FIN_RATE_RMS_RAD_S, SMOOTH_MAX_FIN_RATE_RAD_S, SMOOTH_MAX_REVERSALS):
@@ -367,10 +381,13 @@ def check_outcome_all(claim, scenarios):
 
 
 def test_fig5b_on_synthetic_runs():
-    """The metric behind the claim: a stern angle that chatters after the transient fails it."""
+    """The metric behind the claim: a stern angle that moves slowly to a new trim at every step passes;
+    one that chatters fails (the claim reads the whole run, so the fin must not jump at the steps)."""
     t = np.arange(0.0, 600.5, 0.5)
     error = np.zeros_like(t)
-    hold = 0.05 + 0.01 * np.exp(-(t % 200.0) / 10.0)
+    trims = np.select([t < 200.0, t < 400.0], [0.05, 0.07], 0.06)         # up, up, down: one reversal
+    previous = np.select([t < 200.0, t < 400.0], [0.05, 0.05], 0.07)
+    hold = previous + (trims - previous) * (1.0 - np.exp(-(t % 200.0) / 10.0))
     chatter = hold + 0.004 * (-1.0) ** np.arange(t.size)
     good = scenario_metrics(_run("fig5_depth_steps", t, depth_error=error, stern_angle=hold, pitch_rate=error))
     bad = scenario_metrics(_run("fig5_depth_steps", t, depth_error=error, stern_angle=chatter, pitch_rate=error))
@@ -383,17 +400,17 @@ def test_fig9a_follows_circle_passes_and_fails():
     ok = {"cross_track_rms_after_transient_m": 0.4, "final_depth_error_m": 0.045}
     assert _verdict_of("fig9a_follows_circle", ok, "fig9_circle_3d", settings) == "reproduced"
     off = {"cross_track_rms_after_transient_m": CIRCLE_CROSS_TRACK_RMS_M * 1.3, "final_depth_error_m": 0.045}
-    assert _verdict_of("fig9a_follows_circle", off, "fig9_circle_3d", settings) == "partly reproduced"
+    assert _verdict_of("fig9a_follows_circle", off, "fig9_circle_3d", settings) == "mixed"
     lost = {"cross_track_rms_after_transient_m": 5.0, "final_depth_error_m": 0.5}
     assert _verdict_of("fig9a_follows_circle", lost, "fig9_circle_3d", settings) == "not reproduced"
     # The band comes from the scenario settings.
     tight = {"fig9_circle_3d": {"depth_settling_band_m": 0.01}}
-    assert _verdict_of("fig9a_follows_circle", ok, "fig9_circle_3d", tight) == "partly reproduced"
+    assert _verdict_of("fig9a_follows_circle", ok, "fig9_circle_3d", tight) == "mixed"
 
 
 @pytest.mark.parametrize("claim_id, scenario, band_key, band, steps_key", [
     ("fig5_robust_vertices", "fig5_depth_steps", "settling_band_m", 0.1, "depth_steps"),
-    ("fig7_robust_vertices", "fig7_yaw_steps", "settling_band_rad", 0.01, "heading_steps"),
+    ("fig7_robust_vertices", "fig7_yaw_steps", "settling_band_rad", 0.02, "heading_steps"),
 ])
 def test_robustness_at_the_vertices_passes_and_fails(claim_id, scenario, band_key, band, steps_key):
     settings = {scenario: scenario_to_dict(default_scenarios()[scenario])}
@@ -401,13 +418,13 @@ def test_robustness_at_the_vertices_passes_and_fails(claim_id, scenario, band_ke
     ok = {"worst_vertex_settling_time_s": 35.0, "worst_vertex_final_abs_error": 0.5 * band}
     assert _verdict_of(claim_id, ok, scenario, settings) == "reproduced"
     never = {"worst_vertex_settling_time_s": None, "worst_vertex_final_abs_error": 0.5 * band}
-    assert _verdict_of(claim_id, never, scenario, settings) == "partly reproduced"
+    assert _verdict_of(claim_id, never, scenario, settings) == "mixed"
     bad = {"worst_vertex_settling_time_s": 250.0, "worst_vertex_final_abs_error": 2.0 * band}
     assert _verdict_of(claim_id, bad, scenario, settings) == "not reproduced"
     # The step limit is the schedule's shortest step.
     short = copy.deepcopy(settings)
     short[scenario][steps_key] = [[0, 30, 1.0], [30, 600, 2.0]]
-    assert _verdict_of(claim_id, ok, scenario, short) == "partly reproduced"
+    assert _verdict_of(claim_id, ok, scenario, short) == "mixed"
     assert {"worst_vertex_settling_time_s", "worst_vertex_final_abs_error"} <= set(REQUIRED_METRICS[scenario])
 
 
@@ -423,8 +440,34 @@ def test_fig9a_depth_uses_the_time_to_reach_the_band():
 
     fast, slow = circle(20.0), circle(80.0)
     assert (fast["depth_settling_time_s"], slow["depth_settling_time_s"]) == (20.0, 80.0)
+    # On our variant (started 2 m above) the comparison decides; on the paper's set-up it cannot.
+    claim = [_claim("fig9a_depth_approach")]
+    variant = claim[0].checks[0].scenario
+    assert claim_verdicts({variant: {"proposed": fast, "anfsmc": slow}}, claims=claim) == {
+        "fig9a_depth_approach": "reproduced"}
+    assert claim_verdicts({variant: {"proposed": slow, "anfsmc": fast}}, claims=claim) == {
+        "fig9a_depth_approach": "not reproduced"}
     scenarios = {"fig9_circle_3d": {"proposed": fast, "anfsmc": slow}}
-    assert claim_verdicts(scenarios, claims=[_claim("fig9a_depth")]) == {"fig9a_depth": "reproduced"}
-    scenarios = {"fig9_circle_3d": {"proposed": slow, "anfsmc": fast}}
-    assert claim_verdicts(scenarios, claims=[_claim("fig9a_depth")]) == {"fig9a_depth": "not reproduced"}
+    assert claim_verdicts(scenarios, claims=[_claim("fig9a_depth")]) == {"fig9a_depth": "not testable as set up"}
     assert not math.isnan(fast["depth_iae"])
+
+
+def test_untestable_premise_holds():
+    """fig9a_depth and fig9c_stern are not testable as set up because Fig. 9 starts at the desired depth."""
+    from aurv_drake.scenarios import CircleScenario
+    from study.paper_runs import DEPTH_APPROACH, our_variants
+
+    circle = CircleScenario()
+    assert circle.start_xyz_m[2] == circle.depth_m
+    assert _claim("fig9a_depth").untestable and _claim("fig9c_stern").untestable
+    variant = our_variants()[DEPTH_APPROACH]
+    assert variant.depth_m - variant.start_xyz_m[2] == pytest.approx(2.0)
+    for claim_id in ("fig9a_depth_approach", "fig9c_stern_approach"):
+        claim = _claim(claim_id)
+        assert claim.ours and not claim.untestable
+        assert {check.scenario for check in claim.checks} == {DEPTH_APPROACH}
+    # Measured and shown, but never a verdict other than "not testable as set up".
+    better = _pair("fig9_circle_3d", "stern_energy", 1.0, 5.0)
+    result = evaluate_claims({"scenarios": {"paper": better}}, "paper", [_claim("fig9c_stern")], subjects=("proposed",))
+    assert result[0]["verdict"] == "not testable as set up"
+    assert result[0]["checks"][0]["outcome"] == "pass"

@@ -201,15 +201,15 @@ def test_yaw_steps_settle(proposed):
 
 
 def test_yaw_steps_with_the_paper_gain_survive_only_small_steps(printed):
-    """Open-loop-unstable sway-yaw plant + rudder saturation: 0.2 rad steps settle, 0.5 rad steps diverge."""
+    """Open-loop-unstable sway-yaw plant + rudder saturation: 0.2 rad steps settle, Fig. 7's 0.5 rad steps diverge."""
     scenario = YawStepsScenario()
-    run = simulate(scenario, printed)
+    small = dataclasses.replace(scenario, heading_steps=((0.0, 200.0, 0.2), (200.0, 400.0, 0.4),
+                                                         (400.0, 600.0, 0.3)))
+    run = simulate(small, printed)
     assert abs(run["heading_error"][-1]) <= 1e-3
-    large = dataclasses.replace(scenario, heading_steps=((0.0, 200.0, 0.5), (200.0, 400.0, 1.0),
-                                                         (400.0, 600.0, 0.75)))
     with pytest.raises(SimulationDiverged, match="fig7_yaw_steps"):
-        simulate(large, printed)
-    simulate(large, gain_controllers(proposed_gains()))  # the proposed gain handles them
+        simulate(scenario, printed)
+    simulate(scenario, gain_controllers(proposed_gains()))  # the proposed gain handles them
 
 
 def test_spline_is_followed(proposed):
@@ -289,8 +289,8 @@ def test_scenarios_section(gains):
         assert by_controller["proposed"]["failed"] is False
     assert section["fig5_depth_steps"]["proposed"]["settling_time_s"] <= 40.0
     assert section["fig9_circle_3d"]["proposed"]["final_depth_error_m"] <= 0.1
-    assert section["fig7_yaw_steps"]["paper_gain"]["failed"] is False
-    for name in ("fig8_spline", "fig9_circle_3d"):
+    # Fig. 7's 0.5 rad steps saturate the printed gain's rudder on the open-loop unstable sway-yaw plant.
+    for name in ("fig7_yaw_steps", "fig8_spline", "fig9_circle_3d"):
         assert section[name]["paper_gain"]["failed"] is True
         assert name in section[name]["paper_gain"]["error"]
 

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 
+import math
+
 import numpy as np
+
 import pytest
 
 from pydrake.systems.framework import DiagramBuilder
@@ -133,7 +136,13 @@ def test_parameter_spaces():
     assert names("paper_gain", "vertical") == ["depth_gain_per_m", "approach_angle_rad"]
     assert names("paper_gain", "horizontal") == ["heading_gain_per_s"]
     assert names("proposed", "vertical") == ["q_w", "q_q", "q_theta", "depth_gain_per_m", "approach_angle_rad"]
-    assert names("proposed_corrected", "horizontal") == ["q_v", "q_r", "heading_gain_per_s"]
+    assert names("proposed_corrected", "horizontal") == ["q_v", "q_r", "heading_gain_per_s", "max_yaw_rate_rad_s"]
+    # r_max's box comes from physics: the yaw rates whose steady rudder is 10 % and 100 % of the travel.
+    from aurv_drake.corrected import trim_maps
+
+    r_max = tuning.parameter_space("proposed_corrected", "horizontal")[-1]
+    slope = abs(trim_maps().rudder_per_rate)
+    assert (r_max.lo * slope, r_max.hi * slope) == pytest.approx((0.04, 0.4), rel=1e-12)
     assert len(names("anfsmc", "vertical")) == 10 and names("anfsmc", "horizontal")[-1] == "heading_gain_per_s"
     with pytest.raises(ValueError, match="controller must be one of"):
         tuning.parameter_space("pid", "vertical")
@@ -152,13 +161,39 @@ def test_frozen_tuning_records_equal_budgets():
     frozen = tuning.load_frozen()
     section = tuning.tuning_section(frozen)
     for condition in ("paper", "realistic"):
-        counts = {c: section[condition][c]["evaluations"] for c in tuning.CONTROLLERS}
-        assert set(counts.values()) == {2 * tuning.EVALUATIONS}, counts
         for controller in tuning.CONTROLLERS:
             entry = section[condition][controller]
             assert entry["seed"] == tuning.SEEDS[0]
             for plane in ("vertical", "horizontal"):
+                n = len(tuning.parameter_space(controller, plane))
+                assert entry["tuned_parameter_count"][plane] == n
+                # The same effort per tuned parameter: B (n + 1) evaluations, the same B for everyone.
+                assert entry["evaluations_per_plane"][plane] / (n + 1) == tuning.EVALUATIONS_PER_DIMENSION
                 assert entry["objective_per_plane"][plane] <= entry["start_objective_per_plane"][plane]
+                # Every search starts at the centre of its box, which is recorded with the box.
+                for p in tuning.parameter_space(controller, plane):
+                    assert entry["bounds"][plane][p.name] == [p.lo, p.hi]
+                    assert entry["start_parameters"][plane][p.name] == pytest.approx(math.sqrt(p.lo * p.hi))
+                trace = entry["best_objective_trace"][plane]
+                assert len(trace) == entry["evaluations_per_plane"][plane]
+                assert trace[0] == entry["start_objective_per_plane"][plane]
+                assert trace[-1] == entry["objective_per_plane"][plane]
+                assert all(b <= a for a, b in zip(trace, trace[1:]))
+                tuned = entry["parameters"][plane]
+                on_bound = {name for name, (lo, hi) in entry["bounds"][plane].items()
+                            if math.isclose(tuned[name], lo, rel_tol=1e-6) or math.isclose(tuned[name], hi, rel_tol=1e-6)}
+                assert set(entry["on_bound"][plane]) == on_bound
+                from study.tune_anfsmc import FAILURE_COST
+
+                assert entry["all_evaluations_failed"][plane] == (trace[-1] >= FAILURE_COST)
+
+
+def test_budget_is_proportional_to_the_parameters():
+    assert [tuning.budget(n) for n in (1, 3, 10)] == [2 * tuning.EVALUATIONS_PER_DIMENSION,
+                                                      4 * tuning.EVALUATIONS_PER_DIMENSION,
+                                                      11 * tuning.EVALUATIONS_PER_DIMENSION]
+    with pytest.raises(ValueError, match="at least one parameter"):
+        tuning.budget(0)
 
 
 # ---------------------------------------------------------------- sensitivity
@@ -184,10 +219,14 @@ def test_claim_sensitivity_names_the_flipping_choice():
     result = sensitivity.claim_sensitivity(points, verdicts)
     assert result["fraction_reproduced"] == pytest.approx(17 / 18)
     assert result["flipping_choices"] == ["actuator"]
-    assert result["headline"] == "reproduced (depends on actuator; 17 of 18 grid points)"
-    assert sensitivity.claim_sensitivity(points, ["reproduced"] * 18)["headline"] == "reproduced (robust)"
-    none = sensitivity.claim_sensitivity(points, ["partly reproduced"] * 18)
-    assert none["headline"] == "not reproduced (robust)" and none["fraction_partly"] == 1.0
+    assert result["headline"] == ("mostly reproduced (17 of 18; base: paper reproduced, realistic reproduced)")
+    assert result["headline_class"] == "mostly reproduced" and result["reproduced_points"] == 17
+    robust = sensitivity.claim_sensitivity(points, ["reproduced"] * 18)
+    assert robust["headline_class"] == "reproduced (robust)"
+    assert robust["headline"].startswith("reproduced (robust) (18 of 18;")
+    ties = sensitivity.claim_sensitivity(points, ["not distinguished"] * 18)
+    assert ties["headline_class"] == "not distinguished (robust)" and ties["fraction_reproduced"] == 0.0
+    assert ties["verdict_counts"] == {"not distinguished": 18}
     # The two bases disagree: the condition itself flips the verdict.
     split = ["reproduced" if p.condition == "paper" else "not reproduced" for p in points]
     assert "the condition (paper vs realistic)" in sensitivity.claim_sensitivity(points, split)["flipping_choices"]
@@ -200,3 +239,30 @@ def test_frozen_parameters_reproduce_their_recorded_objective():
         record = frozen[str(tuning.SEEDS[0])][condition][controller][plane]
         now = tuning.evaluate(controller, plane, record["parameters"], CONDITIONS[condition].fins)
         assert now == pytest.approx(record["objective"], rel=1e-12, abs=0.0)
+
+
+@pytest.mark.parametrize("reproduced, rest, expected", [
+    (18, "mixed", "reproduced (robust)"),
+    (12, "mixed", "mostly reproduced"),        # f = 2/3 exactly
+    (11, "mixed", "mixed"),
+    (6, "not reproduced", "mixed"),             # f = 1/3 exactly
+    (5, "not reproduced", "rarely reproduced"),
+    (1, "not distinguished", "rarely reproduced"),
+    (0, "not reproduced", "not reproduced (robust)"),
+    (0, "mixed", "not reproduced (robust)"),
+    (0, "not distinguished", "not distinguished (robust)"),
+])
+def test_headline_classes_follow_the_fraction(reproduced, rest, expected):
+    verdicts = ["reproduced"] * reproduced + [rest] * (18 - reproduced)
+    assert sensitivity.headline_class(verdicts) == expected
+
+
+def test_headline_class_edge_cases():
+    assert sensitivity.headline_class(["not testable as set up"] * 18) == "not testable as set up"
+    assert sensitivity.headline_class(["not distinguished"] * 17 + ["not evaluated"]) == "not distinguished"
+    with pytest.raises(ValueError):
+        sensitivity.headline_class([])
+    # No claim reproduced at fewer than half of the points is headlined "reproduced…" or "mostly…".
+    for k in range(0, 9):
+        kind = sensitivity.headline_class(["reproduced"] * k + ["not reproduced"] * (18 - k))
+        assert not kind.startswith(("reproduced", "mostly")), (k, kind)

@@ -311,11 +311,30 @@ def test_each_correction_alone_leaves_an_offset_on_the_circle():
 
 
 def test_corrected_controller_follows_the_fig8_spline_only_with_the_yaw_rate_limit():
+    """The limit decides Fig. 8 (which is why the study tunes it on other manoeuvres): a quarter of the
+    rudder travel follows the spline, the default half ends off the path, no limit diverges."""
+    from aurv_drake.corrected import yaw_rate_at_rudder_fraction
+
+    assert DEFAULT_MAX_YAW_RATE == pytest.approx(yaw_rate_at_rudder_fraction(0.5, 0.4), rel=1e-15)
     scenario = corrected_scenario(SplineScenario())
-    result = simulate(scenario, corrected_controllers(GAINS))
-    assert abs(result["cross_track_error"][-1]) <= 0.01
+    tight = simulate(scenario, corrected_controllers(GAINS, max_yaw_rate=yaw_rate_at_rudder_fraction(0.25)))
+    default = simulate(scenario, corrected_controllers(GAINS))
+    assert abs(tight["cross_track_error"][-1]) <= 0.01
+    assert abs(default["cross_track_error"][-1]) > 10 * abs(tight["cross_track_error"][-1])
     with pytest.raises(SimulationDiverged, match=r"\|r\|"):
         simulate(scenario, corrected_controllers(GAINS, max_yaw_rate=None))
+
+
+def test_yaw_rate_at_rudder_fraction():
+    from aurv_drake.corrected import yaw_rate_at_rudder_fraction
+
+    maps = trim_maps()
+    rate = yaw_rate_at_rudder_fraction(0.5, 0.4)
+    assert abs(maps.horizontal(rate)[1]) == pytest.approx(0.2, rel=1e-12)     # the trim rudder: half of 0.4 rad
+    with pytest.raises(ValueError, match="fraction must be in"):
+        yaw_rate_at_rudder_fraction(1.5)
+    with pytest.raises(ValueError, match="max_angle_rad"):
+        yaw_rate_at_rudder_fraction(0.5, -1.0)
 
 
 @TemplateSystem.define("_OldYawLaw_")

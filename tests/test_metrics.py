@@ -377,6 +377,67 @@ def test_fin_smoothness_is_taken_after_the_transient():
     assert always["fin_rate_rms_after_transient_rad_s"] == pytest.approx(0.02)
 
 
+def test_fin_smoothness_over_the_whole_run_sees_the_transients():
+    """The same fin as above (±5 mrad chatter for 30 s after each step, then 0.02 rad): the whole-run
+    metrics see the chatter and the jumps that the after-transient ones skip."""
+    local = lambda t: t - 200.0 * np.minimum(np.floor(t / 200.0), 2.0)     # noqa: E731
+    chatter = lambda t: np.where(local(t) < 30.0, 0.005 * (-1.0) ** np.arange(t.size), 0.02)  # noqa: E731
+    result = _steps_result(lambda t: 0 * t, chatter)
+    metrics = scenario_metrics(result)
+    assert metrics["fin_reversals_after_transient"] == 0
+    # 60 samples of chatter per step (0 <= τ < 30 s at 0.5 s): the first step reverses at samples 2..59
+    # and at the jump to 0.02 rad (59); the later two also at the drop from 0.02 rad (60 each).
+    assert metrics["fin_reversals"] == 59 + 60 + 60
+    # Largest rate: the jump from -0.005 to 0.02 rad in one 0.5 s sample.
+    assert metrics["max_abs_fin_rate_rad_s"] == pytest.approx(0.025 / 0.5)
+    # ∫ δ̇² dt: 3 x 59 chatter intervals at (0.01/0.5)², 3 jumps up at (0.025/0.5)², 2 drops at (0.015/0.5)².
+    square_integral = 0.5 * (3 * 59 * 0.02 ** 2 + 3 * 0.05 ** 2 + 2 * 0.03 ** 2)
+    assert metrics["fin_rate_rms_rad_s"] == pytest.approx(math.sqrt(square_integral / 600.0), rel=1e-12)
+    # Both windows are the definitions of aurv_drake.metrics (the whole run: window None).
+    t, fin = result.time, result.series["stern_angle"]
+    window = after_transient_intervals(result.scenario)
+    assert metrics["fin_rate_rms_rad_s"] == pytest.approx(fin_rate_rms(t, fin), rel=1e-12)
+    assert metrics["max_abs_fin_rate_rad_s"] == max_abs_fin_rate(t, fin)
+    assert metrics["fin_reversals"] == direction_reversals(t, fin)
+    assert metrics["fin_rate_rms_after_transient_rad_s"] == fin_rate_rms(t, fin, window=window)
+    assert metrics["max_abs_fin_rate_after_transient_rad_s"] == max_abs_fin_rate(t, fin, window=window)
+    assert metrics["fin_reversals_after_transient"] == direction_reversals(t, fin, window)
+    # At rest after each step: every whole-run metric counts a smooth fin as smooth.
+    still = scenario_metrics(_steps_result(lambda t: 0 * t, lambda t: np.full_like(t, 0.02)))
+    assert (still["fin_reversals"], still["max_abs_fin_rate_rad_s"], still["fin_rate_rms_rad_s"]) == (0, 0.0, 0.0)
+
+
+def test_fin_smoothness_sums_the_fins_of_the_3d_mission():
+    """Fig. 9 has both fins: the rate RMS sums their ∫ δ̇² dt, the maximum is over both, reversals add."""
+    result = _fake_result("fig9_circle_3d")
+    t = result.time                                    # 1201 samples over 600 s: dt = 0.5 s
+    result.series["stern_angle"] = 0.01 * t / 600.0                      # a slow ramp: 0 reversals
+    result.series["rudder_angle"] = 0.005 * (-1.0) ** np.arange(t.size)  # chatters at every sample
+    metrics = scenario_metrics(result)
+    assert metrics["fin_reversals"] == t.size - 2
+    assert metrics["max_abs_fin_rate_rad_s"] == pytest.approx(0.01 / 0.5)
+    rate_square = (0.01 / 600.0) ** 2 + (0.01 / 0.5) ** 2      # per second, both fins
+    assert metrics["fin_rate_rms_rad_s"] == pytest.approx(math.sqrt(rate_square), rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["fig5_depth_steps", "fig6_depth_sine"])
+def test_pitch_rate_over_the_whole_run_and_after_the_transient(name):
+    """A pitch rate of 0.2 rad/s during the first 50 s (inside the first transient: 60 s after the step
+    for Fig. 5, 200 s for Fig. 6) and 1 mrad/s after: the whole-run largest |q| and RMS see the start,
+    the after-transient RMS does not."""
+    result = _fake_result(name)
+    t = result.time
+    assert result.scenario.transient_s > 50.0
+    result.series["pitch_rate"] = np.where(t < 50.0, 0.2, 0.001)
+    metrics = scenario_metrics(result)
+    assert metrics["max_abs_pitch_rate_rad_s"] == pytest.approx(0.2)
+    # Trapezoid: 99 intervals at 0.2², one mixed interval (0.2² + 0.001²)/2, the rest at 0.001² (dt 0.5 s).
+    square_integral = 0.5 * (99 * 0.04 + 0.5 * (0.04 + 1e-6) + (1200 - 100) * 1e-6)
+    assert metrics["pitch_rate_rms"] == pytest.approx(math.sqrt(square_integral / 600.0), rel=1e-12)
+    assert metrics["pitch_rate_rms_after_transient"] == pytest.approx(0.001, rel=1e-12)
+    assert metrics["max_abs_pitch_rate_rad_s"] == max_abs_error(result.series["pitch_rate"], t)
+
+
 def test_fig9_depth_settling_and_after_transient_depth_statistics():
     result = _fake_result("fig9_circle_3d")
     t = result.time

@@ -92,11 +92,13 @@ def synthetic_results() -> dict:
     conditions = {name: {"name": name, "description": f"fixture condition {name}", "fins": fins[name],
                          "fins_text": f"fins of {name}"} for name in CONDITIONS}
     scenarios = {"paper": condition_scenarios(1.0), "realistic": condition_scenarios(1.5)}
-    tuning = {"_budget": {"evaluations_per_plane": 17, "seeds": [1, 2, 3], "optimizer": "fixture optimizer",
+    tuning = {"_budget": {"evaluations_per_dimension": 1, "rule": "1 × (n + 1) fixture evaluations",
+                          "seeds": [1, 2, 3], "optimizer": "fixture optimizer",
                           "training": "fixture training manoeuvres"}}
     controllers = {}
     for condition in CONDITIONS:
         tuning[condition] = {c: {"evaluations": 34, "evaluations_per_plane": {"vertical": 17, "horizontal": 17},
+                                 "tuned_parameter_count": {"vertical": 16, "horizontal": 16},
                                  "objective": 3.25 + k, "objective_per_plane": {"vertical": 1.0, "horizontal": 2.25 + k},
                                  "start_objective_per_plane": {"vertical": 2.0, "horizontal": 4.5},
                                  "parameters": {"vertical": {"q_w": 1.5, "depth_gain_per_m": 0.2},
@@ -594,13 +596,13 @@ def test_findings_read_their_numbers_from_results(inputs):
     for value in ("1.25 m", "0.0375 m", "1.88 m"):       # realistic = 1.5 x paper
         assert value in text, value
     assert re.search(r"0\.056[23] m corrected", text)
-    assert "17 closed-loop evaluations per plane" in text and "fixture optimizer" in text
-    assert f"Of the paper's {len(results['claims'])} claims tested" in text
+    assert "1 × (n + 1) fixture evaluations" in text and "fixture optimizer" in text
+    assert f"Of the {len(results['claims'])} claims tested" in text
     # Change the run: the summary follows (nothing is typed in).
     results["scenarios"]["paper"]["fig9_circle_3d"]["proposed"]["final_cross_track_error_m"] = 7.77
-    results["tuning"]["_budget"]["evaluations_per_plane"] = 23
+    results["tuning"]["_budget"]["rule"] = "23 × (n + 1) changed evaluations"
     changed = " ".join(p["text"] for p in findings(results))
-    assert "7.77 m" in changed and "1.25 m" not in changed and "23 closed-loop evaluations" in changed
+    assert "7.77 m" in changed and "1.25 m" not in changed and "23 × (n + 1) changed evaluations" in changed
     section = findings_html(_report(inputs))
     assert section.startswith('<section id="findings">') and "0.0375 m" in section
 
@@ -656,7 +658,7 @@ def test_both_conditions_tables_show_their_values(inputs):
     tuning = tuning_html(report)
     for condition in CONDITIONS:
         table = _text(_element(tuning, f"tuning-{condition}", "table"))
-        assert "every controller used 34 evaluations" in table
+        assert "every controller and plane used 1 × (n + 1) evaluations for its n tuned parameters" in table
         assert "2 → 1" in table and "4.5 → 2.25" in table and "3.25" in table and "K ψ [1/s] = 3.75" in table
     assert "fixture training manoeuvres" in _text(_element(tuning, "tuning-budget", "table"))
     controllers = controllers_html(report)

@@ -1,5 +1,6 @@
 """Robustness study (issue 7): batch Monte Carlo against Drake, determinism, section schema, LQR."""
 
+import dataclasses
 import json
 import math
 from dataclasses import replace
@@ -47,7 +48,16 @@ COMPARED = ("depth_iae", "cross_track_rms_after_transient_m", "control_energy", 
 
 @pytest.fixture(scope="module")
 def gains():
+    """A fixed gain for the integrator tests (independent of the tuning)."""
     return default_gains()
+
+
+@pytest.fixture(scope="module")
+def setup():
+    """What the robustness study flies: the ledger's tuned controllers of its condition."""
+    from study.setups import ROBUSTNESS_CONDITION, condition_setup
+
+    return condition_setup(ROBUSTNESS_CONDITION)
 
 
 def _draw(factors, i):
@@ -115,11 +125,11 @@ def test_batch_matches_drake_for_anfsmc_and_the_readable_diagram(gains):
         assert batch[name][0] == pytest.approx(readable[name], rel=3e-3), name
 
 
-def test_same_seed_same_numbers_regardless_of_processes_and_chunks(gains):
+def test_same_seed_same_numbers_regardless_of_processes_and_chunks(setup):
     kwargs = dict(n=6, quick=True, missions=("fig9_circle_3d",), controllers=("proposed", "lqr"))
-    first = monte_carlo_draws(gains, seed=11, processes=1, **kwargs)
-    again = monte_carlo_draws(gains, seed=11, processes=2, chunk_size=1, **kwargs)
-    other = monte_carlo_draws(gains, seed=12, processes=1, **kwargs)
+    first = monte_carlo_draws(setup, seed=11, processes=1, **kwargs)
+    again = monte_carlo_draws(setup, seed=11, processes=2, chunk_size=1, **kwargs)
+    other = monte_carlo_draws(setup, seed=12, processes=1, **kwargs)
     assert first["results"].keys() == again["results"].keys()
     np.testing.assert_array_equal(first["unit"], again["unit"])
     for key, metrics in first["results"].items():
@@ -151,9 +161,17 @@ def _shorter_quick_missions(monkeypatch):
 
 
 @pytest.mark.slow
-def test_quick_section_schema(gains, tmp_path, monkeypatch):
+def test_quick_section_schema_and_set_up(setup, tmp_path, monkeypatch):
+    """The quick section's schema, and what it flew: for every ledger controller the gains and outer gains
+    that controller_setups gives for the same condition (the records of results.json ``controllers``), in
+    every Monte Carlo case, in the disturbance runs and in the sweep; lqr its own gains, the proposed
+    controller's outer gains, and ``ledger`` False."""
+    from study.conditions import CONDITIONS
+    from study.paper_runs import RunSetting, controller_setups
+    from study.tuning import load_frozen
+
     _shorter_quick_missions(monkeypatch)
-    section = robustness_section(gains, tmp_path, quick=True, seed=5, n=8)
+    section = robustness_section(setup, tmp_path, quick=True, seed=5, n=8)
     text = json.dumps(section, allow_nan=False)  # every number finite
     assert json.loads(text) == section
     assert set(section) >= {"sweep", "monte_carlo", "disturbances", "figures"}
@@ -194,6 +212,30 @@ def test_quick_section_schema(gains, tmp_path, monkeypatch):
         cases["none"]["controllers"]["proposed"]["depth_iae"]
     for name in section["figures"].values():
         assert (tmp_path / name).stat().st_size > 10_000
+    # One set-up everywhere: the ledger's controllers of the condition, as results.json "controllers" has them.
+    condition = setup.condition
+    assert section["condition"] == monte_carlo["condition"] == section["sweep"]["condition"] == \
+        section["disturbances"]["condition"] == condition == "realistic"
+    ledger = controller_setups(RunSetting(condition, CONDITIONS[condition].fins, setup.seed), load_frozen())
+    expected = {name: {"gains": s.gains, "outer_gains": dict(s.overrides)} for name, s in ledger.items()}
+    expected["lqr"] = {"gains": {p: [float(k) for k in nominal_lqr_gain(p, setup.weights[p])]
+                                 for p in ("vertical", "horizontal")},
+                       "outer_gains": dict(ledger["proposed"].overrides)}
+    entries = [case["controllers"] for case in monte_carlo["cases"]] + \
+        [case["controllers"] for case in cases.values()] + [section["setups"]]
+    for controllers in entries:
+        assert set(controllers) == set(expected)
+        for name, record in controllers.items():
+            assert record["gains"] == expected[name]["gains"], name
+            assert record["outer_gains"] == expected[name]["outer_gains"], name
+            assert record["ledger"] is (name != "lqr")
+    assert "tuned Q" in section["setups"]["lqr"]["reason"]
+    assert section["setups"]["proposed_corrected"]["max_yaw_rate_rad_s"] == ledger["proposed_corrected"].max_yaw_rate
+    assert section["setups"]["anfsmc"]["anfsmc_gains"] == dataclasses.asdict(ledger["anfsmc"].anfsmc)
+    assert section["sweep"]["setup"]["gains"] == expected["proposed"]["gains"]
+    for plane in ("vertical", "horizontal"):
+        assert section["sweep"][plane]["gain_10"] == expected["proposed"]["gains"][plane]
+    assert section["lqr_gains"] == expected["lqr"]["gains"]
 
 
 def test_disturbances_are_blocks_of_the_diagram(gains):

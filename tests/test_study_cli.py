@@ -71,7 +71,7 @@ def _check_scenarios(results: dict, out) -> None:
     assert set(results["scenarios"]) == {"paper", "realistic"}
     for condition, scenarios in results["scenarios"].items():
         assert set(scenarios) == {"fig5_depth_steps", "fig6_depth_sine", "fig7_yaw_steps", "fig8_spline",
-                                  "fig9_circle_3d"}
+                                  "fig9_circle_3d", "ours_fig9_depth_approach"}
         for runs in scenarios.values():
             assert set(runs) == {"proposed", "proposed_corrected", "paper_gain", "anfsmc"}
         circle = scenarios["fig9_circle_3d"]
@@ -113,7 +113,11 @@ def test_only_claims_runs_what_it_needs_and_agrees_with_the_committed_report(tmp
     committed = json.loads((Path(__file__).resolve().parents[1] / "report" / "results.json").read_text())
     for section in ("scenario_settings", "scenarios", "controllers"):
         _assert_same_numbers(_without_timings(results[section]), _without_timings(committed[section]), section)
-    assert {c["headline"].split(" (")[0] for c in results["claims"]} <= {"reproduced", "not reproduced"}
+    from study.sensitivity import HEADLINE_CLASSES
+
+    assert {c["headline_class"] for c in results["claims"]} <= set(HEADLINE_CLASSES)
+    for claim in results["claims"]:
+        assert claim["headline"].startswith(claim["headline_class"])
     for claim in results["claims"]:
         assert set(claim["conditions"]) == {"paper", "realistic"}
         sensitivity = claim["sensitivity"]["proposed"]
