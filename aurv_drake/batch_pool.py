@@ -1,8 +1,8 @@
 """The in-machine process pool of the Monte Carlo (re-exported by :mod:`aurv_drake.monte_carlo`).
 
 :func:`run_batch_jobs` runs :class:`~aurv_drake.monte_carlo.BatchJob` pieces
-over a ``fork`` pool of this machine's processes; :func:`init_worker` and
-:func:`stop_executor` make such pools safe under signals.  The distributed
+over a ``fork`` pool of this machine's processes (``multiprocessing.Pool``);
+:func:`init_worker` makes such pools safe under signals.  The distributed
 engine of the study (:mod:`study.mc_engine`, on ``dask.distributed``) runs the
 same pieces on any number of machines, resumably.
 """
@@ -10,8 +10,8 @@ same pieces on any number of machines, resumably.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
+from functools import partial
 from multiprocessing import get_context
 from typing import TYPE_CHECKING, Callable, Sequence
 
@@ -20,7 +20,7 @@ import numpy as np
 if TYPE_CHECKING:
     from aurv_drake import monte_carlo as mc
 
-__all__ = ["run_batch_jobs", "init_worker", "follow_parent", "stop_executor", "MIN_PIECE_DRAWS", "MAX_PIECE_DRAWS"]
+__all__ = ["run_batch_jobs", "init_worker", "follow_parent", "MIN_PIECE_DRAWS", "MAX_PIECE_DRAWS"]
 
 #: Fewest draws in a piece of a job (smaller jobs are not cut).
 MIN_PIECE_DRAWS = 100
@@ -59,7 +59,12 @@ def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes:
         it would have under ``min_piece``.
     processes : int, optional
         Worker processes (``fork``); default ``min(2, os.cpu_count())``;
-        1 runs in this process.
+        1 runs in this process.  The pool's workers are stopped (SIGTERM) once the last
+        piece is in, or at once on an exception here (a failed piece, a signal handler's),
+        without waiting for the pieces they run.  A worker killed from outside is
+        replaced by ``multiprocessing.Pool``, but its piece is lost: the call then waits
+        until interrupted (a ``concurrent.futures`` pool would raise, but its public API
+        cannot stop running workers).
     progress : callable, optional
         ``progress(draws_done, draws_total)``, called as each piece finishes.
     min_piece : int
@@ -83,8 +88,7 @@ def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes:
     total, done = sum(part.batch for _, part in pieces), 0
     pool = None
     if processes > 1 and len(pieces) > 1:
-        pool = ProcessPoolExecutor(max_workers=processes, mp_context=get_context("fork"),
-                                   initializer=init_worker, initargs=(os.getpid(),))
+        pool = get_context("fork").Pool(processes, initializer=init_worker, initargs=(os.getpid(),))
     try:
         unset = [i for i in order if pieces[i][1].step_s is None or pieces[i][1].method is None]
         passes: dict[int, np.ndarray] = {}
@@ -100,14 +104,12 @@ def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes:
             done += pieces[i][1].batch
             if progress is not None:
                 progress(done, total)
-    except BaseException:
-        # Interrupted (a signal) or a failed piece: stop the workers now rather than let
-        # ``shutdown(wait=True)`` wait for the running pieces.
+    finally:
+        # Every piece is in, or an interruption (a signal) or a failed piece: ``terminate`` stops
+        # the workers now, whatever they run, and joins them.
         if pool is not None:
-            stop_executor(pool)
-        raise
-    if pool is not None:
-        pool.shutdown()
+            pool.terminate()
+            pool.join()
     grouped: list[list] = [[] for _ in jobs]
     for (index, _), output in zip(pieces, outputs):
         grouped[index].append(output)
@@ -118,12 +120,13 @@ def _map(pool, function, items):
     """``(key, function(item))`` for ``(key, item)`` in ``items``, in this process or on ``pool``
     (in completion order)."""
     if pool is None:
-        for key, item in items:
-            yield key, function(item)
-        return
-    futures = {pool.submit(function, item): key for key, item in items}
-    for future in as_completed(futures):
-        yield futures[future], future.result()
+        return (_keyed(function, pair) for pair in items)
+    return pool.imap_unordered(partial(_keyed, function), items)
+
+
+def _keyed(function, pair):
+    key, item = pair
+    return key, function(item)
 
 
 def init_worker(parent_pid: int) -> None:
@@ -152,35 +155,6 @@ def follow_parent(parent_pid: int, death_signal: int) -> None:
         pass
     if os.getppid() != parent_pid:      # the parent died before prctl took effect
         os._exit(1)
-
-
-def stop_executor(pool: ProcessPoolExecutor, timeout: float = 5.0) -> None:
-    """Terminate a ProcessPoolExecutor's workers and shut it down without waiting for their pieces.
-
-    The executor's manager thread reaps the workers: it joins them once it sees them die.
-    Joining them here as well would race it for ``waitpid``; the loser gets ``ECHILD``, and
-    its ``Process.is_alive()`` then stays True for a worker that is gone.  So this waits for
-    the manager thread, and kills (SIGKILL) only a worker that has no exit code after
-    ``timeout`` seconds.
-    """
-    processes = list((getattr(pool, "_processes", None) or {}).values())
-    manager = getattr(pool, "_executor_manager_thread", None)     # shutdown() forgets it
-    for process in processes:
-        process.terminate()
-    pool.shutdown(wait=False, cancel_futures=True)
-
-    def settle() -> None:
-        if manager is not None:
-            manager.join(timeout)
-        else:                   # no manager thread (another Python): reap them here
-            for process in processes:
-                process.join(timeout)
-
-    settle()
-    for process in processes:
-        if process.exitcode is None:
-            process.kill()
-    settle()
 
 
 def _cost(job: "mc.BatchJob") -> float:

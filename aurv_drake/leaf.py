@@ -9,45 +9,41 @@ callbacks.  What they share is small:
 * :func:`named_values`: a Context's parameter vector (any scalar type) as
   attributes, so the equations read ``p.Zw`` whatever the scalar;
 * :func:`template_system`: ``TemplateSystem.define`` with every scalar type
-  instantiated at once, at a fraction of its cost.
+  instantiated at once.
 
-Why :func:`template_system` exists: pydrake's ``TemplateSystem`` finds the
-module of a template (and of each instantiation's ``ToScalarType`` methods,
-two per scalar type) with ``inspect.stack()``, which builds a frame record,
-source line included, for every frame of the caller's stack, and resolves
-each frame's module through ``inspect.getmodule``.  A frame without a source
-file (``<frozen importlib._bootstrap>``, which an import stack is full of)
-makes ``getmodule`` scan all of ``sys.modules`` again.  Defining the
-package's 14 templates and instantiating them on demand cost a full study run
-3.4 CPU-s and 1.6 s (an interleaved comparison of three runs each; py-spy
-put 1.4 s of it in the study's start-up).  :func:`template_system` passes the
-module itself, and while it defines and instantiates a template it replaces
-pydrake's private ``cpp_template._get_module_from_stack`` (under a lock, put
-back in any case) by :func:`_module_of_frame`, which gives the same answer,
-``inspect.getmodule`` of the same frame, without the rest of the stack; the
-classes are those of ``TemplateSystem.define`` (``tests/test_leaf.py``).
+Why :func:`template_system` instantiates on a thread of its own: pydrake's
+``TemplateSystem`` finds the module of each instantiation's ``ToScalarType``
+methods (two per scalar type) with ``inspect.stack()``, which builds a frame
+record, source line included, for every frame of the calling thread's stack
+and resolves each frame's module through ``inspect.getmodule``.  A frame
+without a source file (``<frozen importlib._bootstrap>``, which an import
+stack is full of) makes ``getmodule`` scan all of ``sys.modules`` again.
+Instantiated inside the study's imports, the 9 templates its first modules
+define cost 0.48 s of CPU (0.74 s wall; medians of 5 interleaved runs); on a
+new thread, whose stack is a dozen frames with source files, 0.05 s (0.1 s).
+Only public calls are used (``TemplateSystem.define`` with the module given,
+``template[T]``), and the classes are those of ``TemplateSystem.define``
+(``tests/test_leaf.py``).
 Instantiating every scalar type at definition also means that a process
 forked later (the study's sections and Monte Carlo workers) inherits them.
+An instantiation function must not import a module that is still being
+imported (the thread would wait for that import, and the import for the
+thread); the package's only define classes.
 """
 
 from __future__ import annotations
 
-import inspect
 import math
 import sys
-import threading
+from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
 from typing import Callable, Sequence
 
 import numpy as np
-from pydrake.common import cpp_template
 from pydrake.systems.framework import SystemScalarConverter
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 __all__ = ["positive", "named_values", "template_system"]
-
-#: Held while :func:`template_system` lends pydrake its frame lookup (one thread at a time).
-_LOOKUP_LOCK = threading.Lock()
 
 
 def positive(owner: str, name: str, value) -> float:
@@ -65,10 +61,10 @@ def named_values(names: Sequence[str], values) -> SimpleNamespace:
     return SimpleNamespace(**{name: values[i] for i, name in enumerate(names)})
 
 
-def _module_of_frame(frame: int = 2):
-    """``cpp_template._get_module_from_stack``'s answer, the module of the caller's ``frame``-th
-    frame (``inspect.getmodule`` of that frame), without building the whole stack."""
-    return inspect.getmodule(sys._getframe(frame))
+def _instantiate_all(template) -> None:
+    """``template[T]`` for every scalar type pydrake supports."""
+    for T in SystemScalarConverter.SupportedScalars:
+        template[T]
 
 
 def template_system(name: str) -> Callable:
@@ -83,20 +79,14 @@ def template_system(name: str) -> Callable:
                 ...
             return Impl
 
-    The templates and classes are ``TemplateSystem.define``'s; only the cost differs (module
-    docstring).
+    The template and its classes are ``TemplateSystem.define``'s; the instantiations are made on a
+    short-lived thread, where they cost less (module docstring).  An error of the instantiation
+    function is raised here.
     """
     def define(instantiate):
-        scope = sys.modules[instantiate.__module__]
-        with _LOOKUP_LOCK:
-            stack_lookup = cpp_template._get_module_from_stack
-            cpp_template._get_module_from_stack = _module_of_frame
-            try:
-                template = TemplateSystem.define(name, scope=scope)(instantiate)
-                for T in SystemScalarConverter.SupportedScalars:
-                    template[T]
-            finally:
-                cpp_template._get_module_from_stack = stack_lookup
+        template = TemplateSystem.define(name, scope=sys.modules[instantiate.__module__])(instantiate)
+        with ThreadPoolExecutor(1, thread_name_prefix=f"aurv-{name}") as thread:
+            thread.submit(_instantiate_all, template).result()
         return template
 
     return define

@@ -608,4 +608,4 @@ def split_job(job: BatchJob, chunks: int) -> list[BatchJob]:
 
 
 # The in-machine pool lives in aurv_drake.batch_pool (re-exported here, where callers import it).
-from aurv_drake.batch_pool import init_worker, run_batch_jobs, stop_executor  # noqa: E402,F401
+from aurv_drake.batch_pool import init_worker, run_batch_jobs  # noqa: E402,F401

@@ -54,6 +54,8 @@ import numpy as np
 
 __all__ = [
     "InfanteParameters",
+    "INFANTE_RIGID_BODY",
+    "RIGID_BODY_FACTOR_RANGE",
     "IDENTIFICATION_ASSUMPTIONS",
     "HYDRODYNAMIC_COEFFICIENTS",
     "split_quadratic_damping",
@@ -92,6 +94,31 @@ _POSITIVE = ("mass", "Iy", "Iz", "gravity")
 #: Added-mass coefficients are negative for a body in water (they add inertia).
 _NEGATIVE = ("Zwdot", "Mqdot", "Yvdot", "Nrdot")
 
+#: INFANTE's identified rigid-body values (module docstring): mass [kg], Iy and Iz [kg m^2].
+INFANTE_RIGID_BODY = {"mass": 2234.8, "Iy": 1700.4, "Iz": 2506.4}
+#: Accepted range of the mass and the two inertias, as factors of INFANTE's [-]: 0.1x to 10x.  The
+#: hydrodynamic coefficients were identified for INFANTE (a 4.5 m, 2.2 t vehicle); a mass or inertia an
+#: order of magnitude away is another vehicle, to which they do not apply (and a vanishing inertia
+#: makes eqs. (8)-(9), (17)-(18) stiff enough to stall the integrator).
+RIGID_BODY_FACTOR_RANGE = (0.1, 10.0)
+#: The divisions of the plant: (label, rigid-body field, added-mass field, equation) (eqs. 8-9, 17-18).
+_EFFECTIVE_INERTIAS = (
+    ("mass - Zwdot", "mass", "Zwdot", "eq. (8) divides ẇ by it"),
+    ("Iy - Mqdot", "Iy", "Mqdot", "eq. (9) divides q̇ by it"),
+    ("mass - Yvdot", "mass", "Yvdot", "eq. (17) divides v̇ by it"),
+    ("Iz - Nrdot", "Iz", "Nrdot", "eq. (18) divides ṙ by it"),
+)
+
+
+def _describe(value) -> str:
+    """A parameter value for a message: a number, or an array's size and range (never its full repr)."""
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        return f"{float(array)!r}"
+    if array.size == 0:
+        return "an empty array"
+    return f"an array of {array.size} values in [{array.min():.6g}, {array.max():.6g}]"
+
 
 def _meta(unit: str, source: str) -> dict:
     return {"unit": unit, "source": source}
@@ -111,15 +138,18 @@ class InfanteParameters:
     Raises
     ------
     ValueError
-        If a field is non-finite, a rigid-body quantity is not positive, an
-        added-mass coefficient is not negative, or an effective inertia
-        (m - Zẇ, Iy - Mq̇, m - Yv̇, Iz - Nṙ) is not positive.
+        If a field is non-finite, a rigid-body quantity is not positive, the
+        mass or an inertia is outside :data:`RIGID_BODY_FACTOR_RANGE` times
+        INFANTE's (:data:`INFANTE_RIGID_BODY`), an added-mass coefficient is
+        not negative, or an effective inertia (m - Zẇ, Iy - Mq̇, m - Yv̇,
+        Iz - Nṙ, the divisors of eqs. 8-9, 17-18) is not positive.  The message
+        names the field, its value (an array by its range) and the limit.
     """
 
     # Rigid body.
-    mass: float = field(default=2234.8, metadata=_meta("kg", _ID))
-    Iy: float = field(default=1700.4, metadata=_meta("kg m^2", _ID))
-    Iz: float = field(default=2506.4, metadata=_meta("kg m^2", _ID))
+    mass: float = field(default=INFANTE_RIGID_BODY["mass"], metadata=_meta("kg", _ID))
+    Iy: float = field(default=INFANTE_RIGID_BODY["Iy"], metadata=_meta("kg m^2", _ID))
+    Iz: float = field(default=INFANTE_RIGID_BODY["Iz"], metadata=_meta("kg m^2", _ID))
     gravity: float = field(default=9.81, metadata=_meta("m/s^2", "standard"))
     weight_minus_buoyancy: float = field(default=23.35, metadata=_meta("N", _ID + " (+-4 %)"))
     #: z_B B of eq. (6) (z_B < 0: buoyancy centre above the CG, NED).
@@ -156,22 +186,30 @@ class InfanteParameters:
                                  f"{self.unit(f.name)}), got {raw!r}")
             value = np.asarray(raw, dtype=float)
             if not np.all(np.isfinite(value)):
-                raise ValueError(f"InfanteParameters.{f.name} must be finite, got {getattr(self, f.name)!r}")
+                raise ValueError(f"InfanteParameters.{f.name} must be finite, got {_describe(raw)}")
         for name in _POSITIVE:
             if not np.all(np.asarray(getattr(self, name)) > 0):
                 raise ValueError(
-                    f"InfanteParameters.{name} must be > 0 ({self.unit(name)}), got {getattr(self, name)!r}")
+                    f"InfanteParameters.{name} must be > 0 ({self.unit(name)}), got {_describe(getattr(self, name))}")
+        low, high = RIGID_BODY_FACTOR_RANGE
+        for name, nominal in INFANTE_RIGID_BODY.items():
+            value = np.asarray(getattr(self, name), dtype=float)
+            if not np.all((value >= low * nominal) & (value <= high * nominal)):
+                raise ValueError(
+                    f"InfanteParameters.{name} = {_describe(value)} {self.unit(name)} out of range: must be in "
+                    f"[{low * nominal:g}, {high * nominal:g}] {self.unit(name)} ({low:g}x to {high:g}x INFANTE's "
+                    f"{nominal:g}, RIGID_BODY_FACTOR_RANGE): beyond it is another vehicle, to which the identified "
+                    f"coefficients do not apply")
         for name in _NEGATIVE:
             if not np.all(np.asarray(getattr(self, name)) < 0):
                 raise ValueError(
                     f"InfanteParameters.{name} (added mass) must be < 0 ({self.unit(name)}), "
-                    f"got {getattr(self, name)!r}")
-        for label, value in (
-            ("mass - Zwdot", self.mass - self.Zwdot), ("Iy - Mqdot", self.Iy - self.Mqdot),
-            ("mass - Yvdot", self.mass - self.Yvdot), ("Iz - Nrdot", self.Iz - self.Nrdot),
-        ):
-            if not np.all(np.asarray(value) > 0):
-                raise ValueError(f"InfanteParameters: effective inertia {label} must be > 0, got {value!r}")
+                    f"got {_describe(getattr(self, name))}")
+        for label, rigid, added, reason in _EFFECTIVE_INERTIAS:
+            value = np.asarray(getattr(self, rigid), dtype=float) - np.asarray(getattr(self, added), dtype=float)
+            if not np.all(value > 0):
+                raise ValueError(f"InfanteParameters: effective inertia {label} = {_describe(value)} must be > 0: "
+                                 f"{reason}")
 
     # ------------------------------------------------------------------
     @classmethod

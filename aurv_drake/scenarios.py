@@ -13,6 +13,25 @@ unknown keys, wrong types and out-of-range values raise
 Ranges are checked in ``__post_init__``, so a scenario built in Python is
 validated the same way.
 
+Input limits, all in one place (the ``MAX_*`` constants below, each with its
+unit and reason): every size a scenario can ask for is bounded before any work
+is done, with a :class:`ScenarioError` naming the field, its value (shortened
+to :data:`MAX_REPORTED_VALUE_CHARS` characters, never the full repr of a large
+object) and the limit:
+
+* :data:`MAX_SAMPLES_PER_MISSION` (1,000,000 samples): ``duration_s / integrator.sample_period_s``;
+* :data:`MAX_SPLINE_COEFFICIENTS` (32): ``x_coefficients``, ``y_coefficients`` of Fig. 8;
+* :data:`MAX_REFERENCE_STEPS` (100): ``depth_steps``, ``heading_steps`` of Figs. 5 and 7;
+* :data:`MAX_YAML_BYTES` (1 MiB): a scenario file, checked from its size before it is read;
+* :data:`MAX_YAML_DEPTH` (10 levels), :data:`MAX_YAML_ALIASES` (32 aliases),
+  :data:`MAX_YAML_NODES` (20,000 nodes with the aliases expanded) and
+  :data:`MAX_YAML_SCALAR_CHARS` (256 characters per scalar): checked by
+  :mod:`aurv_drake.scenario_files` while it composes the file, before any value
+  is constructed.
+
+The run-time budgets (integrator steps and wall-clock time per mission) are in
+:mod:`aurv_drake.simulation`; the parameter ranges in :mod:`aurv_drake.parameters`.
+
 Example YAML (``scenarios/fig9_circle_3d.yaml``)::
 
     scenario: fig9_circle_3d
@@ -24,6 +43,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import reprlib
 import typing
 from dataclasses import dataclass, field
 from typing import ClassVar, Mapping
@@ -35,6 +55,16 @@ from aurv_drake import paper
 
 __all__ = [
     "ScenarioError",
+    "MAX_SAMPLES_PER_MISSION",
+    "MAX_SPLINE_COEFFICIENTS",
+    "MAX_REFERENCE_STEPS",
+    "MAX_YAML_BYTES",
+    "MAX_YAML_DEPTH",
+    "MAX_YAML_ALIASES",
+    "MAX_YAML_NODES",
+    "MAX_YAML_SCALAR_CHARS",
+    "MAX_REPORTED_VALUE_CHARS",
+    "short_repr",
     "IntegratorSettings",
     "SafetyBounds",
     "DepthStepsScenario",
@@ -58,30 +88,110 @@ class ScenarioError(ValueError):
 
 NOT_STATED = "not stated"
 
+# ---------------------------------------------------------------- input limits
+#: Samples per mission at most: ``duration_s / integrator.sample_period_s`` [samples].  Every sample is
+#: a logged state (8-20 floats) in every series: 1e6 samples are 60-160 MB per run; 5x the longest
+#: mission the field ranges allow at the default period (1e5 s at 0.5 s = 2e5 samples).
+MAX_SAMPLES_PER_MISSION = 1_000_000
+#: Coefficients per path polynomial at most (degree 31) [coefficients].  The fast path compiles the
+#: Horner form of the path and of its first two derivatives (guidance, eqs. 35-36) into nested symbolic
+#: expressions whose depth grows with the degree: at 200 coefficients the compilation exceeds Python's
+#: recursion limit, at 100 it takes seconds.  32 is 6x the paper's quartic (Table 4: 5).
+MAX_SPLINE_COEFFICIENTS = 32
+#: Steps of a piecewise-constant command at most [steps].  The reference is one symbolic sum with a
+#: term per step; the compiled loop's cost grows with its square (300 steps: 10 s, 1000: 70 s per run,
+#: against 0.3 s at 100).  The paper's schedules have 3.
+MAX_REFERENCE_STEPS = 100
+#: Size of a scenario file at most [bytes] (1 MiB), checked from the file size before it is read
+#: or parsed.  A complete scenario file is about 1 kB; 1 MiB holds the largest lists the limits above
+#: allow many times over.
+MAX_YAML_BYTES = 1 << 20
+#: Nesting depth of a scenario file at most [levels].  The deepest value of a scenario is 4 levels
+#: down (file > depth_steps > step > number); PyYAML composes nested nodes recursively, so a deeper
+#: file would otherwise end in a RecursionError.
+MAX_YAML_DEPTH = 10
+#: ``*alias`` uses in a scenario file at most [aliases].  A scenario needs none (a shared ``fins:``
+#: block is one or two); aliases of aliases multiply (the "billion laughs" file).
+MAX_YAML_ALIASES = 32
+#: Nodes of a scenario file with every alias expanded at most [nodes], counted while the file is
+#: composed.  A complete scenario file has about 60, a 100-step schedule about 400, two 32-coefficient
+#: polynomials 70; PyYAML composes about 10,000-20,000 nodes per second here, so the limit also bounds
+#: the parsing before a refusal to a second or two.
+MAX_YAML_NODES = 20_000
+#: Characters of one scalar of a scenario file at most [characters]: a number or a scheme name is
+#: below 30; a longer scalar is a mistake (and a 5000-digit integer cannot even be converted).
+MAX_YAML_SCALAR_CHARS = 256
+#: Length of a value quoted in an error message at most [characters].
+MAX_REPORTED_VALUE_CHARS = 60
+
+
+class _Shortener(reprlib.Repr):
+    """:mod:`reprlib` with an integer too large for ``repr`` (over 4300 digits) described by its size."""
+
+    def repr_int(self, x, level):
+        if x.bit_length() > 200:
+            return f"<integer of about {int(x.bit_length() * math.log10(2)) + 1} digits>"
+        return super().repr_int(x, level)
+
+
+def short_repr(value, limit: int = MAX_REPORTED_VALUE_CHARS) -> str:
+    """``repr(value)`` shortened to at most ``limit`` characters, in time independent of its size.
+
+    Nested containers are cut after a few items and levels (:mod:`reprlib`), so a deeply nested or
+    alias-expanded object is never expanded; a numpy array is given by its size and range, an integer
+    too large for ``repr`` by its number of digits.
+    """
+    shortener = _Shortener()
+    shortener.maxlevel, shortener.maxlist, shortener.maxtuple, shortener.maxdict = 3, 4, 4, 4
+    shortener.maxstring = shortener.maxother = shortener.maxlong = max(limit - 10, 10)
+    if isinstance(value, np.ndarray) and value.size > 4:
+        text = f"array of {value.size} values in [{np.min(value):.6g}, {np.max(value):.6g}]"
+    else:
+        try:
+            text = shortener.repr(value)
+        except Exception:  # pragma: no cover - a broken __repr__
+            text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
 
 def _field(default, unit: str, *, lo: float | None = None, hi: float | None = None,
            lo_open: bool = False, paper_value: str | None = None, reason: str = "",
-           item: str = ""):
+           item: str = "", max_len: tuple[int, str] | None = None):
     """A scenario field with unit, range and provenance metadata.
 
     ``paper_value=None`` marks a value printed in the paper (no assumption);
     otherwise it is what the paper says (usually :data:`NOT_STATED`).
+    ``max_len`` = (limit, name of the limit constant): the most entries of a list field.
     """
     metadata = {"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open,
-                "paper": paper_value, "reason": reason, "item": item}
+                "paper": paper_value, "reason": reason, "item": item, "max_len": max_len}
     if isinstance(default, (list, tuple, dict)) or dataclasses.is_dataclass(default):
         return field(default_factory=lambda: default, metadata=metadata)
     return field(default=default, metadata=metadata)
 
 
+def _range_text(meta: Mapping) -> str:
+    lo, hi = meta.get("lo"), meta.get("hi")
+    parts = []
+    if lo is not None:
+        parts.append(f"{'>' if meta.get('lo_open') else '>='} {lo}")
+    if hi is not None:
+        parts.append(f"<= {hi}")
+    return " and ".join(parts) or "a finite float"
+
+
 def _check_number(owner: str, name: str, value, meta: Mapping) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{owner}.{name} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ScenarioError(f"{owner}.{name} must be finite, got {value!r}")
+        raise ScenarioError(f"{owner}.{name} must be a number, got {short_repr(value)}")
     lo, hi = meta.get("lo"), meta.get("hi")
     unit = meta.get("unit", "")
+    try:
+        value = float(value)
+    except OverflowError:   # an integer beyond the float range (about 1.8e308)
+        raise ScenarioError(f"{owner}.{name} = {short_repr(value)} {unit} out of range: must be "
+                            f"{_range_text(meta)}") from None
+    if not math.isfinite(value):
+        raise ScenarioError(f"{owner}.{name} must be finite, got {value!r}")
     if lo is not None and (value <= lo if meta.get("lo_open") else value < lo):
         raise ScenarioError(f"{owner}.{name} = {value!r} {unit} out of range: must be "
                             f"{'>' if meta.get('lo_open') else '>='} {lo}")
@@ -104,15 +214,15 @@ class _Validated:
                 object.__setattr__(self, f.name, _check_number(owner, f.name, value, meta))
             elif kind is bool:
                 if not isinstance(value, bool):
-                    raise ScenarioError(f"{owner}.{f.name} must be true or false, got {value!r}")
+                    raise ScenarioError(f"{owner}.{f.name} must be true or false, got {short_repr(value)}")
             elif kind is str:
                 if not isinstance(value, str):
-                    raise ScenarioError(f"{owner}.{f.name} must be a string, got {value!r}")
+                    raise ScenarioError(f"{owner}.{f.name} must be a string, got {short_repr(value)}")
             elif typing.get_origin(kind) is tuple:
                 object.__setattr__(self, f.name, _check_tuple(owner, f.name, value, kind, meta))
             elif dataclasses.is_dataclass(kind):
                 if not isinstance(value, kind):
-                    raise ScenarioError(f"{owner}.{f.name} must be a {kind.__name__}, got {value!r}")
+                    raise ScenarioError(f"{owner}.{f.name} must be a {kind.__name__}, got {short_repr(value)}")
 
     def __post_init__(self):
         self._validate()
@@ -120,16 +230,21 @@ class _Validated:
 
 def _check_tuple(owner, name, value, kind, meta):
     if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"{owner}.{name} must be a list, got {value!r}")
+        raise ScenarioError(f"{owner}.{name} must be a list, got {short_repr(value)}")
     args = typing.get_args(kind)
     if len(args) == 2 and args[1] is Ellipsis:
         element_kinds = [args[0]] * len(value)
         if not value:
             raise ScenarioError(f"{owner}.{name} must not be empty")
+        if meta.get("max_len") is not None and len(value) > meta["max_len"][0]:
+            limit, constant = meta["max_len"]
+            raise ScenarioError(f"{owner}.{name} has {len(value):,} entries ({short_repr(value)}): more than "
+                                f"the limit of {limit} ({constant} in aurv_drake.scenarios)")
     else:
         element_kinds = list(args)
         if len(value) != len(args):
-            raise ScenarioError(f"{owner}.{name} must have {len(args)} entries, got {len(value)}: {value!r}")
+            raise ScenarioError(f"{owner}.{name} must have {len(args)} entries, got {len(value)}: "
+                                f"{short_repr(value)}")
     result = []
     for index, (element, element_kind) in enumerate(zip(value, element_kinds)):
         label = f"{name}[{index}]"
@@ -172,7 +287,7 @@ class IntegratorSettings(_Validated):
         self._validate()
         from pydrake.systems.analysis import GetIntegrationSchemes
         if self.scheme not in GetIntegrationSchemes():
-            raise ScenarioError(f"IntegratorSettings.scheme {self.scheme!r} is not a Drake integration "
+            raise ScenarioError(f"IntegratorSettings.scheme {short_repr(self.scheme)} is not a Drake integration "
                                 f"scheme; choose one of {GetIntegrationSchemes()}")
 
 
@@ -228,6 +343,17 @@ class _Common(_Validated):
     integrator: IntegratorSettings = _field(IntegratorSettings(), "")
     bounds: SafetyBounds = _field(SafetyBounds(), "")
 
+    def _validate(self):
+        super()._validate()
+        owner = type(self).__name__
+        period = self.integrator.sample_period_s
+        samples = self.duration_s / period
+        if samples > MAX_SAMPLES_PER_MISSION:
+            raise ScenarioError(
+                f"{owner}.integrator.sample_period_s = {period!r} s over duration_s = {self.duration_s!r} s asks "
+                f"for {samples:.3g} samples: more than the limit of {MAX_SAMPLES_PER_MISSION:,} samples per "
+                f"mission (MAX_SAMPLES_PER_MISSION in aurv_drake.scenarios)")
+
 
 @dataclass(frozen=True)
 class DepthStepsScenario(_Common):
@@ -237,7 +363,8 @@ class DepthStepsScenario(_Common):
     plane: ClassVar[str] = "vertical"
 
     duration_s: float = _field(paper.DEPTH_STEPS[-1][1], "s", lo=0.0, hi=1e5, lo_open=True)
-    depth_steps: tuple[tuple[float, float, float], ...] = _field(paper.DEPTH_STEPS, "s, s, m")
+    depth_steps: tuple[tuple[float, float, float], ...] = _field(
+        paper.DEPTH_STEPS, "s, s, m", max_len=(MAX_REFERENCE_STEPS, "MAX_REFERENCE_STEPS"))
     initial_depth_m: float = _field(0.0, "m", lo=-5.0, hi=200.0, paper_value=NOT_STATED,
                                     item="Fig. 5 initial depth",
                                     reason="the vehicle starts at the surface, at rest, level, so the first "
@@ -317,7 +444,7 @@ class YawStepsScenario(_Common):
                                item="Fig. 7 duration", reason="as Fig. 5 (600 s)")
     heading_steps: tuple[tuple[float, float, float], ...] = _field(
         ((0.0, 200.0, 0.5), (200.0, 400.0, 1.0), (400.0, 600.0, 0.75)), "s, s, rad",
-        paper_value=NOT_STATED, item="Fig. 7 yaw schedule",
+        max_len=(MAX_REFERENCE_STEPS, "MAX_REFERENCE_STEPS"), paper_value=NOT_STATED, item="Fig. 7 yaw schedule",
         reason="the pattern of the Fig. 5 depths (4, 8, 6) scaled to 0.5, 1.0, 0.75 rad at 0, 200, 400 s, the "
                "first choice, made before any run (a later revision shrank the steps to 0.2, 0.4, 0.3 rad "
                "after seeing the printed gain diverge on these; reverted: a test figure must not be chosen by "
@@ -357,8 +484,10 @@ class SplineScenario(_Common):
     duration_s: float = _field(200.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
                                item="Fig. 8 duration",
                                reason="about 400 m of travel, covering the turn of the quartic near c = 20")
-    x_coefficients: tuple[float, ...] = _field(paper.TABLE4["p"], "m")
-    y_coefficients: tuple[float, ...] = _field(paper.TABLE4["q"], "m")
+    x_coefficients: tuple[float, ...] = _field(paper.TABLE4["p"], "m",
+                                               max_len=(MAX_SPLINE_COEFFICIENTS, "MAX_SPLINE_COEFFICIENTS"))
+    y_coefficients: tuple[float, ...] = _field(paper.TABLE4["q"], "m",
+                                               max_len=(MAX_SPLINE_COEFFICIENTS, "MAX_SPLINE_COEFFICIENTS"))
     start_xy_m: tuple[float, float] = _field(paper.SPLINE_START, "m", lo=-1e4, hi=1e4)
     initial_heading_rad: float = _field(
         math.atan2(paper.TABLE4["q"][1], paper.TABLE4["p"][1]), "rad", lo=-math.pi, hi=math.pi,

@@ -21,16 +21,38 @@ Both use the scenario's :class:`~aurv_drake.scenarios.IntegratorSettings`
 (default: Drake's error-controlled RK3, target accuracy 1e-3, maximum step
 0.5 s, samples every 0.5 s; on the 600 s circle the fast path then agrees with
 an RK5 run at accuracy 1e-9 to 6e-4 m).  Time series are preallocated by
-Drake's loggers (no per-step Python).
+Drake's loggers.
 
 Failures never yield a result: the run is advanced in chunks of
 :data:`CHECK_INTERVAL_S` simulated seconds, and after each chunk the state is
-checked for non-finite values, the :class:`~aurv_drake.scenarios.SafetyBounds`
-(|θ|, depth, |q|, |r|) and a step budget (an integrator stalled on
-chattering); the complete series are checked again at the end, including
+checked for non-finite values and the :class:`~aurv_drake.scenarios.SafetyBounds`
+(|θ|, depth, |q|, |r|); the complete series are checked again at the end, including
 |fin| against the fin limit.  Any violation raises :class:`SimulationDiverged`
 with the time and the quantity (a Drake integrator error is re-raised as
 one too, chained to the original).  So no figure can be drawn from a failed run.
+
+No run can hang.  Two budgets bound every mission, checked *during* Drake's
+``AdvanceTo`` by a monitor (``Simulator.set_monitor``, called after every
+step; it returns ``EventStatus.ReachedTermination``, so the run stops at
+that step and :class:`SimulationStalled` names the scenario, the time, the
+steps and the budget):
+
+* steps: at most :data:`MAX_STEPS_PER_SECOND` integrator steps per simulated
+  second, counted per check interval (``MAX_STEPS_PER_SECOND *
+  CHECK_INTERVAL_S`` = 2000 steps in each 5 s chunk; the runs of the study take
+  at most 85 in a chunk): an integrator stalled on chattering or a stiff divergence;
+* wall-clock time: :func:`wall_clock_budget_s` of the mission
+  (:data:`WALL_CLOCK_BUDGET_S` + :data:`WALL_CLOCK_S_PER_SIMULATED_S` x
+  duration, 120 s for the 600 s missions; the slowest measured takes 5 s).
+
+The monitor only reads the step count and the clock: it changes no step and
+no sample (``Simulator.set_monitor``: "no effect on the step sizes taken"); it
+costs about 3 µs per step (3-5 ms of a 600 s mission on the Simulator).
+The mission kernel of the fast path (:mod:`aurv_drake.mission_kernels`) has
+the same step budget: it gives the run to Drake's ``Simulator`` at the step
+that exceeds it (which the monitor then stops at the same step), so its own
+work is bounded by the budget too (at most 2000 steps per chunk, each with a
+bounded number of error-control retries).
 """
 
 from __future__ import annotations
@@ -42,7 +64,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
 from aurv_drake.compiled import compile_loop
@@ -63,6 +85,10 @@ __all__ = [
     "run_compiled",
     "SimulationError",
     "SimulationDiverged",
+    "SimulationStalled",
+    "WALL_CLOCK_BUDGET_S",
+    "WALL_CLOCK_S_PER_SIMULATED_S",
+    "wall_clock_budget_s",
     "SimulationResult",
     "simulate",
     "check_result",
@@ -76,9 +102,20 @@ __all__ = [
 
 #: Simulated seconds between health checks of a running simulation.
 CHECK_INTERVAL_S = 5.0
-#: Step budget: more integrator steps per simulated second means a stalled run.
+#: Step budget [steps per simulated second]: more integrator steps per simulated second (counted per
+#: check interval) means a stalled run.  The runs of the study take at most 17 (85 steps in a 5 s chunk:
+#: Figs. 5-9 with every controller and both fin models, the disturbance runs), 2 of them for the samples.
 MAX_STEPS_PER_SECOND = 400.0
 _STEP_BUDGET = MAX_STEPS_PER_SECOND * CHECK_INTERVAL_S      # per chunk
+#: Wall-clock budget of one mission on Drake's Simulator, fixed part [s] (building, initializing and
+#: the checks of a short mission; on a loaded machine).
+WALL_CLOCK_BUDGET_S = 60.0
+#: Wall-clock budget of one mission, part per simulated second [s/s].  The slowest mission measured
+#: (the readable path of an ANFSMC loop, 600 s of Fig. 9) takes about 5 s, 0.008 s/s: the budget
+#: (120 s for 600 s) leaves a factor of about 20 for a loaded machine.
+WALL_CLOCK_S_PER_SIMULATED_S = 0.1
+#: Monitor calls between two readings of the clock (a reading costs about as much as the call).
+_CLOCK_EVERY = 64
 #: Slack on the fin limit in the final check: the servo state may overshoot
 #: its clip by the integration error (target accuracy 1e-3).
 FIN_TOLERANCE_RAD = 1e-3
@@ -90,6 +127,16 @@ class SimulationError(RuntimeError):
 
 class SimulationDiverged(SimulationError):
     """The state became non-finite or left the physical bounds of the scenario."""
+
+
+class SimulationStalled(SimulationDiverged):
+    """A run exceeded its step budget (an integrator stalled on chattering or a stiff divergence) or its
+    wall-clock budget, and was stopped at that step (module docstring)."""
+
+
+def wall_clock_budget_s(duration_s: float) -> float:
+    """The wall-clock budget [s] of a mission of ``duration_s`` simulated seconds."""
+    return WALL_CLOCK_BUDGET_S + WALL_CLOCK_S_PER_SIMULATED_S * float(duration_s)
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,7 +194,8 @@ def chunk_ends(duration_s: float, interval_s: float = CHECK_INTERVAL_S) -> list[
 @dataclass(frozen=True)
 class ChunkedRun:
     """How a run in chunks ended: its integrator ``steps``; the chunk end at which its check stopped it
-    (``stopped_at``), or Drake's integrator ``error`` at ``error_time``; both None: it ran to the end."""
+    (``stopped_at``), or the ``error`` that ended it at ``error_time`` (Drake's integrator error, or the
+    :class:`SimulationStalled` of the budget monitor); both None: it ran to the end."""
 
     steps: int
     stopped_at: float | None = None
@@ -155,12 +203,75 @@ class ChunkedRun:
     error_time: float | None = None
 
 
-def _advance(simulator: Simulator, ends: Sequence[float], state_of_context: Callable,
-             stop: Callable[[np.ndarray, float, int], bool]) -> ChunkedRun:
-    """Initialize, then AdvanceTo each of ``ends``; after each, ``stop(x, t, steps in the chunk)``
-    (True: stop there; it may also raise)."""
-    integrator = simulator.get_mutable_integrator()
+class _BudgetMonitor:
+    """The monitor of a run on Drake's ``Simulator`` (``Simulator.set_monitor``): after every step,
+    the steps of the current chunk against the step budget and the elapsed time against the mission's
+    wall-clock budget; the first excess stops the run there (``EventStatus.ReachedTermination``) and
+    is kept in :attr:`stall`.
 
+    Cheap: it counts its own calls (one per step at most, so the steps of a chunk never exceed them)
+    and reads the integrator's step count only once they exceed the budget, the clock every
+    :data:`_CLOCK_EVERY` calls.
+    """
+
+    def __init__(self, simulator: Simulator, label: str, duration_s: float):
+        self._integrator = simulator.get_integrator()
+        self._system = simulator.get_system()
+        self._label = label
+        self._duration_s = float(duration_s)
+        self.wall_budget_s = wall_clock_budget_s(duration_s)
+        self._started = _time.perf_counter()
+        self._deadline = self._started + self.wall_budget_s
+        self.stall: SimulationStalled | None = None
+        self._all_calls = 0
+        self.start_chunk(0, 0.0)
+
+    def start_chunk(self, steps: int, t: float) -> None:
+        """The next chunk starts at ``t`` after ``steps`` integrator steps."""
+        self._chunk_steps, self._chunk_time, self._calls = steps, t, 0
+
+    def __call__(self, context):
+        self._calls += 1
+        self._all_calls += 1
+        if self._calls > _STEP_BUDGET:
+            steps = self._integrator.get_num_steps_taken()
+            if steps - self._chunk_steps > _STEP_BUDGET:
+                return self._stop(context, steps, (
+                    f"integrator stalled at t = {context.get_time():.6g} s: {steps - self._chunk_steps} steps "
+                    f"since t = {self._chunk_time:g} s exceed the step budget of {_STEP_BUDGET:g} per "
+                    f"{CHECK_INTERVAL_S:g} s check interval (MAX_STEPS_PER_SECOND = {MAX_STEPS_PER_SECOND:g}); "
+                    f"chattering or a stiff divergence"))
+        if not self._all_calls % _CLOCK_EVERY and _time.perf_counter() > self._deadline:
+            steps = self._integrator.get_num_steps_taken()
+            return self._stop(context, steps, (
+                f"run stalled at t = {context.get_time():.6g} s of {self._duration_s:g} s: "
+                f"{_time.perf_counter() - self._started:.1f} s of wall-clock time exceed the budget of "
+                f"{self.wall_budget_s:g} s for this mission (WALL_CLOCK_BUDGET_S + WALL_CLOCK_S_PER_SIMULATED_S "
+                f"x duration)"))
+        return None
+
+    def _stop(self, context, steps: int, cause: str):
+        self.stall = SimulationStalled(f"{self._label}: {cause}; {steps} steps in all")
+        return EventStatus.ReachedTermination(self._system, str(self.stall))
+
+
+def _advance(simulator: Simulator, ends: Sequence[float], state_of_context: Callable,
+             stop: Callable[[np.ndarray, float, int], bool], label: str = "run") -> ChunkedRun:
+    """Initialize, then AdvanceTo each of ``ends``; after each, ``stop(x, t, steps in the chunk)``
+    (True: stop there; it may also raise).  The budget monitor (:class:`_BudgetMonitor`, ``label``
+    names the run) watches every step."""
+    integrator = simulator.get_mutable_integrator()
+    monitor = _BudgetMonitor(simulator, label, ends[-1] if len(ends) else 0.0)
+    simulator.set_monitor(monitor)
+    try:
+        return _advance_monitored(simulator, integrator, monitor, ends, state_of_context, stop)
+    finally:
+        # The monitor holds the simulator's integrator and system: a cycle through C++ that Python's
+        # garbage collector cannot see (every run would leak its Simulator).
+        simulator.clear_monitor()
+
+
+def _advance_monitored(simulator, integrator, monitor: _BudgetMonitor, ends, state_of_context, stop) -> ChunkedRun:
     def failed(error: BaseException) -> ChunkedRun:
         return ChunkedRun(integrator.get_num_steps_taken(), error=error, error_time=simulator.get_context().get_time())
 
@@ -170,10 +281,13 @@ def _advance(simulator: Simulator, ends: Sequence[float], state_of_context: Call
         return failed(error)
     steps_before = 0
     for t in ends:
+        monitor.start_chunk(steps_before, simulator.get_context().get_time())
         try:
             simulator.AdvanceTo(t)
         except (RuntimeError, ValueError) as error:
             return failed(error)
+        if monitor.stall is not None:
+            return failed(monitor.stall)
         steps = integrator.get_num_steps_taken()
         if stop(state_of_context(), t, steps - steps_before):
             return ChunkedRun(steps, stopped_at=t)
@@ -193,7 +307,7 @@ def _run_on_simulator(compiled, scenario, ends: Sequence[float], stop: Callable)
     context = simulator.get_mutable_context()
     context.SetContinuousState(compiled.initial_state)
     state_vector = context.get_continuous_state_vector()
-    outcome = _advance(simulator, ends, state_vector.CopyToVector, stop)
+    outcome = _advance(simulator, ends, state_vector.CopyToVector, stop, scenario.name)
     log = logger.FindLog(context)
     return log.sample_times().copy(), log.data().copy(), outcome
 
@@ -234,7 +348,7 @@ def _checks(health: HealthCheck, scenario) -> Callable[[np.ndarray, float, int],
         problem = health.violation(x, t)
         if problem is not None:
             raise SimulationDiverged(f"{scenario.name}: {problem}")
-        if steps > _STEP_BUDGET:
+        if steps > _STEP_BUDGET:   # the budget monitor stops such a chunk first; kept as a second guard
             raise SimulationDiverged(
                 f"{scenario.name}: integrator stalled ({steps} steps in "
                 f"{CHECK_INTERVAL_S:g} s before t = {t:.2f} s; chattering or a stiff divergence)")
@@ -244,6 +358,8 @@ def _checks(health: HealthCheck, scenario) -> Callable[[np.ndarray, float, int],
 
 
 def _raise_on_error(outcome: ChunkedRun, scenario) -> None:
+    if isinstance(outcome.error, SimulationError):      # the budget monitor's, complete
+        raise outcome.error
     if outcome.error is not None:
         raise SimulationDiverged(f"{scenario.name}: integration failed at t = {outcome.error_time:.2f} s: "
                                  f"{outcome.error}") from outcome.error
@@ -324,7 +440,8 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
     ------
     SimulationDiverged
         Non-finite state, a bound of ``scenario.bounds`` or the fin limit
-        exceeded, an integrator failure or stall.
+        exceeded, an integrator failure; its subclass :class:`SimulationStalled`
+        for a run stopped by its step or wall-clock budget (module docstring).
     """
     start = _time.perf_counter()
     if loop is None:
@@ -356,7 +473,8 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         context = simulator.get_mutable_context()
         inner_context = inner.GetMyMutableContextFromRoot(context)
         outcome = _advance(simulator, chunk_ends(scenario.duration_s),
-                           lambda: inner_context.get_continuous_state_vector().CopyToVector(), _checks(health, scenario))
+                           lambda: inner_context.get_continuous_state_vector().CopyToVector(),
+                           _checks(health, scenario), scenario.name)
         _raise_on_error(outcome, scenario)
         steps = outcome.steps
         outputs = {}

@@ -115,6 +115,24 @@ def _symbolic_vertical_plant():
     return SymbolicVectorSystem(state=x, input=[u], dynamics=dynamics, output=x)
 
 
+def _measure(keys: dict, stream=None) -> dict:
+    """Run each ``{key: measure}`` in order; on a terminal, one line per key on ``stream`` (stderr)."""
+    import sys
+    import time
+
+    stream = stream or sys.stderr
+    chatty = hasattr(stream, "isatty") and stream.isatty()
+    started = time.perf_counter()
+    result = {}
+    for index, (key, measure) in enumerate(keys.items(), start=1):
+        if chatty:
+            print(f"[{time.perf_counter() - started:7.1f} s] {index}/{len(keys)} {key} ...", file=stream, flush=True)
+        result[key] = measure()
+    if chatty:
+        print(f"[{time.perf_counter() - started:7.1f} s] done", file=stream, flush=True)
+    return result
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m study.benchmark", description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="runs per key (>= 5)")
@@ -126,24 +144,25 @@ def main(argv=None) -> int:
     engine = {"monte_carlo_100000_seconds": lambda: time_engine(100_000),
               "monte_carlo_scaling_efficiency": lambda: scaling_efficiency(20_000)}
     if args.only_engine:
-        print(json.dumps({key: measure() for key, measure in engine.items()}))
+        print(json.dumps(_measure(engine)))
         return 0
-    result = {
-        "plant_vertical_600s_seconds": median_seconds(lambda: plant_vertical_600s(True), repeats),
-        "plant_vertical_600s_leaf_seconds": median_seconds(lambda: plant_vertical_600s(False), repeats),
-        "mission_3d_600s_seconds": time_mission_3d(repeats),
-        "mission_3d_600s_simulator_seconds": time_mission_3d(repeats, jit=False),
-        "monte_carlo_1000_seconds": time_monte_carlo_1000(),
-        "monte_carlo_fixed_seconds": time_monte_carlo_1000(repeats, count=10),
-        "monte_carlo_fixed_numpy_seconds": time_monte_carlo_1000(repeats, count=10, jit=False),
-        "monte_carlo_10000_seconds": time_monte_carlo_1000(1, count=10000),
-        "sdp_drake_seconds": time_sdp("drake", max(15, repeats)),
-        "sdp_cvxpy_seconds": time_sdp("cvxpy", max(15, repeats)),
+    keys = {
+        "plant_vertical_600s_seconds": lambda: median_seconds(lambda: plant_vertical_600s(True), repeats),
+        "plant_vertical_600s_leaf_seconds": lambda: median_seconds(lambda: plant_vertical_600s(False), repeats),
+        "mission_3d_600s_seconds": lambda: time_mission_3d(repeats),
+        "mission_3d_600s_simulator_seconds": lambda: time_mission_3d(repeats, jit=False),
+        "monte_carlo_1000_seconds": time_monte_carlo_1000,
+        "monte_carlo_fixed_seconds": lambda: time_monte_carlo_1000(repeats, count=10),
+        "monte_carlo_fixed_numpy_seconds": lambda: time_monte_carlo_1000(repeats, count=10, jit=False),
+        "monte_carlo_10000_seconds": lambda: time_monte_carlo_1000(1, count=10000),
+        "sdp_drake_seconds": lambda: time_sdp("drake", max(15, repeats)),
+        "sdp_cvxpy_seconds": lambda: time_sdp("cvxpy", max(15, repeats)),
+        **engine,
     }
-    result["sdp_cvxpy_over_drake"] = result["sdp_cvxpy_seconds"] / result["sdp_drake_seconds"]
-    result.update({key: measure() for key, measure in engine.items()})
     if not args.skip_anfsmc:
-        result["monte_carlo_10000_anfsmc_seconds"] = time_monte_carlo_1000(1, count=10000, controller="anfsmc")
+        keys["monte_carlo_10000_anfsmc_seconds"] = lambda: time_monte_carlo_1000(1, count=10000, controller="anfsmc")
+    result = _measure(keys)
+    result["sdp_cvxpy_over_drake"] = result["sdp_cvxpy_seconds"] / result["sdp_drake_seconds"]
     print(json.dumps(result))
     return 0
 

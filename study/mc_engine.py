@@ -36,7 +36,9 @@ Where it runs (:func:`executor`):
 
 Resumable (:class:`study.mc_store.ChunkStore`): with a store, each finished
 chunk is written at once (Parquet, atomically) by the client as its task's
-result arrives; a re-run skips the chunks on disk.  A worker that dies costs
+result arrives, with its record of the run (:func:`chunk_identity`, the
+step); a re-run skips the chunks on disk whose record is this run's and
+recomputes the others (one line says how many and why).  A worker that dies costs
 its running task (one chunk, or the chunks ``pack`` put in one batch), which
 the scheduler reruns elsewhere; results are keyed by chunk, so none is lost
 or counted twice.  The client writes the files, so workers on other machines
@@ -47,6 +49,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import logging
 import os
 import uuid
@@ -70,10 +73,17 @@ from aurv_drake.monte_carlo import (
 )
 from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
 
-__all__ = ["DrawnJob", "ExplicitJob", "run_jobs", "executor", "plan_chunks", "MIN_CLUSTER_DRAWS"]
+__all__ = ["DrawnJob", "ExplicitJob", "run_jobs", "executor", "plan_chunks", "chunk_identity", "MIN_CLUSTER_DRAWS",
+           "SCHEDULER_TIMEOUT_S", "SchedulerUnreachable"]
 
 #: Below this many draws left to run, the engine runs in this process (a local cluster costs seconds to start).
 MIN_CLUSTER_DRAWS = 4000
+#: How long to wait for ``scheduler=`` to answer before giving up [s].
+SCHEDULER_TIMEOUT_S = 5
+
+
+class SchedulerUnreachable(RuntimeError):
+    """The Dask scheduler given did not answer (one line, naming its address)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -205,6 +215,46 @@ def plan_chunks(jobs: Sequence, chunk_size: int) -> list[tuple[int, int, int]]:
         raise ValueError(f"job keys must be distinct, got {keys}")
     return [(i, start, min(start + chunk_size, job.count))
             for i, job in enumerate(jobs) for start in range(0, job.count, chunk_size)]
+
+
+def _digest(*parts) -> str:
+    hasher = hashlib.sha256()
+    for part in parts:
+        hasher.update(part if isinstance(part, bytes) else repr(part).encode())
+    return hasher.hexdigest()
+
+
+def _arrays_digest(arrays) -> str | None:
+    """A hash of ``{name: array}`` (names, dtypes, shapes and bytes), None for None."""
+    if arrays is None:
+        return None
+    parts = []
+    for name in sorted(arrays):
+        values = np.ascontiguousarray(arrays[name])
+        parts += [name, str(values.dtype), values.shape, values.tobytes()]
+    return _digest(*parts)
+
+
+def chunk_identity(job, start: int, stop: int) -> dict:
+    """What draws ``start ... stop - 1`` of ``job`` depend on, JSON-ready: the chunk's record of its job
+    (:meth:`study.mc_store.ChunkStore.record`; the step is added by :func:`run_jobs`).
+
+    ``loop``: a hash of :func:`aurv_drake.monte_carlo.loop_key` (everything the compiled loop is built
+    from: scenario with outer gains and fins, controller, disturbances, metric spec); ``inputs``: a hash
+    of the chunk's batch columns (the drawn factors, per-draw gains) and of the gains, so a chunk made
+    from other draws or gains never matches.
+    """
+    piece = job.piece(start, stop)
+    gains = None if piece.gains is None else {plane: np.asarray(K, dtype=float) for plane, K in piece.gains.items()}
+    tilt = getattr(job, "tilt", None)
+    return {"job": {
+        "type": type(job).__name__, "key": job.key, "count": int(job.count), "controller": job.controller,
+        "seed": getattr(job, "seed", None), "percent": getattr(job, "percent", None),
+        "tilt": None if tilt is None else [float(v) for v in tilt], "step_group": job.step_group,
+        "loop": _digest(loop_key(piece)),
+        "inputs": _digest(_arrays_digest({k: np.asarray(v) for k, v in piece.factors.items()}),
+                          _arrays_digest(gains)),
+    }}
 
 
 # ---------------------------------------------------------------- tasks (run on the workers)
@@ -363,7 +413,16 @@ def executor(*, scheduler: str | None = None, workers: int | None = None, draws:
                                      silence_logs=logging.CRITICAL, env=single, preload=["study.mc_worker"])
             client = Client(local)
         else:
-            client = Client(scheduler, timeout="30s")
+            try:
+                client = Client(scheduler, timeout=f"{SCHEDULER_TIMEOUT_S}s")
+            except (OSError, TimeoutError) as error:       # not reachable within the timeout
+                raise SchedulerUnreachable(f"--scheduler {scheduler}: no answer within {SCHEDULER_TIMEOUT_S} s "
+                                           f"({str(error).splitlines()[0] if str(error) else type(error).__name__})"
+                                           ) from None
+            except Exception as error:      # something answered, not a Dask scheduler (its handshake fails)
+                text = str(error).splitlines()[0][:120] if str(error) else ""
+                raise SchedulerUnreachable(f"--scheduler {scheduler}: not a Dask scheduler "
+                                           f"({type(error).__name__}{': ' + text if text else ''})") from None
         yield _Dask(client)
     finally:
         if client is not None:
@@ -414,23 +473,40 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, pack: int | None = None,
     """
     chunks = plan_chunks(jobs, chunk_size)
     results: dict[tuple[int, int, int], dict] = {}
+    identities: dict[tuple[int, int, int], dict] = {}
+    stored_steps: dict[tuple[int, int, int], object] = {}      # the step each chunk found on disk records
+    bad: list[str] = []                                         # chunks on disk that are recomputed, and why
+    steps = dict(store.steps()) if store is not None else {}
     if store is not None:
         for chunk in chunks:
-            found = store.read(jobs[chunk[0]].key, chunk[1], chunk[2])
-            if found is not None:
-                results[chunk] = found
+            i, start, stop = chunk
+            identities[chunk] = chunk_identity(jobs[i], start, stop)
+            found, record, problem = store.load(jobs[i].key, start, stop, identities[chunk])
+            if problem is None and found is not None:
+                step = record.get("step")
+                if jobs[i].key in steps and step != list(steps[jobs[i].key]):
+                    problem = (f"{store.path(jobs[i].key, start, stop).relative_to(store.root)} was integrated with "
+                               f"step {step}, this run with {list(steps[jobs[i].key])}")
+                else:
+                    results[chunk], stored_steps[chunk] = found, step
+            if problem is not None:
+                bad.append(problem)
     todo = [chunk for chunk in chunks if chunk not in results]
     total = sum(stop - start for _, start, stop in chunks)
     done = total - sum(stop - start for _, start, stop in todo)
+    group = [job.step_group or job.key for job in jobs]
+    # Step groups without a recorded step (a new run, or steps.json lost: the found chunks' steps are
+    # then checked against the one chosen again).
+    missing = {group[i] for i, _, _ in chunks if jobs[i].key not in steps}
+    if bad:
+        store.notify(f"{store.text}: recomputing {len(bad)} chunk file(s) not usable for this run (first: {bad[0]})")
+        bad.clear()
     if progress is not None:
         progress(done, total)
-    if todo:
-        steps = dict(store.steps()) if store is not None else {}
-        group = [job.step_group or job.key for job in jobs]
-        missing = {group[i] for i, _, _ in todo if jobs[i].key not in steps}
-        needed = {i for i in range(len(jobs)) if group[i] in missing}   # every job of those step groups
+    if todo or missing:
         with executor(scheduler=scheduler, workers=workers, draws=total - done,
                       min_cluster_draws=min_cluster_draws, cluster=cluster) as pool:
+            needed = {i for i in range(len(jobs)) if group[i] in missing}   # every job of those step groups
             if needed:
                 calls = [(jobs[i], start, stop) for i, start, stop in chunks if i in needed]
                 owners = [group[i] for i, _, _ in chunks if i in needed]
@@ -442,13 +518,26 @@ def run_jobs(jobs: Sequence, *, chunk_size: int = 1000, pack: int | None = None,
                 steps.update(new)
                 if store is not None:
                     store.set_steps(new)
+                for chunk in [chunk for chunk in results if chunk[0] in needed]:
+                    if stored_steps.get(chunk) != list(steps[jobs[chunk[0]].key]):
+                        i, start, stop = chunk
+                        bad.append(f"{store.path(jobs[i].key, start, stop).relative_to(store.root)} was integrated "
+                                   f"with step {stored_steps.get(chunk)}, this run with {list(steps[jobs[i].key])}")
+                        del results[chunk]
+                        todo.append(chunk)
+                        done -= stop - start
+            if bad:
+                store.notify(f"{store.text}: recomputing {len(bad)} chunk file(s) not usable for this run "
+                             f"(first: {bad[0]})")
+            todo.sort()
             tasks = pack_tasks(jobs, todo, steps, pack)
             calls = [([(jobs[i], start, stop) for i, start, stop in task],) + tuple(steps[jobs[task[0][0]].key])
                      for task in tasks]
             for index, values in pool.map(chunk_result, calls):
                 for chunk, value in zip(tasks[index], values):
                     if store is not None:
-                        store.write(jobs[chunk[0]].key, chunk[1], chunk[2], value)
+                        meta = dict(identities[chunk], step=list(steps[jobs[chunk[0]].key]))
+                        store.write(jobs[chunk[0]].key, chunk[1], chunk[2], value, meta)
                     results[chunk] = value
                     done += chunk[2] - chunk[1]
                 if progress is not None:

@@ -9,8 +9,19 @@ with 95 % intervals, quantiles of every mission metric with exact bootstrap
 intervals; keys in :mod:`study.mc_summary`).  Runs on the engine of
 :mod:`study.mc_engine`: in this process for small runs, on a local Dask
 cluster sized to the machine otherwise, or on ``--scheduler ADDRESS``.
-Re-running the same command resumes: finished chunks are skipped.  The
-numbers do not depend on ``--chunk-size``, ``--workers`` or the scheduler.
+Re-running the same command resumes: finished chunks are skipped (each
+chunk records the run that wrote it; one that does not read or is another
+run's is recomputed).  The numbers do not depend on ``--chunk-size``,
+``--workers`` or the scheduler.
+
+``--out`` must be new, empty, or a store of this command (it holds the
+marker ``.aurv-drake-output``); anything else is refused, and a run that
+fails leaves a new ``--out`` as it found it.  ``--draws`` is at most
+10,000,000 per controller and level and at most 20,000,000 over all of them:
+every draw's results (~250 bytes per draw and job) are held in memory until
+the summary is computed.  Exit codes: 0 done; 2 a bad option, an unusable
+``--out``, an unreachable scheduler or an OS error (one line on stderr);
+130 / 143 interrupted (finished chunks are kept: re-run to resume).
 
 Examples::
 
@@ -33,6 +44,13 @@ __all__ = ["SCENARIOS", "job_key", "build_jobs", "summarize", "run", "main"]
 
 #: ``--scenario`` choices: short name -> mission of the robustness study.
 SCENARIOS = {"circle": "fig9_circle_3d", "depth_steps": "fig5_depth_steps"}
+#: Most draws per controller and level (``--draws``, ``--pilot``), and over all controllers and levels of a
+#: run: the engine holds every draw's per-draw results in memory (~250 bytes per draw and job) until the
+#: summary, so these bound the run's memory (~5 GB at the total limit).
+MAX_DRAWS = 10_000_000
+MAX_TOTAL_DRAWS = 20_000_000
+#: Seeds are integers in [0, 2**63) (numpy's SeedSequence takes no negative entropy).
+MAX_SEED = 2**63 - 1
 
 
 class UsageError(ValueError):
@@ -47,8 +65,20 @@ class _Terminated(BaseException):
         self.signum = signum
 
 
+#: Signals the handler has seen: also those whose exception was swallowed (a signal that lands in an
+#: import lock's weakref callback prints "Exception ignored in ..." and the run would go on); checked
+#: between chunks and before the summary is written.
+_SIGNALLED: list[int] = []
+
+
 def _raise(signum, frame):
+    _SIGNALLED.append(signum)
     raise _Terminated(signum)
+
+
+def _check_signalled() -> None:
+    if _SIGNALLED:
+        raise _Terminated(_SIGNALLED[0])
 
 
 def _scenario(name: str, duration_s: float | None):
@@ -141,13 +171,13 @@ def summarize(jobs, results, *, scenario: str, method: str = "wilson") -> list[d
 
 
 def run(args) -> dict:
-    """Run the Monte Carlo of parsed ``args`` and write ``OUT/summary.json``; returns the summary."""
-    from study.atomic import write_text
-    from study.mc_engine import run_jobs
-    from study.mc_store import ChunkStore
-    from study.progress import Progress
-    from study.robustness import SUCCESS_BOUNDS
+    """Run the Monte Carlo of parsed ``args`` and write ``OUT/summary.json``; returns the summary.
 
+    ``--out`` is claimed first (:class:`study.mc_store.ChunkStore`: new, empty or a store of this
+    command); if the run then fails, a new ``--out`` is left as it was found (an interrupted run keeps
+    its finished chunks, to resume).
+    """
+    from study.mc_store import ChunkStore
     from study.setups import condition_setup
 
     setup = condition_setup(args.condition, controllers=tuple(args.controllers))
@@ -159,7 +189,24 @@ def run(args) -> dict:
                 "importance_direction": args.importance_direction if args.importance else None,
                 "pilot": args.pilot if args.importance and args.importance_direction == "drivers" else None,
                 "jobs": [job_key(args.scenario, args.disturbance, p, c) for p in args.percent for c in args.controllers]}
-    store = ChunkStore(args.out, identity)
+    store = ChunkStore(args.out, identity, text=str(args.out))
+    try:
+        return _run(args, store, setup, identity)
+    except _Terminated:
+        raise                  # finished chunks are kept: a re-run resumes
+    except BaseException:
+        store.claim.release()  # a new --out is left as it was found
+        raise
+
+
+def _run(args, store, setup, identity) -> dict:
+    from study.atomic import write_text
+    from study.mc_engine import run_jobs
+    from study.progress import Progress
+    from study.robustness import SUCCESS_BOUNDS
+
+    from study.setups import condition_setup
+
     engine = dict(chunk_size=args.chunk_size, pack=args.pack, store=store, scheduler=args.scheduler,
                   workers=args.workers,
                   **({} if args.min_cluster_draws is None else {"min_cluster_draws": args.min_cluster_draws}))
@@ -175,7 +222,13 @@ def run(args) -> dict:
     jobs = build_jobs(draws=args.draws, percents=args.percent, controllers=args.controllers, scenario=args.scenario,
                       disturbance=args.disturbance, seed=args.seed, duration_s=args.duration, tilt=tilt, setup=setup)
     meter = Progress("Monte Carlo draws", sum(job.count for job in jobs), stream=sys.stderr, indent="")
-    results = run_jobs(jobs, progress=lambda done, total: meter.update(done), **engine)
+
+    def progress(done: int, total: int) -> None:
+        _check_signalled()
+        meter.update(done)
+
+    results = run_jobs(jobs, progress=progress, **engine)
+    _check_signalled()
     summary = {"identity": identity, "confidence": 0.95, "interval_method": args.interval,
                "quantile_interval": "exact percentile bootstrap of the inverted-CDF quantile (study.mc_stats)",
                "success_bounds": SUCCESS_BOUNDS.describe()[SCENARIOS[args.scenario]],
@@ -210,16 +263,76 @@ def _pilot_tilt(args, engine) -> tuple[tuple[float, ...], dict]:
     draws = run_jobs([job], **engine)[job.key]
     failed = ~_success(SCENARIOS[args.scenario], draws, SUCCESS_BOUNDS)
     unit = np.stack([draws[f"u_{name}"] for name in _coefficients()], axis=1)
+    if int(failed.sum()) < 3:
+        raise UsageError(f"--importance {args.importance:g}: the pilot run ({args.pilot} draws of seed {args.seed + 1}, "
+                         f"{args.controllers[0]} at ±{max(args.percent):g} %) has {int(failed.sum())} failures, at "
+                         "least 3 are needed to tilt toward them: raise --pilot or --percent, or use "
+                         "--importance-direction worst_vertex")
     tilt = drivers_tilt(unit, failed, args.importance)
     return tilt, {"draws": args.pilot, "seed": args.seed + 1, "controller": args.controllers[0],
                   "percent": max(args.percent), "failures": int(failed.sum())}
 
 
 def _positive_int(text: str) -> int:
-    value = int(text)
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}") from None
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text}")
     return value
+
+
+def _draws(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_DRAWS:
+        raise argparse.ArgumentTypeError(f"{text} is above the limit of {MAX_DRAWS:,} draws (every draw's results "
+                                         "are held in memory until the summary)")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**63), got {text}") from None
+    if not 0 <= value < MAX_SEED:      # the pilot uses seed + 1
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**63), got {text}")
+    return value
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors as one line (a :class:`UsageError`), not the usage block and a message."""
+
+    def error(self, message):
+        raise UsageError(f"{message} (see --help)")
+
+
+def _check_scheduler(address: str) -> None:
+    """A ``--scheduler`` address Dask can use (its scheme known), else a :class:`UsageError`."""
+    from distributed.comm.addressing import parse_address
+    from distributed.comm.registry import get_backend
+
+    try:
+        scheme, location = parse_address(address)
+        get_backend(scheme)
+        if not location:
+            raise ValueError("no host")
+    except (ValueError, TypeError) as error:
+        raise UsageError(f"--scheduler {address}: {error}") from None
+    if scheme == "tcp":     # a refused or unreachable address fails here, in seconds, before --out is touched
+        import socket
+
+        from distributed.comm.addressing import parse_host_port
+        from study.mc_engine import SCHEDULER_TIMEOUT_S
+
+        try:
+            host, port = parse_host_port(location)
+            with socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT_S):
+                pass
+        except (OSError, ValueError) as error:
+            reason = getattr(error, "strerror", None) or str(error) or type(error).__name__
+            raise UsageError(f"--scheduler {address}: cannot connect ({reason})") from None
 
 
 def _percent(text: str) -> float:
@@ -244,9 +357,11 @@ def parser() -> argparse.ArgumentParser:
     from study.robustness import DEFAULT_SEED, DISTURBANCE_CASES
     from study.setups import ROBUSTNESS_CONDITION
 
-    p = argparse.ArgumentParser(prog="python -m study.monte_carlo", description=__doc__.splitlines()[0],
+    p = _Parser(prog="python -m study.monte_carlo", description=__doc__.splitlines()[0],
                                 epilog=__doc__.split("\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--draws", type=_positive_int, required=True, help="draws per controller and level")
+    p.add_argument("--draws", type=_draws, required=True,
+                   help=f"draws per controller and level (at most {MAX_DRAWS:,}; at most {MAX_TOTAL_DRAWS:,} over all "
+                        "controllers and levels)")
     p.add_argument("--percent", type=_percent, nargs="+", default=[20.0], help="uncertainty levels [%%] (default 20)")
     p.add_argument("--controllers", type=_controllers, default=("proposed",),
                    help="comma-separated, of proposed, proposed_corrected, paper_gain, lqr, anfsmc (default proposed)")
@@ -256,7 +371,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--condition", choices=list(CONDITIONS), default=ROBUSTNESS_CONDITION,
                    help="whose tuned controllers (study/tuning_results.json) and fins are flown "
                         "(default %(default)s, as the study's Monte Carlo)")
-    p.add_argument("--out", type=Path, required=True, help="output directory (resumed if it holds this run)")
+    p.add_argument("--out", type=Path, required=True,
+                   help="output directory: new, empty, or a store of this command (resumed if it holds this run)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="existing Dask scheduler, e.g. tcp://10.0.0.1:8786 (default: local)")
     p.add_argument("--workers", type=_positive_int, default=None, help="local cluster workers (default: cores)")
@@ -268,7 +384,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--min-cluster-draws", type=int, default=None, metavar="N",
                    help="without --scheduler, start a local cluster only for runs of at least N draws left "
                         "(default 4000; 0: always)")
-    p.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    p.add_argument("--seed", type=_seed, default=DEFAULT_SEED, help="in [0, 2**63) (default %(default)s)")
     p.add_argument("--duration", type=float, default=None, help="mission length [s] (default: the mission's)")
     p.add_argument("--interval", choices=("wilson", "exact"), default="wilson",
                    help="interval of the proportions: Wilson or Clopper-Pearson (default wilson)")
@@ -276,31 +392,50 @@ def parser() -> argparse.ArgumentParser:
                    help="importance sampling with exponential tilt LAMBDA (0: plain sampling; study.mc_sampling)")
     p.add_argument("--importance-direction", choices=("drivers", "worst_vertex"), default="drivers",
                    help="tilt toward the failures of a plain pilot run (default) or the polytope's worst vertex")
-    p.add_argument("--pilot", type=_positive_int, default=2000, help="draws of the pilot run (default 2000)")
+    p.add_argument("--pilot", type=_draws, default=2000, help="draws of the pilot run (default 2000)")
     return p
 
 
+def _validate(args) -> None:
+    """Every check of the options that needs no computing, before ``--out`` is touched."""
+    if args.duration is not None and not (0 < args.duration <= 1e5):
+        raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration}")
+    if not (0 <= args.importance <= 50):
+        raise UsageError(f"--importance must be in [0, 50], got {args.importance}")
+    total = args.draws * len(args.percent) * len(args.controllers)
+    if total > MAX_TOTAL_DRAWS:
+        raise UsageError(f"--draws {args.draws} x {len(args.percent)} level(s) x {len(args.controllers)} "
+                         f"controller(s) = {total:,} draws is above the limit of {MAX_TOTAL_DRAWS:,} per run (every "
+                         "draw's results are held in memory until the summary)")
+    if args.scheduler is not None:
+        _check_scheduler(args.scheduler)
+
+
 def main(argv=None) -> int:
+    from study.atomic import OutputError
+    from study.mc_engine import SchedulerUnreachable
     from study.mc_store import RunMismatch
 
     handlers = {}
+    _SIGNALLED.clear()
     if threading.current_thread() is threading.main_thread():
         for signum in (signal.SIGINT, signal.SIGTERM):
             handlers[signum] = signal.signal(signum, _raise)
     try:
         args = parser().parse_args(argv)
-        if args.duration is not None and not (0 < args.duration <= 1e5):
-            raise UsageError(f"--duration must be in (0, 1e5] s, got {args.duration}")
-        if not (0 <= args.importance <= 50):
-            raise UsageError(f"--importance must be in [0, 50], got {args.importance}")
+        _validate(args)
         summary = run(args)
     except _Terminated as stop:
         name = signal.Signals(stop.signum).name
         print(f"interrupted ({name}): finished chunks are kept in the output directory; re-run to resume",
               file=sys.stderr, flush=True)
         return 128 + stop.signum
-    except (UsageError, RunMismatch) as error:
+    except (UsageError, RunMismatch, OutputError, SchedulerUnreachable) as error:
         print(f"python -m study.monte_carlo: error: {error}", file=sys.stderr)
+        return 2
+    except OSError as error:        # disk full, a file that cannot be written: its path as the user named it
+        where = error.filename or args.out
+        print(f"python -m study.monte_carlo: error: {where}: {error.strerror or error}", file=sys.stderr)
         return 2
     finally:
         for signum, handler in handlers.items():

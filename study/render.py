@@ -46,7 +46,7 @@ import numpy as np
 
 from study.atomic import write_text
 from study.figures import CONTROLLER_STYLES
-from study.report_kernel import ReportKernel, keep_signal_handlers
+from study.report_kernel import ReportKernel
 
 from study.report_base import (  # noqa: F401,E402 (re-exported: the report's API)
     REQUIRED_SECTIONS,
@@ -190,6 +190,9 @@ html{scroll-padding-top:64px}body{padding-top:52px!important}
 nav.toc{position:fixed;top:0;left:0;right:0;z-index:10;border-radius:0;margin:0;padding:4px 14px;
 font-size:12px;line-height:1.5;background:rgba(243,245,249,.97);border-bottom:1px solid #ccd}
 a.figlink{color:inherit;text-decoration:none}a.figlink:hover{text-decoration:underline}
+body{counter-reset:section}h2{counter-increment:section}h2::before{content:counter(section) ". "}
+@media (max-width:760px){nav.toc{display:none}html{scroll-padding-top:8px}body{padding-top:12px!important}
+table{display:block;overflow-x:auto;max-width:100%}}
 p.discussion{margin:.35em 0 0;color:#222;font-size:1em}
 details.blocks dl{display:grid;grid-template-columns:max-content 1fr;gap:2px 12px;margin:.3em 0}
 details.blocks dd{margin:0}
@@ -326,10 +329,13 @@ def _export(notebook) -> str:
     no inputs, no prompts).
 
     The exporter parses its whole result with BeautifulSoup to add what its JupyterLab templates need
-    (alt text for images without one, ``tabindex`` on ``jp-`` cells) and writes it out again: 0.3 s of
-    every render on the report's 5 MB.  Each ``text/html`` output goes in as a short placeholder
-    element and is put back in the exporter's result: the same document (``tests/test_report.py``
-    checks that BeautifulSoup reads it as exactly the exporter's own page), in 0.1 s.
+    (alt text for images without one, ``tabindex`` on ``jp-`` cells) and writes it out again: 0.8 s of
+    CPU of every render on the report's 5.7 MB.  Each ``text/html`` output goes in as a short
+    placeholder element and is put back in the exporter's result: the same document
+    (``tests/test_report.py`` checks that BeautifulSoup reads it as exactly the exporter's own page), in
+    0.13 s (medians of 7 interleaved exports of the report's executed notebook).  Only public
+    interfaces are involved (the notebook's outputs and ``HTMLExporter.from_notebook_node``); an export
+    that loses or repeats a placeholder is refused.
     """
     from nbconvert import HTMLExporter
 
@@ -450,7 +456,6 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
     """The rest of :func:`render_report`: execute the notebook, export and check the page, write it."""
     import jupytext
     import nbformat
-    from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError, DeadKernelError
 
     notebook = jupytext.read(NOTEBOOK)
@@ -464,19 +469,15 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
         # runs of the same study give the same index.html apart from the timings it reports.
         cell["id"] = f"cell-{index}"
     kernel = kernel.ready() if kernel is not None else ReportKernel()
-    client = None
     try:
-        client = NotebookClient(notebook, km=kernel.manager, timeout=timeout, kernel_name="python3",
-                                resources={"metadata": {"path": str(_REPO)}})
-        keep_signal_handlers()
-        client.execute()
+        kernel.execute(notebook, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(_REPO)}})
     except CellExecutionError as error:
         raise ReportError(f"the report notebook failed:\n{error}") from None
     except DeadKernelError as error:
         tail = kernel.log_tail()
         raise ReportError(f"the report kernel died ({error}){': ' + tail if tail else ''}") from None
     finally:
-        kernel.close(client)
+        kernel.close()
     if notebook_path is not None:
         write_text(notebook_path, nbformat.writes(notebook))
     page = wrap_page(_export(notebook))
@@ -488,6 +489,15 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
     path = out_dir / "index.html"
     write_text(path, page)
     return path
+
+
+def _missing_file(report, what: str, name: str) -> str:
+    """A file results.json names that is not beside it: a visible note, or (strict) a :class:`ReportError`
+    saying that the file is what is missing (results.json names it)."""
+    message = f"{what} {name}, named in results.json, is missing from {report.results_path.parent}"
+    if report.strict:
+        raise ReportError(message)
+    return f'<p class="missing">Missing: {_esc(message)}.</p>'
 
 
 def main(argv=None) -> int:

@@ -139,6 +139,41 @@ def _data_uri(payload: bytes, mime: str) -> str:
     return f"data:{mime};base64,{base64.b64encode(payload).decode('ascii')}"
 
 
+#: Colours of the palette of a PNG figure on the page (the files beside the page keep every colour).
+PAGE_PNG_COLOURS = 32
+#: Widest a figure can be shown [CSS px]: the page's body (max-width 1180 px less its 2 × 20 px padding).
+PAGE_CONTENT_WIDTH_PX = 1140
+
+
+def page_png(data: bytes) -> tuple[bytes, int]:
+    """A PNG figure for the page and the width it is shown at most [CSS px].
+
+    The figure keeps 2 pixels per CSS pixel at its widest (sharp on a 2x screen): it is shown at most
+    half its pixels wide and never wider than :data:`PAGE_CONTENT_WIDTH_PX`, so pixels beyond twice that
+    are dropped (Lanczos); its colours go on a palette of :data:`PAGE_PNG_COLOURS` (plots have few).
+    The files beside the page keep their full resolution and colours.
+    """
+    import io
+
+    from PIL import Image
+
+    with Image.open(io.BytesIO(data)) as image:
+        width = min(image.width, 2 * PAGE_CONTENT_WIDTH_PX)
+        height = max(1, round(image.height * width / image.width))
+        palette = image.convert("RGB").resize((width, height), Image.Resampling.LANCZOS).quantize(
+            colors=PAGE_PNG_COLOURS, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+    buffer = io.BytesIO()
+    palette.save(buffer, format="PNG")
+    return buffer.getvalue(), width // 2 - 4       # less the border
+
+
+def png_figure(element_id: str, data: bytes, caption_html: str, css_class: str = "wide") -> str:
+    """A PNG figure on the page (:func:`page_png`)."""
+    image, shown = page_png(data)
+    html = _figure(element_id, image, "image/png", caption_html, css_class)
+    return html.replace("<img ", f'<img style="max-width:min(100%,{shown}px)" ', 1)
+
+
 def _figure(element_id: str, image: bytes, mime: str, caption_html: str, css_class: str = "") -> str:
     cls = f' class="{css_class}"' if css_class else ""
     return (f'<figure id="{_esc(element_id)}"{cls}><img alt="{_esc(element_id)}" '
@@ -150,16 +185,38 @@ def _discussion_html(text: str) -> str:
     return f'<p class="discussion">{text}</p>' if text else ""
 
 
+@dataclass(frozen=True)
+class SpanCell:
+    """A table cell over ``rows`` rows and ``columns`` columns (HTML content)."""
+
+    html: str
+    rows: int = 1
+    columns: int = 1
+
+
 def _table(header: Sequence[str], rows: Iterable[Sequence[str]], element_id: str = "",
            caption: str = "", css_class: str = "") -> str:
-    """An HTML table; header and cells are HTML (escape before)."""
+    """An HTML table; header and cells are HTML (escape before).
+
+    A cell may also be a :class:`SpanCell` (one cell over several rows or columns), or None where an
+    earlier :class:`SpanCell` covers it.
+    """
     attributes = (f' id="{_esc(element_id)}"' if element_id else "") + (f' class="{css_class}"' if css_class else "")
     parts = [f"<table{attributes}>"]
     if caption:
         parts.append(f"<caption>{caption}</caption>")
     parts.append("<thead><tr>" + "".join(f"<th>{h}</th>" for h in header) + "</tr></thead><tbody>")
     for row in rows:
-        parts.append("<tr>" + "".join(f"<td>{c}</td>" for c in row) + "</tr>")
+        cells = []
+        for c in row:
+            if c is None:
+                continue
+            if isinstance(c, SpanCell):
+                span = (f' rowspan="{c.rows}"' if c.rows > 1 else "") + (f' colspan="{c.columns}"' if c.columns > 1 else "")
+                cells.append(f'<td{span} class="span">{c.html}</td>')
+            else:
+                cells.append(f"<td>{c}</td>")
+        parts.append("<tr>" + "".join(cells) + "</tr>")
     parts.append("</tbody></table>")
     return "".join(parts)
 

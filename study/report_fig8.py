@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from study.report_base import ReportData, _discussion_html, _figure, _missing, _table
+from study.report_base import ReportData, _discussion_html, _missing, _table, png_figure
 from study.report_format import _esc, _num
 
 __all__ = ["fig8_diagnosis_html", "diagnosis_paragraph"]
@@ -280,14 +280,11 @@ def fig8_diagnosis_html(report: ReportData) -> str:
                        "fin limits (shaded: on a limit), cross-track error, and the unstable sway-yaw mode z of "
                        "H<sub>T</sub> relative to its point of no return (±1; ○ where it is passed). Sampled at "
                        f"{_num(entry.get('report_rate_hz'), 3)} Hz.")
-            html = _figure("fig8-divergence", data, "image/png", caption + _discussion_html(_figure_discussion(entry)),
-                           "wide")
-            if data[:8] == b"\x89PNG\r\n\x1a\n":
-                half = int.from_bytes(data[16:20], "big") // 2 - 4
-                html = html.replace("<img ", f'<img style="max-width:min(100%,{half}px)" ', 1)
-            parts.append(html)
+            parts.append(png_figure("fig8-divergence", data, caption + _discussion_html(_figure_discussion(entry))))
         else:
-            parts.append(_missing(report, f"the Fig. 8 diagnosis figure file {figure}"))
+            from study.render import _missing_file
+
+            parts.append(_missing_file(report, "the Fig. 8 diagnosis figure file", figure))
     header, rows = _condition_rows(entry)
     parts.append(_table(header, rows, "fig8-diagnosis-table",
                         "The proposed gain on Fig. 8 per condition (results.json fig8_diagnosis.conditions).",

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ReportError", "esc", "num", "deg", "angle_text"]
+__all__ = ["ROUND_OFF_LEVEL", "ReportError", "esc", "num", "deg", "angle_text"]
 
 
 class ReportError(ValueError):
@@ -17,6 +17,12 @@ class ReportError(ValueError):
 
 def _esc(text: Any) -> str:
     return html.escape(str(text), quote=True)
+
+
+#: Metrics (errors, integrals, energies, in their SI units) smaller than this in magnitude are floating-point
+#: round-off of an exact zero (the corrected laws on their own model): far below the integrators' accuracy
+#: (relative 1e-3 to 1e-6), so the tables print them as "0 (round-off)" rather than as data.
+ROUND_OFF_LEVEL = 1e-12
 
 
 def _num(value, digits: int = 4) -> str:

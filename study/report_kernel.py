@@ -15,18 +15,23 @@ still runs, which takes the kernel's start (about 0.5 s) and the notebook's
 imports (about 1 s) off the end of the run.  The notebook then runs as in a fresh kernel: its first
 cells import the same modules again (already loaded), and execution counts
 start at 1.
+
+:meth:`ReportKernel.execute` runs the notebook with nbclient, leaving SIGINT
+and SIGTERM to the caller's handlers and nothing for the process's exit.
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import functools
 import tempfile
 import threading
 from pathlib import Path
 
 from study.report_base import _REPO
 
-__all__ = ["ReportKernel", "keep_signal_handlers"]
+__all__ = ["ReportKernel"]
 
 #: What the notebook's first cells import (``study/report_notebook.py``), with the same ``sys.path``.
 _WARM_UP = f"""\
@@ -55,7 +60,7 @@ class ReportKernel:
         self._directory = tempfile.TemporaryDirectory(prefix="aurv-report-")
         self.log_path = Path(self._directory.name) / "kernel.log"
         self._log = open(self.log_path, "w")
-        self._clients: list = []
+        self._clients: list = []                 # kernel clients and nbclient NotebookClients
         self._closed = False
         self._warming = None
         self.manager = KernelManager(kernel_name="python3", transport="ipc",
@@ -95,25 +100,51 @@ class ReportKernel:
             return "; ".join(self.log_path.read_text(errors="replace").strip().splitlines()[-lines:])
         return ""
 
-    def close(self, notebook_client=None) -> None:
-        """Stop the clients' channels (``notebook_client``'s too: nbclient leaves a kernel it did not start
-        running, which later prints "Parent appears to have exited") and the kernel now; kill it if that
-        fails; remove the sockets and the log."""
-        if notebook_client is not None:
-            import atexit
+    def execute(self, notebook, **options) -> None:
+        """Execute ``notebook`` (in place) in this kernel: ``nbclient.NotebookClient(notebook,
+        km=self.manager, **options).execute()``, except that SIGINT and SIGTERM stay with the caller.
 
-            with contextlib.suppress(Exception):
-                atexit.unregister(notebook_client._cleanup_kernel)
-            if notebook_client.kc is not None:
-                self._clients.append(notebook_client.kc)
+        nbclient's ``execute`` enters ``NotebookClient.async_setup_kernel``, which registers an exit hook
+        that shuts the kernel down and event-loop handlers for SIGINT and SIGTERM that do the same and
+        swallow the signal (and leaves SIGTERM at its default action afterwards); a signal before its
+        clean-up left the hook behind, which at exit waited up to a minute for the interrupted client.
+        The study's handlers (``study.reproduce``, ``study.render.main``) must see the signals, and the
+        kernel is this object's to stop (:meth:`close`): the client used here overrides
+        ``async_setup_kernel`` to only start its channels (nbclient's ``on_notebook_complete`` and
+        ``on_notebook_error`` hooks, which the report does not use, are not called).  It runs on an event
+        loop of its own: if the caller's handler raises (an interruption), the execution is cancelled
+        and the loop run until nbclient's tasks have ended, then closed.
+        """
+        client = _notebook_client_class()(notebook, km=self.manager, **options)
+        self._clients.append(client)
+        loop = asyncio.new_event_loop()
+        try:
+            loop.run_until_complete(client.async_execute())
+        finally:
+            try:
+                left = asyncio.all_tasks(loop)
+                for task in left:
+                    task.cancel()
+                with contextlib.suppress(BaseException):        # the interruption is the error raised
+                    loop.run_until_complete(asyncio.gather(*left, return_exceptions=True))
+                    loop.run_until_complete(loop.shutdown_asyncgens())
+            finally:
+                loop.close()
+
+    def close(self) -> None:
+        """Stop the clients' channels (the notebook client's too: nbclient leaves the channels of a
+        kernel it did not start open) and the kernel now; kill it if that fails; remove the sockets and
+        the log."""
         if self._closed:
             return
         self._closed = True
         if self._warming is not None:
             self._warming.join(timeout=5)
         for client in self._clients:
+            client = getattr(client, "kc", client)      # a NotebookClient's kernel client
             with contextlib.suppress(Exception):
-                client.stop_channels()
+                if client is not None:
+                    client.stop_channels()
         manager = self.manager
         try:
             if manager.has_kernel:
@@ -140,17 +171,17 @@ class ReportKernel:
         self.close()
 
 
-def keep_signal_handlers() -> None:
-    """Keep the caller's SIGINT/SIGTERM handlers while nbclient runs.
+@functools.cache
+def _notebook_client_class():
+    """``nbclient.NotebookClient`` whose ``async_setup_kernel`` only starts the client's channels
+    (:meth:`ReportKernel.execute`); nbclient is imported when a notebook is executed."""
+    from nbclient import NotebookClient
 
-    nbclient installs event-loop signal handlers that only shut the kernel down and
-    swallow the signal; the study's handlers (``study.reproduce``) must see it instead.
-    """
-    from jupyter_core.utils import ensure_event_loop
+    class ReportNotebookClient(NotebookClient):
+        @contextlib.asynccontextmanager
+        async def async_setup_kernel(self, **kwargs):
+            if self.kc is None:
+                await self.async_start_new_kernel_client()
+            yield
 
-    loop = ensure_event_loop()
-
-    def refuse(*args, **kwargs):
-        raise RuntimeError("signals are handled by the caller")
-
-    loop.add_signal_handler = refuse
+    return ReportNotebookClient

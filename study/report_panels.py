@@ -8,10 +8,12 @@ from typing import Mapping
 
 from aurv_drake import paper
 from study.claims import metric_label
-from study.report_format import ReportError, _esc, _fixed, _num, _signed, angle_text  # noqa: F401
+from study.report_format import ROUND_OFF_LEVEL, ReportError, _esc, _fixed, _num, _signed, angle_text  # noqa: F401
 from study.report_base import (  # noqa: F401
     PRIMARY_CONDITION,
+    REPLAY_FILE,
     ReportData,
+    SpanCell,
     _CONTROLLER_TEXT,
     _condition_title,
     _controller_html,
@@ -39,13 +41,17 @@ def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str,
                     isinstance(value, (int, float)) and not isinstance(value, bool))):
                 metrics.append(metric)
     rows = []
-    if any(runs[c].get("failed") for c in controllers):
-        rows.append(["run"] + [f'<span class="beyond">failed: {_esc(runs[c].get("error", ""))}</span>'
-                               if runs[c].get("failed") else "completed" for c in controllers])
-    for metric in metrics:
+    if not metrics:
+        metrics = ["run"]
+    for index, metric in enumerate(metrics):
         cells = [_esc(metric_label(scenario, metric))]
         for controller in controllers:
-            value = runs[controller].get(metric, "failed run" if runs[controller].get("failed") else "not measured")
+            if runs[controller].get("failed"):
+                # One cell for the whole column of a failed run, with the reason.
+                cells.append(SpanCell(f'<span class="beyond">failed run: {_esc(runs[controller].get("error", ""))}'
+                                      "</span>", rows=len(metrics)) if index == 0 else None)
+                continue
+            value = runs[controller].get(metric, "not measured")
             if value is None:
                 value = "never" if "time" in metric else "undefined"
             cells.append(_metric_cell(scenario, metric, value))
@@ -70,9 +76,12 @@ def _scenario_metrics_table(report: ReportData, scenario: str, element_id: str,
 
 
 def _metric_cell(scenario: str, metric: str, value) -> str:
-    """A metric for a table: angles in rad (as in results.json) with degrees in brackets."""
+    """A metric for a table: angles in rad (as in results.json) with degrees in brackets; a value
+    below :data:`study.report_format.ROUND_OFF_LEVEL` in magnitude prints as "0 (round-off)"."""
     if isinstance(value, str):
         return _esc(value)
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and 0 < abs(value) < ROUND_OFF_LEVEL:
+        return f'0 <small title="{_num(value)}">(round-off)</small>'
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         label = metric_label(scenario, metric)
         if label.endswith("[rad]"):
@@ -120,6 +129,13 @@ def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix:
     return "".join(parts)
 
 
+def paper_caption(spec) -> str:
+    """The paper's caption of a figure, as printed: its title and its own panels (ours left out)."""
+    caption = spec.caption.format(p=_num(paper.UNCERTAINTY_PERCENT))
+    panels = ", ".join(f"({p.letter}) {p.title}" for p in spec.panels if not p.ours)
+    return f"Figure {spec.number}. {caption} {panels}."
+
+
 def scenario_figure_html(report: ReportData, figure: str) -> str:
     """A paper figure (Figs. 5-9): its panels under the primary condition with every controller, its
     metrics table, and the other conditions' panels and metrics in a collapsible block."""
@@ -129,10 +145,15 @@ def scenario_figure_html(report: ReportData, figure: str) -> str:
     caption = spec.caption.format(p=_num(paper.UNCERTAINTY_PERCENT))
     parts = [f'<section id="{spec.id}"><h2>Fig. {spec.number}: {_esc(caption)}</h2>']
     compared = "; ".join(_CONTROLLER_TEXT.get(c, c) for c in spec.controllers)
-    parts.append(f"<p class='caption-note'><b>Paper's caption.</b> Figure {spec.number}. {_esc(caption)} "
-                 + " ".join(f"({p.letter}) {_esc(p.title)}," for p in spec.panels).rstrip(",")
-                 + f". <b>Ours</b>, from the saved time series of the {_esc(_condition_title(report, PRIMARY_CONDITION))}"
+    added = [p for p in spec.panels if p.ours]
+    parts.append(f"<p class='caption-note'><b>Paper's caption.</b> {_esc(paper_caption(spec))} "
+                 + (" ".join(f"<b>Panel ({p.letter}) is ours</b> ({_esc(p.title)}), not the paper's."
+                             for p in added) + " " if added else "")
+                 + f"<b>Ours</b>, from the saved time series of the {_esc(_condition_title(report, PRIMARY_CONDITION))}"
                  f": {_esc(compared)}.</p>")
+    if spec.number == 9 and (report.out_dir / REPLAY_FILE).exists():
+        parts.append(f'<p>The 3D circle mission can be replayed interactively (Meshcat, a separate page): '
+                     f'<a href="{REPLAY_FILE}">{REPLAY_FILE}</a>.</p>')
     parts.append(_figure_panels_html(report, figure, PRIMARY_CONDITION, ""))
     parts.append(_scenario_metrics_table(report, spec.scenario, f"metrics-{spec.id}", PRIMARY_CONDITION))
     for condition in report.conditions:

@@ -93,7 +93,10 @@ def _method_html(section: Mapping, results: Mapping) -> str:
             f"{esc(mc.get('distribution', ''))}. Uncertainty levels ±"
             + " %, ±".join(num(p) for p in percents) + " %; missions "
             + ", ".join(esc(label(m)) for m in missions) + ". "
-            f"Integration: {esc(mc.get('integration', ''))}. Statistics: {esc(mc.get('statistics', ''))}. "
+            "Each draw flies the whole mission on the same closed loop as the figures (the Drake Diagram, "
+            "compiled for batches and checked against Drake's own simulator below; implementation in the "
+            '<a href="#environment">environment</a>). '
+            f"Statistics: {esc(mc.get('statistics', ''))}. "
             + _intervals_text(mc.get("intervals")) +
             "A draw <i>completes</i> if it is never aborted ("
             + esc(bounds.get("all_missions", "")) + "); it <i>succeeds</i> if, in addition, "
@@ -591,6 +594,7 @@ def _claim_html(section: Mapping, results: Mapping) -> str:
 
 def _figures_html(report, section: Mapping) -> str:
     from study.render import _discussion_html, _figure, _missing
+    from study.report_base import png_figure
 
     figures = section.get("figures") or {}
     captions = section.get("figure_captions") or {}
@@ -611,18 +615,16 @@ def _figures_html(report, section: Mapping) -> str:
         path = (report.results_path.parent / figures[key]).resolve()
         element_id = f"robustness-figure-{key}"
         if not path.is_file():
-            parts.append(_missing(report, f"robustness figure file {figures[key]}"))
+            from study.render import _missing_file
+
+            parts.append(_missing_file(report, "robustness figure file", figures[key]))
             continue
         mime = "image/svg+xml" if path.suffix.lower() == ".svg" else "image/png"
         caption = (f'<a class="figlink" href="#{esc(element_id)}"><b>Fig. {number}.</b></a> {esc(title)}. '
                    f"{esc(_labelled(captions.get(key, '')))}" + _discussion_html(_figure_discussion(key, section)))
         data = path.read_bytes()
-        html = _figure(element_id, data, mime, caption, "wide")
-        if mime == "image/png" and data[:8] == b"\x89PNG\r\n\x1a\n":
-            # Never shown wider than half its pixels: sharp on a 2x screen.
-            half = int.from_bytes(data[16:20], "big") // 2 - 4     # less the border
-            html = html.replace("<img ", f'<img style="max-width:min(100%,{half}px)" ', 1)
-        parts.append(html)
+        parts.append(png_figure(element_id, data, caption) if mime == "image/png"
+                     else _figure(element_id, data, mime, caption, "wide"))
     return "".join(parts)
 
 

@@ -84,6 +84,8 @@ def header_html(report: ReportData) -> str:
                 ("robustness-results", "Figs. R1-R6"), ("anfsmc-offset", "Two results explained"),
                 ("assumptions", "Assumptions"), ("environment", "Environment")]
     links = " · ".join(f'<a href="#{i}">{_esc(t)}</a>' for i, t in contents)
+    if (report.out_dir / REPLAY_FILE).exists():
+        links += f' · <a href="{REPLAY_FILE}">3D replay of Fig. 9 (separate page)</a>'
     parts.append(f'<nav id="contents"><b>Contents</b>: {links}</nav>')
     # The same contents, fixed at the top of the window while reading (no script: CSS position: fixed).
     parts.append(f'<nav class="toc" aria-label="contents (fixed)"><a href="#top">↑ top</a> · {links}</nav>'
@@ -405,48 +407,58 @@ def claims_html(report: ReportData) -> str:
         sensitivity = claim.get("sensitivity") or {}
         flips = (sensitivity.get(primary) or {}).get("flips") or []
         flipping = claim.get("flipping_choices") or []
-        head = [_verdict_html(headline),
-                f"<small>{_controller_html(primary)}: "
-                f"{_grid_count(sensitivity.get(primary) or {'points': None})}</small>"]
-        head.append("<small>flipped by: " + (_esc(", ".join(flipping)) if flipping else "no choice of the grid")
-                    + "</small>")
+        by_condition = claim.get("conditions") or {PRIMARY_CONDITION: claim}
+        per_condition = []
+        for condition in conditions:
+            verdict = ((by_condition.get(condition) or {}).get("verdicts") or {}).get(primary)
+            per_condition.append(_verdict_html(verdict) if verdict else "absent")
+        grid = (_verdict_html(claim.get("headline_class") or headline)
+                + f"<br><small>{_grid_count(sensitivity.get(primary) or {'points': None})}</small>")
+        # Behind the disclosure: the full headline, what flips it, every subject, every check.
+        details = [f"<p><b>Headline</b> ({_controller_html(primary)}): {_esc(headline)}.<br>"
+                   "<b>Flipped by</b>: " + (_esc(", ".join(flipping)) if flipping else "no choice of the grid")
+                   + "</p>"]
         if flips:
-            head.append("<small>" + "; ".join(f"{_esc(f.get('point', ''))}: {_esc(f.get('verdict', ''))} "
-                                              f"(base {_esc(f.get('base_verdict', ''))})" for f in flips)
-                        + "</small>")
+            details.append("<p><small>flipped by: " + _esc(", ".join(flipping)) + "; "
+                           + "; ".join(f"{_esc(f.get('point', ''))}: {_esc(f.get('verdict', ''))} "
+                                       f"(base {_esc(f.get('base_verdict', ''))})" for f in flips)
+                           + "</small></p>")
+        else:
+            details.append("<p><small>flipped by: " + (_esc(", ".join(flipping)) if flipping else
+                                                       "no choice of the grid") + "</small></p>")
         per_subject = []
         for subject in subjects:
             cells = [_controller_html(subject, short=True)]
             for condition in conditions:
-                verdict = (((claim.get("conditions") or {}).get(condition) or {}).get("verdicts") or {}).get(subject)
+                verdict = ((by_condition.get(condition) or {}).get("verdicts") or {}).get(subject)
                 cells.append(_verdict_html(verdict) if verdict else "absent")
             entry = sensitivity.get(subject) or {}
             cells.append((_verdict_html(entry["headline"]) + f"<br><small>{_grid_count(entry)}</small>"
                           + (f"; flipped by {_esc(', '.join(entry.get('flipping_choices') or []))}"
                              if entry.get("flipping_choices") else "")) if entry.get("headline") else "absent")
             per_subject.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-        subject_table = ('<table class="inner"><thead><tr><th>subject</th>'
-                         + "".join(f"<th>{_esc(c)}</th>" for c in conditions)
-                         + "<th>sensitivity grid</th></tr></thead><tbody>" + "".join(per_subject) + "</tbody></table>")
-        by_condition = claim.get("conditions") or {PRIMARY_CONDITION: claim}
-        primary_checks = by_condition.get(PRIMARY_CONDITION, claim).get("checks", [])
-        outcomes = [c.get("outcome", "") for c in primary_checks]
-        tally = ", ".join(f"{outcomes.count(o)} {_esc(o)}" for o in dict.fromkeys(outcomes))
-        checks = [f"<details><summary>{len(primary_checks)} check{'s' if len(primary_checks) != 1 else ''}"
-                  f" ({tally})</summary>" + _checks_html(primary_checks) + "</details>"]
+        details.append('<table class="inner"><thead><tr><th>subject</th>'
+                       + "".join(f"<th>{_esc(c)}</th>" for c in conditions)
+                       + "<th>sensitivity grid</th></tr></thead><tbody>" + "".join(per_subject) + "</tbody></table>")
         for condition in conditions:
-            if condition != PRIMARY_CONDITION and condition in by_condition:
-                checks.append(f"<details><summary>checks under the {_esc(condition)} condition</summary>"
-                              + _checks_html(by_condition[condition].get("checks", [])) + "</details>")
+            if condition in by_condition:
+                details.append(f"<p><b>Checks under the {_esc(condition)} condition</b></p>"
+                               + _checks_html(by_condition[condition].get("checks", [])))
+        primary_checks = by_condition.get(PRIMARY_CONDITION, claim).get("checks", [])
+        measured = "; ".join(_esc(c.get("check", "")).split(" (tie if")[0] for c in primary_checks)
         untestable = (f"<br><i>Not testable as set up:</i> {_esc(claim['untestable'])}"
                       if claim.get("untestable") else "")
+        quote = " ".join(str(claim.get("paper", "")).split())
+        short = quote if len(quote) <= 150 else quote[:147].rsplit(" ", 1)[0] + " …"
         rows.append([f'<span id="claim-{_esc(claim.get("id", ""))}">{_esc(claim.get("figure", ""))}</span>',
-                     f"<q>{_esc(claim.get('paper', ''))}</q><br><i>Read as:</i> {_esc(claim.get('statement', ''))}"
-                     + untestable,
-                     "<br>".join(head), subject_table, "".join(checks)])
+                     f"<q>{_esc(short)}</q>{untestable}",
+                     f"<small>{measured}</small>",
+                     *per_condition, grid,
+                     f"<details><summary>{len(primary_checks)} check{'s' if len(primary_checks) != 1 else ''}, "
+                     "subjects, grid</summary>" + "".join(details) + "</details>"])
     n_points = len(report.get("sensitivity", "grid", default=[]) or [])
-    return _table(["Fig.", "claim (paper) and our reading", "headline verdict (sensitivity grid)",
-                   "base verdict per subject and condition; headline per subject", f"checks ({_esc(PRIMARY_CONDITION)} condition)"], rows,
+    return _table(["Fig.", "the paper's words", "what we measured"]
+                  + [f"verdict, {_esc(c)}" for c in conditions] + ["over the grid", "details"], rows,
                   "claims-table",
                   f"Claims ledger ({len(claims)} claims): every qualitative claim of Section 5 and the conclusion, "
                   "the checks that test it and their values. Verdict under one condition (study.claims): every "
@@ -510,12 +522,21 @@ def environment_html(report: ReportData, render_seconds: float | None = None) ->
         return _missing(report, "environment")
     rows = []
     for key, value in _flatten(environment):
+        if key.startswith("lock.packages."):
+            continue        # every pin: in constraints.txt; the table shows the match and any mismatch
         rows.append([_esc(key.replace("_", " ").replace(".", " › ")), _value_html(value)])
+    pins = (environment.get("lock") or {}).get("packages") or {}
+    if pins:
+        rows.append(["lock › packages", f"{len(pins)} pinned in constraints.txt, "
+                     f"{sum(1 for v in pins.values() if (v or {}).get('matches_lock'))} installed as pinned"])
     solvers = sorted({str(report.get("synthesis", plane, stack, "solver"))
                       for plane in ("vertical", "horizontal") for stack in ("drake", "cvxpy")
                       if report.get("synthesis", plane, stack, "solver")})
     if solvers:
         rows.append(["SDP solvers (synthesis)", _esc(", ".join(solvers))])
+    integration = report.get("robustness", "monte_carlo", "integration", default=None)
+    if integration:
+        rows.append(["Monte Carlo integration (implementation)", _esc(integration)])
     if render_seconds is not None:
         rows.append(["report render time [s]", _num(render_seconds)])
     return _table(["entry", "value"], rows, "environment-table", "Environment of the study run.", "generic")

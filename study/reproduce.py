@@ -30,6 +30,7 @@ import dataclasses
 import json
 import os
 import platform
+import re
 import threading
 import time
 from dataclasses import dataclass
@@ -376,8 +377,14 @@ def assumptions_section(config: RunConfig, results: Results) -> JsonResult:
 
 
 def environment_section(config: RunConfig, results: Results) -> dict:
-    """Package versions and machine (timings are added by :func:`run`)."""
+    """Package versions and machine (timings are added by :func:`run`).
+
+    ``lock``: every package pinned by ``constraints.txt`` with its pin, its installed version and
+    whether they match (``matches_lock``, per package and overall, with the ``mismatches``), so a
+    report made on an unpinned machine says so (:func:`study.lock.status`)."""
     from importlib.metadata import PackageNotFoundError, version
+
+    from study import lock
 
     packages = {}
     for name in ("drake", "numpy", "scipy", "cvxpy", "clarabel", "matplotlib", "jupytext", "nbclient"):
@@ -388,6 +395,7 @@ def environment_section(config: RunConfig, results: Results) -> dict:
     import os
     return {
         "packages": packages,
+        "lock": lock.status(),
         "python": platform.python_version(),
         "machine": {"platform": platform.platform(), "processor": platform.machine(),
                     "cpus": os.cpu_count()},
@@ -443,8 +451,67 @@ class Interrupted(BaseException):
         self.exit_code = 128 + signum
 
 
+#: Signals :func:`_raise_interrupted` has seen, also those whose exception was swallowed: a signal that lands
+#: in an import lock's weakref callback prints "Exception ignored in ..." and the run would go on.  Checked
+#: after every section and, signals blocked, just before the output swap (:func:`_check_signalled`).
+_SIGNALLED: list[int] = []
+
+
 def _raise_interrupted(signum, frame):
+    _SIGNALLED.append(signum)
     raise Interrupted(signum)
+
+
+def _check_signalled() -> None:
+    """Raise :class:`Interrupted` if a signal reached the study, even one whose exception was swallowed."""
+    if _SIGNALLED:
+        raise Interrupted(_SIGNALLED[0])
+
+
+#: Files a run writes whatever its sections (the figures it draws are named in results.json).
+_FIXED_OUTPUTS = ("results.json", "index.html", "replay_fig9.html", "timeseries.npz", "timeseries_realistic.npz")
+
+
+def _legacy_output(directory: Path) -> set[str] | None:
+    """An output directory written before the ownership marker (:data:`study.atomic.MARKER`): the names a run
+    wrote in it (the fixed outputs and every file its results.json names), if it holds a complete study's
+    results.json; else None (the directory is not ours)."""
+    try:
+        data = json.loads((directory / "results.json").read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    environment = data.get("environment") if isinstance(data, dict) else None
+    if not (isinstance(environment, dict) and environment.get("complete") is True and "packages" in environment):
+        return None
+    names, stack = set(_FIXED_OUTPUTS), [data]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, dict):
+            stack.extend(node.values())
+        elif isinstance(node, list):
+            stack.extend(node)
+        elif isinstance(node, str) and node and "/" not in node and len(node) < 200 and (directory / node).is_file():
+            names.add(node)
+    return names
+
+
+def _sections_in(directory: Path) -> set[str]:
+    """The study's sections in ``directory``'s results.json (none if it has none or it does not read)."""
+    try:
+        data = json.loads((directory / "results.json").read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return set()
+    return {section.name for section in SECTIONS if isinstance(data, dict) and section.name in data}
+
+
+def _user_paths(text: str, out) -> str:
+    """``text`` with the hidden staging directory of ``out`` (``.<name>.staging-<pid>``) named as ``out``."""
+    try:
+        real = Path(os.path.realpath(Path(str(out)).expanduser()))
+    except (OSError, ValueError):
+        return text
+    pattern = re.escape(str(real.parent / f".{real.name}.staging-")) + r"\d+(?:-old)?"
+    return re.sub(pattern, lambda match: str(out).rstrip("/") or str(out), text)
 
 
 def _interrupt_in(error: BaseException | None) -> "Interrupted | None":
@@ -458,7 +525,7 @@ def _interrupt_in(error: BaseException | None) -> "Interrupted | None":
     return None
 
 
-def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> dict:
+def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True, replace: bool = False) -> dict:
     """Run the selected sections, write ``results.json`` and render the report.
 
     Every output is written into a fresh sibling directory of ``config.out``, which is
@@ -467,11 +534,20 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
     ``results["environment"]["complete"]`` is true in every results.json that is swapped in.
     A partial run (``only``) renders a non-strict report that lists what is missing.
 
+    ``config.out`` must be new, empty or an output of this study (it holds the marker
+    :data:`study.atomic.MARKER`, written with the outputs: the run's identity and the files it
+    wrote; or a complete results.json of a version before the marker); only the files a previous
+    run wrote are replaced, anything else in it is carried over.  A run that would drop sections
+    of the output it replaces (``--only`` into a fuller output) is refused unless ``replace``.
+
     Raises
     ------
     ValueError
         An unknown section; :class:`study.atomic.OutputError` (a ValueError) for an unusable
-        ``config.out``; :class:`study.render.ReportError` (a ValueError) for the report.
+        ``config.out``, one that is not ours, or one a partial run would shrink without
+        ``replace``; :class:`study.render.ReportError` (a ValueError) for the report.
+    Interrupted
+        SIGINT or SIGTERM (also one whose exception was swallowed): the previous output is kept.
     """
     import shutil
     import tempfile
@@ -487,10 +563,17 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
     running: list = []      # study.background.BackgroundSection
     panels = None           # the report's figure panels, drawn ahead (study.figures.draw_panels)
     kernel = None           # the report's kernel, started ahead (study.report_kernel.ReportKernel)
-    staged = StagedDirectory(config.out)
+    staged = StagedDirectory(config.out, tool="study.reproduce", legacy=_legacy_output)
     target = config.out
     existed = staged.target.exists()
     try:
+        dropped = sorted(_sections_in(staged.target) - {name for name, _ in selected}) if staged.owned else []
+        if dropped and not replace:
+            from study.atomic import OutputError
+
+            raise OutputError(f"--out {target}: holds {len(dropped)} section(s) this run does not make "
+                              f"({', '.join(dropped[:3])}{', ...' if len(dropped) > 3 else ''}), which it would "
+                              "replace by a partial output: pass --replace to do so, or choose another --out")
         config = dataclasses.replace(config, out=staged.path)
         start = time.perf_counter()
         results = Results()
@@ -498,6 +581,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
 
         def done(name: str) -> None:
             print(f"[{time.perf_counter() - start:7.2f} s] {name:14s} done in {timings[name]:.2f} s", flush=True)
+            _check_signalled()
 
         needs = {section.name: section.needs for section in SECTIONS}
         foreground = [(name, function) for name, function in selected if name not in BACKGROUND]
@@ -561,7 +645,12 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True) -> d
             kernel = None
             print(f"[{time.perf_counter() - start:7.2f} s] report         done in {time.perf_counter() - t0:.2f} s"
                   f" -> {target / 'index.html'}", flush=True)
-        staged.commit()
+        import uuid
+
+        identity = {"run": uuid.uuid4().hex, "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                    "sections": [name for name, _ in selected], "only": list(only), "quick": config.quick,
+                    "seed": config.seed, "rendered": bool(render)}
+        staged.commit(identity, check=_check_signalled)
     except BaseException as error:
         for section in running:
             section.stop()
@@ -615,6 +704,10 @@ group:
 completed; an interrupted or failed run leaves it unchanged). To try the study without
 touching report/, write elsewhere, e.g.:
   python -m study.reproduce --quick --out /tmp/try
+--out must be new, empty or an output of this study (it holds the marker .aurv-drake-output,
+written with the outputs); any other non-empty directory is refused. Files in it that no run
+wrote are kept. A partial run (--only) into an output with other sections is refused unless
+--replace is given (it would replace the whole output by a partial one).
 
 Exit codes: 0 done; 2 a bad argument, an unusable --out, an OS error or an incomplete report;
 130 / 143 interrupted by SIGINT / SIGTERM (the previous output directory is kept).
@@ -630,14 +723,17 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="report", metavar="DIR",
                         help="output directory (default: report/, the committed report; try --out /tmp/try)")
     parser.add_argument("--no-render", action="store_true", help="write results.json and the time series only")
+    parser.add_argument("--replace", action="store_true",
+                        help="let a partial run (--only) replace an output that holds sections it does not make")
     args = parser.parse_args(argv)
+    _SIGNALLED.clear()
     handlers = {}
     if threading.current_thread() is threading.main_thread():
         for signum in (signal.SIGINT, signal.SIGTERM):
             handlers[signum] = signal.signal(signum, _raise_interrupted)
     out = Path(args.out) if args.out.strip() else args.out
     try:
-        run(RunConfig(out=out, quick=args.quick), tuple(args.only), render=not args.no_render)
+        run(RunConfig(out=out, quick=args.quick), tuple(args.only), render=not args.no_render, replace=args.replace)
     except Interrupted as interrupt:
         _restore(handlers)
         if getattr(interrupt, "committed", False):
@@ -649,11 +745,26 @@ def main(argv=None) -> int:
                   file=sys.stderr, flush=True)
         return interrupt.exit_code
     except ValueError as error:
-        print(f"error: {_one_line(error)}", file=sys.stderr)
+        print(_user_paths(f"error: {_one_line(error)}", out), file=sys.stderr)
         return 2
     except OSError as error:
         where = error.filename or out
-        print(f"error: {where}: {error.strerror or error}; {out} kept as it was", file=sys.stderr)
+        print(_user_paths(f"error: {where}: {error.strerror or error}; {out} kept as it was", out), file=sys.stderr)
+        return 2
+    except RuntimeError as error:
+        # A forked helper (study.background.map_forked: figures drawn on both cores) that failed on an OS
+        # error (a full disk) sends its traceback: its last line is the error, said as for any OS error.
+        import builtins
+
+        from study.background import BackgroundSectionError
+
+        last = ([line.strip() for line in str(error).splitlines() if line.strip()] or [""])[-1]
+        match = re.fullmatch(r"(\w+): \[Errno (\d+)\] ([^:]+)(?:: '(.*)')?", last)
+        kind = getattr(builtins, match.group(1), None) if match else None
+        if not (isinstance(error, BackgroundSectionError) and isinstance(kind, type) and issubclass(kind, OSError)):
+            raise
+        where = match.group(4) or out
+        print(_user_paths(f"error: {where}: {match.group(3)}; {out} kept as it was", out), file=sys.stderr)
         return 2
     finally:
         _restore(handlers)
@@ -674,24 +785,12 @@ def _one_line(error: BaseException) -> str:
     return "; ".join(lines)
 
 
-def exit_now(code: int) -> None:
-    """End the process with ``code`` once its exit handlers (``atexit``) have run and its output is
-    flushed, without the interpreter's teardown of its modules.
-
-    The study's process holds pydrake Diagrams, hundreds of compiled kernels and LLVM modules, whose
-    teardown at exit took 0.4-0.7 s after every run, output complete (measured from the last line
-    printed to the process's end: 0.03 s with this).  Every child process has ended by then.
-    """
-    import atexit
-
-    atexit._run_exitfuncs()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):       # a closed pipe or stream: nothing more can reach it
-            pass
-    os._exit(code)
-
-
 if __name__ == "__main__":
-    exit_now(main())
+    exit_code = main()
+    # The interpreter's final collections would go through every object of the run (pydrake Diagrams,
+    # compiled kernels, results): 0.7-0.8 s of its exit.  Frozen (gc.freeze), they are left to the
+    # OS; every file is closed and every child process has ended by now.
+    import gc
+
+    gc.freeze()
+    sys.exit(exit_code)

@@ -144,10 +144,10 @@ MUTATIONS = (
              "x1[i] = x[i] + (((0.0 + k1[i] * h6) + ka[i] * (4 * h6)) + kb[i] * h6)",
              "x1[i] = ((x[i] + k1[i] * h6) + ka[i] * (4 * h6)) + kb[i] * h6",
              ("tests/test_mission_kernels.py",)),
-    Mutation("k", "template_system: pydrake's module lookup answered from one frame too far up",
+    Mutation("k", "template_system: only the float instantiation made at definition",
              "aurv_drake/leaf.py",
-             "return inspect.getmodule(sys._getframe(frame))",
-             "return inspect.getmodule(sys._getframe(frame + 1))",
+             "for T in SystemScalarConverter.SupportedScalars:",
+             "for T in SystemScalarConverter.SupportedScalars[:1]:",
              ("tests/test_leaf.py",)),
 )
 

@@ -7,6 +7,7 @@ directory is byte-identical (or the new one complete).
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import json
 import os
@@ -21,7 +22,7 @@ import numpy as np
 import pytest
 
 from study import reproduce
-from study.atomic import StagedDirectory, save_figure, write_text
+from study.atomic import MARKER, StagedDirectory, save_figure, write_text
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -33,12 +34,14 @@ def _snapshot(directory: Path) -> dict[str, bytes]:
 
 
 def _old_report(directory: Path) -> dict[str, bytes]:
-    """A previous complete report (what a quick partial run writes)."""
+    """A previous complete report (what a quick partial run writes), with the marker that makes it ours."""
     directory.mkdir(parents=True, exist_ok=True)
     (directory / "results.json").write_text(json.dumps({"linearization": {}, "marker": "previous run",
                                                         "environment": {"complete": True}}))
     (directory / "timeseries.npz").write_bytes(b"previous archive")
     (directory / "robustness_sweep.png").write_bytes(b"previous figure")
+    (directory / MARKER).write_text(json.dumps({"tool": "study.reproduce", "format": 1, "identity": None,
+                                                "files": ["results.json", "robustness_sweep.png", "timeseries.npz"]}))
     return _snapshot(directory)
 
 
@@ -77,7 +80,7 @@ def _wait_gone(token: str, timeout: float = 20.0) -> list[int]:
     ("/proc/x", r"--out /proc/x: cannot create"),
     ("README.md", r"--out .*README.md: exists and is not a directory"),
     ("", r"--out: the output directory is an empty string"),
-    (str(REPO), r"not empty and not a study output directory"),
+    (str(REPO), r"not empty and not an output of this study"),
 ])
 def test_bad_out_is_one_line_exit_2(value, message, capsys):
     assert reproduce.main(["--only", "linearization", "--no-render", "--out",
@@ -88,13 +91,14 @@ def test_bad_out_is_one_line_exit_2(value, message, capsys):
     assert "Traceback" not in captured.err
 
 
-def test_a_directory_of_plain_files_is_accepted_and_they_are_kept(tmp_path):
-    """E.g. a log written into the output directory by the caller; a folder of folders is refused (above)."""
+def test_a_directory_of_plain_files_is_refused_and_they_are_kept(tmp_path):
+    """E.g. a log written into a new directory by the caller: not ours (no marker), never replaced
+    (tests/test_output_safety.py has more); a new or empty directory is fine."""
     out = tmp_path / "try"
     out.mkdir()
     (out / "log").write_text("caller's log\n")
-    assert reproduce.main(["--only", "linearization", "--no-render", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["log", "results.json"]
+    assert reproduce.main(["--only", "linearization", "--no-render", "--out", str(out)]) == 2
+    assert sorted(p.name for p in out.iterdir()) == ["log"]
     assert (out / "log").read_text() == "caller's log\n"
 
 
@@ -102,7 +106,7 @@ def test_a_run_replaces_the_previous_set_completely(tmp_path):
     out = tmp_path / "report"
     _old_report(out)
     assert reproduce.main(["--only", "linearization", "--no-render", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["results.json"]        # a new set, not a mixture
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, "results.json"]        # a new set, not a mixture
     results = json.loads((out / "results.json").read_text())
     assert results["environment"]["complete"] is True and "marker" not in results
     assert list(results)[-1] == "environment" and list(results["environment"])[-1] == "complete"
@@ -117,7 +121,7 @@ def test_files_the_study_does_not_write_are_kept(tmp_path):
     (out / "extra").mkdir()
     (out / "extra" / "a.png").write_bytes(b"kept")
     assert reproduce.main(["--only", "linearization", "--no-render", "--out", str(out)]) == 0
-    assert sorted(p.name for p in out.iterdir()) == [".gitattributes", "NOTES.txt", "extra", "results.json"]
+    assert sorted(p.name for p in out.iterdir()) == [MARKER, ".gitattributes", "NOTES.txt", "extra", "results.json"]
     assert (out / "extra" / "a.png").read_bytes() == b"kept" and (out / "NOTES.txt").read_text() == "mine"
 
 
@@ -252,13 +256,13 @@ def test_render_refuses_a_section_of_the_wrong_type(tmp_path, capsys):
 def _start(out: Path, token: str) -> subprocess.Popen:
     env = dict(os.environ, AURV_TEST_TOKEN=token, PYTHONUNBUFFERED="1")
     return subprocess.Popen([sys.executable, "-m", "study.reproduce", "--quick", "--only", "scenarios",
-                             "--no-render", "--out", str(out)], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                             "--no-render", "--replace", "--out", str(out)], cwd=REPO, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 
 
 def _complete_new_set(out: Path) -> bool:
     names = sorted(p.name for p in out.iterdir())
-    if names != ["results.json", "timeseries.npz", "timeseries_realistic.npz"]:
+    if names != [MARKER, "results.json", "timeseries.npz", "timeseries_realistic.npz"]:
         return False
     results = json.loads((out / "results.json").read_text())
     from study.figures import load_timeseries
@@ -316,17 +320,66 @@ def test_killed_run_keeps_the_old_set_and_leaves_no_process(tmp_path, signum, wh
         assert _siblings(out) == []
 
 
+def _wait_for_kernel(process: subprocess.Popen, token: str, timeout: float = 60.0) -> bool:
+    """Until the run has started the report's kernel (a process of the run running ipykernel)."""
+    import psutil
+
+    deadline = time.monotonic() + timeout
+    while process.poll() is None and time.monotonic() < deadline:
+        for pid in _processes_with(token):
+            try:
+                if any("ipykernel" in part for part in psutil.Process(pid).cmdline()):
+                    return True
+            except psutil.Error:
+                pass
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.parametrize("signum, after_s", [
+    (signal.SIGINT, 0.2),       # the kernel starting
+    (signal.SIGINT, 1.5),       # nbclient executing the notebook
+    (signal.SIGTERM, 1.5),
+    (signal.SIGKILL, 1.5),      # no handler runs: the kernel sees its parent gone and exits
+])
+@pytest.mark.slow
+def test_a_signal_during_the_render_stops_the_run_and_its_kernel(tmp_path, signum, after_s):
+    """The study's handlers, not nbclient's, get SIGINT/SIGTERM while the report notebook runs: the exit
+    code and message of an interruption, no traceback, and no kernel (nor any other process) left."""
+    out = tmp_path / "report"
+    token = uuid.uuid4().hex
+    env = dict(os.environ, AURV_TEST_TOKEN=token, PYTHONUNBUFFERED="1")
+    process = subprocess.Popen([sys.executable, "-m", "study.reproduce", "--quick", "--only", "linearization",
+                                "--out", str(out)], cwd=REPO, env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    assert _wait_for_kernel(process, token), process.communicate()
+    time.sleep(after_s)
+    os.kill(process.pid, signum)
+    stdout, stderr = process.communicate(timeout=60)
+    assert _wait_gone(token) == [], "a process outlived the command"
+    assert "report         done" not in stdout, "the run finished before the signal"
+    if signum == signal.SIGKILL:
+        assert process.returncode == -signal.SIGKILL
+        return
+    assert process.returncode == 128 + signum, stderr
+    line = _one_line(stderr)
+    assert f"interrupted ({signal.Signals(signum).name}): {out} not created" in line
+    assert "Traceback" not in stderr
+    assert not out.exists() and _siblings(out) == []
+
+
 # ---------------------------------------------------------------- worker pools
 _POOL_SCRIPT = """
 import os, sys, time
-from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from aurv_drake.monte_carlo import init_worker
 
-pool = ProcessPoolExecutor(2, mp_context=get_context("fork"), initializer=init_worker, initargs=(os.getpid(),))
-futures = [pool.submit(time.sleep, 60) for _ in range(2)]
-time.sleep(0.5)
-print(" ".join(str(pid) for pid in pool._processes), flush=True)
+def piece(_):
+    os.write(1, f"{os.getpid()}\\n".encode())      # one write: the two workers' lines do not mix
+    time.sleep(60)
+
+pool = get_context("fork").Pool(2, initializer=init_worker, initargs=(os.getpid(),))
+pool.map_async(piece, range(2), chunksize=1)
 time.sleep(60)
 """
 
@@ -337,40 +390,50 @@ def test_pool_workers_do_not_outlive_a_killed_parent(signum):
     token = uuid.uuid4().hex
     parent = subprocess.Popen([sys.executable, "-c", _POOL_SCRIPT], cwd=REPO, stdout=subprocess.PIPE, text=True,
                               env=dict(os.environ, AURV_TEST_TOKEN=token), start_new_session=True)
-    workers = [int(pid) for pid in parent.stdout.readline().split()]
-    assert len(workers) == 2 and set(_processes_with(token)) == {parent.pid, *workers}
+    workers = [int(parent.stdout.readline()) for _ in range(2)]
+    assert len(set(workers)) == 2 and set(_processes_with(token)) == {parent.pid, *workers}
     os.kill(parent.pid, signum)
     parent.wait(timeout=30)
     parent.stdout.close()
     assert _wait_gone(token) == []
 
 
-def test_stop_executor_does_not_wait_for_running_pieces():
-    from concurrent.futures import ProcessPoolExecutor, wait
-    from multiprocessing import get_context
+def _piece_of_a_minute(job):
+    """A stand-in for ``run_batch_job``: the piece whose first draw factor is 1 returns at once, the
+    others would take a minute."""
+    if next(iter(job.factors.values()))[0] != 1.0:
+        time.sleep(60)
+    return {"value": np.zeros(job.batch)}
 
-    from aurv_drake.monte_carlo import init_worker, stop_executor
 
-    # Five pools: joining the workers beside the executor's manager thread raced it for
-    # waitpid, and the loser's is_alive() stayed True for a reaped worker (about 1 pool in 13
-    # on an idle machine, and the CI failure of session 6).
-    for _ in range(5):
-        pool = ProcessPoolExecutor(2, mp_context=get_context("fork"), initializer=init_worker, initargs=(os.getpid(),))
-        futures = [pool.submit(time.sleep, 60) for _ in range(3)]
-        time.sleep(0.2)
-        processes = list(pool._processes.values())
-        assert len(processes) == 2
-        manager = pool._executor_manager_thread
-        stop_executor(pool)
-        assert not manager.is_alive()   # nothing is left to reap a worker after it returns
-        # Every worker is reaped when it returns (the pieces would sleep 60 s), with the exit
-        # code of a terminated process, not a finished one.
-        assert [p.pid for p in processes if p.is_alive()] == []
-        assert all(p.exitcode is not None and p.exitcode != 0 for p in processes)
-        # The queued piece is cancelled, or failed by the executor once its workers are gone:
-        # either way it settles without running its 60 s.
-        wait(futures[2:], timeout=20)
-        assert all(f.cancelled() or f.done() for f in futures[2:])
+def test_an_interrupted_pool_does_not_wait_for_running_pieces(monkeypatch):
+    """run_batch_jobs on a pool, interrupted (here by its progress callback, as a signal's exception
+    would) after its first piece: it returns at once, without waiting for the pieces its workers run,
+    and every worker is gone (reaped)."""
+    import multiprocessing
+
+    from aurv_drake import monte_carlo as mc
+    from aurv_drake.scenarios import CircleScenario
+
+    monkeypatch.setattr(mc, "run_batch_job", _piece_of_a_minute)
+    factors = {"Zw": np.array([1.0] * 100 + [2.0] * 200)}
+    job = mc.BatchJob(CircleScenario(duration_s=10.0, transient_s=5.0), "gains", factors, mc.MetricSpec(10.0, 5.0),
+                      step_s=0.05, method="rk3")
+
+    def interrupt(done, total):
+        raise KeyboardInterrupt
+
+    before = {child.pid for child in multiprocessing.active_children()}
+    for _ in range(3):
+        start = time.monotonic()
+        with pytest.raises(KeyboardInterrupt):
+            mc.run_batch_jobs([job], chunks=3, processes=2, progress=interrupt)
+        assert time.monotonic() - start < 20
+        assert {child.pid for child in multiprocessing.active_children()} == before
+    # Not interrupted: the same pool returns every piece (here: the quick ones only).
+    quick = dataclasses.replace(job, factors={"Zw": np.ones(300)})
+    assert mc.run_batch_jobs([quick], chunks=3, processes=2)[0]["value"].shape == (300,)
+    assert {child.pid for child in multiprocessing.active_children()} == before
 
 
 def test_replay_writes_quietly_and_atomically(tmp_path):
@@ -416,7 +479,7 @@ def test_kills_around_the_swap_leave_the_old_or_the_new_set(tmp_path, signum):
                 assert process.returncode == 143 and len(stderr.strip().splitlines()) == 1, stderr
         else:
             results = json.loads(now["results.json"])
-            assert sorted(now) == ["results.json"] and results["environment"]["complete"] is True
+            assert sorted(now) == [MARKER, "results.json"] and results["environment"]["complete"] is True
             assert set(results) == {"linearization", "environment"}
             outcomes.add("new")
     assert _wait_gone(token) == []

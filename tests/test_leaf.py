@@ -1,19 +1,24 @@
 """aurv_drake.leaf: the shared helpers of the package's LeafSystems."""
 
+import threading
+
 import pytest
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.common import cpp_template
 from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake import leaf
+from aurv_drake import controllers
 from aurv_drake.controllers import StateFeedback_
 from aurv_drake.leaf import named_values, positive, template_system
+
+#: ``(T, thread)`` of each call of :func:`_gain_system`.
+_CALLS: list = []
 
 
 def _gain_system(T):
     """A one-parameter LeafSystem: y = k u (k a numeric parameter)."""
+    _CALLS.append((T, threading.current_thread()))
 
     class Impl(LeafSystem_[T]):
         def _construct(self, k=2.0, converter=None):
@@ -34,18 +39,23 @@ def _gain_system(T):
 
 
 def test_template_system_matches_template_system_define():
+    _CALLS.clear()
     fast = template_system("FastGain_")(_gain_system)
+    # Every scalar type is instantiated at definition, once each, on another thread.
+    assert [T for T, _ in _CALLS] == [float, AutoDiffXd, Expression]
+    assert all(thread is not threading.current_thread() for _, thread in _CALLS)
     reference = TemplateSystem.define("ReferenceGain_")(_gain_system)
-    # Every scalar type is instantiated at definition, with pydrake's naming and module.
-    assert set(fast._instantiation_map) == {(float,), (AutoDiffXd,), (Expression,)}
+    # pydrake's naming and modules.
+    assert fast.param_list == reference.param_list == [(float,), (AutoDiffXd,), (Expression,)]
     for T in (float, AutoDiffXd, Expression):
         a, b = fast[T], reference[T]
         assert a.__module__ == b.__module__ == __name__
         assert a.__name__.replace("FastGain_", "") == b.__name__.replace("ReferenceGain_", "")
-        assert a.ToScalarType._scope is b.ToScalarType._scope
-    assert fast._scope is reference._scope
-    # pydrake's lookup is put back.
-    assert cpp_template._get_module_from_stack is not leaf._module_of_frame
+        assert a.ToScalarType.get_module_name() == b.ToScalarType.get_module_name()
+        assert a.ToAutoDiffXd.__qualname__.replace("FastGain_", "") == \
+            b.ToAutoDiffXd.__qualname__.replace("ReferenceGain_", "")
+    assert fast.get_module_name() == reference.get_module_name() == __name__
+    assert len(_CALLS) == 6         # the reference's own three, on first use
     # The systems work and convert: y = k u at k = 3, u = 1.5, in float and symbolically.
     system = fast[None](3.0)
     context = system.CreateDefaultContext()
@@ -59,17 +69,21 @@ def test_template_system_matches_template_system_define():
 
 
 def test_package_templates_are_instantiated_for_every_scalar():
-    assert set(StateFeedback_._instantiation_map) == {(float,), (AutoDiffXd,), (Expression,)}
+    """The classes of every scalar type are in the module already (pydrake puts each instantiation
+    there as it makes it, for pickling), so a process forked later inherits them."""
+    made = [value for key, value in vars(controllers).items()
+            if key.startswith("StateFeedback_") and isinstance(value, type)]
+    assert {T for T in (float, AutoDiffXd, Expression) if any(issubclass(c, LeafSystem_[T]) for c in made)} == \
+        {float, AutoDiffXd, Expression}
+    assert StateFeedback_.param_list == [(float,), (AutoDiffXd,), (Expression,)]
 
 
-def test_template_system_restores_the_lookup_when_the_definition_fails():
+def test_template_system_raises_the_instantiation_error_here():
     def broken(T):
         raise RuntimeError("no class")
 
-    original = cpp_template._get_module_from_stack
     with pytest.raises(RuntimeError, match="no class"):
         template_system("Broken_")(broken)
-    assert cpp_template._get_module_from_stack is original
 
 
 def test_positive_and_named_values():

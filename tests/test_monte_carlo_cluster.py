@@ -137,7 +137,8 @@ def test_an_interrupted_run_resumes_skipping_finished_chunks(tmp_path):
     assert "re-run to resume" in (tmp_path / "first.log").read_text()
     finished = {path: path.stat().st_mtime_ns for path in _chunk_files(out)}
     assert 3 <= len(finished) < 12 and not (out / "summary.json").exists()
-    assert not [path for path in Path(out).rglob(".*")]        # no partial file left by the interruption
+    # No partial file left by the interruption (the one dot file is the store's marker).
+    assert [path.name for path in Path(out).rglob(".*")] == [".aurv-drake-output"]
     again = subprocess.run(command, cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     assert all(path.stat().st_mtime_ns == mtime for path, mtime in finished.items())   # skipped, not rewritten

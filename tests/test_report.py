@@ -13,6 +13,7 @@ import html
 import json
 import re
 import shutil
+import signal
 import subprocess
 from pathlib import Path
 
@@ -730,7 +731,11 @@ def test_robustness_reads_as_prose(inputs):
     text = _text(page)
     for element_id in ("robustness-method", "robustness-results", "anfsmc-offset", "sweep-iae", "robustness-claim"):
         assert f'id="{element_id}"' in page, element_id
-    assert "50 draws (seed 7) of the 2 hydrodynamic coefficients" in text and "fixture RK4" in text
+    assert "50 draws (seed 7) of the 2 hydrodynamic coefficients" in text
+    # The Method says what was drawn in plain words; the integration's implementation is in the environment.
+    assert "fixture RK4" not in text and "implementation in the environment" in text
+    from study.render import environment_html
+    assert "fixture RK4" in _text(environment_html(_report(inputs)))
     assert "Fig. R1." in text and "Lqr gains" not in text and "Timings s" not in text
     # The ANFSMC offset: chi tan(U/(R K_psi)) from scenario_settings, the measured medians from the Monte Carlo.
     assert f"the prediction is {10.0 * np.tan(2.0 / 100.0 / 0.5):.4f} m" in text and "median 0.3957 m" in text
@@ -828,10 +833,19 @@ def test_a_kernel_started_ahead_renders_the_same_page_and_is_closed(inputs, tmp_
         probe.stop_channels()
     assert reply["content"]["user_expressions"]["loaded"]["data"]["text/plain"] == "True"
     pages = {}
-    for name, given in (("ahead", kernel), ("fresh", None)):
-        out = tmp_path / name
-        pages[name] = render_report(inputs, out, strict=False, replay=False, kernel=given,
-                                    notebook_path=out / "report.ipynb").read_text()
+
+    def study_handler(signum, frame):       # the caller's SIGTERM handler, kept while nbclient runs
+        raise KeyboardInterrupt(signum)
+
+    previous = signal.signal(signal.SIGTERM, study_handler)
+    try:
+        for name, given in (("ahead", kernel), ("fresh", None)):
+            out = tmp_path / name
+            pages[name] = render_report(inputs, out, strict=False, replay=False, kernel=given,
+                                        notebook_path=out / "report.ipynb").read_text()
+            assert signal.getsignal(signal.SIGTERM) is study_handler
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     assert pages["ahead"].split('id="environment-table"')[0] == pages["fresh"].split('id="environment-table"')[0]
     counts = [cell.get("execution_count") for cell in nbformat.read(tmp_path / "ahead" / "report.ipynb", 4).cells
               if cell.cell_type == "code"]
