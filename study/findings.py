@@ -474,11 +474,16 @@ def _model_error(results: Mapping) -> list[dict]:
             for metric in ("final_depth_error_m", "cross_track_rms_after_transient_m"):
                 if run.get(metric) is not None:
                     entry[key][metric] = max(entry[key].get(metric, 0.0), run[metric])
+    from study.report_format import ROUND_OFF_LEVEL
+
+    def metres(value) -> str:
+        return "0 m (round-off)" if value is not None and abs(value) < ROUND_OFF_LEVEL else f"{fmt(value)} m"
+
     parts = [f"{kind} off: " + ("a run fails; " if entry["failed"] else "")
-             + f"final depth error up to {fmt(entry['corrected'].get('final_depth_error_m'))} m "
-             f"(paper's laws {fmt(entry['paper'].get('final_depth_error_m'))} m), cross-track RMS up to "
-             f"{fmt(entry['corrected'].get('cross_track_rms_after_transient_m'))} m "
-             f"(paper's laws {fmt(entry['paper'].get('cross_track_rms_after_transient_m'))} m)"
+             + f"final depth error up to {metres(entry['corrected'].get('final_depth_error_m'))} "
+             f"(paper's laws {metres(entry['paper'].get('final_depth_error_m'))}), cross-track RMS up to "
+             f"{metres(entry['corrected'].get('cross_track_rms_after_transient_m'))} "
+             f"(paper's laws {metres(entry['paper'].get('cross_track_rms_after_transient_m'))})"
              for kind, entry in worst.items()]
     text = ""
     if parts:
