@@ -788,8 +788,8 @@ def _one_line(error: BaseException) -> str:
 if __name__ == "__main__":
     exit_code = main()
     # The interpreter's final collections would go through every object of the run (pydrake Diagrams,
-    # compiled kernels, results): 0.7-0.8 s of its exit.  Frozen (gc.freeze), they are left to the
-    # OS; every file is closed and every child process has ended by now.
+    # compiled kernels, results): 0.7-0.8 s of its exit, 0.13-0.15 s frozen (gc.freeze: they are left
+    # to the OS; every file is closed and every child process has ended by now).
     import gc
 
     gc.freeze()

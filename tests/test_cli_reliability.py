@@ -348,7 +348,9 @@ def test_a_signal_during_the_render_stops_the_run_and_its_kernel(tmp_path, signu
     code and message of an interruption, no traceback, and no kernel (nor any other process) left."""
     out = tmp_path / "report"
     token = uuid.uuid4().hex
-    env = dict(os.environ, AURV_TEST_TOKEN=token, PYTHONUNBUFFERED="1")
+    scratch = tmp_path / "tmp"          # the kernel's sockets and log (a SIGKILL leaves them)
+    scratch.mkdir()
+    env = dict(os.environ, AURV_TEST_TOKEN=token, PYTHONUNBUFFERED="1", TMPDIR=str(scratch))
     process = subprocess.Popen([sys.executable, "-m", "study.reproduce", "--quick", "--only", "linearization",
                                 "--out", str(out)], cwd=REPO, env=env, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -366,6 +368,7 @@ def test_a_signal_during_the_render_stops_the_run_and_its_kernel(tmp_path, signu
     assert f"interrupted ({signal.Signals(signum).name}): {out} not created" in line
     assert "Traceback" not in stderr
     assert not out.exists() and _siblings(out) == []
+    assert list(scratch.iterdir()) == []     # the kernel's directory is removed
 
 
 # ---------------------------------------------------------------- worker pools
