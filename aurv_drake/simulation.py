@@ -3,21 +3,21 @@
 :func:`simulate` runs one scenario with one inner controller on either
 
 * the fast path (``fast=True``): the scenario's Diagram compiled
-  (:func:`aurv_drake.compiled.compile_loop`: ``ToSymbolic()`` of the
+  (:func:`aurv_drake.fast.compiled.compile_loop`: ``ToSymbolic()`` of the
   Diagram) into the closed loop's ẋ, integrated by its mission kernel
-  (:mod:`aurv_drake.mission_kernels`: Drake's RK3 steps in machine code,
+  (:mod:`aurv_drake.fast.mission_kernels`: Drake's RK3 steps in machine code,
   the samples of Drake's ``Simulator`` bit for bit) or by Drake's
   ``Simulator`` on one system whose output is the closed-loop state,
   sampled by a ``VectorLogSink``: a ``SymbolicVectorSystem`` (evaluated in
   C++) or, where Drake's evaluator is measured dearer (the ANFSMC loops),
-  its bit-identical numba kernel (:func:`aurv_drake.kernel_system.fast_system`);
+  its bit-identical numba kernel (:func:`aurv_drake.fast.kernel_system.fast_system`);
   every named series is then evaluated from the sampled states by the
   compiled output expressions of the same Diagram, or
 * the readable path (``fast=False``): the Diagram of named systems itself
-  (:func:`~aurv_drake.diagrams.scenario_loop`), with one ``VectorLogSink``
+  (:func:`~aurv_drake.loops.diagrams.scenario_loop`), with one ``VectorLogSink``
   per logged output port.
 
-Both use the scenario's :class:`~aurv_drake.scenarios.IntegratorSettings`
+Both use the scenario's :class:`~aurv_drake.loops.scenarios.IntegratorSettings`
 (default: Drake's error-controlled RK3, target accuracy 1e-3, maximum step
 0.5 s, samples every 0.5 s; on the 600 s circle the fast path then agrees with
 an RK5 run at accuracy 1e-9 to 6e-4 m).  Time series are preallocated by
@@ -25,7 +25,7 @@ Drake's loggers.
 
 Failures never yield a result: the run is advanced in chunks of
 :data:`CHECK_INTERVAL_S` simulated seconds, and after each chunk the state is
-checked for non-finite values and the :class:`~aurv_drake.scenarios.SafetyBounds`
+checked for non-finite values and the :class:`~aurv_drake.loops.scenarios.SafetyBounds`
 (|θ|, depth, |q|, |r|); the complete series are checked again at the end, including
 |fin| against the fin limit.  Any violation raises :class:`SimulationDiverged`
 with the time and the quantity (a Drake integrator error is re-raised as
@@ -48,7 +48,7 @@ steps and the budget):
 The monitor only reads the step count and the clock: it changes no step and
 no sample (``Simulator.set_monitor``: "no effect on the step sizes taken"); it
 costs about 3 µs per step (3-5 ms of a 600 s mission on the Simulator).
-The mission kernel of the fast path (:mod:`aurv_drake.mission_kernels`) has
+The mission kernel of the fast path (:mod:`aurv_drake.fast.mission_kernels`) has
 the same step budget: it gives the run to Drake's ``Simulator`` at the step
 that exceeds it (which the monitor then stops at the same step), so its own
 work is bounded by the budget too (at most 2000 steps per chunk, each with a
@@ -67,15 +67,15 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
-from aurv_drake.compiled import compile_loop
-from aurv_drake.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
-from aurv_drake.gains import paper_gains, proposed_gains
-from aurv_drake.health import HealthCheck
-from aurv_drake.kernel_system import fast_system
-from aurv_drake.mission_kernels import mission_available, run_mission
-from aurv_drake.ops import NUMPY
-from aurv_drake.parameters import InfanteParameters
-from aurv_drake.scenarios import CircleScenario
+from aurv_drake.fast.compiled import compile_loop
+from aurv_drake.loops.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
+from aurv_drake.design.gains import paper_gains, proposed_gains
+from aurv_drake.loops.health import HealthCheck
+from aurv_drake.fast.kernel_system import fast_system
+from aurv_drake.fast.mission_kernels import mission_available, run_mission
+from aurv_drake.model.ops import NUMPY
+from aurv_drake.model.parameters import InfanteParameters
+from aurv_drake.loops.scenarios import CircleScenario
 
 __all__ = [
     "CHECK_INTERVAL_S",
@@ -149,7 +149,7 @@ class SimulationResult:
     controller : label of the inner controller(s).
     time : (n,) sample times [s].
     series : ``{name: (n,) array}``, names as in
-        :attr:`aurv_drake.diagrams.ScenarioLoop.series` (``depth``,
+        :attr:`aurv_drake.loops.diagrams.ScenarioLoop.series` (``depth``,
         ``stern_angle``, ``cross_track_error`` ...).
     fast : which path produced it.
     steps : integrator steps taken.
@@ -319,7 +319,7 @@ def run_compiled(compiled, scenario, ends: Sequence[float], stop: Callable[[np.n
 
     After each chunk ``stop(x, t, steps)`` sees the state, the time and the chunk's integrator steps; it
     returns True to stop the run there (or raises).  The run is its mission kernel
-    (:mod:`aurv_drake.mission_kernels`) where :func:`~aurv_drake.mission_kernels.mission_available`,
+    (:mod:`aurv_drake.fast.mission_kernels`) where :func:`~aurv_drake.fast.mission_kernels.mission_available`,
     else Drake's ``Simulator``; the samples are the same bit for bit.
 
     Returns
@@ -407,7 +407,7 @@ def _loop_kwargs(scenario, exported_input_values) -> dict:
     if set(exported_input_values) != {"current"} or not isinstance(scenario, CircleScenario):
         raise ValueError(f"exported inputs: only 'current' of the Fig. 9 vehicle is supported, got "
                          f"{sorted(exported_input_values)} for {scenario.name}")
-    from aurv_drake.disturbances import CurrentSettings
+    from aurv_drake.model.disturbances import CurrentSettings
 
     return {"current": CurrentSettings(constant=tuple(float(v) for v in exported_input_values["current"]))}
 
@@ -421,18 +421,18 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
 
     Parameters
     ----------
-    scenario : a scenario of :mod:`aurv_drake.scenarios`.
+    scenario : a scenario of :mod:`aurv_drake.loops.scenarios`.
     controller : a Drake system, a factory ``plane -> system`` or ``{plane: ...}``
-        (the interface of :mod:`aurv_drake.controllers`), e.g.
+        (the interface of :mod:`aurv_drake.model.controllers`), e.g.
         ``gain_controllers({"vertical": K_v, "horizontal": K_h})``; default:
         the proposed robust state feedback.
-    fast : the compiled path (default; :func:`~aurv_drake.kernel_system.fast_system`) or the readable Diagram.
+    fast : the compiled path (default; :func:`~aurv_drake.fast.kernel_system.fast_system`) or the readable Diagram.
     label : controller label stored in the result.
     parameters : plant coefficients (default: nominal INFANTE).
     exported_input_values : ``{"current": [c_x, c_y, c_z]}``, a constant
         current on the Fig. 9 vehicle (m/s).
     check : check bounds on the complete series (on by default).
-    loop : an already built :class:`~aurv_drake.diagrams.ScenarioLoop` of
+    loop : an already built :class:`~aurv_drake.loops.diagrams.ScenarioLoop` of
         ``scenario`` (then ``controller``, ``parameters`` and
         ``exported_input_values`` are not used), e.g. with disturbances.
 
@@ -457,7 +457,7 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         steps = outcome.steps
         series = _series(loop, compiled.outputs(times, states), times.size)
     else:
-        from aurv_drake.compiled import diagram_state_names
+        from aurv_drake.fast.compiled import diagram_state_names
 
         health = HealthCheck(diagram_state_names(loop.diagram), scenario.bounds)
         builder = DiagramBuilder()
@@ -496,8 +496,8 @@ def path_geometry(scenario, result: SimulationResult | None = None, num: int = 6
     c_a(0) to the path parameter reached at the end of ``result`` (default
     c = 150 without a result).  ``None`` for the scenarios without a path.
     """
-    from aurv_drake.paths import CirclePath, PolynomialPath
-    from aurv_drake.scenarios import SplineScenario
+    from aurv_drake.model.paths import CirclePath, PolynomialPath
+    from aurv_drake.loops.scenarios import SplineScenario
 
     if isinstance(scenario, CircleScenario):
         path = CirclePath(scenario.radius_m, scenario.circle_rate)
@@ -533,7 +533,7 @@ def path_following_jacobian(controller: ControllerSpec, heading_gain: float, fin
     """
     from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 
-    from aurv_drake.scenarios import SplineScenario
+    from aurv_drake.loops.scenarios import SplineScenario
 
     kwargs = {} if fins is None else {"fins": fins}
     if look_ahead is not None:
@@ -548,7 +548,7 @@ def path_following_jacobian(controller: ControllerSpec, heading_gain: float, fin
     x0 = loop.diagram.CreateDefaultContext().get_continuous_state_vector().CopyToVector()
     context.SetContinuousState(InitializeAutoDiff(x0).ravel())
     xdot = autodiff.EvalTimeDerivatives(context).CopyToVector()
-    from aurv_drake.compiled import diagram_state_names
+    from aurv_drake.fast.compiled import diagram_state_names
 
     return ExtractGradient(np.array(list(xdot), dtype=object)), diagram_state_names(loop.diagram)
 

@@ -1,6 +1,6 @@
 # Fig. 7: heading steps (horizontal plane).
-# Defaults of aurv_drake.scenarios (paper values from aurv_drake.paper, the rest documented
-# assumptions); edit and load with aurv_drake.scenarios.load_scenario(path).
+# Defaults of aurv_drake.loops.scenarios (paper values from aurv_drake.model.paper, the rest documented
+# assumptions); edit and load with aurv_drake.loops.scenarios.load_scenario(path).
 scenario: fig7_yaw_steps
 speed_m_s: 2.0
 fins:

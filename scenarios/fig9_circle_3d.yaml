@@ -1,6 +1,6 @@
 # Fig. 9: the 3D circle mission of Section 5.2 (both planes, vehicle model).
-# Defaults of aurv_drake.scenarios (paper values from aurv_drake.paper, the rest documented
-# assumptions); edit and load with aurv_drake.scenarios.load_scenario(path).
+# Defaults of aurv_drake.loops.scenarios (paper values from aurv_drake.model.paper, the rest documented
+# assumptions); edit and load with aurv_drake.loops.scenarios.load_scenario(path).
 scenario: fig9_circle_3d
 speed_m_s: 2.0
 fins:

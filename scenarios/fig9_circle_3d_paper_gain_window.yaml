@@ -1,5 +1,5 @@
 # Fig. 9 in the configuration in which the paper's printed horizontal gain
-# (aurv_drake.paper.HORIZONTAL["K"]) follows the circle: the paper's stated actuator
+# (aurv_drake.model.paper.HORIZONTAL["K"]) follows the circle: the paper's stated actuator
 # (ideal fins: fin angle = saturated command, |δ| <= 0.4 rad, the study's condition
 # "paper") and K_psi = 2 1/s.  The rudder stays within its 0.4 rad travel; the final
 # cross-track error is about 0.05 m.  The window is narrow: K_psi = 1 or 3 diverges, and

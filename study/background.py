@@ -34,7 +34,7 @@ class BackgroundSectionError(RuntimeError):
 
 
 def _child(send, function: Callable, config, results, parent_pid: int) -> None:
-    from aurv_drake.batch_pool import follow_parent
+    from aurv_drake.fast.batch_pool import follow_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     follow_parent(parent_pid, signal.SIGKILL)     # its pools and Dask workers follow it (PDEATHSIG, pipes)
@@ -104,7 +104,7 @@ class BackgroundSection:
 
 
 def _map_part(function: Callable, items: list, send, parent_pid: int) -> None:
-    from aurv_drake.batch_pool import init_worker
+    from aurv_drake.fast.batch_pool import init_worker
 
     init_worker(parent_pid)
     try:

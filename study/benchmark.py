@@ -10,7 +10,7 @@ Keys (seconds, median of the stated number of runs):
   planes, guidance, backstepping, robust feedback, fin servos) on the fast
   path, complete :func:`aurv_drake.simulation.simulate` calls
   (:func:`study.bench.mission.time_mission_3d`), >= 5 runs, as the fast path
-  chooses (the mission kernel of :mod:`aurv_drake.mission_kernels`: Drake's
+  chooses (the mission kernel of :mod:`aurv_drake.fast.mission_kernels`: Drake's
   steps in machine code; the two untimed warm-ups compile it);
 * ``mission_3d_600s_simulator_seconds``: the same on Drake's ``Simulator``
   (``AURV_DRAKE_JIT=0``: the ``SymbolicVectorSystem``), >= 5 runs, the same samples;
@@ -29,7 +29,7 @@ Keys (seconds, median of the stated number of runs):
 * ``monte_carlo_fixed_numpy_seconds``: the same on numpy only (``AURV_DRAKE_JIT=0``).
 
 The ``monte_carlo_*`` keys time a machine whose kernel cache
-(:mod:`aurv_drake.kernels`) holds the loop: the untimed warm-up compiles it
+(:mod:`aurv_drake.fast.kernels`) holds the loop: the untimed warm-up compiles it
 (as a first study run does; a few seconds, ANFSMC's about 6 s).  The batches
 decide for themselves whether to use it, as in the study.
 * ``monte_carlo_100000_seconds``: 100,000 circle missions of 600 s, robust
@@ -61,7 +61,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from aurv_drake.plant import MakeVerticalPlant
+from aurv_drake.model.plant import MakeVerticalPlant
 from study.bench.mission import time_mission_3d
 from study.bench.monte_carlo import scaling_efficiency, time_engine, time_monte_carlo_1000
 from study.bench.synthesis import time_sdp

@@ -2,12 +2,12 @@
 
 Draws every hydrodynamic coefficient of the INFANTE model uniformly in ±p %
 (independently, seeded), flies one mission per draw and controller (the
-ledger's tuned controllers of ``--condition``, :mod:`study.setups`), and
+ledger's tuned controllers of ``--condition``, :mod:`study.paper.setups`), and
 writes the per-draw results chunk by chunk (``OUT/chunks/.../*.parquet``)
 and the statistics (``OUT/summary.json``: success and failure probabilities
 with 95 % intervals, quantiles of every mission metric with exact bootstrap
-intervals; keys in :mod:`study.mc_summary`).  Runs on the engine of
-:mod:`study.mc_engine`: in this process for small runs, on a local Dask
+intervals; keys in :mod:`study.montecarlo.summary`).  Runs on the engine of
+:mod:`study.montecarlo.engine`: in this process for small runs, on a local Dask
 cluster sized to the machine otherwise, or on ``--scheduler ADDRESS``.
 Re-running the same command resumes: finished chunks are skipped (each
 chunk records the run that wrote it; one that does not read or is another
@@ -82,9 +82,9 @@ def _check_signalled() -> None:
 
 
 def _scenario(name: str, duration_s: float | None):
-    from study.robustness import mission_scenarios
+    from study.montecarlo.robustness import mission_scenarios
 
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.loops.scenarios import CircleScenario
 
     scenario = mission_scenarios()[SCENARIOS[name]]
     if duration_s is None:
@@ -98,10 +98,10 @@ def _scenario(name: str, duration_s: float | None):
 
 def _disturbance(name: str, scenario):
     """(scenario with the case's fin rate, current settings, noise settings) of a disturbance case."""
-    from aurv_drake.disturbances import NoiseSettings
-    from study.robustness import DEFAULT_SEED, DISTURBANCE_CASES
+    from aurv_drake.model.disturbances import NoiseSettings
+    from study.montecarlo.robustness import DEFAULT_SEED, DISTURBANCE_CASES
 
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.loops.scenarios import CircleScenario
 
     cases = {case.name: case for case in DISTURBANCE_CASES}
     case = cases[name]
@@ -124,18 +124,18 @@ def job_key(scenario: str, disturbance: str, percent: float, controller: str) ->
 def build_jobs(*, draws: int, percents, controllers, scenario: str = "circle", disturbance: str = "none",
                seed: int, duration_s: float | None = None, tilt=None, condition: str | None = None,
                setup=None) -> list:
-    """The :class:`study.mc_engine.DrawnJob` of every (p, controller), all on the same draws (paired).
+    """The :class:`study.montecarlo.engine.DrawnJob` of every (p, controller), all on the same draws (paired).
 
     Every controller flies the ledger's tuned set-up of ``condition`` (default
-    :data:`study.setups.ROBUSTNESS_CONDITION`; or the given ``setup``, a
-    :class:`study.setups.ConditionSetup`), as the study's Monte Carlo does: its
+    :data:`study.paper.setups.ROBUSTNESS_CONDITION`; or the given ``setup``, a
+    :class:`study.paper.setups.ConditionSetup`), as the study's Monte Carlo does: its
     gains, ANFSMC channel gains, corrected laws' r_max and, in the mission, its
     outer gains and the condition's fins (a disturbance case's fin rate then
     replaces the fins' rate).
     """
-    from study.mc_engine import DrawnJob
-    from study.robustness import metric_spec
-    from study.setups import ROBUSTNESS_CONDITION, batch_controller, condition_setup
+    from study.montecarlo.engine import DrawnJob
+    from study.montecarlo.robustness import metric_spec
+    from study.paper.setups import ROBUSTNESS_CONDITION, batch_controller, condition_setup
 
     setup = setup if setup is not None else condition_setup(condition or ROBUSTNESS_CONDITION,
                                                             controllers=tuple(controllers))
@@ -154,9 +154,9 @@ def build_jobs(*, draws: int, percents, controllers, scenario: str = "circle", d
 
 def summarize(jobs, results, *, scenario: str, method: str = "wilson") -> list[dict]:
     """``[{"percent", "controllers": {name: case_statistics}}]`` in the order of the jobs."""
-    from aurv_drake.monte_carlo import METRIC_NAMES
-    from study.mc_summary import case_statistics
-    from study.robustness import SUCCESS_BOUNDS, _success
+    from aurv_drake.fast.monte_carlo import METRIC_NAMES
+    from study.montecarlo.summary import case_statistics
+    from study.montecarlo.robustness import SUCCESS_BOUNDS, _success
 
     cases: dict[float, dict] = {}
     for job in jobs:
@@ -173,12 +173,12 @@ def summarize(jobs, results, *, scenario: str, method: str = "wilson") -> list[d
 def run(args) -> dict:
     """Run the Monte Carlo of parsed ``args`` and write ``OUT/summary.json``; returns the summary.
 
-    ``--out`` is claimed first (:class:`study.mc_store.ChunkStore`: new, empty or a store of this
+    ``--out`` is claimed first (:class:`study.montecarlo.store.ChunkStore`: new, empty or a store of this
     command); if the run then fails, a new ``--out`` is left as it was found (an interrupted run keeps
     its finished chunks, to resume).
     """
-    from study.mc_store import ChunkStore
-    from study.setups import condition_setup
+    from study.montecarlo.store import ChunkStore
+    from study.paper.setups import condition_setup
 
     setup = condition_setup(args.condition, controllers=tuple(args.controllers))
     identity = {"draws": args.draws, "percent": list(args.percent), "controllers": list(args.controllers),
@@ -201,11 +201,11 @@ def run(args) -> dict:
 
 def _run(args, store, setup, identity) -> dict:
     from study.atomic import write_text
-    from study.mc_engine import run_jobs
+    from study.montecarlo.engine import run_jobs
     from study.progress import Progress
-    from study.robustness import SUCCESS_BOUNDS
+    from study.montecarlo.robustness import SUCCESS_BOUNDS
 
-    from study.setups import condition_setup
+    from study.paper.setups import condition_setup
 
     engine = dict(chunk_size=args.chunk_size, pack=args.pack, store=store, scheduler=args.scheduler,
                   workers=args.workers,
@@ -213,7 +213,7 @@ def _run(args, store, setup, identity) -> dict:
     start = time.perf_counter()
     tilt, pilot = None, None
     if args.importance and args.importance_direction == "worst_vertex":
-        from study.mc_sampling import worst_vertex_tilt
+        from study.montecarlo.sampling import worst_vertex_tilt
 
         proposed = condition_setup(args.condition, controllers=("proposed",))["proposed"]
         tilt = worst_vertex_tilt(args.importance, max(args.percent), gains=proposed.gains)
@@ -230,7 +230,7 @@ def _run(args, store, setup, identity) -> dict:
     results = run_jobs(jobs, progress=progress, **engine)
     _check_signalled()
     summary = {"identity": identity, "confidence": 0.95, "interval_method": args.interval,
-               "quantile_interval": "exact percentile bootstrap of the inverted-CDF quantile (study.mc_stats)",
+               "quantile_interval": "exact percentile bootstrap of the inverted-CDF quantile (study.montecarlo.stats)",
                "success_bounds": SUCCESS_BOUNDS.describe()[SCENARIOS[args.scenario]],
                "importance": None if tilt is None else {
                    "direction": args.importance_direction, "strength": args.importance, "pilot": pilot,
@@ -242,19 +242,19 @@ def _run(args, store, setup, identity) -> dict:
 
 
 def _coefficients() -> tuple[str, ...]:
-    from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
+    from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS
 
     return HYDRODYNAMIC_COEFFICIENTS
 
 
 def _pilot_tilt(args, engine) -> tuple[tuple[float, ...], dict]:
     """Run the plain pilot (first controller, largest level, the draws of ``seed + 1``, independent of the
-    main ones) and tilt toward its failures (:func:`study.mc_sampling.drivers_tilt`)."""
+    main ones) and tilt toward its failures (:func:`study.montecarlo.sampling.drivers_tilt`)."""
     import numpy as np
 
-    from study.mc_engine import run_jobs
-    from study.mc_sampling import drivers_tilt
-    from study.robustness import SUCCESS_BOUNDS, _success
+    from study.montecarlo.engine import run_jobs
+    from study.montecarlo.sampling import drivers_tilt
+    from study.montecarlo.robustness import SUCCESS_BOUNDS, _success
 
     (job,) = build_jobs(draws=args.pilot, percents=[max(args.percent)], controllers=args.controllers[:1],
                         scenario=args.scenario, disturbance=args.disturbance, seed=args.seed + 1,
@@ -324,7 +324,7 @@ def _check_scheduler(address: str) -> None:
         import socket
 
         from distributed.comm.addressing import parse_host_port
-        from study.mc_engine import SCHEDULER_TIMEOUT_S
+        from study.montecarlo.engine import SCHEDULER_TIMEOUT_S
 
         try:
             host, port = parse_host_port(location)
@@ -343,7 +343,7 @@ def _percent(text: str) -> float:
 
 
 def _controllers(text: str) -> tuple[str, ...]:
-    from study.robustness_names import CONTROLLERS
+    from study.montecarlo.names import CONTROLLERS
 
     names = tuple(name.strip() for name in text.split(",") if name.strip())
     unknown = [name for name in names if name not in CONTROLLERS]
@@ -353,9 +353,9 @@ def _controllers(text: str) -> tuple[str, ...]:
 
 
 def parser() -> argparse.ArgumentParser:
-    from study.conditions import CONDITIONS
-    from study.robustness import DEFAULT_SEED, DISTURBANCE_CASES
-    from study.setups import ROBUSTNESS_CONDITION
+    from study.paper.conditions import CONDITIONS
+    from study.montecarlo.robustness import DEFAULT_SEED, DISTURBANCE_CASES
+    from study.paper.setups import ROBUSTNESS_CONDITION
 
     p = _Parser(prog="python -m study.monte_carlo", description=__doc__.splitlines()[0],
                                 epilog=__doc__.split("\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -369,7 +369,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--disturbance", choices=[case.name for case in DISTURBANCE_CASES], default="none",
                    help="disturbance systems of the circle loop (default none)")
     p.add_argument("--condition", choices=list(CONDITIONS), default=ROBUSTNESS_CONDITION,
-                   help="whose tuned controllers (study/tuning_results.json) and fins are flown "
+                   help="whose tuned controllers (study/paper/tuning_results.json) and fins are flown "
                         "(default %(default)s, as the study's Monte Carlo)")
     p.add_argument("--out", type=Path, required=True,
                    help="output directory: new, empty, or a store of this command (resumed if it holds this run)")
@@ -389,7 +389,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--interval", choices=("wilson", "exact"), default="wilson",
                    help="interval of the proportions: Wilson or Clopper-Pearson (default wilson)")
     p.add_argument("--importance", type=float, default=0.0, metavar="LAMBDA",
-                   help="importance sampling with exponential tilt LAMBDA (0: plain sampling; study.mc_sampling)")
+                   help="importance sampling with exponential tilt LAMBDA (0: plain sampling; study.montecarlo.sampling)")
     p.add_argument("--importance-direction", choices=("drivers", "worst_vertex"), default="drivers",
                    help="tilt toward the failures of a plain pilot run (default) or the polytope's worst vertex")
     p.add_argument("--pilot", type=_draws, default=2000, help="draws of the pilot run (default 2000)")
@@ -413,8 +413,8 @@ def _validate(args) -> None:
 
 def main(argv=None) -> int:
     from study.atomic import OutputError
-    from study.mc_engine import SchedulerUnreachable
-    from study.mc_store import RunMismatch
+    from study.montecarlo.engine import SchedulerUnreachable
+    from study.montecarlo.store import RunMismatch
 
     handlers = {}
     _SIGNALLED.clear()

@@ -39,8 +39,8 @@ from typing import Callable
 
 import numpy as np
 
-from aurv_drake.linearization import linearize_plane, polytope_vertices
-from study.plane_synthesis import synthesis_section as plane_synthesis_section
+from aurv_drake.design.linearization import linearize_plane, polytope_vertices
+from study.paper.plane_synthesis import synthesis_section as plane_synthesis_section
 from study.progress import Ticker
 from study.sections import (
     JsonResult,
@@ -51,7 +51,7 @@ from study.sections import (
     SensitivityResult,
     SynthesisResult,
 )
-from aurv_drake import paper
+from aurv_drake.model import paper
 
 __all__ = ["RunConfig", "SECTIONS", "run", "main", "linearization_section"]
 
@@ -104,7 +104,7 @@ def synthesis_section(config: RunConfig, results: Results) -> SynthesisResult:
     """Robust gains of both planes from both stacks, the audit and the margins (issue 3)."""
     import warnings
 
-    from aurv_drake.synthesis import UncertaintyCapWarning, default_weights
+    from aurv_drake.design.synthesis import UncertaintyCapWarning, default_weights
 
     section = {}
     for plane, printed in (("vertical", paper.VERTICAL), ("horizontal", paper.HORIZONTAL)):
@@ -137,25 +137,25 @@ def synthesis_section(config: RunConfig, results: Results) -> SynthesisResult:
 
 def gains_used(results: Results) -> dict:
     """The state-feedback gains the robustness study flies, ``{controller: {plane: K}}``: the ledger's tuned
-    controllers of :data:`study.setups.ROBUSTNESS_CONDITION` and the nominal LQR (:mod:`study.setups`).
+    controllers of :data:`study.paper.setups.ROBUSTNESS_CONDITION` and the nominal LQR (:mod:`study.paper.setups`).
 
-    ``results`` is not read: the gains come from the ledger (study/tuning_results.json), as in Figs. 5-9.
+    ``results`` is not read: the gains come from the ledger (study/paper/tuning_results.json), as in Figs. 5-9.
     """
-    from study.setups import ROBUSTNESS_CONDITION, condition_setup
+    from study.paper.setups import ROBUSTNESS_CONDITION, condition_setup
 
     return condition_setup(ROBUSTNESS_CONDITION).feedback_gains()
 
 
 def conditions_section(config: RunConfig, results: Results) -> JsonResult:
     """The two study conditions (``paper``: ideal fins; ``realistic``: a slow servo) and their actuators."""
-    from study.conditions import CONDITIONS
+    from study.paper.conditions import CONDITIONS
 
     return JsonResult({name: condition.to_dict() for name, condition in CONDITIONS.items()})
 
 
 def tuning_section(config: RunConfig, results: Results) -> JsonResult:
-    """``tuning[condition][controller]``: the frozen equal-budget tuning of :mod:`study.tuning`."""
-    from study.tuning import EVALUATIONS_PER_DIMENSION, SEEDS, load_frozen, tuning_section as frozen_section
+    """``tuning[condition][controller]``: the frozen equal-budget tuning of :mod:`study.paper.tuning`."""
+    from study.paper.tuning import EVALUATIONS_PER_DIMENSION, SEEDS, load_frozen, tuning_section as frozen_section
 
     section = frozen_section(load_frozen(), SEEDS[0])
     section["_budget"] = {"evaluations_per_dimension": EVALUATIONS_PER_DIMENSION,
@@ -172,17 +172,17 @@ def tuning_section(config: RunConfig, results: Results) -> JsonResult:
 
 
 def _base_setting(condition: str):
-    from study.conditions import CONDITIONS
-    from study.paper_runs import RunSetting
-    from study.tuning import SEEDS
+    from study.paper.conditions import CONDITIONS
+    from study.paper.paper_runs import RunSetting
+    from study.paper.tuning import SEEDS
 
     return RunSetting(condition=condition, fins=CONDITIONS[condition].fins, seed=SEEDS[0])
 
 
 def _condition_runs(condition: str):
     """Every scenario and controller of one condition (a worker of :func:`scenarios_section`)."""
-    from study.paper_runs import run_setting
-    from study.tuning import load_frozen
+    from study.paper.paper_runs import run_setting
+    from study.paper.tuning import load_frozen
 
     metrics, runs, setups = run_setting(_base_setting(condition), load_frozen(), keep_runs=True)
     # Exceptions and results cross the process boundary; specs (closures) stay behind.
@@ -199,14 +199,14 @@ def scenarios_section(config: RunConfig, results: Results) -> ScenariosResult:
     from aurv_drake import simulation
     from multiprocessing import get_context
 
-    from study.figures import save_timeseries, timeseries_from_runs
-    from study.paper_runs import study_scenarios
+    from study.report.figures import save_timeseries, timeseries_from_runs
+    from study.paper.paper_runs import study_scenarios
 
     scenarios = study_scenarios()
     section, controllers = {}, {}
 
     conditions = ("paper", "realistic")
-    from aurv_drake.monte_carlo import init_worker
+    from aurv_drake.fast.monte_carlo import init_worker
 
     # One condition per core; ``with Pool`` terminates the workers on any exception (signals too).
     with get_context("fork").Pool(2, initializer=init_worker, initargs=(os.getpid(),)) as pool:
@@ -244,10 +244,10 @@ def paper_gain_window_section(config: RunConfig, results: Results) -> JsonResult
     """
     import dataclasses
 
-    from aurv_drake.diagrams import gain_controllers
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.loops.diagrams import gain_controllers
+    from aurv_drake.loops.scenarios import CircleScenario
     from aurv_drake.simulation import SimulationError, paper_gains, simulate
-    from study.conditions import CONDITIONS, with_fins
+    from study.paper.conditions import CONDITIONS, with_fins
 
     printed = gain_controllers(paper_gains())
     rows = []
@@ -271,21 +271,21 @@ def paper_gain_window_section(config: RunConfig, results: Results) -> JsonResult
 
 
 def fig8_diagnosis_section(config: RunConfig, results: Results) -> JsonResult:
-    """Why the proposed gain aborts or completes on Fig. 8 under each condition (:mod:`study.fig8_diagnosis`).
+    """Why the proposed gain aborts or completes on Fig. 8 under each condition (:mod:`study.paper.fig8_diagnosis`).
 
     Runs its own Fig. 8 missions (the scenarios section keeps its runs in its workers; these cost a few
     seconds) and draws ``fig8_divergence.png`` beside results.json.
     """
-    from study.fig8_diagnosis import fig8_diagnosis_section as diagnose
+    from study.paper.fig8_diagnosis import fig8_diagnosis_section as diagnose
 
     return JsonResult(diagnose(config.out, quick=config.quick))
 
 
 def sensitivity_section(config: RunConfig, results: Results) -> SensitivityResult:
-    """Each claim's verdict over the grid of open choices (:mod:`study.sensitivity`)."""
-    from study.paper_runs import SUBJECTS
-    from study.sensitivity import grid_points, run_grid, sensitivity_section as build
-    from study.tuning import load_frozen
+    """Each claim's verdict over the grid of open choices (:mod:`study.paper.sensitivity`)."""
+    from study.paper.paper_runs import SUBJECTS
+    from study.paper.sensitivity import grid_points, run_grid, sensitivity_section as build
+    from study.paper.tuning import load_frozen
 
     points = grid_points(quick=config.quick)
     from study.progress import Progress
@@ -306,16 +306,16 @@ def sensitivity_section(config: RunConfig, results: Results) -> SensitivityResul
 
 def scenario_settings_section(config: RunConfig, results: Results) -> ScenarioSettingsResult:
     """Every field of every scenario as defined (outer gains: see ``controllers``; fins: see ``conditions``)."""
-    from aurv_drake.scenarios import scenario_to_dict
-    from study.paper_runs import study_scenarios
+    from aurv_drake.loops.scenarios import scenario_to_dict
+    from study.paper.paper_runs import study_scenarios
 
     return ScenarioSettingsResult({name: scenario_to_dict(scenario) for name, scenario in study_scenarios().items()})
 
 
 def claims_section(config: RunConfig, results: Results | dict) -> JsonResult:
     """Every claim under both conditions, with its sensitivity and headline verdict (issue 10)."""
-    from study.claims import evaluate_claims
-    from study.paper_runs import SUBJECTS
+    from study.paper.claims import evaluate_claims
+    from study.paper.paper_runs import SUBJECTS
 
     if not isinstance(results, Results):     # a results.json layout (a saved file, a test fixture)
         results = Results.from_json(results)
@@ -353,25 +353,25 @@ def claims_section(config: RunConfig, results: Results | dict) -> JsonResult:
 
 def robustness_section(config: RunConfig, results: Results) -> JsonResult:
     """Beyond the paper: uncertainty sweep, Monte Carlo, disturbances (issue 7), flying the ledger's tuned
-    controllers of :data:`study.setups.ROBUSTNESS_CONDITION` (:func:`gains_used`, checked there)."""
-    from study.robustness import robustness_section as run_robustness
-    from study.setups import ROBUSTNESS_CONDITION
+    controllers of :data:`study.paper.setups.ROBUSTNESS_CONDITION` (:func:`gains_used`, checked there)."""
+    from study.montecarlo.robustness import robustness_section as run_robustness
+    from study.paper.setups import ROBUSTNESS_CONDITION
 
     return JsonResult(run_robustness(gains_used(results), config.out, quick=config.quick, seed=config.seed,
                                      progress=True, condition=ROBUSTNESS_CONDITION))
 
 
 def model_error_section(config: RunConfig, results: Results) -> JsonResult:
-    """The corrected laws' exact zeros against a plant that differs from their model (:mod:`study.model_error`)."""
-    from study.model_error import model_error_section as run_model_error
-    from study.tuning import load_frozen
+    """The corrected laws' exact zeros against a plant that differs from their model (:mod:`study.paper.model_error`)."""
+    from study.paper.model_error import model_error_section as run_model_error
+    from study.paper.tuning import load_frozen
 
     return JsonResult(run_model_error(load_frozen(), quick=config.quick))
 
 
 def assumptions_section(config: RunConfig, results: Results) -> JsonResult:
-    """Every unstated parameter and corrected equation, with our choice and the reason (:mod:`study.assumptions`)."""
-    from study.assumptions import assumption_records
+    """Every unstated parameter and corrected equation, with our choice and the reason (:mod:`study.paper.assumptions`)."""
+    from study.paper.assumptions import assumption_records
 
     return JsonResult(assumption_records())
 
@@ -545,7 +545,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True, repl
     ValueError
         An unknown section; :class:`study.atomic.OutputError` (a ValueError) for an unusable
         ``config.out``, one that is not ours, or one a partial run would shrink without
-        ``replace``; :class:`study.render.ReportError` (a ValueError) for the report.
+        ``replace``; :class:`study.report.render.ReportError` (a ValueError) for the report.
     Interrupted
         SIGINT or SIGTERM (also one whose exception was swallowed): the previous output is kept.
     """
@@ -561,8 +561,8 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True, repl
         raise ValueError(f"unknown section(s) {unknown}; choose from {sorted(known)}")
     selected = _selected(only)
     running: list = []      # study.background.BackgroundSection
-    panels = None           # the report's figure panels, drawn ahead (study.figures.draw_panels)
-    kernel = None           # the report's kernel, started ahead (study.report_kernel.ReportKernel)
+    panels = None           # the report's figure panels, drawn ahead (study.report.figures.draw_panels)
+    kernel = None           # the report's kernel, started ahead (study.report.kernel.ReportKernel)
     staged = StagedDirectory(config.out, tool="study.reproduce", legacy=_legacy_output)
     target = config.out
     existed = staged.target.exists()
@@ -614,9 +614,9 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True, repl
         for item in waiting:
             run_here(*item)
         if running and render:      # while they run: start the report's kernel, draw its figure panels
-            from study.figures import draw_panels
-            from study.render import warm_up as render_warm_up
-            from study.report_kernel import ReportKernel
+            from study.report.figures import draw_panels
+            from study.report.render import warm_up as render_warm_up
+            from study.report.kernel import ReportKernel
 
             kernel = ReportKernel(warm=True)
             panels = Path(tempfile.mkdtemp(prefix="aurv-panels-")) / "panels.json"
@@ -638,7 +638,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True, repl
         write_text(path, json.dumps(_to_jsonable(data), indent=1) + "\n")
         print(f"[{time.perf_counter() - start:7.2f} s] wrote {target / 'results.json'}", flush=True)
         if render:
-            from study.render import render_report
+            from study.report.render import render_report
 
             t0 = time.perf_counter()
             render_report(path, config.out, strict=not only, panels=panels, kernel=kernel)
@@ -683,7 +683,7 @@ sections (in run order; --only runs a section with every section it needs):
   linearization      nominal Jacobians H, G, C and the ±10 % polytope vertices of both planes (Tables 2-3)
   synthesis          robust gains from the LMIs (Drake and cvxpy), the audit of the printed gains, margins
   conditions         the two study conditions: 'paper' (ideal fins) and 'realistic' (slow fin servo)
-  tuning             the frozen equal-budget tuning of every controller (study/tuning_results.json)
+  tuning             the frozen equal-budget tuning of every controller (study/paper/tuning_results.json)
   scenario_settings  every field of every scenario (Figs. 5-9)
   scenarios          Figs. 5-9 for every controller under both conditions (writes timeseries*.npz)
   paper_gain_window  the printed gain on the Fig. 9 circle over K_psi

@@ -8,8 +8,8 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.symbolic import Expression, Variable
 
-from aurv_drake import anfsmc
-from aurv_drake.anfsmc import (
+from aurv_drake.model import anfsmc
+from aurv_drake.model.anfsmc import (
     AnfsmcChannel,
     AnfsmcGains,
     ChannelGains,
@@ -22,11 +22,11 @@ from aurv_drake.anfsmc import (
     neuro_fuzzy_correction,
     project_update,
 )
-from aurv_drake.diagrams import resolve_controller
-from aurv_drake.ops import NUMPY
-from aurv_drake.parameters import InfanteParameters
-from aurv_drake.plant import horizontal_rates, vertical_rates
-from study import tune_anfsmc
+from aurv_drake.loops.diagrams import resolve_controller
+from aurv_drake.model.ops import NUMPY
+from aurv_drake.model.parameters import InfanteParameters
+from aurv_drake.model.plant import horizontal_rates, vertical_rates
+from study.paper import tune_anfsmc
 
 P = InfanteParameters()
 GAINS = AnfsmcGains()
@@ -78,7 +78,7 @@ def test_block_interface(factory, plane, size, states):
             for i in range(system.num_output_ports())] == [("fin_command", 1)]
     assert system.num_continuous_states() == states and system.HasAnyDirectFeedthrough()
     assert len(system.state_names) == states
-    # The scenario builders accept it (the interface check of aurv_drake.diagrams).
+    # The scenario builders accept it (the interface check of aurv_drake.loops.diagrams).
     assert resolve_controller(system, plane).get_name() == f"{plane}_controller"
     assert resolve_controller(anfsmc_controller_factory(), plane).num_continuous_states() == states
     assert resolve_controller(anfsmc_controllers(), plane).num_continuous_states() == states
@@ -108,7 +108,7 @@ def test_gains_validation():
 
 
 def test_input_gains_are_the_printed_g():
-    from aurv_drake import paper
+    from aurv_drake.model import paper
     assert input_gain("vertical") == pytest.approx(paper.VERTICAL["G"][1], abs=1e-4)
     assert input_gain("horizontal") == pytest.approx(paper.HORIZONTAL["G"][1], abs=1e-4)
 
@@ -224,8 +224,8 @@ def test_same_equations_on_every_scalar_type(factory, size):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from aurv_drake.compiled import compile_loop
-    from aurv_drake.diagrams import ScenarioLoop
+    from aurv_drake.fast.compiled import compile_loop
+    from aurv_drake.loops.diagrams import ScenarioLoop
 
     system = factory()
     n = system.num_continuous_states()
@@ -263,7 +263,7 @@ def test_same_equations_on_every_scalar_type(factory, size):
     assert expression.Evaluate(env) == pytest.approx(value, rel=1e-10)
     np.testing.assert_allclose([e.Evaluate(env) for e in symbolic.EvalTimeDerivatives(context).CopyToVector()],
                                rates, rtol=1e-10, atol=1e-14)
-    # Compiled numpy batch (aurv_drake.compiled), the inputs held by constant sources: every column agrees.
+    # Compiled numpy batch (aurv_drake.fast.compiled), the inputs held by constant sources: every column agrees.
     builder = DiagramBuilder()
     channel = builder.AddNamedSystem("controller", factory())
     for port, signal in (("plane_state", plane_state), ("reference", reference)):
@@ -284,7 +284,7 @@ def test_gains_are_numeric_parameters_of_the_context(plane):
     """The gains and the nominal model live in the Context: changing them there changes the law as written.
 
     A new λ in the Context gives the output of a channel built with it, and δ_eq(λ) + δ_nf(s(λ)) of the
-    equations (item 1-3 of aurv_drake.anfsmc), with the consequents of the state.
+    equations (item 1-3 of aurv_drake.model.anfsmc), with the consequents of the state.
     """
     system = _pitch() if plane == "vertical" else _yaw()
     gains = GAINS.pitch if plane == "vertical" else GAINS.yaw
@@ -325,7 +325,7 @@ def test_gains_are_numeric_parameters_of_the_context(plane):
     correction = neuro_fuzzy_correction(s, (s - x[1]) / changed.surface_filter_time, x[offset:], changed, NUMPY)[0]
     assert after == pytest.approx(float(equivalent + correction), rel=1e-12)
     # The model (parameter 1) is the nominal one of the equivalent control, in COEFFICIENT_NAMES order.
-    from aurv_drake.plant import coefficient_vector
+    from aurv_drake.model.plant import coefficient_vector
     np.testing.assert_array_equal(context.get_numeric_parameter(1).CopyToVector(), coefficient_vector(P))
     np.testing.assert_allclose(context.get_numeric_parameter(2).CopyToVector(), [2.0, b])
 
@@ -364,10 +364,10 @@ def test_adaptation_bounded_over_a_long_run(adaptation_rate, fast_servo, duratio
     dynamics make this run the expensive one: with the 0.2 rad/s servo such a γ destabilizes the
     diving loop through the unmodelled servo lag, see the module docstring).
     """
-    from aurv_drake.controllers import FinLimits
-    from aurv_drake.compiled import diagram_state_names
-    from aurv_drake.diagrams import scenario_loop
-    from aurv_drake.scenarios import DepthSineScenario
+    from aurv_drake.model.controllers import FinLimits
+    from aurv_drake.fast.compiled import diagram_state_names
+    from aurv_drake.loops.diagrams import scenario_loop
+    from aurv_drake.loops.scenarios import DepthSineScenario
     from aurv_drake.simulation import simulate
 
     pitch = GAINS.pitch if adaptation_rate is None else dataclasses.replace(GAINS.pitch,
@@ -393,7 +393,7 @@ def test_adaptation_bounded_over_a_long_run(adaptation_rate, fast_servo, duratio
 
 
 def test_circle_3d_mission():
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.loops.scenarios import CircleScenario
     from aurv_drake.simulation import simulate
 
     result = simulate(CircleScenario(), anfsmc_controller_factory(), label="anfsmc")
@@ -405,7 +405,7 @@ def test_circle_3d_mission():
 
 # ---------------------------------------------------------------- tuning module
 def test_tuning_scenarios_are_not_the_papers():
-    from aurv_drake.scenarios import default_scenarios
+    from aurv_drake.loops.scenarios import default_scenarios
     defaults = default_scenarios()
     tuning = tune_anfsmc.TUNING_SCENARIOS
     assert tuning["depth_steps"].depth_steps != defaults["fig5_depth_steps"].depth_steps
@@ -494,7 +494,7 @@ def test_pitch_reference_has_a_right_half_plane_zero():
     """Why the command filter: δs -> θ - w/u is non-minimum phase (module docstring, item 1)."""
     zero = anfsmc.pitch_reference_zero()
     assert zero.real == pytest.approx(1.59, abs=0.01) and zero.imag == 0.0
-    from aurv_drake.linearization import linearize_plane
+    from aurv_drake.design.linearization import linearize_plane
     model = linearize_plane("vertical")
     assert anfsmc.pitch_reference_zero(model.H, model.G).real == pytest.approx(zero.real, abs=1e-3)
 

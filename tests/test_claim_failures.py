@@ -1,11 +1,11 @@
 """Every check of every claim can fail: a failing case for each, on crafted metrics and on synthetic runs.
 
 A claim whose checks cannot fail reproduces by construction.  For every claim
-of :data:`study.claims.CLAIMS` and every check of it, :data:`FAILING_CASES`
+of :data:`study.paper.claims.CLAIMS` and every check of it, :data:`FAILING_CASES`
 holds a minimal ``{scenario: {controller: {metric: value}}}`` case in which
 the check fails; :func:`test_every_check_has_a_failing_case` makes a new claim
 (or a new check) without one fail the suite.  The metrics computed from time
-series are also failed through :func:`aurv_drake.mission_metrics.scenario_metrics`
+series are also failed through :func:`aurv_drake.loops.mission_metrics.scenario_metrics`
 itself: a run that is worse in every respect (an error that never settles, a
 chattering fin, a fast pitch rate) against one that tracks, and two targeted
 series for the claims that read the whole run (Fig. 5b, Fig. 6c).
@@ -21,9 +21,9 @@ from typing import Optional
 import numpy as np
 import pytest
 
-from aurv_drake.mission_metrics import scenario_metrics
-from aurv_drake.scenarios import scenario_to_dict
-from study.claims import (
+from aurv_drake.loops.mission_metrics import scenario_metrics
+from aurv_drake.loops.scenarios import scenario_to_dict
+from study.paper.claims import (
     _METRIC_TEXT,
     CLAIMS,
     SMOOTH_FIN_RATE_RMS_RAD_S,
@@ -35,7 +35,7 @@ from study.claims import (
     claim_verdicts,
     evaluate_claims_on,
 )
-from study.paper_runs import study_scenarios
+from study.paper.paper_runs import study_scenarios
 
 SCENARIOS = study_scenarios()
 #: Every scenario's settings as recorded in results.json (the thresholds read their limits from them).
@@ -246,8 +246,8 @@ def test_vertex_metrics_fail_through_the_vertex_runs(monkeypatch):
     """worst_vertex_* are the worst of scenario_metrics over the vertex runs: one vertex that never
     settles fails both checks of the robustness claims (vertex runs replaced by synthetic series)."""
     import aurv_drake.simulation as simulation
-    import study.paper_runs as paper_runs
-    import study.tune_anfsmc as tune_anfsmc
+    import study.paper.paper_runs as paper_runs
+    import study.paper.tune_anfsmc as tune_anfsmc
 
     vertices = {"nominal": "n", "+C_Zw,+C_Mq": "a", "+C_Zw,-C_Mq": "b", "-C_Zw,+C_Mq": "c", "-C_Zw,-C_Mq": "d"}
     monkeypatch.setattr(tune_anfsmc, "tuning_plants", lambda plane, percent: vertices)
@@ -304,7 +304,7 @@ def test_fig5b_fails_on_a_fin_that_is_still_after_every_transient_but_jumps_at_t
 def test_fig5b_hysteresis_in_the_statement_is_the_metric_hysteresis():
     import re
 
-    from aurv_drake.metrics import REVERSAL_HYSTERESIS_RAD
+    from aurv_drake.loops.metrics import REVERSAL_HYSTERESIS_RAD
 
     stated = re.search(r"hysteresis ([0-9.eE+-]+) rad", _claim("fig5b_smooth_input").statement)
     assert stated is not None and float(stated.group(1)) == REVERSAL_HYSTERESIS_RAD

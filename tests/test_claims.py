@@ -1,4 +1,4 @@
-"""Verdict logic of study.claims on crafted metrics and on metrics of synthetic runs."""
+"""Verdict logic of study.paper.claims on crafted metrics and on metrics of synthetic runs."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from aurv_drake.mission_metrics import scenario_metrics
-from aurv_drake.scenarios import default_scenarios, scenario_to_dict
-from study.claims import (
+from aurv_drake.loops.mission_metrics import scenario_metrics
+from aurv_drake.loops.scenarios import default_scenarios, scenario_to_dict
+from study.paper.claims import (
     CLAIMS,
     CIRCLE_CROSS_TRACK_RMS_M,
     FAILED,
@@ -454,8 +454,8 @@ def test_fig9a_depth_uses_the_time_to_reach_the_band():
 
 def test_untestable_premise_holds():
     """fig9a_depth and fig9c_stern are not testable as set up because Fig. 9 starts at the desired depth."""
-    from aurv_drake.scenarios import CircleScenario
-    from study.paper_runs import DEPTH_APPROACH, our_variants
+    from aurv_drake.loops.scenarios import CircleScenario
+    from study.paper.paper_runs import DEPTH_APPROACH, our_variants
 
     circle = CircleScenario()
     assert circle.start_xyz_m[2] == circle.depth_m

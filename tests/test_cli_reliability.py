@@ -186,7 +186,7 @@ def test_only_robustness_runs(tmp_path, monkeypatch):
         (Path(out_dir) / "robustness_sweep.png").write_bytes(b"png")
         return {"figures": {"sweep": "robustness_sweep.png"}}
 
-    monkeypatch.setattr("study.robustness.robustness_section", fast)
+    monkeypatch.setattr("study.montecarlo.robustness.robustness_section", fast)
     assert reproduce.main(["--quick", "--only", "robustness", "--no-render", "--out", str(tmp_path / "r")]) == 0
     results = json.loads((tmp_path / "r" / "results.json").read_text())
     assert list(results) == ["synthesis", "robustness", "environment"]
@@ -210,7 +210,7 @@ def test_help_explains_sections_paper_and_out(capsys):
 
 # ---------------------------------------------------------------- render inputs
 def _render(tmp_path, results, capsys, npz: bytes | None = None, strict: bool = True) -> str:
-    from study import render
+    from study.report import render
 
     path = tmp_path / "results.json"
     path.write_text(json.dumps(results))
@@ -229,7 +229,7 @@ def test_render_refuses_a_list(tmp_path, capsys):
 
 
 def test_render_refuses_a_truncated_time_series(tmp_path, capsys):
-    from study.figures import save_timeseries
+    from study.report.figures import save_timeseries
 
     save_timeseries(tmp_path / "full.npz", {"fig5_depth_steps": {"proposed": {"t": [0.0, 1.0], "depth": [0.0, 1.0]}}})
     truncated = (tmp_path / "full.npz").read_bytes()[:100]
@@ -265,7 +265,7 @@ def _complete_new_set(out: Path) -> bool:
     if names != [MARKER, "results.json", "timeseries.npz", "timeseries_realistic.npz"]:
         return False
     results = json.loads((out / "results.json").read_text())
-    from study.figures import load_timeseries
+    from study.report.figures import load_timeseries
 
     load_timeseries(out / "timeseries.npz")
     load_timeseries(out / "timeseries_realistic.npz")
@@ -375,7 +375,7 @@ def test_a_signal_during_the_render_stops_the_run_and_its_kernel(tmp_path, signu
 _POOL_SCRIPT = """
 import os, sys, time
 from multiprocessing import get_context
-from aurv_drake.monte_carlo import init_worker
+from aurv_drake.fast.monte_carlo import init_worker
 
 def piece(_):
     os.write(1, f"{os.getpid()}\\n".encode())      # one write: the two workers' lines do not mix
@@ -415,8 +415,8 @@ def test_an_interrupted_pool_does_not_wait_for_running_pieces(monkeypatch):
     and every worker is gone (reaped)."""
     import multiprocessing
 
-    from aurv_drake import monte_carlo as mc
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.fast import monte_carlo as mc
+    from aurv_drake.loops.scenarios import CircleScenario
 
     monkeypatch.setattr(mc, "run_batch_job", _piece_of_a_minute)
     factors = {"Zw": np.array([1.0] * 100 + [2.0] * 200)}
@@ -441,7 +441,7 @@ def test_an_interrupted_pool_does_not_wait_for_running_pieces(monkeypatch):
 
 def test_replay_writes_quietly_and_atomically(tmp_path):
     """No "INFO:drake:Meshcat listening ..." line (nor anything else) on the terminal."""
-    script = ("import sys; from study.render import ReportData, _write_replay; "
+    script = ("import sys; from study.report.render import ReportData, _write_replay; "
               f"r = ReportData.load({str(REPO / 'report' / 'results.json')!r}, None, sys.argv[1], strict=False); "
               "print(_write_replay(r).name)")
     result = subprocess.run([sys.executable, "-c", script, str(tmp_path)], cwd=REPO, capture_output=True, text=True,

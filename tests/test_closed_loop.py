@@ -1,8 +1,8 @@
 """Closed loops of Figs. 5-9: both realizations agree, the missions meet stated bounds,
 failures raise, and the paper's printed horizontal gain behaves as reported.
 
-Gains: "proposed" is the robust design of aurv_drake.synthesis on the ±10 %
-polytope (aurv_drake.simulation.proposed_gains); "paper" is aurv_drake.paper's K.
+Gains: "proposed" is the robust design of aurv_drake.design.synthesis on the ±10 %
+polytope (aurv_drake.simulation.proposed_gains); "paper" is aurv_drake.model.paper's K.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ import scipy.optimize
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake.compiled import compile_loop
-from aurv_drake.controllers import FinLimits
-from aurv_drake.diagrams import gain_controllers, scenario_loop
-from aurv_drake.scenarios import (
+from aurv_drake.fast.compiled import compile_loop
+from aurv_drake.model.controllers import FinLimits
+from aurv_drake.loops.diagrams import gain_controllers, scenario_loop
+from aurv_drake.loops.scenarios import (
     CircleScenario,
     DepthSineScenario,
     DepthStepsScenario,
@@ -36,9 +36,9 @@ from aurv_drake.simulation import (
     proposed_gains,
     simulate,
 )
-from aurv_drake import paper
+from aurv_drake.model import paper
 from study.bench.mission import time_mission_3d
-from study.scenario_runs import scenarios_section
+from study.paper.scenario_runs import scenarios_section
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 
@@ -165,7 +165,7 @@ def _depth_hold_equilibrium(controller, scenario):
 def test_depth_steps_settle_with_the_proposed_gain(proposed):
     scenario = DepthStepsScenario()
     run = simulate(scenario, proposed)
-    from aurv_drake.metrics import step_settling_times
+    from aurv_drake.loops.metrics import step_settling_times
 
     times = step_settling_times(run.time, run["depth_error"], scenario.settling_band_m,
                                 [s[0] for s in scenario.depth_steps])
@@ -193,7 +193,7 @@ def test_depth_sine_is_tracked(proposed):
 def test_yaw_steps_settle(proposed):
     scenario = YawStepsScenario()
     run = simulate(scenario, proposed)
-    from aurv_drake.metrics import settling_time
+    from aurv_drake.loops.metrics import settling_time
 
     assert settling_time(run.time, run["heading_error"], scenario.settling_band_rad,
                          [s[0] for s in scenario.heading_steps]) <= 30.0
@@ -260,7 +260,7 @@ def test_linear_path_following_loop(printed, proposed):
     assert path_following_max_real_part(printed, 2.5, fast) < 0
     assert path_following_max_real_part(printed, 1.0, fast) > 0
     assert path_following_max_real_part(proposed, CircleScenario().heading_gain_per_s) < -0.02
-    from aurv_drake.synthesis import cascade_stable_yaw_gain_range
+    from aurv_drake.design.synthesis import cascade_stable_yaw_gain_range
 
     lo, _ = cascade_stable_yaw_gain_range(paper.HORIZONTAL["H"], paper.HORIZONTAL["G"], paper.HORIZONTAL["K"])
     assert 0.15 < lo < 0.3

@@ -25,14 +25,14 @@ from pydrake.systems.controllers import PidController
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake.anfsmc import anfsmc_controller_factory
-from aurv_drake.compiled import compile_loop, diagram_state_names, numpy_function
-from aurv_drake.corrected import corrected_controllers, corrected_scenario
-from aurv_drake.diagrams import MakeCircle3DDiagram, gain_controllers, scenario_loop, wrap_controller
-from aurv_drake.gains import paper_gains, proposed_gains
-from aurv_drake.parameters import InfanteParameters
-from aurv_drake.plant import COEFFICIENT_NAMES, coefficient_vector
-from aurv_drake.scenarios import (
+from aurv_drake.model.anfsmc import anfsmc_controller_factory
+from aurv_drake.fast.compiled import compile_loop, diagram_state_names, numpy_function
+from aurv_drake.model.corrected import corrected_controllers, corrected_scenario
+from aurv_drake.loops.diagrams import MakeCircle3DDiagram, gain_controllers, scenario_loop, wrap_controller
+from aurv_drake.design.gains import paper_gains, proposed_gains
+from aurv_drake.model.parameters import InfanteParameters
+from aurv_drake.model.plant import COEFFICIENT_NAMES, coefficient_vector
+from aurv_drake.loops.scenarios import (
     CircleScenario,
     DepthSineScenario,
     DepthStepsScenario,
@@ -176,7 +176,7 @@ def test_circle_diagram_with_no_arguments_is_the_fig9_mission():
     np.testing.assert_array_equal(systems["horizontal_controller"].GetMyContextFromRoot(
         diagram.CreateDefaultContext()).get_numeric_parameter(0).CopyToVector(), proposed_gains()["horizontal"])
     # Under the paper's ideal fins the actuators are Drake's own Saturation.
-    from aurv_drake.controllers import IDEAL_FINS
+    from aurv_drake.model.controllers import IDEAL_FINS
 
     ideal, ideal_systems = MakeCircle3DDiagram(scenario=CircleScenario(fins=IDEAL_FINS))
     servo = ideal_systems["stern_servo"]

@@ -12,13 +12,13 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
-from aurv_drake.compiled import compile_loop
-from aurv_drake.controllers import IDEAL_FINS, FinLimits, fin_actuator
-from aurv_drake.scenarios import CircleScenario, DepthStepsScenario
+from aurv_drake.fast.compiled import compile_loop
+from aurv_drake.model.controllers import IDEAL_FINS, FinLimits, fin_actuator
+from aurv_drake.loops.scenarios import CircleScenario, DepthStepsScenario
 from aurv_drake.simulation import proposed_gains, simulate
-from aurv_drake.diagrams import gain_controllers
-from study.conditions import ACTUATOR_MODELS, CONDITIONS, SATURATIONS, condition_assumptions, with_fins
-from study import sensitivity, tuning
+from aurv_drake.loops.diagrams import gain_controllers
+from study.paper.conditions import ACTUATOR_MODELS, CONDITIONS, SATURATIONS, condition_assumptions, with_fins
+from study.paper import sensitivity, tuning
 
 
 # ---------------------------------------------------------------- ideal actuator
@@ -29,9 +29,9 @@ def _fin_angle(system, command):
 
 
 def _batch_fin_angle(system, commands):
-    """fin_angle for a batch of commands: the actuator compiled to numpy (aurv_drake.compiled), its
+    """fin_angle for a batch of commands: the actuator compiled to numpy (aurv_drake.fast.compiled), its
     fin_command the state of a Drake Integrator (one column per command)."""
-    from aurv_drake.diagrams import ScenarioLoop
+    from aurv_drake.loops.diagrams import ScenarioLoop
 
     builder = DiagramBuilder()
     fin = builder.AddNamedSystem("fin", system)
@@ -138,7 +138,7 @@ def test_parameter_spaces():
     assert names("proposed", "vertical") == ["q_w", "q_q", "q_theta", "depth_gain_per_m", "approach_angle_rad"]
     assert names("proposed_corrected", "horizontal") == ["q_v", "q_r", "heading_gain_per_s", "max_yaw_rate_rad_s"]
     # r_max's box comes from physics: the yaw rates whose steady rudder is 10 % and 100 % of the travel.
-    from aurv_drake.corrected import trim_maps
+    from aurv_drake.model.corrected import trim_maps
 
     r_max = tuning.parameter_space("proposed_corrected", "horizontal")[-1]
     slope = abs(trim_maps().rudder_per_rate)
@@ -149,7 +149,7 @@ def test_parameter_spaces():
 
 
 def test_failure_cost_is_graded_and_above_any_run():
-    from study.tune_anfsmc import FAILURE_COST
+    from study.paper.tune_anfsmc import FAILURE_COST
 
     early = tuning._failure_cost(RuntimeError("x: |r| exceeds 2 rad/s at t = 10.00 s"), 100.0)
     late = tuning._failure_cost(RuntimeError("x: |r| exceeds 2 rad/s at t = 90.00 s"), 100.0)
@@ -183,7 +183,7 @@ def test_frozen_tuning_records_equal_budgets():
                 on_bound = {name for name, (lo, hi) in entry["bounds"][plane].items()
                             if math.isclose(tuned[name], lo, rel_tol=1e-6) or math.isclose(tuned[name], hi, rel_tol=1e-6)}
                 assert set(entry["on_bound"][plane]) == on_bound
-                from study.tune_anfsmc import FAILURE_COST
+                from study.paper.tune_anfsmc import FAILURE_COST
 
                 assert entry["all_evaluations_failed"][plane] == (trace[-1] >= FAILURE_COST)
 

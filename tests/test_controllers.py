@@ -14,8 +14,8 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake.compiled import numpy_function
-from aurv_drake.controllers import (
+from aurv_drake.fast.compiled import numpy_function
+from aurv_drake.model.controllers import (
     FIN_ASSUMPTIONS,
     FinLimits,
     StateFeedback,
@@ -24,9 +24,9 @@ from aurv_drake.controllers import (
     plane_state_selector,
     vehicle_selector,
 )
-from aurv_drake.diagrams import gain_controllers, resolve_controller
-from aurv_drake.plant import VEHICLE_STATE
-from aurv_drake import paper
+from aurv_drake.loops.diagrams import gain_controllers, resolve_controller
+from aurv_drake.model.plant import VEHICLE_STATE
+from aurv_drake.model import paper
 
 
 def _context(system, x=None, **inputs):
@@ -76,7 +76,7 @@ def test_state_feedback_batch_and_validation():
     K = np.array([0.5, -1.0])
     system = StateFeedback(K, "horizontal")
     x = np.random.default_rng(0).normal(size=(2, 7))
-    # Batch: the symbolic system's output compiled to numpy (the batch path of aurv_drake.compiled).
+    # Batch: the symbolic system's output compiled to numpy (the batch path of aurv_drake.fast.compiled).
     symbolic = system.ToSymbolic()
     variables = [Variable(f"s{i}") for i in range(2)]
     command = _output(symbolic, "fin_command", plane_state=[Expression(v) for v in variables],

@@ -1,4 +1,4 @@
-"""The corrected laws (aurv_drake.corrected): trim, system, certificate, the Fig. 9 steady state.
+"""The corrected laws (aurv_drake.model.corrected): trim, system, certificate, the Fig. 9 steady state.
 
 "Corrected" is r_D = ψ̇_D - K_ψ ψ_E (ψ̇_D from the guidance, eq. 35) plus
 the trim feed-forward δ = δ*(x_D) - K (x - x*(x_D)) around the proposed
@@ -19,10 +19,10 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem_
 from pydrake.systems.primitives import ConstantVectorSource, Integrator
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake import diagrams
-from aurv_drake.compiled import compile_loop
-from aurv_drake.controllers import FinLimits
-from aurv_drake.corrected import (
+from aurv_drake.loops import diagrams
+from aurv_drake.fast.compiled import compile_loop
+from aurv_drake.model.controllers import FinLimits
+from aurv_drake.model.corrected import (
     DEFAULT_MAX_YAW_RATE,
     CorrectedStateFeedback,
     corrected_controllers,
@@ -33,14 +33,14 @@ from aurv_drake.corrected import (
     trim_point,
     trim_residual,
 )
-from aurv_drake.diagrams import ScenarioLoop, gain_controllers, scenario_loop
-from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, polytope_vertices
-from aurv_drake.ops import DRAKE
-from aurv_drake.parameters import InfanteParameters
-from aurv_drake.plant import SURGE_SPEED
-from aurv_drake.scenarios import CircleScenario, DepthStepsScenario, SplineScenario, YawStepsScenario
+from aurv_drake.loops.diagrams import ScenarioLoop, gain_controllers, scenario_loop
+from aurv_drake.design.linearization import UNCERTAIN_COEFFICIENTS, polytope_vertices
+from aurv_drake.model.ops import DRAKE
+from aurv_drake.model.parameters import InfanteParameters
+from aurv_drake.model.plant import SURGE_SPEED
+from aurv_drake.loops.scenarios import CircleScenario, DepthStepsScenario, SplineScenario, YawStepsScenario
 from aurv_drake.simulation import SimulationDiverged, proposed_gains, simulate
-from aurv_drake.synthesis import certify, default_weights, design_robust_gain
+from aurv_drake.design.synthesis import certify, default_weights, design_robust_gain
 
 U = SURGE_SPEED
 NOMINAL = InfanteParameters()
@@ -86,7 +86,7 @@ def test_trim_is_an_equilibrium_at_nominal_and_every_vertex(plane, reference):
 
 
 def test_trim_agrees_with_a_root_finder_on_the_plant_rates():
-    """Independent of the closed-form maps: scipy's root of (ẇ, q̇) and (v̇, ṙ) of aurv_drake.plant."""
+    """Independent of the closed-form maps: scipy's root of (ẇ, q̇) and (v̇, ṙ) of aurv_drake.model.plant."""
     theta, r = 0.07, 0.03
     for label, parameters in _vertex_parameters("vertical"):
         root = scipy.optimize.root(lambda z: trim_residual("vertical", [z[0], 0.0, theta], z[1], parameters)[:2],
@@ -161,7 +161,7 @@ def test_block_output_against_a_hand_computation():
 
 def _batch_fin(system, states, reference):
     """fin_command for the columns of ``states`` (n, batch): the system compiled to numpy
-    (aurv_drake.compiled), its plane_state the state of a Drake Integrator, its reference constant."""
+    (aurv_drake.fast.compiled), its plane_state the state of a Drake Integrator, its reference constant."""
     builder = DiagramBuilder()
     n = states.shape[0]
     controller = builder.AddNamedSystem("controller", system)
@@ -209,7 +209,7 @@ def test_block_is_scalar_generic_and_batches():
 
 def test_parameters_in_the_context_change_the_law():
     """K and the feed-forward coefficients are numeric parameters of the Context (values as documented)."""
-    from aurv_drake.corrected import trim_maps
+    from aurv_drake.model.corrected import trim_maps
 
     maps, K = trim_maps(), GAINS["horizontal"]
     system = CorrectedStateFeedback(K, "horizontal")
@@ -313,7 +313,7 @@ def test_each_correction_alone_leaves_an_offset_on_the_circle():
 def test_corrected_controller_follows_the_fig8_spline_only_with_the_yaw_rate_limit():
     """The limit decides Fig. 8 (which is why the study tunes it on other manoeuvres): a quarter of the
     rudder travel follows the spline, the default half ends off the path, no limit diverges."""
-    from aurv_drake.corrected import yaw_rate_at_rudder_fraction
+    from aurv_drake.model.corrected import yaw_rate_at_rudder_fraction
 
     assert DEFAULT_MAX_YAW_RATE == pytest.approx(yaw_rate_at_rudder_fraction(0.5, 0.4), rel=1e-15)
     scenario = corrected_scenario(SplineScenario())
@@ -326,7 +326,7 @@ def test_corrected_controller_follows_the_fig8_spline_only_with_the_yaw_rate_lim
 
 
 def test_yaw_rate_at_rudder_fraction():
-    from aurv_drake.corrected import yaw_rate_at_rudder_fraction
+    from aurv_drake.model.corrected import yaw_rate_at_rudder_fraction
 
     maps = trim_maps()
     rate = yaw_rate_at_rudder_fraction(0.5, 0.4)
@@ -340,7 +340,7 @@ def test_yaw_rate_at_rudder_fraction():
 @TemplateSystem.define("_OldYawLaw_")
 def _OldYawLaw_(T):  # noqa: N802
     """Eq. (29) as printed, r_D = -K_ψ wrap(ψ - ψ_D), written out here (the loop before the correction);
-    the ports of aurv_drake.guidance.YawBackstepping without the feed-forward."""
+    the ports of aurv_drake.model.guidance.YawBackstepping without the feed-forward."""
 
     class Impl(LeafSystem_[T]):
         def _construct(self, heading_gain, converter=None):
@@ -366,7 +366,7 @@ def _OldYawLaw_(T):  # noqa: N802
 
 
 def _old_loop(scenario, controller, monkeypatch):
-    """The scenario's loop built by aurv_drake.diagrams with _OldYawLaw_ as its yaw_backstepping system."""
+    """The scenario's loop built by aurv_drake.loops.diagrams with _OldYawLaw_ as its yaw_backstepping system."""
     with monkeypatch.context() as patch:
         patch.setattr(diagrams, "YawBackstepping",
                       lambda gain, heading_rate_feedforward=False: _OldYawLaw_[None](gain))
@@ -392,7 +392,7 @@ def test_feedforward_off_is_exactly_the_old_loop(scenario, monkeypatch):
     assert not any(source.endswith("desired_heading_rate")
                    for name in loop.systems for source in _sources(loop, name).values())
     old = _old_loop(scenario, gain_controllers(GAINS), monkeypatch)
-    from aurv_drake.guidance import YawBackstepping
+    from aurv_drake.model.guidance import YawBackstepping
 
     assert isinstance(yaw, YawBackstepping) and not isinstance(old.systems["yaw_backstepping"], YawBackstepping)
     assert _sources(old, "yaw_backstepping") == _sources(loop, "yaw_backstepping")

@@ -1,4 +1,4 @@
-"""Tests of study.diagram_figure: structure read from a live Drake diagram,
+"""Tests of study.report.diagram_figure: structure read from a live Drake diagram,
 layout invariants, and the saved drawing."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Gain
 
-from aurv_drake.plant import VerticalPlant
-from study.diagram_figure import diagram_graph, draw_diagram, layout_graph, system_type_name
+from aurv_drake.model.plant import VerticalPlant
+from study.report.diagram_figure import diagram_graph, draw_diagram, layout_graph, system_type_name
 
 
 class _StandInController(LeafSystem):
@@ -125,8 +125,9 @@ def test_errors(loop, tmp_path):
 
 
 def test_mission_diagram(tmp_path):
-    """Fig. 3 of the report: the 3D mission diagram of aurv_drake.diagrams (an import failure is an error)."""
-    from aurv_drake import diagrams, paper
+    """Fig. 3 of the report: the 3D mission diagram of aurv_drake.loops.diagrams (an import failure is an error)."""
+    from aurv_drake.loops import diagrams
+    from aurv_drake.model import paper
 
     diagram, _ = diagrams.MakeCircle3DDiagram(diagrams.gain_controllers({"vertical": paper.VERTICAL["K"],
                                                                          "horizontal": paper.HORIZONTAL["K"]}))
@@ -148,9 +149,9 @@ def test_fig3_layout_does_not_depend_on_the_process(tmp_path):
 
     script = (
         "import sys, hashlib; from pathlib import Path\n"
-        "from aurv_drake.diagrams import MakeCircle3DDiagram, gain_controllers\n"
+        "from aurv_drake.loops.diagrams import MakeCircle3DDiagram, gain_controllers\n"
         "from aurv_drake.simulation import proposed_gains\n"
-        "from study.diagram_figure import draw_diagram\n"
+        "from study.report.diagram_figure import draw_diagram\n"
         "d = MakeCircle3DDiagram(controller=gain_controllers(proposed_gains()))[0]\n"
         "print(hashlib.sha256(draw_diagram(d, Path(sys.argv[1]), show_types=False).read_bytes()).hexdigest())\n")
     digests = []

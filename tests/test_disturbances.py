@@ -7,9 +7,9 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from aurv_drake.compiled import compile_loop
-from aurv_drake.diagrams import ScenarioLoop
-from aurv_drake.disturbances import CurrentSettings, NoiseSettings, measurement_noise, ocean_current
+from aurv_drake.fast.compiled import compile_loop
+from aurv_drake.loops.diagrams import ScenarioLoop
+from aurv_drake.model.disturbances import CurrentSettings, NoiseSettings, measurement_noise, ocean_current
 
 
 def _current_at(system, t, context=None):
@@ -33,7 +33,7 @@ def test_current_values():
 
 
 def _noise_samples(settings, size, t, clean):
-    """``measured`` of the noise system at the sample times ``t`` (compiled to numpy, aurv_drake.compiled),
+    """``measured`` of the noise system at the sample times ``t`` (compiled to numpy, aurv_drake.fast.compiled),
     its ``clean`` input held by a constant source; and the system itself."""
     builder = DiagramBuilder()
     noise = builder.AddNamedSystem("sensor_noise", measurement_noise(settings, size=size))

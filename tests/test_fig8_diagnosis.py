@@ -1,4 +1,4 @@
-"""The Fig. 8 diagnosis of the proposed gain (study.fig8_diagnosis, study.report_fig8).
+"""The Fig. 8 diagnosis of the proposed gain (study.paper.fig8_diagnosis, study.report.fig8).
 
 The diagnosis is computed once for the module from the frozen tuning at hand (about 5 s); every
 check below recomputes its numbers independently (numpy on the same matrices, the stored trace, a
@@ -15,7 +15,7 @@ import re
 import numpy as np
 import pytest
 
-from study import fig8_diagnosis as fd
+from study.paper import fig8_diagnosis as fd
 
 
 # ---------------------------------------------------------------- growth-rate fit (synthetic)
@@ -79,7 +79,7 @@ def test_parse_abort_reads_the_simulation_messages():
 
 
 def test_relaxed_bounds_are_the_widest_allowed():
-    from aurv_drake.scenarios import SafetyBounds
+    from aurv_drake.loops.scenarios import SafetyBounds
 
     wide = fd.relaxed_bounds(SafetyBounds())
     fields = {f.name: f.metadata for f in dataclasses.fields(SafetyBounds)}
@@ -90,7 +90,7 @@ def test_relaxed_bounds_are_the_widest_allowed():
 # ---------------------------------------------------------------- the diagnosis of the run at hand
 @pytest.fixture(scope="module")
 def diagnosed(tmp_path_factory):
-    from study.tuning import load_frozen
+    from study.paper.tuning import load_frozen
 
     out = tmp_path_factory.mktemp("fig8")
     frozen = load_frozen()              # the file may be re-tuned meanwhile: one snapshot for the module
@@ -131,7 +131,7 @@ def test_the_dict_is_json_ready_and_complete(diagnosed):
 
 
 def test_eigenvalues_against_numpy_on_the_same_matrices(diagnosed):
-    from aurv_drake.linearization import linearize_plane
+    from aurv_drake.design.linearization import linearize_plane
 
     entry, _, _ = diagnosed
     plant = entry["plant"]
@@ -268,8 +268,8 @@ def test_explanation_and_sentence_follow_the_checks(diagnosed):
 
 
 def test_report_block(diagnosed, tmp_path):
-    from study.report_base import ReportData
-    from study.report_fig8 import fig8_diagnosis_html
+    from study.report.base import ReportData
+    from study.report.fig8 import fig8_diagnosis_html
 
     entry, out, _ = diagnosed
     (out / "results.json").write_text(json.dumps({"fig8_diagnosis": entry}, allow_nan=False))

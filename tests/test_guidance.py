@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydrake.symbolic import Expression, Variable
 
-from aurv_drake.compiled import numpy_function
-from aurv_drake.guidance import (
+from aurv_drake.fast.compiled import numpy_function
+from aurv_drake.model.guidance import (
     DepthBackstepping,
     ReferenceSource,
     SerretFrenetGuidance,
@@ -25,8 +25,8 @@ from aurv_drake.guidance import (
     path_frame_error_rates,
     path_frame_errors,
 )
-from aurv_drake.ops import DRAKE, NUMPY
-from aurv_drake.paths import (
+from aurv_drake.model.ops import DRAKE, NUMPY
+from aurv_drake.model.paths import (
     CirclePath,
     ConstantReference,
     PiecewiseConstantReference,
@@ -34,7 +34,7 @@ from aurv_drake.paths import (
     SineReference,
     StraightLinePath,
 )
-from aurv_drake import paper
+from aurv_drake.model import paper
 
 U = paper.SURGE_SPEED
 CHI = paper.LOOK_AHEAD
@@ -272,7 +272,7 @@ def test_guidance_system_is_scalar_generic():
                         x=np.array([Expression(c_var)]))
     environment = {**dict(zip(variables, state)), c_var: 17.0}
     ports = ("desired_heading", "path_errors", "path_tangent", "path_heading_rate", "desired_heading_rate")
-    # Batch: the symbolic outputs compiled to numpy (the batch path of aurv_drake.compiled), 3 equal columns.
+    # Batch: the symbolic outputs compiled to numpy (the batch path of aurv_drake.fast.compiled), 3 equal columns.
     flat = [Expression(e) if not isinstance(e, Expression) else e for port in ports for e in symbolic[port]]
     batch_values = numpy_function(flat, {"s": variables, "c": [c_var]})(
         s=np.tile(state[:, None], (1, 3)), c=np.tile(x[:, None], (1, 3)))

@@ -1,7 +1,7 @@
 """Bounds before work, no hangs (issue 27, items 4 and 5).
 
 Each input a hostile but fair tester found is refused before any work with a
-one-line :class:`~aurv_drake.scenarios.ScenarioError` (or ``ValueError`` for the
+one-line :class:`~aurv_drake.loops.scenarios.ScenarioError` (or ``ValueError`` for the
 plant parameters) naming the field, its value (shortened) and the limit; a run
 that stalls inside one ``AdvanceTo`` is stopped there by the budget monitor of
 :mod:`aurv_drake.simulation`.  Every test is fast on the bounded code; the ones
@@ -21,10 +21,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aurv_drake import scenarios, simulation
-from aurv_drake.controllers import FinLimits
-from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS, InfanteParameters
-from aurv_drake.scenarios import (
+from aurv_drake.loops import scenarios
+
+from aurv_drake import simulation
+from aurv_drake.model.controllers import FinLimits
+from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS, InfanteParameters
+from aurv_drake.loops.scenarios import (
     CircleScenario,
     DepthStepsScenario,
     IntegratorSettings,
@@ -158,7 +160,7 @@ def test_the_billion_laughs_file_ends_in_a_scenario_error_not_a_hang():
     """The 10-level file (3.5e9 strings): MemoryError after 40 s before; now refused at once."""
     out = _run_isolated(f"""
         import time
-        from aurv_drake.scenarios import ScenarioError, load_scenario
+        from aurv_drake.loops.scenarios import ScenarioError, load_scenario
         start = time.perf_counter()
         try:
             load_scenario({_laughs(10)!r})
@@ -183,7 +185,7 @@ def test_an_expanded_file_over_the_node_limit_is_refused():
 
 def test_file_size_is_checked_before_the_file_is_read(tmp_path, monkeypatch):
     """A 50 MB file was rejected only after 214 s of parsing; its size is now checked first."""
-    from aurv_drake import scenario_files
+    from aurv_drake.loops import scenario_files
 
     path = tmp_path / "huge.yaml"
     with path.open("wb") as stream:
@@ -238,7 +240,7 @@ def test_mass_and_inertias_stay_within_a_factor_of_infante(name, value):
 
 
 def test_the_range_limits_are_inclusive_and_arrays_are_reported_by_their_range():
-    from aurv_drake.parameters import INFANTE_RIGID_BODY, RIGID_BODY_FACTOR_RANGE
+    from aurv_drake.model.parameters import INFANTE_RIGID_BODY, RIGID_BODY_FACTOR_RANGE
 
     low, high = RIGID_BODY_FACTOR_RANGE
     for name, nominal in INFANTE_RIGID_BODY.items():
@@ -254,7 +256,7 @@ def test_the_range_limits_are_inclusive_and_arrays_are_reported_by_their_range()
 def test_monte_carlo_draws_still_pass():
     """±20 % on every hydrodynamic coefficient (the Monte Carlo's batches, array-valued fields), the
     polytope corners of every pair and the robustness sweep's near-100 % factors."""
-    from aurv_drake.monte_carlo import factors_from_unit, unit_draws
+    from aurv_drake.fast.monte_carlo import factors_from_unit, unit_draws
 
     batch = InfanteParameters().scaled(factors_from_unit(unit_draws(2000, seed=7), 20.0))
     assert batch.Zwdot.shape == (2000,)
@@ -285,8 +287,8 @@ def test_a_stiff_run_is_stopped_inside_the_chunk(monkeypatch, jit):
 
 def test_run_compiled_reports_a_stall_as_the_runs_error():
     """The callers of run_compiled (e.g. the disturbance study) get the stall in ChunkedRun.error."""
-    from aurv_drake.compiled import compile_loop
-    from aurv_drake.diagrams import scenario_loop
+    from aurv_drake.fast.compiled import compile_loop
+    from aurv_drake.loops.diagrams import scenario_loop
 
     scenario = _stiff_fins(10.0)
     start = time.perf_counter()
@@ -301,8 +303,8 @@ def test_the_hang_of_a_vanishing_pitch_inertia_is_stopped():
     """Iy - Mq̇ = 2e-9 kg m² (past the parameter validation): simulate hung in AdvanceTo (killed at 60 s)."""
     out = _run_isolated("""
         import time
-        from aurv_drake.parameters import InfanteParameters
-        from aurv_drake.scenarios import DepthStepsScenario
+        from aurv_drake.model.parameters import InfanteParameters
+        from aurv_drake.loops.scenarios import DepthStepsScenario
         from aurv_drake.simulation import SimulationError, simulate
         p = InfanteParameters()
         object.__setattr__(p, "Iy", 1e-9)

@@ -1,5 +1,5 @@
 """The single-mission kernel system computes what Drake's SymbolicVectorSystem computes, bit for bit
-(aurv_drake.kernel_system)."""
+(aurv_drake.fast.kernel_system)."""
 
 from __future__ import annotations
 
@@ -12,13 +12,13 @@ from pydrake.symbolic import Variable, pow as sym_pow, sqrt, tanh
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LinearSystem, SymbolicVectorSystem
 
-from aurv_drake.anfsmc import AnfsmcGains, anfsmc_controller_factory
-from aurv_drake.compiled import _Emitter, compile_loop
-from aurv_drake.diagrams import ScenarioLoop, gain_controllers, scenario_loop
-from aurv_drake.disturbances import CurrentSettings, NoiseSettings
-from aurv_drake.gains import proposed_gains
-from aurv_drake.kernel_system import KernelSystem, fast_system, kernel_source
-from aurv_drake.scenarios import CircleScenario, DepthStepsScenario, SplineScenario
+from aurv_drake.model.anfsmc import AnfsmcGains, anfsmc_controller_factory
+from aurv_drake.fast.compiled import _Emitter, compile_loop
+from aurv_drake.loops.diagrams import ScenarioLoop, gain_controllers, scenario_loop
+from aurv_drake.model.disturbances import CurrentSettings, NoiseSettings
+from aurv_drake.design.gains import proposed_gains
+from aurv_drake.fast.kernel_system import KernelSystem, fast_system, kernel_source
+from aurv_drake.loops.scenarios import CircleScenario, DepthStepsScenario, SplineScenario
 from aurv_drake.simulation import simulate
 
 
@@ -111,8 +111,8 @@ def test_kernel_derivatives_are_the_symbolic_systems_bit_for_bit(name):
 
 
 def _corrected_fig9_with_a_fast_servo():
-    from aurv_drake.corrected import corrected_controllers, corrected_scenario
-    from aurv_drake.controllers import FinLimits
+    from aurv_drake.model.corrected import corrected_controllers, corrected_scenario
+    from aurv_drake.model.controllers import FinLimits
 
     scenario = corrected_scenario(CircleScenario(duration_s=60.0))
     scenario = dataclasses.replace(scenario, fins=FinLimits(max_angle_rad=0.4, max_rate_rad_s=None, time_constant_s=0.1),
@@ -132,7 +132,7 @@ _MISSIONS = {
 @pytest.mark.parametrize("name", list(_MISSIONS))
 def test_a_mission_is_the_same_on_either_system(name, monkeypatch):
     """Every sample of every series and the step count, on the SymbolicVectorSystem and on the kernel
-    (both on Drake's Simulator), and as a mission kernel (aurv_drake.mission_kernels)."""
+    (both on Drake's Simulator), and as a mission kernel (aurv_drake.fast.mission_kernels)."""
     from aurv_drake.simulation import _run_on_simulator, chunk_ends
 
     scenario, controller = _MISSIONS[name]()
@@ -174,8 +174,8 @@ def test_which_system_a_mission_gets(monkeypatch, tmp_path):
     once, then loaded), else the SymbolicVectorSystem, even with the kernel cached; AURV_DRAKE_JIT
     forces either.  The costs are set here (the policy is tested, not this machine's speed); an
     empty kernel cache of its own."""
-    import aurv_drake.kernel_system as kernel_system
-    from aurv_drake.kernels import compiled_functions, is_cached
+    import aurv_drake.fast.kernel_system as kernel_system
+    from aurv_drake.fast.kernels import compiled_functions, is_cached
 
     monkeypatch.setenv("AURV_DRAKE_CACHE", str(tmp_path))
     compiled_functions.cache_clear()
@@ -219,6 +219,6 @@ def test_a_loop_that_fails_at_its_initial_state_is_left_to_the_simulator(monkeyp
     for flag in ("0", "1"):
         monkeypatch.setenv("AURV_DRAKE_JIT", flag)
         if flag == "1":
-            monkeypatch.setattr("aurv_drake.kernel_system.jit_forced", lambda: False)   # Drake's evaluator
+            monkeypatch.setattr("aurv_drake.fast.kernel_system.jit_forced", lambda: False)   # Drake's evaluator
         times, states, outcome = run_compiled(compiled, scenario, chunk_ends(10.0), lambda x, t, steps: False)
         assert "Division by zero" in str(outcome.error) and outcome.error_time == 0.0 and outcome.steps == 0

@@ -1,4 +1,4 @@
-"""The numba kernels of a compiled loop give the numpy path's numbers bit for bit (aurv_drake.kernels)."""
+"""The numba kernels of a compiled loop give the numpy path's numbers bit for bit (aurv_drake.fast.kernels)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import pytest
 from pydrake.symbolic import Variable, abs as sym_abs, atan, atan2, ceil, cos, exp, floor, if_then_else, log, \
     max as sym_max, min as sym_min, pow as sym_pow, sin, sqrt, tanh, logical_and, logical_not, logical_or
 
-from aurv_drake.compiled import numpy_function
-from aurv_drake.kernels import Kernel, kernel_evaluated, kernel_plan, saturation_values, worth_compiling
+from aurv_drake.fast.compiled import numpy_function
+from aurv_drake.fast.kernels import Kernel, kernel_evaluated, kernel_plan, saturation_values, worth_compiling
 
 # One worker runs the module, so the Fig. 9 ANFSMC kernel (about 6 s to compile on a machine that has not
 # cached it) is compiled once for the two tests that use it.
@@ -82,7 +82,7 @@ def test_saturation_values_follow_clamps_through_arithmetic_with_literals():
 def test_the_kernels_own_functions_are_numpys_and_a_saturated_call_is_a_lookup_of_numpys_value():
     """kernel_evaluated() holds only functions whose kernel values are numpy's; a clamped argument's
     bounds are looked up (numpy's values), at the bounds, inside, beyond, and on NaN, ±0, ±inf."""
-    from aurv_drake.kernels import NUMPY_EVALUATED
+    from aurv_drake.fast.kernels import NUMPY_EVALUATED
 
     t, a = Variable("t"), Variable("a")
     assert kernel_evaluated() <= NUMPY_EVALUATED
@@ -109,7 +109,7 @@ def test_the_kernels_own_functions_are_numpys_and_a_saturated_call_is_a_lookup_o
 
 
 def test_kernel_evaluated_can_be_switched_off(monkeypatch):
-    from aurv_drake import kernels
+    from aurv_drake.fast import kernels
 
     kernels.kernel_evaluated.cache_clear()
     monkeypatch.setenv("AURV_DRAKE_JIT_LIBM", "0")
@@ -141,9 +141,9 @@ def test_worth_compiling_follows_the_estimate_and_the_override(monkeypatch):
 
 
 def _mission_job(controller: str, count: int, duration: float = 600.0):
-    from aurv_drake.gains import proposed_gains
-    from aurv_drake.monte_carlo import BatchJob, MetricSpec, factors_from_unit, unit_draws
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.design.gains import proposed_gains
+    from aurv_drake.fast.monte_carlo import BatchJob, MetricSpec, factors_from_unit, unit_draws
+    from aurv_drake.loops.scenarios import CircleScenario
 
     scenario = CircleScenario(duration_s=duration, transient_s=duration / 2)
     gains = None if controller == "anfsmc" else proposed_gains()
@@ -156,8 +156,8 @@ def _mission_job(controller: str, count: int, duration: float = 600.0):
 def test_the_fig9_loops_kernel_is_the_numpy_path_bit_for_bit(controller, monkeypatch):
     """The Fig. 9 loop (robust state feedback; ANFSMC, about 1,100 operations) at perturbed states,
     one draw NaN and one far off: ẋ and every metric output, bit for bit."""
-    from aurv_drake.kernels import jit_loop
-    from aurv_drake.monte_carlo import MissionMetrics, _parameter_table, compiled_job_loop
+    from aurv_drake.fast.kernels import jit_loop
+    from aurv_drake.fast.monte_carlo import MissionMetrics, _parameter_table, compiled_job_loop
 
     monkeypatch.setenv("AURV_DRAKE_JIT", "1")
     job = _mission_job(controller, 40)
@@ -169,7 +169,7 @@ def test_the_fig9_loops_kernel_is_the_numpy_path_bit_for_bit(controller, monkeyp
     x[:, 0] = np.nan
     x[:, 1] *= 50.0
     jit = jit_loop(loop, ports, evaluations=1, batch=40)
-    assert jit._kernel.vector          # the SIMD stages (aurv_drake.vector_kernels) translate the whole loop
+    assert jit._kernel.vector          # the SIMD stages (aurv_drake.fast.vector_kernels) translate the whole loop
     with np.errstate(all="ignore"):
         for t in (0.0, 37.25):
             expected, outputs = loop.evaluate(t, x, table, ports)
@@ -184,7 +184,7 @@ def test_the_fig9_loops_kernel_is_the_numpy_path_bit_for_bit(controller, monkeyp
 @pytest.mark.slow
 def test_a_batch_gives_the_same_bits_on_either_path(monkeypatch):
     """ANFSMC on the circle, 60 s, 6 draws at ±20 %: every metric of run_batch_job, kernel or numpy."""
-    from aurv_drake.monte_carlo import run_batch_job
+    from aurv_drake.fast.monte_carlo import run_batch_job
 
     job = _mission_job("anfsmc", 6, duration=60.0)
     runs = []
@@ -201,10 +201,10 @@ def test_a_batch_gives_the_same_bits_on_either_path(monkeypatch):
 @pytest.mark.parametrize("method", ["rk3", "rk4"])
 def test_the_fused_runge_kutta_combinations_give_the_numpy_paths_bits(method, monkeypatch):
     """State feedback on the circle, 30 s, 5 draws at ±20 %, either method: the kernel path (with the
-    fused combinations of aurv_drake.integration) and the numpy path, every metric bit for bit."""
+    fused combinations of aurv_drake.fast.integration) and the numpy path, every metric bit for bit."""
     from dataclasses import replace
 
-    from aurv_drake.monte_carlo import run_batch_job
+    from aurv_drake.fast.monte_carlo import run_batch_job
 
     job = replace(_mission_job("gains", 5, duration=30.0), method=method, step_s=0.25)
     runs = []
@@ -219,8 +219,8 @@ def test_the_fused_runge_kutta_combinations_give_the_numpy_paths_bits(method, mo
 def test_the_compiled_health_check_is_the_numpy_one():
     """HealthCheck.valid of a batch (one compiled pass) against its numpy code: NaN and inf anywhere,
     every bound exactly met and just broken, absent quantities."""
-    from aurv_drake import health
-    from aurv_drake.scenarios import SafetyBounds
+    from aurv_drake.loops import health
+    from aurv_drake.loops.scenarios import SafetyBounds
 
     bounds = SafetyBounds()
     rng = np.random.default_rng(2)
@@ -246,8 +246,8 @@ def test_the_compiled_health_check_is_the_numpy_one():
 def test_failing_draws_are_flagged_alike_on_either_path(monkeypatch):
     """The Fig. 9 state feedback from a NaN state, a state outside the safety bounds and ordinary ones:
     failed, failure time and final state bit for bit, kernel path or numpy."""
-    from aurv_drake.integration import integrate_fixed_step
-    from aurv_drake.monte_carlo import _parameter_table, compiled_job_loop, safety_bounds_function
+    from aurv_drake.fast.integration import integrate_fixed_step
+    from aurv_drake.fast.monte_carlo import _parameter_table, compiled_job_loop, safety_bounds_function
 
     job = _mission_job("gains", 40, duration=20.0)
     loop, _ = compiled_job_loop(job)
@@ -272,7 +272,7 @@ def test_failing_draws_are_flagged_alike_on_either_path(monkeypatch):
 def test_kernel_cache_is_written_once_and_an_unwritable_cache_compiles_in_memory(tmp_path, monkeypatch):
     """A kernel compiled into a fresh cache leaves its source and a ready marker; a cache that cannot be
     written is no cache (compiled in memory, same numbers)."""
-    from aurv_drake import kernels
+    from aurv_drake.fast import kernels
 
     t, a = Variable("t"), Variable("a")
     expressions = [cos(a) * t + _unique_constant(tmp_path), sym_max(a, 0.25 * t)]

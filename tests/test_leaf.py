@@ -1,4 +1,4 @@
-"""aurv_drake.leaf: the shared helpers of the package's LeafSystems."""
+"""aurv_drake.model.leaf: the shared helpers of the package's LeafSystems."""
 
 import threading
 
@@ -8,9 +8,9 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from aurv_drake import controllers
-from aurv_drake.controllers import StateFeedback_
-from aurv_drake.leaf import named_values, positive, template_system
+from aurv_drake.model import controllers
+from aurv_drake.model.controllers import StateFeedback_
+from aurv_drake.model.leaf import named_values, positive, template_system
 
 #: ``(T, thread)`` of each call of :func:`_gain_system`.
 _CALLS: list = []

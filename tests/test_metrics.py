@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from aurv_drake.metrics import (
+from aurv_drake.loops.metrics import (
     METRIC_DEFINITIONS,
     REVERSAL_HYSTERESIS_RAD,
     WindowedStats,
@@ -30,8 +30,8 @@ from aurv_drake.metrics import (
     step_settling_times,
     window_mask,
 )
-from aurv_drake.mission_metrics import scenario_metrics
-from aurv_drake.scenarios import DepthSineScenario, default_scenarios
+from aurv_drake.loops.mission_metrics import scenario_metrics
+from aurv_drake.loops.scenarios import DepthSineScenario, default_scenarios
 
 T = np.linspace(0.0, 10.0, 10001)
 
@@ -126,7 +126,7 @@ def test_fig9_metrics_use_the_depth_error():
 
 
 def test_periodic_settling_time_finds_end_of_transient():
-    from aurv_drake.metrics import periodic_settling_time
+    from aurv_drake.loops.metrics import periodic_settling_time
     t = np.linspace(0.0, 600.0, 6001)
     error = 0.2 * np.sin(2 * np.pi * t / 200.0) + 3.0 * np.exp(-t / 20.0)
     settled = periodic_settling_time(t, error, 200.0)
@@ -187,7 +187,7 @@ def test_streaming_equals_whole_series():
 def test_mission_stats_of_one_float_sample_at_a_time_are_the_general_updates_bits():
     """The Monte Carlo's streaming fast path (a float time per sample) against update() of (1,) arrays,
     with the transient and a closed depth window whose edges fall on samples."""
-    from aurv_drake.mission_metrics import MissionStats
+    from aurv_drake.loops.mission_metrics import MissionStats
 
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 40.5, 0.5)
@@ -207,7 +207,7 @@ def test_mission_stats_of_one_float_sample_at_a_time_are_the_general_updates_bit
 def test_the_compiled_streaming_update_is_windowed_stats_bit_for_bit():
     """mission_metrics._stream (one compiled pass per statistic) against WindowedStats._update_one, with
     rates, samples in and out of the window, NaN, ±inf and ±0 among the values."""
-    from aurv_drake.mission_metrics import _stream
+    from aurv_drake.loops.mission_metrics import _stream
 
     rng = np.random.default_rng(11)
     t = np.arange(0.0, 20.5, 0.5)
@@ -393,7 +393,7 @@ def test_fin_smoothness_over_the_whole_run_sees_the_transients():
     # ∫ δ̇² dt: 3 x 59 chatter intervals at (0.01/0.5)², 3 jumps up at (0.025/0.5)², 2 drops at (0.015/0.5)².
     square_integral = 0.5 * (3 * 59 * 0.02 ** 2 + 3 * 0.05 ** 2 + 2 * 0.03 ** 2)
     assert metrics["fin_rate_rms_rad_s"] == pytest.approx(math.sqrt(square_integral / 600.0), rel=1e-12)
-    # Both windows are the definitions of aurv_drake.metrics (the whole run: window None).
+    # Both windows are the definitions of aurv_drake.loops.metrics (the whole run: window None).
     t, fin = result.time, result.series["stern_angle"]
     window = after_transient_intervals(result.scenario)
     assert metrics["fin_rate_rms_rad_s"] == pytest.approx(fin_rate_rms(t, fin), rel=1e-12)
@@ -468,11 +468,11 @@ def test_a_run_shorter_than_its_transient_is_an_error():
 
 
 def test_either_metrics_module_imports_first():
-    """aurv_drake.mission_metrics builds on aurv_drake.metrics, which does not import it back: each
+    """aurv_drake.loops.mission_metrics builds on aurv_drake.loops.metrics, which does not import it back: each
     imports first in a fresh interpreter (it used to be a circular import)."""
     import subprocess
     import sys
 
-    for module in ("aurv_drake.mission_metrics", "aurv_drake.metrics"):
+    for module in ("aurv_drake.loops.mission_metrics", "aurv_drake.loops.metrics"):
         done = subprocess.run([sys.executable, "-c", f"import {module}"], capture_output=True, text=True)
         assert done.returncode == 0, done.stderr[-500:]

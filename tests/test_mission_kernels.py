@@ -1,5 +1,5 @@
 """A mission in machine code takes Drake's steps: the same samples, bit for bit, and the same step
-count as Drake's Simulator (aurv_drake.mission_kernels)."""
+count as Drake's Simulator (aurv_drake.fast.mission_kernels)."""
 
 from __future__ import annotations
 
@@ -11,13 +11,13 @@ from pydrake.symbolic import Variable, sqrt
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import SymbolicVectorSystem
 
-from aurv_drake.anfsmc import anfsmc_controller_factory
-from aurv_drake.compiled import compile_loop
-from aurv_drake.controllers import FinLimits
-from aurv_drake.diagrams import ScenarioLoop, gain_controllers, scenario_loop
-from aurv_drake.gains import paper_gains, proposed_gains
-from aurv_drake.mission_kernels import COMPILE_AFTER_SIGHTINGS, mission_available, run_mission
-from aurv_drake.scenarios import (CircleScenario, DepthSineScenario, DepthStepsScenario, IntegratorSettings,
+from aurv_drake.model.anfsmc import anfsmc_controller_factory
+from aurv_drake.fast.compiled import compile_loop
+from aurv_drake.model.controllers import FinLimits
+from aurv_drake.loops.diagrams import ScenarioLoop, gain_controllers, scenario_loop
+from aurv_drake.design.gains import paper_gains, proposed_gains
+from aurv_drake.fast.mission_kernels import COMPILE_AFTER_SIGHTINGS, mission_available, run_mission
+from aurv_drake.loops.scenarios import (CircleScenario, DepthSineScenario, DepthStepsScenario, IntegratorSettings,
                                   SplineScenario, YawStepsScenario)
 from aurv_drake.simulation import CHECK_INTERVAL_S, MAX_STEPS_PER_SECOND, SimulationDiverged, chunk_ends, simulate
 
@@ -72,7 +72,7 @@ _MISSIONS = {
 
 
 def _corrected_fig9_with_a_fast_servo():
-    from aurv_drake.corrected import corrected_controllers, corrected_scenario
+    from aurv_drake.model.corrected import corrected_controllers, corrected_scenario
 
     scenario = corrected_scenario(CircleScenario(duration_s=60.0))
     scenario = dataclasses.replace(scenario, fins=FinLimits(max_angle_rad=0.4, max_rate_rad_s=None, time_constant_s=0.1),
@@ -130,7 +130,7 @@ def test_what_drake_would_decide_otherwise_goes_to_drake(monkeypatch):
 def test_which_missions_get_a_kernel(monkeypatch, tmp_path):
     """Compiled on a loop's second sighting on this machine (markers in the kernel cache), then used;
     AURV_DRAKE_JIT forces either answer; another scheme is Drake's (and refused by run_mission)."""
-    from aurv_drake.kernels import compiled_functions
+    from aurv_drake.fast.kernels import compiled_functions
 
     monkeypatch.setenv("AURV_DRAKE_CACHE", str(tmp_path))
     monkeypatch.delenv("AURV_DRAKE_JIT", raising=False)

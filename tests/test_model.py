@@ -9,14 +9,14 @@ from pydrake.symbolic import Expression
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, FirstOrderTaylorApproximation
 
-from aurv_drake.compiled import compile_loop
-from aurv_drake.diagrams import ScenarioLoop
-from aurv_drake.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, linearize_plane, polytope_vertices
-from aurv_drake.parameters import InfanteParameters, split_quadratic_damping
-from aurv_drake.plant import (COEFFICIENT_NAMES, COEFFICIENTS_PARAMETER, SPEED_PARAMETER, MakeHorizontalPlant,
+from aurv_drake.fast.compiled import compile_loop
+from aurv_drake.loops.diagrams import ScenarioLoop
+from aurv_drake.design.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, linearize_plane, polytope_vertices
+from aurv_drake.model.parameters import InfanteParameters, split_quadratic_damping
+from aurv_drake.model.plant import (COEFFICIENT_NAMES, COEFFICIENTS_PARAMETER, SPEED_PARAMETER, MakeHorizontalPlant,
                               MakeVehicle3D, MakeVerticalPlant, VerticalPlant, coefficient_vector)
-from aurv_drake import paper
-from study import identify
+from aurv_drake.model import paper
+from study.paper import identify
 
 TOL = 1e-4  # issue 2: every printed entry to within 1e-4
 P = InfanteParameters()

@@ -16,7 +16,7 @@ import numpy as np
 import psutil
 import pytest
 
-from study.mc_store import ChunkStore
+from study.montecarlo.store import ChunkStore
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
@@ -49,7 +49,7 @@ def _same_bits(a, b):
 
 def _reference(draws, duration):
     """The same run in this process, one chunk."""
-    from study.mc_engine import run_jobs
+    from study.montecarlo.engine import run_jobs
     from study.monte_carlo import build_jobs
 
     (job,) = build_jobs(draws=draws, percents=[20.0], controllers=["proposed"], seed=20230277, duration_s=duration)

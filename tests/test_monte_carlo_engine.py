@@ -7,14 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from aurv_drake.compiled import _BINARY, _UNARY
-from aurv_drake.gains import proposed_gains
-from aurv_drake.integration import stable_candidates, step_candidates, step_from_passes
-from aurv_drake.monte_carlo import MetricSpec, unit_draws
-from aurv_drake.scenarios import CircleScenario
-from study import mc_engine
-from study.mc_engine import DrawnJob, ExplicitJob, plan_chunks, run_jobs
-from study.mc_store import ChunkStore, RunMismatch
+from aurv_drake.fast.compiled import _BINARY, _UNARY
+from aurv_drake.design.gains import proposed_gains
+from aurv_drake.fast.integration import stable_candidates, step_candidates, step_from_passes
+from aurv_drake.fast.monte_carlo import MetricSpec, unit_draws
+from aurv_drake.loops.scenarios import CircleScenario
+from study.montecarlo import engine as mc_engine
+from study.montecarlo.engine import DrawnJob, ExplicitJob, plan_chunks, run_jobs
+from study.montecarlo.store import ChunkStore, RunMismatch
 
 SCENARIO = CircleScenario(duration_s=20.0, transient_s=10.0)
 SPEC = MetricSpec(20.0, 10.0, ((10.0, 20.0),))
@@ -97,7 +97,7 @@ def test_chunk_size_does_not_change_a_bit(controller):
 def test_a_job_integrated_in_cache_sized_blocks_gives_the_same_bits(monkeypatch):
     """run_batch_job cuts a job into blocks of about block_draws(states) draws; ANFSMC (67 states),
     17 draws in blocks of 4 and in one."""
-    from aurv_drake import monte_carlo as mc
+    from aurv_drake.fast import monte_carlo as mc
 
     job = mc.BatchJob(SCENARIO, "anfsmc", mc.factors_from_unit(unit_draws(17, 2), 20.0), SPEC)
     whole = mc.run_batch_job(job)
@@ -115,7 +115,7 @@ def test_a_job_integrated_in_cache_sized_blocks_gives_the_same_bits(monkeypatch)
 
 def test_packing_chunks_of_several_jobs_into_one_batch_does_not_change_a_bit():
     """Two state feedbacks and two levels share one compiled loop: packed into shared batches or not."""
-    from aurv_drake.monte_carlo import nominal_lqr_gain
+    from aurv_drake.fast.monte_carlo import nominal_lqr_gain
 
     lqr = {plane: nominal_lqr_gain(plane) for plane in ("vertical", "horizontal")}
     jobs = [_job(count=9, percent=p, key=f"circle/proposed/p{p:g}") for p in (10.0, 20.0)]

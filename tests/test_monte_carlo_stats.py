@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS
-from study.mc_stats import proportion_interval, quantile_interval, quantile_summary, weighted_proportion
-from study.mc_sampling import drivers_tilt, tilted_from_unit, worst_vertex, worst_vertex_tilt
-from study.mc_summary import case_statistics
+from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS
+from study.montecarlo.stats import proportion_interval, quantile_interval, quantile_summary, weighted_proportion
+from study.montecarlo.sampling import drivers_tilt, tilted_from_unit, worst_vertex, worst_vertex_tilt
+from study.montecarlo.summary import case_statistics
 
 
 def _wilson(k, n, z=1.959963984540054):
@@ -144,10 +144,10 @@ def test_importance_sampling_agrees_with_plain_sampling_on_the_model():
     estimates (tilt 1 toward the polytope's worst vertex; toward a pilot's failures) and plain sampling agree
     within their combined 3 σ and the weights average to 1; the pilot's direction has a standard error below
     0.7 times plain sampling's (measured 0.0020 against 0.0044)."""
-    from aurv_drake.monte_carlo import MetricSpec
-    from aurv_drake.scenarios import CircleScenario
-    from study.mc_engine import DrawnJob, run_jobs
-    from study.robustness import default_gains
+    from aurv_drake.fast.monte_carlo import MetricSpec
+    from aurv_drake.loops.scenarios import CircleScenario
+    from study.montecarlo.engine import DrawnJob, run_jobs
+    from study.montecarlo.robustness import default_gains
 
     scenario = CircleScenario(duration_s=120.0, transient_s=60.0)
     spec = MetricSpec(120.0, 60.0, ((60.0, 120.0),))

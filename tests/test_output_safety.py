@@ -149,7 +149,7 @@ def test_monte_carlo_refuses_a_folder_that_is_not_its_store(tmp_path, capsys):
 def _chunk_records(out: Path) -> list[dict]:
     import pyarrow.parquet as pq
 
-    from study.mc_store import CHUNK_KEY
+    from study.montecarlo.store import CHUNK_KEY
 
     return [json.loads(pq.read_schema(path).metadata[CHUNK_KEY]) for path in sorted(out.glob("chunks/*/*.parquet"))]
 
@@ -212,7 +212,7 @@ def test_a_chunk_that_does_not_read_is_recomputed(tmp_path, capsys):
 
 
 def test_the_store_never_returns_a_chunk_of_another_run(tmp_path):
-    from study.mc_store import ChunkError, ChunkStore
+    from study.montecarlo.store import ChunkError, ChunkStore
 
     first = ChunkStore(tmp_path, {"seed": 1})
     first.write("a/b", 0, 2, {"x": np.array([1.0, 2.0])}, {"job": {"seed": 1}, "step": ["rk4", 0.5]})
@@ -263,7 +263,7 @@ def test_a_scheduler_that_does_not_answer_times_out_in_one_line(tmp_path, monkey
     """Past the connection check: Dask's Client is given a short timeout, and its failure is one line."""
     import distributed
 
-    from study import mc_engine
+    from study.montecarlo import engine as mc_engine
 
     seen = {}
 
@@ -304,7 +304,7 @@ def test_monte_carlo_read_only_out_is_one_line(tmp_path, monkeypatch, capsys):
 
 
 def test_monte_carlo_disk_full_is_one_line_and_leaves_nothing(tmp_path, monkeypatch, capsys):
-    from study import mc_store
+    from study.montecarlo import store as mc_store
     from study.monte_carlo import main
 
     original = mc_store.replacing
@@ -323,10 +323,10 @@ def test_monte_carlo_disk_full_is_one_line_and_leaves_nothing(tmp_path, monkeypa
 
 
 def test_an_importance_pilot_without_failures_is_one_line(tmp_path, monkeypatch, capsys):
-    import study.robustness
+    import study.montecarlo.robustness
     from study.monte_carlo import main
 
-    monkeypatch.setattr(study.robustness, "_success", lambda mission, draws, bounds: np.ones(len(draws["step_s"]), bool))
+    monkeypatch.setattr(study.montecarlo.robustness, "_success", lambda mission, draws, bounds: np.ones(len(draws["step_s"]), bool))
     out = tmp_path / "mc"
     assert main(MC_ARGS + ["--out", str(out), "--importance", "1", "--pilot", "8"]) == 2
     line = _one_line(capsys.readouterr().err)
@@ -358,7 +358,7 @@ def test_the_study_names_the_users_out_not_its_staging_directory(tmp_path, monke
 
         map_forked(draw, [0, 1], 2)
 
-    monkeypatch.setattr("study.robustness.robustness_section", figures)
+    monkeypatch.setattr("study.montecarlo.robustness.robustness_section", figures)
     out = tmp_path / "report"
     assert reproduce.main(["--quick", "--only", "robustness", "--no-render", "--out", str(out)]) == 2
     line = _one_line(capsys.readouterr().err)
@@ -381,8 +381,8 @@ def test_the_study_names_the_users_out_not_its_staging_directory(tmp_path, monke
 def test_a_missing_figure_file_is_named_as_missing(tmp_path):
     from types import SimpleNamespace
 
-    from study.report_base import ReportError
-    from study.report_robustness import _figures_html
+    from study.report.base import ReportError
+    from study.report.robustness import _figures_html
 
     report = SimpleNamespace(results_path=tmp_path / "results.json", strict=True)
     with pytest.raises(ReportError) as error:
@@ -444,7 +444,7 @@ def test_the_swap_is_abandoned_when_the_check_sees_a_signal(tmp_path):
 
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_a_swallowed_sigint_stops_the_monte_carlo(tmp_path, monkeypatch, capsys):
-    from study import mc_engine
+    from study.montecarlo import engine as mc_engine
     from study.monte_carlo import main
 
     original = mc_engine.chunk_result

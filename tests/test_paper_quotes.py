@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from study.claims import CLAIMS
-from study.figures import FIGURES
-from study.report_panels import paper_caption
+from study.paper.claims import CLAIMS
+from study.report.figures import FIGURES
+from study.report.panels import paper_caption
 
 PAPER = Path(__file__).resolve().parents[2] / "shared" / "paper" / "paper.md"
 

@@ -6,9 +6,9 @@ import io
 
 import numpy as np
 
-from aurv_drake.monte_carlo import BatchJob, MetricSpec, factors_from_unit, run_batch_jobs, unit_draws
-from aurv_drake.scenarios import CircleScenario
-from aurv_drake.gains import proposed_gains
+from aurv_drake.fast.monte_carlo import BatchJob, MetricSpec, factors_from_unit, run_batch_jobs, unit_draws
+from aurv_drake.loops.scenarios import CircleScenario
+from aurv_drake.design.gains import proposed_gains
 from study.progress import Progress
 
 
@@ -54,7 +54,7 @@ def test_batch_jobs_report_every_finished_piece():
 
 
 def test_the_engine_reports_draws_done_after_every_task():
-    from study.mc_engine import DrawnJob, run_jobs
+    from study.montecarlo.engine import DrawnJob, run_jobs
 
     scenario = CircleScenario(duration_s=10.0, transient_s=5.0)
     job = DrawnJob("circle", scenario, "gains", MetricSpec(10.0, 5.0), 10.0, 7, 1, gains=proposed_gains())

@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aurv_drake import paper
-from study.claims import REQUIRED_METRICS, SUBJECTS
-from study.figures import FIGURES, load_timeseries, missing_signals, save_timeseries, validate_timeseries
-from study.render import ReportData, ReportError, check_self_contained, printed_tolerance, render_report
+from aurv_drake.model import paper
+from study.paper.claims import REQUIRED_METRICS, SUBJECTS
+from study.report.figures import FIGURES, load_timeseries, missing_signals, save_timeseries, validate_timeseries
+from study.report.render import ReportData, ReportError, check_self_contained, printed_tolerance, render_report
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 FIGURE_IDS = (["fig3"] + [f"fig{n}{p}" for n in (5, 6, 7, 8) for p in "abcd"] + ["fig9a", "fig9b", "fig9c"])
@@ -139,7 +139,7 @@ def synthetic_results() -> dict:
 
 
 def synthetic_robustness(rng) -> dict:
-    """A robustness section with the structure study.robustness writes (made-up numbers)."""
+    """A robustness section with the structure study.montecarlo.robustness writes (made-up numbers)."""
     metrics = {"cross_track_rms_after_transient_m": "cross-track RMS after the transient [m]",
                "depth_iae": "depth IAE ∫|z - z_D| dt [m s]"}
 
@@ -195,7 +195,7 @@ def _sensitivity_and_claims(results: dict) -> tuple[dict, list]:
     """The sensitivity section and the ledger, built by the study's own functions on a small grid:
     both base points and a saturation point whose metrics are the paper condition's, with ours doubled."""
     from study.reproduce import claims_section
-    from study.sensitivity import GridPoint, sensitivity_section
+    from study.paper.sensitivity import GridPoint, sensitivity_section
 
     points = [GridPoint("paper", "base", "", "ideal", 0.4, 1.0, 1),
               GridPoint("realistic", "base", "", "servo", 0.4, 1.0, 1),
@@ -245,16 +245,16 @@ def inputs(tmp_path_factory):
     results_path.write_text(json.dumps(synthetic_results(), allow_nan=False))
     save_timeseries(directory / "timeseries.npz", synthetic_series(), synthetic=True, sample_rate_hz=2.0)
     save_timeseries(directory / "timeseries_realistic.npz", synthetic_series(), synthetic=True, sample_rate_hz=2.0)
-    from study.figures import ecdf_figure, figure_to_png
+    from study.report.figures import ecdf_figure, figure_to_png
     (directory / "robustness_sweep.png").write_bytes(figure_to_png(ecdf_figure({"proposed": [1, 2, 3]}, "x")))
     return results_path
 
 
 @pytest.fixture(scope="module")
 def rendered(inputs, tmp_path_factory):
-    """The page rendered once for the module, through the command line (``python -m study.render``),
+    """The page rendered once for the module, through the command line (``python -m study.report.render``),
     with the executed notebook saved beside it (``report.ipynb``)."""
-    from study.render import main
+    from study.report.render import main
 
     out = tmp_path_factory.mktemp("report")
     assert main(["--results", str(inputs), "--out", str(out), "--save-notebook", str(out / "report.ipynb")]) == 0
@@ -349,7 +349,7 @@ def test_page_has_every_element(rendered):
         assert f'id="{element_id}"' in page, element_id
     assert "SYNTHETIC TEST DATA" in page
     assert "replay_fig9.html" in page
-    # The paper's numbers come from aurv_drake.paper: the printed gain is shown.
+    # The paper's numbers come from aurv_drake.model.paper: the printed gain is shown.
     assert "−0.3362" in page and "−8.9634" in page
     assert "reproduced" in page and "never" in page
     assert "study run time 12.5 s" in page
@@ -396,7 +396,7 @@ def test_replay_file(rendered):
 
 
 def test_write_replay_validates(tmp_path):
-    from study.replay import write_replay
+    from study.report.replay import write_replay
     t = np.linspace(0, 10, 11)
     good = np.zeros((11, 3))
     with pytest.raises(ValueError, match="shape"):
@@ -457,7 +457,7 @@ def test_browser_figures_are_legible_and_discussed(rendered, inputs):
     """Issue 14, done-when: at 1,400 px every figure has a discussion paragraph with a number of
     results.json, no raster image has fewer than 2 pixels per displayed pixel, no SVG text is below
     9 px (figures in closed <details> are opened first)."""
-    from study.report_browser import check, measure
+    from study.report.browser import check, measure
     found = measure(rendered, 1400)
     ids = {f["id"] for f in found["figures"]}
     assert set(FIGURE_IDS) | {"fig9d", "fig9d-realistic", "robustness-figure-sweep"} <= ids
@@ -475,7 +475,7 @@ def test_browser_figures_are_legible_and_discussed(rendered, inputs):
 
 
 def test_numbers_of_a_discussion_are_matched_to_results_at_their_precision():
-    from study.report_browser import check, numbers_in
+    from study.report.browser import check, numbers_in
     assert numbers_in("0.3957 m, 1.358×10−6 m and −0.4978") == [(0.3957, 5e-05), (1.358e-06, 5e-10), (-0.4978, 5e-05)]
     found = {"figures": [{"id": "x", "discussion": "ends 0.3957 m off, Fig. 9 at 10 %", "images": []},
                          {"id": "y", "discussion": "ends 0.3958 m off, Fig. 9 at 10 %", "images": []}]}
@@ -486,7 +486,7 @@ def test_numbers_of_a_discussion_are_matched_to_results_at_their_precision():
 def test_timeseries_from_runs_skips_failed_runs():
     from types import SimpleNamespace
 
-    from study.figures import timeseries_from_runs
+    from study.report.figures import timeseries_from_runs
     t = np.linspace(0, 10, 21)
     good = SimpleNamespace(time=t, series={"depth": np.sin(t), "desired_heading": np.mod(0.5 * t, 2 * np.pi) - np.pi})
     runs = {"fig6_depth_sine": {"proposed": good, "anfsmc": RuntimeError("diverged")}}
@@ -510,7 +510,7 @@ def test_failed_run_is_reported_not_drawn(tmp_path):
     del series["fig8_spline"]["anfsmc"]
     save_timeseries(tmp_path / "timeseries_realistic.npz", series, synthetic=True)
     report = ReportData.load(path)               # strict: a recorded failure is not a gap
-    from study.render import scenario_figure_html
+    from study.report.render import scenario_figure_html
     section = scenario_figure_html(report, "fig8")
     assert "the run failed" in section and "realistic condition: diverged at t = 12 s" in section
     assert 'id="fig8a"' in section and 'id="fig8a-realistic"' in section
@@ -519,7 +519,7 @@ def test_failed_run_is_reported_not_drawn(tmp_path):
 
 @pytest.mark.slow
 def test_command_line_and_saved_notebook(rendered, tmp_path):
-    from study.render import main
+    from study.report.render import main
     assert rendered.exists() and (rendered.parent / "replay_fig9.html").exists()
     executed = json.loads((rendered.parent / "report.ipynb").read_text())
     assert any(cell.get("outputs") for cell in executed["cells"] if cell["cell_type"] == "code")
@@ -532,7 +532,7 @@ def test_command_line_and_saved_notebook(rendered, tmp_path):
 def test_notebook_is_a_jupytext_percent_notebook():
     import jupytext
 
-    from study.render import NOTEBOOK
+    from study.report.render import NOTEBOOK
     notebook = jupytext.read(NOTEBOOK)
     tags = [cell.metadata.get("tags", []) for cell in notebook.cells]
     assert ["parameters"] in tags
@@ -542,14 +542,14 @@ def test_notebook_is_a_jupytext_percent_notebook():
 
 
 def test_synthetic_data_never_reaches_the_published_report(inputs, monkeypatch):
-    import study.render as render_module
-    published = Path(render_module.__file__).resolve().parent.parent / "report"
+    import study.report.render as render_module
+    published = Path(render_module.__file__).resolve().parents[2] / "report"
     with pytest.raises(ReportError, match="synthetic"):
         render_report(inputs, published, replay=False)
 
 
 def test_robustness_figures_accept_a_mapping_or_a_list():
-    from study.render import _figure_items
+    from study.report.render import _figure_items
     assert _figure_items({"sweep": "a.png"}) == [{"id": "robustness-figure-sweep", "file": "a.png",
                                                   "caption": "Sweep."}]
     items = [{"id": "x", "file": "b.svg", "caption": "c"}]
@@ -558,7 +558,7 @@ def test_robustness_figures_accept_a_mapping_or_a_list():
 
 
 def test_auto_tables_pivot_cases_and_sweeps():
-    from study.render import _auto_tables
+    from study.report.render import _auto_tables
     sweep = {"vertical": {"percent": [0, 10, 20], "feasible": [True, True, False], "gain_10": [1.0, 2.0],
                           "mission": "fig5"}}
     page = _auto_tables(sweep, "s", "sweep")
@@ -589,8 +589,8 @@ def _report(inputs):
 
 
 def test_findings_read_their_numbers_from_results(inputs):
-    from study.findings import findings
-    from study.render import findings_html
+    from study.report.findings import findings
+    from study.report.render import findings_html
     results = json.loads(inputs.read_text())
     text = " ".join(p["text"] for p in findings(results))
     # The Fig. 9 circle: the paper's laws vs the corrected laws, under both conditions (fixture values).
@@ -609,7 +609,7 @@ def test_findings_read_their_numbers_from_results(inputs):
 
 
 def test_findings_name_the_printed_gain_window_and_the_audit(inputs):
-    from study.findings import findings
+    from study.report.findings import findings
     results = json.loads(inputs.read_text())
     by_topic = {p["topic"]: p["text"] for p in findings(results)}
     window = by_topic["printed gain on the circle"]
@@ -621,7 +621,7 @@ def test_findings_name_the_printed_gain_window_and_the_audit(inputs):
 
 
 def test_ledger_shows_every_headline_fraction_and_base_verdict(inputs):
-    from study.render import claims_html
+    from study.report.render import claims_html
     results = json.loads(inputs.read_text())
     page = claims_html(_report(inputs))
     rows = page.split("<tr>")[2:]     # after the caption and the header row
@@ -651,7 +651,7 @@ def test_ledger_shows_every_headline_fraction_and_base_verdict(inputs):
 
 
 def test_both_conditions_tables_show_their_values(inputs):
-    from study.render import conditions_html, controllers_html, scenario_figure_html, tuning_html
+    from study.report.render import conditions_html, controllers_html, scenario_figure_html, tuning_html
     report = _report(inputs)
     conditions = _text(_element(conditions_html(report), "conditions-table", "table"))
     assert "realistic fixture condition realistic fins of realistic 0.4 rad (22.9°) 0.5 s 0.2 rad/s (11.5°/s)" in conditions
@@ -674,7 +674,7 @@ def test_both_conditions_tables_show_their_values(inputs):
 
 
 def test_sensitivity_grid_and_window_tables(inputs):
-    from study.render import paper_gain_window_html, sensitivity_html
+    from study.report.render import paper_gain_window_html, sensitivity_html
     report = _report(inputs)
     grid = _text(_element(sensitivity_html(report), "sensitivity-grid", "table"))
     assert "paper: saturation = 0.3 rad" in grid and "realistic: base" in grid
@@ -684,8 +684,8 @@ def test_sensitivity_grid_and_window_tables(inputs):
 
 
 def test_one_colour_per_controller():
-    from study.figures import CONTROLLER_STYLES
-    from study.render import _CONTROLLER_TEXT
+    from study.report.figures import CONTROLLER_STYLES
+    from study.report.render import _CONTROLLER_TEXT
     colours = [CONTROLLER_STYLES[c]["color"] for c in CONTROLLERS]
     assert len(set(colours)) == len(CONTROLLERS)
     assert all(spec.controllers == CONTROLLERS for spec in FIGURES.values())   # every figure draws all four
@@ -695,7 +695,7 @@ def test_one_colour_per_controller():
 def test_report_wording():
     """Issue 10 item 6: the printed gain's failure is the servo's, and a vertex-eigenvalue test is no
     certificate."""
-    from study.render import NOTEBOOK
+    from study.report.render import NOTEBOOK
     for path in (NOTEBOOK, Path(NOTEBOOK).with_name("render.py"), Path(NOTEBOOK).with_name("findings.py")):
         text = path.read_text().lower()
         assert "huge rudder" not in text, path
@@ -708,7 +708,7 @@ def test_report_wording():
 # ----------------------------------------------------------------------
 # Issue 14: tables in natural scale, robustness as prose, discussions, labels
 def test_gains_in_natural_scale_and_the_sign_of_the_horizontal_k(inputs):
-    from study.render import linearization_html, synthesis_html
+    from study.report.render import linearization_html, synthesis_html
     report = _report(inputs)
     synthesis = synthesis_html(report)
     assert "Δ" not in _text(synthesis) and "beyond" not in synthesis        # different programs: no Δ
@@ -726,7 +726,7 @@ def test_gains_in_natural_scale_and_the_sign_of_the_horizontal_k(inputs):
 
 
 def test_robustness_reads_as_prose(inputs):
-    from study.render import robustness_html
+    from study.report.render import robustness_html
     page = robustness_html(_report(inputs))
     text = _text(page)
     for element_id in ("robustness-method", "robustness-results", "anfsmc-offset", "sweep-iae", "robustness-claim"):
@@ -734,7 +734,7 @@ def test_robustness_reads_as_prose(inputs):
     assert "50 draws (seed 7) of the 2 hydrodynamic coefficients" in text
     # The Method says what was drawn in plain words; the integration's implementation is in the environment.
     assert "fixture RK4" not in text and "implementation in the environment" in text
-    from study.render import environment_html
+    from study.report.render import environment_html
     assert "fixture RK4" in _text(environment_html(_report(inputs)))
     assert "Fig. R1." in text and "Lqr gains" not in text and "Timings s" not in text
     # The ANFSMC offset: chi tan(U/(R K_psi)) from scenario_settings, the measured medians from the Monte Carlo.
@@ -746,7 +746,7 @@ def test_robustness_reads_as_prose(inputs):
 
 
 def test_panel_discussion_quotes_the_run(inputs):
-    from study.report_discussion import anfsmc_circle_offset, panel_discussion
+    from study.report.discussion import anfsmc_circle_offset, panel_discussion
     report = _report(inputs)
     runs = report.get("scenarios", "paper", "fig9_circle_3d")
     text = _text(panel_discussion(report, "fig9", "a", "paper"))
@@ -774,13 +774,13 @@ def test_page_has_no_placeholders_or_raw_keys(rendered):
 
 
 def test_panels_drawn_ahead_are_the_panels_the_report_draws(inputs, tmp_path):
-    """study.figures.draw_panels on two processes gives, for every panel of Figs. 5-9 and both
+    """study.report.figures.draw_panels on two processes gives, for every panel of Figs. 5-9 and both
     conditions, the SVG the report draws itself; a page rendered with them is the same page; the file
     is ignored once a time series file changes (its digest)."""
     import re
 
-    from study.figures import FIGURES, draw_panels
-    from study.render import ReportData, render_report
+    from study.report.figures import FIGURES, draw_panels
+    from study.report.render import ReportData, render_report
 
     panels = draw_panels(inputs.with_name("timeseries.npz"), tmp_path / "panels.json")
     ahead = ReportData.load(inputs, strict=False, panels=panels)
@@ -810,14 +810,14 @@ def test_panels_drawn_ahead_are_the_panels_the_report_draws(inputs, tmp_path):
 
 
 def test_a_kernel_started_ahead_renders_the_same_page_and_is_closed(inputs, tmp_path):
-    """study.report_kernel.ReportKernel(warm=True), as the study starts it while its last section runs:
+    """study.report.kernel.ReportKernel(warm=True), as the study starts it while its last section runs:
     the page is the one a fresh kernel renders (apart from the render time), the executed notebook's
     execution counts still start at 1, and the kernel, its sockets and its log are gone afterwards,
     also when the render fails before the notebook runs."""
     import nbformat
 
-    from study.render import ReportError, render_report
-    from study.report_kernel import ReportKernel
+    from study.report.render import ReportError, render_report
+    from study.report.kernel import ReportKernel
 
     kernel = ReportKernel(warm=True)
     directory = kernel.log_path.parent
@@ -828,7 +828,7 @@ def test_a_kernel_started_ahead_renders_the_same_page_and_is_closed(inputs, tmp_
     try:
         probe.wait_for_ready(timeout=60)
         reply = probe.execute_interactive("", silent=True, store_history=False, timeout=60,
-                                          user_expressions={"loaded": "'study.render' in sys.modules"})
+                                          user_expressions={"loaded": "'study.report.render' in sys.modules"})
     finally:
         probe.stop_channels()
     assert reply["content"]["user_expressions"]["loaded"]["data"]["text/plain"] == "True"
@@ -860,13 +860,13 @@ def test_a_kernel_started_ahead_renders_the_same_page_and_is_closed(inputs, tmp_
 
 
 def test_the_export_is_the_exporters_own_page(rendered):
-    """study.render._export (each HTML output put back after nbconvert's pass) gives the document
+    """study.report.render._export (each HTML output put back after nbconvert's pass) gives the document
     nbconvert's HTMLExporter writes itself: BeautifulSoup reads it as exactly that page."""
     import nbformat
     from bs4 import BeautifulSoup
     from nbconvert import HTMLExporter
 
-    from study.render import _export
+    from study.report.render import _export
 
     notebook = nbformat.read(rendered.with_name("report.ipynb"), 4)
     exporter = HTMLExporter(template_name="basic")

@@ -5,7 +5,7 @@
 2. The worst-vertex IAE of the sweep falls as the uncertainty p rises: the gain is re-designed at
    every p and grows (a stiffer loop); with the gain held fixed the IAE is flat.
 
-The report states both with the numbers of results.json (study.report_robustness); these tests check
+The report states both with the numbers of results.json (study.report.robustness); these tests check
 the mechanism on the library and the explanation's arithmetic on the committed results.
 """
 
@@ -23,9 +23,9 @@ RESULTS = Path(__file__).resolve().parent.parent / "report" / "results.json"
 
 
 def _anfsmc_final_cross_track(heading_gain: float, factors=None, duration: float = 400.0) -> float:
-    from aurv_drake.anfsmc import anfsmc_controller_factory
-    from aurv_drake.parameters import InfanteParameters
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.model.anfsmc import anfsmc_controller_factory
+    from aurv_drake.model.parameters import InfanteParameters
+    from aurv_drake.loops.scenarios import CircleScenario
     from aurv_drake.simulation import simulate
 
     scenario = dataclasses.replace(CircleScenario(), heading_gain_per_s=heading_gain, duration_s=duration)
@@ -36,7 +36,7 @@ def _anfsmc_final_cross_track(heading_gain: float, factors=None, duration: float
 
 @pytest.mark.slow
 def test_anfsmc_circle_offset_is_the_outer_loop_steady_state():
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.loops.scenarios import CircleScenario
 
     circle = CircleScenario()
     speed = 2.0                              # the surge speed of every scenario [m/s]
@@ -53,8 +53,8 @@ def test_anfsmc_circle_offset_is_the_outer_loop_steady_state():
 
 
 def test_sweep_gain_grows_with_the_design_uncertainty():
-    from aurv_drake.linearization import linearize_plane, polytope_vertices
-    from aurv_drake.synthesis import default_weights, design_robust_gain
+    from aurv_drake.design.linearization import linearize_plane, polytope_vertices
+    from aurv_drake.design.synthesis import default_weights, design_robust_gain
 
     for plane in ("vertical", "horizontal"):
         nominal = linearize_plane(plane)
@@ -67,8 +67,8 @@ def test_sweep_gain_grows_with_the_design_uncertainty():
 def test_explanations_hold_on_the_committed_results():
     """On the committed report (part of the repository: a missing file is a failure, not a skip): every
     explanation the report and the findings give is one the data bear out, and none is given otherwise."""
-    from study.findings import findings
-    from study.report_robustness import (PREDICTION_TOLERANCE, SAME_IN_EVERY_DRAW, anfsmc_offset_facts,
+    from study.report.findings import findings
+    from study.report.robustness import (PREDICTION_TOLERANCE, SAME_IN_EVERY_DRAW, anfsmc_offset_facts,
                                          sweep_facts)
 
     results = json.loads(RESULTS.read_text())

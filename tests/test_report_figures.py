@@ -23,7 +23,7 @@ def _min_text_px(svg: str, shown_px: float) -> float:
 def _series():
     t = np.linspace(0.0, 600.0, 601)
     series = {}
-    from study.figures import FIGURES
+    from study.report.figures import FIGURES
     for spec in FIGURES.values():
         runs = {}
         for k, controller in enumerate(spec.controllers):
@@ -47,7 +47,7 @@ def series():
 
 
 def test_every_panel_is_legible_at_its_shown_width(series):
-    from study.figures import FIGURES, figure_to_svg, panel_figure
+    from study.report.figures import FIGURES, figure_to_svg, panel_figure
     for figure, spec in FIGURES.items():
         for panel in spec.panels:
             svg = figure_to_svg(panel_figure(series, figure, panel.letter))
@@ -55,7 +55,7 @@ def test_every_panel_is_legible_at_its_shown_width(series):
 
 
 def test_panel_details(series):
-    from study.figures import FIGURES, FIG6_FOCUS_S, panel_figure
+    from study.report.figures import FIGURES, FIG6_FOCUS_S, panel_figure
     import matplotlib.pyplot as plt
     # Fig. 6b/c: the y-axis is set by the tracking part, the inset shows the start at full scale.
     fig = panel_figure(series, "fig6", "b")
@@ -81,8 +81,8 @@ def test_panel_details(series):
 
 
 def test_fig3_folds_into_two_legible_rows():
-    from aurv_drake.diagrams import MakeCircle3DDiagram, gain_controllers
-    from study.diagram_figure import diagram_graph, fold_layout, layout_graph
+    from aurv_drake.loops.diagrams import MakeCircle3DDiagram, gain_controllers
+    from study.report.diagram_figure import diagram_graph, fold_layout, layout_graph
 
     diagram, _ = MakeCircle3DDiagram(gain_controllers({"vertical": [-0.5, -0.37, -0.55],
                                                        "horizontal": [1.1, -1.1]}))
@@ -110,8 +110,8 @@ def test_fig3_folds_into_two_legible_rows():
 
 
 def test_fig3_svg_is_legible_at_its_shown_width(tmp_path):
-    from aurv_drake.diagrams import MakeCircle3DDiagram, gain_controllers
-    from study.diagram_figure import draw_diagram
+    from aurv_drake.loops.diagrams import MakeCircle3DDiagram, gain_controllers
+    from study.report.diagram_figure import draw_diagram
 
     diagram, _ = MakeCircle3DDiagram(gain_controllers({"vertical": [-0.5, -0.37, -0.55],
                                                        "horizontal": [1.1, -1.1]}))

@@ -13,8 +13,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from PIL import Image  # noqa: E402
 
-from study.figures import figure_to_png, figure_to_svg  # noqa: E402
-from study.report_base import PAGE_CONTENT_WIDTH_PX, PAGE_PNG_COLOURS, page_png, png_figure  # noqa: E402
+from study.report.figures import figure_to_png, figure_to_svg  # noqa: E402
+from study.report.base import PAGE_CONTENT_WIDTH_PX, PAGE_PNG_COLOURS, page_png, png_figure  # noqa: E402
 
 REPORT = Path(__file__).resolve().parents[1] / "report" / "index.html"
 #: The page's budget [bytes]: 2.5 MiB (issue 26).

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from aurv_drake.anfsmc import anfsmc_controller_factory
-from aurv_drake.compiled import compile_loop, diagram_state_names
-from aurv_drake.diagrams import MakeCircle3DDiagram, ScenarioLoop, gain_controllers, scenario_loop
-from aurv_drake.linearization import linearize_plane
-from aurv_drake.monte_carlo import (
+from aurv_drake.model.anfsmc import anfsmc_controller_factory
+from aurv_drake.fast.compiled import compile_loop, diagram_state_names
+from aurv_drake.loops.diagrams import MakeCircle3DDiagram, ScenarioLoop, gain_controllers, scenario_loop
+from aurv_drake.design.linearization import linearize_plane
+from aurv_drake.fast.monte_carlo import (
     BatchJob,
     MetricSpec,
     MissionMetrics,
@@ -27,11 +27,11 @@ from aurv_drake.monte_carlo import (
     stability_function,
     unit_draws,
 )
-from aurv_drake.parameters import HYDRODYNAMIC_COEFFICIENTS, InfanteParameters
-from aurv_drake.scenarios import CircleScenario
+from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS, InfanteParameters
+from aurv_drake.loops.scenarios import CircleScenario
 from aurv_drake.simulation import SimulationDiverged, simulate
-from aurv_drake.synthesis import default_weights
-from study.robustness import (
+from aurv_drake.design.synthesis import default_weights
+from study.montecarlo.robustness import (
     CONTROLLERS,
     DISTURBANCE_CASES,
     default_gains,
@@ -55,7 +55,7 @@ def gains():
 @pytest.fixture(scope="module")
 def setup():
     """What the robustness study flies: the ledger's tuned controllers of its condition."""
-    from study.setups import ROBUSTNESS_CONDITION, condition_setup
+    from study.paper.setups import ROBUSTNESS_CONDITION, condition_setup
 
     return condition_setup(ROBUSTNESS_CONDITION)
 
@@ -142,7 +142,7 @@ def test_same_seed_same_numbers_regardless_of_processes_and_chunks(setup):
 def _shorter_quick_missions(monkeypatch):
     """The quick section's missions at 60 s instead of 120 s (half the integration; the schema and the
     values checked below do not depend on the horizon)."""
-    import study.robustness as robustness
+    import study.montecarlo.robustness as robustness
 
     quick_missions = robustness.mission_scenarios
 
@@ -166,9 +166,9 @@ def test_quick_section_schema_and_set_up(setup, tmp_path, monkeypatch):
     that controller_setups gives for the same condition (the records of results.json ``controllers``), in
     every Monte Carlo case, in the disturbance runs and in the sweep; lqr its own gains, the proposed
     controller's outer gains, and ``ledger`` False."""
-    from study.conditions import CONDITIONS
-    from study.paper_runs import RunSetting, controller_setups
-    from study.tuning import load_frozen
+    from study.paper.conditions import CONDITIONS
+    from study.paper.paper_runs import RunSetting, controller_setups
+    from study.paper.tuning import load_frozen
 
     _shorter_quick_missions(monkeypatch)
     section = robustness_section(setup, tmp_path, quick=True, seed=5, n=8)
@@ -312,7 +312,7 @@ def test_batched_gain_block_matches_the_scalar_gain_block():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
-    from aurv_drake.controllers import StateFeedback
+    from aurv_drake.model.controllers import StateFeedback
 
     gains = np.array([[-0.5, -0.3], [-0.37, -0.2], [-0.55, -0.6]])
     state = [np.array([0.1, 0.2]), np.array([0.05, -0.1]), np.array([0.2, 0.3])]
@@ -362,7 +362,7 @@ def test_draws_cover_every_coefficient_and_are_paired():
 
 def test_circle_jobs_use_the_fig9_wiring(gains):
     """The batch's circle jobs are wired as the Fig. 9 diagram: same systems, wires and named series."""
-    from aurv_drake.monte_carlo import compiled_job_loop
+    from aurv_drake.fast.monte_carlo import compiled_job_loop
 
     controller = gain_controllers(gains["proposed"])
     scenario = CircleScenario()
@@ -387,7 +387,7 @@ def test_step_settling_time_is_the_first_sample_inside_the_band_for_good():
     The scenario and Monte Carlo tables report these times; a one-sample
     shift (here 1 s) is below the closed-loop tests' tolerances.
     """
-    from aurv_drake.metrics import settling_time, step_settling_times
+    from aurv_drake.loops.metrics import settling_time, step_settling_times
 
     t = np.arange(0.0, 30.0, 1.0)
     error = np.zeros_like(t)

@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aurv_drake.compiled import compile_loop
-from aurv_drake.controllers import FinLimits
-from aurv_drake.diagrams import (
+from aurv_drake.fast.compiled import compile_loop
+from aurv_drake.model.controllers import FinLimits
+from aurv_drake.loops.diagrams import (
     MakeCircle3DDiagram,
     MakeDepthSineDiagram,
     MakeDepthStepsDiagram,
@@ -20,8 +20,8 @@ from aurv_drake.diagrams import (
     gain_controllers,
     scenario_loop,
 )
-from aurv_drake.gains import proposed_gains
-from aurv_drake.scenarios import (
+from aurv_drake.design.gains import proposed_gains
+from aurv_drake.loops.scenarios import (
     SCENARIO_TYPES,
     CircleScenario,
     DepthStepsScenario,
@@ -34,7 +34,7 @@ from aurv_drake.scenarios import (
     load_scenario,
     scenario_from_dict,
 )
-from aurv_drake import paper
+from aurv_drake.model import paper
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 GAINS = gain_controllers({"vertical": paper.VERTICAL["K"], "horizontal": paper.HORIZONTAL["K"]})
@@ -140,7 +140,7 @@ def test_loader_rejects_a_file_that_is_not_utf8(tmp_path):
 
 
 def test_parameters_refuse_text_with_the_field_name():
-    from aurv_drake.parameters import InfanteParameters
+    from aurv_drake.model.parameters import InfanteParameters
 
     for value in ("2000", True, None):
         with pytest.raises(ValueError, match=r"InfanteParameters.mass must be a real number"):

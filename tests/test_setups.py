@@ -1,4 +1,4 @@
-"""One set-up everywhere (study.setups): report runs, the robustness study and the batch jobs fly the ledger's
+"""One set-up everywhere (study.paper.setups): report runs, the robustness study and the batch jobs fly the ledger's
 tuned controllers, and a report run can be reproduced from its name alone."""
 
 from __future__ import annotations
@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from aurv_drake.linearization import linearize_plane
-from aurv_drake.monte_carlo import BatchJob, MetricSpec, loop_key, nominal_lqr_gain
-from study.conditions import CONDITIONS
-from study.paper_runs import RunSetting, controller_setups
-from study.setups import (
+from aurv_drake.design.linearization import linearize_plane
+from aurv_drake.fast.monte_carlo import BatchJob, MetricSpec, loop_key, nominal_lqr_gain
+from study.paper.conditions import CONDITIONS
+from study.paper.paper_runs import RunSetting, controller_setups
+from study.paper.setups import (
     CONTROLLERS,
     ROBUSTNESS_CONDITION,
     batch_controller,
@@ -21,7 +21,7 @@ from study.setups import (
     report_setup,
     setup_record,
 )
-from study.tuning import SEEDS, load_frozen
+from study.paper.tuning import SEEDS, load_frozen
 
 
 @pytest.fixture(scope="module")
@@ -41,12 +41,12 @@ def ledger(frozen):
 
 @pytest.mark.slow
 def test_report_setup_reproduces_the_scenarios_section_run(frozen):
-    """simulate(*report_setup(...)) is the run of study.paper_runs.run_setting (the scenarios section):
+    """simulate(*report_setup(...)) is the run of study.paper.paper_runs.run_setting (the scenarios section):
     the same cross-track RMS on the Fig. 9 circle under the realistic condition, to 1e-9 relative."""
-    from aurv_drake.mission_metrics import scenario_metrics
-    from aurv_drake.scenarios import default_scenarios
+    from aurv_drake.loops.mission_metrics import scenario_metrics
+    from aurv_drake.loops.scenarios import default_scenarios
     from aurv_drake.simulation import simulate
-    from study.paper_runs import run_setting
+    from study.paper.paper_runs import run_setting
 
     name, condition, controller = "fig9_circle_3d", "realistic", "proposed"
     setting = RunSetting(condition, CONDITIONS[condition].fins, SEEDS[0])
@@ -98,9 +98,9 @@ def test_condition_setup_records_are_the_ledgers(realistic, ledger):
 def test_lqr_uses_the_proposed_controllers_tuned_weights(realistic, frozen):
     """The nominal LQR solves the Riccati equation with the tuned Q (default Q times the ledger's
     multipliers of "proposed") and R."""
-    from aurv_drake.controllers import PLANE_STATE_NAMES
-    from aurv_drake.synthesis import default_weights
-    from study.tuning import tuned_parameters
+    from aurv_drake.model.controllers import PLANE_STATE_NAMES
+    from aurv_drake.design.synthesis import default_weights
+    from study.paper.tuning import tuned_parameters
 
     tuned = tuned_parameters("realistic", "proposed", SEEDS[0], frozen)
     for plane in ("vertical", "horizontal"):
@@ -118,7 +118,7 @@ def test_lqr_uses_the_proposed_controllers_tuned_weights(realistic, frozen):
 def test_anfsmc_gains_are_what_the_ledger_spec_flies(realistic):
     """ControllerSetup.anfsmc (carried by the batch jobs) builds channels with the gain parameters of
     the ledger's ANFSMC spec, channel by channel."""
-    from aurv_drake.anfsmc import anfsmc_controller_factory
+    from aurv_drake.model.anfsmc import anfsmc_controller_factory
 
     setup = realistic["anfsmc"]
     factory = anfsmc_controller_factory(setup.anfsmc)
@@ -135,7 +135,7 @@ def test_anfsmc_gains_are_what_the_ledger_spec_flies(realistic):
 
 def test_loop_key_holds_everything_the_compiled_loop_is_built_from(realistic):
     """Jobs of different outer gains, ANFSMC gains or r_max never share a compiled loop (nor results)."""
-    from aurv_drake.scenarios import CircleScenario
+    from aurv_drake.loops.scenarios import CircleScenario
 
     circle = CircleScenario(duration_s=20.0, transient_s=10.0)
     spec = MetricSpec(20.0, 10.0, ((10.0, 20.0),))

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from aurv_drake import paper
+from aurv_drake.model import paper
 from study import reproduce
 
 
@@ -113,7 +113,7 @@ def test_only_claims_runs_what_it_needs_and_agrees_with_the_committed_report(tmp
     committed = json.loads((Path(__file__).resolve().parents[1] / "report" / "results.json").read_text())
     for section in ("scenario_settings", "scenarios", "controllers"):
         _assert_same_numbers(_without_timings(results[section]), _without_timings(committed[section]), section)
-    from study.sensitivity import HEADLINE_CLASSES
+    from study.paper.sensitivity import HEADLINE_CLASSES
 
     assert {c["headline_class"] for c in results["claims"]} <= set(HEADLINE_CLASSES)
     for claim in results["claims"]:
@@ -159,6 +159,10 @@ def test_every_data_file_of_the_packages_is_installed():
             if path.is_file() and path.suffix not in (".py", ".pyc") and "__pycache__" not in path.parts]
     assert any(path.name == "tuning_results.json" for path in data)
     for path in data:
-        package = path.relative_to(root).parts[0]
-        relative = str(path.relative_to(root / package))
-        assert any(fnmatch.fnmatch(relative, pattern) for pattern in declared.get(package, [])), relative
+        parts = path.relative_to(root).parts
+        # the innermost declared package holding the file ("study.paper" for study/paper/tuning_results.json)
+        holders = [i for i in range(1, len(parts)) if ".".join(parts[:i]) in declared]
+        assert holders, f"{path.relative_to(root)}: no package-data entry of pyproject.toml holds it"
+        package = ".".join(parts[:holders[-1]])
+        relative = "/".join(parts[holders[-1]:])
+        assert any(fnmatch.fnmatch(relative, pattern) for pattern in declared[package]), relative

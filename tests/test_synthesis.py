@@ -1,4 +1,4 @@
-"""Tests of aurv_drake.synthesis (robust gains of Section 4).
+"""Tests of aurv_drake.design.synthesis (robust gains of Section 4).
 
 In the manner of cvxpy's solver_test_helpers: every solve is checked on
 numbers (eigenvalues recomputed here, objectives against an independent
@@ -24,8 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `study` is a namespace package at the repository root
     sys.path.insert(0, str(ROOT))
 
-from aurv_drake import lmi, synthesis, synthesis_backends  # noqa: E402
-from aurv_drake.synthesis import (  # noqa: E402
+from aurv_drake.design import lmi, synthesis, synthesis_backends  # noqa: E402
+from aurv_drake.design.synthesis import (  # noqa: E402
     HORIZONTAL_WEIGHTS,
     PAPER_CORRECTIONS,
     VERTICAL_WEIGHTS,
@@ -42,8 +42,8 @@ from aurv_drake.synthesis import (  # noqa: E402
     max_feasible_uncertainty,
     paper_gain_max_uncertainty,
 )
-from aurv_drake import paper  # noqa: E402
-from study.plane_synthesis import synthesis_section  # noqa: E402
+from aurv_drake.model import paper  # noqa: E402
+from study.paper.plane_synthesis import synthesis_section  # noqa: E402
 
 PLANES = {"vertical": paper.VERTICAL, "horizontal": paper.HORIZONTAL}
 WEIGHTS = {"vertical": VERTICAL_WEIGHTS, "horizontal": HORIZONTAL_WEIGHTS}

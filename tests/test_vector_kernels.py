@@ -1,4 +1,4 @@
-"""The SIMD stages (aurv_drake.vector_kernels) give the numba stages' and the numpy path's numbers bit for bit."""
+"""The SIMD stages (aurv_drake.fast.vector_kernels) give the numba stages' and the numpy path's numbers bit for bit."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import pytest
 from pydrake.symbolic import Variable, abs as sym_abs, ceil, cos, floor, if_then_else, logical_and, logical_not, \
     logical_or, max as sym_max, min as sym_min, sin, sqrt, tanh
 
-from aurv_drake import vector_kernels
-from aurv_drake.compiled import numpy_function
-from aurv_drake.kernels import Kernel, kernel_plan
+from aurv_drake.fast import vector_kernels
+from aurv_drake.fast.compiled import numpy_function
+from aurv_drake.fast.kernels import Kernel, kernel_plan
 
 pytestmark = pytest.mark.xdist_group("kernels")
 

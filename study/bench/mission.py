@@ -17,8 +17,8 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 
 import numpy as np  # noqa: E402
 
-from aurv_drake.diagrams import gain_controllers  # noqa: E402
-from aurv_drake.scenarios import CircleScenario  # noqa: E402
+from aurv_drake.loops.diagrams import gain_controllers  # noqa: E402
+from aurv_drake.loops.scenarios import CircleScenario  # noqa: E402
 from aurv_drake.simulation import proposed_gains, simulate  # noqa: E402
 from study.bench import jit_environment  # noqa: E402
 
@@ -33,7 +33,7 @@ def time_mission_3d(repeats: int = 5, gains: Mapping[str, object] | None = None,
     composition, integration, and evaluation of every named series.
     ``gains`` default to the vertical and horizontal gains of
     :func:`proposed_gains`.  ``jit``: None, the fast path's own choice (the
-    mission kernel of :mod:`aurv_drake.mission_kernels`; the two untimed
+    mission kernel of :mod:`aurv_drake.fast.mission_kernels`; the two untimed
     warm-ups compile it on a machine that has not); True, the same forced
     (``AURV_DRAKE_JIT=1``); False, Drake's ``Simulator`` on the
     ``SymbolicVectorSystem`` (``AURV_DRAKE_JIT=0``).

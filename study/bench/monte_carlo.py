@@ -10,7 +10,7 @@ mission for every draw and compute the mission metrics, in two chunks over
 robust gain, designed once, untimed) or ``"anfsmc"`` (the tuned baseline).
 ``main()`` prints ``{"monte_carlo_1000_seconds": ..}``.
 
-``time_engine(count, workers)`` times the Dask engine (:mod:`study.mc_engine`)
+``time_engine(count, workers)`` times the Dask engine (:mod:`study.montecarlo.engine`)
 on the same workload, end to end: the default local cluster started and
 closed, the chunks' draws generated on the workers, the step pass and the
 integration (keys ``monte_carlo_100000_seconds`` and, with
@@ -30,15 +30,15 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 
 import numpy as np  # noqa: E402
 
-from aurv_drake.monte_carlo import BatchJob, factors_from_unit, run_batch_jobs, unit_draws  # noqa: E402
-from aurv_drake.scenarios import CircleScenario  # noqa: E402
+from aurv_drake.fast.monte_carlo import BatchJob, factors_from_unit, run_batch_jobs, unit_draws  # noqa: E402
+from aurv_drake.loops.scenarios import CircleScenario  # noqa: E402
 from study.bench import jit_environment  # noqa: E402
 
 __all__ = ["time_monte_carlo_1000", "time_engine", "scaling_efficiency", "main"]
 
 
 def _job(gains, count: int, seed: int, scenario: CircleScenario, controller: str = "gains") -> BatchJob:
-    from study.robustness import metric_spec
+    from study.montecarlo.robustness import metric_spec
 
     factors = factors_from_unit(unit_draws(count, seed), 10.0)
     return BatchJob(scenario, controller, factors, metric_spec(scenario),
@@ -62,7 +62,7 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
         ``{"vertical": K, "horizontal": K}``; default: the study's robust design at 10 %.
     seed : int
     jit : bool
-        True: the warm-up compiles the loop's kernel (:mod:`aurv_drake.kernels`), so the timed runs
+        True: the warm-up compiles the loop's kernel (:mod:`aurv_drake.fast.kernels`), so the timed runs
         find it cached, as on a machine that has run the study; False: numpy only (``AURV_DRAKE_JIT=0``),
         as on a machine that has never compiled this loop.
 
@@ -74,7 +74,7 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats!r}")
     if gains is None:
-        from study.robustness import default_gains
+        from study.montecarlo.robustness import default_gains
         gains = default_gains()["proposed"]
     scenario = CircleScenario()
     with jit_environment("1" if jit else "0"):
@@ -101,8 +101,8 @@ def time_engine(count: int = 100_000, *, workers: int | None = None, chunk_size:
     the cluster.  Tasks of ``pack`` draws (the CLI's defaults: chunks of 2,500, tasks of 5,000; the
     CPU cost per draw is lowest near 5,000: 2.0, 1.24, 1.02, 1.14 ms at 1,000, 2,500, 5,000, 10,000).
     """
-    from study.mc_engine import DrawnJob, run_jobs
-    from study.robustness import default_gains, metric_spec
+    from study.montecarlo.engine import DrawnJob, run_jobs
+    from study.montecarlo.robustness import default_gains, metric_spec
 
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count!r}")

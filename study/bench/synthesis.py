@@ -1,7 +1,7 @@
 """Wall time of the optimal robust-gain LMI (Section 4) on each stack.
 
 ``time_sdp(backend)`` is the median over ``repeats`` calls of
-:func:`aurv_drake.synthesis.design_robust_gain` (program build + Clarabel solve,
+:func:`aurv_drake.design.synthesis.design_robust_gain` (program build + Clarabel solve,
 the ``seconds`` the design reports) on the vertical plane's printed vertices.
 ``main()`` prints ``{"sdp_drake_seconds": .., "sdp_cvxpy_seconds": .., "sdp_cvxpy_over_drake": ..}``.
 """
@@ -16,13 +16,13 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from aurv_drake.synthesis import default_weights, design_robust_gain  # noqa: E402
+from aurv_drake.design.synthesis import default_weights, design_robust_gain  # noqa: E402
 
 __all__ = ["time_sdp", "benchmark", "main"]
 
 
 def _vertical_problem():
-    from aurv_drake import paper
+    from aurv_drake.model import paper
 
     data = paper.VERTICAL
     vertices = [(v["H"], v["G"]) for v in data["vertices"]]

@@ -1,0 +1,3 @@
+"""Floor 4, the fast path: the closed loop compiled from ``ToSymbolic()`` of its Diagram, generated
+machine code, our own integrators for single missions and batches, and Monte Carlo batches over
+processes.  Imports only the floors below."""

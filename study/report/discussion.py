@@ -1,0 +1,224 @@
+"""The discussion paragraph under each panel of Figs. 5-9 (templated text, numbers from results.json).
+
+Each discussion has up to three parts:
+
+1. what the panel shows (:data:`PANEL_TEXT`, no numbers);
+2. the key numbers of the run (:data:`PANEL_METRICS`, read from results.json
+   ``scenarios.<condition>.<scenario>.<controller>``; angles in rad as stored,
+   with degrees in brackets);
+3. the paper's statement about the panel and our verdict (the claims of
+   results.json whose ``figure`` is the panel, e.g. ``"6a"``, or the figure).
+
+Nothing here is a typed-in result: change results.json and the text follows.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Mapping, Sequence
+
+from study.report.format import angle_text, esc, num
+
+__all__ = ["PANEL_TEXT", "PANEL_METRICS", "panel_discussion", "metric_values_text", "claims_text",
+           "anfsmc_circle_offset"]
+
+#: What each panel shows (figure id, panel letter) -> text.
+PANEL_TEXT = {
+    ("fig5", "a"): "Depth against time over the depth-step schedule, with the desired depth dotted.",
+    ("fig5", "b"): "The stern-plane angle each controller commands over the depth steps.",
+    ("fig5", "c"): "Pitch rate over the depth steps.",
+    ("fig5", "d"): "Depth error z − z<sub>D</sub> over the depth steps.",
+    ("fig6", "a"): "Depth against time on the sinusoidal depth path, desired depth dotted.",
+    ("fig6", "b"): "Stern-plane angle on the sine; the y-axis shows the tracking part (after the dive from "
+                   "the start) and the inset the first seconds at full scale.",
+    ("fig6", "c"): "Pitch rate on the sine; the y-axis shows the tracking part and the inset the start.",
+    ("fig6", "d"): "Depth error on the sine.",
+    ("fig7", "a"): "Yaw against time over the heading-step schedule, desired yaw dotted.",
+    ("fig7", "b"): "Rudder angle over the heading steps.",
+    ("fig7", "c"): "Yaw rate over the heading steps.",
+    ("fig7", "d"): "Yaw error ψ − ψ<sub>D</sub> over the heading steps.",
+    ("fig8", "a"): "Plan view of the spline mission: the desired path (dashed) as far as the vehicles got, "
+                   "start (○) and end (■) of each run, and the approach enlarged in the inset.",
+    ("fig8", "b"): "Rudder angle on the spline.",
+    ("fig8", "c"): "Along-track (x-axis) path error on the spline.",
+    ("fig8", "d"): "Cross-track (y-axis) path error on the spline.",
+    ("fig9", "a"): "The 3D circle: tracks of every controller with the desired path drawn on top (dashed).",
+    ("fig9", "b"): "Rudder angle on the 3D circle.",
+    ("fig9", "c"): "Stern-plane angle on the 3D circle; ANFSMC is drawn thin and underneath, as it chatters.",
+    ("fig9", "d"): "Depth against time on the 3D circle (our panel: the depth claim of Fig. 9a needs it, "
+                   "the 3D view cannot resolve centimetres).",
+}
+
+#: Metrics quoted per panel, in order.
+PANEL_METRICS: dict[tuple[str, str], tuple[str, ...]] = {
+    ("fig5", "a"): ("settling_time_s", "final_abs_error"),
+    ("fig5", "b"): ("max_abs_fin_rad", "fin_rate_rms_after_transient_rad_s"),
+    ("fig5", "c"): ("pitch_rate_rms_after_transient",),
+    ("fig5", "d"): ("final_abs_error", "worst_vertex_final_abs_error"),
+    ("fig6", "a"): ("rms_after_transient", "periodic_error_amplitude_m"),
+    ("fig6", "b"): ("control_energy", "max_abs_fin_rad"),
+    ("fig6", "c"): ("pitch_rate_rms_after_transient",),
+    ("fig6", "d"): ("periodic_error_amplitude_m", "settling_time_s"),
+    ("fig7", "a"): ("settling_time_s", "final_abs_error"),
+    ("fig7", "b"): ("max_abs_fin_rad", "control_energy"),
+    ("fig7", "c"): ("iae", "max_abs_error"),
+    ("fig7", "d"): ("final_abs_error", "worst_vertex_final_abs_error"),
+    ("fig8", "a"): ("cross_track_rms_after_transient_m", "max_cross_track_after_transient_m"),
+    ("fig8", "b"): ("control_energy", "max_abs_fin_rad"),
+    ("fig8", "c"): ("final_along_track_error_m",),
+    ("fig8", "d"): ("final_cross_track_error_m", "cross_track_rms_after_transient_m"),
+    ("fig9", "a"): ("cross_track_rms_after_transient_m", "final_cross_track_error_m"),
+    ("fig9", "b"): ("rudder_energy", "max_abs_fin_rad"),
+    ("fig9", "c"): ("stern_energy",),
+    ("fig9", "d"): ("depth_settling_time_s", "max_depth_error_after_transient_m"),
+}
+
+#: Quoted when a run lacks every metric of its panel.
+FALLBACK_METRICS = ("iae_after_transient", "iae", "control_energy")
+
+_NEVER = {"settling_time_s": "never settled", "depth_settling_time_s": "never entered the band for good",
+          "periodic_settling_time_s": "never settled"}
+
+
+def _label(scenario: str, metric: str) -> str:
+    from study.paper.claims import metric_label
+    return metric_label(scenario, metric)
+
+
+def _value_text(scenario: str, metric: str, value) -> str:
+    if value is None:
+        return _NEVER.get(metric, "no value (the run gives none)")
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    label = _label(scenario, metric)
+    if abs(float(value)) < 1e-9 and label.endswith(("[rad]", "[rad/s]", "[m]")):
+        return num(value) + " (zero to rounding)"
+    if label.endswith("[rad]"):
+        return angle_text(value)
+    if label.endswith("[rad/s]"):
+        return angle_text(value, rate=True)
+    return num(value)
+
+
+def _strip_unit(label: str) -> str:
+    """"settling time [s]" -> ("settling time", "s")."""
+    if label.endswith("]") and " [" in label:
+        text, unit = label[:-1].rsplit(" [", 1)
+        return text, unit
+    return label, ""
+
+
+def metric_values_text(runs: Mapping, scenario: str, metric: str, controllers: Sequence[str],
+                       names: Mapping[str, str]) -> str:
+    """"settling time: proposed 61.5 s, ANFSMC 80 s" (failed runs named once elsewhere)."""
+    label, unit = _strip_unit(_label(scenario, metric))
+    items = []
+    for controller in controllers:
+        metrics = runs.get(controller) or {}
+        if metrics.get("failed") or metric not in metrics:
+            continue
+        text = _value_text(scenario, metric, metrics[metric])
+        angle = text.endswith(")") and ("rad" in text)
+        suffix = "" if angle or metrics[metric] is None or unit in ("", "count") else f" {esc(unit)}"
+        if text.endswith("(zero to rounding)"):
+            text, suffix = text.replace(" (zero to rounding)", f" {esc(unit)} (zero to rounding)"), ""
+        items.append(f"{esc(names.get(controller, controller))} {text}{suffix}")
+    return f"{esc(label[:1].upper() + label[1:])}: " + ", ".join(items) + "." if items else ""
+
+
+def claims_text(claims: Sequence[Mapping], panel_key: str, condition: str, primary: str = "paper") -> str:
+    """The paper's statement(s) about ``panel_key`` (e.g. ``"6a"``) and our verdicts."""
+    parts = []
+    several = sum(1 for c in claims if str(c.get("figure", "")) == panel_key) > 1
+    for claim in claims:
+        if str(claim.get("figure", "")) != panel_key:
+            continue
+        quote = " ".join(str(claim.get("paper", "")).split())
+        if len(quote) > 170:
+            quote = quote[:167].rsplit(" ", 1)[0] + " …"
+        entry = (claim.get("conditions") or {}).get(condition) or claim
+        verdict = (entry.get("verdicts") or {}).get("proposed") or entry.get("verdict", "")
+        headline = claim.get("headline", "")
+        sensitivity = (claim.get("sensitivity") or {}).get("proposed") or {}
+        grid = ""
+        if sensitivity.get("points") and sensitivity.get("fraction_reproduced") is not None:
+            grid = (f", {num(round(sensitivity['fraction_reproduced'] * sensitivity['points']))} of "
+                    f"{num(sensitivity['points'])} grid points")
+        tested = "" if several else f" Tested as “{esc(claim.get('statement', ''))}”:"
+        parts.append(f"Paper: <q>{esc(quote)}</q>{tested} "
+                     f"<b>{esc(verdict)}</b> here (over the sensitivity grid: {esc(headline)}"
+                     f"{grid if ' of ' not in headline else ''}; "
+                     f'<a href="#claim-{esc(claim.get("id", ""))}">ledger</a>).')
+    return " ".join(parts)
+
+
+def anfsmc_circle_offset(results: Mapping, condition: str = "paper") -> dict | None:
+    """ANFSMC's steady cross-track offset on the circle, predicted from the outer loop.
+
+    ANFSMC's integral sliding surface drives r to r_D = −K_ψ ψ_E exactly (law (29) without the ψ̇
+    feed-forward), so circling at the path's yaw rate ψ̇_t = U/R needs ψ_E = −ψ̇_t/K_ψ; the
+    guidance law (35) turns that heading offset into a cross-track offset y = χ tan(ψ̇_t/K_ψ)
+    (look-ahead χ).  No plant coefficient enters.
+
+    Returns ``{"heading_gain", "look_ahead", "radius", "speed", "predicted", "measured"}`` for the
+    scenario run (ANFSMC's tuned K_ψ) or None if results.json lacks a value.
+    """
+    settings = (results.get("scenario_settings") or {}).get("fig9_circle_3d") or {}
+    run = (((results.get("scenarios") or {}).get(condition) or {}).get("fig9_circle_3d") or {}).get("anfsmc") or {}
+    outer = ((((results.get("controllers") or {}).get(condition) or {}).get("anfsmc") or {}).get("outer_gains")
+             or {})
+    gain = outer.get("heading_gain_per_s", settings.get("heading_gain_per_s"))
+    needed = (settings.get("look_ahead_m"), settings.get("radius_m"), settings.get("speed_m_s"), gain,
+              run.get("final_cross_track_error_m"))
+    if any(v is None for v in needed) or run.get("failed"):
+        return None
+    chi, radius, speed, gain, measured = (float(v) for v in needed)
+    return {"heading_gain": gain, "look_ahead": chi, "radius": radius, "speed": speed,
+            "predicted": chi * math.tan(speed / radius / gain), "measured": abs(measured)}
+
+
+def panel_discussion(report, figure: str, letter: str, condition: str) -> str:
+    """The discussion of panel ``figure``+``letter`` under ``condition`` (HTML, 2-4 sentences)."""
+    from study.report.figures import FIGURES
+    from study.report.render import _CONTROLLER_TEXT
+
+    spec = FIGURES[figure]
+    runs = report.get("scenarios", condition, spec.scenario, default={}) or {}
+    controllers = [c for c in spec.controllers if c in runs]
+    sentences = [PANEL_TEXT.get((figure, letter), "")]
+    quoted = 0
+    for metric in PANEL_METRICS.get((figure, letter), ()):
+        text = metric_values_text(runs, spec.scenario, metric, controllers, _CONTROLLER_TEXT)
+        if text:
+            sentences.append(text)
+            quoted += 1
+    for metric in () if quoted else FALLBACK_METRICS:     # the run lacks the panel's own metrics
+        text = metric_values_text(runs, spec.scenario, metric, controllers, _CONTROLLER_TEXT)
+        if text:
+            sentences.append(text)
+            break
+    failed = [c for c in controllers if (runs.get(c) or {}).get("failed")]
+    if failed and letter == spec.panels[0].letter:
+        sentences.append("Not drawn, as its run was aborted: " + "; ".join(
+            f"{esc(_CONTROLLER_TEXT.get(c, c))} ({esc(runs[c].get('error', ''))})" for c in failed) + ".")
+    elif failed:
+        sentences.append("Not drawn: " + ", ".join(esc(_CONTROLLER_TEXT.get(c, c)) for c in failed)
+                         + " (aborted, see panel a).")
+    claims = report.get("claims", default=[]) or []
+    text = claims_text(claims, f"{spec.number}{letter}", condition)
+    if not text and letter == spec.panels[0].letter:
+        text = claims_text(claims, str(spec.number), condition)
+    if text:
+        sentences.append(text)
+    elif not any(str(c.get("figure", "")).startswith(str(spec.number)) and
+                 str(c.get("figure", "")) == f"{spec.number}{letter}" for c in claims):
+        sentences.append("The paper makes no separate claim about this panel.")
+    if figure == "fig9" and letter == "a":
+        offset = anfsmc_circle_offset(report.results, condition)
+        if offset:
+            sentences.append(
+                f"ANFSMC ends {num(offset['measured'])} m off the circle: its outer loop's steady state, "
+                f"χ tan(U/(R K<sub>ψ</sub>)) = {num(offset['predicted'], 3)} m with χ = {num(offset['look_ahead'])} m, "
+                f"U = {num(offset['speed'])} m/s, R = {num(offset['radius'])} m and its K<sub>ψ</sub> = "
+                f"{num(offset['heading_gain'])} 1/s (see <a href=\"#anfsmc-offset\">the explanation</a>).")
+    return " ".join(s for s in sentences if s)

@@ -1,0 +1,574 @@
+"""The report's figures (paper Figs. 5-9, robustness) from saved time series.
+
+The time-series format, and saving and loading it, are in :mod:`study.report.timeseries`
+(re-exported here).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+__all__ = [
+    "draw_panels",
+    "load_panels",
+    "SCHEMA_VERSION",
+    "PATH_ENTRY",
+    "CONTROLLER_STYLES",
+    "TimeSeries",
+    "Panel",
+    "FigureSpec",
+    "FIGURES",
+    "save_timeseries",
+    "load_timeseries",
+    "validate_timeseries",
+    "resample",
+    "timeseries_from_runs",
+    "panel_figure",
+    "figure_panels",
+    "missing_signals",
+    "figure_to_png",
+    "figure_to_svg",
+    "ecdf_figure",
+    "box_figure",
+]
+
+
+#: Label, colour and line style of each controller in every figure.
+CONTROLLER_STYLES: dict[str, dict] = {
+    "proposed": {"label": "proposed (our robust gain)", "color": "#1f5fa8", "linestyle": "-"},
+    "proposed_corrected": {"label": "proposed, corrected laws", "color": "#e07b00", "linestyle": "-"},
+    "paper_gain": {"label": "same loops, paper's printed K", "color": "#2ca02c", "linestyle": "--"},
+    "anfsmc": {"label": "ANFSMC [40]", "color": "#d62728", "linestyle": "-."},
+    "lqr": {"label": "nominal LQR", "color": "#9467bd", "linestyle": ":"},
+}
+#: Smallest depth range of the 3D panel, as a fraction of the horizontal extent.
+MIN_DEPTH_SPAN = 0.05
+_REFERENCE_STYLE = {"label": "desired", "color": "black", "linestyle": ":", "linewidth": 1.2}
+_DEG = 180.0 / math.pi
+
+
+from study.report.timeseries import (  # noqa: E402,F401 (re-exported)
+    PATH_ENTRY, SCHEMA_VERSION, TimeSeries, load_timeseries, resample, save_timeseries,
+    timeseries_from_runs, validate_timeseries,
+)
+
+
+# ----------------------------------------------------------------------
+@dataclass(frozen=True)
+class Panel:
+    """One panel of a paper figure.
+
+    ``kind``: ``"time"`` (``signal`` against t, with ``reference`` drawn once
+    if given), ``"xy"`` (plan view, y against x) or ``"xyz"`` (3D).
+    ``scale`` multiplies the stored SI value for display (e.g. rad -> deg).
+    """
+
+    letter: str
+    title: str
+    kind: str
+    ylabel: str = ""
+    signal: str = ""
+    reference: str = ""
+    scale: float = 1.0
+    #: > 0: the y-axis shows t >= focus_after_s (the tracking part) and an inset the first
+    #: 2 * focus_after_s seconds at full scale (the start sets the scale otherwise).
+    focus_after_s: float = 0.0
+    #: Our addition, not a panel of the paper (said in its title).
+    ours: bool = False
+
+    def needs(self) -> tuple[str, ...]:
+        if self.kind == "time":
+            return ("t", self.signal) + ((self.reference,) if self.reference else ())
+        if self.kind == "xy":
+            return ("x", "y")
+        return ("x", "y", "depth")
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """A paper figure: its scenario, the controllers it compares and its panels.
+
+    ``caption`` is the paper's caption with ``{p}`` for the uncertainty
+    percentage (filled from :mod:`aurv_drake.model.paper`).
+    """
+
+    number: int
+    scenario: str
+    caption: str
+    panels: tuple[Panel, ...]
+    controllers: tuple[str, ...]
+    compares_anfsmc: bool = False
+
+    @property
+    def id(self) -> str:
+        return f"fig{self.number}"
+
+
+#: Every figure draws every controller of the study (one colour each, :data:`CONTROLLER_STYLES`).
+_ALL = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
+_BOTH = _ALL
+_VERTICAL_PANELS = lambda a, b, c, d, focus=0.0: (  # noqa: E731
+    Panel("a", a, "time", "depth z [m]", "depth", "desired_depth"),
+    Panel("b", b, "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG, focus_after_s=focus),
+    Panel("c", c, "time", "pitch rate q [deg/s]", "pitch_rate", scale=_DEG, focus_after_s=focus),
+    Panel("d", d, "time", "depth error z - z_D [m]", "depth_error"),
+)
+#: Seconds of the Fig. 6 start (the dive from the surface) left out of the y-scale of panels b and c.
+FIG6_FOCUS_S = 40.0
+
+#: The paper's Figs. 5-9 (captions and panel titles as printed).
+FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
+    FigureSpec(5, "fig5_depth_steps", "Control of depth for ±{p}% uncertainty.",
+               _VERTICAL_PANELS("Tracking of Desired Depth", "Control Input", "Pitch Rate", "Error Signal"),
+               _BOTH),
+    FigureSpec(6, "fig6_depth_sine", "Path Following in Vertical Plane for ±{p}% Uncertainty.",
+               _VERTICAL_PANELS("Tracking of Desired Sine Wave", "Control Input for a Sine wave",
+                                "Pitch Rate for a Sine Wave", "Error Signal for a Sine wave", FIG6_FOCUS_S),
+               _ALL, compares_anfsmc=True),
+    FigureSpec(7, "fig7_yaw_steps", "Control of yaw for ±{p}% uncertainty.", (
+        Panel("a", "Tracking of Desired Yaw", "time", "yaw ψ [deg]", "heading", "desired_heading", _DEG),
+        Panel("b", "Control Input", "time", "rudder angle δr [deg]", "rudder_angle", scale=_DEG),
+        Panel("c", "Yaw Rate", "time", "yaw rate r [deg/s]", "yaw_rate", scale=_DEG),
+        Panel("d", "Error Signal", "time", "yaw error ψ - ψ_D [deg]", "heading_error", scale=_DEG),
+    ), _BOTH),
+    FigureSpec(8, "fig8_spline", "Path Following in Horizontal Plane for ±{p}% Uncertainty.", (
+        Panel("a", "Tracking of Desired Spline Path", "xy"),
+        Panel("b", "Control Input for a Spline Path", "time", "rudder angle δr [deg]", "rudder_angle",
+              scale=_DEG),
+        Panel("c", "x-axis path error for spline path", "time", "x_f/t (along-track) [m]", "along_track_error"),
+        Panel("d", "y-axis path error for spline path", "time", "y_f/t (cross-track) [m]", "cross_track_error"),
+    ), _ALL, compares_anfsmc=True),
+    FigureSpec(9, "fig9_circle_3d", "3D Path Following for Circular Path for ±{p}% Uncertainty.", (
+        Panel("a", "3D Plane Path Following", "xyz"),
+        Panel("b", "Rudder Angle", "time", "rudder angle δr [deg]", "rudder_angle", scale=_DEG),
+        Panel("c", "Stern Angle", "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG),
+        Panel("d", "Depth", "time", "depth z [m]", "depth", "desired_depth", ours=True),
+    ), _ALL, compares_anfsmc=True),
+)}
+
+
+def missing_signals(series: Mapping, figure: str) -> list[str]:
+    """``"scenario/controller/signal"`` entries a figure needs but ``series`` lacks."""
+    spec = FIGURES[figure]
+    runs = series.get(spec.scenario, {})
+    missing = []
+    for controller in spec.controllers:
+        signals = runs.get(controller)
+        if signals is None:
+            missing.append(f"{spec.scenario}/{controller}")
+            continue
+        for panel in spec.panels:
+            for name in panel.needs():
+                entry = f"{spec.scenario}/{controller}/{name}"
+                if name not in signals and entry not in missing:
+                    missing.append(entry)
+    return missing
+
+
+def _style(controller: str) -> dict:
+    style = CONTROLLER_STYLES.get(controller, {"label": controller, "color": None, "linestyle": "-"})
+    return dict(style, linewidth=1.4)
+
+
+#: Font sizes [pt] of the report's figures.  The panels are drawn at about the size they are shown
+#: (a half-width panel of the 1,400 px page is shown ~1.3 px per pt), so 8 pt is ~10 px on screen.
+FONT_SIZES = {"font.size": 9.0, "axes.titlesize": 9.5, "axes.labelsize": 9.0, "xtick.labelsize": 8.5,
+              "ytick.labelsize": 8.5, "legend.fontsize": 8.0}
+#: Size of a half-width panel [in] (shown ~570 px wide on the 1,400 px page).
+PANEL_SIZE = (6.0, 3.9)
+#: Draw order of the controllers: the chattering ANFSMC first (underneath), ours last (on top).
+_DRAW_ORDER = ("anfsmc", "lqr", "paper_gain", "proposed_corrected", "proposed")
+
+
+def _draw_order(controllers: Sequence[str]) -> list[str]:
+    return sorted(controllers, key=lambda c: _DRAW_ORDER.index(c) if c in _DRAW_ORDER else -1)
+
+
+def _desired_path(runs: Mapping, controllers: Sequence[str], three_d: bool):
+    """(x, y, depth) of the desired path: the ``path`` entry, else the path
+    points logged by the first run (with its desired depth in 3D)."""
+    path = runs.get(PATH_ENTRY)
+    if path is not None:
+        return path["x"], path["y"], path.get("z")
+    for controller in controllers:
+        run = runs.get(controller, {})
+        if "path_x" in run and "path_y" in run:
+            depth = run.get("desired_depth") if three_d else None
+            return run["path_x"], run["path_y"], depth
+    return None
+
+
+def _reached(desired, runs: Mapping, present: Sequence[str]):
+    """The part of the desired plan-view path the vehicles reached (up to the path point nearest
+    to the farthest vehicle end), so the axes are not set by path the runs never got to."""
+    x, y = np.asarray(desired[0], dtype=float), np.asarray(desired[1], dtype=float)
+    last = 0
+    for controller in present:
+        run = runs[controller]
+        end = np.array([run["x"][-1], run["y"][-1]])
+        last = max(last, int(np.argmin(np.hypot(x - end[0], y - end[1]))))
+    last = min(x.size, last + 2)
+    return x[:last], y[:last]
+
+
+def _time_panel(axes, runs, present, panel) -> None:
+    if panel.reference:
+        for controller in present:
+            if panel.reference in runs[controller]:
+                run = runs[controller]
+                axes.plot(run["t"], panel.scale * np.asarray(run[panel.reference]), zorder=5, **_REFERENCE_STYLE)
+                break
+    for controller in _draw_order(present):
+        run = runs[controller]
+        if panel.signal in run:
+            style = _style(controller)
+            if controller == "anfsmc":      # chatters: thin and translucent, under the others
+                style.update(linewidth=0.9, alpha=0.75)
+            axes.plot(run["t"], panel.scale * np.asarray(run[panel.signal]), **style)
+    axes.set_xlabel("time t [s]")
+    axes.set_ylabel(panel.ylabel)
+    if panel.signal.endswith("error"):
+        axes.axhline(0.0, color="0.6", linewidth=0.6)
+    if panel.focus_after_s > 0:
+        _focus(axes, runs, present, panel)
+
+
+def _focus(axes, runs, present, panel) -> None:
+    """y-limits from t >= focus_after_s; an inset with the start at full scale."""
+    later = [panel.scale * np.asarray(runs[c][panel.signal])[np.asarray(runs[c]["t"]) >= panel.focus_after_s]
+             for c in present if panel.signal in runs[c]]
+    later = np.concatenate([v for v in later if v.size]) if later else np.array([])
+    if later.size:
+        low, high = float(np.min(later)), float(np.max(later))
+        pad = 0.15 * max(high - low, 1e-6)
+        axes.set_ylim(low - pad, high + pad)
+    inset = axes.inset_axes((0.60, 0.50, 0.38, 0.34))
+    for controller in _draw_order(present):
+        run = runs[controller]
+        if panel.signal in run:
+            t = np.asarray(run["t"])
+            keep = t <= 2 * panel.focus_after_s
+            style = _style(controller)
+            style.update(linewidth=0.9, label=None)
+            inset.plot(t[keep], panel.scale * np.asarray(run[panel.signal])[keep], **style)
+    inset.set_title(f"first {2 * panel.focus_after_s:g} s, full scale", fontsize=8, pad=2)
+    inset.tick_params(labelsize=8)
+    inset.grid(True, linewidth=0.3, alpha=0.5)
+
+
+def _xy_panel(fig, axes, runs, present) -> None:
+    desired = _desired_path(runs, present, three_d=False)
+    for controller in _draw_order(present):
+        run = runs[controller]
+        axes.plot(run["x"], run["y"], **_style(controller))
+    if desired is not None:
+        dx, dy = _reached(desired, runs, present)
+        axes.plot(dx, dy, zorder=5, **dict(_REFERENCE_STYLE, linewidth=1.4, linestyle="--"))
+    _start_end_markers(axes, runs, present)
+    axes.set_xlabel("x (north) [m]")
+    axes.set_ylabel("y (east) [m]")
+    axes.set_aspect("equal", adjustable="datalim")
+    # Inset: the approach (the first tenth of the run), where the tracks differ.
+    first = [c for c in present if np.asarray(runs[c]["t"]).size > 2]
+    if not first:
+        return
+    xs, ys = [], []
+    for controller in first:
+        run = runs[controller]
+        n = max(3, np.asarray(run["t"]).size // 10)
+        xs.append(np.asarray(run["x"])[:n])
+        ys.append(np.asarray(run["y"])[:n])
+    xs, ys = np.concatenate(xs), np.concatenate(ys)
+    span = max(float(np.ptp(xs)), float(np.ptp(ys)), 1.0)
+    cx, cy = 0.5 * (xs.min() + xs.max()), 0.5 * (ys.min() + ys.max())
+    inset = axes.inset_axes((0.52, 0.06, 0.45, 0.45))
+    for controller in _draw_order(present):
+        run = runs[controller]
+        inset.plot(run["x"], run["y"], **dict(_style(controller), label=None))
+    if desired is not None:
+        inset.plot(desired[0], desired[1], zorder=5, **dict(_REFERENCE_STYLE, label=None, linestyle="--"))
+    _start_end_markers(inset, runs, present, legend=False)
+    inset.set_xlim(cx - 0.6 * span, cx + 0.6 * span)
+    inset.set_ylim(cy - 0.6 * span, cy + 0.6 * span)
+    inset.set_aspect("equal", adjustable="box")
+    inset.set_title("approach (zoom)", fontsize=8, pad=2)
+    inset.tick_params(labelsize=8)
+    inset.grid(True, linewidth=0.3, alpha=0.5)
+
+
+def _start_end_markers(axes, runs, present, legend: bool = True) -> None:
+    for controller in present:
+        run = runs[controller]
+        colour = _style(controller)["color"]
+        axes.plot(run["x"][0], run["y"][0], "o", color=colour, markersize=5, markerfacecolor="white", zorder=6)
+        axes.plot(run["x"][-1], run["y"][-1], "s", color=colour, markersize=4.5, zorder=6)
+    if legend:
+        axes.plot([], [], "o", color="0.3", markerfacecolor="white", markersize=5, label="start")
+        axes.plot([], [], "s", color="0.3", markersize=4.5, label="end")
+
+
+def _xyz_panel(axes, runs, present) -> None:
+    axes.computed_zorder = False          # draw order decides: the desired path goes on top
+    desired = _desired_path(runs, present, three_d=True)
+    for controller in _draw_order(present):
+        run = runs[controller]
+        axes.plot(run["x"], run["y"], run["depth"], **_style(controller))
+    if desired is not None:
+        depth = desired[2] if desired[2] is not None else np.zeros_like(desired[0])
+        axes.plot(desired[0], desired[1], depth, **dict(_REFERENCE_STYLE, linewidth=1.6, linestyle="--"))
+    axes.set_xlabel("x (north) [m]")
+    axes.set_ylabel("y (east) [m]")
+    axes.set_zlabel("depth z [m]")
+    # Depth varies by centimetres while the circle spans 200 m: show at
+    # least MIN_DEPTH_SPAN of the horizontal extent so small depth errors
+    # are not blown up to the full box height (panel d shows depth against time).
+    low, high = axes.get_zlim()
+    spans = [np.ptp(np.asarray(runs[c]["x"])) for c in present] + [np.ptp(np.asarray(runs[c]["y"])) for c in present]
+    span = max(high - low, MIN_DEPTH_SPAN * max(spans))
+    middle = 0.5 * (low + high)
+    axes.set_zlim(middle + span / 2, middle - span / 2)   # inverted: depth grows downwards
+
+
+def panel_figure(series: Mapping, figure: str, letter: str, *, size=PANEL_SIZE, dpi: int = 110,
+                 title_note: str = ""):
+    """A matplotlib Figure of one panel (``figure`` e.g. ``"fig5"``, ``letter`` ``"a"``).
+
+    Controllers absent from ``series`` are skipped; raises ``KeyError`` if
+    the scenario or every controller is absent.  ``title_note`` is appended
+    to the panel title (e.g. the study condition).  Fonts: :data:`FONT_SIZES`.
+    """
+    spec = FIGURES[figure]
+    panel = next((p for p in spec.panels if p.letter == letter), None)
+    if panel is None:
+        raise KeyError(f"{figure} has no panel {letter!r}")
+    runs = series.get(spec.scenario)
+    if not runs:
+        raise KeyError(f"no time series for scenario {spec.scenario!r}")
+    present = [c for c in spec.controllers if c in runs]
+    if not present:
+        raise KeyError(f"no controller of {spec.controllers} in the {spec.scenario!r} series")
+    with plt.rc_context(FONT_SIZES):
+        if panel.kind == "xyz":
+            fig = plt.figure(figsize=(size[0], size[1] * 1.3), dpi=dpi)
+            axes = fig.add_subplot(projection="3d")
+        else:
+            fig, axes = plt.subplots(figsize=size, dpi=dpi)
+        if panel.kind == "time":
+            _time_panel(axes, runs, present, panel)
+        elif panel.kind == "xy":
+            _xy_panel(fig, axes, runs, present)
+        else:
+            _xyz_panel(axes, runs, present)
+        title = f"({panel.letter}) {panel.title}" + (" (ours, not in the paper)" if panel.ours else "")
+        axes.set_title(title + (f" [{title_note}]" if title_note else ""))
+        axes.grid(True, linewidth=0.4, alpha=0.6)
+        if panel.kind == "time":
+            axes.ticklabel_format(axis="y", useOffset=False)
+        _legend(axes, outside=panel.kind != "xyz")
+        fig.tight_layout()
+    return fig
+
+
+def _legend(axes, outside: bool = False) -> None:
+    """The legend in the order of the figures everywhere: desired, then the controllers in table order;
+    ``outside``: under the axes, where it hides no curve."""
+    handles, labels = axes.get_legend_handles_labels()
+    order = [_REFERENCE_STYLE["label"]] + [s["label"] for s in CONTROLLER_STYLES.values()] + ["start", "end"]
+    pairs = sorted(zip(handles, labels), key=lambda p: order.index(p[1]) if p[1] in order else len(order))
+    if outside:
+        axes.legend([h for h, _ in pairs], [l for _, l in pairs], loc="upper center", bbox_to_anchor=(0.5, -0.2),
+                    ncol=3, frameon=False, columnspacing=1.2, handlelength=2.2)
+    else:
+        axes.legend([h for h, _ in pairs], [l for _, l in pairs], loc="best", framealpha=0.85)
+
+
+def figure_panels(series: Mapping, figure: str, **kwargs) -> list[tuple[str, str, object]]:
+    """``[(panel id e.g. "fig5a", panel title, matplotlib Figure), ...]`` of a paper figure."""
+    spec = FIGURES[figure]
+    return [(f"{figure}{p.letter}", p.title, panel_figure(series, figure, p.letter, **kwargs))
+            for p in spec.panels]
+
+
+def figure_to_png(fig, close: bool = True) -> bytes:
+    """PNG bytes of a matplotlib figure (metadata stripped, so bytes are reproducible)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", metadata={"Software": None})
+    if close:
+        plt.close(fig)
+    return buffer.getvalue()
+
+
+#: Path simplification of the report's SVG figures [px]: vertices within this distance of the line
+#: through their neighbours are dropped (matplotlib's default is 1/9 px).
+SVG_SIMPLIFY_PX = 1.0
+
+
+def figure_to_svg(fig, close: bool = True) -> str:
+    """SVG text of a matplotlib figure (text kept as text, no date), compact for the page.
+
+    Paths are simplified to :data:`SVG_SIMPLIFY_PX` and every coordinate is cut to one decimal
+    (1/10 pt, below a screen pixel); the figure looks the same and weighs about 40 % less.
+    """
+    buffer = io.StringIO()
+    with plt.rc_context({"svg.fonttype": "none", "svg.hashsalt": "aurv-drake",
+                         "path.simplify_threshold": SVG_SIMPLIFY_PX}):
+        fig.savefig(buffer, format="svg", metadata={"Date": None})
+    if close:
+        plt.close(fig)
+    return re.sub(r"(\d\.\d)\d+", r"\1", buffer.getvalue())
+
+
+# ----------------------------------------------------------------------
+def _sample_groups(samples: Mapping[str, Sequence[float]]) -> list[tuple[str, np.ndarray]]:
+    groups = []
+    for controller, values in samples.items():
+        values = np.asarray(values, dtype=float)
+        values = values[np.isfinite(values)]
+        if values.size:
+            groups.append((controller, values))
+    if not groups:
+        raise ValueError("no finite samples to plot")
+    return groups
+
+
+def _log_axis(axis) -> None:
+    """A log axis with readable ticks: plain numbers at 1-2-5 steps, no crowded minor labels."""
+    import math
+
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    low, high = axis.get_view_interval()
+    decades = math.log10(high / low) if low > 0 and high > low else 1.0
+    # 1-2-5 steps over a narrow range; only powers of ten (every second one beyond six decades) otherwise.
+    subs = (1.0, 2.0, 5.0) if decades <= 2.5 else (1.0,)
+    axis.set_major_locator(LogLocator(base=10.0, subs=subs, numticks=7 if decades > 6 else 12))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def ecdf_figure(samples: Mapping[str, Sequence[float]], xlabel: str, title: str = "", *,
+                size=PANEL_SIZE, dpi: int = 110, log_x: bool = False):
+    """Empirical CDF per controller of a Monte Carlo metric (non-finite draws dropped)."""
+    with plt.rc_context(FONT_SIZES):
+        fig, axes = plt.subplots(figsize=size, dpi=dpi)
+        for controller, values in _sample_groups(samples):
+            x = np.sort(values)
+            y = np.arange(1, x.size + 1) / x.size
+            axes.step(x, y, where="post", **_style(controller))
+        if log_x:
+            axes.set_xscale("log")
+            _log_axis(axes.xaxis)
+        axes.set_xlabel(xlabel)
+        axes.set_ylabel("fraction of draws ≤ x")
+        axes.set_ylim(0, 1.02)
+        if title:
+            axes.set_title(title)
+        axes.grid(True, linewidth=0.4, alpha=0.6)
+        axes.legend(loc="lower right")
+        fig.tight_layout()
+    return fig
+
+
+def box_figure(samples: Mapping[str, Sequence[float]], ylabel: str, title: str = "", *,
+               size=PANEL_SIZE, dpi: int = 110, log_y: bool = False):
+    """Median (dot) and 5 %-95 % interval (bar) per controller of a Monte Carlo metric, with the draws."""
+    groups = _sample_groups(samples)
+    with plt.rc_context(FONT_SIZES):
+        fig, axes = plt.subplots(figsize=size, dpi=dpi)
+        for k, (controller, values) in enumerate(groups, start=1):
+            colour = _style(controller)["color"] or "#555555"
+            low, mid, high = np.percentile(values, [5, 50, 95])
+            jitter = np.linspace(-0.18, 0.18, values.size)
+            axes.plot(k + jitter, np.sort(values), ".", color=colour, alpha=0.25, markersize=2)
+            axes.errorbar([k], [mid], yerr=[[mid - low], [high - mid]], fmt="o", color=colour, capsize=4,
+                          markersize=6, linewidth=1.6)
+        axes.set_xticks(range(1, len(groups) + 1))
+        axes.set_xticklabels([_style(c)["label"] for c, _ in groups], rotation=12)
+        axes.set_xlim(0.4, len(groups) + 0.6)
+        if log_y:
+            axes.set_yscale("log")
+            _log_axis(axes.yaxis)
+        axes.set_ylabel(ylabel)
+        if title:
+            axes.set_title(title)
+        axes.grid(True, axis="y", linewidth=0.4, alpha=0.6)
+        fig.tight_layout()
+    return fig
+
+
+# ----------------------------------------------------------------------
+# Panels drawn ahead of the report (python -m study.reproduce draws them on two processes while the
+# robustness section still runs; the report's notebook then only reads them).
+def _timeseries_files(timeseries_path) -> dict:
+    """``{condition: file}``: the primary condition's ``timeseries.npz`` and its ``timeseries_<condition>.npz``."""
+    from pathlib import Path
+
+    from study.report.base import PRIMARY_CONDITION
+
+    path = Path(timeseries_path)
+    files = {PRIMARY_CONDITION: path} if path.exists() else {}
+    for other in sorted(path.parent.glob("timeseries_*.npz")):
+        files[other.stem[len("timeseries_"):]] = other
+    return files
+
+
+def _digest(path) -> str:
+    import hashlib
+    from pathlib import Path
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def draw_panels(timeseries_path, out_path, processes: int = 2):
+    """Draw every panel of Figs. 5-9 from the time series of every condition (``timeseries_path`` and its
+    ``timeseries_<condition>.npz`` siblings) on ``processes`` forked processes, into the JSON file
+    ``out_path`` that :meth:`study.report.base.ReportData.load` reads (``panels=``): the same SVG
+    :meth:`~study.report.base.ReportData.panel_svg` draws, with a digest of each time series file."""
+    import json
+    from pathlib import Path
+
+    from study.background import map_forked
+    from study.report.base import PRIMARY_CONDITION
+
+    files = _timeseries_files(timeseries_path)
+    series = {condition: load_timeseries(path).series for condition, path in files.items()}
+    keys = [(figure, panel.letter, condition, "" if condition == PRIMARY_CONDITION else condition)
+            for condition in series for figure, spec in FIGURES.items() for panel in spec.panels]
+
+    def draw(key):
+        figure, letter, condition, note = key
+        try:
+            return [*key, figure_to_svg(panel_figure(series[condition], figure, letter, title_note=note))]
+        except KeyError:            # series absent: the report says so where it draws the panel
+            return None
+
+    drawn = [entry for entry in map_forked(draw, keys, processes) if entry is not None]
+    payload = {"digests": {condition: _digest(path) for condition, path in files.items()}, "panels": drawn}
+    Path(out_path).write_text(json.dumps(payload))
+    return Path(out_path)
+
+
+def load_panels(path, files: Mapping) -> dict:
+    """``{(figure, letter, condition, note): SVG bytes}`` of :func:`draw_panels`'s file ``path`` if it was
+    drawn from exactly these time series ``files`` (``{condition: path}``, compared by digest), else {}."""
+    import json
+    from pathlib import Path
+
+    try:
+        payload = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+    digests = payload.get("digests", {})
+    if set(digests) != set(files) or any(digests[c] != _digest(p) for c, p in files.items()):
+        return {}
+    return {tuple(entry[:4]): entry[4].encode() for entry in payload.get("panels", [])}
