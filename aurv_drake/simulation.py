@@ -1,58 +1,42 @@
-"""Simulate the scenarios of Figs. 5-9 on Drake's ``Simulator``.
+"""Simulate the scenarios of Figs. 5-9: the fast path or Drake's ``Simulator``.
 
-:func:`simulate` runs one scenario with one inner controller on either
+:func:`simulate` runs one scenario with one inner controller on
 
-* the fast path (``fast=True``): the scenario's Diagram compiled
+* the fast path (``fast=True``, the default): the scenario's Diagram compiled
   (:func:`aurv_drake.fast.compiled.compile_loop`: ``ToSymbolic()`` of the
-  Diagram) into the closed loop's ẋ, integrated by its mission kernel
-  (:mod:`aurv_drake.fast.mission_kernels`: Drake's RK3 steps in machine code,
-  the samples of Drake's ``Simulator`` bit for bit) or by Drake's
-  ``Simulator`` on one system whose output is the closed-loop state,
-  sampled by a ``VectorLogSink``: a ``SymbolicVectorSystem`` (evaluated in
-  C++) or, where Drake's evaluator is measured dearer (the ANFSMC loops),
-  its bit-identical numba kernel (:func:`aurv_drake.fast.kernel_system.fast_system`);
-  every named series is then evaluated from the sampled states by the
-  compiled output expressions of the same Diagram, or
+  Diagram) into the closed loop's ẋ, generated as a numba kernel and
+  integrated by our own error-controlled RK3 (:mod:`aurv_drake.fast.missions`,
+  the scenario's ``runge_kutta3`` settings); every named series is then
+  evaluated from the sampled states by the compiled output expressions of the
+  same Diagram.  Another ``IntegratorSettings.scheme`` (e.g. ``runge_kutta5``)
+  is Drake's: the same compiled loop then runs on Drake's ``Simulator`` as a
+  ``SymbolicVectorSystem``.  Nothing else chooses: no timing, no cache state;
 * the readable path (``fast=False``): the Diagram of named systems itself
-  (:func:`~aurv_drake.loops.diagrams.scenario_loop`), with one ``VectorLogSink``
-  per logged output port.
+  (:func:`~aurv_drake.loops.diagrams.scenario_loop`) on Drake's ``Simulator``,
+  with one ``VectorLogSink`` per logged output port.
 
 Both use the scenario's :class:`~aurv_drake.loops.scenarios.IntegratorSettings`
-(default: Drake's error-controlled RK3, target accuracy 1e-3, maximum step
-0.5 s, samples every 0.5 s; on the 600 s circle the fast path then agrees with
-an RK5 run at accuracy 1e-9 to 6e-4 m).  Time series are preallocated by
-Drake's loggers.
+(default: error-controlled RK3, target accuracy 1e-5, maximum step 0.5 s,
+samples every 0.5 s) and agree to the integration error
+(``tests/test_missions.py``).
 
-Failures never yield a result: the run is advanced in chunks of
-:data:`CHECK_INTERVAL_S` simulated seconds, and after each chunk the state is
-checked for non-finite values and the :class:`~aurv_drake.loops.scenarios.SafetyBounds`
-(|θ|, depth, |q|, |r|); the complete series are checked again at the end, including
-|fin| against the fin limit.  Any violation raises :class:`SimulationDiverged`
-with the time and the quantity (a Drake integrator error is re-raised as
-one too, chained to the original).  So no figure can be drawn from a failed run.
+Failures never yield a result: the run is checked every :data:`CHECK_INTERVAL_S`
+simulated seconds for non-finite values and the
+:class:`~aurv_drake.loops.scenarios.SafetyBounds` (|θ|, depth, |q|, |r|); the
+complete series are checked again at the end, including |fin| against the fin
+limit.  Any violation raises :class:`SimulationDiverged` with the time and the
+quantity (an integrator failure is re-raised as one too).  So no figure can be
+drawn from a failed run.
 
-No run can hang.  Two budgets bound every mission, checked *during* Drake's
-``AdvanceTo`` by a monitor (``Simulator.set_monitor``, called after every
-step; it returns ``EventStatus.ReachedTermination``, so the run stops at
-that step and :class:`SimulationStalled` names the scenario, the time, the
-steps and the budget):
-
-* steps: at most :data:`MAX_STEPS_PER_SECOND` integrator steps per simulated
-  second, counted per check interval (``MAX_STEPS_PER_SECOND *
-  CHECK_INTERVAL_S`` = 2000 steps in each 5 s chunk; the runs of the study take
-  at most 85 in a chunk): an integrator stalled on chattering or a stiff divergence;
-* wall-clock time: :func:`wall_clock_budget_s` of the mission
-  (:data:`WALL_CLOCK_BUDGET_S` + :data:`WALL_CLOCK_S_PER_SIMULATED_S` x
-  duration, 120 s for the 600 s missions; the slowest measured takes 5 s).
-
-The monitor only reads the step count and the clock: it changes no step and
-no sample (``Simulator.set_monitor``: "no effect on the step sizes taken"); it
-costs about 3 µs per step (3-5 ms of a 600 s mission on the Simulator).
-The mission kernel of the fast path (:mod:`aurv_drake.fast.mission_kernels`) has
-the same step budget: it gives the run to Drake's ``Simulator`` at the step
-that exceeds it (which the monitor then stops at the same step), so its own
-work is bounded by the budget too (at most 2000 steps per chunk, each with a
-bounded number of error-control retries).
+No run can hang.  Each chunk of :data:`CHECK_INTERVAL_S` has a step budget of
+:data:`MAX_STEPS_PER_SECOND` x :data:`CHECK_INTERVAL_S` = 2000 steps (the runs
+of the study take at most about 85): more means an integrator stalled on
+chattering or a stiff divergence, and the run stops with
+:class:`SimulationStalled` at that step (our integrator counts the steps
+itself; on Drake's ``Simulator`` a monitor, ``Simulator.set_monitor``, counts
+them and also watches the wall-clock budget :func:`wall_clock_budget_s`:
+:data:`WALL_CLOCK_BUDGET_S` + :data:`WALL_CLOCK_S_PER_SIMULATED_S` x duration).
+The monitor changes no step and no sample and costs about 3 µs per step.
 """
 
 from __future__ import annotations
@@ -67,12 +51,11 @@ from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorC
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import LogVectorOutput
 
-from aurv_drake.fast.compiled import compile_loop
-from aurv_drake.loops.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
 from aurv_drake.design.gains import paper_gains, proposed_gains
+from aurv_drake.fast.compiled import compile_loop, diagram_state_names
+from aurv_drake.fast.missions import COMPLETED, STALLED, STATUS_TEXT, loop_kernel, run_mission
+from aurv_drake.loops.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
 from aurv_drake.loops.health import HealthCheck
-from aurv_drake.fast.kernel_system import fast_system
-from aurv_drake.fast.mission_kernels import mission_available, run_mission
 from aurv_drake.model.ops import NUMPY
 from aurv_drake.model.parameters import InfanteParameters
 from aurv_drake.loops.scenarios import CircleScenario
@@ -117,7 +100,7 @@ WALL_CLOCK_S_PER_SIMULATED_S = 0.1
 #: Monitor calls between two readings of the clock (a reading costs about as much as the call).
 _CLOCK_EVERY = 64
 #: Slack on the fin limit in the final check: the servo state may overshoot
-#: its clip by the integration error (target accuracy 1e-3).
+#: its clip by the integration error (target accuracy 1e-5 by default, at most 1e-3 in the tests).
 FIN_TOLERANCE_RAD = 1e-3
 
 
@@ -296,10 +279,10 @@ def _advance_monitored(simulator, integrator, monitor: _BudgetMonitor, ends, sta
 
 
 def _run_on_simulator(compiled, scenario, ends: Sequence[float], stop: Callable) -> tuple[np.ndarray, np.ndarray, ChunkedRun]:
-    """:func:`run_compiled` on Drake's ``Simulator`` (:func:`fast_system`)."""
+    """:func:`run_compiled` on Drake's ``Simulator`` (the loop's ``SymbolicVectorSystem``)."""
     settings = scenario.integrator
     builder = DiagramBuilder()
-    system = builder.AddSystem(fast_system(compiled))
+    system = builder.AddSystem(compiled.symbolic_system())
     logger = LogVectorOutput(system.get_output_port(), builder, settings.sample_period_s)
     diagram = builder.Build()
     simulator = Simulator(diagram)
@@ -315,12 +298,11 @@ def _run_on_simulator(compiled, scenario, ends: Sequence[float], stop: Callable)
 def run_compiled(compiled, scenario, ends: Sequence[float], stop: Callable[[np.ndarray, float, int], bool]
                  ) -> tuple[np.ndarray, np.ndarray, ChunkedRun]:
     """Run the compiled loop ``compiled`` of ``scenario`` from its initial state in the chunks ending at
-    ``ends`` (:func:`chunk_ends`), under ``scenario.integrator``, as Drake's ``Simulator`` runs it.
+    ``ends`` (:func:`chunk_ends`), under ``scenario.integrator``.
 
-    After each chunk ``stop(x, t, steps)`` sees the state, the time and the chunk's integrator steps; it
-    returns True to stop the run there (or raises).  The run is its mission kernel
-    (:mod:`aurv_drake.fast.mission_kernels`) where :func:`~aurv_drake.fast.mission_kernels.mission_available`,
-    else Drake's ``Simulator``; the samples are the same bit for bit.
+    The ``runge_kutta3`` scheme runs on our integrator (:func:`aurv_drake.fast.missions.run_mission`),
+    any other on Drake's ``Simulator``.  After each chunk ``stop(x, t, steps)`` sees the state, the time
+    and the chunk's integrator steps; it returns True to stop the run there (or raises).
 
     Returns
     -------
@@ -328,17 +310,29 @@ def run_compiled(compiled, scenario, ends: Sequence[float], stop: Callable[[np.n
         ended, and a :class:`ChunkedRun`.
     """
     settings = scenario.integrator
-    if mission_available(compiled, settings):
-        run = run_mission(compiled, ends, settings, _STEP_BUDGET)
-        if run is not None:
-            steps = 0
-            for t, x, chunk_steps in zip(ends, run.chunk_states, run.chunk_steps):
-                steps += int(chunk_steps)
-                if stop(x, t, int(chunk_steps)):
-                    kept = run.times <= t
-                    return run.times[kept], run.states[:, kept], ChunkedRun(steps, stopped_at=t)
-            return run.times, run.states, ChunkedRun(run.steps)
-    return _run_on_simulator(compiled, scenario, ends, stop)
+    if settings.scheme != "runge_kutta3":
+        return _run_on_simulator(compiled, scenario, ends, stop)
+    rhs, constants = loop_kernel(compiled)
+    run = run_mission(rhs, constants, compiled.initial_state, ends, sample_period_s=settings.sample_period_s,
+                      max_step_s=settings.max_step_s, target_accuracy=settings.target_accuracy,
+                      max_steps_per_chunk=_STEP_BUDGET)
+    steps = 0
+    for t, x, chunk_steps in zip(ends, run.chunk_states, run.chunk_steps):
+        steps += int(chunk_steps)
+        if stop(x, t, int(chunk_steps)):
+            kept = run.times <= t
+            return run.times[kept], run.states[:, kept], ChunkedRun(steps, stopped_at=t)
+    if run.status == COMPLETED:
+        return run.times, run.states, ChunkedRun(run.steps)
+    if run.status == STALLED:
+        error = SimulationStalled(
+            f"{scenario.name}: integrator stalled at t = {run.stop_time:.6g} s: more than {_STEP_BUDGET:g} steps "
+            f"in a {CHECK_INTERVAL_S:g} s check interval (MAX_STEPS_PER_SECOND = {MAX_STEPS_PER_SECOND:g}); "
+            f"chattering or a stiff divergence; {run.steps} steps in all")
+    else:
+        error = SimulationDiverged(f"{scenario.name}: integration failed at t = {run.stop_time:.2f} s: "
+                                   f"{STATUS_TEXT[run.status]}")
+    return run.times, run.states, ChunkedRun(run.steps, error=error, error_time=run.stop_time)
 
 
 def _checks(health: HealthCheck, scenario) -> Callable[[np.ndarray, float, int], bool]:
@@ -426,7 +420,7 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         (the interface of :mod:`aurv_drake.model.controllers`), e.g.
         ``gain_controllers({"vertical": K_v, "horizontal": K_h})``; default:
         the proposed robust state feedback.
-    fast : the compiled path (default; :func:`~aurv_drake.fast.kernel_system.fast_system`) or the readable Diagram.
+    fast : the compiled path (default; module docstring) or the readable Diagram on Drake's ``Simulator``.
     label : controller label stored in the result.
     parameters : plant coefficients (default: nominal INFANTE).
     exported_input_values : ``{"current": [c_x, c_y, c_z]}``, a constant
@@ -457,8 +451,6 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
         steps = outcome.steps
         series = _series(loop, compiled.outputs(times, states), times.size)
     else:
-        from aurv_drake.fast.compiled import diagram_state_names
-
         health = HealthCheck(diagram_state_names(loop.diagram), scenario.bounds)
         builder = DiagramBuilder()
         inner = builder.AddNamedSystem(scenario.name, loop.diagram)
@@ -548,8 +540,6 @@ def path_following_jacobian(controller: ControllerSpec, heading_gain: float, fin
     x0 = loop.diagram.CreateDefaultContext().get_continuous_state_vector().CopyToVector()
     context.SetContinuousState(InitializeAutoDiff(x0).ravel())
     xdot = autodiff.EvalTimeDerivatives(context).CopyToVector()
-    from aurv_drake.fast.compiled import diagram_state_names
-
     return ExtractGradient(np.array(list(xdot), dtype=object)), diagram_state_names(loop.diagram)
 
 

@@ -9,7 +9,7 @@ fins:
   time_constant_s: 0.5
 integrator:
   scheme: runge_kutta3
-  target_accuracy: 0.001
+  target_accuracy: 1.0e-05
   max_step_s: 0.5
   sample_period_s: 0.5
 bounds:

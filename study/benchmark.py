@@ -9,11 +9,11 @@ Keys (seconds, median of the stated number of runs):
 * ``mission_3d_600s_seconds``: the 600 s circle mission of Fig. 9 (both
   planes, guidance, backstepping, robust feedback, fin servos) on the fast
   path, complete :func:`aurv_drake.simulation.simulate` calls
-  (:func:`study.bench.mission.time_mission_3d`), >= 5 runs, as the fast path
-  chooses (the mission kernel of :mod:`aurv_drake.fast.mission_kernels`: Drake's
-  steps in machine code; the two untimed warm-ups compile it);
-* ``mission_3d_600s_simulator_seconds``: the same on Drake's ``Simulator``
-  (``AURV_DRAKE_JIT=0``: the ``SymbolicVectorSystem``), >= 5 runs, the same samples;
+  (:func:`study.bench.mission.time_mission_3d`), >= 5 runs (our RK3 on the
+  compiled loop, :mod:`aurv_drake.fast.missions`; the two untimed warm-ups
+  compile or load its kernel);
+* ``mission_3d_600s_readable_seconds``: the same on the readable Diagram and
+  Drake's ``Simulator`` (``fast=False``), >= 5 runs;
 * ``monte_carlo_1000_seconds``: 1,000 circle missions of 600 s over seeded
   draws of every hydrodynamic coefficient (the Diagram compiled to a numpy
   batch, two chunks on ``min(2, cores)`` processes), robust state feedback,
@@ -26,12 +26,14 @@ Keys (seconds, median of the stated number of runs):
   (several minutes; ``--skip-anfsmc`` leaves it out);
 * ``monte_carlo_fixed_seconds``: a 10-draw batch, i.e. the fixed cost of a
   batch (building and compiling the Diagram, the step choice, the pool), >= 5 runs;
-* ``monte_carlo_fixed_numpy_seconds``: the same on numpy only (``AURV_DRAKE_JIT=0``).
+* ``batch_numpy_over_compiled`` / ``batch_numpy_over_compiled_anfsmc``: one
+  fixed-step batch of 250 Fig. 9 missions of 60 s on numpy over the same on
+  the compiled batch kernel (:func:`study.bench.monte_carlo.time_batch_paths`,
+  median of 3 each): whether the compiled back end pays.
 
 The ``monte_carlo_*`` keys time a machine whose kernel cache
 (:mod:`aurv_drake.fast.kernels`) holds the loop: the untimed warm-up compiles it
-(as a first study run does; a few seconds, ANFSMC's about 6 s).  The batches
-decide for themselves whether to use it, as in the study.
+(as a first study run does).  Batches are always compiled, as in the study.
 * ``monte_carlo_100000_seconds``: 100,000 circle missions of 600 s, robust
   state feedback, ±10 % on all coefficients, on the Dask engine's default
   local cluster (one worker per core; chunks of 2,500 draws, tasks of 5,000;
@@ -63,8 +65,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from aurv_drake.model.plant import MakeVerticalPlant
 from study.bench.mission import time_mission_3d
-from study.bench.monte_carlo import scaling_efficiency, time_engine, time_monte_carlo_1000
+from study.bench.monte_carlo import scaling_efficiency, time_batch_paths, time_engine, time_monte_carlo_1000
 from study.bench.synthesis import time_sdp
+from study.progress import plain_text
 
 __all__ = ["median_seconds", "plant_vertical_600s", "main"]
 
@@ -134,7 +137,7 @@ def _measure(keys: dict, stream=None) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.benchmark", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m study.benchmark", description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--repeats", type=int, default=5, help="runs per key (>= 5)")
     parser.add_argument("--skip-anfsmc", action="store_true", help="leave out monte_carlo_10000_anfsmc_seconds")
     parser.add_argument("--only-engine", action="store_true",
@@ -150,10 +153,11 @@ def main(argv=None) -> int:
         "plant_vertical_600s_seconds": lambda: median_seconds(lambda: plant_vertical_600s(True), repeats),
         "plant_vertical_600s_leaf_seconds": lambda: median_seconds(lambda: plant_vertical_600s(False), repeats),
         "mission_3d_600s_seconds": lambda: time_mission_3d(repeats),
-        "mission_3d_600s_simulator_seconds": lambda: time_mission_3d(repeats, jit=False),
+        "mission_3d_600s_readable_seconds": lambda: time_mission_3d(repeats, fast=False),
         "monte_carlo_1000_seconds": time_monte_carlo_1000,
         "monte_carlo_fixed_seconds": lambda: time_monte_carlo_1000(repeats, count=10),
-        "monte_carlo_fixed_numpy_seconds": lambda: time_monte_carlo_1000(repeats, count=10, jit=False),
+        "batch_numpy_over_compiled": lambda: time_batch_paths("gains")["numpy_over_compiled"],
+        "batch_numpy_over_compiled_anfsmc": lambda: time_batch_paths("anfsmc")["numpy_over_compiled"],
         "monte_carlo_10000_seconds": lambda: time_monte_carlo_1000(1, count=10000),
         "sdp_drake_seconds": lambda: time_sdp("drake", max(15, repeats)),
         "sdp_cvxpy_seconds": lambda: time_sdp("cvxpy", max(15, repeats)),

@@ -33,6 +33,7 @@ import sys
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, distribution, version
 from pathlib import Path
+from study.progress import plain_text
 
 #: The lock file's name, at the repository root.
 LOCK_NAME = "constraints.txt"
@@ -196,7 +197,7 @@ def render(found: Closure) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.lock", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m study.lock", description=plain_text(__doc__.split("\n\n")[0]))
     parser.add_argument("--out", type=Path, default=None, help=f"where to write (default: <root>/{LOCK_NAME})")
     parser.add_argument("--check", action="store_true",
                         help="write nothing; exit 1 if the file differs from what this environment gives")

@@ -39,6 +39,7 @@ import threading
 import time
 from dataclasses import replace
 from pathlib import Path
+from study.progress import plain_text
 
 __all__ = ["SCENARIOS", "job_key", "build_jobs", "summarize", "run", "main"]
 
@@ -82,7 +83,7 @@ def _check_signalled() -> None:
 
 
 def _scenario(name: str, duration_s: float | None):
-    from study.montecarlo.robustness import mission_scenarios
+    from study.montecarlo.missions import mission_scenarios
 
     from aurv_drake.loops.scenarios import CircleScenario
 
@@ -98,22 +99,14 @@ def _scenario(name: str, duration_s: float | None):
 
 def _disturbance(name: str, scenario):
     """(scenario with the case's fin rate, current settings, noise settings) of a disturbance case."""
-    from aurv_drake.model.disturbances import NoiseSettings
-    from study.montecarlo.robustness import DEFAULT_SEED, DISTURBANCE_CASES
-
     from aurv_drake.loops.scenarios import CircleScenario
+    from study.montecarlo.disturbances import DISTURBANCE_CASES
 
-    cases = {case.name: case for case in DISTURBANCE_CASES}
-    case = cases[name]
+    case = {case.name: case for case in DISTURBANCE_CASES}[name]
     if name != "none" and not isinstance(scenario, CircleScenario):
         raise UsageError(f"--disturbance {name} applies to --scenario circle only (the disturbances are systems "
                          "of the Fig. 9 loop); use --disturbance none")
-    if case.fin_rate_rad_s is not None:
-        scenario = replace(scenario, fins=replace(scenario.fins, max_rate_rad_s=case.fin_rate_rad_s))
-    noise = None
-    if case.noise_std is not None:
-        noise = NoiseSettings(std=(case.noise_std[1], case.noise_std[0]), indices=(5, 8), seed=DEFAULT_SEED)
-    return scenario, case.current, noise
+    return case.applied(scenario)
 
 
 def job_key(scenario: str, disturbance: str, percent: float, controller: str) -> str:
@@ -134,7 +127,7 @@ def build_jobs(*, draws: int, percents, controllers, scenario: str = "circle", d
     replaces the fins' rate).
     """
     from study.montecarlo.engine import DrawnJob
-    from study.montecarlo.robustness import metric_spec
+    from study.montecarlo.missions import metric_spec
     from study.paper.setups import ROBUSTNESS_CONDITION, batch_controller, condition_setup
 
     setup = setup if setup is not None else condition_setup(condition or ROBUSTNESS_CONDITION,
@@ -156,13 +149,13 @@ def summarize(jobs, results, *, scenario: str, method: str = "wilson") -> list[d
     """``[{"percent", "controllers": {name: case_statistics}}]`` in the order of the jobs."""
     from aurv_drake.fast.monte_carlo import METRIC_NAMES
     from study.montecarlo.summary import case_statistics
-    from study.montecarlo.robustness import SUCCESS_BOUNDS, _success
+    from study.montecarlo.missions import SUCCESS_BOUNDS, mission_success
 
     cases: dict[float, dict] = {}
     for job in jobs:
         draws = results[job.key]
         controller = job.key.rsplit("/", 1)[1]
-        entry = case_statistics(draws, _success(SCENARIOS[scenario], draws, SUCCESS_BOUNDS),
+        entry = case_statistics(draws, mission_success(SCENARIOS[scenario], draws, SUCCESS_BOUNDS),
                                 {name: name for name in METRIC_NAMES}, method=method, all_quantiles=True,
                                 weights=draws.get("weight"))
         entry["integration_steps_s"] = sorted({float(v) for v in draws["step_s"]})
@@ -203,7 +196,7 @@ def _run(args, store, setup, identity) -> dict:
     from study.atomic import write_text
     from study.montecarlo.engine import run_jobs
     from study.progress import Progress
-    from study.montecarlo.robustness import SUCCESS_BOUNDS
+    from study.montecarlo.missions import SUCCESS_BOUNDS
 
     from study.paper.setups import condition_setup
 
@@ -254,14 +247,14 @@ def _pilot_tilt(args, engine) -> tuple[tuple[float, ...], dict]:
 
     from study.montecarlo.engine import run_jobs
     from study.montecarlo.sampling import drivers_tilt
-    from study.montecarlo.robustness import SUCCESS_BOUNDS, _success
+    from study.montecarlo.missions import SUCCESS_BOUNDS, mission_success
 
     (job,) = build_jobs(draws=args.pilot, percents=[max(args.percent)], controllers=args.controllers[:1],
                         scenario=args.scenario, disturbance=args.disturbance, seed=args.seed + 1,
                         duration_s=args.duration, condition=args.condition)
     job = replace(job, key="pilot/" + job.key)
     draws = run_jobs([job], **engine)[job.key]
-    failed = ~_success(SCENARIOS[args.scenario], draws, SUCCESS_BOUNDS)
+    failed = ~mission_success(SCENARIOS[args.scenario], draws, SUCCESS_BOUNDS)
     unit = np.stack([draws[f"u_{name}"] for name in _coefficients()], axis=1)
     if int(failed.sum()) < 3:
         raise UsageError(f"--importance {args.importance:g}: the pilot run ({args.pilot} draws of seed {args.seed + 1}, "
@@ -357,8 +350,8 @@ def parser() -> argparse.ArgumentParser:
     from study.montecarlo.robustness import DEFAULT_SEED, DISTURBANCE_CASES
     from study.paper.setups import ROBUSTNESS_CONDITION
 
-    p = _Parser(prog="python -m study.monte_carlo", description=__doc__.splitlines()[0],
-                                epilog=__doc__.split("\n", 2)[2], formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _Parser(prog="python -m study.monte_carlo", description=plain_text(__doc__.splitlines()[0]),
+                                epilog=plain_text(__doc__.split("\n", 2)[2]), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--draws", type=_draws, required=True,
                    help=f"draws per controller and level (at most {MAX_DRAWS:,}; at most {MAX_TOTAL_DRAWS:,} over all "
                         "controllers and levels)")

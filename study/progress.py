@@ -1,4 +1,6 @@
-"""Progress of long steps on a terminal: count, rate and ETA, one line per quarter of the work.
+"""What the study's commands print on a terminal: progress of long steps, and their ``--help`` texts.
+
+Progress: count, rate and ETA, one line per quarter of the work.
 
 On a terminal a line is printed when each quarter of the work is done (so the
 self-overwriting "running ... N s" ticker of ``study.reproduce`` is not
@@ -8,12 +10,28 @@ log, a pipe, a file) nothing is printed.
 
 from __future__ import annotations
 
+import re
 import sys
 import threading
 import time
 from typing import TextIO
 
-__all__ = ["Progress", "Ticker"]
+__all__ = ["Progress", "Ticker", "plain_text"]
+
+
+def plain_text(text: str) -> str:
+    """A docstring's text for ``--help``: reStructuredText roles and literals as plain words.
+
+    ``:mod:`study.x``` and ``:func:`~a.b``` become ``study.x`` and ``b``; double back-quotes are
+    dropped, and a ``::`` that opens a literal block becomes ``:``.
+
+    >>> plain_text("Runs :func:`~study.engine.run_jobs` (``--out DIR``)::")
+    'Runs run_jobs (--out DIR):'
+    """
+    text = re.sub(r":[a-z]+:`~[\w.]*?(\w+)`", r"\1", text)
+    text = re.sub(r":[a-z]+:`([^`]+)`", r"\1", text)
+    text = text.replace("``", "")
+    return re.sub(r"::(\s*)$", r":\1", text, flags=re.MULTILINE)
 
 
 class Progress:

@@ -40,8 +40,9 @@ from typing import Callable
 import numpy as np
 
 from aurv_drake.design.linearization import linearize_plane, polytope_vertices
+from study.jsonable import jsonable
 from study.paper.plane_synthesis import synthesis_section as plane_synthesis_section
-from study.progress import Ticker
+from study.progress import Ticker, plain_text
 from study.sections import (
     JsonResult,
     Results,
@@ -63,25 +64,6 @@ class RunConfig:
     out: Path = Path("report")
     quick: bool = False
     seed: int = 20230277
-
-
-def _to_jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _to_jsonable(value.tolist())
-    if isinstance(value, (np.floating, float)):
-        value = float(value)
-        if not np.isfinite(value):
-            raise ValueError(f"non-finite number {value!r} in results")
-        return value
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if isinstance(value, (np.bool_,)):
-        return bool(value)
-    return value
 
 
 # ---------------------------------------------------------------- sections
@@ -206,7 +188,7 @@ def scenarios_section(config: RunConfig, results: Results) -> ScenariosResult:
     section, controllers = {}, {}
 
     conditions = ("paper", "realistic")
-    from aurv_drake.fast.monte_carlo import init_worker
+    from aurv_drake.fast.batch_pool import init_worker
 
     # One condition per core; ``with Pool`` terminates the workers on any exception (signals too).
     with get_context("fork").Pool(2, initializer=init_worker, initargs=(os.getpid(),)) as pool:
@@ -306,7 +288,7 @@ def sensitivity_section(config: RunConfig, results: Results) -> SensitivityResul
 
 def scenario_settings_section(config: RunConfig, results: Results) -> ScenarioSettingsResult:
     """Every field of every scenario as defined (outer gains: see ``controllers``; fins: see ``conditions``)."""
-    from aurv_drake.loops.scenarios import scenario_to_dict
+    from aurv_drake.loops.scenario_files import scenario_to_dict
     from study.paper.paper_runs import study_scenarios
 
     return ScenarioSettingsResult({name: scenario_to_dict(scenario) for name, scenario in study_scenarios().items()})
@@ -635,7 +617,7 @@ def run(config: RunConfig, only: tuple[str, ...] = (), render: bool = True, repl
         data = results.as_json()
         data["environment"] = environment
         path = config.out / "results.json"
-        write_text(path, json.dumps(_to_jsonable(data), indent=1) + "\n")
+        write_text(path, json.dumps(jsonable(data), indent=1) + "\n")
         print(f"[{time.perf_counter() - start:7.2f} s] wrote {target / 'results.json'}", flush=True)
         if render:
             from study.report.render import render_report
@@ -715,8 +697,8 @@ Exit codes: 0 done; 2 a bad argument, an unusable --out, an OS error or an incom
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.reproduce", description=__doc__.splitlines()[0],
-                                     epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m study.reproduce", description=plain_text(__doc__.splitlines()[0]),
+                                     epilog=plain_text(_EPILOG), formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--quick", action="store_true", help="short horizons and small samples (minutes -> seconds)")
     parser.add_argument("--only", action="append", default=[], metavar="SECTION",
                         help="run only this section or group, with what it needs (repeatable); see below")

@@ -51,19 +51,27 @@ f    synthesis.py ``design_robust_gain``: Drake   test_synthesis.py::test_design
                                                   test_synthesis.py::test_objective_equal_across_stacks (4) +,
                                                   test_synthesis.py::test_failed_certificate_is_never_returned,
                                                   test_synthesis.py::test_csdp_matches_clarabel
-g    compiled.py ``_Emitter`` (``drake=True``):   test_kernel_system.py::test_the_kernel_rounds_as_drakes_evaluator +,
-     sums in pydrake's multiplied-out order       test_kernel_system.py::test_a_mission_is_the_same_on_either_system
-                                                  [fig9 corrected law, servo 0.1 s] +
-h    vector_kernels.py: SIMD min/max without      test_vector_kernels.py (every construct against numba and numpy)
-     numpy's NaN rule
-i    kernel_libm.py: a saturation lookup          test_kernels.py, test_vector_kernels.py (a clamp whose bounds
-     returns the other bound's value              have different cosines)
-j    mission_kernels.py: the RK3 update summed    test_mission_kernels.py::test_a_mission_takes_drakes_steps
-     as BasicVector would (x + k1 h/6 + ...)      (all 8 of its missions)
+g    kernel_helpers.py ``minimum`` without        test_kernels.py::test_every_kind_the_emitter_knows_gives_numpys_bits,
+     numpy's NaN rule                             test_kernels.py::test_the_fig9_loops_kernel_is_the_numpy_path_bit_for_bit
+                                                  (both controllers)
+h    missions.py: RK3's third stage at            test_missions.py::test_our_integrator_agrees_with_drakes_within_the_
+     x + h k2 instead of x + h (2 k2 - k1)        integration_error + (9 of its 20 cases), test_missions.py::test_plain_
+                                                  python_and_machine_code_integrate_a_linear_system_alike_and_near_its_
+                                                  exact_solution + (all 3)
+i    kernels.py: numba's cache files used         test_kernel_cache.py::test_a_damaged_entry_is_compiled_again_with_one_
+     without checking their digest                warning + (the 8 damages of numba's files and the digest),
+                                                  test_kernel_cache.py::test_in_new_processes_the_warning_is_one_line_on_
+                                                  stderr_and_the_run_succeeds +
+j    missions.py: room for floor(end / period)    test_missions.py::test_the_last_sample_lands_on_the_end_where_end_over_
+     + 1 samples (one too few)                    period_rounds_down + (the pytest process then aborts: the machine code
+                                                  wrote past the arrays)
 ===  ===========================================  ==========================================================
 
 Mutation e has two anchors (the settling-time code of ``aurv_drake.loops.metrics``
 before and after its rewrite into ``_settle``); exactly one must match.
+
+Every run (the baseline and each mutation) gets its own empty kernel cache (``AURV_DRAKE_CACHE``):
+no mutated machine code reaches the user's cache, and no run loads kernels another run compiled.
 """
 
 from __future__ import annotations
@@ -123,27 +131,27 @@ MUTATIONS = (
              alternatives=(("settled = times[np.minimum(last + 1, times.size - 1)] - start",
                             "settled = times[np.minimum(last, times.size - 1)] - start"),)),
     Mutation("f", "design_robust_gain: the Drake and cvxpy back ends silently swapped", "aurv_drake/design/synthesis.py",
-             'solve = _solve_drake if backend == "drake" else _solve_cvxpy',
-             'solve = _solve_cvxpy if backend == "drake" else _solve_drake',
+             'solve = solve_drake if backend == "drake" else solve_cvxpy',
+             'solve = solve_cvxpy if backend == "drake" else solve_drake',
              ("tests/test_synthesis.py",)),
-    Mutation("g", "single-mission kernel: sums in pydrake's multiplied-out order, not Drake's evaluation order",
-             "aurv_drake/fast/compiled.py",
-             "if kind == ExpressionKind.Add and self.drake:",
-             "if kind == ExpressionKind.Add and self.drake and False:",
-             ("tests/test_kernel_system.py",)),
-    Mutation("h", "SIMD kernel stages: min/max without numpy's NaN rule", "aurv_drake/fast/vector_kernels.py",
-             'self.lines.append(f"  {either} = or {self.B} {wins}, {nan}")',
-             'self.lines.append(f"  {either} = or {self.B} {wins}, {wins}")',
-             ("tests/test_vector_kernels.py",)),
-    Mutation("i", "saturation lookup: a hit returns the other bound's value", "aurv_drake/fast/kernel_libm.py",
-             'table = ", ".join(f"{v!r}, {r!r}" for v, r in pairs)',
-             'table = ", ".join(f"{v!r}, {r!r}" for (v, _), (_, r) in zip(pairs, pairs[::-1]))',
-             ("tests/test_kernels.py", "tests/test_vector_kernels.py")),
-    Mutation("j", "mission kernel: the RK3 update summed as BasicVector would, x + k1 h/6 + ...",
-             "aurv_drake/fast/mission_kernels.py",
-             "x1[i] = x[i] + (((0.0 + k1[i] * h6) + ka[i] * (4 * h6)) + kb[i] * h6)",
-             "x1[i] = ((x[i] + k1[i] * h6) + ka[i] * (4 * h6)) + kb[i] * h6",
-             ("tests/test_mission_kernels.py",)),
+    Mutation("g", "kernel helpers: minimum without numpy's NaN rule", "aurv_drake/fast/kernel_helpers.py",
+             "return a if a < b or a != a else b",
+             "return a if a < b else b",
+             ("tests/test_kernels.py",)),
+    Mutation("h", "mission integrator: RK3's third stage at x + h k2 instead of x + h (2 k2 - k1)",
+             "aurv_drake/fast/missions.py",
+             "stage[i] = x[i] + step * (2.0 * k2[i] - k1[i])",
+             "stage[i] = x[i] + step * k2[i]",
+             ("tests/test_missions.py",)),
+    Mutation("i", "kernel cache: numba's files used without checking their digest", "aurv_drake/fast/kernels.py",
+             "if recorded != _digest(files):",
+             "if False and recorded != _digest(files):",
+             ("tests/test_kernel_cache.py",)),
+    Mutation("j", "mission arrays: room for floor(end / period) + 1 samples, one too few",
+             "aurv_drake/fast/missions.py",
+             "capacity = int(math.floor(ends[-1] / sample_period_s)) + 2",
+             "capacity = int(math.floor(ends[-1] / sample_period_s)) + 1",
+             ("tests/test_missions.py",)),
     Mutation("k", "template_system: only the float instantiation made at definition",
              "aurv_drake/model/leaf.py",
              "for T in SystemScalarConverter.SupportedScalars:",
@@ -182,6 +190,7 @@ def _environment(tree: Path) -> dict:
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(tree)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
     env["PYTHONDONTWRITEBYTECODE"] = "1"
+    env["AURV_DRAKE_CACHE"] = str(tree.parent / "kernel-cache")      # module docstring: a cache per run
     return env
 
 

@@ -478,7 +478,10 @@ def test_the_recorded_runs_make_the_recorded_objective():
 @pytest.mark.parametrize("plane", ["vertical", "horizontal"])
 def test_frozen_gains_reproduce_the_recorded_runs_of_the_objective(plane):
     """The nominal plant and the first polytope corner (the other corners are the same code on other
-    coefficients): each tuning run's cost as recorded, to 1e-6."""
+    coefficients): each tuning run's cost as recorded, to 1e-4.  The costs were recorded with Drake's
+    RK3 at the tuning accuracy 1e-4; the fast path now integrates with our own RK3 at that accuracy,
+    whose steps differ: the costs moved by up to 2.3e-5 relative (line following, vertex 1), the
+    integration error of an ANFSMC loop at that accuracy."""
     channel = GAINS.pitch if plane == "vertical" else GAINS.yaw
     plants = {name: parameters for name, parameters in tune_anfsmc.tuning_plants(plane).items()
               if name in ("nominal", "vertex_1")}
@@ -487,7 +490,7 @@ def test_frozen_gains_reproduce_the_recorded_runs_of_the_objective(plane):
     for scenario, runs in result["runs"].items():
         for plant, run in runs.items():
             assert "error" not in run and run["cost"] < tune_anfsmc.FAILURE_COST, (scenario, plant)
-            assert run["cost"] == pytest.approx(RECORDED_RUN_COSTS[plane][scenario][plant], rel=1e-6), (scenario, plant)
+            assert run["cost"] == pytest.approx(RECORDED_RUN_COSTS[plane][scenario][plant], rel=1e-4), (scenario, plant)
 
 
 def test_pitch_reference_has_a_right_half_plane_zero():

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from aurv_drake.loops.mission_metrics import scenario_metrics
-from aurv_drake.loops.scenarios import scenario_to_dict
+from aurv_drake.loops.scenario_files import scenario_to_dict
 from study.paper.claims import (
     _METRIC_TEXT,
     CLAIMS,

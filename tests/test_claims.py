@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from aurv_drake.loops.mission_metrics import scenario_metrics
-from aurv_drake.loops.scenarios import default_scenarios, scenario_to_dict
+from aurv_drake.loops.scenarios import default_scenarios
+from aurv_drake.loops.scenario_files import scenario_to_dict
 from study.paper.claims import (
     CLAIMS,
     CIRCLE_CROSS_TRACK_RMS_M,

@@ -375,7 +375,7 @@ def test_a_signal_during_the_render_stops_the_run_and_its_kernel(tmp_path, signu
 _POOL_SCRIPT = """
 import os, sys, time
 from multiprocessing import get_context
-from aurv_drake.fast.monte_carlo import init_worker
+from aurv_drake.fast.batch_pool import init_worker
 
 def piece(_):
     os.write(1, f"{os.getpid()}\\n".encode())      # one write: the two workers' lines do not mix
@@ -416,6 +416,7 @@ def test_an_interrupted_pool_does_not_wait_for_running_pieces(monkeypatch):
     import multiprocessing
 
     from aurv_drake.fast import monte_carlo as mc
+    from aurv_drake.fast.batch_pool import run_batch_jobs
     from aurv_drake.loops.scenarios import CircleScenario
 
     monkeypatch.setattr(mc, "run_batch_job", _piece_of_a_minute)
@@ -430,12 +431,12 @@ def test_an_interrupted_pool_does_not_wait_for_running_pieces(monkeypatch):
     for _ in range(3):
         start = time.monotonic()
         with pytest.raises(KeyboardInterrupt):
-            mc.run_batch_jobs([job], chunks=3, processes=2, progress=interrupt)
+            run_batch_jobs([job], chunks=3, processes=2, progress=interrupt)
         assert time.monotonic() - start < 20
         assert {child.pid for child in multiprocessing.active_children()} == before
     # Not interrupted: the same pool returns every piece (here: the quick ones only).
     quick = dataclasses.replace(job, factors={"Zw": np.ones(300)})
-    assert mc.run_batch_jobs([quick], chunks=3, processes=2)[0]["value"].shape == (300,)
+    assert run_batch_jobs([quick], chunks=3, processes=2)[0]["value"].shape == (300,)
     assert {child.pid for child in multiprocessing.active_children()} == before
 
 

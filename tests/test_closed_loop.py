@@ -27,8 +27,8 @@ from aurv_drake.loops.scenarios import (
     IntegratorSettings,
     SplineScenario,
     YawStepsScenario,
-    load_scenario,
 )
+from aurv_drake.loops.scenario_files import load_scenario
 from aurv_drake.simulation import (
     SimulationDiverged,
     paper_gains,
@@ -65,12 +65,17 @@ def printed():
     dataclasses.replace(SplineScenario(), duration_s=80.0),
 ], ids=lambda s: s.name)
 def test_fast_and_readable_paths_agree(scenario, proposed):
+    """Our RK3 on the compiled loop against Drake's RK3 on the readable Diagram: two error-controlled
+    integrators at the default accuracy 1e-5, so they agree to integration error, not bit for bit.
+    Measured against RK5 at 1e-10: ours within 1.4e-5 (depth steps) and 1.8e-5 (spline), Drake's
+    within 8.4e-6 and 1.3e-5; the two differ by at most 1.3e-5 (m, rad, m/s, rad/s).  5e-5 allows
+    for 3x that."""
     fast = simulate(scenario, proposed, fast=True)
     readable = simulate(scenario, proposed, fast=False)
     np.testing.assert_array_equal(fast.time, readable.time)
     assert set(fast.series) == set(readable.series)
     for name in fast.series:
-        np.testing.assert_allclose(fast[name], readable[name], rtol=0, atol=1e-7, err_msg=name)
+        np.testing.assert_allclose(fast[name], readable[name], rtol=0, atol=5e-5, err_msg=name)
 
 
 def test_ocean_current_input_on_both_paths(proposed):
@@ -85,7 +90,7 @@ def test_ocean_current_input_on_both_paths(proposed):
 
 
 def test_default_integrator_is_within_its_tolerance(proposed):
-    """Default RK3 (accuracy 1e-3) against RK5 at accuracy 1e-9 on the 600 s circle."""
+    """Default RK3 (accuracy 1e-5) against RK5 at accuracy 1e-9 on the 600 s circle."""
     default = simulate(CircleScenario(), proposed)
     tight = simulate(dataclasses.replace(CircleScenario(), integrator=IntegratorSettings(
         scheme="runge_kutta5", target_accuracy=1e-9, max_step_s=0.25, sample_period_s=0.5)), proposed)
@@ -128,7 +133,9 @@ def StandInController_(T):  # noqa: N802
 
 
 def test_a_stateful_controller_drops_in():
-    """Any Drake system with the interface (here with its own state, like ANFSMC) runs on both paths."""
+    """Any Drake system with the interface (here with its own state, like ANFSMC) runs on both paths
+    (two integrators at accuracy 1e-5: within 5e-5 m, as test_fast_and_readable_paths_agree; 1.3e-6 m
+    measured)."""
 
     def controller(plane):
         system = StandInController_[None](proposed_gains()[plane])
@@ -138,7 +145,7 @@ def test_a_stateful_controller_drops_in():
     scenario = dataclasses.replace(CircleScenario(), duration_s=100.0)
     fast = simulate(scenario, controller)
     readable = simulate(scenario, controller, fast=False)
-    np.testing.assert_allclose(fast["cross_track_error"], readable["cross_track_error"], atol=1e-7)
+    np.testing.assert_allclose(fast["cross_track_error"], readable["cross_track_error"], rtol=0, atol=5e-5)
 
 
 # ---------------------------------------------------------------- missions
@@ -319,11 +326,11 @@ def test_time_mission_3d(gains, monkeypatch):
     import study.bench.mission as mission
 
     runs = []
-    monkeypatch.setattr(mission, "simulate", lambda scenario, controller: runs.append((scenario, controller)))
+    monkeypatch.setattr(mission, "simulate", lambda scenario, controller, fast: runs.append((scenario, controller, fast)))
     ticks = iter([0.0, 0.5, 1.0, 3.0, 10.0, 10.25])  # three runs of 0.5 s, 2 s and 0.25 s
     monkeypatch.setattr(mission, "_time", types.SimpleNamespace(perf_counter=lambda: next(ticks)))
     assert time_mission_3d(repeats=3, gains=gains) == 0.5
-    assert len(runs) == 5  # two untimed warm-ups (the second compiles the mission kernel), then three timed runs
-    assert all(scenario == CircleScenario() and scenario.duration_s == 600.0 for scenario, _ in runs)
+    assert len(runs) == 5  # two untimed warm-ups (imports, the kernel compiled or loaded), then three timed runs
+    assert all(scenario == CircleScenario() and scenario.duration_s == 600.0 and fast for scenario, _, fast in runs)
     with pytest.raises(ValueError, match="repeats"):
         time_mission_3d(repeats=0, gains=gains)

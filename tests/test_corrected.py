@@ -22,13 +22,13 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from aurv_drake.loops import diagrams
 from aurv_drake.fast.compiled import compile_loop
 from aurv_drake.model.controllers import FinLimits
+from aurv_drake.design.audit import robust_certificate
 from aurv_drake.model.corrected import (
     DEFAULT_MAX_YAW_RATE,
     CorrectedStateFeedback,
     corrected_controllers,
     corrected_scenario,
     level_flight_trim,
-    robust_certificate,
     trim_maps,
     trim_point,
     trim_residual,

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -33,9 +34,8 @@ from aurv_drake.loops.scenarios import (
     ScenarioError,
     SplineScenario,
     YawStepsScenario,
-    load_scenario,
-    scenario_from_dict,
 )
+from aurv_drake.loops.scenario_files import load_scenario, scenario_from_dict
 from aurv_drake.simulation import SimulationError, simulate
 
 REPO = Path(__file__).resolve().parents[1]
@@ -160,7 +160,8 @@ def test_the_billion_laughs_file_ends_in_a_scenario_error_not_a_hang():
     """The 10-level file (3.5e9 strings): MemoryError after 40 s before; now refused at once."""
     out = _run_isolated(f"""
         import time
-        from aurv_drake.loops.scenarios import ScenarioError, load_scenario
+        from aurv_drake.loops.scenarios import ScenarioError
+        from aurv_drake.loops.scenario_files import load_scenario
         start = time.perf_counter()
         try:
             load_scenario({_laughs(10)!r})
@@ -272,17 +273,20 @@ def _stiff_fins(duration_s: float = 20.0) -> DepthStepsScenario:
     return dataclasses.replace(scenario, fins=FinLimits(time_constant_s=1e-5, max_rate_rad_s=None))
 
 
-@pytest.mark.parametrize("jit", ["0", "1"])
-def test_a_stiff_run_is_stopped_inside_the_chunk(monkeypatch, jit):
-    """The step budget was checked only after each 5 s AdvanceTo; the monitor stops the run at the step
-    that exceeds it, on Drake's Simulator and (through it) on the mission kernel's path."""
-    monkeypatch.setenv("AURV_DRAKE_JIT", jit)
-    message = _refused(lambda: simulate(_stiff_fins()), "fig5_depth_steps: integrator stalled at t = 0.0",
-                       "2001 steps since t = 0 s exceed the step budget of 2000 per 5 s check interval",
+@pytest.mark.parametrize("fast", [True, False], ids=["our integrator", "drake simulator"])
+def test_a_stiff_run_is_stopped_inside_the_chunk(fast):
+    """The step budget was checked only after each 5 s AdvanceTo; now the run stops at the step that
+    exceeds it, inside the first chunk, on either path: our integrator counts its own steps (fast=True),
+    the budget monitor counts Drake's Simulator's (fast=False, the readable Diagram)."""
+    message = _refused(lambda: simulate(_stiff_fins(), fast=fast), "fig5_depth_steps: integrator stalled at t = 0.0",
+                       "2000", "5 s check interval (MAX_STEPS_PER_SECOND = 400)", "2001",
                        error=SimulationError, seconds=20.0)
     with pytest.raises(SimulationError) as caught:
-        simulate(_stiff_fins(), fast=False)                    # the readable Diagram: the same stop
+        simulate(_stiff_fins(), fast=fast)
     assert type(caught.value).__name__ == "SimulationStalled" and str(caught.value) == message
+    # 2001 steps of about 25 µs (the 10 µs servo): stopped near t = 0.05 s of the first 5 s chunk.
+    stopped = float(re.search(r"stalled at t = ([-\d.e+]+) s", message).group(1))
+    assert 0.0 < stopped < 0.5, message
 
 
 def test_run_compiled_reports_a_stall_as_the_runs_error():
@@ -300,7 +304,8 @@ def test_run_compiled_reports_a_stall_as_the_runs_error():
 
 
 def test_the_hang_of_a_vanishing_pitch_inertia_is_stopped():
-    """Iy - Mq̇ = 2e-9 kg m² (past the parameter validation): simulate hung in AdvanceTo (killed at 60 s)."""
+    """Iy - Mq̇ = 2e-9 kg m² (past the parameter validation): simulate hung in AdvanceTo (killed at 60 s).
+    Both paths stop it at the step budget: our integrator and Drake's Simulator (its monitor)."""
     out = _run_isolated("""
         import time
         from aurv_drake.model.parameters import InfanteParameters
@@ -309,21 +314,28 @@ def test_the_hang_of_a_vanishing_pitch_inertia_is_stopped():
         p = InfanteParameters()
         object.__setattr__(p, "Iy", 1e-9)
         object.__setattr__(p, "Mqdot", -1e-9)
-        start = time.perf_counter()
-        try:
-            simulate(DepthStepsScenario(), parameters=p)
-        except SimulationError as error:
-            print(f"stopped in {time.perf_counter() - start:.1f} s: {error}")
+        for fast in (True, False):
+            start = time.perf_counter()
+            try:
+                simulate(DepthStepsScenario(), parameters=p, fast=fast)
+            except SimulationError as error:
+                print(f"fast={fast} stopped in {time.perf_counter() - start:.1f} s: {type(error).__name__}: {error}")
         """)
-    assert "stopped in" in out and "exceed the step budget" in out
+    lines = out.splitlines()
+    assert len(lines) == 2, out
+    for fast, line in zip((True, False), lines):
+        assert line.startswith(f"fast={fast} stopped in") and "SimulationStalled: fig5_depth_steps: integrator " \
+            "stalled at t = " in line and "2000" in line and "5 s check interval" in line, line
 
 
 def test_the_wall_clock_budget_stops_a_run(monkeypatch):
-    monkeypatch.setenv("AURV_DRAKE_JIT", "0")
+    """Only Drake's Simulator has the wall-clock monitor (fast=False); our integrator is bounded by its step
+    budget alone."""
     monkeypatch.setattr(simulation, "WALL_CLOCK_BUDGET_S", 0.0, raising=False)
     monkeypatch.setattr(simulation, "WALL_CLOCK_S_PER_SIMULATED_S", 0.0, raising=False)
-    _refused(lambda: simulate(DepthStepsScenario(duration_s=60.0)), "fig5_depth_steps: run stalled at t = ",
-             "of 60 s", "wall-clock time exceed the budget of 0 s", error=SimulationError, seconds=20.0)
+    _refused(lambda: simulate(DepthStepsScenario(duration_s=60.0), fast=False),
+             "fig5_depth_steps: run stalled at t = ", "of 60 s", "wall-clock time exceed the budget of 0 s",
+             error=SimulationError, seconds=20.0)
 
 
 def test_the_budgets_scale_with_the_mission():
@@ -332,14 +344,47 @@ def test_the_budgets_scale_with_the_mission():
 
 
 def test_the_monitor_changes_no_number(monkeypatch):
-    """Drake's Simulator (with the monitor) and the mission kernel (without) give the same samples."""
-    runs = {}
-    for jit in ("0", "1"):
-        monkeypatch.setenv("AURV_DRAKE_JIT", jit)
-        runs[jit] = simulate(CircleScenario(duration_s=100.0))
-    assert runs["0"].steps == runs["1"].steps
-    np.testing.assert_array_equal(runs["0"].state, runs["1"].state)
-    np.testing.assert_array_equal(runs["0"].time, runs["1"].time)
+    """Drake's Simulator with the budget monitor and without it (set_monitor a no-op): the same steps and
+    the same samples, bit for bit."""
+
+    class Unmonitored(simulation.Simulator):
+        def set_monitor(self, monitor):
+            pass
+
+        def clear_monitor(self):
+            pass
+
+    monitored = simulate(CircleScenario(duration_s=100.0), fast=False)
+    monkeypatch.setattr(simulation, "Simulator", Unmonitored)
+    calls = []
+    original = simulation._BudgetMonitor.__call__
+    monkeypatch.setattr(simulation._BudgetMonitor, "__call__", lambda self, context: calls.append(1) or
+                        original(self, context))
+    unmonitored = simulate(CircleScenario(duration_s=100.0), fast=False)
+    assert not calls                                  # the monitor was not called ...
+    assert monitored.steps == unmonitored.steps       # ... and the run is the same
+    np.testing.assert_array_equal(monitored.time, unmonitored.time)
+    assert monitored.series.keys() == unmonitored.series.keys()
+    for name in monitored.series:
+        np.testing.assert_array_equal(monitored.series[name], unmonitored.series[name], err_msg=name)
+
+
+def test_our_integrator_and_drakes_simulator_give_the_same_samples_to_the_integration_error():
+    """The fast path (our RK3, no monitor) and Drake's Simulator (RK3, the monitor) at the same settings:
+    the same sample times, about the same steps, every series within the integration error at the
+    scenarios' target accuracy (tests/test_missions.py compares every scenario's metrics with a reference)."""
+    ours = simulate(CircleScenario(duration_s=100.0))
+    drake = simulate(CircleScenario(duration_s=100.0), fast=False)
+    np.testing.assert_allclose(ours.time, drake.time, rtol=1e-15, atol=0)
+    assert abs(ours.steps - drake.steps) <= 0.05 * drake.steps, (ours.steps, drake.steps)
+    assert ours.series.keys() == drake.series.keys()
+    # Bound: the target accuracy (1e-5, an absolute error per step in the states' units).  Measured at the
+    # former default 1e-3, largest |ours - drake| over the samples: 5.6e-5 rad (rudder angle), 6.8e-6 m/s
+    # (sway), 6.0e-6 m (y), 1.4e-6 m (depth); 205 steps on either path.
+    accuracy = CircleScenario().integrator.target_accuracy
+    for name in ours.series:
+        np.testing.assert_allclose(ours.series[name], drake.series[name], rtol=0, atol=accuracy, err_msg=name)
+    assert max(np.max(np.abs(ours.series[n] - drake.series[n])) for n in ours.series) > 0.0     # two integrators
 
 
 def test_a_monitored_run_leaves_no_simulator_behind(monkeypatch):
@@ -348,7 +393,6 @@ def test_a_monitored_run_leaves_no_simulator_behind(monkeypatch):
     import gc
     import weakref
 
-    monkeypatch.setenv("AURV_DRAKE_JIT", "0")
     monitors = []
     original = simulation._BudgetMonitor.__init__
 
@@ -357,8 +401,8 @@ def test_a_monitored_run_leaves_no_simulator_behind(monkeypatch):
         monitors.append(weakref.ref(self))
 
     monkeypatch.setattr(simulation._BudgetMonitor, "__init__", init)
-    simulate(DepthStepsScenario(duration_s=20.0))
+    simulate(DepthStepsScenario(duration_s=20.0), fast=False)      # Drake's Simulator: the monitored path
     with pytest.raises(SimulationError):
-        simulate(_stiff_fins(10.0))
+        simulate(_stiff_fins(10.0), fast=False)
     gc.collect()
     assert len(monitors) == 2 and all(ref() is None for ref in monitors)

@@ -204,28 +204,42 @@ def test_mission_stats_of_one_float_sample_at_a_time_are_the_general_updates_bit
     assert np.isfinite(runs[0]["window_depth_error_max_m"]).all()
 
 
-def test_the_compiled_streaming_update_is_windowed_stats_bit_for_bit():
-    """mission_metrics._stream (one compiled pass per statistic) against WindowedStats._update_one, with
-    rates, samples in and out of the window, NaN, ±inf and ±0 among the values."""
-    from aurv_drake.loops.mission_metrics import _stream
-
+def test_update_one_sample_at_a_time_is_update_of_the_whole_series():
+    """WindowedStats.update_one (the streaming path: one float time per sample) against update() of the whole
+    series in one call, with rates, samples in and out of the window, NaN, ±inf and ±0 among the values:
+    the maxima, the sample count and where NaN and inf land are the same exactly; the sums to rounding
+    (update() sums the intervals with numpy's pairwise sum, update_one adds them one by one)."""
     rng = np.random.default_rng(11)
     t = np.arange(0.0, 20.5, 0.5)
     y = rng.normal(size=(9, t.size))
     y[0, 5], y[1, 7], y[2, 9:12], y[3, 3], y[4, :] = np.nan, np.inf, -np.inf, -0.0, 0.0
     inside = (t < 4.0) | (t >= 6.5)
-    stats = [WindowedStats((9,), rates=True) for _ in range(2)]
-    for s in stats:
-        s.update(t[:1], y[:, :1], inside[:1])
+    y[5, 10] = np.nan                                       # t = 5 s, outside the window: ignored by both
+    y[6, 30] = np.nan                                       # t = 15 s, inside
+    assert not inside[10] and inside[30]
+    whole = WindowedStats((9,), rates=True).update(t, y, inside)
+    stream = WindowedStats((9,), rates=True).update(t[:1], y[:, :1], inside[:1])
     for k in range(1, t.size):
-        stats[0]._update_one(float(t[k]), y[:, k].copy(), bool(inside[k]))
-        _stream(stats[1], float(t[k]), y[:, k].copy(), bool(inside[k]))
+        stream.update_one(float(t[k]), y[:, k].copy(), bool(inside[k]))
     for name in ("integral", "abs_integral", "square_integral", "max_abs", "rate_square_integral", "max_abs_rate"):
-        a, b = getattr(stats[0], name), getattr(stats[1], name)
+        a, b = getattr(stream, name), getattr(whole, name)
+        assert np.array_equal(np.isnan(a), np.isnan(b)) and np.array_equal(np.isinf(a), np.isinf(b)), name
+        finite = np.isfinite(a)
+        np.testing.assert_allclose(a[finite], b[finite], rtol=1e-13, atol=0, err_msg=name)
+        if name.startswith("max"):
+            assert a.tobytes() == b.tobytes(), name
+    assert stream.samples == whole.samples == int(inside.sum())
+    assert stream.duration == pytest.approx(whole.duration, rel=1e-15) and whole.duration == pytest.approx(17.0)
+    assert np.isnan(stream.max_abs[0]) and np.isinf(stream.max_abs[1]) and stream.max_abs[4] == 0.0
+    assert np.isfinite(stream.integral[5]) and np.isnan(stream.integral[6]) and np.isfinite(stream.integral[7:]).all()
+    # update() of one sample after the first is update_one: the same bits.
+    routed = WindowedStats((9,), rates=True).update(t[:1], y[:, :1], inside[:1])
+    for k in range(1, t.size):
+        routed.update(t[k], y[:, k], inside[k])
+    for name in ("integral", "abs_integral", "square_integral", "max_abs", "rate_square_integral", "max_abs_rate"):
+        a, b = getattr(routed, name), getattr(stream, name)
         assert np.array_equal(np.isnan(a), np.isnan(b)) and \
             np.where(np.isnan(a), 0, a).tobytes() == np.where(np.isnan(b), 0, b).tobytes(), name
-    assert stats[0].samples == stats[1].samples and stats[0].duration == stats[1].duration
-    assert np.isnan(stats[1].max_abs[0]) and np.isinf(stats[1].max_abs[1])
 
 
 def test_batch_functions_equal_the_single_run_functions():

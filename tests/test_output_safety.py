@@ -323,10 +323,10 @@ def test_monte_carlo_disk_full_is_one_line_and_leaves_nothing(tmp_path, monkeypa
 
 
 def test_an_importance_pilot_without_failures_is_one_line(tmp_path, monkeypatch, capsys):
-    import study.montecarlo.robustness
+    import study.montecarlo.missions
     from study.monte_carlo import main
 
-    monkeypatch.setattr(study.montecarlo.robustness, "_success", lambda mission, draws, bounds: np.ones(len(draws["step_s"]), bool))
+    monkeypatch.setattr(study.montecarlo.missions, "mission_success", lambda mission, draws, bounds: np.ones(len(draws["step_s"]), bool))
     out = tmp_path / "mc"
     assert main(MC_ARGS + ["--out", str(out), "--importance", "1", "--pilot", "8"]) == 2
     line = _one_line(capsys.readouterr().err)

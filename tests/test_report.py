@@ -549,23 +549,23 @@ def test_synthetic_data_never_reaches_the_published_report(inputs, monkeypatch):
 
 
 def test_robustness_figures_accept_a_mapping_or_a_list():
-    from study.report.render import _figure_items
-    assert _figure_items({"sweep": "a.png"}) == [{"id": "robustness-figure-sweep", "file": "a.png",
+    from study.report.robustness import figure_items
+    assert figure_items({"sweep": "a.png"}) == [{"id": "robustness-figure-sweep", "file": "a.png",
                                                   "caption": "Sweep."}]
     items = [{"id": "x", "file": "b.svg", "caption": "c"}]
-    assert _figure_items(items) == items
-    assert _figure_items(None) == []
+    assert figure_items(items) == items
+    assert figure_items(None) == []
 
 
 def test_auto_tables_pivot_cases_and_sweeps():
-    from study.report.render import _auto_tables
+    from study.report.robustness import auto_tables
     sweep = {"vertical": {"percent": [0, 10, 20], "feasible": [True, True, False], "gain_10": [1.0, 2.0],
                           "mission": "fig5"}}
-    page = _auto_tables(sweep, "s", "sweep")
+    page = auto_tables(sweep, "s", "sweep")
     assert page.count("<table") == 2 and "<th>percent</th>" in page and "<th>feasible</th>" in page
     cases = {"mission": "fig9", "cases": {"none": {"description": "nominal", "controllers": {
         "proposed": {"completed": True, "cross_track_rms_m": 1.2}, "anfsmc": {"completed": False}}}}}
-    page = _auto_tables(cases, "d", "disturbances")
+    page = auto_tables(cases, "d", "disturbances")
     assert 'id="d"' in page and "<th>cross track rms m</th>" in page and "absent" in page
     assert "nominal" in page
 
@@ -685,11 +685,11 @@ def test_sensitivity_grid_and_window_tables(inputs):
 
 def test_one_colour_per_controller():
     from study.report.figures import CONTROLLER_STYLES
-    from study.report.render import _CONTROLLER_TEXT
+    from study.report.base import CONTROLLER_TEXT
     colours = [CONTROLLER_STYLES[c]["color"] for c in CONTROLLERS]
     assert len(set(colours)) == len(CONTROLLERS)
     assert all(spec.controllers == CONTROLLERS for spec in FIGURES.values())   # every figure draws all four
-    assert all(_CONTROLLER_TEXT[c] == CONTROLLER_STYLES[c]["label"] for c in CONTROLLERS)
+    assert all(CONTROLLER_TEXT[c] == CONTROLLER_STYLES[c]["label"] for c in CONTROLLERS)
 
 
 def test_report_wording():

@@ -141,7 +141,8 @@ def test_same_seed_same_numbers_regardless_of_processes_and_chunks(setup):
 
 def _shorter_quick_missions(monkeypatch):
     """The quick section's missions at 60 s instead of 120 s (half the integration; the schema and the
-    values checked below do not depend on the horizon)."""
+    values checked below do not depend on the horizon), in the robustness study and its disturbance runs."""
+    import study.montecarlo.disturbances as disturbances
     import study.montecarlo.robustness as robustness
 
     quick_missions = robustness.mission_scenarios
@@ -158,6 +159,7 @@ def _shorter_quick_missions(monkeypatch):
                                     **depth_transient)}
 
     monkeypatch.setattr(robustness, "mission_scenarios", shorter)
+    monkeypatch.setattr(disturbances, "mission_scenarios", shorter)
 
 
 @pytest.mark.slow

@@ -30,10 +30,8 @@ from aurv_drake.loops.scenarios import (
     SplineScenario,
     assumptions,
     default_scenarios,
-    dump_scenario,
-    load_scenario,
-    scenario_from_dict,
 )
+from aurv_drake.loops.scenario_files import dump_scenario, load_scenario, scenario_from_dict
 from aurv_drake.model import paper
 
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "scenarios"

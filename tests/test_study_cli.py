@@ -166,3 +166,18 @@ def test_every_data_file_of_the_packages_is_installed():
         package = ".".join(parts[:holders[-1]])
         relative = "/".join(parts[holders[-1]:])
         assert any(fnmatch.fnmatch(relative, pattern) for pattern in declared[package]), relative
+
+
+@pytest.mark.parametrize("module", ["study.reproduce", "study.monte_carlo", "study.benchmark", "study.lock",
+                                    "study.paper.tuning", "study.report.render", "study.montecarlo.robustness"])
+def test_help_texts_have_no_raw_markup(module, capsys):
+    """``--help`` is read on a terminal: no reStructuredText roles or double back-quotes (issue 26, item 7)."""
+    import importlib
+    import re
+
+    with pytest.raises(SystemExit) as stopped:
+        importlib.import_module(module).main(["--help"])
+    assert stopped.value.code == 0
+    text = capsys.readouterr().out
+    assert "usage: python -m" in text or "usage:" in text
+    assert not re.search(r"``|:(mod|func|class|data|meth|attr):`", text), text

@@ -128,12 +128,12 @@ def test_weights():
 
 @pytest.mark.parametrize("variant", ["optimal", "structured"])
 def test_drake_coefficients_match_blocks(variant):
-    problem = synthesis_backends._make_problem(printed_vertices("vertical"), nominal("vertical"),
+    problem = synthesis_backends.make_problem(printed_vertices("vertical"), nominal("vertical"),
                                                DesignWeights(state=(1.0, 2.0, 3.0), input=0.7), variant, "drake",
                                                "clarabel", 1e-3)
-    coefficients = lmi._drake_lmi_coefficients(problem)
-    z = np.random.default_rng(0).normal(size=lmi._num_vars(problem))
-    expected = lmi._psd_blocks(problem, *lmi._unpack(problem, z), constant=True)
+    coefficients = lmi.drake_lmi_coefficients(problem)
+    z = np.random.default_rng(0).normal(size=lmi.num_vars(problem))
+    expected = lmi.psd_blocks(problem, *lmi.unpack(problem, z), constant=True)
     assert len(coefficients) == len(expected) == 6
     for F, block in zip(coefficients, expected):
         np.testing.assert_allclose(F[0] + np.tensordot(z, np.array(F[1:]), axes=1), block, atol=1e-13)
@@ -300,14 +300,14 @@ def test_failed_certificate_is_never_returned(monkeypatch):
         n = problem.n
         return np.eye(n), np.zeros((1, n)), 10 * np.eye(n), "Solved", True  # K = 0: H is unstable
 
-    monkeypatch.setattr(synthesis, "_solve_drake", lying_solver)
+    monkeypatch.setattr(synthesis, "solve_drake", lying_solver)
     with pytest.raises(CertificateError):
         design_robust_gain([(H, G)], weights=HORIZONTAL_WEIGHTS)
 
 
 def test_inaccurate_solve_is_never_returned(monkeypatch):
     H, G = nominal("vertical")
-    monkeypatch.setattr(synthesis, "_solve_drake",
+    monkeypatch.setattr(synthesis, "solve_drake",
                         lambda problem, solver: (None, None, None, "AlmostSolved", False))
     with pytest.raises(InfeasibleDesignError) as info:
         design_robust_gain([(H, G)], weights=VERTICAL_WEIGHTS)

@@ -13,9 +13,15 @@ import math
 
 import numpy as np
 
-from aurv_drake.design.lmi import _as_pair, _as_pairs, _flat_gain, certify
+from pydrake.solvers import ClarabelSolver, MathematicalProgram
 
-__all__ = ["cascade_stable_yaw_gain_range", "guaranteed_cost_violation", "audit_printed_design"]
+from aurv_drake.design.linearization import polytope_vertices
+from aurv_drake.design.lmi import as_pair, as_pairs, certify, flat_gain
+from aurv_drake.model.controllers import plane_state_size
+from aurv_drake.model.parameters import InfanteParameters
+from aurv_drake.model.plant import SURGE_SPEED
+
+__all__ = ["cascade_stable_yaw_gain_range", "guaranteed_cost_violation", "audit_printed_design", "robust_certificate"]
 
 
 def cascade_stable_yaw_gain_range(H, G, K) -> tuple[float, float] | None:
@@ -49,10 +55,10 @@ def cascade_stable_yaw_gain_range(H, G, K) -> tuple[float, float] | None:
         The open interval (lo, hi) of stabilising K_psi > 0 [1/s]; ``hi`` is
         ``inf`` if unbounded; None if no K_psi > 0 stabilises.
     """
-    H, G = _as_pair((H, G))
+    H, G = as_pair((H, G))
     if H.shape != (2, 2):
         raise ValueError(f"the yaw cascade needs the 2-state (v, r) model, got H of shape {H.shape}")
-    K = _flat_gain(K, 2)
+    K = flat_gain(K, 2)
     A = H - G @ K.reshape(1, 2)
     b = -G[:, 0] * K[1]
     # Each Routh-Hurwitz condition as c + d K_psi > 0.
@@ -84,9 +90,9 @@ def guaranteed_cost_violation(P, Q, R, K, vertices) -> list[float]:
     vertex (the optimal variant's condition); used to test whether a printed
     (P, Q, R) is an optimal-control certificate at all.
     """
-    pairs = _as_pairs(vertices)
+    pairs = as_pairs(vertices)
     n = pairs[0][0].shape[0]
-    K = _flat_gain(K, n).reshape(1, n)
+    K = flat_gain(K, n).reshape(1, n)
     P, Q, R = (np.asarray(M, dtype=float) for M in (P, Q, R))
     values = []
     for H, G in pairs:
@@ -125,15 +131,15 @@ def audit_printed_design(P, Q, R, K, nominal, vertices, *, cascade: bool = False
         ``inf``; None if empty).  ``common_lyapunov`` is True iff P > 0 and
         every vertex Lyapunov matrix is < 0 with the printed K.
     """
-    H0, G0 = _as_pair(nominal)
-    pairs = _as_pairs(vertices)
+    H0, G0 = as_pair(nominal)
+    pairs = as_pairs(vertices)
     n = H0.shape[0]
     P = np.asarray(P, dtype=float)
     Q = np.asarray(Q, dtype=float)
     R = np.atleast_2d(np.asarray(R, dtype=float))
     if P.shape != (n, n) or Q.shape != (n, n) or R.shape != (1, 1):
         raise ValueError("P, Q must be n x n and R 1 x 1")
-    K = _flat_gain(K, n)
+    K = flat_gain(K, n)
     K_recomputed = np.linalg.solve(R, G0.T @ P).reshape(n)
     certificate = certify(K, P, pairs)
     nominal_real = float(np.linalg.eigvals(H0 - G0 @ K.reshape(1, n)).real.max())
@@ -156,3 +162,42 @@ def audit_printed_design(P, Q, R, K, nominal, vertices, *, cascade: bool = False
             lo, hi = max(lo, interval[0]), min(hi, interval[1])
         audit["cascade_stable_K_psi_range"] = None if empty or not lo < hi else [float(lo), float(hi)]
     return audit
+
+
+def robust_certificate(K, plane: str, percent: float = 10.0, parameters: InfanteParameters | None = None,
+                       speed: float = SURGE_SPEED):
+    """The quadratic-stability certificate of u = -K e on the ±``percent`` polytope (eqs. 38-39).
+
+    For the corrected laws (:mod:`aurv_drake.model.corrected`) and any given gain.  This finds, for the given K, a common P with P ⪰ I and
+    (H_i - G_i K)^T P + P (H_i - G_i K) ⪯ -I on every vertex
+    (:func:`aurv_drake.design.linearization.polytope_vertices`), minimising tr P.
+    The result is then checked by :func:`aurv_drake.design.synthesis.certify`
+    (eigenvalues only).  With the trim feed-forward the error dynamics about
+    x* have the same (H_i, G_i), so this is the certificate of the corrected
+    inner loop too.
+
+    Returns
+    -------
+    (Certificate, P)
+    """
+    vertices = polytope_vertices(plane, percent, parameters, speed=speed)
+    n = plane_state_size(plane)
+    gain = np.asarray(K, dtype=float).reshape(1, n)
+    basis = []
+    for i in range(n):
+        for j in range(i, n):
+            E = np.zeros((n, n))
+            E[i, j] = E[j, i] = 1.0
+            basis.append(E)
+    prog = MathematicalProgram()
+    z = prog.NewContinuousVariables(len(basis), "p")
+    prog.AddLinearCost(np.array([np.trace(E) for E in basis]), 0.0, z)
+    prog.AddLinearMatrixInequalityConstraint([-np.eye(n)] + basis, z)
+    for vertex in vertices:
+        closed = vertex.H - vertex.G.reshape(n, 1) @ gain
+        prog.AddLinearMatrixInequalityConstraint(
+            [-np.eye(n)] + [-(closed.T @ E + E @ closed) for E in basis], z)
+    result = ClarabelSolver().Solve(prog)
+    values = result.GetSolution(z) if result.is_success() else np.zeros(len(basis))
+    P = sum(value * E for value, E in zip(values, basis))
+    return certify(gain, P, vertices), P

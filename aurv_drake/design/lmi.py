@@ -9,8 +9,8 @@ and nothing that needs a solver:
   (K, P) on the vertices, recomputed from eigenvalues after every solve;
 * the design LMIs of :mod:`aurv_drake.design.synthesis` (module docstring: the
   optimal and structured variants, the stabilisation LMI) written once as
-  affine maps of the decision variables: :func:`_psd_blocks` (evaluated at a
-  point, for residual checks) and :func:`_drake_lmi_coefficients` (the
+  affine maps of the decision variables: :func:`psd_blocks` (evaluated at a
+  point, for residual checks) and :func:`drake_lmi_coefficients` (the
   coefficient matrices F0, F1, ... of Drake's
   ``AddLinearMatrixInequalityConstraint``);
 * the errors and warnings of the design and margin searches.
@@ -185,7 +185,7 @@ class Certificate:
 # ---------------------------------------------------------------------------
 
 
-def _as_pair(vertex) -> tuple[np.ndarray, np.ndarray]:
+def as_pair(vertex) -> tuple[np.ndarray, np.ndarray]:
     """(H, G) from a pair or from an object with ``.H`` and ``.G``; G as (n, 1)."""
     if hasattr(vertex, "H") and hasattr(vertex, "G"):
         H, G = vertex.H, vertex.G
@@ -207,8 +207,8 @@ def _as_pair(vertex) -> tuple[np.ndarray, np.ndarray]:
     return H, G
 
 
-def _as_pairs(vertices) -> list[tuple[np.ndarray, np.ndarray]]:
-    pairs = [_as_pair(v) for v in vertices]
+def as_pairs(vertices) -> list[tuple[np.ndarray, np.ndarray]]:
+    pairs = [as_pair(v) for v in vertices]
     if not pairs:
         raise ValueError("at least one vertex is required")
     n = pairs[0][0].shape[0]
@@ -217,7 +217,7 @@ def _as_pairs(vertices) -> list[tuple[np.ndarray, np.ndarray]]:
     return pairs
 
 
-def _flat_gain(K, n: int) -> np.ndarray:
+def flat_gain(K, n: int) -> np.ndarray:
     K = np.asarray(K, dtype=float).reshape(-1)
     if K.shape != (n,):
         raise ValueError(f"K must have {n} entries (single input), got shape {np.shape(K)}")
@@ -240,9 +240,9 @@ def certify(K, P, vertices) -> Certificate:
     Certificate
         Eigenvalues only; no solver output is used.
     """
-    pairs = _as_pairs(vertices)
+    pairs = as_pairs(vertices)
     n = pairs[0][0].shape[0]
-    K = _flat_gain(K, n).reshape(1, n)
+    K = flat_gain(K, n).reshape(1, n)
     P = np.asarray(P, dtype=float)
     P = 0.5 * (P + P.T)
     lyapunov, real = [], []
@@ -260,7 +260,7 @@ def certify(K, P, vertices) -> Certificate:
 
 
 @dataclass
-class _Problem:
+class Problem:
     """Data of one design LMI: vertices, nominal G_0, weights and margin."""
 
     pairs: list
@@ -277,7 +277,7 @@ class _Problem:
 
 
 @functools.lru_cache(maxsize=None)
-def _sym_basis(n: int) -> np.ndarray:
+def sym_basis(n: int) -> np.ndarray:
     """Basis S_ab (a <= b) of symmetric n x n matrices (E_ab + E_ba, or E_aa), shape (n(n+1)/2, n, n)."""
     rows, cols = np.triu_indices(n)
     basis = np.zeros((rows.size, n, n))
@@ -287,7 +287,7 @@ def _sym_basis(n: int) -> np.ndarray:
     return basis
 
 
-def _psd_blocks(problem: _Problem, X, Y, Z, constant: bool) -> list[np.ndarray]:
+def psd_blocks(problem: Problem, X, Y, Z, constant: bool) -> list[np.ndarray]:
     """The program's constraints as matrices that must be PSD, at (X, Y, Z).
 
     Affine in (X, Y, Z); ``constant`` adds the constant terms (margins,
@@ -318,10 +318,10 @@ def _psd_blocks(problem: _Problem, X, Y, Z, constant: bool) -> list[np.ndarray]:
     return blocks
 
 
-def _unpack(problem: _Problem, z: np.ndarray):
+def unpack(problem: Problem, z: np.ndarray):
     """(X, Y, Z) from the Drake decision vector z = [x, y or rho, z]."""
     n = problem.n
-    basis = _sym_basis(n)
+    basis = sym_basis(n)
     ns = basis.shape[0]
     z = np.asarray(z, dtype=float)
     X = np.tensordot(z[:ns], basis, axes=1)
@@ -335,21 +335,21 @@ def _unpack(problem: _Problem, z: np.ndarray):
     return X, Y, Z
 
 
-def _num_vars(problem: _Problem) -> int:
+def num_vars(problem: Problem) -> int:
     n = problem.n
     ns = n * (n + 1) // 2
     return 2 * ns + (n if problem.variant == "optimal" else 1)
 
 
-def _drake_lmi_coefficients(problem: _Problem) -> list[list[np.ndarray]]:
-    """For each PSD block of :func:`_psd_blocks`, [F0, F1, ...] with block(z) = F0 + sum_k z_k F_k.
+def drake_lmi_coefficients(problem: Problem) -> list[list[np.ndarray]]:
+    """For each PSD block of :func:`psd_blocks`, [F0, F1, ...] with block(z) = F0 + sum_k z_k F_k.
 
     Written out per variable group (vectorised over the basis) rather than by
     evaluating the blocks N + 1 times; ``tests`` check it against
-    :func:`_psd_blocks`.
+    :func:`psd_blocks`.
     """
     n = problem.n
-    basis = _sym_basis(n)
+    basis = sym_basis(n)
     ns = basis.shape[0]
     if problem.variant == "optimal":
         y_basis = np.eye(n).reshape(n, 1, n)  # Y = e_j^T
@@ -358,7 +358,7 @@ def _drake_lmi_coefficients(problem: _Problem) -> list[list[np.ndarray]]:
     ny = y_basis.shape[0]
     N = 2 * ns + ny
     size = 2 * n + 1
-    constants = _psd_blocks(problem, np.zeros((n, n)), np.zeros((1, n)), np.zeros((n, n)), constant=True)
+    constants = psd_blocks(problem, np.zeros((n, n)), np.zeros((1, n)), np.zeros((n, n)), constant=True)
 
     x_block = np.zeros((N, n, n))
     x_block[:ns] = basis
@@ -384,7 +384,7 @@ def _drake_lmi_coefficients(problem: _Problem) -> list[list[np.ndarray]]:
     return coefficients
 
 
-def _stabilization_blocks(problem: _Problem, X, Y, t, constant: bool) -> list[np.ndarray]:
+def stabilization_blocks(problem: Problem, X, Y, t, constant: bool) -> list[np.ndarray]:
     """Normalised quadratic-stabilisation LMIs as PSD blocks.
 
     ``X - I``, ``-(H_i X + X H_i^T - G_i Y - Y^T G_i^T) - I`` and

@@ -15,8 +15,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from aurv_drake.design.lmi import UncertaintyCapWarning, _as_pair, _as_pairs, _flat_gain, certify
-from aurv_drake.design.synthesis_backends import _make_problem, _stabilize
+from aurv_drake.design.lmi import UncertaintyCapWarning, as_pair, as_pairs, flat_gain, certify
+from aurv_drake.design.synthesis_backends import make_problem, stabilize
 
 __all__ = ["is_quadratically_stabilizable", "max_feasible_uncertainty", "paper_gain_max_uncertainty"]
 
@@ -86,8 +86,8 @@ def is_quadratically_stabilizable(vertices, nominal=None, *, variant: str = "opt
     -------
     bool
     """
-    problem = _make_problem(vertices, nominal, None, variant, backend, solver, 1.0)
-    K, P, _, ok = _stabilize(problem, backend, solver)
+    problem = make_problem(vertices, nominal, None, variant, backend, solver, 1.0)
+    K, P, _, ok = stabilize(problem, backend, solver)
     return bool(ok and np.all(np.isfinite(K)) and np.all(np.isfinite(P))
                 and certify(K, P, problem.pairs).valid)
 
@@ -123,7 +123,7 @@ def max_feasible_uncertainty(vertices_at: Callable[[float], Sequence], *, nomina
         infeasible already at 0 %.
     """
     if nominal is None:
-        nominal = _as_pair(list(vertices_at(0.0))[0])
+        nominal = as_pair(list(vertices_at(0.0))[0])
 
     def test(p: float) -> bool:
         return is_quadratically_stabilizable(vertices_at(p), nominal, variant=variant, backend=backend,
@@ -153,8 +153,8 @@ def paper_gain_max_uncertainty(K, vertices_at: Callable[[float], Sequence], *, u
         at 0 % (the nominal model).
     """
     def test(p: float) -> bool:
-        pairs = _as_pairs(vertices_at(p))
-        gain = _flat_gain(K, pairs[0][0].shape[0]).reshape(1, -1)
+        pairs = as_pairs(vertices_at(p))
+        gain = flat_gain(K, pairs[0][0].shape[0]).reshape(1, -1)
         return all(np.linalg.eigvals(H - G @ gain).real.max() < 0.0 for H, G in pairs)
 
     return _largest_passing(test, upper, step, tol, "paper_gain_max_uncertainty")

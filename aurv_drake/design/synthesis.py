@@ -113,17 +113,17 @@ from aurv_drake.design.lmi import (
     DesignWeights,
     InfeasibleDesignError,
     UncertaintyCapWarning,
-    _psd_blocks,
+    psd_blocks,
     certify,
     default_weights,
 )
 from aurv_drake.design.margins import is_quadratically_stabilizable, max_feasible_uncertainty, paper_gain_max_uncertainty
 from aurv_drake.design.synthesis_backends import (
     DesignProgram,
-    _make_problem,
-    _solve_cvxpy,
-    _solve_drake,
-    _stabilize,
+    make_problem,
+    solve_cvxpy,
+    solve_drake,
+    stabilize,
     design_program,
 )
 
@@ -350,20 +350,20 @@ def design_robust_gain(vertices, nominal=None, *, weights: DesignWeights | None 
     >>> design.certificate.valid
     True
     """
-    problem = _make_problem(vertices, nominal, weights, variant, backend, solver, margin)
+    problem = make_problem(vertices, nominal, weights, variant, backend, solver, margin)
     weights = problem.weights
     n = problem.n
     G0 = problem.G0
     importlib.import_module("pydrake.solvers" if backend == "drake" else "cvxpy")  # not timed
     start = time.perf_counter()
-    solve = _solve_drake if backend == "drake" else _solve_cvxpy
+    solve = solve_drake if backend == "drake" else solve_cvxpy
     X, Y, Z, status, ok = solve(problem, solver)
     seconds = time.perf_counter() - start
     if not ok:
         # Interior-point solvers often report a numerical error rather than
         # infeasibility here (X -> 0 is almost feasible for tiny margins); the
         # normalised stabilisation LMI tells the two cases apart.
-        _, _, feasibility_status, feasible = _stabilize(problem, backend, solver)
+        _, _, feasibility_status, feasible = stabilize(problem, backend, solver)
         if not feasible:
             raise InfeasibleDesignError(
                 "robust LMI infeasible: no common quadratic Lyapunov function for the vertex set"
@@ -378,7 +378,7 @@ def design_robust_gain(vertices, nominal=None, *, weights: DesignWeights | None 
                                solver=solver)
     # Residuals of every constraint at the returned point (never trust the status).
     tolerance = residual_tolerance if residual_tolerance is not None else (1e-5 if solver == "scs" else 1e-6)
-    for block in _psd_blocks(problem, X, Y, Z, constant=True):
+    for block in psd_blocks(problem, X, Y, Z, constant=True):
         sym = 0.5 * (block + block.T)
         worst = float(np.linalg.eigvalsh(sym).min())
         if worst < -tolerance * max(1.0, float(np.linalg.norm(sym, 2))):

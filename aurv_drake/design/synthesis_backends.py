@@ -8,9 +8,9 @@ same problem in cvxpy's modelling language and solves it with Clarabel (or
 SCS).  Neither status string is trusted by :func:`aurv_drake.design.synthesis.design_robust_gain`,
 which re-checks every returned point.
 
-Also here: :func:`_make_problem` (argument validation, shared by the design,
+Also here: :func:`make_problem` (argument validation, shared by the design,
 the margins and :func:`design_program`), the normalised stabilisation solve
-(:func:`_stabilize`) and :func:`design_program`, the solved program with its
+(:func:`stabilize`) and :func:`design_program`, the solved program with its
 duals for solver-level tests.
 """
 
@@ -24,14 +24,14 @@ import numpy as np
 
 from aurv_drake.design.lmi import (
     DesignWeights,
-    _as_pair,
-    _as_pairs,
-    _drake_lmi_coefficients,
-    _num_vars,
-    _Problem,
-    _stabilization_blocks,
-    _sym_basis,
-    _unpack,
+    as_pair,
+    as_pairs,
+    drake_lmi_coefficients,
+    num_vars,
+    Problem,
+    stabilization_blocks,
+    sym_basis,
+    unpack,
 )
 
 __all__ = ["DesignProgram", "design_program"]
@@ -101,25 +101,25 @@ def _drake_solve(coefficients: list[list[np.ndarray]], cost: np.ndarray, solver:
     return (np.asarray(result.GetSolution(z)) if ok else None), status, ok
 
 
-def _drake_cost(problem: _Problem) -> np.ndarray:
+def _drake_cost(problem: Problem) -> np.ndarray:
     """Cost vector c of the Drake program: c^T z = tr Z."""
-    N = _num_vars(problem)
+    N = num_vars(problem)
     ns = problem.n * (problem.n + 1) // 2
     cost = np.zeros(N)
-    cost[N - ns:] = _sym_basis(problem.n).trace(axis1=1, axis2=2)  # tr Z
+    cost[N - ns:] = sym_basis(problem.n).trace(axis1=1, axis2=2)  # tr Z
     return cost
 
 
-def _solve_drake(problem: _Problem, solver: str):
+def solve_drake(problem: Problem, solver: str):
     """Guaranteed-cost LMI with Drake; return (X, Y, Z, status, ok)."""
-    z, status, ok = _drake_solve(_drake_lmi_coefficients(problem), _drake_cost(problem), solver)
+    z, status, ok = _drake_solve(drake_lmi_coefficients(problem), _drake_cost(problem), solver)
     if not ok:
         return None, None, None, status, False
-    X, Y, Z = _unpack(problem, z)
+    X, Y, Z = unpack(problem, z)
     return X, Y, Z, status, True
 
 
-def _cvxpy_variables(problem: _Problem):
+def _cvxpy_variables(problem: Problem):
     import cvxpy as cp
 
     n = problem.n
@@ -144,10 +144,10 @@ def _cvxpy_solve(program, solver: str):
     return status, status == cp.OPTIMAL
 
 
-def _cvxpy_program(problem: _Problem):
+def _cvxpy_program(problem: Problem):
     """The guaranteed-cost program in cvxpy; return (program, X, Y, Z, constraints).
 
-    ``constraints`` are in the order of :func:`_psd_blocks`: X >= eps I, one
+    ``constraints`` are in the order of :func:`psd_blocks`: X >= eps I, one
     LMI per vertex, the Gram block [[Z, I], [I, X]] >= 0.
     """
     import cvxpy as cp
@@ -170,7 +170,7 @@ def _cvxpy_program(problem: _Problem):
     return cp.Problem(cp.Minimize(cp.trace(Z)), constraints), X, Y, Z, constraints
 
 
-def _solve_cvxpy(problem: _Problem, solver: str):
+def solve_cvxpy(problem: Problem, solver: str):
     """Same program written in cvxpy's modelling language; return (X, Y, Z, status, ok)."""
     n = problem.n
     program, X, Y, Z, _ = _cvxpy_program(problem)
@@ -181,11 +181,11 @@ def _solve_cvxpy(problem: _Problem, solver: str):
     return 0.5 * (Xv + Xv.T), np.asarray(Y.value).reshape(1, n), np.asarray(Z.value), status, True
 
 
-def _stabilize(problem: _Problem, backend: str, solver: str):
-    """Minimise tr X + t subject to :func:`_stabilization_blocks`; return (K, P, status, ok)."""
+def stabilize(problem: Problem, backend: str, solver: str):
+    """Minimise tr X + t subject to :func:`stabilization_blocks`; return (K, P, status, ok)."""
     n = problem.n
     ns = n * (n + 1) // 2
-    basis = _sym_basis(n)
+    basis = sym_basis(n)
     ny = n if problem.variant == "optimal" else 1
     if backend == "drake":
         N = ns + ny + 1
@@ -195,12 +195,12 @@ def _stabilize(problem: _Problem, backend: str, solver: str):
             Y = z[ns:ns + n].reshape(1, n) if problem.variant == "optimal" else z[ns] * problem.G0.T
             return X, Y, z[-1]
 
-        constants = _stabilization_blocks(problem, *unpack(np.zeros(N)), constant=True)
+        constants = stabilization_blocks(problem, *unpack(np.zeros(N)), constant=True)
         coefficients = [[F] for F in constants]
         for k in range(N):
             e = np.zeros(N)
             e[k] = 1.0
-            for lst, F in zip(coefficients, _stabilization_blocks(problem, *unpack(e), constant=False)):
+            for lst, F in zip(coefficients, stabilization_blocks(problem, *unpack(e), constant=False)):
                 lst.append(F)
         cost = np.zeros(N)
         cost[:ns] = basis.trace(axis1=1, axis2=2)
@@ -233,7 +233,7 @@ def _stabilize(problem: _Problem, backend: str, solver: str):
 # ---------------------------------------------------------------------------
 
 
-def _make_problem(vertices, nominal, weights, variant, backend, solver, margin) -> _Problem:
+def make_problem(vertices, nominal, weights, variant, backend, solver, margin) -> Problem:
     """Validate the arguments of :func:`design_robust_gain` and collect them."""
     if variant not in ("optimal", "structured"):
         raise ValueError(f"variant must be 'optimal' or 'structured', got {variant!r}")
@@ -244,19 +244,19 @@ def _make_problem(vertices, nominal, weights, variant, backend, solver, margin) 
         raise ValueError(f"solver for backend {backend!r} must be one of {allowed}, got {solver!r}")
     if not (math.isfinite(margin) and margin > 0):
         raise ValueError(f"margin must be a positive finite number, got {margin!r}")
-    pairs = _as_pairs(vertices)
+    pairs = as_pairs(vertices)
     n = pairs[0][0].shape[0]
     if nominal is None:
         G0 = sum(G for _, G in pairs) / len(pairs)
     else:
-        H0, G0 = _as_pair(nominal)
+        H0, G0 = as_pair(nominal)
         if H0.shape[0] != n:
             raise ValueError("nominal and vertices have different state dimensions")
     if weights is None:
         weights = DesignWeights(state=(1.0,) * n, input=1.0, rationale="identity")
     if len(weights.state) != n:
         raise ValueError(f"weights.state has {len(weights.state)} entries, the plant has {n} states")
-    problem = _Problem(pairs=pairs, G0=G0, Q_half=np.diag(np.sqrt(weights.state)),
+    problem = Problem(pairs=pairs, G0=G0, Q_half=np.diag(np.sqrt(weights.state)),
                        R_half=np.array([[math.sqrt(weights.input)]]), margin=float(margin),
                        variant=variant, weights=weights)
     return problem
@@ -340,18 +340,18 @@ def design_program(vertices, nominal=None, *, weights: DesignWeights | None = No
     arrays may be NaN); Drake's CSDP interface returns no duals (``duals`` is
     then empty).
     """
-    problem = _make_problem(vertices, nominal, weights, variant, backend, solver, margin)
+    problem = make_problem(vertices, nominal, weights, variant, backend, solver, margin)
     n = problem.n
     labels = ("X >= eps I", *(f"vertex {i}" for i in range(len(problem.pairs))), "gram")
     if backend == "drake":
         from pydrake.math import ToSymmetricMatrixFromLowerTriangularColumns
 
-        coefficients = _drake_lmi_coefficients(problem)
+        coefficients = drake_lmi_coefficients(problem)
         cost = _drake_cost(problem)
         prog, variables, bindings = _drake_program(coefficients, cost)
         result, status, ok = _drake_run(prog, solver)
         z = np.asarray(result.GetSolution(variables), dtype=float)
-        X, Y, Z = _unpack(problem, z)
+        X, Y, Z = unpack(problem, z)
         slacks = tuple(F[0] + np.tensordot(z, np.array(F[1:]), axes=1) for F in coefficients)
         duals = () if solver == "csdp" else tuple(
             np.asarray(ToSymmetricMatrixFromLowerTriangularColumns(result.GetDualSolution(b)), dtype=float)

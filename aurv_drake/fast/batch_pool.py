@@ -1,4 +1,4 @@
-"""The in-machine process pool of the Monte Carlo (re-exported by :mod:`aurv_drake.fast.monte_carlo`).
+"""The in-machine process pool of the Monte Carlo batches of :mod:`aurv_drake.fast.monte_carlo`.
 
 :func:`run_batch_jobs` runs :class:`~aurv_drake.fast.monte_carlo.BatchJob` pieces
 over a ``fork`` pool of this machine's processes (``multiprocessing.Pool``);
@@ -76,7 +76,7 @@ def run_batch_jobs(jobs: Sequence["mc.BatchJob"], *, chunks: int = 2, processes:
     list of dict
         One ``{metric: (batch,)}`` per job, in job order.
     """
-    from aurv_drake.fast import monte_carlo as mc   # it re-exports this module
+    from aurv_drake.fast import monte_carlo as mc
 
     # A small job stays whole: below min_piece draws a piece costs more in per-step overhead
     # (and a pool in start-up) than it saves; the numbers do not depend on the cut.

@@ -33,7 +33,6 @@ from typing import Callable, Sequence
 import numpy as np
 
 from aurv_drake.fast.compiled import CompiledLoop
-from aurv_drake.loops.health import finite_columns as health_finite_columns
 from aurv_drake.fast.kernels import jit_loop
 
 __all__ = [
@@ -49,49 +48,6 @@ __all__ = [
 
 #: Right-hand-side evaluations per step of each fixed-step method.
 _STAGES = {"rk4": 4, "rk3": 3}
-
-#: The Runge-Kutta combinations as single passes over the arrays (numba), for batches on a kernel
-#: (:mod:`aurv_drake.fast.kernels`): each is the numpy expression of :func:`integrate_fixed_step`'s numpy
-#: path, operation for operation (no fused multiply-add), so the two paths give the same bits.
-_COMBINATIONS = """
-def axpy(x, a, b, c, h, out):          # x + h * a
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            out[i, j] = x[i, j] + h * a[i, j]
-
-
-def rk3_third(x, a, b, c, h, out):     # x + h * (2 b - a)
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            out[i, j] = x[i, j] + h * (2.0 * b[i, j] - a[i, j])
-
-
-def rk3_step(x, a, b, c, h, out):      # x + h * (a + 4 b + c)
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            out[i, j] = x[i, j] + h * (a[i, j] + 4.0 * b[i, j] + c[i, j])
-
-
-def rk4_step(x, a, b, c, h, out):      # x + h * (a + 2 b + c), b = k2 + k3
-    for i in range(x.shape[0]):
-        for j in range(x.shape[1]):
-            out[i, j] = x[i, j] + h * (a[i, j] + 2.0 * b[i, j] + c[i, j])
-"""
-
-
-def _combinations() -> dict:
-    """The compiled :data:`_COMBINATIONS` (disk-cached with the kernels)."""
-    import hashlib
-
-    from aurv_drake.fast.kernels import compiled_functions
-
-    names = ("axpy", "rk3_third", "rk3_step", "rk4_step")
-    source = "import numpy as np\n" + _COMBINATIONS
-    array = "float64[:, ::1]"
-    signature = f"void({array}, {array}, {array}, {array}, float64, {array})"
-    name = "aurv_rk_" + hashlib.sha256(source.encode()).hexdigest()[:24]
-    return dict(zip(names, compiled_functions(name, source, names, signature)))
-
 
 @dataclass(frozen=True)
 class FixedStepResult:
@@ -119,7 +75,8 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
                          method: str = "rk4", initial_state: np.ndarray | None = None,
                          parameters: np.ndarray | None = None,
                          observers: Sequence = (), observe_every: int = 1,
-                         bounds: Callable[[np.ndarray], np.ndarray] | None = None) -> FixedStepResult:
+                         bounds: Callable[[np.ndarray], np.ndarray] | None = None,
+                         compiled: bool = False) -> FixedStepResult:
     """Integrate ``loop`` for ``batch`` draws with a fixed-step Runge-Kutta method.
 
     Parameters
@@ -147,6 +104,10 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
         observation grid); ``round(duration / step)`` must be a multiple of it.
     bounds : callable, optional
         ``bounds(x) -> bool (batch,)``, True where the draw is still valid.
+    compiled : bool
+        Evaluate the loop with its batch kernel (:func:`aurv_drake.fast.kernels.jit_loop`: compiled
+        once per machine, then loaded from the cache) instead of numpy: faster on large loops and
+        batches, the same numbers bit for bit.
 
     Returns
     -------
@@ -177,8 +138,7 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
     failed = np.zeros(batch, dtype=bool)
     failure_time = np.full(batch, np.inf)
 
-    # The same expressions as machine code when the batch's work repays compiling them (bit-identical).
-    jit = jit_loop(loop, ports, evaluations=steps * _STAGES[method], batch=batch)
+    jit = jit_loop(loop, ports) if compiled else None       # the same numbers, bit for bit
 
     def rate(t, state, want_outputs=False):
         if jit is not None:
@@ -193,11 +153,8 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
             xdot[:, failed] = 0.0
         return xdot, outputs
 
-    fused = _combinations() if jit is not None else None
-    scratch = np.empty((n, batch)) if fused is not None else None
-
-    def finite_columns(a):      # compiled on the kernel path (the same answer)
-        return health_finite_columns(a) if fused is not None else np.all(np.isfinite(a), axis=0)
+    def finite_columns(a):
+        return np.all(np.isfinite(a), axis=0)
 
     def flag(bad, t):
         new = bad & ~failed
@@ -221,9 +178,7 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
                     observer.observe(k // observe_every, t, x, outputs, failed)
             if k == steps:
                 break
-            if fused is not None:
-                new_x = _fused_step(fused, rate, method, t, h, x, k1, scratch)
-            elif method == "rk4":
+            if method == "rk4":
                 k2, _ = rate(t + 0.5 * h, x + (0.5 * h) * k1)
                 k3, _ = rate(t + 0.5 * h, x + (0.5 * h) * k2)
                 k4, _ = rate(t + h, x + h * k3)
@@ -239,25 +194,6 @@ def integrate_fixed_step(loop: CompiledLoop, duration: float, batch: int, *, ste
     return FixedStepResult(final_state=x, failed=failed, failure_time=failure_time, steps=steps, step_s=h)
 
 
-def _fused_step(fused: dict, rate, method: str, t: float, h: float, x, k1, scratch):
-    """One step of :func:`integrate_fixed_step` with the :data:`_COMBINATIONS` (the same bits)."""
-    zero = x      # an unused argument
-    fused["axpy"](x, k1, zero, zero, 0.5 * h, scratch)
-    k2, _ = rate(t + 0.5 * h, scratch)
-    new_x = np.empty_like(x)
-    if method == "rk4":
-        fused["axpy"](x, k2, zero, zero, 0.5 * h, scratch)
-        k3, _ = rate(t + 0.5 * h, scratch)
-        fused["axpy"](x, k3, zero, zero, h, scratch)
-        k4, _ = rate(t + h, scratch)
-        fused["rk4_step"](x, k1, k2 + k3, k4, h / 6.0, new_x)
-    else:
-        fused["rk3_third"](x, k1, k2, zero, h, scratch)
-        k3, _ = rate(t + h, scratch)
-        fused["rk3_step"](x, k1, k2, k3, h / 6.0, new_x)
-    return new_x
-
-
 def stability_function(method: str, z):
     """R(z) of the fixed-step method: one step maps x to R(h λ) x on ẋ = λ x."""
     z = np.asarray(z, dtype=complex)
@@ -269,15 +205,17 @@ def stability_function(method: str, z):
 
 
 def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
-                            parameters: np.ndarray | None = None, ports: Sequence[str] = ()) -> np.ndarray:
+                            parameters: np.ndarray | None = None, ports: Sequence[str] = (),
+                            compiled: bool = False) -> np.ndarray:
     """Eigenvalues of the closed-loop Jacobian ∂ẋ/∂x at ``(t, x)`` for every draw.
 
     Central differences on the compiled right-hand side (2 n batch
     evaluations; only the step choice uses them, and a symbolic Jacobian of
     the ANFSMC loop costs more than the whole batch), then
-    ``numpy.linalg.eigvals`` per draw.  The right-hand side is the loop's
-    kernel (:mod:`aurv_drake.fast.kernels`) if the kernel of ``(loop, ports)`` is
-    already compiled and cached (the same numbers), else numpy.
+    ``numpy.linalg.eigvals`` per draw.  ``compiled``: the right-hand side of
+    the loop's batch kernel with the outputs of ``ports``
+    (:func:`~aurv_drake.fast.kernels.jit_loop`, the one a compiled
+    :func:`integrate_fixed_step` uses), else numpy's; the same numbers.
 
     Returns
     -------
@@ -285,8 +223,7 @@ def closed_loop_eigenvalues(loop: CompiledLoop, x: np.ndarray, t: float = 0.0,
     """
     x = np.asarray(x, dtype=float)
     n, batch = x.shape
-    jit = jit_loop(loop, ports, evaluations=0, batch=batch)
-    rhs = loop.rhs if jit is None else jit.rhs
+    rhs = jit_loop(loop, ports).rhs if compiled else loop.rhs
     p = None if parameters is None else np.asarray(parameters, dtype=float)
     p = None if p is None else p.reshape(p.shape[0], -1)
     eigenvalues = np.zeros((batch, n), dtype=complex)

@@ -1,59 +1,34 @@
-"""The compiled loop's batch right-hand side as machine code: kernels over the draws.
+"""Machine code from the loop's generated code: the one numba cache, and batch kernels over the draws.
 
-:class:`~aurv_drake.fast.compiled.CompiledLoop` evaluates its expressions with numpy
-on ``(n, batch)`` arrays: each distinct sub-expression is one numpy operation
-on the whole batch.  For a large loop on a modest batch that is mostly numpy's
-per-operation overhead (the Fig. 9 ANFSMC loop: about 1,000 operations per
-evaluation).  :func:`jit_loop` turns the *same* expressions, emitted by the
-same walk (:class:`aurv_drake.fast.compiled._Emitter` with ``scalar=True``), into
-loops over the draws, compiled as 4-lane SIMD code
-(:mod:`aurv_drake.fast.vector_kernels`) or, outside its subset, by numba::
+Two kinds of compiled functions, both through :func:`compiled_functions`:
 
-    for j in range(batch):
-        x_0 = x[0, j]; ...          # the draw's state and parameters
-        e0 = ...; e1 = ...          # every sub-expression once, in numpy's order
-        out[i, j] = ...
+* the scalar kernel of a loop's ẋ (:func:`aurv_drake.fast.compiled.scalar_kernel`) and the mission
+  integrator (:mod:`aurv_drake.fast.missions`), for single missions;
+* batch kernels (:func:`jit_loop`): :class:`~aurv_drake.fast.compiled.CompiledLoop`
+  evaluates its expressions with numpy on ``(n, batch)`` arrays, one numpy
+  operation per distinct sub-expression on the whole batch: for a large loop
+  on a modest batch mostly numpy's per-operation overhead (the Fig. 9 ANFSMC
+  loop: about 1,000 operations).  A :class:`Kernel` computes the *same*
+  expressions, emitted by the same walk, as loops over the draws::
 
-The kernels do the arithmetic (the same IEEE operations in the same order, and
-``abs``, ``sqrt``, ``floor``, ``ceil``, ``min``, ``max`` with numpy's rules for
-NaN and signed zeros).  numpy's own transcendental functions (its SIMD ``exp``,
-``tanh``, ``arctan`` ... differ from the C library's in the last bit) are left
-to numpy: a sub-expression's level is the number of such calls it depends on in
-a chain, kernel stage k computes level k, and between stages numpy applies the
-calls to whole rows (:func:`kernel_plan`).  Where numpy's function *is* the C
-library's (on the study's machine ``np.cos`` and ``np.sin``, scalar libm calls
-of about 15 ns each, 26 of the 33 such values per draw of the Fig. 9 ANFSMC
-loop), the kernels call it themselves (:func:`kernel_evaluated` checks this
-per machine), and a call whose argument is a clamp such as ``π · min(max(u,
--1), 1)`` takes numpy's value at the clamp's bounds from a table instead of
-computing it again (about half of the ANFSMC loop's cosines are saturated
-fuzzy memberships; :func:`saturation_values`; both in
-:mod:`aurv_drake.fast.kernel_libm`).  So the results are
-bit-identical to the numpy path's (``tests/test_kernels.py``; a NaN may differ
-in its sign bit, which no result keeps): which path a batch takes changes its
-speed, never a number.
+      for j in range(batch):
+          x_0 = x[0, j]; ...          # the draw's state and parameters
+          e0 = ...; e1 = ...          # every sub-expression once, in numpy's order
+          out[i, j] = ...
 
-Measured (2-core machine, best of 5, per evaluation of ẋ and the metric
-outputs near the initial state; the stages as SIMD code,
-:mod:`aurv_drake.fast.vector_kernels`, or as numba loops):
+The kernels do the arithmetic (the same IEEE operations in the same order, and ``abs``, ``sqrt``,
+``floor``, ``ceil``, ``min``, ``max`` with numpy's rules for NaN and signed zeros); numpy's own
+transcendental functions (its SIMD ``exp``, ``tanh``, ``arctan`` ... may differ from the C library's
+in the last bit) are left to numpy: a sub-expression's level is the number of such calls it depends
+on in a chain, kernel stage k computes level k, and between stages numpy applies the calls to whole
+rows (:func:`kernel_plan`).  So a batch kernel gives the numpy path's results bit for bit
+(``tests/test_kernels.py``): whether a batch is compiled (the caller's choice, ``compiled=`` of
+:func:`aurv_drake.fast.integration.integrate_fixed_step`) changes its speed, never a number.
 
-=======================  ================  ===================  ===================  ===================
-loop                     draws             numpy [ms]           vector stages [ms]   numba stages [ms]
-=======================  ================  ===================  ===================  ===================
-Fig. 9, state feedback   10 / 250 / 1,000  0.11 / 0.13 / 0.23   0.009 / 0.024 / 0.07  0.004 / 0.021 / 0.07
-Fig. 9, ANFSMC           10 / 250 / 1,000  0.75 / 1.07 / 2.0    0.012 / 0.074 / 0.51  0.010 / 0.142 / 0.68
-=======================  ================  ===================  ===================  ===================
-
-A call costs about 10 µs however few the draws (numpy's steps, ctypes); per
-draw, 1,000 draws cost more than 250 (the arrays leave the L2 cache, hence
-the Monte Carlo's blocks, :func:`aurv_drake.fast.monte_carlo.block_draws`).
-Compiling the vector stages costs about 0.05 s plus 0.65 ms per operation
-(state feedback 0.11 s, ANFSMC 0.64-0.70 s), numba's about 1 s plus 5 ms
-(2.3 s and 6.4 s; used only for a plan outside the vector subset or with
-``AURV_DRAKE_VECTOR=0``), so :func:`jit_loop` compiles only when the batch's
-work repays it (or the kernel is already cached); the machine code is cached
-on disk (in :func:`cache_directory`): a later run, or a pool worker, loads it.
-``AURV_DRAKE_JIT=0`` never compiles, ``=1`` always does.
+The cache (:func:`cache_directory`) heals: every generated module is written atomically (temp file,
+fsync, rename) and compared with the source it must hold before use; numba's cache files of it are
+used only if their SHA-256 matches the digest recorded after they were written.  On any mismatch or
+load error the entry is deleted and compiled again, with one warning line naming the cache folder.
 """
 
 from __future__ import annotations
@@ -65,6 +40,7 @@ import re
 import sys
 import tempfile
 import threading
+import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -72,65 +48,22 @@ from typing import TYPE_CHECKING, Mapping, Sequence
 
 import numpy as np
 
-from aurv_drake.fast.kernel_libm import kernel_evaluated, look_up_saturation, saturation_values
+from aurv_drake.fast.compiled import KERNEL_IMPORTS, Emitter, check_distinct_names
 
 if TYPE_CHECKING:
     from aurv_drake.fast.compiled import CompiledLoop
 
-__all__ = ["NUMPY_EVALUATED", "kernel_evaluated", "saturation_values", "KernelPlan", "kernel_plan", "cache_directory", "kernel_name", "is_cached", "Kernel",
-           "worth_compiling", "JitLoop", "jit_loop", "compiled_functions", "HELPERS", "jit_forced"]
+__all__ = ["NUMPY_EVALUATED", "KernelPlan", "kernel_plan", "cache_directory", "kernel_name", "Kernel",
+           "JitLoop", "jit_loop", "compiled_functions", "KernelCacheWarning"]
 
-#: Measured on the study's loops (2-core machine): numpy costs about 0.4 µs per operation and call plus
-#: 1.5 ns per operation and draw; numba compiles a loop in about 1 s plus 5 ms per operation, the vector
-#: stages (:mod:`aurv_drake.fast.vector_kernels`) in about 0.05 s plus 0.65 ms (state feedback, 120
-#: operations: 0.11 s; ANFSMC, 985: 0.64-0.70 s).
-_NUMPY_CALL_S, _NUMPY_DRAW_S = 0.4e-6, 1.5e-9
-_COMPILE_FIXED_S, _COMPILE_PER_OPERATION_S = 1.0, 5e-3
-_VECTOR_COMPILE_FIXED_S, _VECTOR_COMPILE_PER_OPERATION_S = 0.05, 0.65e-3
 _SIGNATURE = "void(float64, float64[:, ::1], float64[:, ::1], float64[:, ::1], float64[:, ::1])"
-
 
 #: Functions the kernels leave to numpy: numpy's own (SIMD) implementations of these may differ from
 #: the C library's in the last bit, so they are applied by numpy, on whole rows, between kernel stages.
 #: Arithmetic, abs, sqrt, floor, ceil, min and max are exact, so the kernels evaluate them.
 NUMPY_EVALUATED = frozenset({"np.sin", "np.cos", "np.tan", "np.arcsin", "np.arccos", "np.arctan", "np.tanh",
                              "np.exp", "np.log", "np.sinh", "np.cosh", "np.arctan2", "np.power"})
-#: The scalar helpers of the kernels (:class:`aurv_drake.fast.compiled._Emitter`, ``scalar=True``): calls,
-#: not branches, in the kernels (numba's compile time grows fast with the branches of one function).
-#: ``_min``/``_max`` follow numpy: the first argument if it is NaN or strictly wins, else the second.
-HELPERS = """
-_jit = numba.njit(cache=True, inline="never", error_model="numpy")
 
-
-@_jit
-def _where(c, a, b):
-    return a if c else b
-
-
-@_jit
-def _min(a, b):
-    return a if a < b or a != a else b
-
-
-@_jit
-def _max(a, b):
-    return a if a > b or a != a else b
-
-
-@_jit
-def _and(a, b):
-    return a and b
-
-
-@_jit
-def _or(a, b):
-    return a or b
-
-
-@_jit
-def _not(a):
-    return not a
-"""
 _CALL = re.compile(r"^(np\.\w+)\((.*)\)$")
 _NAME = re.compile(r"\be\d+\b")
 
@@ -159,8 +92,7 @@ class KernelPlan:
     outputs: int
 
 
-def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence],
-                in_kernel: frozenset[str] | None = None) -> KernelPlan:
+def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence]) -> KernelPlan:
     """The kernel stages of ``expressions`` (module docstring).
 
     ``arguments`` as in :func:`aurv_drake.fast.compiled.numpy_function` (``"t"``:
@@ -169,14 +101,10 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence],
     for every draw); ``out`` is ``(len(expressions), batch)``.
 
     Every sub-expression gets a level: the largest level of its operands,
-    plus one if it is a :data:`NUMPY_EVALUATED` call not in ``in_kernel``
-    (default :func:`kernel_evaluated`).  Stage k computes the other
-    sub-expressions of level k; before it, numpy applies the level-k calls to
-    their arguments, gathered in blocks of rows of ``s``.  A call the kernel
-    evaluates itself whose argument has :func:`saturation_values` looks those
-    up first (numpy's values of them, computed here).
+    plus one if it is a :data:`NUMPY_EVALUATED` call.  Stage k computes the
+    other sub-expressions of level k; before it, numpy applies the level-k
+    calls to their arguments, gathered in blocks of rows of ``s``.
     """
-    from aurv_drake.fast.compiled import _Emitter, check_distinct_names
 
     check_distinct_names(v for group in arguments.values() for v in group)
     indent = " " * 8
@@ -191,11 +119,9 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence],
         for i, variable in enumerate(group):
             variables[variable.get_id()] = f"{name}_{i}"
             loads.append(f"{indent}{name}_{i} = {name}[{i}, {column}]")
-    emitter = _Emitter(variables, scalar=True, indent=indent)
+    emitter = Emitter(variables, scalar=True, indent=indent)
     results = [emitter.emit(e) for e in expressions]
     lines = [line.strip().split(" = ", 1) for line in emitter.lines]
-    in_kernel = kernel_evaluated() if in_kernel is None else frozenset(in_kernel)
-    lines, helpers = look_up_saturation(lines, in_kernel)
 
     level: dict[str, int] = {}
     calls: dict[str, tuple[str, list[str]]] = {}      # name -> (numpy function, argument tokens)
@@ -203,7 +129,7 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence],
         operands = _NAME.findall(code)
         value = max((level[o] for o in operands), default=0)
         match = _CALL.match(code)
-        if match and match.group(1) in NUMPY_EVALUATED and match.group(1) not in in_kernel:
+        if match and match.group(1) in NUMPY_EVALUATED:
             calls[name] = (match.group(1), match.group(2).split(", "))
             value += 1
         level[name] = value
@@ -245,7 +171,7 @@ def kernel_plan(expressions: Sequence, arguments: Mapping[str, Sequence],
                 row_of[name] = rows
                 rows += 1
 
-    source = ["import numba", "import numpy as np", "", HELPERS + "".join(helpers)]
+    source = ["import numpy as np", "", KERNEL_IMPORTS, ""]
     for k in range(stages):
         body = [f"{indent}{name} = s[{row_of[name]}, j]" for name in sorted(uses[k], key=lambda n: int(n[1:]))
                 if (name in calls and level[name] <= k) or (name in stage_of and stage_of[name] < k)]
@@ -268,12 +194,23 @@ def _numba_version() -> str:
     return version("numba")
 
 
+@lru_cache(maxsize=1)
+def _helpers_version() -> str:
+    """The digest of :mod:`aurv_drake.fast.kernel_helpers`: numba compiles the helpers into every kernel that
+    calls them, and a kernel's name says only its own source, so other helpers need another cache."""
+    from aurv_drake.fast import kernel_helpers
+
+    return hashlib.sha256(Path(kernel_helpers.__file__).read_bytes()).hexdigest()[:12]
+
+
 def cache_directory() -> Path | None:
     """Where compiled kernels are kept: ``$AURV_DRAKE_CACHE`` or ``~/.cache/aurv_drake``, per numba and
-    Python version; None if it cannot be written (kernels are then compiled in memory only)."""
+    Python version and version of the kernel helpers; None if it cannot be written (kernels are then
+    compiled in memory only)."""
     root = os.environ.get("AURV_DRAKE_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "aurv_drake")
-    path = Path(root) / f"kernels-numba{_numba_version()}-py{sys.version_info[0]}{sys.version_info[1]}"
+    path = Path(root) / (f"kernels-numba{_numba_version()}-py{sys.version_info[0]}{sys.version_info[1]}"
+                         f"-helpers{_helpers_version()}")
     try:
         path.mkdir(parents=True, exist_ok=True)
         if not os.access(path, os.W_OK):
@@ -283,88 +220,127 @@ def cache_directory() -> Path | None:
     return path
 
 
-#: Part of a kernel's name: a new value retires the kernels cached by an older generator.
-_FORMAT = "staged-2"
+#: Part of a batch kernel's name: a new value retires the kernels cached by an older generator.
+_FORMAT = "staged-3"
 
 
 def kernel_name(numpy_source: str) -> str:
-    """The name of the kernel of a numpy function (:func:`aurv_drake.fast.compiled.numpy_function`'s
-    ``.source``; :func:`jit_loop`): equal sources, equal expressions and equal
-    :func:`kernel_evaluated` functions, one kernel.  A :class:`Kernel` built
-    without a name is named after its own source the same way."""
-    key = _FORMAT + ",".join(sorted(kernel_evaluated())) + "\n" + numpy_source
-    return "aurv_kernel_" + hashlib.sha256(key.encode()).hexdigest()[:24]
+    """The name of the batch kernel of a numpy function (:func:`aurv_drake.fast.compiled.numpy_function`'s
+    ``.source``): equal sources, equal expressions, one kernel."""
+    return "aurv_kernel_" + hashlib.sha256((_FORMAT + numpy_source).encode()).hexdigest()[:24]
 
 
-def is_cached(name: str) -> bool:
-    """True if every stage of kernel ``name`` is compiled in the disk cache (a marker written after them)."""
-    directory = cache_directory()
-    return directory is not None and (directory / f"{name}.ready").exists()
+class KernelCacheWarning(UserWarning):
+    """A kernel cache entry was unreadable or did not match its digest; it was deleted and compiled again."""
 
 
-@lru_cache(maxsize=512)
-def compiled_functions(name: str, source: str, functions: tuple[str, ...], signature) -> tuple:
-    """The numba-compiled ``functions`` of the generated module ``source``, from the disk cache if there.
+def _write_atomically(path: Path, data: bytes) -> None:
+    with tempfile.NamedTemporaryFile("wb", dir=path.parent, prefix=f".{path.name}.", suffix=".tmp",
+                                     delete=False) as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(handle.name, path)
 
-    ``signature`` is numba's, as a string or as types (e.g. with a ``types.FunctionType`` argument).
 
-    The source is written once to :func:`cache_directory` (atomically) and
-    imported from there as module ``name``, so numba caches the machine code
-    beside it; a ``.ready`` marker is written after every function compiled
-    (:func:`is_cached`).  Without a writable cache they are compiled in memory.
-    """
-    import numba
+def _numba_files(directory: Path, name: str) -> list[Path]:
+    """numba's cache files of module ``name`` (numba keeps them in ``__pycache__`` beside the module)."""
+    return sorted((directory / "__pycache__").glob(f"{name}.*.nb[ic]"))
 
-    directory = cache_directory()
-    options = dict(error_model="numpy", nogil=True, boundscheck=False)
-    if directory is None:
-        namespace: dict = {}
-        in_memory = source.replace("numba.njit(cache=True", "numba.njit(cache=False")   # the helpers too
-        exec(compile(in_memory, f"<{name}>", "exec"), namespace)  # noqa: S102 (generated from expressions)
-        return tuple(numba.njit(signature, cache=False, **options)(namespace[f]) for f in functions)
-    path = directory / f"{name}.py"
-    if not path.exists() or path.read_text() != source:
-        with tempfile.NamedTemporaryFile("w", dir=directory, suffix=".tmp", delete=False) as handle:
-            handle.write(source)
-        os.replace(handle.name, path)
+
+def _digest(files: Sequence[Path]) -> str:
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _discard(directory: Path, name: str, reason: str) -> None:
+    """Delete the cache entry ``name`` (its numba files, digest and module) and say so in one line."""
+    for path in [*_numba_files(directory, name), directory / f"{name}.sha256"]:
+        path.unlink(missing_ok=True)
+    sys.modules.pop(name, None)
+    # Reported at the entry's module, line 0: one line on stderr (warnings.warn would print the source line
+    # of the caller under it).
+    warnings.warn_explicit(f"aurv_drake: kernel cache entry {name} in {directory} {reason}; deleted, compiling "
+                           "it again", KernelCacheWarning, str(directory / f"{name}.py"), 0)
+
+
+def _verified_module(directory: Path, name: str, source: str):
+    """The module ``name`` of ``source`` from the cache, its file and numba's files verified first."""
+    path, digest = directory / f"{name}.py", directory / f"{name}.sha256"
+    try:
+        current = path.read_bytes().decode()
+    except FileNotFoundError:
+        current = None              # a new entry
+    except (OSError, UnicodeDecodeError) as error:
+        current = error             # a damaged one
+    if current != source:
+        if isinstance(current, Exception):
+            _discard(directory, name, f"could not be read ({type(current).__name__})")
+        elif current is not None:
+            _discard(directory, name, "held other source than its name says")
+        else:
+            for stale in [*_numba_files(directory, name), digest]:
+                stale.unlink(missing_ok=True)
+        _write_atomically(path, source.encode())
+    files = _numba_files(directory, name)
+    if files:
+        try:
+            recorded = digest.read_text().strip()
+        except (OSError, ValueError):       # missing, unreadable or not text (UnicodeDecodeError)
+            recorded = None
+        if recorded != _digest(files):
+            _discard(directory, name, "had numba files that do not match their recorded digest")
     module = sys.modules.get(name)
     if module is None:
         spec = importlib.util.spec_from_file_location(name, path)
         module = importlib.util.module_from_spec(spec)
         sys.modules[name] = module      # numba's cache finds the module by name when it loads
         spec.loader.exec_module(module)
-    namespace = vars(module)
-    compiled = tuple(numba.njit(signature, cache=True, **options)(namespace[f]) for f in functions)
-    (directory / f"{name}.ready").touch()
+    return module
+
+
+@lru_cache(maxsize=512)
+def compiled_functions(name: str, source: str, functions: tuple[str, ...], signature) -> tuple:
+    """The numba-compiled ``functions`` of the module ``source``, from the disk cache if it is there.
+
+    ``signature`` is numba's, as a string or as types (e.g. with a ``types.FunctionType`` argument).
+    The module is kept in :func:`cache_directory` as ``name.py``, numba's machine code beside it, both
+    verified before use (module docstring); without a writable cache it is compiled in memory.
+    """
+    import numba
+
+    directory = cache_directory()
+    options = dict(error_model="numpy", nogil=True, boundscheck=False)
+    if directory is None:
+        namespace: dict = {"__name__": name}
+        exec(compile(source, f"<{name}>", "exec"), namespace)  # noqa: S102 (generated from expressions)
+        return tuple(numba.njit(signature, cache=False, **options)(namespace[f]) for f in functions)
+    for attempt in (1, 2):
+        module = _verified_module(directory, name, source)
+        try:
+            compiled = tuple(numba.njit(signature, cache=True, **options)(getattr(module, f)) for f in functions)
+            break
+        except Exception as error:      # numba's loader: EOFError, UnpicklingError, ... on a corrupt entry
+            if attempt == 2:
+                raise
+            _discard(directory, name, f"could not be loaded ({type(error).__name__}: {error})")
+    _write_atomically(directory / f"{name}.sha256", _digest(_numba_files(directory, name)).encode())
     return compiled
 
 
 class Kernel:
-    """``kernel(t, x, p, out)``: the plan's stages and numpy steps over a batch (module docstring).
+    """``kernel(t, x, p, out)``: the plan's numba stages and numpy steps over a batch (module docstring).
 
-    The stages are SIMD code (:mod:`aurv_drake.fast.vector_kernels`) if ``vector``
-    (default: unless ``AURV_DRAKE_VECTOR=0``) and the plan is in its subset,
-    else numba loops; the numbers are the same.  ``x``, ``p`` and ``out`` are
-    C-contiguous float64; ``p`` may have one column for every draw.
+    ``x``, ``p`` and ``out`` are C-contiguous float64; ``p`` may have one column for every draw.
     """
 
-    def __init__(self, plan: KernelPlan, name: str | None = None, vector: bool | None = None):
-        from aurv_drake.fast.vector_kernels import vector_enabled, vector_stages
-
+    def __init__(self, plan: KernelPlan, name: str | None = None):
         self.plan = plan
         name = name or kernel_name(plan.source)
-        self.vector = vector_enabled() if vector is None else bool(vector)
-        directory = cache_directory()
-        if self.vector:
-            try:
-                self._stages = vector_stages(name, plan.source, plan.stages, directory)
-                if directory is not None:
-                    (directory / f"{name}.ready").touch()
-            except NotImplementedError:
-                self.vector = False
-        if not self.vector:
-            self._stages = compiled_functions(name, plan.source, tuple(f"stage_{k}" for k in range(plan.stages)),
-                                              _SIGNATURE)
+        self._stages = compiled_functions(name, plan.source, tuple(f"stage_{k}" for k in range(plan.stages)),
+                                          _SIGNATURE)
         self._steps = [[(getattr(np, function.removeprefix("np.")), arguments, result)
                         for function, arguments, result in steps] for steps in plan.steps]
         self._local = threading.local()
@@ -374,58 +350,18 @@ class Kernel:
         local = self._local
         if getattr(local, "n", None) != n:
             s = np.empty((self.plan.rows, n))
-            local.n, local.s, local.address = n, s, s.ctypes.data
+            local.n, local.s = n, s
             local.steps = [[(function, tuple(s[block] for block in arguments), s[result])
                             for function, arguments, result in steps] for steps in self._steps]
-            local.parameters = local.parameters_address = None
         return local
 
     def __call__(self, t: float, x: np.ndarray, p: np.ndarray, out: np.ndarray) -> np.ndarray:
-        n = x.shape[1]
-        scratch = self._scratch(n)
-        if self.vector:
-            if p.shape[1] != n:
-                p = np.ascontiguousarray(np.broadcast_to(p, (p.shape[0], n)))
-            for name, array in (("x", x), ("p", p), ("out", out)):
-                if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape[1] != n:
-                    raise ValueError(f"kernel: {name} must be C-contiguous float64 with {n} columns")
-            if p is not scratch.parameters:      # the same parameter table on every call of a batch
-                scratch.parameters, scratch.parameters_address = p, p.ctypes.data
-            addresses = (x.ctypes.data, scratch.parameters_address, scratch.address, out.ctypes.data)
+        scratch = self._scratch(x.shape[1])
         for k, stage in enumerate(self._stages):
             for function, arguments, result in scratch.steps[k]:
                 function(*arguments, out=result)
-            if self.vector:
-                stage(t, *addresses, n)
-            else:
-                stage(t, x, p, scratch.s, out)
+            stage(t, x, p, scratch.s, out)
         return out
-
-
-def jit_forced() -> bool | None:
-    """``AURV_DRAKE_JIT``: 0 (never compile) False, 1 (always) True, unset None; else ValueError."""
-    forced = os.environ.get("AURV_DRAKE_JIT", "").strip()
-    if forced in ("0", "1"):
-        return forced == "1"
-    if forced:
-        raise ValueError(f"AURV_DRAKE_JIT must be 0, 1 or unset, got {forced!r}")
-    return None
-
-
-def worth_compiling(operations: int, evaluations: int, batch: int, cached: bool = False) -> bool:
-    """Whether compiling repays itself on ``evaluations`` calls over ``batch`` draws (module docstring);
-    always True for a kernel already ``cached``; ``AURV_DRAKE_JIT`` = 0 / 1 forces the answer."""
-    forced = jit_forced()
-    if forced is not None:
-        return forced
-    if cached:
-        return True
-    from aurv_drake.fast.vector_kernels import vector_enabled
-
-    numpy_s = evaluations * operations * (_NUMPY_CALL_S + _NUMPY_DRAW_S * batch)
-    if vector_enabled():
-        return numpy_s > _VECTOR_COMPILE_FIXED_S + _VECTOR_COMPILE_PER_OPERATION_S * operations
-    return numpy_s > _COMPILE_FIXED_S + _COMPILE_PER_OPERATION_S * operations
 
 
 class JitLoop:
@@ -454,25 +390,17 @@ class JitLoop:
     def evaluate(self, t: float, x: np.ndarray, p=None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         out = self._run(t, x, p)
         n = self.loop.num_states
-        return out[:n], self.loop._split(out, self.ports, n)
+        return out[:n], self.loop.split(out, self.ports, n)
 
 
-def jit_loop(loop: "CompiledLoop", ports: Sequence[str] = (), *, evaluations: int, batch: int) -> JitLoop | None:
-    """A :class:`JitLoop` of ``loop`` if compiling repays itself on ``evaluations`` calls over ``batch``
-    draws, or the kernel is cached (:func:`worth_compiling`); else None (stay on numpy).
-
-    The kernel is named after the numpy function of the same outputs (which the numpy path
-    generates anyway), so deciding costs no code generation."""
-    if jit_forced() is False:           # AURV_DRAKE_JIT=0: not even the name (it loads numba)
-        return None
+def jit_loop(loop: "CompiledLoop", ports: Sequence[str] = ()) -> JitLoop:
+    """The :class:`JitLoop` of ``loop`` with the outputs of ``ports`` (compiled, or loaded from the cache)."""
     ports = tuple(ports)
     flat = list(loop.dynamics) + [e for port in ports for e in loop.output_expressions[port]]
-    numpy_version = loop._function(("evaluate", ports), flat)
-    name = kernel_name(numpy_version.source)
-    if not worth_compiling(numpy_version.operations, evaluations, batch, is_cached(name)):
-        return None
-    key = ("kernel-plan", ports)
-    plan = loop._cache.get(key)
-    if plan is None:
-        plan = loop._cache[key] = kernel_plan(flat, loop._arguments())
-    return JitLoop(loop, ports, plan, name)
+    key = ("kernel", ports)
+    jit = loop.memo.get(key)
+    if jit is None:
+        numpy_version = loop.function(("evaluate", ports), flat)
+        jit = loop.memo[key] = JitLoop(loop, ports, kernel_plan(flat, loop.arguments()),
+                                         kernel_name(numpy_version.source))
+    return jit

@@ -31,7 +31,7 @@ column of a parameter table (state ``(num_states, batch)``, coefficients
   the same definitions :func:`metrics_from_series` applies to a Drake run
   sampled on the same grid (and :func:`aurv_drake.loops.mission_metrics.scenario_metrics`
   to a single mission);
-* :func:`run_batch_job` / :func:`run_batch_jobs`: picklable job specs, so
+* :func:`run_batch_job` (and :func:`aurv_drake.fast.batch_pool.run_batch_jobs`): picklable job specs, so
   independent chunks of a batch run in separate processes.  A job's step is
   chosen once for the whole job (:func:`job_step_passes` per chunk, combined
   by AND, :func:`aurv_drake.fast.integration.stable_candidates`), and every
@@ -109,7 +109,6 @@ __all__ = [
     "factors_from_unit",
     "BatchJob",
     "run_batch_job",
-    "run_batch_jobs",
     "split_job",
     "job_step_passes",
     "job_step",
@@ -384,7 +383,7 @@ def _controller_of(job: BatchJob):
             raise ValueError("a 'gains' job needs gains={plane: (n, batch) array}")
         from aurv_drake.loops.diagrams import gain_controllers
 
-        # Per-draw gains (n, batch) enter as batch parameters (``_parameter_table``); build with the first.
+        # Per-draw gains (n, batch) enter as batch parameters (``parameter_table``); build with the first.
         return gain_controllers({plane: (np.asarray(K, dtype=float)[:, 0] if np.ndim(K) == 2 else K)
                                  for plane, K in job.gains.items()})
     if job.controller == "anfsmc":
@@ -408,7 +407,7 @@ def _scenario_of(job: BatchJob):
     return job.scenario
 
 
-def _parameter_table(job: BatchJob, loop: CompiledLoop) -> np.ndarray:
+def parameter_table(job: BatchJob, loop: CompiledLoop) -> np.ndarray:
     """The (m, batch) values of the loop's varied parameters for the job's draws."""
     from aurv_drake.model.plant import COEFFICIENT_NAMES, coefficient_vector
 
@@ -495,10 +494,11 @@ def job_step_passes(job: BatchJob) -> np.ndarray:
     state; the AND over the chunks of a job is the pass vector of the job.
     """
     loop, series = compiled_job_loop(job)
-    table = _parameter_table(job, loop)
+    table = parameter_table(job, loop)
     x0 = np.array(np.broadcast_to(loop.initial_state[:, None], (loop.num_states, job.batch)))
     ports = MissionMetrics(series, job.spec, 1, job.sample_period_s).ports     # the integration's kernel
-    return stable_candidates(closed_loop_eigenvalues(loop, x0, parameters=table, ports=ports), job.sample_period_s)
+    eigenvalues = closed_loop_eigenvalues(loop, x0, parameters=table, ports=ports, compiled=True)
+    return stable_candidates(eigenvalues, job.sample_period_s)
 
 
 def job_step(job: BatchJob, passes: np.ndarray | None = None) -> tuple[str, float]:
@@ -557,7 +557,7 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
 def _run_block(job: BatchJob) -> dict[str, np.ndarray]:
     """:func:`run_batch_job` of a job with its step set, in one integration."""
     loop, series = compiled_job_loop(job)
-    table = _parameter_table(job, loop)
+    table = parameter_table(job, loop)
     batch = job.batch
     period = job.sample_period_s
     method, step = job.method, float(job.step_s)
@@ -569,7 +569,7 @@ def _run_block(job: BatchJob) -> dict[str, np.ndarray]:
     metrics = MissionMetrics(series, job.spec, batch, period)
     result = integrate_fixed_step(loop, job.spec.duration_s, batch, step=step, method=method,
                                   parameters=table, observers=(metrics,), observe_every=every,
-                                  bounds=safety_bounds_function(loop, job.scenario.bounds))
+                                  bounds=safety_bounds_function(loop, job.scenario.bounds), compiled=True)
     output = dict(metrics.result(), failed=result.failed, failure_time=result.failure_time,
                   step_s=np.full(batch, result.step_s), stages=np.full(batch, float(_STAGES[method])))
     # One NaN: IEEE leaves the sign of a NaN result open, and the kernel and numpy paths
@@ -606,6 +606,3 @@ def split_job(job: BatchJob, chunks: int) -> list[BatchJob]:
         parts.append(replace(job, factors={k: np.asarray(v)[cut] for k, v in job.factors.items()}, gains=gains))
     return parts
 
-
-# The in-machine pool lives in aurv_drake.fast.batch_pool (re-exported here, where callers import it).
-from aurv_drake.fast.batch_pool import init_worker, run_batch_jobs  # noqa: E402,F401

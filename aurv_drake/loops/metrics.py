@@ -163,7 +163,8 @@ MISSION_METRIC_NAMES = ("depth_iae", "heading_iae", "cross_track_rms_after_trans
 
 
 # ---------------------------------------------------------------- windows
-def _time(t) -> np.ndarray:
+def as_time(t) -> np.ndarray:
+    """``t`` as a 1-D float array of sample times [s]; ValueError otherwise."""
     t = np.asarray(t, dtype=float)
     if t.ndim != 1:
         raise ValueError(f"time must be 1-D, got shape {t.shape}")
@@ -173,7 +174,7 @@ def _time(t) -> np.ndarray:
 
 
 def _arrays(t, y):
-    t = _time(t)
+    t = as_time(t)
     y = np.asarray(y, dtype=float)
     if y.ndim == 0 or y.shape[-1] != t.size:
         raise ValueError(f"time and values must be of equal length (time on the last axis), got "
@@ -181,7 +182,7 @@ def _arrays(t, y):
     return t, y
 
 
-def _scalar(value):
+def as_float(value):
     """A 0-d result as a Python float, else the array."""
     value = np.asarray(value, dtype=float)
     return float(value) if value.ndim == 0 else value
@@ -272,7 +273,7 @@ class WindowedStats:
             raise ValueError(f"{t.size} sample times but values of shape {values.shape}")
         inside = np.broadcast_to(np.asarray(inside, dtype=bool), t.shape)
         if t.size == 1 and self._previous is not None:
-            return self._update_one(float(t[0]), values[..., 0], bool(inside[0]))
+            return self.update_one(float(t[0]), values[..., 0], bool(inside[0]))
         if inside.any():
             chosen = np.abs(values[..., inside])
             np.maximum(self.max_abs, chosen.max(axis=-1), out=self.max_abs)
@@ -302,7 +303,7 @@ class WindowedStats:
             np.maximum(self.max_abs_rate, np.abs(rate).max(axis=-1), out=self.max_abs_rate)
         return self
 
-    def _update_one(self, t1: float, right: np.ndarray, in1: bool) -> "WindowedStats":
+    def update_one(self, t1: float, right: np.ndarray, in1: bool) -> "WindowedStats":
         """One more sample (the streaming case): the interval formulas of :meth:`update`."""
         t0, left, in0 = self._previous
         if in1:
@@ -325,22 +326,23 @@ class WindowedStats:
         """sqrt(∫ y² dt / duration)."""
         if not self.duration > 0:
             raise ValueError("rms needs at least two samples in the window")
-        return _scalar(np.sqrt(self.square_integral / self.duration))
+        return as_float(np.sqrt(self.square_integral / self.duration))
 
     def rate_rms(self):
         """sqrt(∫ ẏ² dt / duration)."""
         if not self.duration > 0:
             raise ValueError("a rate needs at least two samples in the window")
-        return _scalar(np.sqrt(self.rate_square_integral / self.duration))
+        return as_float(np.sqrt(self.rate_square_integral / self.duration))
 
     def maximum(self):
         """max |y| over the samples inside."""
         if self.samples == 0:
             raise ValueError("no samples in the requested window")
-        return _scalar(self.max_abs)
+        return as_float(self.max_abs)
 
 
-def _stats(t, y, window=None, closed=False, rates=False) -> WindowedStats:
+def windowed_stats(t, y, window=None, closed=False, rates=False) -> WindowedStats:
+    """The :class:`WindowedStats` of samples ``y`` at times ``t`` inside ``window``."""
     t, y = _arrays(t, y)
     return WindowedStats(y.shape[:-1], rates=rates).update(t, y, window_mask(t, window, closed))
 
@@ -355,24 +357,24 @@ def _window(after, window):
 def integral(t, y, window=None):
     """∫ y dt by the trapezoidal rule over ``window`` (intervals, default the whole run;
     0 for fewer than two samples)."""
-    return _scalar(_stats(t, y, window).integral)
+    return as_float(windowed_stats(t, y, window).integral)
 
 
 def iae(t, error, window=None):
     """Integral of the absolute error ∫ |e| dt (over ``window`` if given)."""
-    return _scalar(_stats(t, error, window).abs_integral)
+    return as_float(windowed_stats(t, error, window).abs_integral)
 
 
 def ise(t, error, window=None):
     """Integral of the squared error ∫ e² dt (over ``window`` if given)."""
-    return _scalar(_stats(t, error, window).square_integral)
+    return as_float(windowed_stats(t, error, window).square_integral)
 
 
 def control_energy(t, *fins, window=None):
     """∫ Σ δ_i² dt over the given fin-angle series [rad² s]."""
     if not fins:
         raise ValueError("control_energy needs at least one fin series")
-    return _scalar(sum(_stats(t, f, window).square_integral for f in fins))
+    return as_float(sum(windowed_stats(t, f, window).square_integral for f in fins))
 
 
 def max_abs_error(error, t=None, after: float | None = None, window=None):
@@ -381,7 +383,7 @@ def max_abs_error(error, t=None, after: float | None = None, window=None):
     window = _window(after, window)
     if window is None:
         t = np.arange(error.shape[-1], dtype=float) if t is None else t
-    return _stats(t, error, window).maximum()
+    return windowed_stats(t, error, window).maximum()
 
 
 def final_abs_error(error):
@@ -389,12 +391,12 @@ def final_abs_error(error):
     error = np.asarray(error, dtype=float)
     if error.ndim == 0 or error.shape[-1] == 0:
         raise ValueError("empty series")
-    return _scalar(np.abs(error[..., -1]))
+    return as_float(np.abs(error[..., -1]))
 
 
 def rms(t, error, after: float | None = None, window=None):
     """Time-weighted RMS sqrt(∫ e² dt / T) (on ``t >= after`` or ``window`` if given)."""
-    return _stats(t, error, _window(after, window)).rms()
+    return windowed_stats(t, error, _window(after, window)).rms()
 
 
 # ---------------------------------------------------------------- fin smoothness
@@ -402,20 +404,20 @@ def fin_rate_rms(t, *fins, window=None):
     """sqrt(Σ_fins ∫ δ̇² dt / window length) of the finite-difference fin rates [rad/s]."""
     if not fins:
         raise ValueError("fin_rate_rms needs at least one fin series")
-    stats = [_stats(t, f, window, rates=True) for f in fins]
+    stats = [windowed_stats(t, f, window, rates=True) for f in fins]
     if not stats[0].duration > 0:
         raise ValueError("a rate needs at least two samples in the window")
-    return _scalar(np.sqrt(sum(s.rate_square_integral for s in stats) / stats[0].duration))
+    return as_float(np.sqrt(sum(s.rate_square_integral for s in stats) / stats[0].duration))
 
 
 def max_abs_fin_rate(t, *fins, window=None):
     """max |δ̇| over the fins (finite differences of the samples) [rad/s]."""
     if not fins:
         raise ValueError("max_abs_fin_rate needs at least one fin series")
-    stats = [_stats(t, f, window, rates=True) for f in fins]
+    stats = [windowed_stats(t, f, window, rates=True) for f in fins]
     if not stats[0].duration > 0:
         raise ValueError("a rate needs at least two samples in the window")
-    return _scalar(np.max([s.max_abs_rate for s in stats], axis=0))
+    return as_float(np.max([s.max_abs_rate for s in stats], axis=0))
 
 
 def _reversals_1d(values: Sequence[float], hysteresis: float) -> int:
@@ -555,5 +557,5 @@ def periodic_settling_time(t, error, period: float, margin: float = 0.05):
     outside = magnitude > band[..., None]
     last = t.size - 1 - np.argmax(outside[..., ::-1], axis=-1)
     result = np.where(outside.any(axis=-1), t[np.minimum(last + 1, t.size - 1)] - t[0], 0.0)
-    return _scalar(result)
+    return as_float(result)
 

@@ -12,7 +12,6 @@ module only applies them to a mission's signals and windows.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -21,9 +20,9 @@ from aurv_drake.loops.metrics import (  # noqa: F401
     MISSION_METRIC_NAMES,
     WINDOW_SLACK_S,
     WindowedStats,
-    _scalar,
-    _stats,
-    _time,
+    as_float,
+    windowed_stats,
+    as_time,
     after_transient_intervals,
     band_settling_time,
     control_energy,
@@ -95,19 +94,19 @@ class MissionStats:
 
     def _update_one(self, t: float, series: Mapping[str, np.ndarray]) -> "MissionStats":
         """:meth:`update` of one more sample (the Monte Carlo's streaming case): the same
-        :meth:`WindowedStats._update_one` arithmetic, without the conversions of a general update."""
+        :meth:`WindowedStats.update_one` arithmetic, without the conversions of a general update."""
         if {"depth", "desired_depth"} <= self.signals:
             error = series["depth"] - series["desired_depth"]
-            _stream(self._depth, t, error, True)
+            self._depth.update_one(t, error, True)
             if self.depth_windows:
-                _stream(self._depth_window, t, error, _inside(t, self.depth_windows, closed=True))
+                self._depth_window.update_one(t, error, _inside(t, self.depth_windows, closed=True))
         if "heading_error" in self.signals:
-            _stream(self._heading, t, series["heading_error"], True)
+            self._heading.update_one(t, series["heading_error"], True)
         if "cross_track_error" in self.signals:
-            _stream(self._cross, t, series["cross_track_error"], _inside(t, ((self.transient_s, math.inf),)))
+            self._cross.update_one(t, series["cross_track_error"], _inside(t, ((self.transient_s, math.inf),)))
         for name, stats in self._fins.items():
             if name in self.signals:
-                _stream(stats, t, series[name], True)
+                stats.update_one(t, series[name], True)
         return self
 
     def result(self) -> dict[str, np.ndarray]:
@@ -132,63 +131,6 @@ class MissionStats:
         }
 
 
-#: :meth:`WindowedStats._update_one` of a batch in one pass (numba): the numpy expressions' operations
-#: in their order, and ``np.maximum``'s NaN rule (a NaN maximum stays NaN; a NaN value makes it NaN).
-_STREAM_SOURCE = """
-def stream(left, right, in0, in1, dt, rates, integral, abs_integral, square_integral, max_abs, rate_square,
-           max_abs_rate):
-    for j in range(right.shape[0]):
-        r = right[j]
-        if in1:
-            a = abs(r)
-            m = max_abs[j]
-            if m == m and (a != a or a > m):
-                max_abs[j] = a
-        if in0 and in1:
-            v = left[j]
-            integral[j] += 0.5 * (v + r) * dt
-            abs_integral[j] += 0.5 * (abs(v) + abs(r)) * dt
-            square_integral[j] += 0.5 * (v * v + r * r) * dt
-            if rates:
-                rate = (r - v) / dt
-                rate_square[j] += rate * rate * dt
-                a = abs(rate)
-                m = max_abs_rate[j]
-                if m == m and (a != a or a > m):
-                    max_abs_rate[j] = a
-"""
-
-
-@lru_cache(maxsize=1)
-def _stream_kernel():
-    import hashlib
-
-    from aurv_drake.fast.kernels import compiled_functions
-
-    vector = "float64[::1]"
-    signature = f"void({vector}, {vector}, boolean, boolean, float64, boolean, " + ", ".join([vector] * 6) + ")"
-    name = "aurv_stream_" + hashlib.sha256(_STREAM_SOURCE.encode()).hexdigest()[:24]
-    return compiled_functions(name, _STREAM_SOURCE, ("stream",), signature)[0]
-
-
-def _stream(stats: WindowedStats, t1: float, right: np.ndarray, in1: bool) -> None:
-    """``stats._update_one(t1, right, in1)``, in one compiled pass for a batch of float64 draws."""
-    t0, left, in0 = stats._previous
-    # The statistics' own arrays are float64 of the batch's shape (WindowedStats); the values must match.
-    if not all(isinstance(a, np.ndarray) and a.ndim == 1 and a.dtype == np.float64 and a.flags.c_contiguous
-               and a.flags.writeable and a.shape == stats.max_abs.shape for a in (left, right)):
-        stats._update_one(t1, right, in1)
-        return
-    dt = t1 - t0
-    _stream_kernel()(left, right, bool(in0), bool(in1), dt, bool(stats.rates), stats.integral, stats.abs_integral,
-                     stats.square_integral, stats.max_abs, stats.rate_square_integral, stats.max_abs_rate)
-    if in1:
-        stats.samples += 1
-    if in0 and in1:
-        stats.duration += dt
-    stats._previous = (t1, right.copy(), in1)
-
-
 def _inside(t: float, intervals, closed: bool = False) -> bool:
     """:func:`~aurv_drake.loops.metrics.window_mask` of one sample time."""
     return any(t >= t0 - WINDOW_SLACK_S and (t <= t1 + WINDOW_SLACK_S if closed else t < t1 - WINDOW_SLACK_S)
@@ -198,12 +140,12 @@ def _inside(t: float, intervals, closed: bool = False) -> bool:
 def mission_metrics(time, series: Mapping[str, np.ndarray], transient_s: float = 0.0,
                     depth_windows: Sequence[tuple[float, float]] = ()) -> dict:
     """:class:`MissionStats` of whole series (time on the last axis): floats for one run, arrays for a batch."""
-    time = _time(time)
+    time = as_time(time)
     present = [name for name in ("depth", "desired_depth", "heading_error", "cross_track_error",
                                  "stern_angle", "rudder_angle") if name in series]
     shape = np.asarray(series[present[0]]).shape[:-1] if present else ()
     stats = MissionStats(present, transient_s, depth_windows, shape).update(time, series)
-    return {key: _scalar(value) for key, value in stats.result().items()}
+    return {key: as_float(value) for key, value in stats.result().items()}
 
 
 # ---------------------------------------------------------------- per scenario
@@ -226,7 +168,7 @@ def _fin_smoothness(t, fins, window, suffix: str) -> dict:
         ``"_after_transient"`` or ``""``: the keys are ``fin_rate_rms{suffix}_rad_s`` [rad/s],
         ``max_abs_fin_rate{suffix}_rad_s`` [rad/s] and ``fin_reversals{suffix}`` [count].
     """
-    fin_stats = [_stats(t, f, window, rates=True) for f in fins]
+    fin_stats = [windowed_stats(t, f, window, rates=True) for f in fins]
     return {
         f"fin_rate_rms{suffix}_rad_s": float(math.sqrt(sum(float(s.rate_square_integral) for s in fin_stats)
                                                        / fin_stats[0].duration)),
@@ -243,18 +185,18 @@ def _pitch_rate(t, series, window) -> dict:
 
 
 def _basic(t, error, fins, window) -> dict:
-    whole = _stats(t, error)
-    after = _stats(t, error, window)
+    whole = windowed_stats(t, error)
+    after = windowed_stats(t, error, window)
     return {
-        "iae": _scalar(whole.abs_integral),
-        "ise": _scalar(whole.square_integral),
+        "iae": as_float(whole.abs_integral),
+        "ise": as_float(whole.square_integral),
         "control_energy": control_energy(t, *fins),
         "max_abs_error": whole.maximum(),
         "final_abs_error": final_abs_error(error),
         "max_abs_fin_rad": float(max(np.max(np.abs(f)) for f in fins)),
         "rms_error": whole.rms(),
-        "iae_after_transient": _scalar(after.abs_integral),
-        "ise_after_transient": _scalar(after.square_integral),
+        "iae_after_transient": as_float(after.abs_integral),
+        "ise_after_transient": as_float(after.square_integral),
         "rms_after_transient": after.rms(),
         "max_abs_error_after_transient": after.maximum(),
         **_fin_smoothness(t, fins, window, "_after_transient"),
@@ -314,21 +256,21 @@ def scenario_metrics(result) -> dict:
         metrics = _basic(t, series["cross_track_error"], fins, window)
         metrics.update(_path(t, series, scenario.transient_s))
         depth_error = np.asarray(series["depth"], dtype=float) - np.asarray(series["desired_depth"], dtype=float)
-        whole, after = _stats(t, depth_error), _stats(t, depth_error, window)
+        whole, after = windowed_stats(t, depth_error), windowed_stats(t, depth_error, window)
         metrics.update({
             "final_depth_error_m": final_abs_error(depth_error),
             "max_depth_error_m": whole.maximum(),
             "max_depth_error_after_transient_m": after.maximum(),
-            "depth_iae": _scalar(whole.abs_integral),
-            "depth_ise": _scalar(whole.square_integral),
+            "depth_iae": as_float(whole.abs_integral),
+            "depth_ise": as_float(whole.square_integral),
             "depth_rms_m": whole.rms(),
-            "depth_iae_after_transient": _scalar(after.abs_integral),
-            "depth_ise_after_transient": _scalar(after.square_integral),
+            "depth_iae_after_transient": as_float(after.abs_integral),
+            "depth_ise_after_transient": as_float(after.square_integral),
             "depth_rms_after_transient_m": after.rms(),
             "depth_settling_time_s": band_settling_time(t, depth_error, scenario.depth_settling_band_m),
             "stern_energy": control_energy(t, series["stern_angle"]),
             "rudder_energy": control_energy(t, series["rudder_angle"]),
-            "stern_rate_rms_rad_s": _stats(t, series["stern_angle"], rates=True).rate_rms(),
+            "stern_rate_rms_rad_s": windowed_stats(t, series["stern_angle"], rates=True).rate_rms(),
         })
     else:
         raise ValueError(f"no metrics defined for scenario {name!r}")

@@ -74,10 +74,6 @@ __all__ = [
     "CircleScenario",
     "SCENARIO_TYPES",
     "default_scenarios",
-    "scenario_from_dict",
-    "scenario_to_dict",
-    "load_scenario",
-    "dump_scenario",
     "assumptions",
 ]
 
@@ -270,10 +266,15 @@ class IntegratorSettings(_Validated):
     scheme: str = _field("runge_kutta3", "", paper_value=NOT_STATED, item="integrator",
                          reason="Drake's default error-controlled explicit scheme; the closed loops are "
                                 "not stiff (fastest pole about -4 rad/s)")
-    target_accuracy: float = _field(1e-3, "", lo=0.0, hi=0.1, lo_open=True, paper_value=NOT_STATED,
+    target_accuracy: float = _field(1e-5, "", lo=0.0, hi=0.1, lo_open=True, paper_value=NOT_STATED,
                                     item="integrator target accuracy",
-                                    reason="on the 600 s circle the positions then agree with an RK5 run at "
-                                           "accuracy 1e-9 to 6e-4 m; 1e-4 doubles the cost for no visible change")
+                                    reason="the coarsest of 1e-3, 1e-4 and 1e-5 at which every metric of Figs. 5-9 has "
+                                           "converged for every controller: from 1e-5 to 1e-6 the ANFSMC "
+                                           "metrics move by at most 0.4 %; at 1e-3 and 1e-4 its "
+                                           "sliding-mode switching is resolved by the step size, and its fin "
+                                           "rates and reversals are integration artefacts (up to 10^3 times "
+                                           "the converged value); the state feedback loops are within 1 % at 1e-3 but "
+                                           "for the peak fin rate of the corrected laws on Fig. 8 (1.5 %)")
     max_step_s: float = _field(0.5, "s", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                item="integrator maximum step",
                                reason="below the RK3 stability limit of the fastest closed-loop pole "
@@ -566,15 +567,6 @@ SCENARIO_TYPES: dict[str, type] = {cls.name: cls for cls in (
 def default_scenarios() -> dict[str, object]:
     """``{scenario name: default scenario}`` for Figs. 5-9."""
     return {name: cls() for name, cls in SCENARIO_TYPES.items()}
-
-
-# Scenario files (YAML) are read and written by :mod:`aurv_drake.loops.scenario_files`; re-exported here.
-from aurv_drake.loops.scenario_files import (  # noqa: E402,F401
-    dump_scenario,
-    load_scenario,
-    scenario_from_dict,
-    scenario_to_dict,
-)
 
 
 # ---------------------------------------------------------------- assumptions

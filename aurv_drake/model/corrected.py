@@ -52,7 +52,7 @@ error that the printed laws leave on the Fig. 9 circle (Section 5.2).
    exact at every vertex.  The error e = x - x* obeys ė = (H - G K) e to
    first order for a constant reference, with the H, G of eq. (19) at each
    vertex.  The gain K is unchanged, so the robust certificate of the
-   polytope LMI (eqs. 39-40) is the same one (:func:`robust_certificate`
+   polytope LMI (eqs. 39-40) is the same one (:func:`aurv_drake.design.audit.robust_certificate`
    checks it for the gain used).
 
 3. Yaw-rate reference limit (not in the paper; needed once the trim is in).
@@ -109,7 +109,6 @@ __all__ = [
     "CorrectedStateFeedback",
     "corrected_controllers",
     "corrected_scenario",
-    "robust_certificate",
 ]
 
 _QUADRATIC_DAMPING = ("Yvv", "Yrr", "Nvv", "Nrr")
@@ -411,48 +410,3 @@ def corrected_scenario(scenario):
     if any(f.name == "heading_rate_feedforward" for f in dataclasses.fields(scenario)):
         return dataclasses.replace(scenario, heading_rate_feedforward=True)
     return scenario
-
-
-# ---------------------------------------------------------------- certificate
-def robust_certificate(K, plane: str, percent: float = 10.0, parameters: InfanteParameters | None = None,
-                       speed: float = SURGE_SPEED):
-    """The quadratic-stability certificate of u = -K e on the ±``percent`` polytope (eqs. 38-39).
-
-    This finds, for the given K, a common P with P ⪰ I and
-    (H_i - G_i K)^T P + P (H_i - G_i K) ⪯ -I on every vertex
-    (:func:`aurv_drake.design.linearization.polytope_vertices`), minimising tr P.
-    The result is then checked by :func:`aurv_drake.design.synthesis.certify`
-    (eigenvalues only).  With the trim feed-forward the error dynamics about
-    x* have the same (H_i, G_i), so this is the certificate of the corrected
-    inner loop too.
-
-    Returns
-    -------
-    (Certificate, P)
-    """
-    from pydrake.solvers import ClarabelSolver, MathematicalProgram
-
-    from aurv_drake.design.linearization import polytope_vertices
-    from aurv_drake.design.synthesis import certify
-
-    vertices = polytope_vertices(plane, percent, parameters, speed=speed)
-    n = plane_state_size(plane)
-    gain = np.asarray(K, dtype=float).reshape(1, n)
-    basis = []
-    for i in range(n):
-        for j in range(i, n):
-            E = np.zeros((n, n))
-            E[i, j] = E[j, i] = 1.0
-            basis.append(E)
-    prog = MathematicalProgram()
-    z = prog.NewContinuousVariables(len(basis), "p")
-    prog.AddLinearCost(np.array([np.trace(E) for E in basis]), 0.0, z)
-    prog.AddLinearMatrixInequalityConstraint([-np.eye(n)] + basis, z)
-    for vertex in vertices:
-        closed = vertex.H - vertex.G.reshape(n, 1) @ gain
-        prog.AddLinearMatrixInequalityConstraint(
-            [-np.eye(n)] + [-(closed.T @ E + E @ closed) for E in basis], z)
-    result = ClarabelSolver().Solve(prog)
-    values = result.GetSolution(z) if result.is_success() else np.zeros(len(basis))
-    P = sum(value * E for value, E in zip(values, basis))
-    return certify(gain, P, vertices), P

@@ -30,11 +30,12 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 
 import numpy as np  # noqa: E402
 
-from aurv_drake.fast.monte_carlo import BatchJob, factors_from_unit, run_batch_jobs, unit_draws  # noqa: E402
+from aurv_drake.fast.batch_pool import run_batch_jobs  # noqa: E402
+from aurv_drake.fast.monte_carlo import BatchJob, factors_from_unit, unit_draws  # noqa: E402
 from aurv_drake.loops.scenarios import CircleScenario  # noqa: E402
-from study.bench import jit_environment  # noqa: E402
+from study.progress import plain_text  # noqa: E402
 
-__all__ = ["time_monte_carlo_1000", "time_engine", "scaling_efficiency", "main"]
+__all__ = ["time_monte_carlo_1000", "time_batch_paths", "time_engine", "scaling_efficiency", "main"]
 
 
 def _job(gains, count: int, seed: int, scenario: CircleScenario, controller: str = "gains") -> BatchJob:
@@ -46,7 +47,7 @@ def _job(gains, count: int, seed: int, scenario: CircleScenario, controller: str
 
 
 def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int | None = None,
-                          gains=None, seed: int = 20230277, controller: str = "gains", jit: bool = True) -> float:
+                          gains=None, seed: int = 20230277, controller: str = "gains") -> float:
     """Median wall time [s] of ``count`` 600 s circle missions (Fig. 9) as one Monte Carlo batch.
 
     Parameters
@@ -61,10 +62,8 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
     gains : mapping, optional
         ``{"vertical": K, "horizontal": K}``; default: the study's robust design at 10 %.
     seed : int
-    jit : bool
-        True: the warm-up compiles the loop's kernel (:mod:`aurv_drake.fast.kernels`), so the timed runs
-        find it cached, as on a machine that has run the study; False: numpy only (``AURV_DRAKE_JIT=0``),
-        as on a machine that has never compiled this loop.
+        The untimed warm-up compiles the loop's batch kernel (:mod:`aurv_drake.fast.kernels`) or loads
+        it, so the timed runs find it cached, as on a machine that has run the study.
 
     Returns
     -------
@@ -77,18 +76,45 @@ def time_monte_carlo_1000(repeats: int = 3, *, count: int = 1000, processes: int
         from study.montecarlo.robustness import default_gains
         gains = default_gains()["proposed"]
     scenario = CircleScenario()
-    with jit_environment("1" if jit else "0"):
-        run_batch_jobs([_job(gains, 4, seed, scenario, controller)], processes=1)    # warm-up (and compile)
+    run_batch_jobs([_job(gains, 4, seed, scenario, controller)], processes=1)    # warm-up (and compile)
     times = []
-    # The timed runs decide as the study does (the kernel is cached), or stay on numpy.
-    with jit_environment("" if jit else "0"):
+    for _ in range(repeats):
+        start = time.perf_counter()
+        result = run_batch_jobs([_job(gains, count, seed, scenario, controller)], processes=processes)[0]
+        times.append(time.perf_counter() - start)
+        if result["cross_track_rms_after_transient_m"].shape != (count,):
+            raise RuntimeError("the benchmark batch returned the wrong number of missions")
+    return float(statistics.median(times))
+
+
+def time_batch_paths(controller: str = "gains", draws: int = 250, duration_s: float = 60.0,
+                     repeats: int = 3) -> dict[str, float]:
+    """Median seconds of one fixed-step batch (RK3, h = 0.25 s) of ``draws`` Fig. 9 missions of
+    ``duration_s`` on numpy and on the compiled batch kernel (warm cache), and their ratio: whether the
+    compiled back end pays (:func:`aurv_drake.fast.integration.integrate_fixed_step`, ``compiled=``;
+    the same numbers either way)."""
+    from aurv_drake.fast.integration import integrate_fixed_step
+    from aurv_drake.fast.monte_carlo import compiled_job_loop, parameter_table
+
+    job = _job(_default_gains(), draws, 20230277, CircleScenario(duration_s=duration_s), controller)
+    loop, _ = compiled_job_loop(job)
+    table = parameter_table(job, loop)
+    integrate_fixed_step(loop, 1.0, draws, step=0.25, method="rk3", parameters=table, compiled=True)   # compile
+    seconds = {}
+    for compiled in (False, True):
+        times = []
         for _ in range(repeats):
             start = time.perf_counter()
-            result = run_batch_jobs([_job(gains, count, seed, scenario, controller)], processes=processes)[0]
+            integrate_fixed_step(loop, duration_s, draws, step=0.25, method="rk3", parameters=table, compiled=compiled)
             times.append(time.perf_counter() - start)
-            if result["cross_track_rms_after_transient_m"].shape != (count,):
-                raise RuntimeError("the benchmark batch returned the wrong number of missions")
-    return float(statistics.median(times))
+        seconds["compiled" if compiled else "numpy"] = float(statistics.median(times))
+    return {**seconds, "numpy_over_compiled": seconds["numpy"] / seconds["compiled"]}
+
+
+def _default_gains():
+    from study.montecarlo.robustness import default_gains
+
+    return default_gains()["proposed"]
 
 
 def time_engine(count: int = 100_000, *, workers: int | None = None, chunk_size: int = 2500, pack: int = 5000,
@@ -128,7 +154,7 @@ def scaling_efficiency(count: int = 20_000, **kwargs) -> float:
 def main(argv=None) -> None:
     import argparse
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(argv)
     print(json.dumps({"monte_carlo_1000_seconds": time_monte_carlo_1000(args.repeats)}))

@@ -17,6 +17,7 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
 from aurv_drake.design.synthesis import default_weights, design_robust_gain  # noqa: E402
+from study.progress import plain_text  # noqa: E402
 
 __all__ = ["time_sdp", "benchmark", "main"]
 
@@ -67,7 +68,7 @@ def benchmark(repeats: int = 15) -> dict:
 def main(argv=None) -> None:
     import argparse
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--repeats", type=int, default=15)
     args = parser.parse_args(argv)
     print(json.dumps(benchmark(args.repeats), indent=2))

@@ -21,17 +21,13 @@ import numpy as np
 
 from aurv_drake.fast.monte_carlo import METRIC_NAMES, metrics_from_series, safety_bounds_function
 from aurv_drake.loops.scenarios import CircleScenario
+from study.montecarlo.missions import (DEFAULT_SEED, SUCCESS_BOUNDS, finite_or_none, metric_spec,
+                                       mission_scenarios, mission_success)
 from study.montecarlo.names import CONTROLLERS
+from study.paper.setups import as_condition_setup
 
 __all__ = ["DisturbanceCase", "DISTURBANCE_CASES", "disturbed_circle_loop", "simulate_loop", "disturbance_runs",
            "disturbance_section"]
-
-
-def _study():
-    """:mod:`study.montecarlo.robustness`, looked up at call time (it imports this module; tests patch its missions)."""
-    from study.montecarlo import robustness
-
-    return robustness
 
 
 @dataclass(frozen=True)
@@ -50,6 +46,16 @@ class DisturbanceCase:
     current: object = None
     noise_std: tuple[float, float] | None = None
     fin_rate_rad_s: float | None = None
+
+    def applied(self, scenario, noise_seed: int = DEFAULT_SEED) -> tuple:
+        """``(scenario with the case's fin rate, current settings, noise settings or None)``."""
+        from aurv_drake.model.disturbances import NoiseSettings
+
+        if self.fin_rate_rad_s is not None:
+            scenario = replace(scenario, fins=replace(scenario.fins, max_rate_rad_s=self.fin_rate_rad_s))
+        noise = None if self.noise_std is None else NoiseSettings(
+            std=(self.noise_std[1], self.noise_std[0]), indices=(5, 8), seed=noise_seed)
+        return scenario, self.current, noise
 
 
 def _disturbance_cases() -> tuple[DisturbanceCase, ...]:
@@ -93,16 +99,10 @@ def disturbed_circle_loop(case: DisturbanceCase, controller, scenario: CircleSce
         (``vehicle.state``), not the measured one.
     """
     from aurv_drake.loops.diagrams import scenario_loop
-    from aurv_drake.model.disturbances import NoiseSettings
 
-    scenario = scenario or CircleScenario()
-    noise_seed = _study().DEFAULT_SEED if noise_seed is None else noise_seed
-    if case.fin_rate_rad_s is not None:
-        scenario = replace(scenario, fins=replace(scenario.fins, max_rate_rad_s=case.fin_rate_rad_s))
-    noise = None
-    if case.noise_std is not None:
-        noise = NoiseSettings(std=(case.noise_std[1], case.noise_std[0]), indices=(5, 8), seed=noise_seed)
-    return scenario_loop(scenario, controller, parameters, current=case.current, noise=noise)
+    scenario, current, noise = case.applied(scenario or CircleScenario(),
+                                            DEFAULT_SEED if noise_seed is None else noise_seed)
+    return scenario_loop(scenario, controller, parameters, current=current, noise=noise)
 
 
 def simulate_loop(loop, *, check_interval_s: float = 5.0) -> dict:
@@ -143,9 +143,8 @@ def disturbance_runs(setup, *, quick: bool = False, cases: Sequence[DisturbanceC
     name): its inner controller and, in the circle scenario, its tuned outer gains, corrected-law flag and
     the condition's fins; a case's fin rate limit then replaces the fins' rate.
     """
-    study = _study()
-    setup = study._setup(setup)
-    mission = study.mission_scenarios(quick)["fig9_circle_3d"]
+    setup = as_condition_setup(setup)
+    mission = mission_scenarios(quick)["fig9_circle_3d"]
     runs = {}
     for case in cases:
         runs[case.name] = {}
@@ -166,12 +165,10 @@ def disturbance_section(setup, *, quick: bool = False, runs: dict | None = None)
         "max_depth_error_after_transient_m", "success", "gains", "outer_gains", ...}}}}, "success_bounds", ...}``;
         each controller's entry also holds the record of what it flew (:func:`study.paper.setups.setup_record`).
     """
-
-    study = _study()
-    setup = study._setup(setup)
+    setup = as_condition_setup(setup)
     runs = runs if runs is not None else disturbance_runs(setup, quick=quick)
-    scenario = study.mission_scenarios(quick)["fig9_circle_3d"]
-    spec = study.metric_spec(scenario)
+    scenario = mission_scenarios(quick)["fig9_circle_3d"]
+    spec = metric_spec(scenario)
     cases = {}
     for case in DISTURBANCE_CASES:
         if case.name not in runs:
@@ -188,11 +185,11 @@ def disturbance_section(setup, *, quick: bool = False, runs: dict | None = None)
             entry["controllers"][controller] = {
                 "completed": not run["failed"],
                 "failure_time_s": None if not run["failed"] else float(run["failure_time"]),
-                "cross_track_rms_after_transient_m": study._finite_or_none(values.get("cross_track_rms_after_transient_m", np.nan)),
-                "depth_iae": study._finite_or_none(values.get("depth_iae", np.nan)),
-                "control_energy": study._finite_or_none(values.get("control_energy", np.nan)),
-                "max_depth_error_after_transient_m": study._finite_or_none(values.get("window_depth_error_max_m", np.nan)),
-                "success": bool(study._success("fig9_circle_3d", draws, study.SUCCESS_BOUNDS)[0]),
+                "cross_track_rms_after_transient_m": finite_or_none(values.get("cross_track_rms_after_transient_m", np.nan)),
+                "depth_iae": finite_or_none(values.get("depth_iae", np.nan)),
+                "control_energy": finite_or_none(values.get("control_energy", np.nan)),
+                "max_depth_error_after_transient_m": finite_or_none(values.get("window_depth_error_max_m", np.nan)),
+                "success": bool(mission_success("fig9_circle_3d", draws, SUCCESS_BOUNDS)[0]),
                 "integrator_steps": int(run["steps"]),
                 **setup.record(controller),
             }
@@ -200,4 +197,4 @@ def disturbance_section(setup, *, quick: bool = False, runs: dict | None = None)
     return {"condition": setup.condition, "mission": scenario.name, "duration_s": scenario.duration_s,
             "simulator": "Drake Simulator, the Diagram with its disturbance systems compiled into one "
                          "SymbolicVectorSystem (the scenario's RK3 settings)",
-            "success_bounds": study.SUCCESS_BOUNDS.describe()["fig9_circle_3d"], "cases": cases}
+            "success_bounds": SUCCESS_BOUNDS.describe()["fig9_circle_3d"], "cases": cases}

@@ -60,17 +60,8 @@ import numpy as np
 
 from aurv_drake.fast.batch_pool import MAX_PIECE_DRAWS
 from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE
-from aurv_drake.fast.monte_carlo import (
-    BatchJob,
-    MetricSpec,
-    concatenate_jobs,
-    factors_from_unit,
-    job_step,
-    job_step_passes,
-    loop_key,
-    run_batch_job,
-    unit_draws,
-)
+from aurv_drake.fast.monte_carlo import (BatchJob, MetricSpec, concatenate_jobs, factors_from_unit, job_step,
+                                         job_step_passes, loop_key, run_batch_job, unit_draws)
 from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS
 
 __all__ = ["DrawnJob", "ExplicitJob", "run_jobs", "executor", "plan_chunks", "chunk_identity", "MIN_CLUSTER_DRAWS",

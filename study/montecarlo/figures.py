@@ -12,24 +12,18 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from study.atomic import save_figure
-from study.report.figures import _log_axis
+from study.report.figures import CONTROLLER_STYLES, log_axis
 from study.montecarlo.names import CONTROLLERS, METRIC_TEXT, MISSIONS, REPORTED_METRICS
-
-def _styles():
-    try:
-        from study.report.figures import CONTROLLER_STYLES
-        return CONTROLLER_STYLES
-    except ImportError:  # pragma: no cover - the report's figures module is optional here
-        return {}
 
 
 def _style(controller: str) -> dict:
-    style = _styles().get(controller, {})
+    style = CONTROLLER_STYLES.get(controller, {})
     return {"label": style.get("label", controller), "color": style.get("color"),
             "linestyle": style.get("linestyle", "-")}
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib's pyplot (Agg) with the font sizes of the robustness figures."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -47,7 +41,7 @@ REDESIGNED_COLOUR = "#444444"
 
 def sweep_figure(sweep: Mapping, path: Path) -> Path:
     """Cost bound, worst-vertex max real part and vertex IAE against p, both planes (PNG)."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(12.0, 6.4), dpi=DPI)
     proposed = _style("proposed")["color"]
     printed = _style("paper_gain")["color"]
@@ -60,7 +54,7 @@ def sweep_figure(sweep: Mapping, path: Path) -> Path:
 
         ax = axes[row, 0]
         ax.semilogy(p, series("cost_bound"), "o-", color=REDESIGNED_COLOUR)
-        _log_axis(ax.yaxis)
+        log_axis(ax.yaxis)
         infeasible = ~np.array(data["feasible"], dtype=bool)
         if infeasible.any():
             ax.plot(p[infeasible], np.ones(infeasible.sum()), "rx", label="LMI infeasible")
@@ -118,7 +112,7 @@ def monte_carlo_figures(draws: Mapping, percents: Sequence[float], out_dir: Path
 
 def _monte_carlo_figure(results: Mapping, percents: Sequence[float], mission: str, kind: str, out_dir: Path) -> str:
     """One of :func:`monte_carlo_figures` (``kind`` ``"box"`` or ``"ecdf"``); its name."""
-    plt = _pyplot()
+    plt = pyplot()
     metrics = _mc_metrics(mission)
     controllers = [c for c in CONTROLLERS if (mission, float(percents[0]), c) in results]
     fig, axes = plt.subplots(len(percents), len(metrics), figsize=(4.2 * len(metrics), 3.2 * len(percents)),
@@ -151,7 +145,7 @@ def _monte_carlo_figure(results: Mapping, percents: Sequence[float], mission: st
                         x = np.sort(v)
                         ax.step(x, np.arange(1, x.size + 1) / d["failed"].size, where="post", **_style(c))
                 ax.set_xscale("log")
-                _log_axis(ax.xaxis)
+                log_axis(ax.xaxis)
                 ax.set_ylim(0, 1.02)
                 ax.set_xlabel(METRIC_TEXT[metric])
                 ax.set_ylabel("fraction of all draws ≤ x")
@@ -179,7 +173,7 @@ def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
     """
     from study.report.labels import case_text
 
-    plt = _pyplot()
+    plt = pyplot()
     cases = list(section["cases"])
     controllers = [c for c in CONTROLLERS if c in next(iter(section["cases"].values()))["controllers"]]
     fig, axes = plt.subplots(2, 2, figsize=(12.0, 6.8), dpi=DPI)
@@ -198,7 +192,7 @@ def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
                             fontsize=11, fontweight="bold", transform=ax.get_xaxis_transform())
         ax.margins(y=0.12)
         ax.set_yscale("log")
-        _log_axis(ax.yaxis)
+        log_axis(ax.yaxis)
         for k in range(1, len(cases)):
             ax.axvline(k - 0.5, color="0.85", linewidth=0.8)
         ax.set_xticks(range(len(cases)))

@@ -29,12 +29,9 @@ proposed controller's tuned Q and R and flown with its tuned outer gains.
    the robust design) and ``anfsmc``.  All
    controllers and both uncertainty levels see the same unit draws (paired
    comparison).  Statistics are over the draws that completed the mission;
-   the success fraction is over all draws, against :data:`SUCCESS_BOUNDS`.
-3. **Disturbances as systems** (:func:`disturbance_section`).  An ocean
-   current block (constant and slowly varying, horizontal and vertical),
-   band-limited measurement noise on depth and heading inserted between the
-   vehicle and its consumers, and a slower fin servo (rate limit), each a
-   block of the Diagram, on the nominal 3D mission, simulated by Drake.
+   the success fraction is over all draws, against :data:`study.montecarlo.missions.SUCCESS_BOUNDS`.
+3. **Disturbances as systems** (:mod:`study.montecarlo.disturbances`, re-exported here): current,
+   sensor noise and a slower fin servo, blocks of the Diagram, on the nominal 3D mission (Drake).
 
 The Monte Carlo and the sweep run on :mod:`aurv_drake.fast.monte_carlo` (fixed-step numpy
 batches of the loop compiled from the same Diagram) through the Dask engine of
@@ -50,119 +47,50 @@ writes the figures and prints the JSON section.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import time
 import warnings
-from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
 from aurv_drake.design.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, linearize_plane, polytope_vertices
-from aurv_drake.fast.monte_carlo import BatchJob, MetricSpec, unit_draws
+from aurv_drake.fast.monte_carlo import BatchJob, unit_draws
 from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS
-from aurv_drake.loops.scenarios import CircleScenario, DepthStepsScenario, YawStepsScenario
-from aurv_drake.design.synthesis import (
-    InfeasibleDesignError,
-    UncertaintyCapWarning,
-    default_weights,
-    design_robust_gain,
-    max_feasible_uncertainty,
+from aurv_drake.design.synthesis import (InfeasibleDesignError, UncertaintyCapWarning, default_weights,
+                                         design_robust_gain, max_feasible_uncertainty)
+from study.jsonable import jsonable
+from study.montecarlo.disturbances import (  # noqa: F401 (item 3, re-exported)
+    DISTURBANCE_CASES, DisturbanceCase, disturbance_runs, disturbance_section, disturbed_circle_loop, simulate_loop,
+)
+from study.montecarlo.engine import DrawnJob, ExplicitJob, run_jobs
+from study.montecarlo.figures import disturbance_figure, monte_carlo_figures, sweep_figure
+from study.montecarlo.missions import (  # noqa: F401 (re-exported)
+    DEFAULT_SEED, SUCCESS_BOUNDS, SuccessBounds, finite_or_none, metric_spec, mission_scenarios, mission_success,
+    sweep_scenarios,
 )
 from study.montecarlo.names import CONTROLLERS, METRIC_TEXT, MISSIONS, REPORTED_METRICS  # noqa: F401 (re-exported)
-from study.montecarlo.figures import disturbance_figure, monte_carlo_figures, sweep_figure
+from study.montecarlo.summary import metric_entry, proportion_entry
+from study.paper.conditions import CONDITIONS
+from study.paper.setups import LQR_REASON, ROBUSTNESS_CONDITION, as_condition_setup, batch_controller
+from study.progress import plain_text
 
-__all__ = [
-    "DEFAULT_SEED",
-    "CONTROLLERS",
-    "PERCENTS",
-    "SuccessBounds",
-    "SUCCESS_BOUNDS",
-    "DisturbanceCase",
-    "DISTURBANCE_CASES",
-    "disturbed_circle_loop",
-    "simulate_loop",
-    "disturbance_runs",
-    "mission_scenarios",
-    "metric_spec",
-    "default_gains",
-    "sweep_scenarios",
-    "monte_carlo_jobs",
-    "monte_carlo_draws",
-    "monte_carlo_section",
-    "sweep_section",
-    "disturbance_section",
-    "robustness_section",
-    "main",
-]
+__all__ = ["DEFAULT_SEED", "CONTROLLERS", "PERCENTS", "SuccessBounds", "SUCCESS_BOUNDS", "DisturbanceCase",
+           "DISTURBANCE_CASES", "disturbed_circle_loop", "simulate_loop", "disturbance_runs", "mission_scenarios",
+           "metric_spec", "default_gains", "sweep_scenarios", "monte_carlo_jobs", "monte_carlo_draws",
+           "monte_carlo_section", "sweep_section", "disturbance_section", "robustness_section", "main"]
 
-#: Seed of the study's draws (the paper's article number).
-DEFAULT_SEED = 20230277
 #: Uncertainty levels of the Monte Carlo [%].
 PERCENTS = (10.0, 20.0)
 #: Chunks per job (the numbers depend neither on it nor on the number of cores).
 CHUNKS = 2
 #: Draws per task of the engine: chunks of one compiled loop share a numpy batch up to this size.
 PACK = 3000
-#: Settling windows of the depth-step mission: the last 20 s of each step (ending 1 s before
-#: the next command, so the switching sample is not counted).
-SETTLE_WINDOW_S = 20.0
-
-@dataclass(frozen=True)
-class SuccessBounds:
-    """What counts as a successful mission (our choice; the paper states no requirement).
-
-    Every run must complete: no |θ|, depth or |q|, |r| abort of
-    :class:`~aurv_drake.loops.scenarios.SafetyBounds`.  In addition:
-
-    * 3D circle: cross-track RMS after the transient <= ``cross_track_rms_after_transient_m``
-      and |z - z_D| <= ``circle_depth_error_m`` at every sample after it;
-    * depth steps: |z - z_D| <= ``settled_depth_error_m`` over the last
-      :data:`SETTLE_WINDOW_S` of every step (the step has settled).
-    """
-
-    cross_track_rms_after_transient_m: float = 2.0
-    circle_depth_error_m: float = 0.5
-    settled_depth_error_m: float = 0.2
-
-    def describe(self) -> dict:
-        """JSON-ready statement of the bounds."""
-        return {
-            "all_missions": "completed: no abort on |pitch| <= 80 deg, -5 m <= depth <= 200 m, |q|, |r| <= 2 rad/s",
-            "fig9_circle_3d": f"cross-track RMS after the transient <= {self.cross_track_rms_after_transient_m:g} m and "
-                              f"max |depth error| after the transient <= {self.circle_depth_error_m:g} m",
-            "fig5_depth_steps": f"max |depth error| over the last {SETTLE_WINDOW_S:g} s of every step "
-                                f"<= {self.settled_depth_error_m:g} m",
-        }
 
 
-SUCCESS_BOUNDS = SuccessBounds()
-
-
-# ---------------------------------------------------------------- missions and gains
-def mission_scenarios(quick: bool = False) -> dict[str, object]:
-    """The Monte Carlo missions ``{name: scenario}``; ``quick`` shortens them to 120 s."""
-    circle, depth = CircleScenario(), DepthStepsScenario()
-    if quick:
-        circle = replace(circle, duration_s=120.0, transient_s=60.0)
-        depth = replace(depth, duration_s=120.0, depth_steps=((0.0, 60.0, 4.0), (60.0, 120.0, 8.0)))
-    return {circle.name: circle, depth.name: depth}
-
-
-def metric_spec(scenario) -> MetricSpec:
-    """The :class:`~aurv_drake.fast.monte_carlo.MetricSpec` of a mission scenario."""
-    if isinstance(scenario, CircleScenario):
-        return MetricSpec(scenario.duration_s, scenario.transient_s,
-                          ((scenario.transient_s, scenario.duration_s),))
-    if isinstance(scenario, DepthStepsScenario):
-        windows = tuple((max(start, end - SETTLE_WINDOW_S), end - 1.0) for start, end, _ in scenario.depth_steps)
-        return MetricSpec(scenario.duration_s, 0.0, windows)
-    return MetricSpec(scenario.duration_s)
-
-
+# ---------------------------------------------------------------- gains
 def default_gains() -> dict[str, dict[str, np.ndarray]]:
     """``{"proposed", "paper_gain"}`` with the library's defaults: the Drake design at 10 % with the default
     weights, and the printed gains.
@@ -183,22 +111,6 @@ def default_gains() -> dict[str, dict[str, np.ndarray]]:
 
 
 # ---------------------------------------------------------------- statistics
-def _finite_or_none(value) -> float | None:
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
-def _success(mission: str, draws: Mapping[str, np.ndarray], bounds: SuccessBounds) -> np.ndarray:
-    ok = ~np.asarray(draws["failed"], dtype=bool)
-    with np.errstate(invalid="ignore"):
-        if mission == "fig9_circle_3d":
-            ok &= draws["cross_track_rms_after_transient_m"] <= bounds.cross_track_rms_after_transient_m
-            ok &= draws["window_depth_error_max_m"] <= bounds.circle_depth_error_m
-        elif mission == "fig5_depth_steps":
-            ok &= draws["window_depth_error_max_m"] <= bounds.settled_depth_error_m
-    return ok
-
-
 def _failure_drivers(unit: np.ndarray, failed: np.ndarray, top: int = 3) -> list[dict]:
     """Coefficients whose draw correlates most with failure (point-biserial correlation)."""
     failed = np.asarray(failed, dtype=float)
@@ -227,11 +139,9 @@ def controller_summary(mission: str, draws: Mapping[str, np.ndarray], unit: np.n
     intervals, each with its ``*_ci95_width``) and, in every metric's entry,
     ``median_ci95``, ``p95_ci95`` and their widths (exact percentile bootstrap).
     """
-    from study.montecarlo.summary import metric_entry, proportion_entry
-
     failed = np.asarray(draws["failed"], dtype=bool)
     completed = ~failed
-    success = _success(mission, draws, bounds)
+    success = mission_success(mission, draws, bounds)
     n = int(failed.size)
     entry: dict = {"n": n, "n_completed": int(completed.sum()), "n_success": int(success.sum())}
     for key, metric in REPORTED_METRICS.items():
@@ -254,42 +164,6 @@ def controller_summary(mission: str, draws: Mapping[str, np.ndarray], unit: np.n
 
 
 # ---------------------------------------------------------------- Monte Carlo
-def _setup(setup, condition: str | None = None):
-    """``setup`` as a :class:`study.paper.setups.ConditionSetup`.
-
-    A ConditionSetup is used as it is; a condition name gives the ledger's controllers of it; a mapping
-    ``{controller: {plane: K}}`` of state-feedback gains gives the ledger's controllers of ``condition``
-    (default :data:`study.paper.setups.ROBUSTNESS_CONDITION`), after checking that those gains are the ledger's.
-    """
-    from study.paper.setups import ROBUSTNESS_CONDITION, ConditionSetup, condition_setup
-
-    if isinstance(setup, ConditionSetup):
-        if condition is not None and condition != setup.condition:
-            raise ValueError(f"condition {condition!r} differs from the set-up's condition {setup.condition!r}")
-        return setup
-    if isinstance(setup, str):
-        if condition is not None and condition != setup:
-            raise ValueError(f"condition {condition!r} differs from the set-up's condition {setup!r}")
-        return condition_setup(setup)
-    if not isinstance(setup, Mapping):
-        raise TypeError("the robustness study flies the ledger's controllers: pass a study.paper.setups.ConditionSetup, "
-                        f"a condition name or the ledger's gains {{controller: {{plane: K}}}}, got "
-                        f"{type(setup).__name__}")
-    built = condition_setup(condition or ROBUSTNESS_CONDITION)
-    ledger = built.feedback_gains()
-    for name, planes in setup.items():
-        if name not in ledger:
-            raise ValueError(f"gains: controller {name!r} has no state-feedback gains in the set-up; allowed "
-                             f"{tuple(ledger)}")
-        for plane, K in planes.items():
-            if plane not in ledger[name] or not np.array_equal(np.ravel(np.asarray(K, dtype=float)), ledger[name][plane]):
-                raise ValueError(f"gains[{name!r}][{plane!r}] = {np.ravel(K).tolist()} is not the gain the ledger's "
-                                 f"set-up flies under condition {built.condition!r} "
-                                 f"({ledger[name].get(plane, np.array([])).tolist()}): the robustness study flies "
-                                 "the ledger's controllers only")
-    return built
-
-
 def monte_carlo_jobs(setup, *, n: int, percents: Sequence[float], seed: int,
                      quick: bool = False, missions: Sequence[str] = MISSIONS,
                      controllers: Sequence[str] = CONTROLLERS) -> list:
@@ -300,10 +174,7 @@ def monte_carlo_jobs(setup, *, n: int, percents: Sequence[float], seed: int,
     name): its tuned gains (ANFSMC's channel gains, the corrected laws' r_max) and, in the mission
     scenario, its tuned outer gains and the condition's fins (:meth:`~study.paper.setups.ConditionSetup.scenario`).
     """
-    from study.montecarlo.engine import DrawnJob
-    from study.paper.setups import batch_controller
-
-    setup = _setup(setup)
+    setup = as_condition_setup(setup)
     scenarios = mission_scenarios(quick)
     jobs = []
     for mission in missions:
@@ -337,8 +208,6 @@ def monte_carlo_draws(setup, *, n: int = 1000,
     dict
         ``{"unit": (n, 20) draws, "results": {(mission, p, controller): {metric: (n,)}}}``.
     """
-    from study.montecarlo.engine import run_jobs
-
     jobs = monte_carlo_jobs(setup, n=n, percents=percents, seed=seed, quick=quick, missions=missions,
                             controllers=controllers)
     meter = None
@@ -364,7 +233,7 @@ def monte_carlo_section(setup, *, n: int = 1000, percents: Sequence[float] = PER
     Every controller's entry of every case also holds the record of what it flew
     (:func:`study.paper.setups.setup_record`: ``gains``, ``outer_gains``, ``corrected_laws``, ``ledger``, ...).
     """
-    setup = _setup(setup)
+    setup = as_condition_setup(setup)
     draws = draws or monte_carlo_draws(setup, n=n, percents=percents, seed=seed, quick=quick, processes=processes)
     scenarios = mission_scenarios(quick)
     cases = []
@@ -410,16 +279,6 @@ _SWEEP_GRID = (0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 9
 _SWEEP_GRID_QUICK = (0.0, 10.0, 50.0, 90.0)
 
 
-def sweep_scenarios(quick: bool = False) -> dict[str, object]:
-    """The sweep's nonlinear missions ``{plane: scenario}`` (depth steps, yaw steps; ``quick``: 120 s), before
-    the set-up's outer gains and fins are applied."""
-    depth, yaw = DepthStepsScenario(), YawStepsScenario()
-    if quick:
-        depth = replace(depth, duration_s=120.0, depth_steps=((0.0, 60.0, 4.0), (60.0, 120.0, 8.0)))
-        yaw = replace(yaw, duration_s=120.0, heading_steps=((0.0, 60.0, 0.5), (60.0, 120.0, 1.0)))
-    return {"vertical": depth, "horizontal": yaw}
-
-
 def _vertex_factors(plane: str, percent: float) -> list[dict[str, float]]:
     names = UNCERTAIN_COEFFICIENTS[plane]
     return [{name: 1.0 + sign * percent / 100.0 for name, sign in zip(names, signs)}
@@ -451,7 +310,7 @@ def sweep_section(setup, *, quick: bool = False, processes: int | None = None) -
         "vertex_failures": [...], "gain_10_vertex_failures": [...]}}``; None where the
         LMI is infeasible or no vertex run completed.
     """
-    setup = _setup(setup)
+    setup = as_condition_setup(setup)
     feedback = setup.feedback_gains()
     grid = _SWEEP_GRID_QUICK if quick else _SWEEP_GRID
     scenarios = {plane: setup.scenario(scenario, "proposed") for plane, scenario in sweep_scenarios(quick).items()}
@@ -477,7 +336,7 @@ def sweep_section(setup, *, quick: bool = False, processes: int | None = None) -
             except InfeasibleDesignError:
                 design = None
             entry["feasible"].append(design is not None)
-            entry["cost_bound"].append(None if design is None else _finite_or_none(design.cost_bound))
+            entry["cost_bound"].append(None if design is None else finite_or_none(design.cost_bound))
             entry["worst_vertex_max_real"].append(
                 None if design is None else float(max(design.certificate.closed_loop_max_real)))
             entry["gain_10_worst_vertex_max_real"].append(_worst_real(feedback["proposed"][plane], vertices))
@@ -499,8 +358,6 @@ def sweep_section(setup, *, quick: bool = False, processes: int | None = None) -
                              metric_spec(scenario), gains=job_gains))
         plans.append((plane, columns, entry))
         section[plane] = entry
-    from study.montecarlo.engine import ExplicitJob, run_jobs
-
     engine_jobs = [ExplicitJob(f"sweep/{plane}", job) for job, (plane, _, _) in zip(jobs, plans)]
     ran = run_jobs(engine_jobs, chunk_size=max(-(-job.batch // CHUNKS) for job in jobs), workers=processes)
     outputs = [ran[job.key] for job in engine_jobs]
@@ -582,7 +439,7 @@ def robustness_section(setup, out_dir, *, quick: bool = False, seed: int = DEFAU
     TypeError
         If ``setup`` is none of the three.
     """
-    setup = _setup(setup, condition)
+    setup = as_condition_setup(setup, condition)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     n = n if n is not None else (20 if quick else 1000)
@@ -623,52 +480,16 @@ def robustness_section(setup, out_dir, *, quick: bool = False, seed: int = DEFAU
             f"Monte Carlo, {mission}: empirical CDFs over all draws (a curve ending below 1 = aborted draws).")
     timings["figures"] = figure_seconds + time.perf_counter() - t0
     timings["total"] = time.perf_counter() - start
-    return _jsonable({"condition": setup.condition, "setups": {name: setup.record(name) for name in setup},
+    return jsonable({"condition": setup.condition, "setups": {name: setup.record(name) for name in setup},
                       "sweep": sweep, "monte_carlo": monte_carlo, "disturbances": disturbances,
                       "lqr_gains": setup["lqr"].gains,
                       "figures": figures,
                       "figure_captions": {name: captions[name] for name in figures if name in captions},
-                      "timings_s": timings})
-
-
-def _jsonable(value):
-    """Plain JSON types; raises on a non-finite float (None must be used instead)."""
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        if not math.isfinite(value):
-            raise ValueError(f"non-finite number {value!r} in the robustness section")
-        return value
-    if dataclasses.is_dataclass(value):
-        return _jsonable(dataclasses.asdict(value))
-    return value
-
-
-def _condition_names() -> tuple[str, ...]:
-    from study.paper.conditions import CONDITIONS
-
-    return tuple(CONDITIONS)
-
-
-def _robustness_condition() -> str:
-    from study.paper.setups import ROBUSTNESS_CONDITION
-
-    return ROBUSTNESS_CONDITION
+                      "timings_s": timings}, where="the robustness section")
 
 
 def _set_up_text(setup) -> str:
     """One line on what the runs fly (results.json ``monte_carlo.set_up``)."""
-    from study.paper.setups import LQR_REASON
-
     return (f"the ledger's tuned controllers of condition {setup.condition!r} (study/paper/tuning_results.json, tuning "
             f"seed {setup.seed}; fins: {setup.fins.describe()}): state-feedback gains, outer gains K_p, θ_G, K_ψ, "
             f"ANFSMC's channel gains and the corrected laws with their tuned r_max, as results.json controllers."
@@ -676,28 +497,18 @@ def _set_up_text(setup) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.montecarlo.robustness", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m study.montecarlo.robustness", description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--out", type=Path, default=Path("report"), help="directory for the figures")
     parser.add_argument("--quick", action="store_true", help="20 draws, 120 s missions")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--n", type=int, default=None, help="draws per case")
-    parser.add_argument("--condition", choices=_condition_names(), default=_robustness_condition(),
+    parser.add_argument("--condition", choices=tuple(CONDITIONS), default=ROBUSTNESS_CONDITION,
                         help="whose tuned controllers and fins the runs fly (default %(default)s)")
     args = parser.parse_args(argv)
     section = robustness_section(args.condition, args.out, quick=args.quick, seed=args.seed, n=args.n)
     print(json.dumps(section, indent=1))
     return 0
 
-
-# Item 3 lives in study.montecarlo.disturbances (it reads this module's missions and bounds at call time).
-from study.montecarlo.disturbances import (  # noqa: E402,F401 (re-exported)
-    DISTURBANCE_CASES,
-    DisturbanceCase,
-    disturbance_runs,
-    disturbance_section,
-    disturbed_circle_loop,
-    simulate_loop,
-)
 
 if __name__ == "__main__":
     raise SystemExit(main())

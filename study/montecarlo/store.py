@@ -153,9 +153,6 @@ class ChunkStore:
     def path(self, key: str, start: int, stop: int) -> Path:
         return self.root / "chunks" / _safe(key) / f"{start:010d}-{stop:010d}.parquet"
 
-    def has(self, key: str, start: int, stop: int) -> bool:
-        return self.path(key, start, stop).exists()
-
     def record(self, key: str, start: int, stop: int, meta: Mapping | None = None) -> dict:
         """The record a chunk of this run carries: format, run identity, job key, draw range and ``meta``
         (the job's identity, the step: :func:`study.montecarlo.engine.chunk_identity`)."""

@@ -53,6 +53,15 @@ def _extra_assumptions() -> list:
                             "paper": "not printed", "ours": values,
                             "reason": "python -m study.paper.tuning (the same optimizer, budget, objective and training "
                                       "manoeuvres as every other controller; start at the centre of the search box)"})
+    from study.paper.tuning import TRAINING_INTEGRATOR
+
+    records.append({
+        "item": "integrator of the tuning runs", "paper": "not stated (Simulink defaults)",
+        "ours": f"{TRAINING_INTEGRATOR.scheme}, target accuracy {TRAINING_INTEGRATOR.target_accuracy:g}, "
+                f"samples every {TRAINING_INTEGRATOR.sample_period_s:g} s (the figures' accuracy)",
+        "reason": "the objective J has a fin-rate term; at the accuracy 1e-3 of earlier revisions ANFSMC's fin "
+                  "rate is an integration artefact (tests/test_convergence.py), so every controller was tuned "
+                  "again at the converged accuracy"})
     from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE
 
     r_max = {condition: tuned_parameters(condition, "proposed_corrected", SEEDS[0], frozen)["horizontal"]

@@ -63,30 +63,10 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence, Union
 
-__all__ = [
-    "TIE_TOLERANCE",
-    "ERROR_TOLERANCE",
-    "INTEGRAL_TOLERANCE_SPAN_S",
-    "VERDICTS",
-    "NOT_TESTABLE",
-    "NEVER",
-    "FAILED",
-    "SUBJECTS",
-    "Comparison",
-    "Threshold",
-    "Claim",
-    "CLAIMS",
-    "REQUIRED_METRICS",
-    "abs_tolerance",
-    "tolerance_text",
-    "check_outcome",
-    "verdict",
-    "evaluate_claim",
-    "evaluate_claims",
-    "evaluate_claims_on",
-    "claim_verdicts",
-    "metric_label",
-]
+__all__ = ["TIE_TOLERANCE", "ERROR_TOLERANCE", "INTEGRAL_TOLERANCE_SPAN_S", "VERDICTS", "NOT_TESTABLE", "NEVER",
+           "FAILED", "SUBJECTS", "Comparison", "Threshold", "Claim", "CLAIMS", "REQUIRED_METRICS", "abs_tolerance",
+           "tolerance_text", "check_outcome", "verdict", "evaluate_claim", "evaluate_claims", "evaluate_claims_on",
+           "claim_verdicts", "metric_label"]
 
 #: Two values within this fraction of the larger magnitude are a tie (besides the absolute tolerance).
 TIE_TOLERANCE = 0.01

@@ -1,57 +1,31 @@
 """Why the proposed gain aborts or completes on the Fig. 8 spline path, under each study condition.
 
-The ``proposed`` controller (the re-synthesized robust gain with its tuned
-outer gains, :func:`study.paper.paper_runs.controller_setups`) flies the Table 4
-quartic of Fig. 8 (``fig8_spline``) under both conditions of
-:mod:`study.paper.conditions`.  A run that leaves the safety bounds of the
-scenario (:class:`aurv_drake.loops.scenarios.SafetyBounds`, e.g. |r| <= 2 rad/s)
-raises :class:`aurv_drake.simulation.SimulationDiverged`, and the report only
-records "failed run".  This module explains such a run from the run at hand
-(nothing below is a number read off a run; every number is computed):
+The ``proposed`` controller (:func:`study.paper.paper_runs.controller_setups`) flies the Table 4 quartic
+(``fig8_spline``) under both conditions of :mod:`study.paper.conditions`.  A run that leaves the
+scenario's safety bounds raises :class:`aurv_drake.simulation.SimulationDiverged` and the report
+records only "failed run"; this module explains it from the run itself (every number is computed):
 
-1. **The trace up to the abort.**  The error carries no series.  The abort is
-   detected at a check every :data:`aurv_drake.simulation.CHECK_INTERVAL_S`
-   simulated seconds, so the same mission re-run with its duration cut to the
-   abort time and the safety bounds opened to their widest allowed values
-   (:func:`run_to_abort`, public API only) reproduces the aborted run's samples
-   exactly (same chunk ends, same integrator steps) up to the abort.  The
-   trace (heading error ψ_E of eq. 29, yaw rate r and sway v of eqs. 14-15,
-   rudder command and angle, cross-track error y_f/t of eq. 35, path
-   parameter c_a of eq. 36) is kept at the report's sample rate
-   (:data:`REPORT_RATE_HZ`).
-2. **What grows first.**  Windows of :data:`WINDOW_S` before the abort (max
-   |ψ_E|, |r|, |v|, |δ_cmd|, the fraction of time the rudder sits on its
-   limit); the first time each quantity exceeds :data:`ONSET_FACTOR` times its
-   maximum over the first window; exponential growth-rate fits of the
-   envelopes (:func:`envelope_growth_rate`).
-3. **The linear analysis** (:func:`linear_analysis`).  H_T, G_T of eq. (19)
-   (horizontal plane, :func:`aurv_drake.design.linearization.linearize_plane`) and
-   the gain K of the run: the inner loop H - G K (eqs. 37, 50), the cascade
-   with the yaw law (29) r_D = -K_ψ ψ_E, the same with the servo's first-order
-   lag, the whole path-following loop of Fig. 8 on a straight path (guidance
-   (35)-(36), :func:`aurv_drake.simulation.path_following_jacobian`), and the
-   rudder saturation in describing-function style: the smallest equivalent
-   gain N of the saturation (δ = N δ_cmd) that keeps the path-following loop
-   stable, and the command amplitude at which the saturation's describing
-   function falls to it.  With the rudder pinned on its limit the loop is
-   open: the sway-yaw plant has the unstable eigenvalue λ_u of H_T (Section 5
-   prints an H_T with det < 0).  Its modal coordinate z (left eigenvector of
-   H_T, scaled so that ż = λ_u z + δ) can no longer be brought back by any
-   |δ| <= δ_max once |z| > δ_max / λ_u: the *point of no return* (exact when
-   the (v, r) plant is linear, which the module checks).  From z = 0 a rudder held on the limit
-   of the sign of z gets there in one doubling time ln 2 / λ_u.
-4. **Checks against the simulation.**  Each condition's tuning flown behind
-   every actuator (ideal fins; the realistic servo; its first-order lag
-   without the rate limit; its rate limit with a negligible lag), and the
-   K_ψ at which the mission stops completing (bisection), per tuning and
-   actuator.  These say whether the servo, or the tuning, decides.
+1. **The trace up to the abort** (:func:`run_to_abort`): the mission re-run to the abort time with the
+   bounds opened gives the aborted run's samples exactly (same chunk ends, same steps), kept at the
+   report's rate :data:`REPORT_RATE_HZ` (ψ_E of eq. 29, r and v of eqs. 14-15, rudder command and
+   angle, y_f/t of eq. 35, c_a of eq. 36).
+2. **What grows first**: windows of :data:`WINDOW_S` before the abort, the first time each quantity
+   exceeds :data:`ONSET_FACTOR` times its first-window maximum, and envelope growth rates
+   (:func:`envelope_growth_rate`).
+3. **The linear analysis** (:func:`linear_analysis`): H_T, G_T of eq. (19) with the run's K -- the inner
+   loop, the cascade with the yaw law (29), the same with the servo's lag, the whole Fig. 8 loop on a
+   straight path (:func:`aurv_drake.simulation.path_following_jacobian`) and, describing-function
+   style, the smallest saturation gain N that keeps it stable.  With the rudder pinned the sway-yaw
+   plant has the unstable eigenvalue λ_u of H_T; its modal coordinate z (ż = λ_u z + δ) cannot be
+   brought back by any |δ| <= δ_max once |z| > δ_max / λ_u: the *point of no return* (exact for a
+   linear (v, r) plant, which is checked).
+4. **Checks against the simulation**: each condition's tuning behind every actuator of
+   :func:`actuator_variants`, and the K_ψ at which the mission stops completing (bisection): whether
+   the servo or the tuning decides.
 
-:func:`fig8_diagnosis_section` builds the JSON-ready dict of ``results.json``
-``fig8_diagnosis`` (finite floats or None only) and draws
-``fig8_divergence.png``; :func:`diagnosis_sentence` is the one or two
-sentences for the findings.  The section runs its own missions (about 50
-short Fig. 8 runs, a few seconds): the ``scenarios`` section keeps its runs
-inside its worker processes.
+:func:`fig8_diagnosis_section` builds ``results.json`` ``fig8_diagnosis`` (finite floats or None) and
+draws ``fig8_divergence.png``; :func:`diagnosis_sentence` is the findings' sentence.  The section runs
+its own missions (about 50 short Fig. 8 runs).
 """
 
 from __future__ import annotations
@@ -65,12 +39,13 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from study.jsonable import jsonable
+
 __all__ = ["SCENARIO", "CONTROLLER", "CONDITION_NAMES", "REPORT_RATE_HZ", "WINDOW_S", "ONSET_FACTOR",
            "RATE_ONLY_TIME_CONSTANT_S", "TRACE_SIGNALS", "FIGURE_FILE", "Abort", "ConditionRun", "parse_abort",
            "relaxed_bounds", "run_to_abort", "run_condition", "envelope_growth_rate", "saturation_describing_function",
            "linear_analysis", "actuator_variants", "diagnose", "divergence_figure", "diagnosis_sentence",
-           "explanation_sentence",
-           "fig8_diagnosis_section"]
+           "explanation_sentence", "condition_phrase", "fig8_diagnosis_section"]
 
 #: The mission and controller diagnosed.
 SCENARIO = "fig8_spline"
@@ -551,33 +526,25 @@ def _heading_gain_boundary(completes: Callable[[float], bool], start: float, ste
     from aurv_drake.loops.scenarios import SplineScenario
 
     hi_allowed = {f.name: f.metadata for f in dataclasses.fields(SplineScenario)}["heading_gain_per_s"]["hi"]
-    runs = 1
-    good, bad = (start, None) if completes(start) else (None, start)
+    good = bad = None
+    runs = 0
+
+    def probe(heading_gain: float) -> None:
+        nonlocal good, bad, runs
+        runs += 1
+        if completes(heading_gain):
+            good = heading_gain
+        else:
+            bad = heading_gain
+
+    probe(start)
     for _ in range(4):                         # bracket: halve or double up to 4 times
         if good is not None and bad is not None:
             break
-        if good is None:
-            bad_next = bad / 2.0
-            runs += 1
-            if completes(bad_next):
-                good = bad_next
-            else:
-                bad = bad_next
-        else:
-            trial = min(good * 2.0, hi_allowed)
-            runs += 1
-            if completes(trial):
-                good = trial
-            else:
-                bad = trial
+        probe(bad / 2.0 if good is None else min(good * 2.0, hi_allowed))
     if good is not None and bad is not None:
         for _ in range(steps):
-            mid = 0.5 * (good + bad)
-            runs += 1
-            if completes(mid):
-                good = mid
-            else:
-                bad = mid
+            probe(0.5 * (good + bad))
     return {"completes_at_per_s": good, "aborts_at_per_s": bad, "runs": runs}
 
 
@@ -609,22 +576,6 @@ def _outcome_of(checks: Mapping, tuning: str, actuator: str) -> bool | None:
 
 
 # ---------------------------------------------------------------- the diagnosis
-def _finite(value):
-    """A JSON-ready copy: floats finite or None, numpy scalars and arrays as Python values."""
-    if isinstance(value, Mapping):
-        return {str(k): _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_finite(v) for v in (value.tolist() if isinstance(value, np.ndarray) else value)]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
-    return value
-
-
 #: Significant digits of the trace in results.json (the analysis uses the unrounded samples).
 TRACE_DIGITS = 7
 
@@ -799,7 +750,7 @@ def diagnose(runs: Mapping[str, ConditionRun], *, checks: bool = True, quick: bo
              "window_s": WINDOW_S, "onset_factor": ONSET_FACTOR, "plant": plant, "linear": linear,
              "conditions": conditions, "checks": check_data,
              "explanation": _explanation(conditions, check_data) if checks else {}}
-    entry = _finite(entry)
+    entry = jsonable(entry, non_finite="none")
     entry["diagnosis"] = diagnosis_sentence(entry)
     return entry
 
@@ -852,7 +803,7 @@ def _mechanism(c: Mapping, plant: Mapping, detail: bool = False) -> str:
     return text
 
 
-def _condition_phrase(name: str, c: Mapping, plant: Mapping, detail: bool = False) -> str:
+def condition_phrase(name: str, c: Mapping, plant: Mapping, detail: bool = False) -> str:
     head = f"under {_fins_phrase(c)} ({name} condition and tuning, K_ψ = {_f(c['heading_gain_per_s'])} 1/s)"
     if c["completed"]:
         ratio = c["unstable_mode"]["max_ratio"]
@@ -922,7 +873,7 @@ def diagnosis_sentence(entry: Mapping) -> str:
     :func:`diagnose` (``results.json`` ``fig8_diagnosis``)."""
     conditions = entry.get("conditions") or {}
     plant = entry.get("plant") or {}
-    phrases = [_condition_phrase(name, conditions[name], plant) for name in CONDITION_NAMES if name in conditions]
+    phrases = [condition_phrase(name, conditions[name], plant) for name in CONDITION_NAMES if name in conditions]
     if not phrases:
         return ""
     first = "On the Fig. 8 spline the proposed gain, " + "; ".join(phrases) + "."
@@ -943,9 +894,9 @@ def divergence_figure(entry: Mapping, path) -> Path:
     Each aborted run's abort is a dotted vertical line (× on r); its point of no return a ○ on z.
     """
     from study.atomic import save_figure
-    from study.montecarlo.figures import DPI, _pyplot
+    from study.montecarlo.figures import DPI, pyplot
 
-    plt = _pyplot()
+    plt = pyplot()
     conditions = entry["conditions"]
     aborts = [c["abort"]["time_s"] for c in conditions.values() if c.get("abort")]
     durations = [c["duration_s"] for c in conditions.values()]

@@ -25,6 +25,7 @@ from scipy.optimize import least_squares
 from aurv_drake.design.linearization import linearize_plane, polytope_vertices
 from aurv_drake.model.parameters import InfanteParameters
 from aurv_drake.model import paper
+from study.progress import plain_text
 
 __all__ = ["FREE_PARAMETERS", "printed_entries", "model_entries", "identify", "main"]
 
@@ -95,7 +96,7 @@ def identify(initial: InfanteParameters | None = None) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--json", action="store_true", help="print JSON only")
     args = parser.parse_args(argv)
     result = identify()

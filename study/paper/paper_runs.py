@@ -114,9 +114,9 @@ class ControllerSetup:
 
 @lru_cache(maxsize=256)
 def _design(plane: str, multipliers: tuple[float, ...]) -> tuple[float, ...]:
-    from study.paper.tuning import _robust_gain
+    from study.paper.tuning import robust_gain
 
-    return tuple(float(v) for v in _robust_gain(plane, multipliers))
+    return tuple(float(v) for v in robust_gain(plane, multipliers))
 
 
 def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequence[str] = SCENARIO_CONTROLLERS

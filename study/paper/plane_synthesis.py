@@ -8,14 +8,8 @@ from __future__ import annotations
 
 from typing import Any, Callable, Mapping, Sequence
 
-from aurv_drake.design.synthesis import (
-    DesignWeights,
-    audit_printed_design,
-    default_weights,
-    design_robust_gain,
-    max_feasible_uncertainty,
-    paper_gain_max_uncertainty,
-)
+from aurv_drake.design.synthesis import (DesignWeights, audit_printed_design, default_weights, design_robust_gain,
+                                         max_feasible_uncertainty, paper_gain_max_uncertainty)
 
 __all__ = ["synthesis_section"]
 

@@ -177,7 +177,7 @@ def run_grid(points: Sequence[GridPoint], frozen: Mapping, reuse: Mapping[str, M
 
         import os
 
-        from aurv_drake.fast.monte_carlo import init_worker
+        from aurv_drake.fast.batch_pool import init_worker
 
         # ``with Pool`` terminates the workers on any exception, a signal's included.
         with get_context("fork").Pool(min(processes, len(jobs)), initializer=init_worker,

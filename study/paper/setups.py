@@ -37,7 +37,8 @@ import numpy as np
 from study.paper.paper_runs import SCENARIO_CONTROLLERS, ControllerSetup, RunSetting, controller_setups, scenario_for
 
 __all__ = ["ROBUSTNESS_CONDITION", "CONTROLLERS", "LQR_REASON", "ConditionSetup", "condition_setup",
-           "lqr_setup", "tuned_weights", "batch_controller", "setup_record", "report_scenarios", "report_setup"]
+           "as_condition_setup", "lqr_setup", "tuned_weights", "batch_controller", "setup_record", "report_scenarios",
+           "report_setup"]
 
 #: The condition whose tuned controllers (and fins) the robustness study flies.
 ROBUSTNESS_CONDITION = "realistic"
@@ -261,6 +262,48 @@ def condition_setup(condition: str, seed: int | None = None, frozen: Mapping | N
     return ConditionSetup(condition, seed, {name: built[name] for name in controllers}, weights)
 
 
+def as_condition_setup(setup, condition: str | None = None) -> ConditionSetup:
+    """``setup`` as a :class:`ConditionSetup`.
+
+    A ConditionSetup is used as it is; a condition name gives the ledger's controllers of it; a mapping
+    ``{controller: {plane: K}}`` of state-feedback gains gives the ledger's controllers of ``condition``
+    (default :data:`ROBUSTNESS_CONDITION`), after checking that those gains are the ledger's.
+
+    Raises
+    ------
+    ValueError
+        Gains that are not the ledger's, or a ``condition`` other than the set-up's.
+    TypeError
+        ``setup`` is none of the three.
+    """
+    if isinstance(setup, ConditionSetup):
+        if condition is not None and condition != setup.condition:
+            raise ValueError(f"condition {condition!r} differs from the set-up's condition {setup.condition!r}")
+        return setup
+    if isinstance(setup, str):
+        if condition is not None and condition != setup:
+            raise ValueError(f"condition {condition!r} differs from the set-up's condition {setup!r}")
+        return condition_setup(setup)
+    if not isinstance(setup, Mapping):
+        raise TypeError("the robustness study flies the ledger's controllers: pass a study.paper.setups."
+                        "ConditionSetup, a condition name or the ledger's gains {controller: {plane: K}}, got "
+                        f"{type(setup).__name__}")
+    built = condition_setup(condition or ROBUSTNESS_CONDITION)
+    ledger = built.feedback_gains()
+    for name, planes in setup.items():
+        if name not in ledger:
+            raise ValueError(f"gains: controller {name!r} has no state-feedback gains in the set-up; allowed "
+                             f"{tuple(ledger)}")
+        for plane, K in planes.items():
+            given = np.ravel(np.asarray(K, dtype=float))
+            if plane not in ledger[name] or not np.array_equal(given, ledger[name][plane]):
+                raise ValueError(f"gains[{name!r}][{plane!r}] = {np.ravel(K).tolist()} is not the gain the ledger's "
+                                 f"set-up flies under condition {built.condition!r} "
+                                 f"({ledger[name].get(plane, np.array([])).tolist()}): the robustness study flies "
+                                 "the ledger's controllers only")
+    return built
+
+
 def batch_controller(setup: ControllerSetup) -> dict:
     """The controller fields of a :class:`aurv_drake.fast.monte_carlo.BatchJob` (or
     :class:`study.montecarlo.engine.DrawnJob`) that flies ``setup``.
@@ -335,7 +378,7 @@ def report_scenarios(quick: bool = False) -> dict[str, object]:
 
     The scenarios of Figs. 5-9 and our variants
     (:func:`study.paper.paper_runs.study_scenarios`); the robustness missions
-    (:func:`study.montecarlo.robustness.mission_scenarios`) and the sweep's yaw steps
+    (:func:`study.montecarlo.missions.mission_scenarios`) and the sweep's yaw steps
     are the same scenarios at full length.  ``quick``: the robustness
     study's shortened (120 s) circle, depth-step and yaw-step missions
     replace their full-length ones.
@@ -344,7 +387,7 @@ def report_scenarios(quick: bool = False) -> dict[str, object]:
 
     scenarios = dict(study_scenarios())
     if quick:
-        from study.montecarlo.robustness import mission_scenarios, sweep_scenarios
+        from study.montecarlo.missions import mission_scenarios, sweep_scenarios
 
         scenarios.update(mission_scenarios(quick=True))
         scenarios.update({s.name: s for s in sweep_scenarios(quick=True).values()})

@@ -98,31 +98,12 @@ from aurv_drake.model.parameters import InfanteParameters
 from aurv_drake.loops.scenarios import DepthStepsScenario, IntegratorSettings, SplineScenario, YawStepsScenario
 from aurv_drake.simulation import simulate
 from aurv_drake.model import paper
+from study.progress import plain_text
 
-__all__ = [
-    "TUNING_SCENARIOS",
-    "TUNING_INTEGRATOR",
-    "CONTROL_WEIGHT",
-    "RATE_WEIGHT",
-    "SEARCH_START",
-    "PREVIOUS_TUNING",
-    "PLANE_SCENARIOS",
-    "ERROR_SERIES",
-    "FAILURE_COST",
-    "SEARCH_BOX",
-    "SEED",
-    "RECORDED_COST",
-    "SOBOL_POINTS",
-    "NELDER_MEAD_EVALUATIONS",
-    "TuningResult",
-    "tuning_plants",
-    "run_tuning_scenario",
-    "channel_cost",
-    "objective",
-    "tune_channel",
-    "proposed_gains",
-    "main",
-]
+__all__ = ["TUNING_SCENARIOS", "TUNING_INTEGRATOR", "CONTROL_WEIGHT", "RATE_WEIGHT", "SEARCH_START", "PREVIOUS_TUNING",
+           "PLANE_SCENARIOS", "ERROR_SERIES", "FAILURE_COST", "SEARCH_BOX", "SEED", "RECORDED_COST", "SOBOL_POINTS",
+           "NELDER_MEAD_EVALUATIONS", "TuningResult", "tuning_plants", "run_tuning_scenario", "channel_cost",
+           "objective", "tune_channel", "proposed_gains", "main"]
 
 #: The tuning scenarios (none of Figs. 5-9; see the module docstring).  The integrator settings are
 #: fixed here, not taken from the scenario defaults, so that the recorded J stays reproducible: an
@@ -364,7 +345,7 @@ def _report(plane: str, label: str, controller: ControllerSpec) -> dict:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Evaluate (default) or re-tune (``--search``) the ANFSMC gains; prints JSON lines."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--search", action="store_true",
                         help="rerun the Sobol + Nelder-Mead search (a few minutes per plane)")
     parser.add_argument("--plane", choices=("vertical", "horizontal", "both"), default="both")

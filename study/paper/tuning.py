@@ -84,10 +84,11 @@ import numpy as np
 from aurv_drake.model import paper
 from aurv_drake.model.controllers import FinLimits
 from aurv_drake.loops.scenarios import IntegratorSettings
+from study.progress import plain_text
 
 __all__ = [
     "CONTROLLERS", "SEEDS", "EVALUATIONS_PER_DIMENSION", "budget", "sobol_count", "FIN_RATE_SCALE", "TRAINING_INTEGRATOR",
-    "RESULTS_PATH", "Parameter", "parameter_space", "controller_and_overrides", "evaluate", "search",
+    "RESULTS_PATH", "Parameter", "parameter_space", "robust_gain", "controller_and_overrides", "evaluate", "search",
     "load_frozen", "tuned_parameters", "tuning_section", "main",
 ]
 
@@ -112,8 +113,10 @@ def sobol_count(dimension: int) -> int:
 
 #: δ̇_0 of the objective's fin-rate term [rad/s]: the realistic servo's rate limit, for both conditions.
 FIN_RATE_SCALE = 0.2
-#: Integrator of the training runs (coarser than the figures' for speed; deterministic).
-TRAINING_INTEGRATOR = IntegratorSettings(scheme="runge_kutta3", target_accuracy=1e-3, max_step_s=0.5,
+#: Integrator of the training runs: the figures' accuracy (converged for every controller, see
+#: :class:`aurv_drake.loops.scenarios.IntegratorSettings`; at 1e-3 the ANFSMC fin-rate term of J was an
+#: integration artefact), 0.2 s samples.
+TRAINING_INTEGRATOR = IntegratorSettings(scheme="runge_kutta3", target_accuracy=1e-5, max_step_s=0.5,
                                          sample_period_s=0.2)
 RESULTS_PATH = Path(__file__).with_name("tuning_results.json")
 
@@ -178,7 +181,8 @@ def parameter_space(controller: str, plane: str) -> list[Parameter]:
     raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
 
 
-def _robust_gain(plane: str, multipliers: Sequence[float]) -> np.ndarray:
+def robust_gain(plane: str, multipliers: Sequence[float]) -> np.ndarray:
+    """The robust gain K of ``plane`` (±10 % polytope) designed with the default Q times ``multipliers``."""
     from aurv_drake.design.linearization import polytope_vertices
     from aurv_drake.design.synthesis import DesignWeights, default_weights, design_robust_gain
 
@@ -204,7 +208,7 @@ def controller_and_overrides(controller: str, plane: str, values: Mapping[str, f
     if controller in ("proposed", "proposed_corrected"):
         from aurv_drake.model.controllers import PLANE_STATE_NAMES
 
-        K = _robust_gain(plane, [values[f"q_{s}"] for s in PLANE_STATE_NAMES[plane]])
+        K = robust_gain(plane, [values[f"q_{s}"] for s in PLANE_STATE_NAMES[plane]])
         if controller == "proposed":
             return gain_controllers({plane: K}), overrides, False
         from aurv_drake.model.corrected import corrected_controllers
@@ -507,9 +511,9 @@ def _seeds_differing(frozen: Mapping, condition: str, controller: str, seed: int
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.paper.tuning", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m study.paper.tuning", description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--search", action="store_true",
-                        help="rerun every search and rewrite study/paper/tuning_results.json (about 15 min on 2 cores)")
+                        help="rerun every search and rewrite study/paper/tuning_results.json (about 7 min on 2 cores)")
     parser.add_argument("--controller", action="append", choices=CONTROLLERS, default=[])
     parser.add_argument("--condition", action="append", choices=("paper", "realistic"), default=[])
     parser.add_argument("--seed", action="append", type=int, default=[])

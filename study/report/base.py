@@ -16,18 +16,15 @@ import numpy as np
 
 from aurv_drake.model import paper
 from study.paper.claims import VERDICTS
-from study.report.figures import CONTROLLER_STYLES
-from study.report.format import ReportError, _esc, _fixed, _num, _signed, angle_text  # noqa: F401
-
+from study.report.figures import (CONTROLLER_STYLES, FIGURES, figure_to_svg, load_panels, load_timeseries,
+                                  missing_signals, panel_figure)
+from study.report.format import ReportError, esc, num
+from study.report.timeseries import PRIMARY_CONDITION, condition_file
 
 #: Top-level sections of results.json the published report needs.
 REQUIRED_SECTIONS = ("linearization", "synthesis", "conditions", "tuning", "controllers", "scenarios",
                      "scenario_settings", "paper_gain_window", "sensitivity", "claims", "assumptions",
                      "robustness", "environment")
-
-
-#: The condition drawn first (timeseries.npz); the others are in timeseries_<condition>.npz.
-PRIMARY_CONDITION = "paper"
 
 
 #: Order of the controllers in tables.
@@ -42,7 +39,7 @@ REPLAY_FILE = "replay_fig9.html"
 NOTEBOOK = Path(__file__).with_name("notebook.py")
 
 
-_REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[2]
 
 
 #: Factor printed in front of each matrix of Section 5 ("P = 1 × 10^3 × (...)");
@@ -53,24 +50,24 @@ PRINTED_SCALE = {
 }
 
 
-_PLANE_TEXT = {"vertical": "vertical (diving) plane", "horizontal": "horizontal (steering) plane"}
+PLANE_TEXT = {"vertical": "vertical (diving) plane", "horizontal": "horizontal (steering) plane"}
 
 
-_PLANE_PRINTED = {"vertical": paper.VERTICAL, "horizontal": paper.HORIZONTAL}
+PLANE_PRINTED = {"vertical": paper.VERTICAL, "horizontal": paper.HORIZONTAL}
 
 
-_PLANE_TABLE = {"vertical": ("table2", 2, paper.TABLE2), "horizontal": ("table3", 3, paper.TABLE3)}
+PLANE_TABLE = {"vertical": ("table2", 2, paper.TABLE2), "horizontal": ("table3", 3, paper.TABLE3)}
 
 
-_COEFFICIENT_TEXT = {"Zwdot": "C<sub>Zẇ</sub>", "Mqdot": "C<sub>Mq̇</sub>", "Yvdot": "C<sub>Yv̇</sub>",
-                     "Nrdot": "C<sub>Nṙ</sub>"}
+COEFFICIENT_TEXT = {"Zwdot": "C<sub>Zẇ</sub>", "Mqdot": "C<sub>Mq̇</sub>", "Yvdot": "C<sub>Yv̇</sub>",
+                    "Nrdot": "C<sub>Nṙ</sub>"}
 
 
 #: Controller names on the page: the labels of the figures' legends (one name and colour per controller).
-_CONTROLLER_TEXT = {name: style["label"] for name, style in CONTROLLER_STYLES.items()}
+CONTROLLER_TEXT = {name: style["label"] for name, style in CONTROLLER_STYLES.items()}
 
 
-def _scale_text(scale: float) -> str:
+def scale_text(scale: float) -> str:
     if scale == 1.0:
         return ""
     exponent = int(round(math.log10(scale)))
@@ -170,17 +167,17 @@ def page_png(data: bytes) -> tuple[bytes, int]:
 def png_figure(element_id: str, data: bytes, caption_html: str, css_class: str = "wide") -> str:
     """A PNG figure on the page (:func:`page_png`)."""
     image, shown = page_png(data)
-    html = _figure(element_id, image, "image/png", caption_html, css_class)
+    html = figure_html(element_id, image, "image/png", caption_html, css_class)
     return html.replace("<img ", f'<img style="max-width:min(100%,{shown}px)" ', 1)
 
 
-def _figure(element_id: str, image: bytes, mime: str, caption_html: str, css_class: str = "") -> str:
+def figure_html(element_id: str, image: bytes, mime: str, caption_html: str, css_class: str = "") -> str:
     cls = f' class="{css_class}"' if css_class else ""
-    return (f'<figure id="{_esc(element_id)}"{cls}><img alt="{_esc(element_id)}" '
+    return (f'<figure id="{esc(element_id)}"{cls}><img alt="{esc(element_id)}" '
             f'src="{_data_uri(image, mime)}"><figcaption>{caption_html}</figcaption></figure>')
 
 
-def _discussion_html(text: str) -> str:
+def discussion_html(text: str) -> str:
     """The discussion paragraph of a figure's caption (HTML)."""
     return f'<p class="discussion">{text}</p>' if text else ""
 
@@ -194,14 +191,14 @@ class SpanCell:
     columns: int = 1
 
 
-def _table(header: Sequence[str], rows: Iterable[Sequence[str]], element_id: str = "",
-           caption: str = "", css_class: str = "") -> str:
+def table_html(header: Sequence[str], rows: Iterable[Sequence[str]], element_id: str = "",
+               caption: str = "", css_class: str = "") -> str:
     """An HTML table; header and cells are HTML (escape before).
 
     A cell may also be a :class:`SpanCell` (one cell over several rows or columns), or None where an
     earlier :class:`SpanCell` covers it.
     """
-    attributes = (f' id="{_esc(element_id)}"' if element_id else "") + (f' class="{css_class}"' if css_class else "")
+    attributes = (f' id="{esc(element_id)}"' if element_id else "") + (f' class="{css_class}"' if css_class else "")
     parts = [f"<table{attributes}>"]
     if caption:
         parts.append(f"<caption>{caption}</caption>")
@@ -290,8 +287,6 @@ class ReportData:
             metric, claim verdict or time series; in any mode if results.json
             is not valid JSON (NaN is refused).
         """
-        from study.report.figures import FIGURES, load_timeseries, missing_signals
-
         results_path = Path(results_path)
         try:
             results = json.loads(results_path.read_text(), parse_constant=_refuse_constant)
@@ -300,13 +295,12 @@ class ReportData:
         _check_results(results, results_path)
         timeseries_path = Path(timeseries_path) if timeseries_path else results_path.with_name("timeseries.npz")
         problems = [f"results.json has no {name!r} section" for name in REQUIRED_SECTIONS if name not in results]
-        conditions = _conditions(results)
+        conditions = condition_names(results)
         if PRIMARY_CONDITION not in conditions:
             problems.append(f"results.json scenarios has no {PRIMARY_CONDITION!r} condition")
         series_by_condition, meta, files = {}, {}, {}
         for condition in conditions:
-            path = timeseries_path if condition == PRIMARY_CONDITION else \
-                timeseries_path.with_name(f"timeseries_{condition}.npz")
+            path = condition_file(timeseries_path, condition)
             files[condition] = path
             if path.exists():
                 try:
@@ -319,7 +313,7 @@ class ReportData:
                     meta = loaded.meta
             else:
                 problems.append(f"no time series file {path.name} (condition {condition})")
-        failed = _failed_runs(results)
+        failed = failed_runs(results)
         for condition in conditions:
             scenarios = (results.get("scenarios") or {}).get(condition) or {}
             series = series_by_condition.get(condition)
@@ -343,8 +337,6 @@ class ReportData:
         out_dir = Path(out_dir) if out_dir else results_path.parent
         if strict and problems:
             raise ReportError("the report is incomplete:\n  " + "\n  ".join(problems))
-        from study.report.figures import load_panels
-
         drawn = load_panels(panels, {c: p for c, p in files.items() if c in series_by_condition}) if panels else {}
         return cls(results, results_path, series_by_condition.get(PRIMARY_CONDITION, {}), meta, out_dir, strict,
                    problems, series_by_condition, drawn)
@@ -352,8 +344,6 @@ class ReportData:
     def panel_svg(self, figure: str, letter: str, condition: str, note: str = "") -> bytes:
         """The SVG of a panel of ``figure`` drawn from ``condition``'s time series (already drawn if in
         :attr:`panel_svgs`); ``KeyError`` if its series are absent."""
-        from study.report.figures import figure_to_svg, panel_figure
-
         drawn = self.panel_svgs.get((figure, letter, condition, note))
         if drawn is not None:
             return drawn
@@ -366,7 +356,7 @@ class ReportData:
     @property
     def conditions(self) -> list[str]:
         """The study conditions, primary first."""
-        return _conditions(self.results)
+        return condition_names(self.results)
 
     def series_for(self, condition: str) -> dict:
         return self.condition_series.get(condition, {})
@@ -430,19 +420,19 @@ def _check_metric(value, where: str, key: str, path) -> None:
         raise ReportError(f"{path}: {where} is a {type(value).__name__}, not a number")
 
 
-def _conditions(results: Mapping) -> list[str]:
+def condition_names(results: Mapping) -> list[str]:
     """Condition names (results.json "conditions", else the keys of "scenarios"), primary first."""
     names = list(results.get("conditions") or {}) or list(results.get("scenarios") or {})
     return sorted(names, key=lambda n: (n != PRIMARY_CONDITION, names.index(n)))
 
 
-def _condition_title(report: "ReportData", condition: str) -> str:
+def condition_title(report: "ReportData", condition: str) -> str:
     entry = report.get("conditions", condition, default={}) or {}
     fins = entry.get("fins_text")
     return f"{condition} condition" + (f" ({fins})" if fins else "")
 
 
-def _failed_runs(results: Mapping) -> dict[str, str]:
+def failed_runs(results: Mapping) -> dict[str, str]:
     """``{"condition/scenario/controller": error}`` of the runs results.json records as failed."""
     failed = {}
     for condition, by_scenario in (results.get("scenarios") or {}).items():
@@ -453,7 +443,7 @@ def _failed_runs(results: Mapping) -> dict[str, str]:
     return failed
 
 
-def _ordered(controllers: Iterable[str]) -> list[str]:
+def ordered_controllers(controllers: Iterable[str]) -> list[str]:
     controllers = list(controllers)
     return [c for c in CONTROLLER_ORDER if c in controllers] + [c for c in controllers if c not in CONTROLLER_ORDER]
 
@@ -463,58 +453,67 @@ _CONTROLLER_SHORT = {"proposed": "our gain", "proposed_corrected": "corrected la
                      "anfsmc": "ANFSMC", "lqr": "LQR"}
 
 
-def _controller_html(controller: str, short: bool = False) -> str:
+def controller_html(controller: str, short: bool = False) -> str:
     """A controller's name with its colour swatch (the colour of its curves)."""
     colour = (CONTROLLER_STYLES.get(controller) or {}).get("color")
     swatch = f'<span class="swatch" style="background:{colour}"></span>' if colour else ""
-    names = _CONTROLLER_SHORT if short else _CONTROLLER_TEXT
-    return swatch + _esc(names.get(controller, controller))
+    names = _CONTROLLER_SHORT if short else CONTROLLER_TEXT
+    return swatch + esc(names.get(controller, controller))
 
 
 def _refuse_constant(name: str):
     raise ReportError(f"results.json contains {name}, which the report refuses")
 
 
-def _missing(report: ReportData, what: str) -> str:
+def missing_html(report: ReportData, what: str) -> str:
     """A visible note for a missing part (non-strict only)."""
     message = f"{what} is not in results.json"
     if report.strict:
         raise ReportError(message)
-    return f'<p class="missing">Missing: {_esc(message)}.</p>'
+    return f'<p class="missing">Missing: {esc(message)}.</p>'
 
 
-def _section(element_id: str, title: str, body: str) -> str:
-    return f'<section id="{_esc(element_id)}"><h2>{title}</h2>{body}</section>'
+def missing_file_html(report, what: str, name: str) -> str:
+    """A file results.json names that is not beside it: a visible note, or (strict) a :class:`ReportError`
+    saying that the file is what is missing (results.json names it)."""
+    message = f"{what} {name}, named in results.json, is missing from {report.results_path.parent}"
+    if report.strict:
+        raise ReportError(message)
+    return f'<p class="missing">Missing: {esc(message)}.</p>'
 
 
-def _list(values, digits: int = 4) -> str:
-    return "[" + ", ".join(_num(v, digits) for v in values) + "]"
+def section_html(element_id: str, title: str, body: str) -> str:
+    return f'<section id="{esc(element_id)}"><h2>{title}</h2>{body}</section>'
 
 
-def _flatten(node, prefix: str = "") -> list[tuple[str, Any]]:
+def number_list(values, digits: int = 4) -> str:
+    return "[" + ", ".join(num(v, digits) for v in values) + "]"
+
+
+def flatten(node, prefix: str = "") -> list[tuple[str, Any]]:
     items = []
     if isinstance(node, Mapping):
         for key, value in node.items():
-            items += _flatten(value, f"{prefix}.{key}" if prefix else str(key))
+            items += flatten(value, f"{prefix}.{key}" if prefix else str(key))
     elif isinstance(node, list) and node and all(isinstance(v, Mapping) for v in node):
         for index, value in enumerate(node):
-            items += _flatten(value, f"{prefix}[{index}]")
+            items += flatten(value, f"{prefix}[{index}]")
     else:
         items.append((prefix, node))
     return items
 
 
-def _value_html(value) -> str:
+def value_html(value) -> str:
     if isinstance(value, list):
         if len(value) > 12:
-            head = ", ".join(_num(v) if not isinstance(v, str) else _esc(v) for v in value[:12])
+            head = ", ".join(num(v) if not isinstance(v, str) else esc(v) for v in value[:12])
             return f"[{head}, … ({len(value)} values)]"
-        return "[" + ", ".join(_num(v) if not isinstance(v, (str, list)) else _esc(v) for v in value) + "]"
+        return "[" + ", ".join(num(v) if not isinstance(v, (str, list)) else esc(v) for v in value) + "]"
     if isinstance(value, str):
-        return _esc(value)
-    return _num(value)
+        return esc(value)
+    return num(value)
 
 
-def _generic_table(node: Mapping, element_id: str, caption: str) -> str:
-    rows = [[_esc(key), _value_html(value)] for key, value in _flatten(node)]
-    return _table(["entry", "value"], rows, element_id, caption, "generic")
+def generic_table(node: Mapping, element_id: str, caption: str) -> str:
+    rows = [[esc(key), value_html(value)] for key, value in flatten(node)]
+    return table_html(["entry", "value"], rows, element_id, caption, "generic")

@@ -26,6 +26,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 from typing import Sequence
+from study.progress import plain_text
 
 __all__ = ["CHROMIUM", "chromium", "measure", "screenshots", "section_screenshot", "results_numbers", "numbers_in", "check", "main"]
 
@@ -262,7 +263,7 @@ def section_screenshot(page: str | Path, element_id: str, path: str | Path, widt
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.report.browser", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m study.report.browser", description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("page", type=Path)
     parser.add_argument("--width", type=int, default=1400)
     parser.add_argument("--shots", type=Path, default=None, help="write one screenshot per figure here")

@@ -17,7 +17,10 @@ from __future__ import annotations
 import math
 from typing import Mapping, Sequence
 
-from study.report.format import angle_text, esc, num
+from study.paper.claims import metric_label
+from study.report.base import CONTROLLER_TEXT
+from study.report.figures import FIGURES
+from study.report.format import esc, labelled_value, num
 
 __all__ = ["PANEL_TEXT", "PANEL_METRICS", "panel_discussion", "metric_values_text", "claims_text",
            "anfsmc_circle_offset"]
@@ -81,7 +84,6 @@ _NEVER = {"settling_time_s": "never settled", "depth_settling_time_s": "never en
 
 
 def _label(scenario: str, metric: str) -> str:
-    from study.paper.claims import metric_label
     return metric_label(scenario, metric)
 
 
@@ -93,11 +95,7 @@ def _value_text(scenario: str, metric: str, value) -> str:
     label = _label(scenario, metric)
     if abs(float(value)) < 1e-9 and label.endswith(("[rad]", "[rad/s]", "[m]")):
         return num(value) + " (zero to rounding)"
-    if label.endswith("[rad]"):
-        return angle_text(value)
-    if label.endswith("[rad/s]"):
-        return angle_text(value, rate=True)
-    return num(value)
+    return labelled_value(value, label)
 
 
 def _strip_unit(label: str) -> str:
@@ -179,8 +177,6 @@ def anfsmc_circle_offset(results: Mapping, condition: str = "paper") -> dict | N
 
 def panel_discussion(report, figure: str, letter: str, condition: str) -> str:
     """The discussion of panel ``figure``+``letter`` under ``condition`` (HTML, 2-4 sentences)."""
-    from study.report.figures import FIGURES
-    from study.report.render import _CONTROLLER_TEXT
 
     spec = FIGURES[figure]
     runs = report.get("scenarios", condition, spec.scenario, default={}) or {}
@@ -188,21 +184,21 @@ def panel_discussion(report, figure: str, letter: str, condition: str) -> str:
     sentences = [PANEL_TEXT.get((figure, letter), "")]
     quoted = 0
     for metric in PANEL_METRICS.get((figure, letter), ()):
-        text = metric_values_text(runs, spec.scenario, metric, controllers, _CONTROLLER_TEXT)
+        text = metric_values_text(runs, spec.scenario, metric, controllers, CONTROLLER_TEXT)
         if text:
             sentences.append(text)
             quoted += 1
     for metric in () if quoted else FALLBACK_METRICS:     # the run lacks the panel's own metrics
-        text = metric_values_text(runs, spec.scenario, metric, controllers, _CONTROLLER_TEXT)
+        text = metric_values_text(runs, spec.scenario, metric, controllers, CONTROLLER_TEXT)
         if text:
             sentences.append(text)
             break
     failed = [c for c in controllers if (runs.get(c) or {}).get("failed")]
     if failed and letter == spec.panels[0].letter:
         sentences.append("Not drawn, as its run was aborted: " + "; ".join(
-            f"{esc(_CONTROLLER_TEXT.get(c, c))} ({esc(runs[c].get('error', ''))})" for c in failed) + ".")
+            f"{esc(CONTROLLER_TEXT.get(c, c))} ({esc(runs[c].get('error', ''))})" for c in failed) + ".")
     elif failed:
-        sentences.append("Not drawn: " + ", ".join(esc(_CONTROLLER_TEXT.get(c, c)) for c in failed)
+        sentences.append("Not drawn: " + ", ".join(esc(CONTROLLER_TEXT.get(c, c)) for c in failed)
                          + " (aborted, see panel a).")
     claims = report.get("claims", default=[]) or []
     text = claims_text(claims, f"{spec.number}{letter}", condition)

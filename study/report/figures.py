@@ -6,10 +6,13 @@ The time-series format, and saving and loading it, are in :mod:`study.report.tim
 
 from __future__ import annotations
 
+import hashlib
 import io
+import json
 import math
 import re
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Mapping, Sequence
 
 import matplotlib
@@ -18,29 +21,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = [
-    "draw_panels",
-    "load_panels",
-    "SCHEMA_VERSION",
-    "PATH_ENTRY",
-    "CONTROLLER_STYLES",
-    "TimeSeries",
-    "Panel",
-    "FigureSpec",
-    "FIGURES",
-    "save_timeseries",
-    "load_timeseries",
-    "validate_timeseries",
-    "resample",
-    "timeseries_from_runs",
-    "panel_figure",
-    "figure_panels",
-    "missing_signals",
-    "figure_to_png",
-    "figure_to_svg",
-    "ecdf_figure",
-    "box_figure",
-]
+__all__ = ["draw_panels", "load_panels", "SCHEMA_VERSION", "PATH_ENTRY", "CONTROLLER_STYLES", "TimeSeries", "Panel",
+           "FigureSpec", "FIGURES", "save_timeseries", "load_timeseries", "validate_timeseries", "resample",
+           "timeseries_from_runs", "panel_figure", "figure_panels", "missing_signals", "figure_to_png", "figure_to_svg",
+           "ecdf_figure", "box_figure", "log_axis"]
 
 
 #: Label, colour and line style of each controller in every figure.
@@ -58,7 +42,7 @@ _DEG = 180.0 / math.pi
 
 
 from study.report.timeseries import (  # noqa: E402,F401 (re-exported)
-    PATH_ENTRY, SCHEMA_VERSION, TimeSeries, load_timeseries, resample, save_timeseries,
+    PATH_ENTRY, PRIMARY_CONDITION, SCHEMA_VERSION, TimeSeries, load_timeseries, resample, save_timeseries,
     timeseries_from_runs, validate_timeseries,
 )
 
@@ -116,7 +100,6 @@ class FigureSpec:
 
 #: Every figure draws every controller of the study (one colour each, :data:`CONTROLLER_STYLES`).
 _ALL = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
-_BOTH = _ALL
 _VERTICAL_PANELS = lambda a, b, c, d, focus=0.0: (  # noqa: E731
     Panel("a", a, "time", "depth z [m]", "depth", "desired_depth"),
     Panel("b", b, "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG, focus_after_s=focus),
@@ -130,7 +113,7 @@ FIG6_FOCUS_S = 40.0
 FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
     FigureSpec(5, "fig5_depth_steps", "Control of depth for ±{p}% uncertainty.",
                _VERTICAL_PANELS("Tracking of Desired Depth", "Control Input", "Pitch Rate", "Error Signal"),
-               _BOTH),
+               _ALL),
     FigureSpec(6, "fig6_depth_sine", "Path Following in Vertical Plane for ±{p}% Uncertainty.",
                _VERTICAL_PANELS("Tracking of Desired Sine Wave", "Control Input for a Sine wave",
                                 "Pitch Rate for a Sine Wave", "Error Signal for a Sine wave", FIG6_FOCUS_S),
@@ -140,7 +123,7 @@ FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
         Panel("b", "Control Input", "time", "rudder angle δr [deg]", "rudder_angle", scale=_DEG),
         Panel("c", "Yaw Rate", "time", "yaw rate r [deg/s]", "yaw_rate", scale=_DEG),
         Panel("d", "Error Signal", "time", "yaw error ψ - ψ_D [deg]", "heading_error", scale=_DEG),
-    ), _BOTH),
+    ), _ALL),
     FigureSpec(8, "fig8_spline", "Path Following in Horizontal Plane for ±{p}% Uncertainty.", (
         Panel("a", "Tracking of Desired Spline Path", "xy"),
         Panel("b", "Control Input for a Spline Path", "time", "rudder angle δr [deg]", "rudder_angle",
@@ -441,10 +424,8 @@ def _sample_groups(samples: Mapping[str, Sequence[float]]) -> list[tuple[str, np
     return groups
 
 
-def _log_axis(axis) -> None:
+def log_axis(axis) -> None:
     """A log axis with readable ticks: plain numbers at 1-2-5 steps, no crowded minor labels."""
-    import math
-
     from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
     low, high = axis.get_view_interval()
@@ -467,7 +448,7 @@ def ecdf_figure(samples: Mapping[str, Sequence[float]], xlabel: str, title: str 
             axes.step(x, y, where="post", **_style(controller))
         if log_x:
             axes.set_xscale("log")
-            _log_axis(axes.xaxis)
+            log_axis(axes.xaxis)
         axes.set_xlabel(xlabel)
         axes.set_ylabel("fraction of draws ≤ x")
         axes.set_ylim(0, 1.02)
@@ -497,7 +478,7 @@ def box_figure(samples: Mapping[str, Sequence[float]], ylabel: str, title: str =
         axes.set_xlim(0.4, len(groups) + 0.6)
         if log_y:
             axes.set_yscale("log")
-            _log_axis(axes.yaxis)
+            log_axis(axes.yaxis)
         axes.set_ylabel(ylabel)
         if title:
             axes.set_title(title)
@@ -511,10 +492,6 @@ def box_figure(samples: Mapping[str, Sequence[float]], ylabel: str, title: str =
 # robustness section still runs; the report's notebook then only reads them).
 def _timeseries_files(timeseries_path) -> dict:
     """``{condition: file}``: the primary condition's ``timeseries.npz`` and its ``timeseries_<condition>.npz``."""
-    from pathlib import Path
-
-    from study.report.base import PRIMARY_CONDITION
-
     path = Path(timeseries_path)
     files = {PRIMARY_CONDITION: path} if path.exists() else {}
     for other in sorted(path.parent.glob("timeseries_*.npz")):
@@ -523,9 +500,6 @@ def _timeseries_files(timeseries_path) -> dict:
 
 
 def _digest(path) -> str:
-    import hashlib
-    from pathlib import Path
-
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
@@ -538,7 +512,7 @@ def draw_panels(timeseries_path, out_path, processes: int = 2):
     from pathlib import Path
 
     from study.background import map_forked
-    from study.report.base import PRIMARY_CONDITION
+    from study.report.timeseries import PRIMARY_CONDITION
 
     files = _timeseries_files(timeseries_path)
     series = {condition: load_timeseries(path).series for condition, path in files.items()}
@@ -561,9 +535,6 @@ def draw_panels(timeseries_path, out_path, processes: int = 2):
 def load_panels(path, files: Mapping) -> dict:
     """``{(figure, letter, condition, note): SVG bytes}`` of :func:`draw_panels`'s file ``path`` if it was
     drawn from exactly these time series ``files`` (``{condition: path}``, compared by digest), else {}."""
-    import json
-    from pathlib import Path
-
     try:
         payload = json.loads(Path(path).read_text())
     except (OSError, ValueError):

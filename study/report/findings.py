@@ -35,6 +35,15 @@ import math
 from collections import Counter
 from typing import Mapping, Sequence
 
+from study.paper.claims import VERDICTS
+from study.paper.fig8_diagnosis import diagnosis_sentence
+from study.paper.sensitivity import HEADLINE_CLASSES
+from study.paper.tune_anfsmc import FAILURE_COST
+from study.report.base import condition_names
+from study.report.format import ROUND_OFF_LEVEL
+from study.report.labels import label
+from study.report.robustness import PREDICTION_TOLERANCE, SAME_IN_EVERY_DRAW, anfsmc_offset_facts, sweep_facts
+
 __all__ = ["findings", "bottom_line", "fmt", "claim_name"]
 
 _CONTROLLER = {"proposed": "our robust gain", "proposed_corrected": "the corrected laws",
@@ -85,11 +94,6 @@ def _run_text(value, unit: str) -> str:
     return f"{fmt(value)} {unit}".strip()
 
 
-def _conditions(results: Mapping) -> list[str]:
-    names = list(results.get("conditions") or {}) or list(results.get("scenarios") or {})
-    return sorted(names, key=lambda n: (n != "paper", names.index(n)))
-
-
 def _base_verdict(claim: Mapping, condition: str, subject: str):
     return ((((claim.get("conditions") or {}).get(condition) or {}).get("verdicts")) or {}).get(subject)
 
@@ -105,8 +109,6 @@ def _headline_class(claim: Mapping, subject: str) -> str:
 
 
 def _verdicts(results: Mapping, claims: Sequence[Mapping], conditions: Sequence[str], subject: str) -> list[dict]:
-    from study.paper.sensitivity import HEADLINE_CLASSES
-
     points = (results.get("sensitivity") or {}).get("grid") or []
     by_class: dict[str, list] = {}
     for claim in claims:
@@ -118,8 +120,6 @@ def _verdicts(results: Mapping, claims: Sequence[Mapping], conditions: Sequence[
                                   f" {_grid_count((c.get('sensitivity') or {}).get(subject) or {})}")
             for c in by_class[k]) + ")" for k in order)
     per_condition = []
-    from study.paper.claims import VERDICTS
-
     for condition in conditions:
         counts = Counter(_base_verdict(c, condition, subject) for c in claims)
         per_condition.append(f"at the {condition} condition's base point "
@@ -218,7 +218,6 @@ def _actuators(results: Mapping, claims: Sequence[Mapping], conditions: Sequence
     failures = []
     for condition in conditions:
         by_scenario = (results.get("scenarios") or {}).get(condition) or {}
-        from study.report.labels import label
         failed = [f"{_CONTROLLER.get(controller, controller)} on the {label(scenario)}"
                   for scenario, runs in by_scenario.items() for controller, metrics in (runs or {}).items()
                   if isinstance(metrics, Mapping) and metrics.get("failed")]
@@ -239,10 +238,6 @@ def _tuning(results: Mapping, conditions: Sequence[str]) -> list[dict]:
     budget = tuning.get("_budget") or {}
     rows = []
     diverged = []
-    try:
-        from study.paper.tune_anfsmc import FAILURE_COST
-    except ImportError:   # pragma: no cover - the study package is always there
-        FAILURE_COST = math.inf
     for condition in conditions:
         by_controller = tuning.get(condition) or {}
         entries = {c: e for c, e in by_controller.items() if isinstance(e, Mapping) and "objective" in e}
@@ -425,15 +420,12 @@ def _robustness(results: Mapping) -> list[dict]:
         shares = ", ".join(f"{_CONTROLLER.get(c, 'the nominal LQR' if c == 'lqr' else c)} "
                            f"{fmt(100 * s['success_fraction'])} %"
                            for c, s in stats.items() if s.get("success_fraction") is not None)
-        from study.report.labels import label
         parts.append(f"{label(case.get('mission', ''))}: {shares}")
     text = ""
     if parts:
         n = (section.get("monte_carlo") or {}).get("n")
         text = (f"Over {n if isinstance(n, int) else fmt(n)} draws of all hydrodynamic coefficients within ±10 %, the share of successful "
                 "missions is " + "; ".join(parts) + ".")
-    from study.report.robustness import PREDICTION_TOLERANCE, SAME_IN_EVERY_DRAW, anfsmc_offset_facts, sweep_facts
-
     offset = anfsmc_offset_facts(results)
     if offset and offset["monte_carlo"] and offset["monte_carlo"][0].get("median") is not None:
         first = offset["monte_carlo"][0]
@@ -474,7 +466,6 @@ def _model_error(results: Mapping) -> list[dict]:
             for metric in ("final_depth_error_m", "cross_track_rms_after_transient_m"):
                 if run.get(metric) is not None:
                     entry[key][metric] = max(entry[key].get(metric, 0.0), run[metric])
-    from study.report.format import ROUND_OFF_LEVEL
 
     def metres(value) -> str:
         return "0 m (round-off)" if value is not None and abs(value) < ROUND_OFF_LEVEL else f"{fmt(value)} m"
@@ -496,8 +487,6 @@ def _model_error(results: Mapping) -> list[dict]:
     for case in monte_carlo.get("cases") or []:
         stats = case.get("controllers") or {}
         if "proposed_corrected" in stats and "proposed" in stats:
-            from study.report.labels import label
-
             shares.append(f"{label(case.get('mission', ''))} at ±{fmt(case.get('p_percent'))} %: "
                           f"{fmt(100 * stats['proposed_corrected']['success_fraction'])} % corrected vs "
                           f"{fmt(100 * stats['proposed']['success_fraction'])} % with the paper's laws")
@@ -518,8 +507,6 @@ def _fig8_divergence(results: Mapping) -> list[dict]:
     entry = results.get("fig8_diagnosis")
     if not entry:
         return []
-    from study.paper.fig8_diagnosis import diagnosis_sentence
-
     text = diagnosis_sentence(entry)
     return [{"topic": "the Fig. 8 divergence", "text": text}] if text else []
 
@@ -527,7 +514,7 @@ def _fig8_divergence(results: Mapping) -> list[dict]:
 def findings(results: Mapping) -> list[dict]:
     """Paragraphs ``{"topic", "text"}`` of the findings summary (see the module docstring)."""
     claims = results.get("claims") or []
-    conditions = _conditions(results)
+    conditions = condition_names(results)
     subjects = (results.get("sensitivity") or {}).get("subjects") or ["proposed"]
     subject = subjects[0]
     paragraphs: list[dict] = []

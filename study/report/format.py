@@ -1,4 +1,4 @@
-"""Number formatting and escaping for the report (every number on the page goes through :func:`_num`)."""
+"""Number formatting and escaping for the report (every number on the page goes through :func:`num`)."""
 
 from __future__ import annotations
 
@@ -8,14 +8,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["ROUND_OFF_LEVEL", "ReportError", "esc", "num", "deg", "angle_text"]
+__all__ = ["ROUND_OFF_LEVEL", "ReportError", "esc", "num", "fixed", "signed", "deg", "angle_text", "labelled_value"]
 
 
 class ReportError(ValueError):
     """results.json or the time series lack what the report needs."""
 
 
-def _esc(text: Any) -> str:
+def esc(text: Any) -> str:
+    """``text`` escaped for HTML (quotes included)."""
     return html.escape(str(text), quote=True)
 
 
@@ -25,14 +26,14 @@ def _esc(text: Any) -> str:
 ROUND_OFF_LEVEL = 1e-12
 
 
-def _num(value, digits: int = 4) -> str:
+def num(value, digits: int = 4) -> str:
     """A number for the page: ``digits`` significant digits, never ``nan``."""
     if value is None:
         return "—"
     if isinstance(value, bool):
         return "yes" if value else "no"
     if isinstance(value, str):
-        return _esc(value)
+        return esc(value)
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     value = float(value)
@@ -50,22 +51,20 @@ def _num(value, digits: int = 4) -> str:
     return text.replace("-", "−")
 
 
-def _fixed(value: float, decimals: int = 4) -> str:
+def fixed(value: float, decimals: int = 4) -> str:
     """Fixed-point with ``decimals`` (the paper's format), scientific when huge."""
     value = float(value)
     if math.isnan(value):
         raise ReportError("NaN reached the report")
     if abs(value) >= 1e6:
-        return _num(value, 5)
+        return num(value, 5)
     return f"{value:.{decimals}f}".replace("-", "−")
 
 
-def _signed(value: float, decimals: int = 4) -> str:
-    text = _fixed(value, decimals)
+def signed(value: float, decimals: int = 4) -> str:
+    """:func:`fixed` with its sign, ``+`` included."""
+    text = fixed(value, decimals)
     return text if text.startswith("−") else "+" + text
-
-
-esc, num = _esc, _num
 
 
 def deg(radians: float) -> float:
@@ -77,4 +76,11 @@ def angle_text(radians, digits: int = 4, rate: bool = False) -> str:
     """An angle as ``"0.1234 rad (7.07°)"`` (the rad value is the one in results.json)."""
     unit = "rad/s" if rate else "rad"
     deg_unit = "°/s" if rate else "°"
-    return f"{_num(radians, digits)} {unit} ({_num(deg(radians), 3)}{deg_unit})"
+    return f"{num(radians, digits)} {unit} ({num(deg(radians), 3)}{deg_unit})"
+
+
+def labelled_value(value, label: str) -> str:
+    """``value`` with the unit of its ``label``: :func:`angle_text` for "[rad]" or "[rad/s]", else :func:`num`."""
+    if label.endswith(("[rad]", "[rad/s]")):
+        return angle_text(value, rate=label.endswith("[rad/s]"))
+    return num(value)

@@ -29,15 +29,15 @@ import tempfile
 import threading
 from pathlib import Path
 
-from study.report.base import _REPO
+from study.report.base import REPO
 
 __all__ = ["ReportKernel"]
 
 #: What the notebook's first cells import (``study/report/notebook.py``), with the same ``sys.path``.
 _WARM_UP = f"""\
 import sys
-if {str(_REPO)!r} not in sys.path:
-    sys.path.insert(0, {str(_REPO)!r})
+if {str(REPO)!r} not in sys.path:
+    sys.path.insert(0, {str(REPO)!r})
 from IPython.display import HTML, display
 from study.report import render
 """
@@ -66,7 +66,7 @@ class ReportKernel:
         self.manager = KernelManager(kernel_name="python3", transport="ipc",
                                      ip=str(Path(self._directory.name) / "kernel"))
         try:
-            self.manager.start_kernel(cwd=str(_REPO), stdout=self._log, stderr=self._log)
+            self.manager.start_kernel(cwd=str(REPO), stdout=self._log, stderr=self._log)
             if warm:
                 self._warming = threading.Thread(target=self._warm_up, name="aurv-report-kernel", daemon=True)
                 self._warming.start()

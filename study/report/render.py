@@ -47,136 +47,28 @@ import numpy as np
 from study.atomic import write_text
 from study.report.figures import CONTROLLER_STYLES
 from study.report.kernel import ReportKernel
-
-from study.report.base import (  # noqa: F401,E402 (re-exported: the report's API)
-    REQUIRED_SECTIONS,
-    PRIMARY_CONDITION,
-    CONTROLLER_ORDER,
-    REPLAY_FILE,
-    NOTEBOOK,
-    _REPO,
-    PRINTED_SCALE,
-    _PLANE_TEXT,
-    _PLANE_PRINTED,
-    _PLANE_TABLE,
-    _COEFFICIENT_TEXT,
-    _CONTROLLER_TEXT,
-    _scale_text,
+from study.report.base import (  # noqa: F401 (re-exported: the report's API)
+    CONTROLLER_TEXT, NOTEBOOK, REPLAY_FILE, REPO, REQUIRED_SECTIONS, ReportData, check_self_contained, compare_arrays,
     printed_tolerance,
-    Comparison,
-    compare_arrays,
-    _data_uri,
-    _figure,
-    _discussion_html,
-    _table,
-    check_self_contained,
-    ReportData,
-    _LIST_SECTIONS,
-    _METRIC_TEXT_FIELDS,
-    _check_results,
-    _check_metric,
-    _conditions,
-    _condition_title,
-    _failed_runs,
-    _ordered,
-    _CONTROLLER_SHORT,
-    _controller_html,
-    _refuse_constant,
-    _missing,
-    _section,
-    _list,
-    _flatten,
-    _value_html,
-    _generic_table,
 )
-from study.report.sections import (  # noqa: F401,E402 (re-exported: the report's API)
-    _source_citation,
-    header_html,
-    findings_html,
-    _fins_cell,
-    conditions_html,
-    _PARAMETER_TEXT,
-    _parameter_name,
-    _parameters_html,
-    _value_key_text,
-    tuning_html,
-    _gain_html,
-    controllers_html,
-    paper_gain_window_html,
-    _measured_html,
-    _VERDICT_CSS,
-    _verdict_html,
-    _grid_count,
-    _OUTCOME_CSS,
-    _checks_html,
-    claims_html,
-    sensitivity_html,
-    assumptions_html,
-    environment_html,
+from study.report.format import ReportError, esc
+from study.report.panels import scenario_figure_html  # noqa: F401 (re-exported)
+from study.report.robustness import robustness_html  # noqa: F401 (re-exported)
+from study.report.sections import (  # noqa: F401 (re-exported)
+    assumptions_html, claims_html, conditions_html, controllers_html, environment_html, findings_html, header_html,
+    paper_gain_window_html, sensitivity_html, tuning_html,
 )
-from study.report.tables import (  # noqa: F401,E402 (re-exported: the report's API)
-    fig3_html,
-    tables23_html,
-    _matrix_html,
-    _printed_comparison,
-    linearization_html,
-    _weights,
-    _plain_matrix_html,
-    _horizontal_sign_note,
-    synthesis_html,
-    audit_html,
-    table4_html,
+from study.report.tables import (  # noqa: F401 (re-exported)
+    audit_html, fig3_html, linearization_html, synthesis_html, table4_html, tables23_html,
 )
-from study.report.panels import (  # noqa: F401,E402 (re-exported: the report's API)
-    _scenario_metrics_table,
-    _metric_cell,
-    _figure_panels_html,
-    scenario_figure_html,
-    _figure_items,
-    _drivers_html,
-    _monte_carlo_samples_html,
-    _is_scalar,
-    _columns,
-    _auto_tables,
-    robustness_html,
-)
+from study.progress import plain_text
 
-__all__ = [
-    "REQUIRED_SECTIONS",
-    "REPLAY_FILE",
-    "NOTEBOOK",
-    "ReportError",
-    "ReportData",
-    "render_report",
-    "check_self_contained",
-    "printed_tolerance",
-    "compare_arrays",
-    "header_html",
-    "findings_html",
-    "conditions_html",
-    "tuning_html",
-    "controllers_html",
-    "paper_gain_window_html",
-    "sensitivity_html",
-    "fig3_html",
-    "tables23_html",
-    "linearization_html",
-    "synthesis_html",
-    "audit_html",
-    "scenario_figure_html",
-    "table4_html",
-    "claims_html",
-    "robustness_html",
-    "assumptions_html",
-    "environment_html",
-    "wrap_page",
-    "main",
-]
-
-#: Top-level sections of results.json the published report needs.
-
-
-from study.report.format import ReportError, _esc, _fixed, _num, _signed, angle_text  # noqa: E402 (re-exported)
+__all__ = ["REQUIRED_SECTIONS", "REPLAY_FILE", "NOTEBOOK", "ReportError", "ReportData", "render_report",
+           "check_self_contained", "printed_tolerance", "compare_arrays", "header_html", "findings_html",
+           "conditions_html", "tuning_html", "controllers_html", "paper_gain_window_html", "sensitivity_html",
+           "fig3_html", "tables23_html", "linearization_html", "synthesis_html", "audit_html", "scenario_figure_html",
+           "table4_html", "claims_html", "robustness_html", "assumptions_html", "environment_html", "wrap_page",
+           "main"]
 
 
 # ----------------------------------------------------------------------
@@ -260,7 +152,7 @@ def wrap_page(body: str, title: str = "aurv-drake reproduction report") -> str:
     """A complete, self-contained HTML page around ``body``."""
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
-            f"<title>{_esc(title)}</title><style>{_CSS}</style></head><body>\n{body}\n</body></html>\n")
+            f"<title>{esc(title)}</title><style>{_CSS}</style></head><body>\n{body}\n</body></html>\n")
 
 
 # ----------------------------------------------------------------------
@@ -313,7 +205,7 @@ def _write_replay(report: ReportData) -> Path | None:
         write_replay(main_run["t"], position, attitude, path_xyz, tmp,
                      label="proposed", others=others, title=title,
                      colours={c: s["color"] for c, s in CONTROLLER_STYLES.items() if s.get("color")},
-                     names=_CONTROLLER_TEXT)
+                     names=CONTROLLER_TEXT)
         os.replace(tmp, target)               # atomic: never a partial replay page
     except BaseException:
         tmp.unlink(missing_ok=True)
@@ -431,7 +323,7 @@ def _render(results_path, out_dir, timeseries_path, strict, replay, timeout, not
     out_dir = Path(out_dir).resolve()
     timeseries_path = Path(timeseries_path).resolve() if timeseries_path else results_path.with_name("timeseries.npz")
     report = ReportData.load(results_path, timeseries_path, out_dir, strict)   # fail fast, before the kernel
-    if report.synthetic and out_dir == (_REPO / "report").resolve():
+    if report.synthetic and out_dir == (REPO / "report").resolve():
         raise ReportError("synthetic (test) data must not be rendered into the published report/ directory")
     out_dir.mkdir(parents=True, exist_ok=True)
     replaying = None
@@ -460,7 +352,7 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
 
     notebook = jupytext.read(NOTEBOOK)
     _inject_parameters(notebook, {"RESULTS_PATH": str(results_path), "TIMESERIES_PATH": str(timeseries_path),
-                                  "OUT_DIR": str(out_dir), "STRICT": bool(strict), "REPO_ROOT": str(_REPO),
+                                  "OUT_DIR": str(out_dir), "STRICT": bool(strict), "REPO_ROOT": str(REPO),
                                   "PANELS_PATH": str(Path(panels).resolve()) if panels else "",
                                   "RENDER_START": time.time() - (time.perf_counter() - start)})
     notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
@@ -470,7 +362,7 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
         cell["id"] = f"cell-{index}"
     kernel = kernel.ready() if kernel is not None else ReportKernel()
     try:
-        kernel.execute(notebook, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(_REPO)}})
+        kernel.execute(notebook, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": str(REPO)}})
     except CellExecutionError as error:
         raise ReportError(f"the report notebook failed:\n{error}") from None
     except DeadKernelError as error:
@@ -491,17 +383,8 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
     return path
 
 
-def _missing_file(report, what: str, name: str) -> str:
-    """A file results.json names that is not beside it: a visible note, or (strict) a :class:`ReportError`
-    saying that the file is what is missing (results.json names it)."""
-    message = f"{what} {name}, named in results.json, is missing from {report.results_path.parent}"
-    if report.strict:
-        raise ReportError(message)
-    return f'<p class="missing">Missing: {_esc(message)}.</p>'
-
-
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m study.report.render", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m study.report.render", description=plain_text(__doc__.splitlines()[0]))
     parser.add_argument("--results", type=Path, default=Path("report/results.json"))
     parser.add_argument("--timeseries", type=Path, default=None)
     parser.add_argument("--out", type=Path, default=None, help="output directory (default: beside results.json)")

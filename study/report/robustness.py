@@ -11,11 +11,16 @@ from __future__ import annotations
 import math
 from typing import Mapping
 
+from study.paper.claims import metric_label
+from study.report.base import (CONTROLLER_TEXT, ReportData, discussion_html, figure_html, generic_table,
+                               missing_file_html, missing_html, png_figure, table_html, value_html)
+from study.report.discussion import anfsmc_circle_offset
+from study.report.figures import box_figure, ecdf_figure, figure_to_svg
 from study.report.format import esc, num
-from study.report.labels import case_text, label, metric_text
+from study.report.labels import LABELS, case_text, label, metric_text
 
-__all__ = ["robustness_html", "sweep_facts", "anfsmc_offset_facts", "ROBUSTNESS_FIGURES", "SAME_IN_EVERY_DRAW",
-           "PREDICTION_TOLERANCE"]
+__all__ = ["robustness_html", "sweep_facts", "anfsmc_offset_facts", "figure_items", "monte_carlo_samples_html",
+           "auto_tables", "ROBUSTNESS_FIGURES", "SAME_IN_EVERY_DRAW", "PREDICTION_TOLERANCE"]
 
 #: Numbered robustness figures: (results.json figures key, number, short title).
 ROBUSTNESS_FIGURES = (
@@ -28,13 +33,8 @@ ROBUSTNESS_FIGURES = (
 )
 
 
-def _names():
-    from study.report.render import _CONTROLLER_TEXT
-    return _CONTROLLER_TEXT
-
-
 def _cname(controller: str) -> str:
-    return esc(_names().get(controller, controller))
+    return esc(CONTROLLER_TEXT.get(controller, controller))
 
 
 def _pct(fraction) -> str:
@@ -313,7 +313,6 @@ def _sweep_explanation(sweep: Mapping) -> str:
 def anfsmc_offset_facts(results: Mapping) -> dict | None:
     """ANFSMC's cross-track offset on the circle in the Monte Carlo, the nominal Drake run and the
     scenario run, with the outer loop's prediction χ tan(U/(R K_ψ)) for each K_ψ used."""
-    from study.report.discussion import anfsmc_circle_offset
 
     section = results.get("robustness") or {}
     settings = (results.get("scenario_settings") or {}).get("fig9_circle_3d") or {}
@@ -390,16 +389,16 @@ def _anfsmc_explanation(results: Mapping) -> str:
                    "them)")
     text = ('<h3 id="anfsmc-offset">Why ANFSMC ends at the same offset from the circle in every draw</h3>'
             "<p>Not a bug: it is the steady state of ANFSMC's outer loop, and no plant coefficient enters it. "
-        "ANFSMC's integral sliding surface drives the yaw rate r to r<sub>D</sub> exactly, and r<sub>D</sub> = "
-        "−K<sub>ψ</sub> ψ<sub>E</sub> (law (29) without the ψ̇ feed-forward). Circling at the path's yaw rate "
-        "ψ̇<sub>t</sub> = U/R therefore needs a heading error ψ<sub>E</sub> = −ψ̇<sub>t</sub>/K<sub>ψ</sub>, and "
-        "the guidance law (35) holds that heading error only at the cross-track offset y = χ tan(ψ̇<sub>t</sub>/"
-        f"K<sub>ψ</sub>). With the mission's χ = {num(facts['look_ahead'])} m, U = {num(facts['speed'])} m/s, "
-        f"R = {num(facts['radius'])} m and the Monte Carlo's K<sub>ψ</sub> = {num(facts['default_gain'])} 1/s "
-        + ("(ANFSMC's tuned value, the set-up flown)" if facts.get("gain_source") == "tuned" else
-           "(the scenario's default)")
-        + f", the prediction is {num(facts['predicted_default'])} m. Measured:</p><ul>"
-        f"<li>Monte Carlo cross-track RMS after the transient, {mc};</li>")
+            "ANFSMC's integral sliding surface drives the yaw rate r to r<sub>D</sub> exactly, and r<sub>D</sub> = "
+            "−K<sub>ψ</sub> ψ<sub>E</sub> (law (29) without the ψ̇ feed-forward). Circling at the path's yaw rate "
+            "ψ̇<sub>t</sub> = U/R therefore needs a heading error ψ<sub>E</sub> = −ψ̇<sub>t</sub>/K<sub>ψ</sub>, and "
+            "the guidance law (35) holds that heading error only at the cross-track offset y = χ tan(ψ̇<sub>t</sub>/"
+            f"K<sub>ψ</sub>). With the mission's χ = {num(facts['look_ahead'])} m, U = {num(facts['speed'])} m/s, "
+            f"R = {num(facts['radius'])} m and the Monte Carlo's K<sub>ψ</sub> = {num(facts['default_gain'])} 1/s "
+            + ("(ANFSMC's tuned value, the set-up flown)" if facts.get("gain_source") == "tuned" else
+               "(the scenario's default)")
+            + f", the prediction is {num(facts['predicted_default'])} m. Measured:</p><ul>"
+            f"<li>Monte Carlo cross-track RMS after the transient, {mc};</li>")
     if facts["drake_nominal"] is not None:
         text += (f"<li>nominal vehicle in Drake's simulator (disturbance case “{esc(case_text('none'))}”): "
                  f"{num(facts['drake_nominal'])} m;</li>")
@@ -516,15 +515,13 @@ def _mc_tables(monte_carlo: Mapping) -> str:
             row.append(", ".join(f"{esc(d.get('coefficient', ''))} ({num(d.get('correlation'), 2)})"
                                  for d in drivers if isinstance(d, Mapping)) or "no failure")
             rows.append(row)
-        from study.report.render import _table
-        parts.append(_table(header, rows, f"robustness-mc-{index}",
-                            f"Monte Carlo, {esc(label(case.get('mission', '')))}, ±{num(case.get('p_percent'))} %, "
-                            f"{num(case.get('duration_s'))} s.", "metrics"))
+        parts.append(table_html(header, rows, f"robustness-mc-{index}",
+                                f"Monte Carlo, {esc(label(case.get('mission', '')))}, ±{num(case.get('p_percent'))} %, "
+                                f"{num(case.get('duration_s'))} s.", "metrics"))
     return "".join(parts)
 
 
 def _sweep_table(sweep: Mapping) -> str:
-    from study.report.render import _table
     parts = []
     keys = ("percent", "feasible", "cost_bound", "worst_vertex_max_real", "gain_10_worst_vertex_max_real",
             "paper_gain_worst_vertex_max_real", "worst_vertex_iae", "gain_10_worst_vertex_iae", "vertex_failures",
@@ -542,14 +539,12 @@ def _sweep_table(sweep: Mapping) -> str:
                 value = data[k][i] if i < len(data[k]) else None
                 row.append(("infeasible" if k != "feasible" else "no") if value is None else num(value))
             rows.append(row)
-        parts.append(_table(header, rows, f"robustness-sweep-{plane}",
-                            f"Uncertainty sweep, {esc(label(plane))}: mission {esc(label(data.get('mission', '')))}.",
-                            "metrics"))
+        parts.append(table_html(header, rows, f"robustness-sweep-{plane}", f"Uncertainty sweep, {esc(label(plane))}: "
+                                f"mission {esc(label(data.get('mission', '')))}.", "metrics"))
     return '<div id="robustness-sweep">' + "".join(parts) + "</div>"
 
 
 def _disturbance_table(disturbances: Mapping) -> str:
-    from study.report.render import _table
     keys = ("cross_track_rms_after_transient_m", "max_depth_error_after_transient_m", "depth_iae", "control_energy")
     rows = []
     for name, case in (disturbances.get("cases") or {}).items():
@@ -558,8 +553,8 @@ def _disturbance_table(disturbances: Mapping) -> str:
                 if run.get("completed") else f"aborted at {num(run.get('failure_time_s'))} s"
             rows.append([esc(case_text(name)), _cname(controller), outcome]
                         + ["aborted" if run.get(k) is None else num(run.get(k)) for k in keys])
-    return _table(["case", "controller", "outcome"] + [esc(label(k)) for k in keys], rows,
-                  "robustness-disturbances", "Disturbance runs (nominal vehicle, Drake simulator).", "metrics")
+    return table_html(["case", "controller", "outcome"] + [esc(label(k)) for k in keys], rows,
+                      "robustness-disturbances", "Disturbance runs (nominal vehicle, Drake simulator).", "metrics")
 
 
 def _claim_html(section: Mapping, results: Mapping) -> str:
@@ -593,16 +588,13 @@ def _claim_html(section: Mapping, results: Mapping) -> str:
 
 
 def _figures_html(report, section: Mapping) -> str:
-    from study.report.render import _discussion_html, _figure, _missing
-    from study.report.base import png_figure
 
     figures = section.get("figures") or {}
     captions = section.get("figure_captions") or {}
     if not isinstance(figures, Mapping):
-        from study.report.render import _figure_items
-        items = _figure_items(figures)
-        return "".join(_figure(i.get("id", ""), (report.results_path.parent / i["file"]).read_bytes(),
-                               "image/png", esc(i.get("caption", ""))) for i in items
+        items = figure_items(figures)
+        return "".join(figure_html(i.get("id", ""), (report.results_path.parent / i["file"]).read_bytes(),
+                                   "image/png", esc(i.get("caption", ""))) for i in items
                        if (report.results_path.parent / i.get("file", "")).is_file())
     numbered = {key: (number, title) for key, number, title in ROBUSTNESS_FIGURES}
     extra = [k for k in figures if k not in numbered]
@@ -615,22 +607,119 @@ def _figures_html(report, section: Mapping) -> str:
         path = (report.results_path.parent / figures[key]).resolve()
         element_id = f"robustness-figure-{key}"
         if not path.is_file():
-            from study.report.render import _missing_file
-
-            parts.append(_missing_file(report, "robustness figure file", figures[key]))
+            parts.append(missing_file_html(report, "robustness figure file", figures[key]))
             continue
         mime = "image/svg+xml" if path.suffix.lower() == ".svg" else "image/png"
         caption = (f'<a class="figlink" href="#{esc(element_id)}"><b>Fig. {number}.</b></a> {esc(title)}. '
-                   f"{esc(_labelled(captions.get(key, '')))}" + _discussion_html(_figure_discussion(key, section)))
+                   f"{esc(_labelled(captions.get(key, '')))}" + discussion_html(_figure_discussion(key, section)))
         data = path.read_bytes()
         parts.append(png_figure(element_id, data, caption) if mime == "image/png"
-                     else _figure(element_id, data, mime, caption, "wide"))
+                     else figure_html(element_id, data, mime, caption, "wide"))
     return "".join(parts)
+
+
+def figure_items(figures, captions: Mapping | None = None) -> list[dict]:
+    """Robustness figures as ``[{"id", "file", "caption"}]`` from either that list or ``{name: file}``
+    (captions from ``captions[name]`` where given)."""
+    captions = captions or {}
+    if isinstance(figures, Mapping):
+        return [{"id": f"robustness-figure-{name}", "file": file,
+                 "caption": captions.get(name, name.replace("_", " ").capitalize() + ".")}
+                for name, file in figures.items()]
+    return list(figures or [])
+
+
+def monte_carlo_samples_html(report: ReportData, monte_carlo: Mapping) -> str:
+    """ECDF and interval plots of the per-draw ``samples`` a Monte Carlo case saves (if any)."""
+    parts = []
+    for index, case in enumerate(monte_carlo.get("cases", [])):
+        controllers = case.get("controllers", {})
+        case_label = f"{label(case.get('mission', ''))}, ±{num(case.get('p_percent'))} %"
+        sample_metrics = sorted({m for s in controllers.values() for m in (s.get("samples") or {})})
+        if not sample_metrics:
+            continue
+        parts.append('<div class="panels">')
+        for metric in sample_metrics:
+            samples = {c: s["samples"][metric] for c, s in controllers.items()
+                       if metric in (s.get("samples") or {})}
+            if not any(len(v) for v in samples.values()):
+                continue
+            label_text = metric_label(case.get("mission", ""), metric)
+            medians = "; ".join(f"{esc(CONTROLLER_TEXT.get(c, c))} {num(s[metric]['median'])}"
+                                for c, s in controllers.items() if isinstance(s.get(metric), Mapping)
+                                and s[metric].get("median") is not None)
+            note = discussion_html(f"Medians: {medians}." if medians else "")
+            title = f"{label(case.get('mission', ''))}, ±{case.get('p_percent')} %"
+            svg = figure_to_svg(ecdf_figure(samples, label_text, title)).encode()
+            parts.append(figure_html(f"robustness-mc-{index}-{metric}-ecdf", svg, "image/svg+xml",
+                                     f"ECDF of {esc(label_text)} over the completed draws ({esc(case_label)})." + note))
+            svg = figure_to_svg(box_figure(samples, label_text, title)).encode()
+            parts.append(figure_html(f"robustness-mc-{index}-{metric}-box", svg, "image/svg+xml",
+                                     f"Median and 5 %-95 % interval of {esc(label_text)} ({esc(case_label)})." + note))
+        parts.append("</div>")
+    return "".join(parts)
+
+
+def _is_scalar(value) -> bool:
+    return value is None or isinstance(value, (str, bool, int, float))
+
+
+def _columns(node: Mapping) -> tuple[list[str], int]:
+    """Keys of equal-length lists of scalars (the columns of a sweep) and their length."""
+    lengths = [len(v) for v in node.values() if isinstance(v, list) and len(v) > 1 and all(map(_is_scalar, v))]
+    if not lengths:
+        return [], 0
+    n = len(node["percent"]) if isinstance(node.get("percent"), list) else max(set(lengths), key=lengths.count)
+    keys = [k for k, v in node.items() if isinstance(v, list) and len(v) == n and all(map(_is_scalar, v))]
+    return (keys, n) if len(keys) >= 2 else ([], 0)
+
+
+def auto_tables(node: Mapping, element_id: str, caption: str) -> str:
+    """Readable tables for a nested results entry: per-case/per-controller
+    metrics become one row per (case, controller); equal-length lists (a
+    sweep) become columns; nested mappings get their own tables; the rest is
+    a two-column entry/value table."""
+    parts = []
+    cases = node.get("cases")
+    if isinstance(cases, Mapping) and cases and all(isinstance(c, Mapping) and isinstance(c.get("controllers"), Mapping)
+                                                    for c in cases.values()):
+        metrics = []
+        for case in cases.values():
+            for stats in case["controllers"].values():
+                metrics += [k for k, v in stats.items() if _is_scalar(v) and k not in metrics]
+        rows = []
+        for name, case in cases.items():
+            for controller, stats in case["controllers"].items():
+                rows.append([esc(name), esc(CONTROLLER_TEXT.get(controller, controller))]
+                            + [value_html(stats.get(m)) if m in stats else "absent" for m in metrics])
+        descriptions = "; ".join(f"<b>{esc(name)}</b>: {esc(case.get('description', ''))}"
+                                 for name, case in cases.items() if case.get("description"))
+        parts.append(table_html(["case", "controller"] + [esc(m.replace("_", " ")) for m in metrics], rows,
+                                element_id, esc(caption) + (f". Cases: {descriptions}" if descriptions else ""),
+                                "metrics"))
+        rest = {k: v for k, v in node.items() if k != "cases"}
+        if rest:
+            parts.append(generic_table(rest, f"{element_id}-settings", esc(caption) + " (settings)"))
+        return "".join(parts)
+    columns, n = _columns(node)
+    if columns:
+        rows = [[value_html(node[k][i]) for k in columns] for i in range(n)]
+        parts.append(table_html([esc(k.replace("_", " ")) for k in columns], rows, element_id, esc(caption), "metrics"))
+        rest = {k: v for k, v in node.items() if k not in columns}
+        if rest:
+            parts.append(generic_table(rest, f"{element_id}-settings", esc(caption) + " (other entries)"))
+        return "".join(parts)
+    children = {k: v for k, v in node.items() if isinstance(v, Mapping) and v}
+    if children and len(children) == len(node):
+        for key, child in children.items():
+            parts.append(auto_tables(child, f"{element_id}-{key}", f"{caption}.{key}"))
+        # Keep the section's own id on the first table of the group.
+        return f'<div id="{esc(element_id)}">' + "".join(parts) + "</div>"
+    return generic_table(node, element_id, esc(caption))
 
 
 def _labelled(text: str) -> str:
     """Caption text with raw mission keys replaced by their labels."""
-    from study.report.labels import LABELS
 
     for key in ("fig5_depth_steps", "fig6_depth_sine", "fig7_yaw_steps", "fig8_spline", "fig9_circle_3d"):
         text = text.replace(key, LABELS[key])
@@ -639,11 +728,10 @@ def _labelled(text: str) -> str:
 
 def robustness_html(report) -> str:
     """The robustness section (see the module docstring)."""
-    from study.report.render import _auto_tables, _missing, _monte_carlo_samples_html
 
     section = report.get("robustness")
     if section is None:
-        return _missing(report, "robustness")
+        return missing_html(report, "robustness")
     results = report.results
     parts = ["<p>Beyond the paper: how far the ±10 % robustness of Section 5 carries, for every controller — "
              "a Monte Carlo over all hydrodynamic coefficients, a sweep of the uncertainty the LMI is designed "
@@ -653,17 +741,17 @@ def robustness_html(report) -> str:
     mc = section.get("monte_carlo") or {}
     if mc:
         parts.append("<details><summary>Monte Carlo: the numbers behind Figs. R2-R5 (per mission and p)</summary>"
-                     + _mc_tables(mc) + "</details>" + _monte_carlo_samples_html(report, mc))
+                     + _mc_tables(mc) + "</details>" + monte_carlo_samples_html(report, mc))
     if section.get("sweep"):
         sweep = section["sweep"]
         parts.append("<details><summary>Uncertainty sweep: the numbers behind Fig. R1</summary>"
                      + (_sweep_table(sweep) if sweep_facts(sweep) else
-                        _auto_tables(sweep, "robustness-sweep", "Uncertainty sweep")) + "</details>")
+                        auto_tables(sweep, "robustness-sweep", "Uncertainty sweep")) + "</details>")
     if section.get("disturbances"):
         disturbances = section["disturbances"]
         parts.append("<details><summary>Disturbances: the numbers behind Fig. R6</summary>" + (
             _disturbance_table(disturbances) if isinstance(disturbances.get("cases"), Mapping) else
-            _auto_tables(disturbances, "robustness-disturbances", "Disturbances")) + "</details>")
+            auto_tables(disturbances, "robustness-disturbances", "Disturbances")) + "</details>")
     gains = section.get("lqr_gains") or {}
     if gains:
         parts.append("<p>The nominal LQR (the proposed controller's tuned Q and R, nominal model only, flown with "
@@ -682,5 +770,5 @@ def robustness_html(report) -> str:
     for key, value in section.items():
         if key not in known and isinstance(value, Mapping) and value:
             parts.append(f"<h4>{esc(label(key)).capitalize()}</h4>"
-                         + _auto_tables(value, f"robustness-{key}", label(key)))
+                         + auto_tables(value, f"robustness-{key}", label(key)))
     return "".join(parts)

@@ -11,23 +11,12 @@ import numpy as np
 
 from aurv_drake.model import paper
 from study.paper.claims import metric_label
-from study.report.format import ReportError, _esc, _fixed, _num, _signed, angle_text  # noqa: F401
-from study.report.base import (  # noqa: F401
-    PRIMARY_CONDITION,
-    REPLAY_FILE,
-    ReportData,
-    _condition_title,
-    _conditions,
-    _controller_html,
-    _flatten,
-    _list,
-    _missing,
-    _ordered,
-    _section,
-    _table,
-    _value_html,
-    compare_arrays,
-)
+from study.report.base import (PRIMARY_CONDITION, REPLAY_FILE, ReportData, compare_arrays, condition_names,
+                               condition_title, controller_html, flatten, missing_html, number_list,
+                               ordered_controllers, section_html, table_html, value_html)
+from study.report.findings import bottom_line, findings
+from study.report.format import angle_text, esc, num
+from study.report.timeseries import condition_file
 
 
 # ----------------------------------------------------------------------
@@ -42,21 +31,21 @@ def header_html(report: ReportData) -> str:
     """Title, source, provenance, run summary, verdict counts and contents."""
     parts = ['<header id="top">',
              "<h1>Reproduction report: robust 3D path following of the INFANTE AURV in Drake</h1>",
-             f'<p class="source">Paper: {_esc(_source_citation())}</p>']
+             f'<p class="source">Paper: {esc(_source_citation())}</p>']
     if report.synthetic:
         parts.append('<p class="banner">SYNTHETIC TEST DATA: this page was rendered from a made-up '
                      "fixture, not from a run of the study. Its numbers and curves mean nothing.</p>")
     if report.problems:
         parts.append('<div class="missing"><b>Incomplete report</b> (rendered in non-strict mode):<ul>'
-                     + "".join(f"<li>{_esc(p)}</li>" for p in report.problems) + "</ul></div>")
+                     + "".join(f"<li>{esc(p)}</li>" for p in report.problems) + "</ul></div>")
     environment = report.get("environment", default={}) or {}
     facts = []
     if "run_seconds" in environment:
-        facts.append(f"study run time {_num(environment['run_seconds'])} s")
+        facts.append(f"study run time {num(environment['run_seconds'])} s")
     if environment.get("quick"):
         facts.append("<b>quick mode</b> (short horizons, small samples)")
     if "seed" in environment:
-        facts.append(f"seed {_num(environment['seed'])}")
+        facts.append(f"seed {num(environment['seed'])}")
     claims = report.get("claims", default=[]) or []
     if claims:
         from study.paper.sensitivity import HEADLINE_CLASSES
@@ -67,7 +56,7 @@ def header_html(report: ReportData) -> str:
             headlines[headline] = headlines.get(headline, 0) + 1
         order = [h for h in HEADLINE_CLASSES if h in headlines] + [h for h in headlines if h not in HEADLINE_CLASSES]
         facts.append(f"{len(claims)} claims, headline verdicts over the sensitivity grid: "
-                     + ", ".join(f"{headlines[h]} {_esc(h)}" for h in order)
+                     + ", ".join(f"{headlines[h]} {esc(h)}" for h in order)
                      + ' (<a href="#claims">ledger</a>)')
     if facts:
         parts.append("<p>" + "; ".join(facts) + ".</p>")
@@ -83,7 +72,7 @@ def header_html(report: ReportData) -> str:
                 ("sensitivity", "Sensitivity grid"), ("robustness", "Robustness"),
                 ("robustness-results", "Figs. R1-R6"), ("anfsmc-offset", "Two results explained"),
                 ("assumptions", "Assumptions"), ("environment", "Environment")]
-    links = " · ".join(f'<a href="#{i}">{_esc(t)}</a>' for i, t in contents)
+    links = " · ".join(f'<a href="#{i}">{esc(t)}</a>' for i, t in contents)
     if (report.out_dir / REPLAY_FILE).exists():
         links += f' · <a href="{REPLAY_FILE}">3D replay of Fig. 9 (separate page)</a>'
     parts.append(f'<nav id="contents"><b>Contents</b>: {links}</nav>')
@@ -95,18 +84,17 @@ def header_html(report: ReportData) -> str:
 
 def findings_html(report: ReportData) -> str:
     """The findings summary (:func:`study.report.findings.findings`), every number read from results.json."""
-    from study.report.findings import bottom_line, findings
-
     paragraphs = findings(report.results)
     if not paragraphs:
-        return _section("findings", "Findings", _missing(report, "the claims and scenarios the findings summarize"))
+        return section_html("findings", "Findings",
+                            missing_html(report, "the claims and scenarios the findings summarize"))
     bottom = bottom_line(report.results)
-    bottom_html = f'<p id="bottom-line"><b>Bottom line.</b> {_esc(bottom)}</p>' if bottom else ""
-    items = "".join(f'<li id="finding-{_esc(p["topic"]).replace(" ", "-")}"><b>{_esc(p["topic"][:1].upper() + p["topic"][1:])}.</b> '
-                    f'{_esc(p["text"])}</li>' for p in paragraphs)
+    bottom_html = f'<p id="bottom-line"><b>Bottom line.</b> {esc(bottom)}</p>' if bottom else ""
+    items = "".join(f'<li id="finding-{esc(p["topic"]).replace(" ", "-")}"><b>{esc(p["topic"][:1].upper() + p["topic"][1:])}.</b> '
+                    f'{esc(p["text"])}</li>' for p in paragraphs)
     note = ('<p class="caption-note">Generated from results.json by <code>study.report.findings</code>: every number '
             "below is read from this run (nothing is typed in); the sections that follow give the details.</p>")
-    return _section("findings", "Findings", bottom_html + note + f'<ul class="findings">{items}</ul>')
+    return section_html("findings", "Findings", bottom_html + note + f'<ul class="findings">{items}</ul>')
 
 
 def _fins_cell(value, unit: str, none_text: str) -> str:
@@ -114,30 +102,30 @@ def _fins_cell(value, unit: str, none_text: str) -> str:
         return none_text
     if unit in ("rad", "rad/s"):
         return angle_text(value, rate=unit == "rad/s")
-    return f"{_num(value)} {unit}"
+    return f"{num(value)} {unit}"
 
 
 def conditions_html(report: ReportData) -> str:
     """The study conditions (results.json "conditions") and their actuator models."""
     conditions = report.get("conditions")
     if not conditions:
-        return _section("conditions", "Study conditions", _missing(report, "conditions"))
+        return section_html("conditions", "Study conditions", missing_html(report, "conditions"))
     rows = []
-    for name in _conditions(report.results):
+    for name in condition_names(report.results):
         entry = conditions.get(name, {})
         fins = entry.get("fins", {}) or {}
-        series = "timeseries.npz" if name == PRIMARY_CONDITION else f"timeseries_{name}.npz"
-        rows.append([f"<b>{_esc(name)}</b>", _esc(entry.get("description", "")), _esc(entry.get("fins_text", "")),
+        series = condition_file("timeseries.npz", name).name
+        rows.append([f"<b>{esc(name)}</b>", esc(entry.get("description", "")), esc(entry.get("fins_text", "")),
                      _fins_cell(fins.get("max_angle_rad"), "rad", "no saturation"),
                      _fins_cell(fins.get("time_constant_s"), "s", "no servo (ideal: fin = saturated command)"),
-                     _fins_cell(fins.get("max_rate_rad_s"), "rad/s", "no rate limit"), _esc(series)])
+                     _fins_cell(fins.get("max_rate_rad_s"), "rad/s", "no rate limit"), esc(series)])
     body = ('<p>Every scenario of Figs. 5-9 runs under each condition, for every controller; the paper states no '
             "servo, rate limit or saturation, so the condition is a choice the paper leaves open. The figures show "
-            f"the {_esc(PRIMARY_CONDITION)} condition; the others are under each figure.</p>"
-            + _table(["condition", "description", "fins", "saturation |δ|", "servo time constant", "rate limit |δ̇|",
-                      "time series"], rows, "conditions-table",
-                     f"Study conditions ({len(rows)}), from results.json conditions."))
-    return _section("conditions", "Study conditions", body)
+            f"the {esc(PRIMARY_CONDITION)} condition; the others are under each figure.</p>"
+            + table_html(["condition", "description", "fins", "saturation |δ|", "servo time constant",
+                          "rate limit |δ̇|", "time series"], rows, "conditions-table",
+                         f"Study conditions ({len(rows)}), from results.json conditions."))
+    return section_html("conditions", "Study conditions", body)
 
 
 #: Outer-loop gains by their symbol in the paper (every other parameter is spelled out).
@@ -146,13 +134,13 @@ _PARAMETER_TEXT = {"heading_gain_per_s": "K<sub>ψ</sub> [1/s]", "depth_gain_per
 
 
 def _parameter_name(key: str) -> str:
-    return _PARAMETER_TEXT.get(key) or _esc(key.replace("_", " "))
+    return _PARAMETER_TEXT.get(key) or esc(key.replace("_", " "))
 
 
 def _parameters_html(parameters: Mapping | None) -> str:
     if not parameters:
         return "no parameter"
-    return '<div class="left">' + "<br>".join(f"{_parameter_name(k)} = {_num(v)}"
+    return '<div class="left">' + "<br>".join(f"{_parameter_name(k)} = {num(v)}"
                                               for k, v in parameters.items()) + "</div>"
 
 
@@ -170,54 +158,54 @@ def tuning_html(report: ReportData) -> str:
     evaluations, objective per plane (start and tuned) and tuned parameters."""
     tuning = report.get("tuning")
     if not tuning:
-        return _section("tuning", "Tuning", _missing(report, "tuning"))
+        return section_html("tuning", "Tuning", missing_html(report, "tuning"))
     parts = []
     budget = tuning.get("_budget") or {}
     if budget:
-        rows = [[_esc(k.replace("_", " ")), _value_html(v)] for k, v in budget.items()]
-        parts.append(_table(["entry", "value"], rows, "tuning-budget",
-                            "The tuning budget, the same for every controller (results.json tuning._budget).",
-                            "generic"))
-    for condition in _conditions(report.results):
+        rows = [[esc(k.replace("_", " ")), value_html(v)] for k, v in budget.items()]
+        parts.append(table_html(["entry", "value"], rows, "tuning-budget",
+                                "The tuning budget, the same for every controller (results.json tuning._budget).",
+                                "generic"))
+    for condition in condition_names(report.results):
         by_controller = tuning.get(condition) or {}
         if not by_controller:
-            parts.append(_missing(report, f"tuning.{condition}"))
+            parts.append(missing_html(report, f"tuning.{condition}"))
             continue
         planes = sorted({p for e in by_controller.values() for p in (e.get("parameters") or {})},
                         key=lambda p: (p != "vertical", p))
         rows = []
-        for controller in _ordered(by_controller):
+        for controller in ordered_controllers(by_controller):
             entry = by_controller[controller]
             per_plane = entry.get("evaluations_per_plane") or {}
             counts = entry.get("tuned_parameter_count") or {}
-            row = [_controller_html(controller),
-                   _num(entry.get("evaluations")) + (" (" + ", ".join(
-                       f"{_esc(p)} {_num(n)}" + (f" = {_num(n / (counts[p] + 1))} × ({_num(counts[p])} + 1)"
-                                                  if counts.get(p) else "")
+            row = [controller_html(controller),
+                   num(entry.get("evaluations")) + (" (" + ", ".join(
+                       f"{esc(p)} {num(n)}" + (f" = {num(n / (counts[p] + 1))} × ({num(counts[p])} + 1)"
+                                               if counts.get(p) else "")
                        for p, n in per_plane.items()) + ")" if per_plane else "")
                    + _tuning_flags_html(entry)]
             for plane in planes:
                 start = (entry.get("start_objective_per_plane") or {}).get(plane)
                 tuned = (entry.get("objective_per_plane") or {}).get(plane)
-                row.append(f"{_num(start)} → {_num(tuned)}")
-            row.append(_num(entry.get("objective")))
+                row.append(f"{num(start)} → {num(tuned)}")
+            row.append(num(entry.get("objective")))
             row += [_parameters_html((entry.get("parameters") or {}).get(plane)) for plane in planes]
-            row.append(_num(entry.get("seed")))
+            row.append(num(entry.get("seed")))
             rows.append(row)
         ratios = {round(n / (e["tuned_parameter_count"][p] + 1), 9) for e in by_controller.values()
                   for p, n in (e.get("evaluations_per_plane") or {}).items() if (e.get("tuned_parameter_count") or {}).get(p)}
-        equal = (f"every controller and plane used {_num(next(iter(ratios)))} × (n + 1) evaluations for its n tuned "
+        equal = (f"every controller and plane used {num(next(iter(ratios)))} × (n + 1) evaluations for its n tuned "
                  "parameters" if len(ratios) == 1 else
                  '<span class="beyond">the evaluations per tuned parameter differ between controllers</span>')
-        header = (["controller", "evaluations"] + [f"objective, {_esc(p)} (start → tuned)" for p in planes]
-                  + ["objective (sum)"] + [f"tuned parameters, {_esc(p)}" for p in planes] + ["seed"])
-        parts.append(f"<h3>{_esc(_condition_title(report, condition)).capitalize()}</h3>")
-        parts.append(_table(header, rows, f"tuning-{condition}",
-                            f"Tuning under the {_esc(condition)} condition: {equal}; objective smaller is better "
-                            "(start: the centre of each parameter's box, recorded with the box in results.json "
-                            "tuning).", "metrics"))
+        header = (["controller", "evaluations"] + [f"objective, {esc(p)} (start → tuned)" for p in planes]
+                  + ["objective (sum)"] + [f"tuned parameters, {esc(p)}" for p in planes] + ["seed"])
+        parts.append(f"<h3>{esc(condition_title(report, condition)).capitalize()}</h3>")
+        parts.append(table_html(header, rows, f"tuning-{condition}",
+                                f"Tuning under the {esc(condition)} condition: {equal}; objective smaller is better "
+                                "(start: the centre of each parameter's box, recorded with the box in results.json "
+                                "tuning).", "metrics"))
         parts.append(_tuning_convergence_html(condition, by_controller, budget.get("evaluations_per_dimension")))
-    return _section("tuning", "Tuning (equal budget for every controller)", "".join(parts))
+    return section_html("tuning", "Tuning (equal budget for every controller)", "".join(parts))
 
 
 def _tuning_flags_html(entry: Mapping) -> str:
@@ -225,14 +213,14 @@ def _tuning_flags_html(entry: Mapping) -> str:
     flags = []
     for plane, flat in (entry.get("all_evaluations_failed") or {}).items():
         if flat:
-            flags.append(f"{_esc(plane)}: <b>flat landscape</b>, every evaluation had a failed run, so the "
+            flags.append(f"{esc(plane)}: <b>flat landscape</b>, every evaluation had a failed run, so the "
                          "tuned values are the start point (the box centre) and say nothing about the controller")
     for plane, names in (entry.get("on_bound") or {}).items():
         if names:
-            flags.append(f"{_esc(plane)}: on a bound of its box: " + ", ".join(_esc(n) for n in names))
+            flags.append(f"{esc(plane)}: on a bound of its box: " + ", ".join(esc(n) for n in names))
     for plane, seeds in (entry.get("seeds_giving_other_tunings") or {}).items():
         if seeds == []:
-            flags.append(f"{_esc(plane)}: every seed gives the same tuning")
+            flags.append(f"{esc(plane)}: every seed gives the same tuning")
     return ('<br><small class="beyond">' + "; ".join(flags) + "</small>") if flags else ""
 
 
@@ -251,7 +239,7 @@ def _tuning_convergence_html(condition: str, by_controller: Mapping, per_dimensi
 
     fig, axes = plt.subplots(1, len(planes), figsize=(4.2 * len(planes), 3.0), squeeze=False)
     for ax, plane in zip(axes[0], planes):
-        for controller in _ordered(traces):
+        for controller in ordered_controllers(traces):
             trace = traces[controller].get(plane)
             if trace:
                 ax.step(range(1, len(trace) + 1), trace, where="post", label=controller)
@@ -263,93 +251,85 @@ def _tuning_convergence_html(condition: str, by_controller: Mapping, per_dimensi
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     svg = figure_to_svg(fig)
-    return (f'<figure id="tuning-convergence-{_esc(condition)}">{svg}<figcaption>Tuning under the '
-            f"{_esc(condition)} condition: the best objective after each closed-loop evaluation, per controller "
-            f"and plane (each search ends at its own budget, {_num(per_dimension)} × (n + 1) for n tuned "
+    return (f'<figure id="tuning-convergence-{esc(condition)}">{svg}<figcaption>Tuning under the '
+            f"{esc(condition)} condition: the best objective after each closed-loop evaluation, per controller "
+            f"and plane (each search ends at its own budget, {num(per_dimension)} × (n + 1) for n tuned "
             "parameters; a flat line at "
             "the top is a landscape where every evaluation had a failed run).</figcaption></figure>")
 
 
 def _gain_html(values) -> str:
-    return "none" if values is None else _list(values)
+    return "none" if values is None else number_list(values)
 
 
 def controllers_html(report: ReportData) -> str:
     """What each controller ran with in the scenarios (results.json "controllers")."""
     controllers = report.get("controllers")
     if not controllers:
-        return _section("controllers", "Controllers as run in the scenarios", _missing(report, "controllers"))
+        return section_html("controllers", "Controllers as run in the scenarios", missing_html(report, "controllers"))
     rows = []
     notes = []
-    for condition in _conditions(report.results):
-        for controller in _ordered(controllers.get(condition) or {}):
+    for condition in condition_names(report.results):
+        for controller in ordered_controllers(controllers.get(condition) or {}):
             entry = controllers[condition][controller]
             gains = entry.get("gains") or {}
             outer = entry.get("outer_gains") or {}
-            rows.append([_esc(condition), _controller_html(controller),
+            rows.append([esc(condition), controller_html(controller),
                          _gain_html(gains.get("vertical")) if entry.get("gains") is not None else
                          "its own law (no state-feedback K)",
                          _gain_html(gains.get("horizontal")) if entry.get("gains") is not None else "",
-                         "<br>".join(f"{_parameter_name(k)} = {_num(v)}" for k, v in outer.items()) or "no outer gain",
-                         _num(bool(entry.get("corrected_laws")))])
+                         "<br>".join(f"{_parameter_name(k)} = {num(v)}" for k, v in outer.items()) or "no outer gain",
+                         num(bool(entry.get("corrected_laws")))])
             if controller == "proposed" and entry.get("gains"):
                 deltas = []
                 for plane in ("vertical", "horizontal"):
                     design = report.get("synthesis", plane, "drake", "K")
                     if design is not None and gains.get(plane) is not None:
                         difference = compare_arrays(np.ravel(design), np.ravel(gains[plane]), 0.0)
-                        deltas.append(f"{plane} {_num(difference.max_abs_difference)}")
+                        deltas.append(f"{plane} {num(difference.max_abs_difference)}")
                 if deltas:
-                    notes.append(f"{_esc(condition)}: max |K<sub>run</sub> − K<sub>synthesis</sub>| = "
+                    notes.append(f"{esc(condition)}: max |K<sub>run</sub> − K<sub>synthesis</sub>| = "
                                  + ", ".join(deltas))
     body = ("<p>The proposed controller's gains in the scenarios come from the LMI synthesis with the <i>tuned</i> "
             "Q weights (see Tuning), so they differ from the default-weight design shown in the synthesis tables "
             "above" + (" (" + "; ".join(notes) + ")" if notes else "") + ". The printed K is the paper's, "
             "only its outer gains are tuned.</p>"
-            + _table(["condition", "controller", "K, vertical (w, q, θ)", "K, horizontal (v, r)", "outer gains",
-                      "corrected laws"], rows, "controllers-table",
-                     "Gains each controller ran with (results.json controllers).", "metrics left"))
-    return _section("controllers", "Controllers as run in the scenarios", body)
+            + table_html(["condition", "controller", "K, vertical (w, q, θ)", "K, horizontal (v, r)", "outer gains",
+                          "corrected laws"], rows, "controllers-table",
+                         "Gains each controller ran with (results.json controllers).", "metrics left"))
+    return section_html("controllers", "Controllers as run in the scenarios", body)
 
 
 def paper_gain_window_html(report: ReportData) -> str:
     """The printed gain on the Fig. 9 circle over a range of yaw gains K_ψ, per condition."""
     window = report.get("paper_gain_window")
     if not window:
-        return _section("paper-gain-window", "The printed gain on the Fig. 9 circle", _missing(report,
-                                                                                           "paper_gain_window"))
+        return section_html("paper-gain-window", "The printed gain on the Fig. 9 circle",
+                            missing_html(report, "paper_gain_window"))
     rows = []
     for row in window.get("rows", []):
         if row.get("failed"):
-            outcome = f'<div class="left"><span class="beyond">failed: {_esc(row.get("error", ""))}</span></div>'
+            outcome = f'<div class="left"><span class="beyond">failed: {esc(row.get("error", ""))}</span></div>'
             values = ["", "", "", "", ""]
         else:
             outcome = "completed"
-            values = [_num(row.get("final_cross_track_error_m")), _num(row.get("max_cross_track_after_transient_m")),
-                      _num(row.get("final_depth_error_m")), _num(row.get("max_depth_error_after_transient_m")),
+            values = [num(row.get("final_cross_track_error_m")), num(row.get("max_cross_track_after_transient_m")),
+                      num(row.get("final_depth_error_m")), num(row.get("max_depth_error_after_transient_m")),
                       angle_text(row["max_abs_rudder_rad"]) if row.get("max_abs_rudder_rad") is not None else "—"]
-        rows.append([_esc(row.get("condition", "")), _num(row.get("heading_gain_per_s")), outcome] + values)
+        rows.append([esc(row.get("condition", "")), num(row.get("heading_gain_per_s")), outcome] + values)
     saturations = {name: (entry.get("fins") or {}).get("max_angle_rad")
                    for name, entry in (report.get("conditions", default={}) or {}).items()}
-    shared = (f" Every condition has the same fin saturation, ±{_num(next(iter(saturations.values())))} rad, so a "
+    shared = (f" Every condition has the same fin saturation, ±{num(next(iter(saturations.values())))} rad, so a "
               "difference between the conditions comes from the servo, not from the rudder's travel."
               if len(set(saturations.values())) == 1 and None not in saturations.values() else "")
     body = ("<p>The paper's printed K in both planes, with the yaw gain K<sub>ψ</sub> varied, under each "
             f"condition.{shared}</p>"
-            + _table(["condition", "K<sub>ψ</sub> [1/s]", "run", "final cross-track [m]",
-                      "max cross-track after the transient [m]", "final |depth error| [m]",
-                      "max |depth error| after the transient [m]", "max |δr|"], rows, "paper-gain-window-table",
-                     "Printed gain on the Fig. 9 circle (results.json paper_gain_window"
-                     + (f"; {_esc(window['note'])}" if window.get("note") else "") + ").", "metrics"))
-    return _section("paper-gain-window", "The printed gain on the Fig. 9 circle", body)
-
-
-def _measured_html(measured: Mapping) -> str:
-    items = []
-    for label, value in measured.items():
-        text = _esc(value) if isinstance(value, str) else ("absent" if value is None else _num(value))
-        items.append(f"<li>{_esc(label)}: {text}</li>")
-    return "<ul class='measured'>" + "".join(items) + "</ul>"
+            + table_html(["condition", "K<sub>ψ</sub> [1/s]", "run", "final cross-track [m]",
+                          "max cross-track after the transient [m]", "final |depth error| [m]",
+                          "max |depth error| after the transient [m]", "max |δr|"], rows, "paper-gain-window-table",
+                         "Printed gain on the Fig. 9 circle (results.json paper_gain_window"
+                         + (f"; {esc(window['note'])}" if window.get("note") else "") + ").", "metrics"))
+    return section_html("paper-gain-window", "The printed gain on the Fig. 9 circle", body)
 
 
 #: CSS class of each verdict word (claims under one condition, and headline classes over the grid).
@@ -363,7 +343,7 @@ def _verdict_html(verdict: str) -> str:
     """A verdict, coloured by its class: the longest verdict word it starts with (a headline adds "(k of N; …)")."""
     word = max((w for w in _VERDICT_CSS if verdict.startswith(w)), key=len, default="")
     css = _VERDICT_CSS.get(word, "none")
-    return f'<span class="verdict {css}">{_esc(verdict)}</span>'
+    return f'<span class="verdict {css}">{esc(verdict)}</span>'
 
 
 def _grid_count(entry: Mapping) -> str:
@@ -372,7 +352,7 @@ def _grid_count(entry: Mapping) -> str:
     fraction = entry.get("fraction_reproduced")
     if points is None or fraction is None:
         return "grid: absent"
-    return f"{int(round(fraction * points))} of {_num(points)} grid points reproduced"
+    return f"{int(round(fraction * points))} of {num(points)} grid points reproduced"
 
 
 _OUTCOME_CSS = {"pass": "ok", "fail": "no", "tie": "tie"}
@@ -382,10 +362,10 @@ def _checks_html(checks: Sequence[Mapping]) -> str:
     items = []
     for check in checks:
         outcome = check.get("outcome", "")
-        values = "; ".join(f"{_esc(_value_key_text(k))} = {_esc(v) if isinstance(v, str) else _num(v)}"
+        values = "; ".join(f"{esc(_value_key_text(k))} = {esc(v) if isinstance(v, str) else num(v)}"
                            for k, v in (check.get("values") or {}).items())
-        items.append(f'<li><span class="verdict {_OUTCOME_CSS.get(outcome, "none")}">{_esc(outcome)}</span> '
-                     f'{_esc(check.get("check", ""))}<br><small>{values}</small></li>')
+        items.append(f'<li><span class="verdict {_OUTCOME_CSS.get(outcome, "none")}">{esc(outcome)}</span> '
+                     f'{esc(check.get("check", ""))}<br><small>{values}</small></li>')
     return "<ul class='measured'>" + "".join(items) + "</ul>"
 
 
@@ -396,7 +376,7 @@ def claims_html(report: ReportData) -> str:
     each condition, and the checks with their values and tie tolerances."""
     claims = report.get("claims")
     if not claims:
-        return _missing(report, "claims")
+        return missing_html(report, "claims")
     conditions = report.conditions
     subjects = list(report.get("sensitivity", "subjects", default=[]) or []) or \
         list((claims[0].get("verdicts") or {}).keys())
@@ -415,62 +395,62 @@ def claims_html(report: ReportData) -> str:
         grid = (_verdict_html(claim.get("headline_class") or headline)
                 + f"<br><small>{_grid_count(sensitivity.get(primary) or {'points': None})}</small>")
         # Behind the disclosure: the full headline, what flips it, every subject, every check.
-        details = [f"<p><b>Headline</b> ({_controller_html(primary)}): {_esc(headline)}.<br>"
-                   "<b>Flipped by</b>: " + (_esc(", ".join(flipping)) if flipping else "no choice of the grid")
+        details = [f"<p><b>Headline</b> ({controller_html(primary)}): {esc(headline)}.<br>"
+                   "<b>Flipped by</b>: " + (esc(", ".join(flipping)) if flipping else "no choice of the grid")
                    + "</p>"]
         if flips:
-            details.append("<p><small>flipped by: " + _esc(", ".join(flipping)) + "; "
-                           + "; ".join(f"{_esc(f.get('point', ''))}: {_esc(f.get('verdict', ''))} "
-                                       f"(base {_esc(f.get('base_verdict', ''))})" for f in flips)
+            details.append("<p><small>flipped by: " + esc(", ".join(flipping)) + "; "
+                           + "; ".join(f"{esc(f.get('point', ''))}: {esc(f.get('verdict', ''))} "
+                                       f"(base {esc(f.get('base_verdict', ''))})" for f in flips)
                            + "</small></p>")
         else:
-            details.append("<p><small>flipped by: " + (_esc(", ".join(flipping)) if flipping else
+            details.append("<p><small>flipped by: " + (esc(", ".join(flipping)) if flipping else
                                                        "no choice of the grid") + "</small></p>")
         per_subject = []
         for subject in subjects:
-            cells = [_controller_html(subject, short=True)]
+            cells = [controller_html(subject, short=True)]
             for condition in conditions:
                 verdict = ((by_condition.get(condition) or {}).get("verdicts") or {}).get(subject)
                 cells.append(_verdict_html(verdict) if verdict else "absent")
             entry = sensitivity.get(subject) or {}
             cells.append((_verdict_html(entry["headline"]) + f"<br><small>{_grid_count(entry)}</small>"
-                          + (f"; flipped by {_esc(', '.join(entry.get('flipping_choices') or []))}"
+                          + (f"; flipped by {esc(', '.join(entry.get('flipping_choices') or []))}"
                              if entry.get("flipping_choices") else "")) if entry.get("headline") else "absent")
             per_subject.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
         details.append('<table class="inner"><thead><tr><th>subject</th>'
-                       + "".join(f"<th>{_esc(c)}</th>" for c in conditions)
+                       + "".join(f"<th>{esc(c)}</th>" for c in conditions)
                        + "<th>sensitivity grid</th></tr></thead><tbody>" + "".join(per_subject) + "</tbody></table>")
         for condition in conditions:
             if condition in by_condition:
-                details.append(f"<p><b>Checks under the {_esc(condition)} condition</b></p>"
+                details.append(f"<p><b>Checks under the {esc(condition)} condition</b></p>"
                                + _checks_html(by_condition[condition].get("checks", [])))
         primary_checks = by_condition.get(PRIMARY_CONDITION, claim).get("checks", [])
-        measured = "; ".join(_esc(c.get("check", "")).split(" (tie if")[0] for c in primary_checks)
-        untestable = (f"<br><i>Not testable as set up:</i> {_esc(claim['untestable'])}"
+        measured = "; ".join(esc(c.get("check", "")).split(" (tie if")[0] for c in primary_checks)
+        untestable = (f"<br><i>Not testable as set up:</i> {esc(claim['untestable'])}"
                       if claim.get("untestable") else "")
         quote = " ".join(str(claim.get("paper", "")).split())
         short = quote if len(quote) <= 150 else quote[:147].rsplit(" ", 1)[0] + " …"
-        rows.append([f'<span id="claim-{_esc(claim.get("id", ""))}">{_esc(claim.get("figure", ""))}</span>',
-                     f"<q>{_esc(short)}</q>{untestable}",
+        rows.append([f'<span id="claim-{esc(claim.get("id", ""))}">{esc(claim.get("figure", ""))}</span>',
+                     f"<q>{esc(short)}</q>{untestable}",
                      f"<small>{measured}</small>",
                      *per_condition, grid,
                      f"<details><summary>{len(primary_checks)} check{'s' if len(primary_checks) != 1 else ''}, "
                      "subjects, grid</summary>" + "".join(details) + "</details>"])
     n_points = len(report.get("sensitivity", "grid", default=[]) or [])
-    return _table(["Fig.", "the paper's words", "what we measured"]
-                  + [f"verdict, {_esc(c)}" for c in conditions] + ["over the grid", "details"], rows,
-                  "claims-table",
-                  f"Claims ledger ({len(claims)} claims): every qualitative claim of Section 5 and the conclusion, "
-                  "the checks that test it and their values. Verdict under one condition (study.paper.claims): every "
-                  "check passes → reproduced; none fails and at least one ties → not distinguished; passes and "
-                  "fails → mixed; a fail and no pass → not reproduced; a claim the paper's set-up cannot test → "
-                  "not testable as set up (tested instead on our variant, marked “ours”). Ties use the absolute "
-                  "and relative tolerances printed in each check. The headline is that of "
-                  f"{_controller_html(primary)} over the {n_points} points of the sensitivity grid, with f the "
-                  "fraction of points where the claim is reproduced: reproduced (robust) f = 1; mostly "
-                  "reproduced f ≥ 2/3; mixed 1/3 ≤ f < 2/3; rarely reproduced 0 < f < 1/3; not reproduced "
-                  "(robust) f = 0 with a fail; not distinguished (robust) when every point ties; each headline "
-                  "gives k of N and the base-point verdict per condition.", "claims")
+    return table_html(["Fig.", "the paper's words", "what we measured"]
+                      + [f"verdict, {esc(c)}" for c in conditions] + ["over the grid", "details"], rows,
+                      "claims-table",
+                      f"Claims ledger ({len(claims)} claims): every qualitative claim of Section 5 and the conclusion, "
+                      "the checks that test it and their values. Verdict under one condition (study.paper.claims): "
+                      "every check passes → reproduced; none fails and at least one ties → not distinguished; passes and "
+                      "fails → mixed; a fail and no pass → not reproduced; a claim the paper's set-up cannot test → "
+                      "not testable as set up (tested instead on our variant, marked “ours”). Ties use the absolute "
+                      "and relative tolerances printed in each check. The headline is that of "
+                      f"{controller_html(primary)} over the {n_points} points of the sensitivity grid, with f the "
+                      "fraction of points where the claim is reproduced: reproduced (robust) f = 1; mostly "
+                      "reproduced f ≥ 2/3; mixed 1/3 ≤ f < 2/3; rarely reproduced 0 < f < 1/3; not reproduced "
+                      "(robust) f = 0 with a fail; not distinguished (robust) when every point ties; each headline "
+                      "gives k of N and the base-point verdict per condition.", "claims")
 
 
 def sensitivity_html(report: ReportData) -> str:
@@ -478,7 +458,7 @@ def sensitivity_html(report: ReportData) -> str:
     how many claims are reproduced there."""
     section = report.get("sensitivity")
     if not section or not section.get("grid"):
-        return _section("sensitivity", "Sensitivity grid", _missing(report, "sensitivity.grid"))
+        return section_html("sensitivity", "Sensitivity grid", missing_html(report, "sensitivity.grid"))
     grid = section["grid"]
     subjects = list(section.get("subjects") or [])
     per_claim = section.get("claims") or {}
@@ -489,42 +469,42 @@ def sensitivity_html(report: ReportData) -> str:
             verdicts = [(entry.get(subject) or {}).get("verdicts") or [] for entry in per_claim.values()]
             reproduced = sum(1 for v in verdicts if index < len(v) and v[index] == "reproduced")
             counts.append(f"{reproduced} of {len(verdicts)}")
-        rows.append([_num(index + 1), _esc(point.get("label", "")), _esc(point.get("condition", "")),
-                     _esc(point.get("axis", "")), _esc(point.get("value", "")) or "—", _esc(point.get("actuator", "")),
-                     _num(point.get("saturation_rad")), _num(point.get("gain_scale")), _num(point.get("seed"))]
+        rows.append([num(index + 1), esc(point.get("label", "")), esc(point.get("condition", "")),
+                     esc(point.get("axis", "")), esc(point.get("value", "")) or "—", esc(point.get("actuator", "")),
+                     num(point.get("saturation_rad")), num(point.get("gain_scale")), num(point.get("seed"))]
                     + counts)
     header = (["#", "point", "condition", "axis varied", "value", "actuator", "saturation [rad]",
-               "outer-gain scale", "tuning seed"] + [f"claims reproduced, {_controller_html(s)}" for s in subjects])
+               "outer-gain scale", "tuning seed"] + [f"claims reproduced, {controller_html(s)}" for s in subjects])
     body = ("<p>The choices the paper leaves open, varied one at a time around each condition's base point; every "
             "claim's verdict is recomputed at every point (the ledger's headline verdicts and flipping choices "
             "come from this grid).</p>"
-            + _table(header, rows, "sensitivity-grid", f"Sensitivity grid ({len(grid)} points; results.json "
-                     "sensitivity.grid).", "metrics"))
-    return _section("sensitivity", "Sensitivity grid", body)
+            + table_html(header, rows, "sensitivity-grid", f"Sensitivity grid ({len(grid)} points; results.json "
+                         "sensitivity.grid).", "metrics"))
+    return section_html("sensitivity", "Sensitivity grid", body)
 
 
 def assumptions_html(report: ReportData) -> str:
     """The assumptions table (results.json "assumptions": item, paper, ours, reason)."""
     assumptions = report.get("assumptions")
     if not assumptions:
-        return _missing(report, "assumptions")
-    rows = [[_esc(a.get("item", "")), _esc(a.get("paper", "")), _esc(a.get("ours", "")), _esc(a.get("reason", ""))]
+        return missing_html(report, "assumptions")
+    rows = [[esc(a.get("item", "")), esc(a.get("paper", "")), esc(a.get("ours", "")), esc(a.get("reason", ""))]
             for a in assumptions]
-    return _table(["item", "paper", "ours", "reason"], rows, "assumptions-table",
-                  f"Assumptions and corrections ({len(rows)} entries): where the paper is silent, ambiguous or "
-                  "wrong, what we do instead and why.", "assumptions")
+    return table_html(["item", "paper", "ours", "reason"], rows, "assumptions-table",
+                      f"Assumptions and corrections ({len(rows)} entries): where the paper is silent, ambiguous or "
+                      "wrong, what we do instead and why.", "assumptions")
 
 
 def environment_html(report: ReportData, render_seconds: float | None = None) -> str:
     """Package versions, solver, machine and run time (results.json "environment")."""
     environment = report.get("environment")
     if environment is None:
-        return _missing(report, "environment")
+        return missing_html(report, "environment")
     rows = []
-    for key, value in _flatten(environment):
+    for key, value in flatten(environment):
         if key.startswith("lock.packages."):
             continue        # every pin: in constraints.txt; the table shows the match and any mismatch
-        rows.append([_esc(key.replace("_", " ").replace(".", " › ")), _value_html(value)])
+        rows.append([esc(key.replace("_", " ").replace(".", " › ")), value_html(value)])
     pins = (environment.get("lock") or {}).get("packages") or {}
     if pins:
         rows.append(["lock › packages", f"{len(pins)} pinned in constraints.txt, "
@@ -533,10 +513,10 @@ def environment_html(report: ReportData, render_seconds: float | None = None) ->
                       for plane in ("vertical", "horizontal") for stack in ("drake", "cvxpy")
                       if report.get("synthesis", plane, stack, "solver")})
     if solvers:
-        rows.append(["SDP solvers (synthesis)", _esc(", ".join(solvers))])
+        rows.append(["SDP solvers (synthesis)", esc(", ".join(solvers))])
     integration = report.get("robustness", "monte_carlo", "integration", default=None)
     if integration:
-        rows.append(["Monte Carlo integration (implementation)", _esc(integration)])
+        rows.append(["Monte Carlo integration (implementation)", esc(integration)])
     if render_seconds is not None:
-        rows.append(["report render time [s]", _num(render_seconds)])
-    return _table(["entry", "value"], rows, "environment-table", "Environment of the study run.", "generic")
+        rows.append(["report render time [s]", num(render_seconds)])
+    return table_html(["entry", "value"], rows, "environment-table", "Environment of the study run.", "generic")

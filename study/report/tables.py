@@ -8,24 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from aurv_drake.model import paper
-from study.report.format import ReportError, _esc, _fixed, _num, _signed, angle_text  # noqa: F401
-from study.report.base import (  # noqa: F401
-    Comparison,
-    PRINTED_SCALE,
-    ReportData,
-    _COEFFICIENT_TEXT,
-    _PLANE_PRINTED,
-    _PLANE_TABLE,
-    _PLANE_TEXT,
-    _discussion_html,
-    _figure,
-    _list,
-    _missing,
-    _scale_text,
-    _table,
-    compare_arrays,
-    printed_tolerance,
-)
+from study.report.base import (COEFFICIENT_TEXT, PLANE_PRINTED, PLANE_TABLE, PLANE_TEXT, PRINTED_SCALE, Comparison,
+                               ReportData, compare_arrays, discussion_html, figure_html, missing_html, number_list,
+                               printed_tolerance, scale_text, table_html)
+from study.report.format import esc, fixed, num, signed
 
 
 def fig3_html(report: ReportData, diagram=None) -> str:
@@ -40,44 +26,39 @@ def fig3_html(report: ReportData, diagram=None) -> str:
         for plane in ("vertical", "horizontal"):
             K = report.get("synthesis", plane, "drake", "K")
             if K is None:
-                return _missing(report, f"synthesis.{plane}.drake.K (needed to build the Fig. 3 diagram)")
+                return missing_html(report, f"synthesis.{plane}.drake.K (needed to build the Fig. 3 diagram)")
             gains[plane] = np.asarray(K, dtype=float)
         diagram, _ = MakeCircle3DDiagram(gain_controllers(gains))
-
-    def describe(system):
-        block = getattr(system, "block", None) or getattr(system, "_block", None)
-        text = getattr(block, "description", "") if block is not None else ""
-        return text or str(getattr(system, "description", "") or "")
 
     with tempfile.TemporaryDirectory() as tmp:
         # Descriptions go under the drawing as text: inside the blocks they would widen the drawing
         # and shrink its text below 9 px at the page's width.
         svg = draw_diagram(diagram, Path(tmp) / "fig3.svg", show_types=False, rows=2).read_bytes()
-    described = diagram_graph(diagram, describe)
+    described = diagram_graph(diagram, lambda system: str(getattr(system, "description", "") or ""))
     blocks = [(n.name, n.description) for n in described.systems if n.description]
     graph = diagram_graph(diagram)
     caption = (f'<a class="figlink" href="#fig3"><b>Fig. 3.</b></a> Controller Configuration in 3D Plane (paper). '
-               f"Ours: the Drake <code>Diagram</code> <code>{_esc(diagram.get_name())}</code> of the Fig. 9 mission, "
+               f"Ours: the Drake <code>Diagram</code> <code>{esc(diagram.get_name())}</code> of the Fig. 9 mission, "
                f"drawn from the live system ({len(graph.systems)} blocks, {len(graph.edges)} wires), laid out with "
                "grandalf in two rows (the second row continues the first) and drawn with matplotlib (no Graphviz).")
     parts = ["The same cascade as the paper's Fig. 3: the Serret-Frenet guidance and the backstepping laws "
              "(kinematics) turn the path into yaw-rate and pitch references, which the state-feedback laws "
              "(dynamics) of the two planes track through the fin servos."]
-    gains = [f"{_esc(plane)} K = {_list(report.get('synthesis', plane, 'drake', 'K'))}"
+    gains = [f"{esc(plane)} K = {number_list(report.get('synthesis', plane, 'drake', 'K'))}"
              for plane in ("vertical", "horizontal") if report.get("synthesis", plane, "drake", "K") is not None]
     if gains:
         parts.append("The controller blocks carry our gains (" + "; ".join(gains) + ", results.json synthesis).")
     settings = report.get("scenario_settings", "fig9_circle_3d", default={}) or {}
     if settings.get("look_ahead_m") is not None and settings.get("heading_gain_per_s") is not None:
-        parts.append(f"The guidance uses the look-ahead χ = {_num(settings['look_ahead_m'])} m and the yaw "
-                     f"backstepping K<sub>ψ</sub> = {_num(settings['heading_gain_per_s'])} 1/s, the scenario's "
+        parts.append(f"The guidance uses the look-ahead χ = {num(settings['look_ahead_m'])} m and the yaw "
+                     f"backstepping K<sub>ψ</sub> = {num(settings['heading_gain_per_s'])} 1/s, the scenario's "
                      "settings; the wire from the vehicle's state back to the plane selector closes the loop.")
-    caption += _discussion_html(" ".join(parts))
+    caption += discussion_html(" ".join(parts))
     if blocks:
         caption += ('<details class="blocks"><summary>What each block computes</summary><dl>'
-                    + "".join(f"<dt><code>{_esc(name)}</code></dt><dd>{_esc(text)}</dd>" for name, text in blocks)
+                    + "".join(f"<dt><code>{esc(name)}</code></dt><dd>{esc(text)}</dd>" for name, text in blocks)
                     + "</dl></details>")
-    return ('<section id="fig3-section">' + _figure("fig3", svg, "image/svg+xml", caption, "diagram")
+    return ('<section id="fig3-section">' + figure_html("fig3", svg, "image/svg+xml", caption, "diagram")
             + "</section>")
 
 
@@ -85,30 +66,30 @@ def tables23_html(report: ReportData) -> str:
     """Tables 2 and 3: coefficient ranges of the polytope, paper vs ours."""
     parts = []
     for plane in ("vertical", "horizontal"):
-        element_id, number, printed = _PLANE_TABLE[plane]
+        element_id, number, printed = PLANE_TABLE[plane]
         vertices = report.get("linearization", plane, "vertices")
         if not vertices:
-            parts.append(_missing(report, f"linearization.{plane}.vertices"))
+            parts.append(missing_html(report, f"linearization.{plane}.vertices"))
             continue
         rows = []
         for name, (lo, hi) in printed.items():
             values = [float(v["parameters"][name]) for v in vertices if name in v.get("parameters", {})]
             if not values:
-                parts.append(_missing(report, f"linearization.{plane}.vertices[*].parameters.{name}"))
+                parts.append(missing_html(report, f"linearization.{plane}.vertices[*].parameters.{name}"))
                 continue
             ours = compare_arrays([lo, hi], [min(values), max(values)],
                                   [printed_tolerance(lo), printed_tolerance(hi)])
             flags = ["beyond" if b else "" for b in ours.beyond]
-            rows.append([_COEFFICIENT_TEXT.get(name, _esc(name)), f"±{_num(paper.UNCERTAINTY_PERCENT)} %",
-                         f"{_num(lo, 6)} ≤ · ≤ {_num(hi, 6)}",
-                         f"{_num(min(values), 6)} ≤ · ≤ {_num(max(values), 6)}",
-                         f'<span class="{flags[0]}">{_signed(ours.difference[0], 2)}</span>, '
-                         f'<span class="{flags[1]}">{_signed(ours.difference[1], 2)}</span>'])
+            rows.append([COEFFICIENT_TEXT.get(name, esc(name)), f"±{num(paper.UNCERTAINTY_PERCENT)} %",
+                         f"{num(lo, 6)} ≤ · ≤ {num(hi, 6)}",
+                         f"{num(min(values), 6)} ≤ · ≤ {num(max(values), 6)}",
+                         f'<span class="{flags[0]}">{signed(ours.difference[0], 2)}</span>, '
+                         f'<span class="{flags[1]}">{signed(ours.difference[1], 2)}</span>'])
         caption = (f"<b>Table {number}.</b> Ranges of the uncertain added-mass coefficients in the "
-                   f"{_PLANE_TEXT[plane]} [kg, kg m²]: paper, ours (from the polytope vertices of "
+                   f"{PLANE_TEXT[plane]} [kg, kg m²]: paper, ours (from the polytope vertices of "
                    "results.json) and the difference (flagged where beyond the printed precision).")
-        parts.append(_table(["coefficient", "uncertainty", "paper", "ours", "Δ (lower, upper)"], rows,
-                            element_id, caption))
+        parts.append(table_html(["coefficient", "uncertainty", "paper", "ours", "Δ (lower, upper)"], rows,
+                                element_id, caption))
     return "".join(parts)
 
 
@@ -125,17 +106,17 @@ def _matrix_html(title: str, comparison: Comparison, scale: float, column: bool 
         cells = []
         for j in range(printed.shape[1]):
             cls = "cell beyond" if beyond[i, j] else "cell"
-            cells.append(f'<td class="{cls}"><span class="ours">{_fixed(ours[i, j])}</span>'
-                         f'<span class="paper">{_fixed(printed[i, j])}</span>'
-                         f'<span class="diff">Δ {_signed(diff[i, j])}</span></td>')
+            cells.append(f'<td class="{cls}"><span class="ours">{fixed(ours[i, j])}</span>'
+                         f'<span class="paper">{fixed(printed[i, j])}</span>'
+                         f'<span class="diff">Δ {signed(diff[i, j])}</span></td>')
         rows.append("<tr>" + "".join(cells) + "</tr>")
     flagged = int(np.count_nonzero(beyond))
-    summary = (f"max |Δ| = {_num(comparison.max_abs_difference / scale)}"
+    summary = (f"max |Δ| = {num(comparison.max_abs_difference / scale)}"
                f"{' (printed units)' if scale != 1.0 else ''}; "
                + (f'<span class="beyond">{flagged} of {beyond.size} entries beyond the printed precision</span>'
                   if flagged else ("within the printed precision" if beyond.size == 1 else
                                    "all entries within the printed precision")))
-    return (f'<div class="matrix"><div class="matrix-title">{title}{_scale_text(scale)}</div>'
+    return (f'<div class="matrix"><div class="matrix-title">{title}{scale_text(scale)}</div>'
             f'<table class="grid">{"".join(rows)}</table><div class="matrix-note">{summary}</div></div>')
 
 
@@ -150,13 +131,13 @@ def linearization_html(report: ReportData) -> str:
              "in the printed scale) are flagged.</p>"]
     for plane in ("vertical", "horizontal"):
         section = report.get("linearization", plane)
-        printed = _PLANE_PRINTED[plane]
+        printed = PLANE_PRINTED[plane]
         if section is None:
-            parts.append(_missing(report, f"linearization.{plane}"))
+            parts.append(missing_html(report, f"linearization.{plane}"))
             continue
-        point = ", ".join(_num(v) for v in section.get("equilibrium", []))
-        parts.append(f"<details open id=\"linearization-{plane}\"><summary>{_esc(_PLANE_TEXT[plane]).capitalize()} "
-                     f"(operating point [{point}], u = {_num(paper.SURGE_SPEED)} m/s)</summary><div class='matrices'>")
+        point = ", ".join(num(v) for v in section.get("equilibrium", []))
+        parts.append(f"<details open id=\"linearization-{plane}\"><summary>{esc(PLANE_TEXT[plane]).capitalize()} "
+                     f"(operating point [{point}], u = {num(paper.SURGE_SPEED)} m/s)</summary><div class='matrices'>")
         for name in ("H", "G", "C"):
             if name in section:
                 scale = PRINTED_SCALE[plane][name]
@@ -188,9 +169,9 @@ def _plain_matrix_html(title: str, values, scale: float | None = None, note: str
     rows = []
     for row in matrix:
         cells = "".join(f'<td class="cell"><span class="{"ours" if scale is None else "paper"}">'
-                        f"{_num(v) if scale is None else _fixed(v / scale)}</span></td>" for v in row)
+                        f"{num(v) if scale is None else fixed(v / scale)}</span></td>" for v in row)
         rows.append(f"<tr>{cells}</tr>")
-    return (f'<div class="matrix"><div class="matrix-title">{title}{_scale_text(scale or 1.0)}</div>'
+    return (f'<div class="matrix"><div class="matrix-title">{title}{scale_text(scale or 1.0)}</div>'
             f'<table class="grid">{"".join(rows)}</table>'
             + (f'<div class="matrix-note">{note}</div>' if note else "") + "</div>")
 
@@ -208,10 +189,10 @@ def _horizontal_sign_note(report: ReportData) -> str:
     differ = [names[i] for i in range(len(ours)) if np.sign(ours[i]) != np.sign(printed[i])]
     sign = lambda k: "(" + ", ".join("+" if v > 0 else "−" for v in k) + ")"  # noqa: E731
     if not differ:
-        return (f"<p class=\"legend\"><b>Sign of the horizontal K.</b> Ours, {_list(ours)}, has the printed sign "
+        return (f"<p class=\"legend\"><b>Sign of the horizontal K.</b> Ours, {number_list(ours)}, has the printed sign "
                 f"pattern {sign(printed)}.</p>")
-    text = (f"<p class=\"legend\"><b>Sign of the horizontal K.</b> Ours is {_list(ours)}, sign pattern "
-            f"{sign(ours)}; the printed K is {_list(printed)}, {sign(printed)}: the {', '.join(differ)} "
+    text = (f"<p class=\"legend\"><b>Sign of the horizontal K.</b> Ours is {number_list(ours)}, sign pattern "
+            f"{sign(ours)}; the printed K is {number_list(printed)}, {sign(printed)}: the {', '.join(differ)} "
             + ("entry differs" if len(differ) == 1 else "entries differ") + " in sign.")
     closed = report.get("synthesis", "horizontal", "paper", "closed_loop_max_real")
     G = report.get("linearization", "horizontal", "G")
@@ -222,8 +203,8 @@ def _horizontal_sign_note(report: ReportData) -> str:
         text += (" The printed K on our linearization (whose G<sub>T</sub> "
                  + ("matches the printed column to the printed precision" if same else
                     "differs from the printed column, see above")
-                 + f") gives a largest closed-loop real part of {_num(closed['nominal'])} 1/s at the nominal "
-                 f"model and {_num(worst)} 1/s over the vertices"
+                 + f") gives a largest closed-loop real part of {num(closed['nominal'])} 1/s at the nominal "
+                 f"model and {num(worst)} 1/s over the vertices"
                  + (": with the printed sign the steering loop is unstable, ours is stable." if worst > 0 else "."))
     return text + "</p>"
 
@@ -238,11 +219,11 @@ def synthesis_html(report: ReportData) -> str:
     for plane in ("vertical", "horizontal"):
         design = report.get("synthesis", plane, "drake")
         if design is None:
-            parts.append(_missing(report, f"synthesis.{plane}.drake"))
+            parts.append(missing_html(report, f"synthesis.{plane}.drake"))
             continue
-        printed = _PLANE_PRINTED[plane]
+        printed = PLANE_PRINTED[plane]
         scales = PRINTED_SCALE[plane]
-        parts.append(f"<details open id=\"synthesis-{plane}\"><summary>{_esc(_PLANE_TEXT[plane]).capitalize()}"
+        parts.append(f"<details open id=\"synthesis-{plane}\"><summary>{esc(PLANE_TEXT[plane]).capitalize()}"
                      "</summary>")
         weights = _weights(report, plane)
         for name, ours in (("P", design.get("P")), ("Q", weights[0] if weights else None),
@@ -251,19 +232,19 @@ def synthesis_html(report: ReportData) -> str:
             title = "K<sub>TR</sub>" if name == "K" else name
             parts.append("<div class='matrices'>")
             if ours is not None:
-                solver = f" (Drake, {_esc(design.get('solver', ''))})" if name == "K" else ""
+                solver = f" (Drake, {esc(design.get('solver', ''))})" if name == "K" else ""
                 parts.append(_plain_matrix_html(f"{title}, ours{solver}", ours))
             else:
-                parts.append(_missing(report, f"synthesis.{plane}.drake.{name} (our design)"))
+                parts.append(missing_html(report, f"synthesis.{plane}.drake.{name} (our design)"))
             parts.append(_plain_matrix_html(f"{title}, paper", printed[name], scales[name]))
             parts.append("</div>")
         cvx = report.get("synthesis", plane, "cvxpy")
         if cvx is not None:
             cross = compare_arrays(design["K"], cvx["K"], 0.0)
-            parts.append(f'<div class="matrix-note">cvxpy cross-check ({_esc(cvx.get("solver", ""))}): '
-                         f"max |K<sub>Drake</sub> − K<sub>cvxpy</sub>| = {_num(cross.max_abs_difference)}"
-                         f"; solve times {_num(design.get('seconds'))} s (Drake), "
-                         f"{_num(cvx.get('seconds'))} s (cvxpy).</div>")
+            parts.append(f'<div class="matrix-note">cvxpy cross-check ({esc(cvx.get("solver", ""))}): '
+                         f"max |K<sub>Drake</sub> − K<sub>cvxpy</sub>| = {num(cross.max_abs_difference)}"
+                         f"; solve times {num(design.get('seconds'))} s (Drake), "
+                         f"{num(cvx.get('seconds'))} s (cvxpy).</div>")
         if plane == "horizontal":
             parts.append(_horizontal_sign_note(report))
         parts.append("</details>")
@@ -276,18 +257,18 @@ def audit_html(report: ReportData) -> str:
     for plane in ("vertical", "horizontal"):
         section = report.get("synthesis", plane)
         if section is None:
-            return _missing(report, f"synthesis.{plane}")
+            return missing_html(report, f"synthesis.{plane}")
         audit = section.get("paper", {})
-        name = _esc(_PLANE_TEXT[plane])
-        printed = _PLANE_PRINTED[plane]
+        name = esc(PLANE_TEXT[plane])
+        printed = PLANE_PRINTED[plane]
         if "K_recomputed" in audit:
             recomputed = compare_arrays(printed["K"], audit["K_recomputed"], 0.5e-4)
             rows.append([name, "K recomputed from the printed P, R as R⁻¹ G<sub>T</sub><sup>T</sup> P (eq. 53)",
-                         _list(printed["K"]), _list(audit["K_recomputed"]),
-                         f"max |Δ| = {_num(recomputed.max_abs_difference)}"])
+                         number_list(printed["K"]), number_list(audit["K_recomputed"]),
+                         f"max |Δ| = {num(recomputed.max_abs_difference)}"])
         if "P_eigenvalues" in audit:
             smallest = min(audit["P_eigenvalues"])
-            rows.append([name, "eigenvalues of the printed P", "P > 0 claimed", _list(audit["P_eigenvalues"]),
+            rows.append([name, "eigenvalues of the printed P", "P > 0 claimed", number_list(audit["P_eigenvalues"]),
                          "positive definite" if smallest > 0 else '<span class="beyond">not positive definite</span>'])
         if "common_lyapunov" in audit:
             ok = bool(audit["common_lyapunov"])
@@ -299,14 +280,14 @@ def audit_html(report: ReportData) -> str:
             worst = max([closed["nominal"]] + list(closed["vertices"]))
             rows.append([name, "largest real part of the closed-loop eigenvalues with the printed K [1/s] "
                                "(nominal; vertices 1-4)", "stable claimed",
-                         f"{_num(closed['nominal'])}; {_list(closed['vertices'])}",
+                         f"{num(closed['nominal'])}; {number_list(closed['vertices'])}",
                          "Hurwitz" if worst < 0 else '<span class="beyond">unstable</span>'])
         if "cascade_stable_K_psi_range" in audit:
             interval = audit["cascade_stable_K_psi_range"]
             # An unbounded range is stored with hi = null (JSON has no infinity).
             upper = "∞" if interval and (interval[1] is None or audit.get("cascade_K_psi_unbounded_above")) \
-                else (_num(interval[1]) if interval else "")
-            text = "empty" if not interval else f"({_num(interval[0])}, {upper})"
+                else (num(interval[1]) if interval else "")
+            text = "empty" if not interval else f"({num(interval[0])}, {upper})"
             rows.append([name, "yaw gain K<sub>ψ</sub> [1/s] for which the yaw cascade (Theorem 2) with the "
                                "printed K is stable at the nominal model and every vertex",
                          "any K<sub>ψ</sub> > 0 (Theorem 2)", text,
@@ -316,31 +297,31 @@ def audit_html(report: ReportData) -> str:
                                "vertex closed loop Hurwitz (vertex eigenvalues only: necessary, not a "
                                "certificate for the polytope) / our synthesis, LMI feasible (a common "
                                "Lyapunov function certifies the whole polytope)",
-                         f"±{_num(paper.UNCERTAINTY_PERCENT)} %",
-                         f"{_num(section['paper_gain_max_uncertainty_percent'])} % / "
-                         f"{_num(section.get('max_uncertainty_percent'))} %", ""])
+                         f"±{num(paper.UNCERTAINTY_PERCENT)} %",
+                         f"{num(section['paper_gain_max_uncertainty_percent'])} % / "
+                         f"{num(section.get('max_uncertainty_percent'))} %", ""])
         for stack in ("drake", "cvxpy"):
             design = section.get(stack)
             if design and "certificate" in design:
                 c = design["certificate"]
                 valid = (c["P_min_eig"] > 0 and max(c["lyapunov_max_eig"]) < 0
                          and max(c["closed_loop_max_real"]) < 0)
-                rows.append([name, f"certificate of our {stack} design ({_esc(design.get('solver', ''))}): "
+                rows.append([name, f"certificate of our {stack} design ({esc(design.get('solver', ''))}): "
                                    "λ<sub>min</sub>(P); λ<sub>max</sub> of the vertex Lyapunov matrices; "
                                    "closed-loop max Re λ [1/s]", "",
-                             f"{_num(c['P_min_eig'])}; {_list(c['lyapunov_max_eig'])}; "
-                             f"{_list(c['closed_loop_max_real'])}",
+                             f"{num(c['P_min_eig'])}; {number_list(c['lyapunov_max_eig'])}; "
+                             f"{number_list(c['closed_loop_max_real'])}",
                              "valid" if valid else '<span class="beyond">invalid</span>'])
-    return _table(["plane", "check", "paper", "ours", "verdict"], rows, "audit-table",
-                  "Audit of the printed designs of Section 5 and the certificates of ours, recomputed "
-                  "from (K, P) after each solve.")
+    return table_html(["plane", "check", "paper", "ours", "verdict"], rows, "audit-table",
+                      "Audit of the printed designs of Section 5 and the certificates of ours, recomputed "
+                      "from (K, P) after each solve.")
 
 
 def table4_html(report: ReportData) -> str:
     """Table 4: the spline coefficients, paper vs the scenario the study ran."""
     settings = report.get("scenario_settings", "fig8_spline")
     if not settings or "x_coefficients" not in settings or "y_coefficients" not in settings:
-        return _missing(report, "scenario_settings.fig8_spline.x_coefficients / y_coefficients")
+        return missing_html(report, "scenario_settings.fig8_spline.x_coefficients / y_coefficients")
     rows = []
     for symbol, key, printed in (("p", "x_coefficients", paper.TABLE4["p"]),
                                  ("q", "y_coefficients", paper.TABLE4["q"])):
@@ -351,9 +332,9 @@ def table4_html(report: ReportData) -> str:
         comparison = compare_arrays(printed_full, ours_full, [printed_tolerance(v) for v in printed_full])
         for i in range(width):
             flag = ' class="beyond"' if comparison.beyond[i] else ""
-            rows.append([f"{symbol}<sub>{i}</sub>", _num(printed_full[i]), _num(ours_full[i]),
-                         f"<span{flag}>{_num(comparison.difference[i])}</span>"])
-    return _table(["coefficient", "paper", "ours", "Δ"], rows, "table4",
-                  "<b>Table 4.</b> Spline Path Parameter Values: x<sub>D</sub>(c) = Σ p<sub>i</sub> c<sup>i</sup>, "
-                  "y<sub>D</sub>(c) = Σ q<sub>i</sub> c<sup>i</sup> [m]; ours from results.json "
-                  "scenario_settings.fig8_spline.")
+            rows.append([f"{symbol}<sub>{i}</sub>", num(printed_full[i]), num(ours_full[i]),
+                         f"<span{flag}>{num(comparison.difference[i])}</span>"])
+    return table_html(["coefficient", "paper", "ours", "Δ"], rows, "table4",
+                      "<b>Table 4.</b> Spline Path Parameter Values: x<sub>D</sub>(c) = Σ p<sub>i</sub> c<sup>i</sup>, "
+                      "y<sub>D</sub>(c) = Σ q<sub>i</sub> c<sup>i</sup> [m]; ours from results.json "
+                      "scenario_settings.fig8_spline.")

@@ -45,13 +45,21 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["SCHEMA_VERSION", "PATH_ENTRY", "TimeSeries", "save_timeseries", "load_timeseries",
-           "validate_timeseries", "resample", "timeseries_from_runs"]
+__all__ = ["SCHEMA_VERSION", "PATH_ENTRY", "PRIMARY_CONDITION", "TimeSeries", "condition_file", "save_timeseries",
+           "load_timeseries", "validate_timeseries", "resample", "timeseries_from_runs"]
 
 SCHEMA_VERSION = 1
 #: Reserved controller entry holding the desired path geometry.
 PATH_ENTRY = "path"
+#: The condition drawn first (timeseries.npz); the others are in timeseries_<condition>.npz.
+PRIMARY_CONDITION = "paper"
 _META_KEY = "__meta__"
+
+
+def condition_file(timeseries_path, condition: str) -> Path:
+    """The file of ``condition``'s time series beside ``timeseries_path`` (the primary condition's file)."""
+    path = Path(timeseries_path)
+    return path if condition == PRIMARY_CONDITION else path.with_name(f"timeseries_{condition}.npz")
 
 
 # ----------------------------------------------------------------------
