@@ -236,6 +236,23 @@ def test_in_new_processes_the_warning_is_one_line_on_stderr_and_the_run_succeeds
 
 
 @pytest.mark.slow
+def test_processes_compiling_one_kernel_at_once_take_turns(tmp_path):
+    """The first run on an empty cache: several workers compile the same kernel at the same moment.  Each
+    holds the entry's lock while it verifies, compiles and records the digest, so none reads the others'
+    numba files before their digest is written: every process is silent and right (before the lock, a
+    study run on an empty cache printed "had numba files that do not match their recorded digest")."""
+    env = dict(os.environ, AURV_DRAKE_CACHE=str(tmp_path), PYTHONPATH=str(ROOT))
+    env.pop("PYTHONWARNINGS", None)
+    processes = [subprocess.Popen([sys.executable, "-c", _STEP], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for _ in range(6)]
+    outcomes = [(process.wait(timeout=300), *process.communicate()) for process in processes]
+    for code, stdout, stderr in outcomes:
+        assert code == 0 and stderr == "", stderr
+        np.testing.assert_array_equal(_printed(stdout), EXPECTED)
+    _assert_valid(next(tmp_path.iterdir()))
+
+
+@pytest.mark.slow
 def test_a_cache_compiled_with_other_kernel_helpers_is_not_used(tmp_path):
     """numba compiles the helpers (aurv_drake.fast.kernel_helpers) into each kernel that calls them, and a
     kernel is named after its own source: a kernel cached with other helpers must not be loaded (it was,

@@ -620,6 +620,77 @@ def test_findings_name_the_printed_gain_window_and_the_audit(inputs):
     assert "±42 %" in audit and "±12.5 %" in audit and "not a certificate" in audit
 
 
+def _visible_findings(section: str) -> str:
+    """The text of the findings section a reader sees without opening its "All findings" disclosure."""
+    return _text(re.sub(r"<details\b.*?</details>", " ", section, flags=re.S))
+
+
+def _committed_report(tmp_path) -> ReportData:
+    """The committed results (part of the repository) as the report loads them, without the time series."""
+    path = Path(__file__).resolve().parent.parent / "report" / "results.json"
+    return ReportData(results=json.loads(path.read_text()), results_path=path, series={}, timeseries_meta={},
+                      out_dir=tmp_path)
+
+
+def test_findings_for_a_busy_reader(inputs, tmp_path):
+    """Issue 26 item 1: a bottom line of at most three sentences and key findings, together at most 400
+    words in one number format (no 1e-06 style), every other finding behind the "All findings" disclosure."""
+    from study.report.findings import bottom_line
+    from study.report.render import findings_html
+    for report in (_report(inputs), _committed_report(tmp_path)):
+        section = findings_html(report)
+        visible = _visible_findings(section)
+        assert len(visible.split()) <= 400, len(visible.split())
+        assert not re.search(r"\d[eE][+-]?\d", _text(section)), re.findall(r"\S*\d[eE][+-]?\d\S*", _text(section))
+        assert 'id="bottom-line"' in section and 'id="key-findings"' in section
+        assert re.search(r'<details id="all-findings"><summary>All findings</summary>', section)
+        everything = _text(section[section.index('<details id="all-findings">'):])
+        assert "Of the " in everything and "claims tested" in everything         # the full paragraphs, kept
+        bottom = bottom_line(report.results)
+        assert 0 < len(re.findall(r"(?<!Fig)\.(?:\s|$)", bottom)) <= 3, bottom
+        assert bottom in visible
+
+
+def test_findings_key_paragraphs_read_their_numbers_from_results(inputs):
+    from study.report.findings import key_findings
+    results = json.loads(inputs.read_text())
+    by_topic = {p["topic"]: p["text"] for p in key_findings(results)}
+    assert set(by_topic) >= {"verdicts", "what decides the verdicts", "audit of the printed gains", "corrected laws",
+                             "robustness"}
+    points = len(results["sensitivity"]["grid"])
+    verdicts = by_topic["verdicts"]
+    assert f"The {len(results['claims'])} claims" in verdicts and f"{points}-point grid" in verdicts
+    flipped = sum(bool(c["sensitivity"]["proposed"]["flipping_choices"]) for c in results["claims"])
+    assert f"no choice flips {len(results['claims']) - flipped}." in by_topic["what decides the verdicts"]
+    assert "1.25 m → 0.0375 m" in by_topic["corrected laws"]
+    assert "K_ψ > 0.25 1/s" not in by_topic["audit of the printed gains"]       # the fixture's K is stable
+    assert "Over 50 draws" in by_topic["robustness"] and "±42 %" in by_topic["robustness"]
+    # Change the run: the key findings follow (nothing is typed in).
+    results["scenarios"]["paper"]["fig9_circle_3d"]["proposed_corrected"]["final_cross_track_error_m"] = 2.5e-7
+    results["synthesis"]["horizontal"]["paper"]["closed_loop_max_real"]["nominal"] = 0.15
+    results["robustness"]["monte_carlo"]["n"] = 1000
+    results["synthesis"]["vertical"]["max_uncertainty_percent"] = 37.5
+    results["tuning"]["paper"]["paper_gain"]["objective_per_plane"]["horizontal"] = 3100.0
+    changed = {p["topic"]: p["text"] for p in key_findings(results)}
+    assert "1.25 m → 250 nm" in changed["corrected laws"]
+    assert "unstable (largest real part 0.15 1/s) unless the yaw cascade has K_ψ > 0.25 1/s" in changed[
+        "audit of the printed gains"]
+    assert "Over 1000 draws" in changed["robustness"] and "±37.5 % (vertical)" in changed["robustness"]
+    assert "the printed gain's horizontal loop" in changed["tuning caveat"] and "paper)" in changed["tuning caveat"]
+
+
+def test_findings_number_format():
+    from study.report.findings import fmt
+    cases = {(0.00244, "m"): "2.44 mm", (0.884, "m"): "0.884 m", (1.51e-7, "m"): "151 nm", (3100.0, ""): "3100",
+             (1.23e-5, "rad/s"): "12.3 µrad/s", (2.93e-5, ""): "29.3 × 10⁻⁶", (-0.155, "1/s"): "−0.155 1/s",
+             (1.2e-3, "1/s"): "1.2 × 10⁻³ 1/s", (99.5, "%"): "99.5 %", (0.0099999, "m"): "0.01 m",
+             (2.5e4, "m"): "25 km", (0.0, "m"): "0 m", (None, "m"): "—"}
+    for (value, unit), text in cases.items():
+        assert fmt(value, unit) == text, (value, unit)
+    assert fmt(1.78e-15, "m", round_off=True) == "0 m (round-off)" and fmt(1.78e-15, "m") == "1.78 fm"
+    assert fmt(66.041, digits=4) == "66.04"
+
+
 def test_ledger_shows_every_headline_fraction_and_base_verdict(inputs):
     from study.report.render import claims_html
     results = json.loads(inputs.read_text())

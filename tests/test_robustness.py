@@ -402,3 +402,13 @@ def test_step_settling_time_is_the_first_sample_inside_the_band_for_good():
     assert settling_time(t[:20], error[:20], 1.0, [0.0, 10.0]) == 5.0
     assert settling_time(t, error, 1.0, [0.0, 10.0, 20.0]) is None
     assert step_settling_times(t, error, 2.5, [0.0, 20.0]) == [1.0, 23.0 - 20.0]
+
+
+def test_time_batch_paths_returns_both_back_ends_and_their_ratio():
+    """The benchmark helper behind ``batch_numpy_over_compiled`` runs (a short batch; no time compared)."""
+    from study.bench.monte_carlo import time_batch_paths
+
+    seconds = time_batch_paths("gains", draws=4, duration_s=4.0, repeats=1)
+    assert set(seconds) == {"numpy", "compiled", "numpy_over_compiled"}
+    assert seconds["numpy"] > 0 and seconds["compiled"] > 0
+    assert seconds["numpy_over_compiled"] == seconds["numpy"] / seconds["compiled"]

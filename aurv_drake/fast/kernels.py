@@ -41,6 +41,7 @@ import sys
 import tempfile
 import threading
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -317,17 +318,36 @@ def compiled_functions(name: str, source: str, functions: tuple[str, ...], signa
         namespace: dict = {"__name__": name}
         exec(compile(source, f"<{name}>", "exec"), namespace)  # noqa: S102 (generated from expressions)
         return tuple(numba.njit(signature, cache=False, **options)(namespace[f]) for f in functions)
-    for attempt in (1, 2):
-        module = _verified_module(directory, name, source)
-        try:
-            compiled = tuple(numba.njit(signature, cache=True, **options)(getattr(module, f)) for f in functions)
-            break
-        except Exception as error:      # numba's loader: EOFError, UnpicklingError, ... on a corrupt entry
-            if attempt == 2:
-                raise
-            _discard(directory, name, f"could not be loaded ({type(error).__name__}: {error})")
-    _write_atomically(directory / f"{name}.sha256", _digest(_numba_files(directory, name)).encode())
+    with _entry_lock(directory, name):
+        for attempt in (1, 2):
+            module = _verified_module(directory, name, source)
+            try:
+                compiled = tuple(numba.njit(signature, cache=True, **options)(getattr(module, f)) for f in functions)
+                break
+            except Exception as error:      # numba's loader: EOFError, UnpicklingError, ... on a corrupt entry
+                if attempt == 2:
+                    raise
+                _discard(directory, name, f"could not be loaded ({type(error).__name__}: {error})")
+        _write_atomically(directory / f"{name}.sha256", _digest(_numba_files(directory, name)).encode())
     return compiled
+
+
+@contextmanager
+def _entry_lock(directory: Path, name: str):
+    """Hold the cache entry ``name`` alone: processes that compile the same kernel at once (the workers of
+    a first run on an empty cache) take turns, so none reads another's numba files before their digest
+    is written.  An advisory ``fcntl.flock`` on ``name.lock``; without ``fcntl`` (not POSIX), no lock."""
+    try:
+        import fcntl
+    except ImportError:     # pragma: no cover - POSIX only
+        yield
+        return
+    with open(directory / f"{name}.lock", "a") as handle:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
 class Kernel:

@@ -96,7 +96,8 @@ def time_batch_paths(controller: str = "gains", draws: int = 250, duration_s: fl
     from aurv_drake.fast.integration import integrate_fixed_step
     from aurv_drake.fast.monte_carlo import compiled_job_loop, parameter_table
 
-    job = _job(_default_gains(), draws, 20230277, CircleScenario(duration_s=duration_s), controller)
+    job = _job(_default_gains(), draws, 20230277, CircleScenario(duration_s=duration_s, transient_s=duration_s / 2),
+               controller)
     loop, _ = compiled_job_loop(job)
     table = parameter_table(job, loop)
     integrate_fixed_step(loop, 1.0, draws, step=0.25, method="rk3", parameters=table, compiled=True)   # compile

@@ -14,7 +14,7 @@ from study.paper.claims import metric_label
 from study.report.base import (PRIMARY_CONDITION, REPLAY_FILE, ReportData, compare_arrays, condition_names,
                                condition_title, controller_html, flatten, missing_html, number_list,
                                ordered_controllers, section_html, table_html, value_html)
-from study.report.findings import bottom_line, findings
+from study.report.findings import bottom_line, findings, key_findings
 from study.report.format import angle_text, esc, num
 from study.report.timeseries import condition_file
 
@@ -83,18 +83,27 @@ def header_html(report: ReportData) -> str:
 
 
 def findings_html(report: ReportData) -> str:
-    """The findings summary (:func:`study.report.findings.findings`), every number read from results.json."""
+    """The findings, for a busy reader: the bottom line and the key findings (:func:`study.report.findings.
+    key_findings`, under 400 words), then every finding (:func:`study.report.findings.findings`) behind an
+    "All findings" disclosure.  Every number is read from results.json."""
     paragraphs = findings(report.results)
     if not paragraphs:
         return section_html("findings", "Findings",
                             missing_html(report, "the claims and scenarios the findings summarize"))
+
+    def items(entries, prefix: str) -> str:
+        return "".join(f'<li id="{prefix}-{esc(p["topic"]).replace(" ", "-")}"><b>'
+                       f'{esc(p["topic"][:1].upper() + p["topic"][1:])}.</b> {esc(p["text"])}</li>' for p in entries)
+
     bottom = bottom_line(report.results)
     bottom_html = f'<p id="bottom-line"><b>Bottom line.</b> {esc(bottom)}</p>' if bottom else ""
-    items = "".join(f'<li id="finding-{esc(p["topic"]).replace(" ", "-")}"><b>{esc(p["topic"][:1].upper() + p["topic"][1:])}.</b> '
-                    f'{esc(p["text"])}</li>' for p in paragraphs)
+    key = key_findings(report.results)
+    key_html = f'<ul class="findings" id="key-findings">{items(key, "key")}</ul>' if key else ""
     note = ('<p class="caption-note">Generated from results.json by <code>study.report.findings</code>: every number '
-            "below is read from this run (nothing is typed in); the sections that follow give the details.</p>")
-    return section_html("findings", "Findings", bottom_html + note + f'<ul class="findings">{items}</ul>')
+            "is read from this run (nothing is typed in); the sections that follow give the details.</p>")
+    everything = (f'<details id="all-findings"><summary>All findings</summary>{note}'
+                  f'<ul class="findings">{items(paragraphs, "finding")}</ul></details>')
+    return section_html("findings", "Findings", bottom_html + key_html + everything)
 
 
 def _fins_cell(value, unit: str, none_text: str) -> str:
