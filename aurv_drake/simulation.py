@@ -2,17 +2,12 @@
 
 :func:`simulate` runs one scenario with one inner controller on
 
-* the fast path (``fast=True``, the default): the scenario's Diagram compiled
-  (:func:`aurv_drake.fast.compiled.compile_loop`: ``ToSymbolic()`` of the
-  Diagram) into the closed loop's ẋ, generated as a numba kernel and
-  integrated by our own error-controlled RK3 (:mod:`aurv_drake.fast.missions`,
-  the scenario's ``runge_kutta3`` settings); every named series is then
-  evaluated from the sampled states by the compiled output expressions of the
-  same Diagram.  Another ``IntegratorSettings.scheme`` (e.g. ``runge_kutta5``)
-  is Drake's: the same compiled loop then runs on Drake's ``Simulator`` as a
-  ``SymbolicVectorSystem``.  Nothing else chooses: no timing, no cache state;
-* the readable path (``fast=False``): the Diagram of named systems itself
-  (:func:`~aurv_drake.loops.diagrams.scenario_loop`) on Drake's ``Simulator``,
+* the fast path (``fast=True``, the default): the Diagram compiled
+  (:func:`aurv_drake.fast.compiled.compile_loop`) into a numba kernel of ẋ, integrated by our
+  error-controlled RK3 (:mod:`aurv_drake.fast.missions`); the series come from the compiled outputs
+  of the same Diagram.  Another ``IntegratorSettings.scheme`` runs the compiled loop on Drake's
+  ``Simulator`` as a ``SymbolicVectorSystem``.  Nothing else chooses: no timing, no cache state;
+* the readable path (``fast=False``): the Diagram of named systems on Drake's ``Simulator``,
   with one ``VectorLogSink`` per logged output port.
 
 Both use the scenario's :class:`~aurv_drake.loops.scenarios.IntegratorSettings`

@@ -14,7 +14,6 @@ from aurv_drake.model.anfsmc import (
     AnfsmcGains,
     ChannelGains,
     anfsmc_controller_factory,
-    anfsmc_controllers,
     firing_strengths,
     initial_rule_table,
     input_gain,
@@ -81,7 +80,6 @@ def test_block_interface(factory, plane, size, states):
     # The scenario builders accept it (the interface check of aurv_drake.loops.diagrams).
     assert resolve_controller(system, plane).get_name() == f"{plane}_controller"
     assert resolve_controller(anfsmc_controller_factory(), plane).num_continuous_states() == states
-    assert resolve_controller(anfsmc_controllers(), plane).num_continuous_states() == states
     # Initial consequents: the diagonal fuzzy sliding table of amplitude K.
     gains = GAINS.pitch if plane == "vertical" else GAINS.yaw
     np.testing.assert_allclose(_initial_state(system)[-N_RULES:],

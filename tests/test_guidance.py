@@ -109,7 +109,6 @@ def test_references():
     t = np.array([0.0, 199.9, 200.0, 399.9, 400.0, 599.0, 700.0])
     np.testing.assert_array_equal(steps.value(t, NUMPY), [4, 4, 8, 8, 6, 6, 6])
     assert [steps.value(v, DRAKE) for v in (0.0, 250.0, 450.0)] == [4.0, 8.0, 6.0]
-    assert steps.switch_times == (200.0, 400.0)
     symbolic = steps.value(Expression(Variable("t")), DRAKE)
     assert isinstance(symbolic, Expression)
     sine = SineReference(6.0, 2.0, 200.0)

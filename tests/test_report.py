@@ -721,6 +721,84 @@ def test_ledger_shows_every_headline_fraction_and_base_verdict(inputs):
     assert "paper: saturation = 0.3 rad" in page
 
 
+def test_ledger_is_one_row_per_claim_with_the_checks_behind_a_disclosure(inputs):
+    """The ledger reads as a table (issue 26 item 2): one ``<tr>`` per claim with the claim, the paper's
+    words (short), what was measured, the verdict word of each condition (a CSS class per verdict) and
+    the headline over the grid with k of N; the checks and their values behind the row's ``<details>``;
+    no visible cell over 60 words; a fixed layout inside a wrapper that scrolls on its own."""
+    from bs4 import BeautifulSoup
+    from study.report.format import num
+    from study.report.render import _CSS, claims_html
+    results = json.loads(inputs.read_text())
+    soup = BeautifulSoup(claims_html(_report(inputs)), features="html.parser")
+    wrapper = soup.find("div", class_="ledger-wrap")
+    table = wrapper.find("table", id="claims-table", recursive=False)
+    assert "ledger" in table["class"]
+    header = [th.get_text(" ", strip=True) for th in table.thead.find_all("th")]
+    assert header[:3] == ["claim", "the paper's words", "what we measured"]
+    assert header[3:3 + len(CONDITIONS)] == [f"verdict, {c}" for c in CONDITIONS]
+    rows = table.tbody.find_all("tr", recursive=False)
+    assert len(rows) == len(results["claims"])
+    points = len(results["sensitivity"]["grid"])
+    css = {"reproduced": "v-reproduced", "not distinguished": "v-not-distinguished", "mixed": "v-mixed",
+           "not reproduced": "v-not-reproduced", "not testable as set up": "v-not-testable-as-set-up"}
+    for row, claim in zip(rows, results["claims"]):
+        cells = row.find_all("td", recursive=False)
+        assert len(cells) == 3 + len(CONDITIONS) + 1, claim["id"]
+        assert cells[0].find(id=f"claim-{claim['id']}") is not None          # the anchor others link to
+        assert claim["figure"] in cells[0].get_text(" ", strip=True)
+        for cell, condition in zip(cells[3:], CONDITIONS):
+            verdict = claim["conditions"][condition]["verdict"]
+            word = cell.find("span", class_="verdict")
+            assert word.get_text(strip=True) == verdict, (claim["id"], condition)
+            assert css[verdict] in word["class"], (claim["id"], condition)
+        grid = cells[-1].get_text(" ", strip=True)
+        assert claim["headline_class"] in grid and f"{claim['reproduced_points']} of {points}" in grid, claim["id"]
+        details = row.find_all("details")
+        assert len(details) == 1 and details[0].summary is not None, claim["id"]
+        hidden, hidden_html = details[0].get_text(" ", strip=True), details[0].decode_contents()
+        for condition in CONDITIONS:
+            for check in claim["conditions"][condition]["checks"]:
+                assert check["check"] in hidden, (claim["id"], check["check"])
+                for value in check["values"].values():
+                    assert (value if isinstance(value, str) else num(value)) in hidden_html, (claim["id"], value)
+        assert claim["headline"] in hidden and claim["statement"] in hidden
+        quote = " ".join(claim["paper"].split())
+        shown = cells[1].find("q")
+        assert quote in (shown.get("title") or shown.get_text()) or quote in hidden, claim["id"]
+        # What a reader sees without opening anything: the row minus the disclosure's body.
+        for details_element in details:
+            for child in list(details_element.children):
+                if getattr(child, "name", None) != "summary":
+                    child.extract()
+        visible = [len(cell.get_text(" ", strip=True).split()) for cell in cells]
+        assert max(visible) <= 60, (claim["id"], visible)
+        assert len(cells[1].get_text(" ", strip=True).strip("…").split()) <= 28, claim["id"]
+        for check in claim["checks"]:
+            assert check["check"] not in row.get_text(" ", strip=True), claim["id"]   # moved behind the disclosure
+    assert "table-layout:fixed" in _CSS and "div.ledger-wrap{max-width:100%;overflow-x:auto" in _CSS
+
+
+def test_ledger_short_quote_and_metric():
+    from study.report.sections import _claim_name, _short_metric, _short_quote
+    short = "Figure 6b indicates the amount of energy utilized in tracking the sine wave."
+    claim = ("It depicts that the energy consumption is more in the case of the proposed optimal state feedback "
+             "controller.")
+    assert _short_quote(short) == short
+    assert _short_quote(f"{short} {claim}") == f"… {claim}"
+    long = " ".join(f"w{i}" for i in range(40)) + "."
+    assert _short_quote(long) == " ".join(f"w{i}" for i in range(25)) + " …"
+    checks = [{"check": "Fig. 5: settling time [s] of proposed (our gain) ≤ the shortest step duration = 200"},
+              {"check": "Fig. 5: final |error| [m] of proposed (our gain) ≤ the settling band = 0.1"}]
+    assert html.unescape(_short_metric(checks)) == "settling time [s] ≤ 200; final |error| [m] ≤ 0.1"
+    checks = [{"check": f"Fig. {n}: control energy ∫δ² dt [rad²·s], proposed (our gain) < ANFSMC "
+                        "(tie if |Δ| ≤ max(1.000e-04 rad²·s, 1%))"} for n in (6, 8, 9)]
+    assert html.unescape(_short_metric(checks)) == "control energy ∫δ² dt [rad²·s] in Figs. 6, 8, 9: proposed < ANFSMC"
+    assert html.unescape(_short_metric([{"check": "something else (tie if |Δ| ≤ 1)"}])) == "something else"
+    assert _claim_name({"id": "fig5d_error_to_zero", "figure": "5d"}) == ("Fig. 5d", "error to zero")
+    assert _claim_name({"id": "conclusion_effort", "figure": "6, 8, 9"}) == ("Figs. 6, 8, 9", "conclusion: effort")
+
+
 def test_both_conditions_tables_show_their_values(inputs):
     from study.report.render import conditions_html, controllers_html, scenario_figure_html, tuning_html
     report = _report(inputs)

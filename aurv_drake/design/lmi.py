@@ -71,9 +71,7 @@ class UncertaintyCapWarning(UserWarning):
     """A margin search hit its upper bound (or the model's domain) while still feasible."""
 
 
-# ---------------------------------------------------------------------------
-# Weights
-# ---------------------------------------------------------------------------
+# ---------------------------------------------------------------- weights
 
 
 @dataclass(frozen=True)
@@ -142,9 +140,7 @@ def default_weights(plane: str) -> DesignWeights:
         raise ValueError(f"plane must be 'vertical' or 'horizontal', got {plane!r}") from None
 
 
-# ---------------------------------------------------------------------------
-# Certificate
-# ---------------------------------------------------------------------------
+# ---------------------------------------------------------------- certificate
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,9 +176,7 @@ class Certificate:
         }
 
 
-# ---------------------------------------------------------------------------
-# Input normalisation
-# ---------------------------------------------------------------------------
+# ---------------------------------------------------------------- input normalisation
 
 
 def as_pair(vertex) -> tuple[np.ndarray, np.ndarray]:
@@ -254,9 +248,7 @@ def certify(K, P, vertices) -> Certificate:
                        lyapunov_max_eig=tuple(lyapunov), closed_loop_max_real=tuple(real))
 
 
-# ---------------------------------------------------------------------------
-# The LMIs, once, as numeric affine maps
-# ---------------------------------------------------------------------------
+# ---------------------------------------------------------------- the LMIs, once, as numeric affine maps
 
 
 @dataclass

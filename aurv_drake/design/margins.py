@@ -33,29 +33,28 @@ def _largest_passing(test: Callable[[float], bool], upper: float, step: float, t
         return None
     passed, failed = 0.0, None
     domain = False
-    grid = np.arange(step, upper + 0.5 * step, step)
-    for p in grid:
-        p = float(min(p, upper))
+
+    def passes(p):
+        nonlocal domain
         try:
-            ok = test(p)
+            return test(p)
         except ValueError:
-            ok, domain = False, True
-        if ok:
-            passed = p
-        else:
+            domain = True
+            return False
+
+    for p in np.arange(step, upper + 0.5 * step, step):
+        p = float(min(p, upper))
+        if not passes(p):
             failed = p
             break
+        passed = p
     if failed is None:
         warnings.warn(f"{what}: still passing at the search bound {upper} %", UncertaintyCapWarning,
                       stacklevel=3)
         return passed
     while failed - passed > tol:
         mid = 0.5 * (passed + failed)
-        try:
-            ok = test(mid)
-        except ValueError:
-            ok, domain = False, True
-        if ok:
+        if passes(mid):
             passed = mid
         else:
             failed = mid

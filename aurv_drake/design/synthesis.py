@@ -85,15 +85,9 @@ Units: states are the plane's (w [m/s], q [rad/s], theta [rad]) or
 (v [m/s], r [rad/s]); the input is the fin angle [rad]; K is in rad per state
 unit.
 
-Modules
--------
-This module holds the design itself (:func:`design_robust_gain`) and
-re-exports the rest: the weights, certificate and LMI maps are in
-:mod:`aurv_drake.design.lmi`, the two stacks and :func:`design_program` in
-:mod:`aurv_drake.design.synthesis_backends`, the audit of the printed designs in
-:mod:`aurv_drake.design.audit` and the uncertainty margins in
-:mod:`aurv_drake.design.margins`.  The study's synthesis section is
-:func:`study.paper.plane_synthesis.synthesis_section`.
+This module holds :func:`design_robust_gain` and re-exports :mod:`~aurv_drake.design.lmi`,
+:mod:`~aurv_drake.design.synthesis_backends`, :mod:`~aurv_drake.design.audit` and
+:mod:`~aurv_drake.design.margins`.
 """
 
 from __future__ import annotations
@@ -119,7 +113,6 @@ from aurv_drake.design.lmi import (
 )
 from aurv_drake.design.margins import is_quadratically_stabilizable, max_feasible_uncertainty, paper_gain_max_uncertainty
 from aurv_drake.design.synthesis_backends import (
-    DesignProgram,
     make_problem,
     solve_cvxpy,
     solve_drake,
@@ -140,7 +133,6 @@ __all__ = [
     "RobustDesign",
     "certify",
     "design_robust_gain",
-    "DesignProgram",
     "design_program",
     "audit_printed_design",
     "guaranteed_cost_violation",
@@ -222,9 +214,7 @@ PAPER_CORRECTIONS: tuple[dict[str, str], ...] = (
 )
 
 
-# ---------------------------------------------------------------------------
-# Result
-# ---------------------------------------------------------------------------
+# ---------------------------------------------------------------- result
 
 
 @dataclass(frozen=True, eq=False)
@@ -280,9 +270,7 @@ class RobustDesign:
         }
 
 
-# ---------------------------------------------------------------------------
-# Design
-# ---------------------------------------------------------------------------
+# ---------------------------------------------------------------- design
 
 
 def design_robust_gain(vertices, nominal=None, *, weights: DesignWeights | None = None,

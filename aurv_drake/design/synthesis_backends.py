@@ -228,9 +228,7 @@ def stabilize(problem: Problem, backend: str, solver: str):
     return (Y @ P).reshape(n), 0.5 * (P + P.T), status, True
 
 
-# ---------------------------------------------------------------------------
-# Arguments
-# ---------------------------------------------------------------------------
+# ---------------------------------------------------------------- arguments
 
 
 def make_problem(vertices, nominal, weights, variant, backend, solver, margin) -> Problem:
@@ -262,9 +260,7 @@ def make_problem(vertices, nominal, weights, variant, backend, solver, margin) -
     return problem
 
 
-# ---------------------------------------------------------------------------
-# The solved program itself (for solver-level tests)
-# ---------------------------------------------------------------------------
+# ---------------------------------------------------------------- the solved program itself (for solver-level tests)
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,27 +1,13 @@
 """Fixed-step batch integration of a closed loop and the choice of its step.
 
-Used by :mod:`aurv_drake.fast.monte_carlo` (and re-exported there).  A mission batch
-is one numpy integration of the loop compiled from its Diagram
-(:class:`aurv_drake.fast.compiled.CompiledLoop`) on arrays (state
-``(num_states, batch)``, varied parameters ``(m, batch)``):
-
-* :func:`integrate_fixed_step`: Kutta's RK3 or classical RK4 with a fixed
-  step, observers called on a fixed grid, draws that leave the bounds (or go
-  non-finite) frozen at their last valid state and flagged;
-* :func:`closed_loop_eigenvalues`: the eigenvalues of each draw's closed-loop
-  Jacobian (central differences on the compiled right-hand side);
-* :func:`choose_step`: the cheapest (method, h = sample period / k) whose
-  stability function (:func:`stability_function`) damps every mode the step
-  does not resolve.  It is :func:`step_from_passes` of
-  :func:`stable_candidates`: a boolean per candidate step, True where it is
-  stable for every draw given.  A candidate is stable for a set of draws if
-  and only if it is stable for each of them, so the pass vectors of any
-  partition of a batch combine by logical AND into the pass vector of the
-  whole batch: a job's step is the same whatever its chunking (the Monte
-  Carlo engine computes the pass vector chunk by chunk and chooses once).
-
-Why a fixed step, and what it costs in accuracy, is in the docstring of
-:mod:`aurv_drake.fast.monte_carlo`.
+Used by :mod:`aurv_drake.fast.monte_carlo` (and re-exported there): one numpy integration of a
+:class:`aurv_drake.fast.compiled.CompiledLoop` on arrays (state ``(num_states, batch)``, varied
+parameters ``(m, batch)``).  :func:`choose_step` is :func:`step_from_passes` of
+:func:`stable_candidates`, a boolean per candidate step, True where it is stable for every draw
+given.  A candidate is stable for a set of draws if and only if it is stable for each of them, so
+the pass vectors of any partition of a batch combine by logical AND: a job's step is the same
+whatever its chunking (the Monte Carlo engine computes the pass vector chunk by chunk and chooses
+once).  Why a fixed step, and what it costs in accuracy, is in :mod:`aurv_drake.fast.monte_carlo`.
 """
 
 from __future__ import annotations

@@ -1,69 +1,29 @@
 """Monte Carlo over hydrodynamic coefficients: fixed-step batch integration and mission metrics.
 
-Thousands of 600 s missions must take seconds, so a mission is not one
-Drake ``Simulator`` per draw but one numpy integration of a whole batch:
-the scenario's Diagram is built once and compiled
-(:func:`aurv_drake.fast.compiled.compile_loop`, ``ToSymbolic()`` of the Diagram)
-with the plant's numeric parameters as batch parameters, so every draw is a
-column of a parameter table (state ``(num_states, batch)``, coefficients
-``(26, batch)``) and nothing is rebuilt per draw.  This module adds
+Thousands of 600 s missions must take seconds, so the scenario's Diagram is compiled once
+(:func:`aurv_drake.fast.compiled.compile_loop`) with the plant's numeric parameters as batch
+parameters: every draw is a column of a parameter table (state ``(num_states, batch)``,
+coefficients ``(26, batch)``) and nothing is rebuilt per draw.
 
-* :func:`integrate_fixed_step`: Kutta's RK3 or classical RK4 with a fixed
-  step.  An error-controlled method lets the hardest draw of the batch set
-  every step and spends time in rejections; a fixed step is cheaper, but
-  must be *stable* for every draw.
-  :func:`choose_step` therefore takes the eigenvalues of each draw's
-  closed-loop Jacobian (:func:`closed_loop_eigenvalues`, at the initial
-  state, where these loops are stiffest: the fin servo and the fastest pitch
-  mode, |λ| ≈ 4-5.5 1/s for the state feedbacks within ±20 %, ≈ 5.7-7 1/s
-  with ANFSMC's boundary layer) and returns the cheapest (method,
-  h = 0.5 s / k) whose stability function damps every mode the step does not
-  resolve.  In practice: RK3 or RK4 at 0.5 s for the state feedbacks (the
-  step at which Drake's error-controlled RK3 runs them), RK3 at 0.25 s for
-  ANFSMC.  Against Drake's RK5 at accuracy 1e-7 the metrics then agree to
-  ~1e-3 (state feedback) and ~4e-3 (ANFSMC); tested against Drake's
-  ``Simulator`` on sampled draws.  Draws that leave the scenario's
-  :class:`~aurv_drake.loops.scenarios.SafetyBounds` (or go non-finite) are frozen
-  at their last valid state and flagged.
-* :class:`MissionMetrics`: an observer that accumulates the mission metrics
-  on line at every step (no time series is stored, so memory does not grow
-  with the mission length) with :class:`aurv_drake.loops.mission_metrics.MissionStats`,
-  the same definitions :func:`metrics_from_series` applies to a Drake run
-  sampled on the same grid (and :func:`aurv_drake.loops.mission_metrics.scenario_metrics`
-  to a single mission);
-* :func:`run_batch_job` (and :func:`aurv_drake.fast.batch_pool.run_batch_jobs`): picklable job specs, so
-  independent chunks of a batch run in separate processes.  A job's step is
-  chosen once for the whole job (:func:`job_step_passes` per chunk, combined
-  by AND, :func:`aurv_drake.fast.integration.stable_candidates`), and every
-  operation on a draw is elementwise over the batch, so a draw's numbers do
-  not depend on the chunk it ran in, nor on the number of processes (the
-  distributed engine, :mod:`study.montecarlo.engine`, relies on this and tests it);
-* per-draw gains: a ``"gains"`` job with K of shape (n, batch) makes the
-  controllers' K a batch parameter too, so several gain designs share one batch;
-  everything else a job flies (the scenario's outer gains and fins, ANFSMC's
-  ``anfsmc`` gains, the corrected laws' ``max_yaw_rate``) is built into the
-  compiled loop and is part of its cache key (:func:`loop_key`), so no loop or
-  result is shared between different controllers;
-* :func:`nominal_lqr_gain`: Drake's ``LinearQuadraticRegulator`` on the
-  nominal linearization (the "lqr" baseline);
-* :func:`unit_draws` / :func:`factors_from_unit`: seeded uniform draws of
-  every coefficient of :data:`~aurv_drake.model.parameters.HYDRODYNAMIC_COEFFICIENTS`;
-  draw ``i`` is a fixed stretch of one PCG64 stream (``start`` jumps to it),
-  so any range of draws is generated on its own, bit for bit.
-
-Metrics (per draw; units as named), defined in :mod:`aurv_drake.loops.metrics`
-(:data:`~aurv_drake.loops.metrics.METRIC_DEFINITIONS`):
-
-* ``depth_iae`` ∫₀ᵀ |z - z_D| dt [m s] (true depth, not the measured one);
-* ``heading_iae`` ∫₀ᵀ |wrap(ψ - ψ_D)| dt [rad s];
-* ``cross_track_rms_after_transient_m`` sqrt(∫ y_e² dt / (T - t_tr)) over t >= t_tr [m]
-  (the key ``cross_track_rms_m`` is the whole-run RMS of a single mission);
-* ``control_energy`` ∫₀ᵀ (δs² + δr²) dt [rad² s] of the applied fin angles;
-* ``window_depth_error_max_m`` max |z - z_D| over the check windows [m];
-* ``window_cross_track_max_m`` max |y_e| over t >= t_tr [m].
-
-Integrals are trapezoidal on the step grid (0.5 s, the sampling period of
-:class:`~aurv_drake.loops.scenarios.IntegratorSettings`).
+* :func:`integrate_fixed_step`: RK3 or RK4 with a fixed step, cheaper than error control (where the
+  hardest draw sets every step) but it must be *stable* for every draw.  :func:`choose_step` takes the
+  eigenvalues of each draw's closed-loop Jacobian at the initial state, where these loops are stiffest
+  (|λ| ≈ 4-5.5 1/s for the state feedbacks within ±20 %, ≈ 5.7-7 1/s with ANFSMC's boundary layer),
+  and returns the cheapest (method, h = 0.5 s / k) that damps every mode the step does not resolve: RK3
+  or RK4 at 0.5 s for the state feedbacks, RK3 at 0.25 s for ANFSMC.  Against Drake's RK5 at accuracy
+  1e-7 the metrics agree to ~1e-3 (state feedback) and ~4e-3 (ANFSMC).  Draws that leave the
+  :class:`~aurv_drake.loops.scenarios.SafetyBounds` are frozen at their last valid state and flagged.
+* :class:`MissionMetrics`: on-line metrics at every step (no time series is stored), with the
+  definitions of :mod:`aurv_drake.loops.mission_metrics` and
+  :data:`~aurv_drake.loops.metrics.METRIC_DEFINITIONS`; integrals are trapezoidal on the step grid.
+* :func:`run_batch_job`: picklable job specs.  A job's step is chosen once for the whole job
+  (:func:`job_step_passes` per chunk, combined by AND) and every operation on a draw is elementwise,
+  so a draw's numbers depend neither on its chunk nor on the number of processes
+  (:mod:`study.montecarlo.engine` relies on this and tests it).  A ``"gains"`` job with K of shape
+  (n, batch) makes K a batch parameter too; everything else a job flies is built into the compiled
+  loop and part of its cache key (:func:`loop_key`).
+* :func:`nominal_lqr_gain` (the "lqr" baseline) and :func:`unit_draws` / :func:`factors_from_unit`,
+  seeded draws that any range of which is generated on its own, bit for bit.
 """
 
 from __future__ import annotations
@@ -80,7 +40,6 @@ from aurv_drake.fast.compiled import CompiledLoop
 from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE
 from aurv_drake.fast.integration import (  # noqa: F401 (re-exported)
     _STAGES,
-    FixedStepResult,
     choose_step,
     closed_loop_eigenvalues,
     integrate_fixed_step,
@@ -93,7 +52,6 @@ from aurv_drake.loops.mission_metrics import MissionStats, mission_metrics
 from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS, InfanteParameters
 
 __all__ = [
-    "FixedStepResult",
     "integrate_fixed_step",
     "stability_function",
     "closed_loop_eigenvalues",

@@ -400,23 +400,24 @@ def rms(t, error, after: float | None = None, window=None):
 
 
 # ---------------------------------------------------------------- fin smoothness
-def fin_rate_rms(t, *fins, window=None):
-    """sqrt(Σ_fins ∫ δ̇² dt / window length) of the finite-difference fin rates [rad/s]."""
+def _fin_rate_stats(what: str, t, fins, window):
     if not fins:
-        raise ValueError("fin_rate_rms needs at least one fin series")
+        raise ValueError(f"{what} needs at least one fin series")
     stats = [windowed_stats(t, f, window, rates=True) for f in fins]
     if not stats[0].duration > 0:
         raise ValueError("a rate needs at least two samples in the window")
+    return stats
+
+
+def fin_rate_rms(t, *fins, window=None):
+    """sqrt(Σ_fins ∫ δ̇² dt / window length) of the finite-difference fin rates [rad/s]."""
+    stats = _fin_rate_stats("fin_rate_rms", t, fins, window)
     return as_float(np.sqrt(sum(s.rate_square_integral for s in stats) / stats[0].duration))
 
 
 def max_abs_fin_rate(t, *fins, window=None):
     """max |δ̇| over the fins (finite differences of the samples) [rad/s]."""
-    if not fins:
-        raise ValueError("max_abs_fin_rate needs at least one fin series")
-    stats = [windowed_stats(t, f, window, rates=True) for f in fins]
-    if not stats[0].duration > 0:
-        raise ValueError("a rate needs at least two samples in the window")
+    stats = _fin_rate_stats("max_abs_fin_rate", t, fins, window)
     return as_float(np.max([s.max_abs_rate for s in stats], axis=0))
 
 

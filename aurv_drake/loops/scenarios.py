@@ -315,10 +315,6 @@ def _fins() -> FinLimits:
 
 
 # Defaults of the outer loops (our choices; documented once here).
-_THETA_G = 0.35
-_K_P = 0.2
-_K_PSI = 0.5
-
 _THETA_G_REASON = ("20°: the vehicle then climbs/dives at <= u sin θ_G ≈ 0.7 m/s; small enough for "
                    "the linearization at θ = 0.1 rad to stay relevant")
 _K_P_REASON = ("tanh(K_p z_e) leaves its linear range at |z_e| ≈ 1/K_p = 5 m; with the proposed gain the "
@@ -332,9 +328,38 @@ _K_PSI_REASON = ("yaw-error loop 2.5x faster than the guidance loop (U/χ = 0.2 
                  "near-ideal servo (τ = 0.01 s, no rate limit) and K_ψ = 2 1/s it follows the circle (final "
                  "cross-track about 0.05 m)")
 
+
+def _theta_g_field():
+    return _field(0.35, "rad", lo=0.0, hi=math.pi / 2, lo_open=True, paper_value=NOT_STATED,
+                  item="θ_G (eq. 25)", reason=_THETA_G_REASON)
+
+
+def _k_p_field():
+    return _field(0.2, "1/m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED, item="K_p (eq. 25)",
+                  reason=_K_P_REASON)
+
+
+def _k_psi_field():
+    return _field(0.5, "1/s", lo=0.0, hi=100.0, lo_open=True, paper_value=NOT_STATED, item="K_ψ (eq. 29)",
+                  reason=_K_PSI_REASON)
+
 _STEP_TRANSIENT_REASON = ("counted from every step start: about twice the slowest measured settling time "
                           "(about 30 s) of the 0.1 m / 0.01 rad bands, so the remaining 140 s of each 200 s "
                           "step measure holding the command")
+
+
+def _check_steps(scenario, name: str, lo: float, hi: float, outside: str):
+    """A step schedule must be a valid :class:`PiecewiseConstantReference` with every level in [lo, hi]."""
+    from aurv_drake.model.paths import PiecewiseConstantReference
+
+    owner, steps = type(scenario).__name__, getattr(scenario, name)
+    try:
+        PiecewiseConstantReference(steps)
+    except ValueError as error:
+        raise ScenarioError(f"{owner}.{name}: {error}") from None
+    for index, (_, _, level) in enumerate(steps):
+        if not lo <= level <= hi:
+            raise ScenarioError(f"{owner}.{name}[{index}] level {level!r} {outside}")
 
 
 @dataclass(frozen=True)
@@ -370,10 +395,8 @@ class DepthStepsScenario(_Common):
                                     item="Fig. 5 initial depth",
                                     reason="the vehicle starts at the surface, at rest, level, so the first "
                                            "step (to 4 m) is a transient like the other two")
-    approach_angle_rad: float = _field(_THETA_G, "rad", lo=0.0, hi=math.pi / 2, lo_open=True,
-                                       paper_value=NOT_STATED, item="θ_G (eq. 25)", reason=_THETA_G_REASON)
-    depth_gain_per_m: float = _field(_K_P, "1/m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
-                                     item="K_p (eq. 25)", reason=_K_P_REASON)
+    approach_angle_rad: float = _theta_g_field()
+    depth_gain_per_m: float = _k_p_field()
     settling_band_m: float = _field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                     item="Fig. 5 settling band",
                                     reason="2.5 % of the 4 m step, 5 % of the 2 m step")
@@ -384,16 +407,9 @@ class DepthStepsScenario(_Common):
 
     def __post_init__(self):
         self._validate()
-        from aurv_drake.model.paths import PiecewiseConstantReference
-        try:
-            PiecewiseConstantReference(self.depth_steps)
-        except ValueError as error:
-            raise ScenarioError(f"DepthStepsScenario.depth_steps: {error}") from None
         lo, hi = self.bounds.min_depth_m, self.bounds.max_depth_m
-        for index, (_, _, level) in enumerate(self.depth_steps):
-            if not lo <= level <= hi:
-                raise ScenarioError(f"DepthStepsScenario.depth_steps[{index}] level {level!r} m is outside the "
-                                    f"safety depth bounds [{lo:g}, {hi:g}] m (bounds.min_depth_m, max_depth_m)")
+        _check_steps(self, "depth_steps", lo, hi, f"m is outside the safety depth bounds [{lo:g}, {hi:g}] m "
+                     "(bounds.min_depth_m, max_depth_m)")
 
 
 @dataclass(frozen=True)
@@ -417,10 +433,8 @@ class DepthSineScenario(_Common):
                                     item="Fig. 6 initial depth",
                                     reason="at the surface, as Fig. 5: Section 5 compares settling times in "
                                            "Fig. 6, which needs an initial transient to settle")
-    approach_angle_rad: float = _field(_THETA_G, "rad", lo=0.0, hi=math.pi / 2, lo_open=True,
-                                       paper_value=NOT_STATED, item="θ_G (eq. 25)", reason=_THETA_G_REASON)
-    depth_gain_per_m: float = _field(_K_P, "1/m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
-                                     item="K_p (eq. 25)", reason=_K_P_REASON)
+    approach_angle_rad: float = _theta_g_field()
+    depth_gain_per_m: float = _k_p_field()
     transient_s: float = _field(200.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 6 transient excluded from 'after transient' metrics",
                                 reason="one sine period: the descent from the surface and the start-up of the "
@@ -430,8 +444,6 @@ class DepthSineScenario(_Common):
                                     reason="as Fig. 5; absolute, so a phase lag of the sine counts as error "
                                            "(5 % of the 2 m amplitude)")
 
-    def __post_init__(self):
-        self._validate()
 
 
 @dataclass(frozen=True)
@@ -452,8 +464,7 @@ class YawStepsScenario(_Common):
                "its outcome)")
     initial_heading_rad: float = _field(0.0, "rad", lo=-math.pi, hi=math.pi, paper_value=NOT_STATED,
                                         item="Fig. 7 initial heading", reason="north, at rest")
-    heading_gain_per_s: float = _field(_K_PSI, "1/s", lo=0.0, hi=100.0, lo_open=True,
-                                       paper_value=NOT_STATED, item="K_ψ (eq. 29)", reason=_K_PSI_REASON)
+    heading_gain_per_s: float = _k_psi_field()
     settling_band_rad: float = _field(0.02, "rad", lo=0.0, hi=1.0, lo_open=True, paper_value=NOT_STATED,
                                       item="Fig. 7 settling band", reason="about 1°, 4 % of the 0.5 rad step "
                                                                           "(the first choice, before any run)")
@@ -464,15 +475,7 @@ class YawStepsScenario(_Common):
 
     def __post_init__(self):
         self._validate()
-        from aurv_drake.model.paths import PiecewiseConstantReference
-        try:
-            PiecewiseConstantReference(self.heading_steps)
-        except ValueError as error:
-            raise ScenarioError(f"YawStepsScenario.heading_steps: {error}") from None
-        for index, (_, _, level) in enumerate(self.heading_steps):
-            if not -math.pi <= level <= math.pi:
-                raise ScenarioError(f"YawStepsScenario.heading_steps[{index}] level {level!r} rad is outside "
-                                    "[-π, π]")
+        _check_steps(self, "heading_steps", -math.pi, math.pi, "rad is outside [-π, π]")
 
 
 @dataclass(frozen=True)
@@ -499,8 +502,7 @@ class SplineScenario(_Common):
                                            item="Fig. 8 initial path parameter c_a(0)",
                                            reason="the start of the path (the origin)")
     look_ahead_m: float = _field(paper.LOOK_AHEAD, "m", lo=0.0, hi=1e3, lo_open=True)
-    heading_gain_per_s: float = _field(_K_PSI, "1/s", lo=0.0, hi=100.0, lo_open=True,
-                                       paper_value=NOT_STATED, item="K_ψ (eq. 29)", reason=_K_PSI_REASON)
+    heading_gain_per_s: float = _k_psi_field()
     heading_rate_feedforward: bool = _field(False, "", paper_value=None)
     transient_s: float = _field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 8 transient excluded from 'after transient' metrics",
@@ -540,12 +542,9 @@ class CircleScenario(_Common):
                                            item="Fig. 9 initial path parameter c_a(0)",
                                            reason="c = 0, the point (R, 0) of the printed parameterization")
     look_ahead_m: float = _field(paper.LOOK_AHEAD, "m", lo=0.0, hi=1e3, lo_open=True)
-    approach_angle_rad: float = _field(_THETA_G, "rad", lo=0.0, hi=math.pi / 2, lo_open=True,
-                                       paper_value=NOT_STATED, item="θ_G (eq. 25)", reason=_THETA_G_REASON)
-    depth_gain_per_m: float = _field(_K_P, "1/m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
-                                     item="K_p (eq. 25)", reason=_K_P_REASON)
-    heading_gain_per_s: float = _field(_K_PSI, "1/s", lo=0.0, hi=100.0, lo_open=True,
-                                       paper_value=NOT_STATED, item="K_ψ (eq. 29)", reason=_K_PSI_REASON)
+    approach_angle_rad: float = _theta_g_field()
+    depth_gain_per_m: float = _k_p_field()
+    heading_gain_per_s: float = _k_psi_field()
     heading_rate_feedforward: bool = _field(False, "", paper_value=None)
     transient_s: float = _field(150.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 9 transient excluded from 'after transient' metrics",
@@ -555,9 +554,6 @@ class CircleScenario(_Common):
                                           item="Fig. 9 depth settling band",
                                           reason="as Fig. 5: the time to reach the desired depth is the time "
                                                  "after which |z - z_D| stays within it")
-
-    def __post_init__(self):
-        self._validate()
 
 
 SCENARIO_TYPES: dict[str, type] = {cls.name: cls for cls in (

@@ -158,7 +158,6 @@ __all__ = [
     "GAIN_NAMES",
     "AnfsmcChannel_",
     "AnfsmcChannel",
-    "anfsmc_controllers",
     "anfsmc_controller_factory",
 ]
 
@@ -543,17 +542,6 @@ def _describe(label: str, surface: str, g: ChannelGains) -> str:
     return (f"ANFSMC {label} (ref. [40] family): {surface}, δ = δ_eq + Σϑξ, "
             f"λ = {g.surface_slope:.3g} 1/s, φ_s = {g.surface_boundary:.3g}, "
             f"K = {g.switching_gain:.3g} rad, γ = {g.adaptation_rate:.3g}")
-
-
-def anfsmc_controllers(parameters: InfanteParameters | None = None, gains: AnfsmcGains | None = None,
-                       speed: float = SURGE_SPEED) -> dict:
-    """Both channels, ``{"vertical": pitch channel, "horizontal": yaw channel}`` (new systems).
-
-    A controller mapping for the scenario builders of :mod:`aurv_drake.loops.diagrams`
-    (which name the systems ``vertical_controller`` / ``horizontal_controller``).
-    """
-    factory = anfsmc_controller_factory(gains, parameters, speed)
-    return {"vertical": factory("vertical"), "horizontal": factory("horizontal")}
 
 
 def anfsmc_controller_factory(gains: AnfsmcGains | None = None, parameters: InfanteParameters | None = None,

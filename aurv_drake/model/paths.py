@@ -270,11 +270,6 @@ class PiecewiseConstantReference(ScalarReference):
                     f"interval ends at {steps[index - 1][1]} (intervals must be contiguous)")
         object.__setattr__(self, "steps", steps)
 
-    @property
-    def switch_times(self) -> tuple[float, ...]:
-        """Times at which the level changes (the starts of steps 1, 2, ...)."""
-        return tuple(step[0] for step in self.steps[1:])
-
     def value(self, t, ops):
         result = self.steps[0][2] + 0.0 * t
         for previous, step in zip(self.steps[:-1], self.steps[1:]):

@@ -105,19 +105,43 @@ table.grid{margin:2px 0}table.grid td{text-align:right;padding:2px 6px;font-vari
 td.cell span{display:block;line-height:1.2}.ours{font-weight:600}.paper{color:#555}.diff{color:#777;font-size:.85em}
 .beyond{color:#b0281d;font-weight:600}td.cell.beyond{background:#fdecea}
 .panels{display:flex;flex-wrap:wrap;gap:8px}
-figure{margin:6px 0;flex:1 1 540px;max-width:100%}figure img{max-width:100%;height:auto;border:1px solid #e3e6eb}
+figure{margin:6px 0;flex:1 1 540px;max-width:100%}figure img{max-width:100%;height:auto;border:1px solid #e3e6eb}figure>svg{max-width:100%;height:auto}
 figure.wide{flex-basis:100%}figure.wide img{width:100%}
 figure.diagram{flex-basis:100%}figure.diagram img{width:900px;max-width:100%;display:block;margin:0 auto}
 figcaption{font-size:.88em;color:#333;margin-top:2px}
 .verdict{font-weight:600;overflow-wrap:anywhere}.verdict.ok{color:#1e7b34}.verdict.partly{color:#a66a00}
 .verdict.no{color:#b0281d}.verdict.none{color:#777}.verdict.tie{color:#3a5a9b}
-table.claims td{max-width:330px}table.claims q{font-style:italic;color:#333}
-table.claims>tbody>tr>td:nth-child(4){max-width:none;min-width:380px}
-table.claims>tbody>tr>td:nth-child(5){max-width:400px}table.claims>tbody>tr>td:nth-child(2){min-width:240px}
-table.claims>tbody>tr>td:nth-child(3){max-width:190px}
-table.inner{margin:0;font-size:.85em}table.inner td,table.inner th{padding:2px 4px}
+div.ledger-wrap{max-width:100%;overflow-x:auto;margin:.6em 0 1em}
+div.ledger-wrap>table.ledger{display:table;width:100%;table-layout:fixed;margin:0;overflow:visible}
+table.ledger col.c-claim{width:11%}table.ledger col.c-paper{width:24%}table.ledger col.c-measured{width:30%}
+table.ledger col.c-verdict{width:11%}table.ledger col.c-grid{width:13%}
+table.ledger>tbody>tr>td,table.ledger>thead>tr>th{overflow-wrap:break-word;hyphens:manual}
+table.ledger>tbody>tr:nth-child(even)>td{background:#fafbfd}
+table.ledger>tbody>tr:has(:target)>td{background:#fff6d5}
+table.ledger q{font-style:italic;color:#333}
+table.ledger .claim-name b{display:block}
+table.ledger .metric{display:block}
+table.ledger .verdict{overflow-wrap:normal;word-break:normal}
+table.ledger td.verdict-cell .verdict,table.ledger td.grid-cell>.verdict{display:inline-block;padding:0 4px;
+border-radius:3px;line-height:1.3}
+table.ledger :is(td.verdict-cell,td.grid-cell)>.verdict.ok{background:#e5f3e8}
+table.ledger :is(td.verdict-cell,td.grid-cell)>.verdict.tie{background:#e8eef9}
+table.ledger :is(td.verdict-cell,td.grid-cell)>.verdict.partly{background:#fcf0d9}
+table.ledger :is(td.verdict-cell,td.grid-cell)>.verdict.no{background:#fbe6e4}
+table.ledger :is(td.verdict-cell,td.grid-cell)>.verdict.none{background:#eeeeee}
+table.ledger .count{display:block;font-size:.9em;color:#444;font-variant-numeric:tabular-nums}
+table.ledger details.ledger-more{margin:.3em 0 0;padding:1px 6px;font-size:.95em}
+table.ledger details.ledger-more>summary{font-weight:600;font-size:.92em;color:#1f5fa8}
+table.ledger details.ledger-more p{margin:.35em 0}
+table.inner{margin:.3em 0;font-size:.8em;width:100%}table.inner td,table.inner th{padding:2px 4px}
 table.inner td .verdict{white-space:normal;overflow-wrap:normal;word-break:normal}
-table.claims>tbody>tr>td:nth-child(5){max-width:260px}
+table.ledger div.inner-wrap{max-width:100%;overflow-x:auto}
+@media (max-width:1120px){div.ledger-wrap>table.ledger{font-size:.84em;min-width:740px}
+table.ledger col.c-claim{width:11%}table.ledger col.c-paper{width:22%}table.ledger col.c-measured{width:27%}
+table.ledger col.c-verdict{width:13%}table.ledger col.c-grid{width:14%}
+table.ledger>tbody>tr>td,table.ledger>thead>tr>th{padding:3px 4px}
+table.ledger td.verdict-cell .verdict,table.ledger td.grid-cell>.verdict{padding:0 2px}}
+@media (max-width:900px){table.ledger col.c-paper{width:18%}table.ledger col.c-verdict{width:15%}}
 table.left td{text-align:left!important}.left{text-align:left}
 ul.measured{margin:0;padding-left:1.1em;font-size:.92em}
 table.generic td:first-child{font-family:ui-monospace,monospace;font-size:.9em}

@@ -12,7 +12,7 @@ import numpy as np
 from aurv_drake.model import paper
 from study.paper.claims import metric_label
 from study.report.base import (PRIMARY_CONDITION, REPLAY_FILE, ReportData, compare_arrays, condition_names,
-                               condition_title, controller_html, flatten, missing_html, number_list,
+                               condition_title, controller_html, discussion_html, flatten, missing_html, number_list,
                                ordered_controllers, section_html, table_html, value_html)
 from study.report.findings import bottom_line, findings, key_findings
 from study.report.format import angle_text, esc, num
@@ -264,7 +264,27 @@ def _tuning_convergence_html(condition: str, by_controller: Mapping, per_dimensi
             f"{esc(condition)} condition: the best objective after each closed-loop evaluation, per controller "
             f"and plane (each search ends at its own budget, {num(per_dimension)} × (n + 1) for n tuned "
             "parameters; a flat line at "
-            "the top is a landscape where every evaluation had a failed run).</figcaption></figure>")
+            "the top is a landscape where every evaluation had a failed run)."
+            + discussion_html(_tuning_discussion(by_controller, planes)) + "</figcaption></figure>")
+
+
+def _tuning_discussion(by_controller: Mapping, planes: Sequence[str]) -> str:
+    """From the box centre to the end of the search, J per controller and plane (results.json tuning)."""
+    parts = []
+    for plane in planes:
+        moves = []
+        for controller in ordered_controllers(by_controller):
+            entry = by_controller[controller]
+            start = (entry.get("start_objective_per_plane") or {}).get(plane)
+            end = (entry.get("objective_per_plane") or {}).get(plane)
+            if start is None or end is None:
+                continue
+            flat = (entry.get("all_evaluations_failed") or {}).get(plane)
+            moves.append(f"{esc(controller)} {num(start)} → {num(end)}" + (" (flat: every evaluation failed)"
+                                                                          if flat else ""))
+        if moves:
+            parts.append(f"{plane} plane: " + ", ".join(moves))
+    return ("J from the centre of the box to the end of the search, " + "; ".join(parts) + ".") if parts else ""
 
 
 def _gain_html(values) -> str:
@@ -348,11 +368,16 @@ _VERDICT_CSS = {"reproduced": "ok", "reproduced (robust)": "ok", "mostly reprodu
                 "not testable as set up": "none", "not evaluated": "none"}
 
 
-def _verdict_html(verdict: str) -> str:
-    """A verdict, coloured by its class: the longest verdict word it starts with (a headline adds "(k of N; …)")."""
+def _verdict_html(verdict: str, title: str = "") -> str:
+    """A verdict, coloured by its class: the longest verdict word it starts with (a headline adds "(k of N; …)").
+    Its classes are ``verdict``, the colour (``ok``, ``tie``, ``partly``, ``no``, ``none``) and the word itself
+    (``v-reproduced``, ``v-not-distinguished``, ``v-mixed``, ``v-not-reproduced``, ``v-not-testable-as-set-up``,
+    ``v-mostly-reproduced`` …)."""
     word = max((w for w in _VERDICT_CSS if verdict.startswith(w)), key=len, default="")
     css = _VERDICT_CSS.get(word, "none")
-    return f'<span class="verdict {css}">{esc(verdict)}</span>'
+    slug = re.sub(r"[^a-z]+", "-", word.lower()).strip("-") or "unknown"
+    attribute = f' title="{esc(title)}"' if title else ""
+    return f'<span class="verdict {css} v-{slug}"{attribute}>{esc(verdict)}</span>'
 
 
 def _grid_count(entry: Mapping) -> str:
@@ -378,11 +403,157 @@ def _checks_html(checks: Sequence[Mapping]) -> str:
     return "<ul class='measured'>" + "".join(items) + "</ul>"
 
 
+#: The most words of the paper the ledger shows in its row (the whole quote is in the quote's ``title`` and
+#: behind the disclosure); a quote at most :data:`_QUOTE_GRACE` words longer is shown whole rather than cut a
+#: word or two short of its end.
+_QUOTE_WORDS = 25
+_QUOTE_GRACE = 3
+
+
+def _short_quote(quote: str, limit: int = _QUOTE_WORDS) -> str:
+    """The paper's words in at most ``limit`` words: the whole quote if it fits (with
+    :data:`_QUOTE_GRACE`), else as many of its sentences as fit counted from the last (the paper names the
+    figure first and makes its claim last: "Figure 6b indicates … It depicts that the energy consumption is
+    more …"), marked "… " in front; a last sentence longer than ``limit`` is cut after ``limit`` words and
+    marked " …"."""
+    words = quote.split()
+    if len(words) <= limit + _QUOTE_GRACE:
+        return " ".join(words)
+    sentences = [s for s in re.split(r"(?<=[.!?])\s+(?=[A-Z“\"(])", " ".join(words)) if s]
+    kept: list[str] = []
+    for sentence in reversed(sentences):
+        if len(" ".join([sentence, *kept]).split()) > limit:
+            break
+        kept.insert(0, sentence)
+    if kept:
+        return "… " + " ".join(kept)
+    return " ".join(sentences[-1].split()[:limit]) + " …"
+
+
+def _claim_name(claim: Mapping) -> tuple[str, str]:
+    """(figure, short name) of a claim: "Fig. 5d", "error to zero" from figure "5d" and id
+    "fig5d_error_to_zero"; "Figs. 6, 8, 9", "conclusion: effort" from "6, 8, 9" and "conclusion_effort"."""
+    figure = str(claim.get("figure", ""))
+    figure_text = (("Figs. " if "," in figure else "Fig. ") + figure) if figure else ""
+    tokens = [t for t in str(claim.get("id", "")).split("_") if t]
+    if tokens and re.fullmatch(r"fig\w*", tokens[0]):
+        name = " ".join(tokens[1:])
+    elif len(tokens) > 1:
+        name = f"{tokens[0]}: " + " ".join(tokens[1:])
+    else:
+        name = " ".join(tokens)
+    return figure_text, name
+
+
+_COMPARISON = re.compile(r"^(?P<scenario>[^:]+): (?P<label>.+), (?P<subject>[^,]+?) (?P<sign>[<>]) (?P<other>[^(]+?) "
+                         r"\(tie if [^()]*(?:\([^()]*\)[^()]*)*\)$")
+_LIMIT = re.compile(r"^(?P<scenario>[^:]+): (?P<label>.+) of (?P<subject>[^≤]+?) ≤ (?P<what>.+) "
+                    r"= (?P<value>[^=]+)$")
+
+
+def _short_subject(subject: str) -> str:
+    return re.sub(r"\s*\([^()]*\)$", "", subject.strip())
+
+
+def _short_metric(checks: Sequence[Mapping]) -> str:
+    """What a claim's checks measure, short (HTML): "settling time [s] ≤ 200; final |error| [m] ≤ 0.1",
+    "IAE of the tracking error after the transient [m·s]: proposed < ANFSMC".  The subject, the limit's name
+    and the tie tolerances are left to the checks behind the disclosure; the scenario is named when it is
+    not one plain figure ("Fig. 9 from 2 m above (ours): …") or the checks span several ("… in Figs. 6, 8, 9").
+    A check text of another form is shown whole, without its tie tolerance."""
+    entries: list[dict] = []
+    for check in checks:
+        text = " ".join(str(check.get("check", "")).split())
+        match = _COMPARISON.match(text)
+        if match:
+            relation = (f"{_short_subject(match['subject'])} {match['sign']} {_short_subject(match['other'])}", True)
+        else:
+            match = _LIMIT.match(text)
+            if not match:
+                return esc("; ".join(" ".join(str(c.get("check", "")).split()).split(" (tie if")[0] for c in checks))
+            relation = (f"≤ {match['value'].strip()}", False)
+        label, scenario = match["label"].strip(), match["scenario"].strip()
+        same = next((e for e in entries if e["label"] == label and e["relation"] == relation), None)
+        if same is None:
+            entries.append({"label": label, "relation": relation, "scenarios": [scenario]})
+        elif scenario not in same["scenarios"]:
+            same["scenarios"].append(scenario)
+    if not entries:
+        return ""
+    scenarios = {tuple(e["scenarios"]) for e in entries}
+    common = next(iter(scenarios)) if len(scenarios) == 1 and len(next(iter(scenarios))) == 1 else None
+
+    def where(names: Sequence[str]) -> str:
+        figures = [re.fullmatch(r"Fig\. (\S+)", n) for n in names]
+        if all(figures) and len(names) > 1:
+            return "Figs. " + ", ".join(f[1] for f in figures)
+        return ", ".join(names)
+
+    prefix = f"{esc(common[0])}: " if common and not re.fullmatch(r"Fig\. \S+", common[0]) else ""
+    groups: list[tuple[list[str], tuple[str, bool]]] = []
+    for entry in entries:
+        label = esc(entry["label"]) + ("" if common else f" in {esc(where(entry['scenarios']))}")
+        if entry["relation"][1] and groups and groups[-1][1] == entry["relation"]:
+            groups[-1][0].append(label)
+        else:
+            groups.append(([label], entry["relation"]))
+    parts = [("; ".join(labels) + f": {esc(relation)}") if comparison else f"{labels[0]} {esc(relation)}"
+             for labels, (relation, comparison) in groups]
+    return prefix + "; ".join(parts)
+
+
+def _ledger_details(claim: Mapping, primary: str, subjects: Sequence[str], conditions: Sequence[str],
+                    by_condition: Mapping, quote: str) -> str:
+    """Behind a claim's disclosure: the paper's whole quote (if the row shows it shortened), our reading of
+    it, why it is not testable as set up, the headline over the grid and what flips it, every subject's
+    verdicts (its headline class over the grid, the whole headline in the ``title``), every check with its
+    values and tie tolerance under every condition."""
+    headline = claim.get("headline") or claim.get("verdict", "")
+    sensitivity = claim.get("sensitivity") or {}
+    flips = (sensitivity.get(primary) or {}).get("flips") or []
+    flipping = claim.get("flipping_choices") or []
+    parts = [f"<p><b>The paper</b>: <q>{esc(quote)}</q></p>"] if _short_quote(quote) != quote else []
+    if claim.get("statement"):
+        parts.append(f"<p><b>Our reading</b>: {esc(claim['statement'])}</p>")
+    if claim.get("untestable"):
+        parts.append(f"<p><b>Not testable as set up</b>: {esc(claim['untestable'])}</p>")
+    parts.append(f"<p><b>Over the grid</b> ({controller_html(primary)}): {esc(headline)}; flipped by: "
+                 + (esc(", ".join(flipping)) if flipping else "no choice of the grid") + "</p>")
+    if flips:
+        parts.append("<ul class='measured'>" + "".join(
+            f"<li>{esc(f.get('point', ''))}: {esc(f.get('verdict', ''))} (base {esc(f.get('base_verdict', ''))})</li>"
+            for f in flips) + "</ul>")
+    per_subject = []
+    for subject in subjects:
+        cells = [controller_html(subject, short=True)]
+        for condition in conditions:
+            verdict = ((by_condition.get(condition) or {}).get("verdicts") or {}).get(subject)
+            cells.append(_verdict_html(verdict) if verdict else "absent")
+        entry = sensitivity.get(subject) or {}
+        cells.append((_verdict_html(entry.get("headline_class") or entry["headline"], entry["headline"])
+                      + f"<br><small>{_grid_count(entry)}</small>"
+                      + (f"<br><small>flipped by {esc(', '.join(entry.get('flipping_choices') or []))}</small>"
+                         if entry.get("flipping_choices") else "")) if entry.get("headline") else "absent")
+        per_subject.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
+    parts.append('<div class="inner-wrap"><table class="inner"><thead><tr><th>subject</th>'
+                 + "".join(f"<th>{esc(c)}</th>" for c in conditions)
+                 + "<th>sensitivity grid</th></tr></thead><tbody>" + "".join(per_subject) + "</tbody></table></div>")
+    for condition in conditions:
+        if condition in by_condition:
+            parts.append(f"<p><b>Checks under the {esc(condition)} condition</b></p>"
+                         + _checks_html(by_condition[condition].get("checks", [])))
+    return "".join(parts)
+
+
 def claims_html(report: ReportData) -> str:
     """The claims ledger (results.json "claims", computed by :mod:`study.paper.claims` and
-    :mod:`study.paper.sensitivity`): per claim the headline verdict over the sensitivity grid, the
-    fraction of the grid reproduced, the flipping choices, every subject's base verdict under
-    each condition, and the checks with their values and tie tolerances."""
+    :mod:`study.paper.sensitivity`), one row per claim: the claim (figure and short name), the paper's
+    words (at most 25, or the whole quote if it has at most 28: :func:`_short_quote`; the whole quote in the
+    ``title`` and behind the disclosure), what we measured (short),
+    the verdict under each condition and the headline over the sensitivity grid with k of N points
+    reproduced.  Behind the row's ``<details>``: our reading of the claim, the headline and the flipping
+    choices, every subject's base verdict under each condition, and the checks with their values and
+    tie tolerances."""
     claims = report.get("claims")
     if not claims:
         return missing_html(report, "claims")
@@ -394,72 +565,71 @@ def claims_html(report: ReportData) -> str:
     for claim in claims:
         headline = claim.get("headline") or claim.get("verdict", "")
         sensitivity = claim.get("sensitivity") or {}
-        flips = (sensitivity.get(primary) or {}).get("flips") or []
-        flipping = claim.get("flipping_choices") or []
         by_condition = claim.get("conditions") or {PRIMARY_CONDITION: claim}
+        untestable = str(claim.get("untestable") or "")
         per_condition = []
         for condition in conditions:
-            verdict = ((by_condition.get(condition) or {}).get("verdicts") or {}).get(primary)
-            per_condition.append(_verdict_html(verdict) if verdict else "absent")
-        grid = (_verdict_html(claim.get("headline_class") or headline)
-                + f"<br><small>{_grid_count(sensitivity.get(primary) or {'points': None})}</small>")
-        # Behind the disclosure: the full headline, what flips it, every subject, every check.
-        details = [f"<p><b>Headline</b> ({controller_html(primary)}): {esc(headline)}.<br>"
-                   "<b>Flipped by</b>: " + (esc(", ".join(flipping)) if flipping else "no choice of the grid")
-                   + "</p>"]
-        if flips:
-            details.append("<p><small>flipped by: " + esc(", ".join(flipping)) + "; "
-                           + "; ".join(f"{esc(f.get('point', ''))}: {esc(f.get('verdict', ''))} "
-                                       f"(base {esc(f.get('base_verdict', ''))})" for f in flips)
-                           + "</small></p>")
-        else:
-            details.append("<p><small>flipped by: " + (esc(", ".join(flipping)) if flipping else
-                                                       "no choice of the grid") + "</small></p>")
-        per_subject = []
-        for subject in subjects:
-            cells = [controller_html(subject, short=True)]
-            for condition in conditions:
-                verdict = ((by_condition.get(condition) or {}).get("verdicts") or {}).get(subject)
-                cells.append(_verdict_html(verdict) if verdict else "absent")
-            entry = sensitivity.get(subject) or {}
-            cells.append((_verdict_html(entry["headline"]) + f"<br><small>{_grid_count(entry)}</small>"
-                          + (f"; flipped by {esc(', '.join(entry.get('flipping_choices') or []))}"
-                             if entry.get("flipping_choices") else "")) if entry.get("headline") else "absent")
-            per_subject.append("<tr>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-        details.append('<table class="inner"><thead><tr><th>subject</th>'
-                       + "".join(f"<th>{esc(c)}</th>" for c in conditions)
-                       + "<th>sensitivity grid</th></tr></thead><tbody>" + "".join(per_subject) + "</tbody></table>")
-        for condition in conditions:
-            if condition in by_condition:
-                details.append(f"<p><b>Checks under the {esc(condition)} condition</b></p>"
-                               + _checks_html(by_condition[condition].get("checks", [])))
-        primary_checks = by_condition.get(PRIMARY_CONDITION, claim).get("checks", [])
-        measured = "; ".join(esc(c.get("check", "")).split(" (tie if")[0] for c in primary_checks)
-        untestable = (f"<br><i>Not testable as set up:</i> {esc(claim['untestable'])}"
-                      if claim.get("untestable") else "")
+            entry = by_condition.get(condition) or {}
+            verdict = (entry.get("verdicts") or {}).get(primary) or entry.get("verdict")
+            per_condition.append(_verdict_html(verdict, untestable if verdict.startswith("not testable") else "")
+                                 if verdict else "absent")
+        points = claim.get("points")
+        reproduced = claim.get("reproduced_points")
+        if points is None or reproduced is None:
+            grid_entry = sensitivity.get(primary) or {}
+            points, fraction = grid_entry.get("points"), grid_entry.get("fraction_reproduced")
+            reproduced = None if points is None or fraction is None else int(round(fraction * points))
+        count = (f"{num(reproduced)} of {num(points)}" if points is not None and reproduced is not None
+                 else "grid: absent")
+        grid = (_verdict_html(claim.get("headline_class") or headline, headline)
+                + f'<span class="count">{count}</span>')
         quote = " ".join(str(claim.get("paper", "")).split())
-        short = quote if len(quote) <= 150 else quote[:147].rsplit(" ", 1)[0] + " …"
-        rows.append([f'<span id="claim-{esc(claim.get("id", ""))}">{esc(claim.get("figure", ""))}</span>',
-                     f"<q>{esc(short)}</q>{untestable}",
-                     f"<small>{measured}</small>",
-                     *per_condition, grid,
-                     f"<details><summary>{len(primary_checks)} check{'s' if len(primary_checks) != 1 else ''}, "
-                     "subjects, grid</summary>" + "".join(details) + "</details>"])
+        short = _short_quote(quote)
+        figure, name = _claim_name(claim)
+        statement = str(claim.get("statement") or "")
+        primary_checks = by_condition.get(PRIMARY_CONDITION, claim).get("checks", [])
+        n_checks = len(primary_checks)
+        summary = f"{n_checks} check{'s' if n_checks != 1 else ''}, controllers, grid"
+        claim_cell = (f'<span id="claim-{esc(claim.get("id", ""))}" class="claim-name"'
+                      + (f' title="{esc(statement)}"' if statement else "") + f"><b>{esc(figure)}</b> "
+                      f"{esc(name)}</span>")
+        quote_cell = f'<q title="{esc(quote)}">{esc(short)}</q>' if short != quote else f"<q>{esc(quote)}</q>"
+        measured_cell = (f'<span class="metric" title="{esc(claim.get("metric", ""))}">{_short_metric(primary_checks)}'
+                         "</span>"
+                         f'<details class="ledger-more"><summary>{summary}</summary>'
+                         + _ledger_details(claim, primary, subjects, conditions, by_condition, quote) + "</details>")
+        rows.append((claim_cell, quote_cell, measured_cell, per_condition, grid))
     n_points = len(report.get("sensitivity", "grid", default=[]) or [])
-    return table_html(["Fig.", "the paper's words", "what we measured"]
-                      + [f"verdict, {esc(c)}" for c in conditions] + ["over the grid", "details"], rows,
-                      "claims-table",
-                      f"Claims ledger ({len(claims)} claims): every qualitative claim of Section 5 and the conclusion, "
-                      "the checks that test it and their values. Verdict under one condition (study.paper.claims): "
-                      "every check passes → reproduced; none fails and at least one ties → not distinguished; passes and "
-                      "fails → mixed; a fail and no pass → not reproduced; a claim the paper's set-up cannot test → "
-                      "not testable as set up (tested instead on our variant, marked “ours”). Ties use the absolute "
-                      "and relative tolerances printed in each check. The headline is that of "
-                      f"{controller_html(primary)} over the {n_points} points of the sensitivity grid, with f the "
-                      "fraction of points where the claim is reproduced: reproduced (robust) f = 1; mostly "
-                      "reproduced f ≥ 2/3; mixed 1/3 ≤ f < 2/3; rarely reproduced 0 < f < 1/3; not reproduced "
-                      "(robust) f = 0 with a fail; not distinguished (robust) when every point ties; each headline "
-                      "gives k of N and the base-point verdict per condition.", "claims")
+    caption = (f"Claims ledger ({len(claims)} claims): every qualitative claim of Section 5 and the conclusion, "
+               "the checks that test it and their values (behind each row's disclosure). Verdict under one condition "
+               f"(study.paper.claims, for {controller_html(primary)}): every check passes → "
+               + _verdict_html("reproduced") + "; none fails and at least one ties → "
+               + _verdict_html("not distinguished")
+               + "; passes and fails → " + _verdict_html("mixed") + "; a fail and no pass → "
+               + _verdict_html("not reproduced") + "; a claim the paper's set-up cannot test → "
+               + _verdict_html("not testable as set up") + " (tested instead on our variant, marked “ours”). Ties "
+               "use the absolute and relative tolerances printed in each check. The headline is that of "
+               f"{controller_html(primary)} over the {n_points} points of the sensitivity grid, with f the "
+               "fraction of points where the claim is reproduced: reproduced (robust) f = 1; mostly "
+               "reproduced f ≥ 2/3; mixed 1/3 ≤ f < 2/3; rarely reproduced 0 < f < 1/3; not reproduced "
+               "(robust) f = 0 with a fail; not distinguished (robust) when every point ties; each headline "
+               "gives k of N and the base-point verdict per condition.")
+    columns = (['<col class="c-claim">', '<col class="c-paper">', '<col class="c-measured">']
+               + ['<col class="c-verdict">'] * len(conditions) + ['<col class="c-grid">'])
+    header = (["claim", "the paper's words", "what we measured"]
+              + [f'<span title="{esc(condition_title(report, c))}">verdict, {esc(c)}</span>' for c in conditions]
+              + [f"over the grid (k of {num(n_points)})" if n_points else "over the grid"])
+    body = []
+    for claim_cell, quote_cell, measured_cell, per_condition, grid in rows:
+        cells = ([f'<td class="claim">{claim_cell}</td>', f'<td class="paper-words">{quote_cell}</td>',
+                  f'<td class="measured">{measured_cell}</td>']
+                 + [f'<td class="verdict-cell">{v}</td>' for v in per_condition]
+                 + [f'<td class="grid-cell">{grid}</td>'])
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return ('<div class="ledger-wrap"><table id="claims-table" class="claims ledger">'
+            f"<caption>{caption}</caption><colgroup>{''.join(columns)}</colgroup>"
+            "<thead><tr>" + "".join(f"<th>{h}</th>" for h in header) + "</tr></thead><tbody>"
+            + "".join(body) + "</tbody></table></div>")
 
 
 def sensitivity_html(report: ReportData) -> str:
