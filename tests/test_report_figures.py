@@ -119,3 +119,114 @@ def test_fig3_svg_is_legible_at_its_shown_width(tmp_path):
     assert _min_text_px(svg, FIG3_SHOWN_PX) >= 9.0
     with pytest.raises(ValueError, match="rows"):
         draw_diagram(diagram, tmp_path / "x.svg", rows=3)
+
+
+def test_axis_labels_are_mathtext():
+    from study.report.figures import FIGURES
+    labels = {p.ylabel for spec in FIGURES.values() for p in spec.panels if p.kind != "xy" and p.ylabel}
+    assert "depth error $z - z_D$ [m]" in labels and "stern-plane angle $\\delta_s$ [deg]" in labels
+    assert "$y_{f/t}$ (cross-track) [m]" in labels and "yaw error $\\psi - \\psi_D$ [deg]" in labels
+    assert not any("_D [" in label and "$" not in label for label in labels)
+    assert all("δ" not in label and "ψ" not in label for label in labels)
+
+
+def test_every_anfsmc_figure_has_a_difference_panel_of_ours():
+    from study.report.figures import FIGURES
+    from study.report.panels import paper_caption
+    for figure, spec in FIGURES.items():
+        difference = [p for p in spec.panels if p.kind == "difference"]
+        assert len(difference) == (1 if spec.compares_anfsmc else 0), figure
+        if difference:
+            panel = difference[0]
+            letters = [p.letter for p in spec.panels]
+            assert panel.ours and panel.letter == letters[-1] == chr(ord(letters[-2]) + 1)
+            assert panel.signal.endswith("_error") and "ANFSMC" in panel.title and "$" in panel.ylabel
+            assert panel.title not in paper_caption(spec)
+
+
+def _difference_runs():
+    t = np.linspace(0.0, 600.0, 1201)
+    t_anfsmc = np.linspace(0.0, 600.0, 301)          # another time grid: interpolated onto ours
+    return {"proposed": {"t": t, "cross_track_error": -0.5 * np.ones_like(t)},
+            "proposed_corrected": {"t": t, "cross_track_error": 0.2 + 0.0 * t},
+            "anfsmc": {"t": t_anfsmc, "cross_track_error": 1e-3 * t_anfsmc}}
+
+
+def test_difference_panel_draws_abs_error_differences_with_the_window():
+    import matplotlib.pyplot as plt
+    from aurv_drake.loops.scenarios import default_scenarios
+    from study.report.figures import CONTROLLER_STYLES, DIFFERENCE_FROM, difference_iae, panel_figure
+
+    runs = _difference_runs()
+    fig = panel_figure({"fig9_circle_3d": runs}, "fig9", "e")
+    axes = fig.axes[0]
+    lines = {line.get_label(): line for line in axes.get_lines()}
+    ours = next(line for label, line in lines.items()
+                if label.startswith(CONTROLLER_STYLES["proposed"]["label"] + " − ANFSMC"))
+    t = runs["proposed"]["t"]
+    transient = default_scenarios()["fig9_circle_3d"].transient_s
+    shown = t >= DIFFERENCE_FROM * transient        # drawn from there on (the axis starts there)
+    assert np.allclose(ours.get_xdata(), t[shown])
+    assert np.allclose(ours.get_ydata(), 0.5 - 1e-3 * t[shown])
+    assert axes.get_xlim()[0] == DIFFERENCE_FROM * transient
+    assert any(label.startswith(CONTROLLER_STYLES["proposed_corrected"]["label"]) for label in lines)
+    assert np.isclose(axes.patches[0].get_x(), transient)
+    assert any(line.get_ydata()[0] == 0.0 and line.get_ydata()[-1] == 0.0 for line in axes.get_lines())
+    # The y-scale is set by the window; the legend gives its ∫Δ dt.
+    window = 0.5 - 1e-3 * t[t >= transient]
+    assert axes.get_ylim()[0] <= window.min() and axes.get_ylim()[1] >= 0.0
+    assert f"{difference_iae(t, 0.5 - 1e-3 * t, transient):+.3g}" in ours.get_label()
+    assert np.isclose(difference_iae(t, 0.5 - 1e-3 * t, transient), np.trapezoid(window, t[t >= transient]))
+    plt.close(fig)
+
+
+def test_difference_panel_needs_both_runs(series):
+    import matplotlib.pyplot as plt
+    from study.report.figures import figure_to_svg, panel_figure
+
+    runs = _difference_runs()
+    del runs["anfsmc"]
+    fig = panel_figure({"fig9_circle_3d": runs}, "fig9", "e")
+    assert not fig.axes[0].get_lines() and "not drawn" in fig.axes[0].texts[0].get_text()
+    plt.close(fig)
+    # Drawn from the full series of every figure that compares with ANFSMC, legible.
+    for figure in ("fig6", "fig8", "fig9"):
+        fig = panel_figure(series, figure, "e")
+        assert len(fig.axes[0].get_lines()) >= 3, figure
+        svg = figure_to_svg(fig)
+        assert "ANFSMC" in svg
+
+
+def test_focus_inset_covers_no_curve():
+    import matplotlib.pyplot as plt
+    from study.report.figures import FIG6_FOCUS_S, INSET_CORNERS, _points_under, panel_figure
+
+    t = np.linspace(0.0, 600.0, 1201)
+    for wave in (np.where(t > 300, 1.0, 0.0),                    # fills the upper right: moves
+                 np.sin(0.02 * t)):                              # fills every corner: room made at the top
+        runs = {c: {"t": t, "stern_angle": np.radians(wave + 20.0 * np.exp(-t / 5.0))}
+                for c in ("proposed", "anfsmc")}
+        fig = panel_figure({"fig6_depth_sine": runs}, "fig6", "b")
+        axes = fig.axes[0]
+        inset = axes.child_axes[0]
+        fig.canvas.draw()
+        bounds = axes.transAxes.inverted().transform(inset.get_window_extent())
+        box = (bounds[0, 0], bounds[0, 1], bounds[1, 0] - bounds[0, 0], bounds[1, 1] - bounds[0, 1])
+        assert _points_under(axes, box) == 0, box
+        if wave[0] == 0.0 and wave[-1] == 1.0:
+            assert not np.allclose(box, INSET_CORNERS[0], atol=0.01)     # moved away from the step
+        later = wave[t >= FIG6_FOCUS_S]
+        assert axes.get_ylim()[1] >= later.max()
+        plt.close(fig)
+
+
+def test_svg_keeps_the_digits_of_its_text():
+    import matplotlib.pyplot as plt
+    from study.report.figures import figure_to_svg
+
+    fig, axes = plt.subplots()
+    axes.plot([0.0, 1.0], [0.0, 0.004])
+    axes.set_yticks([0.0, 0.002, 0.004])
+    axes.set_yticklabels(["0.000", "0.002", "0.004"])
+    svg = figure_to_svg(fig)
+    assert re.search(r">\s*0\.002\s*<", svg) and not re.search(r'd="[^"]*\d\.\d\d', svg)

@@ -53,7 +53,9 @@ def test_page_png_is_smaller_keeps_two_pixels_per_css_pixel_and_is_on_a_palette(
 
 def test_svg_coordinates_are_cut_to_one_decimal():
     svg = figure_to_svg(_figure())
-    assert not re.search(r"\d\.\d\d", svg)
+    # The text of <text> elements (tick labels such as 0.25, when fonts are kept as text) keeps its digits.
+    markup = re.sub(r">[^<]*</text>", "></text>", re.sub(r"(<tspan[^>]*>)[^<]*", r"\1", svg))
+    assert not re.search(r"\d\.\d\d", markup)
     assert svg.count("<path") > 10 and "curve 3" in svg
 
 

@@ -53,7 +53,9 @@ class Panel:
     """One panel of a paper figure.
 
     ``kind``: ``"time"`` (``signal`` against t, with ``reference`` drawn once
-    if given), ``"xy"`` (plan view, y against x) or ``"xyz"`` (3D).
+    if given), ``"xy"`` (plan view, y against x), ``"xyz"`` (3D) or ``"difference"``
+    (|signal| of each of :data:`DIFFERENCE_CONTROLLERS` minus |signal| of :data:`DIFFERENCE_BASELINE`
+    against t, the scenario's after-transient window shaded; drawn only if both runs are present).
     ``scale`` multiplies the stored SI value for display (e.g. rad -> deg).
     """
 
@@ -71,7 +73,7 @@ class Panel:
     ours: bool = False
 
     def needs(self) -> tuple[str, ...]:
-        if self.kind == "time":
+        if self.kind in ("time", "difference"):
             return ("t", self.signal) + ((self.reference,) if self.reference else ())
         if self.kind == "xy":
             return ("x", "y")
@@ -101,11 +103,17 @@ class FigureSpec:
 #: Every figure draws every controller of the study (one colour each, :data:`CONTROLLER_STYLES`).
 _ALL = ("proposed", "proposed_corrected", "paper_gain", "anfsmc")
 _VERTICAL_PANELS = lambda a, b, c, d, focus=0.0: (  # noqa: E731
-    Panel("a", a, "time", "depth z [m]", "depth", "desired_depth"),
-    Panel("b", b, "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG, focus_after_s=focus),
-    Panel("c", c, "time", "pitch rate q [deg/s]", "pitch_rate", scale=_DEG, focus_after_s=focus),
-    Panel("d", d, "time", "depth error z - z_D [m]", "depth_error"),
+    Panel("a", a, "time", "depth $z$ [m]", "depth", "desired_depth"),
+    Panel("b", b, "time", "stern-plane angle $\\delta_s$ [deg]", "stern_angle", scale=_DEG, focus_after_s=focus),
+    Panel("c", c, "time", "pitch rate $q$ [deg/s]", "pitch_rate", scale=_DEG, focus_after_s=focus),
+    Panel("d", d, "time", "depth error $z - z_D$ [m]", "depth_error"),
 )
+#: The difference panels (ours): |e| of these controllers minus |e| of the baseline, on the former's time grid.
+DIFFERENCE_CONTROLLERS = ("proposed", "proposed_corrected")
+DIFFERENCE_BASELINE = "anfsmc"
+_DIFFERENCE_YLABEL = "$|e_{ours}| - |e_{ANFSMC}|$ [m]"
+_difference_panel = lambda letter, what, signal: Panel(  # noqa: E731
+    letter, f"{what}: difference to ANFSMC", "difference", _DIFFERENCE_YLABEL, signal, ours=True)
 #: Seconds of the Fig. 6 start (the dive from the surface) left out of the y-scale of panels b and c.
 FIG6_FOCUS_S = 40.0
 
@@ -116,26 +124,29 @@ FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
                _ALL),
     FigureSpec(6, "fig6_depth_sine", "Path Following in Vertical Plane for ±{p}% Uncertainty.",
                _VERTICAL_PANELS("Tracking of Desired Sine Wave", "Control Input for a Sine wave",
-                                "Pitch Rate for a Sine Wave", "Error Signal for a Sine wave", FIG6_FOCUS_S),
+                                "Pitch Rate for a Sine Wave", "Error Signal for a Sine wave", FIG6_FOCUS_S)
+               + (_difference_panel("e", "|depth error|", "depth_error"),),
                _ALL, compares_anfsmc=True),
     FigureSpec(7, "fig7_yaw_steps", "Control of yaw for ±{p}% uncertainty.", (
-        Panel("a", "Tracking of Desired Yaw", "time", "yaw ψ [deg]", "heading", "desired_heading", _DEG),
-        Panel("b", "Control Input", "time", "rudder angle δr [deg]", "rudder_angle", scale=_DEG),
-        Panel("c", "Yaw Rate", "time", "yaw rate r [deg/s]", "yaw_rate", scale=_DEG),
-        Panel("d", "Error Signal", "time", "yaw error ψ - ψ_D [deg]", "heading_error", scale=_DEG),
+        Panel("a", "Tracking of Desired Yaw", "time", "yaw $\\psi$ [deg]", "heading", "desired_heading", _DEG),
+        Panel("b", "Control Input", "time", "rudder angle $\\delta_r$ [deg]", "rudder_angle", scale=_DEG),
+        Panel("c", "Yaw Rate", "time", "yaw rate $r$ [deg/s]", "yaw_rate", scale=_DEG),
+        Panel("d", "Error Signal", "time", "yaw error $\\psi - \\psi_D$ [deg]", "heading_error", scale=_DEG),
     ), _ALL),
     FigureSpec(8, "fig8_spline", "Path Following in Horizontal Plane for ±{p}% Uncertainty.", (
         Panel("a", "Tracking of Desired Spline Path", "xy"),
-        Panel("b", "Control Input for a Spline Path", "time", "rudder angle δr [deg]", "rudder_angle",
+        Panel("b", "Control Input for a Spline Path", "time", "rudder angle $\\delta_r$ [deg]", "rudder_angle",
               scale=_DEG),
-        Panel("c", "x-axis path error for spline path", "time", "x_f/t (along-track) [m]", "along_track_error"),
-        Panel("d", "y-axis path error for spline path", "time", "y_f/t (cross-track) [m]", "cross_track_error"),
+        Panel("c", "x-axis path error for spline path", "time", "$x_{f/t}$ (along-track) [m]", "along_track_error"),
+        Panel("d", "y-axis path error for spline path", "time", "$y_{f/t}$ (cross-track) [m]", "cross_track_error"),
+        _difference_panel("e", "|cross-track error|", "cross_track_error"),
     ), _ALL, compares_anfsmc=True),
     FigureSpec(9, "fig9_circle_3d", "3D Path Following for Circular Path for ±{p}% Uncertainty.", (
         Panel("a", "3D Plane Path Following", "xyz"),
-        Panel("b", "Rudder Angle", "time", "rudder angle δr [deg]", "rudder_angle", scale=_DEG),
-        Panel("c", "Stern Angle", "time", "stern-plane angle δs [deg]", "stern_angle", scale=_DEG),
-        Panel("d", "Depth", "time", "depth z [m]", "depth", "desired_depth", ours=True),
+        Panel("b", "Rudder Angle", "time", "rudder angle $\\delta_r$ [deg]", "rudder_angle", scale=_DEG),
+        Panel("c", "Stern Angle", "time", "stern-plane angle $\\delta_s$ [deg]", "stern_angle", scale=_DEG),
+        Panel("d", "Depth", "time", "depth $z$ [m]", "depth", "desired_depth", ours=True),
+        _difference_panel("e", "|cross-track error|", "cross_track_error"),
     ), _ALL, compares_anfsmc=True),
 )}
 
@@ -165,7 +176,8 @@ def _style(controller: str) -> dict:
 
 #: Font sizes [pt] of the report's figures.  The panels are drawn at about the size they are shown
 #: (a half-width panel of the 1,400 px page is shown ~1.3 px per pt), so 8 pt is ~10 px on screen.
-FONT_SIZES = {"font.size": 9.0, "axes.titlesize": 9.5, "axes.labelsize": 9.0, "xtick.labelsize": 8.5,
+#: Axis labels are 10 pt: their mathtext subscripts ($\delta_s$) are set at 70 %, 7 pt (~9 px).
+FONT_SIZES = {"font.size": 9.0, "axes.titlesize": 9.5, "axes.labelsize": 10.0, "xtick.labelsize": 8.5,
               "ytick.labelsize": 8.5, "legend.fontsize": 8.0}
 #: Size of a half-width panel [in] (shown ~570 px wide on the 1,400 px page).
 PANEL_SIZE = (6.0, 3.9)
@@ -235,7 +247,7 @@ def _focus(axes, runs, present, panel) -> None:
         low, high = float(np.min(later)), float(np.max(later))
         pad = 0.15 * max(high - low, 1e-6)
         axes.set_ylim(low - pad, high + pad)
-    inset = axes.inset_axes((0.60, 0.50, 0.38, 0.34))
+    inset = axes.inset_axes(_free_corner(axes))
     for controller in _draw_order(present):
         run = runs[controller]
         if panel.signal in run:
@@ -247,6 +259,138 @@ def _focus(axes, runs, present, panel) -> None:
     inset.set_title(f"first {2 * panel.focus_after_s:g} s, full scale", fontsize=8, pad=2)
     inset.tick_params(labelsize=8)
     inset.grid(True, linewidth=0.3, alpha=0.5)
+
+
+#: Corners an inset of :func:`_focus` may take (axes fraction: x0, y0, width, height), first choice
+#: first, and the margin [axes fraction] around it its title and tick labels take.
+INSET_CORNERS = ((0.60, 0.50, 0.38, 0.34), (0.12, 0.50, 0.38, 0.34), (0.60, 0.12, 0.38, 0.34),
+                 (0.12, 0.12, 0.38, 0.34))
+INSET_MARGIN = 0.09
+
+
+def _points_under(axes, box) -> int:
+    """How many points of the lines drawn on ``axes`` fall in ``box`` (axes fraction) with its margin."""
+    axes.get_xlim(), axes.get_ylim()            # settle the autoscaled limits first
+    x0, y0, width, height = box
+    count = 0
+    for line in axes.get_lines():
+        if line.get_transform() != axes.transData:      # e.g. a zero line, drawn in axes fraction along x
+            continue
+        xy = np.column_stack([np.asarray(line.get_xdata(), dtype=float), np.asarray(line.get_ydata(), dtype=float)])
+        if not xy.size:
+            continue
+        u, v = axes.transLimits.transform(xy).T
+        count += int(np.count_nonzero((u >= x0 - INSET_MARGIN) & (u <= x0 + width + 0.02)
+                                      & (v >= y0 - INSET_MARGIN) & (v <= y0 + height + INSET_MARGIN)))
+    return count
+
+
+#: The inset's place when every corner covers curves: the top, with the y-range raised so that the
+#: curves stay below :data:`INSET_HEADROOM_BELOW` (axes fraction).
+INSET_TOP = (0.60, 0.62, 0.38, 0.28)
+INSET_HEADROOM_BELOW = 0.52
+
+
+def _free_corner(axes):
+    """A corner of :data:`INSET_CORNERS` that covers no point of the curves (the first such); if every
+    corner covers some, :data:`INSET_TOP` with the y-axis raised to leave the top of the axes free."""
+    for box in INSET_CORNERS:
+        if _points_under(axes, box) == 0:
+            return box
+    low, high = axes.get_ylim()
+    axes.set_ylim(low, low + (high - low) / INSET_HEADROOM_BELOW)
+    return INSET_TOP
+
+
+def _transient_s(scenario: str) -> float:
+    """The scenario's transient window [s] (the metrics "after the transient" start there); 0 if unknown."""
+    from aurv_drake.loops.scenarios import default_scenarios
+
+    scenario_spec = default_scenarios().get(scenario)
+    return float(scenario_spec.transient_s) if scenario_spec is not None else 0.0
+
+
+def _difference_series(runs, panel):
+    """``[(controller, t, |e_controller| - |e_baseline|), ...]``, the baseline interpolated onto each
+    controller's time grid; ``KeyError`` unless the baseline and at least one controller carry the signal."""
+    baseline = runs.get(DIFFERENCE_BASELINE) or {}
+    if panel.signal not in baseline or "t" not in baseline:
+        raise KeyError(f"the difference panel needs the {DIFFERENCE_BASELINE!r} run's {panel.signal!r}")
+    base_t = np.asarray(baseline["t"], dtype=float)
+    base_e = np.abs(panel.scale * np.asarray(baseline[panel.signal], dtype=float))
+    out = []
+    for controller in DIFFERENCE_CONTROLLERS:
+        run = runs.get(controller) or {}
+        if panel.signal not in run or "t" not in run:
+            continue
+        t = np.asarray(run["t"], dtype=float)
+        inside = (t >= base_t[0]) & (t <= base_t[-1])        # no extrapolation beyond the baseline's run
+        t = t[inside]
+        e = np.abs(panel.scale * np.asarray(run[panel.signal], dtype=float))[inside]
+        out.append((controller, t, e - np.interp(t, base_t, base_e)))
+    if not out:
+        raise KeyError(f"the difference panel needs a run of {DIFFERENCE_CONTROLLERS} with {panel.signal!r}")
+    return out
+
+
+def difference_iae(t, difference, after_s: float) -> float:
+    """∫ difference dt over t >= after_s (trapezoids): the IAE of ours minus the IAE of the baseline there."""
+    t, difference = np.asarray(t, dtype=float), np.asarray(difference, dtype=float)
+    keep = t >= after_s
+    t, difference = t[keep], difference[keep]
+    return float(np.sum(0.5 * (difference[1:] + difference[:-1]) * np.diff(t))) if t.size > 1 else 0.0
+
+
+#: A difference panel's time axis starts at this fraction of the scenario's transient.
+DIFFERENCE_FROM = 0.8
+
+
+def _difference_panel_draw(axes, runs, panel, scenario: str) -> None:
+    """|e| of ours minus |e| of ANFSMC against t; below zero ours is closer.  The y-scale is set by the
+    after-transient window (shaded, where the metrics are taken); the number is the window's
+    ∫(|e_ours| - |e_ANFSMC|) dt of the proposed run (the IAE difference)."""
+    try:
+        differences = _difference_series(runs, panel)
+    except KeyError:
+        # A run is absent (e.g. aborted): no curve, a note why (a KeyError here would stop a strict
+        # report, which draws the figure's other panels with the runs present).
+        absent = [c for c in (DIFFERENCE_BASELINE,) + DIFFERENCE_CONTROLLERS
+                  if panel.signal not in (runs.get(c) or {})]
+        axes.text(0.5, 0.5, "not drawn: needs the proposed and the ANFSMC runs\n(absent: "
+                  + ", ".join(CONTROLLER_STYLES.get(c, {}).get("label", c) for c in absent) + ")",
+                  transform=axes.transAxes, ha="center", va="center", color="0.3")
+        axes.set_xticks([])
+        axes.set_yticks([])
+        return
+    transient = _transient_s(scenario)
+    end = max(float(t[-1]) for _, t, _ in differences if t.size)
+    if end > transient:
+        axes.axvspan(transient, end, color="0.85", alpha=0.5, linewidth=0,
+                     label=f"the metrics' window, t ≥ {transient:g} s (sets the y-scale)")
+    axes.axhline(0.0, color="0.3", linewidth=0.8)
+    window = []
+    for controller, t, d in sorted(differences, key=lambda item: -DIFFERENCE_CONTROLLERS.index(item[0])):
+        style = _style(controller)
+        style["label"] = f"{style['label']} − ANFSMC"
+        keep = t >= transient
+        if np.count_nonzero(keep) > 1:
+            window.append(d[keep])
+            style["label"] += (f": ∫Δ dt = {difference_iae(t, d, transient):+.3g} m·s, "
+                               f"mean Δ = {float(np.mean(d[keep])):+.3g} m for t ≥ {transient:g} s")
+        # Drawn from DIFFERENCE_FROM x the transient on: before it the curves leave the window's y-scale (and
+        # would only add clipped points to the page's SVG, which has a budget).
+        shown = t >= DIFFERENCE_FROM * transient
+        axes.plot(t[shown], d[shown], **style)
+    if window:
+        values = np.concatenate(window)
+        low, high = min(float(values.min()), 0.0), max(float(values.max()), 0.0)
+        pad = 0.15 * max(high - low, 1e-9)
+        axes.set_ylim(low - pad, high + pad)
+        axes.set_xlim(DIFFERENCE_FROM * transient, end)
+    axes.text(0.99, 0.97, "below 0: ours has the smaller error", transform=axes.transAxes, fontsize=8,
+              va="top", ha="right", color="0.3")
+    axes.set_xlabel("time t [s]")
+    axes.set_ylabel(panel.ylabel)
 
 
 def _xy_panel(fig, axes, runs, present) -> None:
@@ -311,7 +455,7 @@ def _xyz_panel(axes, runs, present) -> None:
         axes.plot(desired[0], desired[1], depth, **dict(_REFERENCE_STYLE, linewidth=1.6, linestyle="--"))
     axes.set_xlabel("x (north) [m]")
     axes.set_ylabel("y (east) [m]")
-    axes.set_zlabel("depth z [m]")
+    axes.set_zlabel("depth $z$ [m]")
     # Depth varies by centimetres while the circle spans 200 m: show at
     # least MIN_DEPTH_SPAN of the horizontal extent so small depth errors
     # are not blown up to the full box height (panel d shows depth against time).
@@ -348,6 +492,8 @@ def panel_figure(series: Mapping, figure: str, letter: str, *, size=PANEL_SIZE, 
             fig, axes = plt.subplots(figsize=size, dpi=dpi)
         if panel.kind == "time":
             _time_panel(axes, runs, present, panel)
+        elif panel.kind == "difference":
+            _difference_panel_draw(axes, runs, panel, spec.scenario)
         elif panel.kind == "xy":
             _xy_panel(fig, axes, runs, present)
         else:
@@ -355,14 +501,14 @@ def panel_figure(series: Mapping, figure: str, letter: str, *, size=PANEL_SIZE, 
         title = f"({panel.letter}) {panel.title}" + (" (ours, not in the paper)" if panel.ours else "")
         axes.set_title(title + (f" [{title_note}]" if title_note else ""))
         axes.grid(True, linewidth=0.4, alpha=0.6)
-        if panel.kind == "time":
+        if panel.kind in ("time", "difference"):
             axes.ticklabel_format(axis="y", useOffset=False)
-        _legend(axes, outside=panel.kind != "xyz")
+        _legend(axes, outside=panel.kind != "xyz", ncol=1 if panel.kind == "difference" else 3)
         fig.tight_layout()
     return fig
 
 
-def _legend(axes, outside: bool = False) -> None:
+def _legend(axes, outside: bool = False, ncol: int = 3) -> None:
     """The legend in the order of the figures everywhere: desired, then the controllers in table order;
     ``outside``: under the axes, where it hides no curve."""
     handles, labels = axes.get_legend_handles_labels()
@@ -370,7 +516,7 @@ def _legend(axes, outside: bool = False) -> None:
     pairs = sorted(zip(handles, labels), key=lambda p: order.index(p[1]) if p[1] in order else len(order))
     if outside:
         axes.legend([h for h, _ in pairs], [l for _, l in pairs], loc="upper center", bbox_to_anchor=(0.5, -0.2),
-                    ncol=3, frameon=False, columnspacing=1.2, handlelength=2.2)
+                    ncol=ncol, frameon=False, columnspacing=1.2, handlelength=2.2)
     else:
         axes.legend([h for h, _ in pairs], [l for _, l in pairs], loc="best", framealpha=0.85)
 
@@ -408,7 +554,13 @@ def figure_to_svg(fig, close: bool = True) -> str:
         fig.savefig(buffer, format="svg", metadata={"Date": None})
     if close:
         plt.close(fig)
-    return re.sub(r"(\d\.\d)\d+", r"\1", buffer.getvalue())
+    # Cut the numbers of the markup (coordinates), not those of the text elements (tick labels such as 0.002).
+    def cut(markup: str) -> str:
+        return re.sub(r"(\d\.\d)\d+", r"\1", markup)
+
+    parts = re.split(r"(<text\b.*?</text>)", buffer.getvalue(), flags=re.S)
+    return "".join(re.sub(r"<[^>]*>", lambda tag: cut(tag.group(0)), part) if k % 2 else cut(part)
+                   for k, part in enumerate(parts))
 
 
 # ----------------------------------------------------------------------

@@ -8,7 +8,7 @@ from study.report.base import (CONTROLLER_TEXT, PRIMARY_CONDITION, REPLAY_FILE, 
                                condition_title, controller_html, discussion_html, failed_runs, figure_html,
                                missing_html, ordered_controllers, table_html, value_html)
 from study.report.discussion import panel_discussion
-from study.report.figures import FIGURES, missing_signals
+from study.report.figures import DIFFERENCE_BASELINE, FIGURES, missing_signals
 from study.report.format import ROUND_OFF_LEVEL, ReportError, esc, labelled_value, num
 
 
@@ -87,7 +87,13 @@ def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix:
         raise ReportError(f"Fig. {spec.number} ({condition}): missing time series {missing}")
     parts.append('<div class="panels">')
     note = "" if condition == PRIMARY_CONDITION else condition
+    runs = (series or {}).get(spec.scenario) or {}
     for panel in spec.panels:
+        # The difference panels (ours - ANFSMC) are drawn for the primary condition, where the paper's
+        # comparisons are read, and only when both runs exist (the page has a size budget).
+        if panel.kind == "difference" and (note or panel.signal not in (runs.get(DIFFERENCE_BASELINE) or {})
+                                           or panel.signal not in (runs.get("proposed") or {})):
+            continue
         element_id = f"{spec.id}{panel.letter}{suffix}"
         title = (f'<a class="figlink" href="#{element_id}"><b>Fig. {spec.number}{panel.letter}.</b></a> '
                  f"{esc(panel.title)}" + (" (ours, not a panel of the paper)" if panel.ours else "")

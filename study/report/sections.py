@@ -240,6 +240,7 @@ def _tuning_convergence_html(condition: str, by_controller: Mapping, per_dimensi
     if not planes:
         return ""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -253,6 +254,7 @@ def _tuning_convergence_html(condition: str, by_controller: Mapping, per_dimensi
             if trace:
                 ax.step(range(1, len(trace) + 1), trace, where="post", label=controller)
         ax.set_yscale("log")
+        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())     # labels at the decades only
         ax.set_xlabel("closed-loop evaluations")
         ax.set_ylabel("best objective J so far")
         ax.set_title(f"{plane} plane", fontsize=10)
