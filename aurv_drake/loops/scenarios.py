@@ -11,7 +11,8 @@ Scenarios load from YAML (:func:`load_scenario`) with a strict loader:
 unknown keys, wrong types and out-of-range values raise
 :class:`ScenarioError` naming the field (``CircleScenario.fins.max_angle_rad``).
 Ranges are checked in ``__post_init__``, so a scenario built in Python is
-validated the same way.
+validated the same way (the field declarations and their checks:
+:mod:`aurv_drake.loops.validation`).
 
 Input limits, all in one place (the ``MAX_*`` constants below, each with its
 unit and reason): every size a scenario can ask for is bounded before any work
@@ -43,15 +44,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import reprlib
-import typing
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar, Mapping
 
 import numpy as np
 
 from aurv_drake.model.controllers import FIN_ASSUMPTIONS, FinLimits
 from aurv_drake.model import paper
+from aurv_drake.loops.validation import (MAX_REPORTED_VALUE_CHARS, NOT_STATED, ScenarioError, Validated,  # noqa: F401
+                                         short_repr, spec_field)
 
 __all__ = [
     "ScenarioError",
@@ -77,12 +78,6 @@ __all__ = [
     "assumptions",
 ]
 
-
-class ScenarioError(ValueError):
-    """A scenario field is unknown, of the wrong type or out of range."""
-
-
-NOT_STATED = "not stated"
 
 # ---------------------------------------------------------------- input limits
 #: Samples per mission at most: ``duration_s / integrator.sample_period_s`` [samples].  Every sample is
@@ -117,145 +112,9 @@ MAX_YAML_NODES = 20_000
 #: Characters of one scalar of a scenario file at most [characters]: a number or a scheme name is
 #: below 30; a longer scalar is a mistake (and a 5000-digit integer cannot even be converted).
 MAX_YAML_SCALAR_CHARS = 256
-#: Length of a value quoted in an error message at most [characters].
-MAX_REPORTED_VALUE_CHARS = 60
-
-
-class _Shortener(reprlib.Repr):
-    """:mod:`reprlib` with an integer too large for ``repr`` (over 4300 digits) described by its size."""
-
-    def repr_int(self, x, level):
-        if x.bit_length() > 200:
-            return f"<integer of about {int(x.bit_length() * math.log10(2)) + 1} digits>"
-        return super().repr_int(x, level)
-
-
-def short_repr(value, limit: int = MAX_REPORTED_VALUE_CHARS) -> str:
-    """``repr(value)`` shortened to at most ``limit`` characters, in time independent of its size.
-
-    Nested containers are cut after a few items and levels (:mod:`reprlib`), so a deeply nested or
-    alias-expanded object is never expanded; a numpy array is given by its size and range, an integer
-    too large for ``repr`` by its number of digits.
-    """
-    shortener = _Shortener()
-    shortener.maxlevel, shortener.maxlist, shortener.maxtuple, shortener.maxdict = 3, 4, 4, 4
-    shortener.maxstring = shortener.maxother = shortener.maxlong = max(limit - 10, 10)
-    if isinstance(value, np.ndarray) and value.size > 4:
-        text = f"array of {value.size} values in [{np.min(value):.6g}, {np.max(value):.6g}]"
-    else:
-        try:
-            text = shortener.repr(value)
-        except Exception:  # pragma: no cover - a broken __repr__
-            text = f"<{type(value).__name__}>"
-    return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-def _field(default, unit: str, *, lo: float | None = None, hi: float | None = None,
-           lo_open: bool = False, paper_value: str | None = None, reason: str = "",
-           item: str = "", max_len: tuple[int, str] | None = None):
-    """A scenario field with unit, range and provenance metadata.
-
-    ``paper_value=None`` marks a value printed in the paper (no assumption);
-    otherwise it is what the paper says (usually :data:`NOT_STATED`).
-    ``max_len`` = (limit, name of the limit constant): the most entries of a list field.
-    """
-    metadata = {"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open,
-                "paper": paper_value, "reason": reason, "item": item, "max_len": max_len}
-    if isinstance(default, (list, tuple, dict)) or dataclasses.is_dataclass(default):
-        return field(default_factory=lambda: default, metadata=metadata)
-    return field(default=default, metadata=metadata)
-
-
-def _range_text(meta: Mapping) -> str:
-    lo, hi = meta.get("lo"), meta.get("hi")
-    parts = []
-    if lo is not None:
-        parts.append(f"{'>' if meta.get('lo_open') else '>='} {lo}")
-    if hi is not None:
-        parts.append(f"<= {hi}")
-    return " and ".join(parts) or "a finite float"
-
-
-def _check_number(owner: str, name: str, value, meta: Mapping) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ScenarioError(f"{owner}.{name} must be a number, got {short_repr(value)}")
-    lo, hi = meta.get("lo"), meta.get("hi")
-    unit = meta.get("unit", "")
-    try:
-        value = float(value)
-    except OverflowError:   # an integer beyond the float range (about 1.8e308)
-        raise ScenarioError(f"{owner}.{name} = {short_repr(value)} {unit} out of range: must be "
-                            f"{_range_text(meta)}") from None
-    if not math.isfinite(value):
-        raise ScenarioError(f"{owner}.{name} must be finite, got {value!r}")
-    if lo is not None and (value <= lo if meta.get("lo_open") else value < lo):
-        raise ScenarioError(f"{owner}.{name} = {value!r} {unit} out of range: must be "
-                            f"{'>' if meta.get('lo_open') else '>='} {lo}")
-    if hi is not None and value > hi:
-        raise ScenarioError(f"{owner}.{name} = {value!r} {unit} out of range: must be <= {hi}")
-    return value
-
-
-class _Validated:
-    """Mixin: range- and type-check every field from its metadata."""
-
-    def _validate(self):
-        owner = type(self).__name__
-        hints = typing.get_type_hints(type(self))
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            kind = hints[f.name]
-            meta = f.metadata
-            if kind is float:
-                object.__setattr__(self, f.name, _check_number(owner, f.name, value, meta))
-            elif kind is bool:
-                if not isinstance(value, bool):
-                    raise ScenarioError(f"{owner}.{f.name} must be true or false, got {short_repr(value)}")
-            elif kind is str:
-                if not isinstance(value, str):
-                    raise ScenarioError(f"{owner}.{f.name} must be a string, got {short_repr(value)}")
-            elif typing.get_origin(kind) is tuple:
-                object.__setattr__(self, f.name, _check_tuple(owner, f.name, value, kind, meta))
-            elif dataclasses.is_dataclass(kind):
-                if not isinstance(value, kind):
-                    raise ScenarioError(f"{owner}.{f.name} must be a {kind.__name__}, got {short_repr(value)}")
-
-    def __post_init__(self):
-        self._validate()
-
-
-def _check_tuple(owner, name, value, kind, meta):
-    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
-        raise ScenarioError(f"{owner}.{name} must be a list, got {short_repr(value)}")
-    args = typing.get_args(kind)
-    if len(args) == 2 and args[1] is Ellipsis:
-        element_kinds = [args[0]] * len(value)
-        if not value:
-            raise ScenarioError(f"{owner}.{name} must not be empty")
-        if meta.get("max_len") is not None and len(value) > meta["max_len"][0]:
-            limit, constant = meta["max_len"]
-            raise ScenarioError(f"{owner}.{name} has {len(value):,} entries ({short_repr(value)}): more than "
-                                f"the limit of {limit} ({constant} in aurv_drake.loops.scenarios)")
-    else:
-        element_kinds = list(args)
-        if len(value) != len(args):
-            raise ScenarioError(f"{owner}.{name} must have {len(args)} entries, got {len(value)}: "
-                                f"{short_repr(value)}")
-    result = []
-    for index, (element, element_kind) in enumerate(zip(value, element_kinds)):
-        label = f"{name}[{index}]"
-        if element_kind is float:
-            result.append(_check_number(owner, label, element, meta))
-        elif typing.get_origin(element_kind) is tuple:
-            result.append(_check_tuple(owner, label, element, element_kind, {"unit": meta.get("unit")}))
-        else:  # pragma: no cover - no other element types are declared
-            raise TypeError(f"unsupported element type {element_kind}")
-    return tuple(result)
-
-
 # ----------------------------------------------------------------------
 @dataclass(frozen=True)
-class IntegratorSettings(_Validated):
+class IntegratorSettings(Validated):
     """Integration and sampling settings (our choice; the paper used Simulink defaults, unstated).
 
     ``scheme`` is a Drake integration scheme name
@@ -263,10 +122,10 @@ class IntegratorSettings(_Validated):
     Time series are sampled every ``sample_period_s`` (which also bounds the step).
     """
 
-    scheme: str = _field("runge_kutta3", "", paper_value=NOT_STATED, item="integrator",
+    scheme: str = spec_field("runge_kutta3", "", paper_value=NOT_STATED, item="integrator",
                          reason="Drake's default error-controlled explicit scheme; the closed loops are "
                                 "not stiff (fastest pole about -4 rad/s)")
-    target_accuracy: float = _field(1e-5, "", lo=0.0, hi=0.1, lo_open=True, paper_value=NOT_STATED,
+    target_accuracy: float = spec_field(1e-5, "", lo=0.0, hi=0.1, lo_open=True, paper_value=NOT_STATED,
                                     item="integrator target accuracy",
                                     reason="the coarsest of 1e-3, 1e-4 and 1e-5 at which every metric of Figs. 5-9 has "
                                            "converged for every controller: from 1e-5 to 1e-6 the ANFSMC "
@@ -275,11 +134,11 @@ class IntegratorSettings(_Validated):
                                            "rates and reversals are integration artefacts (up to 10^3 times "
                                            "the converged value); the state feedback loops are within 1 % at 1e-3 but "
                                            "for the peak fin rate of the corrected laws on Fig. 8 (1.5 %)")
-    max_step_s: float = _field(0.5, "s", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
+    max_step_s: float = spec_field(0.5, "s", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                item="integrator maximum step",
                                reason="below the RK3 stability limit of the fastest closed-loop pole "
                                       "(about 2.5 / 4.3 s) and the slowest time constants")
-    sample_period_s: float = _field(0.5, "s", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
+    sample_period_s: float = spec_field(0.5, "s", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                     item="sampling period of the logged time series",
                                     reason="1201 samples in 600 s: fine for the figures and the metric "
                                            "integrals; a shorter period caps the integrator step")
@@ -293,19 +152,19 @@ class IntegratorSettings(_Validated):
 
 
 @dataclass(frozen=True)
-class SafetyBounds(_Validated):
+class SafetyBounds(Validated):
     """Physical bounds; a run that leaves them stops with an exception."""
 
-    max_abs_pitch_rad: float = _field(math.radians(80.0), "rad", lo=0.0, hi=math.pi / 2, lo_open=True,
+    max_abs_pitch_rad: float = spec_field(math.radians(80.0), "rad", lo=0.0, hi=math.pi / 2, lo_open=True,
                                       paper_value=NOT_STATED, item="abort bound |θ|",
                                       reason="near the ψ̇ = r / cos θ singularity the model is meaningless")
-    min_depth_m: float = _field(-5.0, "m", lo=-1e3, hi=0.0, paper_value=NOT_STATED,
+    min_depth_m: float = spec_field(-5.0, "m", lo=-1e3, hi=0.0, paper_value=NOT_STATED,
                                 item="abort bound: shallowest depth",
                                 reason="a few metres above the surface means the run has broached")
-    max_depth_m: float = _field(200.0, "m", lo=0.0, hi=1e4, lo_open=True, paper_value=NOT_STATED,
+    max_depth_m: float = spec_field(200.0, "m", lo=0.0, hi=1e4, lo_open=True, paper_value=NOT_STATED,
                                 item="abort bound: deepest depth",
                                 reason="INFANTE's depth rating is of this order; far beyond every command")
-    max_abs_rate_rad_s: float = _field(2.0, "rad/s", lo=0.0, hi=100.0, lo_open=True,
+    max_abs_rate_rad_s: float = spec_field(2.0, "rad/s", lo=0.0, hi=100.0, lo_open=True,
                                        paper_value=NOT_STATED, item="abort bound |q|, |r|",
                                        reason="about 20x the largest rate of a healthy run")
 
@@ -329,18 +188,18 @@ _K_PSI_REASON = ("yaw-error loop 2.5x faster than the guidance loop (U/χ = 0.2 
                  "cross-track about 0.05 m)")
 
 
-def _theta_g_field():
-    return _field(0.35, "rad", lo=0.0, hi=math.pi / 2, lo_open=True, paper_value=NOT_STATED,
+def _theta_gspec_field():
+    return spec_field(0.35, "rad", lo=0.0, hi=math.pi / 2, lo_open=True, paper_value=NOT_STATED,
                   item="θ_G (eq. 25)", reason=_THETA_G_REASON)
 
 
-def _k_p_field():
-    return _field(0.2, "1/m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED, item="K_p (eq. 25)",
+def _k_pspec_field():
+    return spec_field(0.2, "1/m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED, item="K_p (eq. 25)",
                   reason=_K_P_REASON)
 
 
-def _k_psi_field():
-    return _field(0.5, "1/s", lo=0.0, hi=100.0, lo_open=True, paper_value=NOT_STATED, item="K_ψ (eq. 29)",
+def _k_psispec_field():
+    return spec_field(0.5, "1/s", lo=0.0, hi=100.0, lo_open=True, paper_value=NOT_STATED, item="K_ψ (eq. 29)",
                   reason=_K_PSI_REASON)
 
 _STEP_TRANSIENT_REASON = ("counted from every step start: about twice the slowest measured settling time "
@@ -363,11 +222,11 @@ def _check_steps(scenario, name: str, lo: float, hi: float, outside: str):
 
 
 @dataclass(frozen=True)
-class _Common(_Validated):
-    speed_m_s: float = _field(paper.SURGE_SPEED, "m/s", lo=0.0, hi=10.0, lo_open=True)
-    fins: FinLimits = _field(FinLimits(), "")
-    integrator: IntegratorSettings = _field(IntegratorSettings(), "")
-    bounds: SafetyBounds = _field(SafetyBounds(), "")
+class _Common(Validated):
+    speed_m_s: float = spec_field(paper.SURGE_SPEED, "m/s", lo=0.0, hi=10.0, lo_open=True)
+    fins: FinLimits = spec_field(FinLimits(), "")
+    integrator: IntegratorSettings = spec_field(IntegratorSettings(), "")
+    bounds: SafetyBounds = spec_field(SafetyBounds(), "")
 
     def _validate(self):
         super()._validate()
@@ -388,19 +247,19 @@ class DepthStepsScenario(_Common):
     name: ClassVar[str] = "fig5_depth_steps"
     plane: ClassVar[str] = "vertical"
 
-    duration_s: float = _field(paper.DEPTH_STEPS[-1][1], "s", lo=0.0, hi=1e5, lo_open=True)
-    depth_steps: tuple[tuple[float, float, float], ...] = _field(
+    duration_s: float = spec_field(paper.DEPTH_STEPS[-1][1], "s", lo=0.0, hi=1e5, lo_open=True)
+    depth_steps: tuple[tuple[float, float, float], ...] = spec_field(
         paper.DEPTH_STEPS, "s, s, m", max_len=(MAX_REFERENCE_STEPS, "MAX_REFERENCE_STEPS"))
-    initial_depth_m: float = _field(0.0, "m", lo=-5.0, hi=200.0, paper_value=NOT_STATED,
+    initial_depth_m: float = spec_field(0.0, "m", lo=-5.0, hi=200.0, paper_value=NOT_STATED,
                                     item="Fig. 5 initial depth",
                                     reason="the vehicle starts at the surface, at rest, level, so the first "
                                            "step (to 4 m) is a transient like the other two")
-    approach_angle_rad: float = _theta_g_field()
-    depth_gain_per_m: float = _k_p_field()
-    settling_band_m: float = _field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
+    approach_angle_rad: float = _theta_gspec_field()
+    depth_gain_per_m: float = _k_pspec_field()
+    settling_band_m: float = spec_field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                     item="Fig. 5 settling band",
                                     reason="2.5 % of the 4 m step, 5 % of the 2 m step")
-    transient_s: float = _field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
+    transient_s: float = spec_field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 5 transient after each step, excluded from 'after transient' "
                                      "metrics",
                                 reason=_STEP_TRANSIENT_REASON)
@@ -419,27 +278,27 @@ class DepthSineScenario(_Common):
     name: ClassVar[str] = "fig6_depth_sine"
     plane: ClassVar[str] = "vertical"
 
-    duration_s: float = _field(600.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
+    duration_s: float = spec_field(600.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
                                item="Fig. 6 duration", reason="as Fig. 5 (600 s)")
-    sine_mean_m: float = _field(6.0, "m", lo=0.0, hi=200.0, paper_value=NOT_STATED,
+    sine_mean_m: float = spec_field(6.0, "m", lo=0.0, hi=200.0, paper_value=NOT_STATED,
                                 item="Fig. 6 sine mean depth", reason="the mid-range of the Fig. 5 depths")
-    sine_amplitude_m: float = _field(2.0, "m", lo=0.0, hi=100.0, paper_value=NOT_STATED,
+    sine_amplitude_m: float = spec_field(2.0, "m", lo=0.0, hi=100.0, paper_value=NOT_STATED,
                                      item="Fig. 6 sine amplitude", reason="spans 4-8 m, the range of Fig. 5")
-    sine_period_s: float = _field(200.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
+    sine_period_s: float = spec_field(200.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
                                   item="Fig. 6 sine period",
                                   reason="three periods in 600 s; peak vertical speed 2π·2/200 ≈ 0.06 m/s, "
                                          "well inside the u sin θ_G climb rate")
-    initial_depth_m: float = _field(0.0, "m", lo=-5.0, hi=200.0, paper_value=NOT_STATED,
+    initial_depth_m: float = spec_field(0.0, "m", lo=-5.0, hi=200.0, paper_value=NOT_STATED,
                                     item="Fig. 6 initial depth",
                                     reason="at the surface, as Fig. 5: Section 5 compares settling times in "
                                            "Fig. 6, which needs an initial transient to settle")
-    approach_angle_rad: float = _theta_g_field()
-    depth_gain_per_m: float = _k_p_field()
-    transient_s: float = _field(200.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
+    approach_angle_rad: float = _theta_gspec_field()
+    depth_gain_per_m: float = _k_pspec_field()
+    transient_s: float = spec_field(200.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 6 transient excluded from 'after transient' metrics",
                                 reason="one sine period: the descent from the surface and the start-up of the "
                                        "periodic response; two periods remain")
-    settling_band_m: float = _field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
+    settling_band_m: float = spec_field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                     item="Fig. 6 settling band",
                                     reason="as Fig. 5; absolute, so a phase lag of the sine counts as error "
                                            "(5 % of the 2 m amplitude)")
@@ -453,22 +312,22 @@ class YawStepsScenario(_Common):
     name: ClassVar[str] = "fig7_yaw_steps"
     plane: ClassVar[str] = "horizontal"
 
-    duration_s: float = _field(600.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
+    duration_s: float = spec_field(600.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
                                item="Fig. 7 duration", reason="as Fig. 5 (600 s)")
-    heading_steps: tuple[tuple[float, float, float], ...] = _field(
+    heading_steps: tuple[tuple[float, float, float], ...] = spec_field(
         ((0.0, 200.0, 0.5), (200.0, 400.0, 1.0), (400.0, 600.0, 0.75)), "s, s, rad",
         max_len=(MAX_REFERENCE_STEPS, "MAX_REFERENCE_STEPS"), paper_value=NOT_STATED, item="Fig. 7 yaw schedule",
         reason="the pattern of the Fig. 5 depths (4, 8, 6) scaled to 0.5, 1.0, 0.75 rad at 0, 200, 400 s, the "
                "first choice, made before any run (a later revision shrank the steps to 0.2, 0.4, 0.3 rad "
                "after seeing the printed gain diverge on these; reverted: a test figure must not be chosen by "
                "its outcome)")
-    initial_heading_rad: float = _field(0.0, "rad", lo=-math.pi, hi=math.pi, paper_value=NOT_STATED,
+    initial_heading_rad: float = spec_field(0.0, "rad", lo=-math.pi, hi=math.pi, paper_value=NOT_STATED,
                                         item="Fig. 7 initial heading", reason="north, at rest")
-    heading_gain_per_s: float = _k_psi_field()
-    settling_band_rad: float = _field(0.02, "rad", lo=0.0, hi=1.0, lo_open=True, paper_value=NOT_STATED,
+    heading_gain_per_s: float = _k_psispec_field()
+    settling_band_rad: float = spec_field(0.02, "rad", lo=0.0, hi=1.0, lo_open=True, paper_value=NOT_STATED,
                                       item="Fig. 7 settling band", reason="about 1°, 4 % of the 0.5 rad step "
                                                                           "(the first choice, before any run)")
-    transient_s: float = _field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
+    transient_s: float = spec_field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 7 transient after each step, excluded from 'after transient' "
                                      "metrics",
                                 reason=_STEP_TRANSIENT_REASON)
@@ -485,26 +344,26 @@ class SplineScenario(_Common):
     name: ClassVar[str] = "fig8_spline"
     plane: ClassVar[str] = "horizontal"
 
-    duration_s: float = _field(200.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
+    duration_s: float = spec_field(200.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
                                item="Fig. 8 duration",
                                reason="about 400 m of travel, covering the turn of the quartic near c = 20")
-    x_coefficients: tuple[float, ...] = _field(paper.TABLE4["p"], "m",
+    x_coefficients: tuple[float, ...] = spec_field(paper.TABLE4["p"], "m",
                                                max_len=(MAX_SPLINE_COEFFICIENTS, "MAX_SPLINE_COEFFICIENTS"))
-    y_coefficients: tuple[float, ...] = _field(paper.TABLE4["q"], "m",
+    y_coefficients: tuple[float, ...] = spec_field(paper.TABLE4["q"], "m",
                                                max_len=(MAX_SPLINE_COEFFICIENTS, "MAX_SPLINE_COEFFICIENTS"))
-    start_xy_m: tuple[float, float] = _field(paper.SPLINE_START, "m", lo=-1e4, hi=1e4)
-    initial_heading_rad: float = _field(
+    start_xy_m: tuple[float, float] = spec_field(paper.SPLINE_START, "m", lo=-1e4, hi=1e4)
+    initial_heading_rad: float = spec_field(
         math.atan2(paper.TABLE4["q"][1], paper.TABLE4["p"][1]), "rad", lo=-math.pi, hi=math.pi,
         paper_value=NOT_STATED, item="Fig. 8 initial heading",
         reason="along the path tangent at c = 0, atan2(q_1, p_1), at rest; the paper gives only the "
                "position [10, -5]")
-    initial_path_parameter: float = _field(0.0, "", lo=-1e4, hi=1e4, paper_value=NOT_STATED,
+    initial_path_parameter: float = spec_field(0.0, "", lo=-1e4, hi=1e4, paper_value=NOT_STATED,
                                            item="Fig. 8 initial path parameter c_a(0)",
                                            reason="the start of the path (the origin)")
-    look_ahead_m: float = _field(paper.LOOK_AHEAD, "m", lo=0.0, hi=1e3, lo_open=True)
-    heading_gain_per_s: float = _k_psi_field()
-    heading_rate_feedforward: bool = _field(False, "", paper_value=None)
-    transient_s: float = _field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
+    look_ahead_m: float = spec_field(paper.LOOK_AHEAD, "m", lo=0.0, hi=1e3, lo_open=True)
+    heading_gain_per_s: float = _k_psispec_field()
+    heading_rate_feedforward: bool = spec_field(False, "", paper_value=None)
+    transient_s: float = spec_field(60.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 8 transient excluded from 'after transient' metrics",
                                 reason="about 6 guidance time constants χ/U")
 
@@ -529,28 +388,28 @@ class CircleScenario(_Common):
     name: ClassVar[str] = "fig9_circle_3d"
     plane: ClassVar[str] = "both"
 
-    duration_s: float = _field(600.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
+    duration_s: float = spec_field(600.0, "s", lo=0.0, hi=1e5, lo_open=True, paper_value=NOT_STATED,
                                item="Fig. 9 duration", reason="as Fig. 5; about 1.7 laps after the approach")
-    radius_m: float = _field(paper.CIRCLE["radius"], "m", lo=0.0, hi=1e4, lo_open=True)
-    circle_rate: float = _field(paper.CIRCLE["rate"], "rad per unit c", lo=0.0, hi=10.0, lo_open=True)
-    depth_m: float = _field(paper.CIRCLE["depth"], "m", lo=-5.0, hi=200.0)
-    start_xyz_m: tuple[float, float, float] = _field(paper.CIRCLE["start"], "m", lo=-1e4, hi=1e4)
-    initial_heading_rad: float = _field(0.0, "rad", lo=-math.pi, hi=math.pi, paper_value=NOT_STATED,
+    radius_m: float = spec_field(paper.CIRCLE["radius"], "m", lo=0.0, hi=1e4, lo_open=True)
+    circle_rate: float = spec_field(paper.CIRCLE["rate"], "rad per unit c", lo=0.0, hi=10.0, lo_open=True)
+    depth_m: float = spec_field(paper.CIRCLE["depth"], "m", lo=-5.0, hi=200.0)
+    start_xyz_m: tuple[float, float, float] = spec_field(paper.CIRCLE["start"], "m", lo=-1e4, hi=1e4)
+    initial_heading_rad: float = spec_field(0.0, "rad", lo=-math.pi, hi=math.pi, paper_value=NOT_STATED,
                                         item="Fig. 9 initial heading",
                                         reason="north, at rest: towards the path point at c = 0, (100, 0)")
-    initial_path_parameter: float = _field(0.0, "", lo=-1e5, hi=1e5, paper_value=NOT_STATED,
+    initial_path_parameter: float = spec_field(0.0, "", lo=-1e5, hi=1e5, paper_value=NOT_STATED,
                                            item="Fig. 9 initial path parameter c_a(0)",
                                            reason="c = 0, the point (R, 0) of the printed parameterization")
-    look_ahead_m: float = _field(paper.LOOK_AHEAD, "m", lo=0.0, hi=1e3, lo_open=True)
-    approach_angle_rad: float = _theta_g_field()
-    depth_gain_per_m: float = _k_p_field()
-    heading_gain_per_s: float = _k_psi_field()
-    heading_rate_feedforward: bool = _field(False, "", paper_value=None)
-    transient_s: float = _field(150.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
+    look_ahead_m: float = spec_field(paper.LOOK_AHEAD, "m", lo=0.0, hi=1e3, lo_open=True)
+    approach_angle_rad: float = _theta_gspec_field()
+    depth_gain_per_m: float = _k_pspec_field()
+    heading_gain_per_s: float = _k_psispec_field()
+    heading_rate_feedforward: bool = spec_field(False, "", paper_value=None)
+    transient_s: float = spec_field(150.0, "s", lo=0.0, hi=1e5, paper_value=NOT_STATED,
                                 item="Fig. 9 transient excluded from 'after transient' metrics",
                                 reason="the approach from the centre to the circle (100 m at 2 m/s) and "
                                        "its settling")
-    depth_settling_band_m: float = _field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
+    depth_settling_band_m: float = spec_field(0.1, "m", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,
                                           item="Fig. 9 depth settling band",
                                           reason="as Fig. 5: the time to reach the desired depth is the time "
                                                  "after which |z - z_D| stays within it")

@@ -220,7 +220,7 @@ def bottom_line(results: Mapping) -> str:
 
 def _printed_faults(results: Mapping) -> list[str]:
     """What the audit finds wrong with the printed horizontal design (P not positive definite, K unstable)."""
-    horizontal = ((results.get("synthesis") or {}).get("horizontal") or {}).get("paper") or {}
+    horizontal, _ = _printed_design(results)
     eig = horizontal.get("P_eigenvalues") or []
     nominal = (horizontal.get("closed_loop_max_real") or {}).get("nominal")
     wrong = []
@@ -299,10 +299,14 @@ def _key_deciders(claims: Sequence[Mapping], subject: str) -> list[dict]:
     return [{"topic": "what decides the verdicts", "text": text}]
 
 
-def _key_audit(results: Mapping) -> list[dict]:
+def _printed_design(results: Mapping) -> tuple[Mapping, Mapping]:
+    """The audit of the printed design per plane: ``(horizontal, vertical)`` of results.json synthesis."""
     synthesis = results.get("synthesis") or {}
-    horizontal = (synthesis.get("horizontal") or {}).get("paper") or {}
-    vertical = (synthesis.get("vertical") or {}).get("paper") or {}
+    return tuple((synthesis.get(plane) or {}).get("paper") or {} for plane in ("horizontal", "vertical"))
+
+
+def _key_audit(results: Mapping) -> list[dict]:
+    horizontal, vertical = _printed_design(results)
     if not (horizontal and vertical):
         return []
     eig = horizontal.get("P_eigenvalues") or []
@@ -586,9 +590,7 @@ def _corrected(results: Mapping, claims: Sequence[Mapping], conditions: Sequence
 
 
 def _audit(results: Mapping) -> list[dict]:
-    synthesis = results.get("synthesis") or {}
-    horizontal = (synthesis.get("horizontal") or {}).get("paper") or {}
-    vertical = (synthesis.get("vertical") or {}).get("paper") or {}
+    horizontal, vertical = _printed_design(results)
     if not (horizontal and vertical):
         return []
     eig = horizontal.get("P_eigenvalues") or []
@@ -613,7 +615,7 @@ def _audit(results: Mapping) -> list[dict]:
                  + ", ".join(recomputed) + ".")
     margins = []
     for plane in ("vertical", "horizontal"):
-        section = synthesis.get(plane) or {}
+        section = (results.get("synthesis") or {}).get(plane) or {}
         if "max_uncertainty_percent" in section:
             printed = section.get("paper_gain_max_uncertainty_percent")
             capped = " (at least: the search stops there)" if section.get("uncertainty_search_capped") else ""
