@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import time as _time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable, Mapping, Sequence
 
@@ -49,7 +50,8 @@ from pydrake.systems.primitives import LogVectorOutput
 from aurv_drake.design.gains import paper_gains, proposed_gains
 from aurv_drake.fast.compiled import compile_loop, diagram_state_names
 from aurv_drake.fast.missions import COMPLETED, STALLED, STATUS_TEXT, loop_kernel, run_mission
-from aurv_drake.loops.diagrams import ControllerSpec, ScenarioLoop, scenario_loop
+from aurv_drake.loops import registry
+from aurv_drake.loops.diagrams import ControllerSpec, ScenarioLoop, controller_systems, scenario_loop
 from aurv_drake.loops.health import HealthCheck
 from aurv_drake.model.ops import NUMPY
 from aurv_drake.model.parameters import InfanteParameters
@@ -68,6 +70,7 @@ __all__ = [
     "WALL_CLOCK_S_PER_SIMULATED_S",
     "wall_clock_budget_s",
     "SimulationResult",
+    "SlowPathWarning",
     "simulate",
     "check_result",
     "paper_gains",
@@ -104,7 +107,13 @@ class SimulationError(RuntimeError):
 
 
 class SimulationDiverged(SimulationError):
-    """The state became non-finite or left the physical bounds of the scenario."""
+    """The state became non-finite or left the physical bounds of the scenario.
+
+    ``time`` [s]: when it was detected (None if unknown)."""
+
+    def __init__(self, message: str, time: float | None = None):
+        super().__init__(message)
+        self.time = None if time is None else float(time)
 
 
 class SimulationStalled(SimulationDiverged):
@@ -229,7 +238,7 @@ class _BudgetMonitor:
         return None
 
     def _stop(self, context, steps: int, cause: str):
-        self.stall = SimulationStalled(f"{self._label}: {cause}; {steps} steps in all")
+        self.stall = SimulationStalled(f"{self._label}: {cause}; {steps} steps in all", context.get_time())
         return EventStatus.ReachedTermination(self._system, str(self.stall))
 
 
@@ -323,10 +332,10 @@ def run_compiled(compiled, scenario, ends: Sequence[float], stop: Callable[[np.n
         error = SimulationStalled(
             f"{scenario.name}: integrator stalled at t = {run.stop_time:.6g} s: more than {_STEP_BUDGET:g} steps "
             f"in a {CHECK_INTERVAL_S:g} s check interval (MAX_STEPS_PER_SECOND = {MAX_STEPS_PER_SECOND:g}); "
-            f"chattering or a stiff divergence; {run.steps} steps in all")
+            f"chattering or a stiff divergence; {run.steps} steps in all", run.stop_time)
     else:
         error = SimulationDiverged(f"{scenario.name}: integration failed at t = {run.stop_time:.2f} s: "
-                                   f"{STATUS_TEXT[run.status]}")
+                                   f"{STATUS_TEXT[run.status]}", run.stop_time)
     return run.times, run.states, ChunkedRun(run.steps, error=error, error_time=run.stop_time)
 
 
@@ -336,11 +345,11 @@ def _checks(health: HealthCheck, scenario) -> Callable[[np.ndarray, float, int],
     def check(x: np.ndarray, t: float, steps: int) -> bool:
         problem = health.violation(x, t)
         if problem is not None:
-            raise SimulationDiverged(f"{scenario.name}: {problem}")
+            raise SimulationDiverged(f"{scenario.name}: {problem}", t)
         if steps > _STEP_BUDGET:   # the budget monitor stops such a chunk first; kept as a second guard
             raise SimulationDiverged(
                 f"{scenario.name}: integrator stalled ({steps} steps in "
-                f"{CHECK_INTERVAL_S:g} s before t = {t:.2f} s; chattering or a stiff divergence)")
+                f"{CHECK_INTERVAL_S:g} s before t = {t:.2f} s; chattering or a stiff divergence)", t)
         return False
 
     return check
@@ -351,7 +360,7 @@ def _raise_on_error(outcome: ChunkedRun, scenario) -> None:
         raise outcome.error
     if outcome.error is not None:
         raise SimulationDiverged(f"{scenario.name}: integration failed at t = {outcome.error_time:.2f} s: "
-                                 f"{outcome.error}") from outcome.error
+                                 f"{outcome.error}", outcome.error_time) from outcome.error
 
 
 def check_result(result: SimulationResult) -> SimulationResult:
@@ -361,7 +370,7 @@ def check_result(result: SimulationResult) -> SimulationResult:
     for name, values in result.series.items():
         if not np.all(np.isfinite(values)):
             first = result.time[np.flatnonzero(~np.isfinite(values))[0]]
-            raise SimulationDiverged(f"{scenario.name}: series {name!r} non-finite from t = {first:.2f} s")
+            raise SimulationDiverged(f"{scenario.name}: series {name!r} non-finite from t = {first:.2f} s", first)
     checks = [("pitch", bounds.max_abs_pitch_rad), ("pitch_rate", bounds.max_abs_rate_rad_s),
               ("yaw_rate", bounds.max_abs_rate_rad_s),
               ("stern_angle", fins.max_angle_rad + FIN_TOLERANCE_RAD),
@@ -371,14 +380,14 @@ def check_result(result: SimulationResult) -> SimulationResult:
             values = np.abs(result.series[name])
             if np.any(values > limit):
                 first = result.time[np.flatnonzero(values > limit)[0]]
-                raise SimulationDiverged(f"{scenario.name}: |{name}| exceeds {limit:g} at t = {first:.2f} s")
+                raise SimulationDiverged(f"{scenario.name}: |{name}| exceeds {limit:g} at t = {first:.2f} s", first)
     if "depth" in result.series:
         depth = result.series["depth"]
         outside = (depth < bounds.min_depth_m) | (depth > bounds.max_depth_m)
         if np.any(outside):
             first = result.time[np.flatnonzero(outside)[0]]
             raise SimulationDiverged(f"{scenario.name}: depth outside [{bounds.min_depth_m}, "
-                                     f"{bounds.max_depth_m}] m at t = {first:.2f} s")
+                                     f"{bounds.max_depth_m}] m at t = {first:.2f} s", first)
     return result
 
 
@@ -402,6 +411,30 @@ def _loop_kwargs(scenario, exported_input_values) -> dict:
 
 
 # ---------------------------------------------------------------- simulate
+class SlowPathWarning(UserWarning):
+    """A controller that does not convert to symbolic runs on Drake's ``Simulator`` instead of the fast path."""
+
+
+def _blockers(systems: Mapping[str, object]) -> str:
+    """The systems of ``systems`` (``{name: system}``) that do not convert to symbolic, as text."""
+    names = [f"{name} ({type(system).__name__})" for name, system in systems.items()
+             if system.ToSymbolicMaybe() is None]
+    return ", ".join(names) or "none of its systems"
+
+
+def _symbolic_or_warn(systems: Mapping[str, object]) -> bool:
+    """True if every controller of ``systems`` (``{plane: system}``) converts to symbolic; else warn (one
+    line naming them and how to make them fast) and return False: the run goes to Drake's ``Simulator``."""
+    slow = {plane: system for plane, system in systems.items() if system.ToSymbolicMaybe() is None}
+    if not slow:
+        return True
+    warnings.warn(
+        f"controller {_blockers(slow)} does not convert to symbolic, so it runs on Drake's Simulator (slower); "
+        "for the compiled fast path write it as a templated LeafSystem (pydrake.systems.scalar_conversion."
+        "TemplateSystem, see examples/own_controller.py)", SlowPathWarning, stacklevel=3)
+    return False
+
+
 def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, label: str = "",
              parameters: InfanteParameters | None = None,
              exported_input_values: Mapping[str, Sequence[float]] | None = None,
@@ -413,9 +446,13 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
     scenario : a scenario of :mod:`aurv_drake.loops.scenarios`.
     controller : a Drake system, a factory ``plane -> system`` or ``{plane: ...}``
         (the interface of :mod:`aurv_drake.model.controllers`), e.g.
-        ``gain_controllers({"vertical": K_v, "horizontal": K_h})``; default:
+        ``gain_controllers({"vertical": K_v, "horizontal": K_h})``; or a name of
+        :mod:`aurv_drake.loops.registry` (``"anfsmc"``, ``"corrected"`` ...) or an external spec
+        ``"module:callable"`` / ``"file.py:callable"`` (the callable is the factory); default:
         the proposed robust state feedback.
     fast : the compiled path (default; module docstring) or the readable Diagram on Drake's ``Simulator``.
+        A controller that does not convert to symbolic (a float-only ``LeafSystem``) runs on the
+        readable path with a :class:`SlowPathWarning`.
     label : controller label stored in the result.
     parameters : plant coefficients (default: nominal INFANTE).
     exported_input_values : ``{"current": [c_x, c_y, c_z]}``, a constant
@@ -434,8 +471,17 @@ def simulate(scenario, controller: ControllerSpec = None, *, fast: bool = True, 
     """
     start = _time.perf_counter()
     if loop is None:
+        if isinstance(controller, str):
+            entry = registry.controller(controller)
+            controller, scenario, label = entry.factory(), entry.scenario(scenario), label or entry.name
+        if fast:
+            controller = controller_systems(scenario, controller)
+            fast = _symbolic_or_warn(controller)
         loop = scenario_loop(scenario, controller, parameters, export_series=not fast,
                              **_loop_kwargs(scenario, exported_input_values))
+    elif fast and loop.diagram.ToSymbolicMaybe() is None:
+        raise ValueError(f"{scenario.name}: the loop does not convert to symbolic ({_blockers(loop.systems)}): "
+                         "run it with fast=False, or pass the controller instead of a built loop")
     settings = scenario.integrator
     if fast:
         compiled = compile_loop(loop)

@@ -110,8 +110,16 @@ def _disturbance(name: str, scenario):
 
 
 def job_key(scenario: str, disturbance: str, percent: float, controller: str) -> str:
-    """Name of a job in the output directory, e.g. ``"fig9_circle_3d/none/p20/proposed"``."""
-    return f"{SCENARIOS[scenario]}/{disturbance}/p{percent:g}/{controller}"
+    """Name of a job in the output directory, e.g. ``"fig9_circle_3d/none/p20/proposed"``; an external
+    controller's is the registry's short name of its spec (``"own.make"`` for ``path/own.py:make``)."""
+    return f"{SCENARIOS[scenario]}/{disturbance}/p{percent:g}/{_name(controller)}"
+
+
+def _name(controller: str) -> str:
+    from aurv_drake.loops import registry
+    from study.montecarlo.names import CONTROLLERS
+
+    return controller if controller in CONTROLLERS else registry.controller(controller).name
 
 
 def build_jobs(*, draws: int, percents, controllers, scenario: str = "circle", disturbance: str = "none",
@@ -176,7 +184,7 @@ def run(args) -> dict:
     setup = condition_setup(args.condition, controllers=tuple(args.controllers))
     identity = {"draws": args.draws, "percent": list(args.percent), "controllers": list(args.controllers),
                 # What the controllers fly: a re-run after the tuning changed must not reuse the chunks.
-                "condition": args.condition, "setups": {name: setup.record(name) for name in args.controllers},
+                "condition": args.condition, "setups": {_name(c): setup.record(c) for c in args.controllers},
                 "scenario": args.scenario, "disturbance": args.disturbance, "seed": args.seed,
                 "chunk_size": args.chunk_size, "duration_s": args.duration, "importance": args.importance,
                 "importance_direction": args.importance_direction if args.importance else None,
@@ -336,13 +344,28 @@ def _percent(text: str) -> float:
 
 
 def _controllers(text: str) -> tuple[str, ...]:
+    """Built-in names, or external specs (``file.py:callable``, ``module:callable``) resolved and
+    written as the registry's canonical spec (a file's absolute path, so workers find it)."""
+    from aurv_drake.loops import registry
     from study.montecarlo.names import CONTROLLERS
 
     names = tuple(name.strip() for name in text.split(",") if name.strip())
-    unknown = [name for name in names if name not in CONTROLLERS]
+    unknown = [name for name in names if name not in CONTROLLERS and not registry.is_spec(name)]
     if unknown or not names:
-        raise argparse.ArgumentTypeError(f"{','.join(unknown) or 'nothing'}: allowed {','.join(CONTROLLERS)}")
-    return names
+        raise argparse.ArgumentTypeError(f"{','.join(unknown) or 'nothing'}: allowed {','.join(CONTROLLERS)} "
+                                         "or an external controller 'path/to/file.py:factory' / 'module:factory'")
+    resolved = []
+    for name in names:
+        if name in CONTROLLERS:
+            resolved.append(name)
+            continue
+        try:
+            resolved.append(registry.controller(name).spec)
+        except registry.ControllerSpecError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+    if len({_name(name) for name in resolved}) != len(resolved):
+        raise argparse.ArgumentTypeError(f"{text}: two controllers have one name")
+    return tuple(resolved)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -357,7 +380,9 @@ def parser() -> argparse.ArgumentParser:
                         "controllers and levels)")
     p.add_argument("--percent", type=_percent, nargs="+", default=[20.0], help="uncertainty levels [%%] (default 20)")
     p.add_argument("--controllers", type=_controllers, default=("proposed",),
-                   help="comma-separated, of proposed, proposed_corrected, paper_gain, lqr, anfsmc (default proposed)")
+                   help="comma-separated, of proposed, proposed_corrected, paper_gain, lqr, anfsmc, or your own "
+                        "controller as path/to/file.py:factory or module:factory (it flies the proposed "
+                        "controller's tuned outer gains; default proposed)")
     p.add_argument("--scenario", choices=sorted(SCENARIOS), default="circle", help="mission (default circle, Fig. 9)")
     p.add_argument("--disturbance", choices=[case.name for case in DISTURBANCE_CASES], default="none",
                    help="disturbance systems of the circle loop (default none)")

@@ -115,7 +115,7 @@ def test_a_job_integrated_in_cache_sized_blocks_gives_the_same_bits(monkeypatch)
 
 def test_packing_chunks_of_several_jobs_into_one_batch_does_not_change_a_bit():
     """Two state feedbacks and two levels share one compiled loop: packed into shared batches or not."""
-    from aurv_drake.fast.monte_carlo import nominal_lqr_gain
+    from aurv_drake.design.gains import nominal_lqr_gain
 
     lqr = {plane: nominal_lqr_gain(plane) for plane in ("vertical", "horizontal")}
     jobs = [_job(count=9, percent=p, key=f"circle/proposed/p{p:g}") for p in (10.0, 20.0)]
@@ -130,9 +130,11 @@ def test_packing_chunks_of_several_jobs_into_one_batch_does_not_change_a_bit():
 
 
 def test_an_expensive_controller_is_not_packed_beyond_its_cap():
-    """ANFSMC chunks of one loop and step go in tasks of at most _MAX_TASK_DRAWS draws, whatever ``pack``;
+    """ANFSMC chunks of one loop and step go in tasks of at most its registry cap of draws, whatever ``pack``;
     the state feedbacks' up to ``pack``; the dearest tasks first."""
-    cap = mc_engine._MAX_TASK_DRAWS["anfsmc"]
+    from aurv_drake.loops import registry
+
+    cap = registry.controller("anfsmc").max_task_draws
     jobs = [DrawnJob(f"circle/anfsmc/p{p:g}", SCENARIO, "anfsmc", SPEC, p, cap, 4) for p in (10.0, 20.0)]
     jobs += [_job(count=cap, percent=p, key=f"circle/proposed/p{p:g}") for p in (10.0, 20.0)]
     steps = {job.key: ("rk3", 0.25) for job in jobs}

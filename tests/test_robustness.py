@@ -12,6 +12,7 @@ import scipy.linalg
 from aurv_drake.model.anfsmc import anfsmc_controller_factory
 from aurv_drake.fast.compiled import compile_loop, diagram_state_names
 from aurv_drake.loops.diagrams import MakeCircle3DDiagram, ScenarioLoop, gain_controllers, scenario_loop
+from aurv_drake.design.gains import nominal_lqr_gain
 from aurv_drake.design.linearization import linearize_plane
 from aurv_drake.fast.monte_carlo import (
     BatchJob,
@@ -22,7 +23,6 @@ from aurv_drake.fast.monte_carlo import (
     factors_from_unit,
     integrate_fixed_step,
     metrics_from_series,
-    nominal_lqr_gain,
     run_batch_job,
     stability_function,
     unit_draws,

@@ -10,7 +10,8 @@ import pytest
 import scipy.linalg
 
 from aurv_drake.design.linearization import linearize_plane
-from aurv_drake.fast.monte_carlo import BatchJob, MetricSpec, loop_key, nominal_lqr_gain
+from aurv_drake.design.gains import nominal_lqr_gain
+from aurv_drake.fast.monte_carlo import BatchJob, MetricSpec, loop_key
 from study.paper.conditions import CONDITIONS
 from study.paper.paper_runs import RunSetting, controller_setups
 from study.paper.setups import (
@@ -160,5 +161,5 @@ def test_loop_key_holds_everything_the_compiled_loop_is_built_from(realistic):
     assert key("proposed") == key("proposed", max_yaw_rate=0.05)
     with pytest.raises(ValueError, match="max_yaw_rate"):
         BatchJob(circle, "corrected", factors, spec, max_yaw_rate=-1.0)
-    with pytest.raises(ValueError, match="controller must be one of"):
+    with pytest.raises(ValueError, match="unknown controller .pid.: built-ins are"):
         BatchJob(circle, "pid", factors, spec)

@@ -1,4 +1,4 @@
-"""The two state feedback gains of the study: the paper's printed K and our robust design."""
+"""The state feedback gains of the study: the paper's printed K, our robust design and the nominal LQR."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 
 from aurv_drake.model.parameters import InfanteParameters
 
-__all__ = ["paper_gains", "proposed_gains"]
+__all__ = ["paper_gains", "proposed_gains", "nominal_lqr_gain"]
 
 
 def paper_gains() -> dict[str, np.ndarray]:
@@ -28,3 +28,29 @@ def proposed_gains(percent: float = 10.0, parameters: InfanteParameters | None =
     return {plane: np.asarray(design_robust_gain(polytope_vertices(plane, percent, parameters),
                                                  weights=default_weights(plane)).K, dtype=float)
             for plane in ("vertical", "horizontal")}
+
+
+def nominal_lqr_gain(plane: str, weights=None, parameters: InfanteParameters | None = None,
+                     operating_point=None) -> np.ndarray:
+    """LQR gain of one plane from Drake's ``LinearQuadraticRegulator``.
+
+    On the nominal linearization (:func:`aurv_drake.design.linearization.linearize_plane`,
+    Section 5's operating point by default) with the weights of the robust
+    design (:func:`aurv_drake.design.synthesis.default_weights`), so "lqr" differs
+    from "proposed" only in ignoring the polytope.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        K of u = -K x [rad per state unit].
+    """
+    from pydrake.systems.controllers import LinearQuadraticRegulator
+
+    from aurv_drake.design.linearization import linearize_plane
+    from aurv_drake.design.synthesis import default_weights
+
+    weights = weights or default_weights(plane)
+    model = linearize_plane(plane, parameters, operating_point)
+    n = model.H.shape[0]
+    K, _ = LinearQuadraticRegulator(model.H, model.G.reshape(n, 1), weights.Q, weights.R)
+    return np.asarray(K, dtype=float).reshape(n)

@@ -159,5 +159,7 @@ def follow_parent(parent_pid: int, death_signal: int) -> None:
 
 def _cost(job: "mc.BatchJob") -> float:
     """Rough relative cost (for scheduling only)."""
-    per_draw = {"anfsmc": 12.0, "corrected": 1.5}.get(job.controller, 1.0)
+    from aurv_drake.loops import registry
+
+    per_draw = registry.controller(job.controller).cost_per_draw
     return job.spec.duration_s * (50.0 + per_draw * job.batch)

@@ -22,7 +22,7 @@ coefficients ``(26, batch)``) and nothing is rebuilt per draw.
   (:mod:`study.montecarlo.engine` relies on this and tests it).  A ``"gains"`` job with K of shape
   (n, batch) makes K a batch parameter too; everything else a job flies is built into the compiled
   loop and part of its cache key (:func:`loop_key`).
-* :func:`nominal_lqr_gain` (the "lqr" baseline) and :func:`unit_draws` / :func:`factors_from_unit`,
+* :func:`unit_draws` / :func:`factors_from_unit`,
   seeded draws that any range of which is generated on its own, bit for bit.
 """
 
@@ -37,6 +37,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from aurv_drake.fast.compiled import CompiledLoop
+from aurv_drake.loops import registry
 from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE
 from aurv_drake.fast.integration import (  # noqa: F401 (re-exported)
     _STAGES,
@@ -45,6 +46,7 @@ from aurv_drake.fast.integration import (  # noqa: F401 (re-exported)
     integrate_fixed_step,
     stability_function,
     stable_candidates,
+    step_candidates,
     step_from_passes,
 )
 from aurv_drake.loops.metrics import MISSION_METRIC_NAMES
@@ -62,7 +64,6 @@ __all__ = [
     "block_draws",
     "metrics_from_series",
     "METRIC_NAMES",
-    "nominal_lqr_gain",
     "unit_draws",
     "factors_from_unit",
     "BatchJob",
@@ -181,33 +182,6 @@ def metrics_from_series(time: np.ndarray, series: Mapping[str, np.ndarray], spec
     return mission_metrics(time, series, spec.transient_s, spec.depth_windows)
 
 
-# ---------------------------------------------------------------- controllers
-def nominal_lqr_gain(plane: str, weights=None, parameters: InfanteParameters | None = None,
-                     operating_point=None) -> np.ndarray:
-    """LQR gain of one plane from Drake's ``LinearQuadraticRegulator``.
-
-    On the nominal linearization (:func:`aurv_drake.design.linearization.linearize_plane`,
-    Section 5's operating point by default) with the weights of the robust
-    design (:func:`aurv_drake.design.synthesis.default_weights`), so "lqr" differs
-    from "proposed" only in ignoring the polytope.
-
-    Returns
-    -------
-    ndarray, shape (n,)
-        K of u = -K x [rad per state unit].
-    """
-    from pydrake.systems.controllers import LinearQuadraticRegulator
-
-    from aurv_drake.design.linearization import linearize_plane
-    from aurv_drake.design.synthesis import default_weights
-
-    weights = weights or default_weights(plane)
-    model = linearize_plane(plane, parameters, operating_point)
-    n = model.H.shape[0]
-    K, _ = LinearQuadraticRegulator(model.H, model.G.reshape(n, 1), weights.Q, weights.R)
-    return np.asarray(K, dtype=float).reshape(n)
-
-
 # ---------------------------------------------------------------- draws
 def unit_draws(count: int, seed: int, names: Sequence[str] = HYDRODYNAMIC_COEFFICIENTS, *,
                start: int = 0) -> np.ndarray:
@@ -244,10 +218,6 @@ def factors_from_unit(unit: np.ndarray, percent: float,
 
 
 # ---------------------------------------------------------------- jobs
-#: The inner controllers a :class:`BatchJob` can fly.
-_JOB_CONTROLLERS = ("gains", "corrected", "anfsmc")
-
-
 @dataclass(frozen=True, eq=False)
 class BatchJob:
     """One batch mission, picklable (so chunks can run in other processes).
@@ -259,13 +229,12 @@ class BatchJob:
         outer gains K_p, θ_G, K_ψ and fins are its fields (a study's tuned
         values are applied with :func:`dataclasses.replace`); they are part
         of the compiled loop, so of :func:`loop_key`.
-    controller : {"gains", "corrected", "anfsmc"}
-        ``"gains"``: :func:`aurv_drake.loops.diagrams.gain_controllers` of ``gains``;
-        ``"corrected"``: :func:`aurv_drake.model.corrected.corrected_controllers` of
-        ``gains`` (one gain for all draws) and ``max_yaw_rate`` with the
-        corrected yaw law; ``"anfsmc"``:
-        :func:`aurv_drake.model.anfsmc.anfsmc_controller_factory` of ``anfsmc``
-        (nominal model).
+    controller : str
+        A name or an external spec of :mod:`aurv_drake.loops.registry`; e.g. ``"gains"``: the state
+        feedback of ``gains``; ``"corrected"``: the corrected laws of ``gains`` (one gain for all draws)
+        and ``max_yaw_rate`` with the corrected yaw law; ``"anfsmc"``: ANFSMC of ``anfsmc`` (nominal
+        model); ``"file.py:make"``: your factory.  A controller whose loop does not convert to symbolic
+        runs per draw on Drake's ``Simulator`` (:func:`run_batch_job`).
     factors : mapping
         ``{coefficient: (batch,) scale factors}`` of the plant.
     spec : MetricSpec
@@ -297,7 +266,7 @@ class BatchJob:
     Raises
     ------
     ValueError
-        If ``controller`` is not one of the three, ``anfsmc`` is not an
+        If ``controller`` does not resolve (a ``ControllerSpecError``), ``anfsmc`` is not an
         ``AnfsmcGains`` or ``max_yaw_rate`` is not None or a finite number > 0.
     """
 
@@ -316,8 +285,7 @@ class BatchJob:
     max_yaw_rate: float | None = DEFAULT_MAX_YAW_RATE
 
     def __post_init__(self):
-        if self.controller not in _JOB_CONTROLLERS:
-            raise ValueError(f"BatchJob.controller must be one of {_JOB_CONTROLLERS}, got {self.controller!r}")
+        registry.controller(self.controller)      # a ControllerSpecError (ValueError) if it does not resolve
         if self.anfsmc is not None:
             from aurv_drake.model.anfsmc import AnfsmcGains
 
@@ -336,33 +304,16 @@ class BatchJob:
 
 
 def _controller_of(job: BatchJob):
-    if job.controller == "gains":
-        if not job.gains:
-            raise ValueError("a 'gains' job needs gains={plane: (n, batch) array}")
-        from aurv_drake.loops.diagrams import gain_controllers
-
-        # Per-draw gains (n, batch) enter as batch parameters (``parameter_table``); build with the first.
-        return gain_controllers({plane: (np.asarray(K, dtype=float)[:, 0] if np.ndim(K) == 2 else K)
-                                 for plane, K in job.gains.items()})
-    if job.controller == "anfsmc":
-        from aurv_drake.model.anfsmc import anfsmc_controller_factory
-        return anfsmc_controller_factory(job.anfsmc)
-    if job.controller == "corrected":
-        if not job.gains:
-            raise ValueError("a 'corrected' job needs gains={plane: (n,) array}")
-        from aurv_drake.model.corrected import corrected_controllers
-
-        return corrected_controllers(job.gains, max_yaw_rate=job.max_yaw_rate)
-    raise ValueError(f"BatchJob.controller must be 'gains', 'corrected' or 'anfsmc', got {job.controller!r}")
+    """The job's controller factory (per-draw gains (n, batch) enter as batch parameters,
+    :func:`parameter_table`; the factory is built with the first column)."""
+    entry = registry.controller(job.controller)
+    settings = {"gains": job.gains, "anfsmc": job.anfsmc, "max_yaw_rate": job.max_yaw_rate}
+    return entry.factory(**{name: settings[name] for name in entry.reads})
 
 
 def _scenario_of(job: BatchJob):
-    """The job's scenario; the corrected laws also switch on the ψ̇_D feed-forward of the yaw law."""
-    if job.controller == "corrected":
-        from aurv_drake.model.corrected import corrected_scenario
-
-        return corrected_scenario(job.scenario)
-    return job.scenario
+    """The job's scenario as its controller flies it (the corrected laws: the ψ̇_D feed-forward)."""
+    return registry.controller(job.controller).scenario(job.scenario)
 
 
 def parameter_table(job: BatchJob, loop: CompiledLoop) -> np.ndarray:
@@ -387,7 +338,7 @@ def parameter_table(job: BatchJob, loop: CompiledLoop) -> np.ndarray:
 
 
 def _per_draw_gains(job: BatchJob) -> bool:
-    if job.controller != "gains":
+    if not registry.controller(job.controller).batch_gains or job.gains is None:
         return False
     if job.vary_gains is not None:
         return bool(job.vary_gains)
@@ -422,9 +373,10 @@ def loop_key(job: BatchJob) -> bytes:
         if per_draw:   # any K will do: build with a fixed one so the key does not depend on the draws
             gains = {plane: np.zeros((K.shape[0], 1)) for plane, K in gains.items()}
     # Fields a controller does not read are set to their defaults, so they cannot split equal loops.
-    template = replace(job, factors={}, gains=gains, step_s=None, method=None,
-                       anfsmc=job.anfsmc if job.controller == "anfsmc" else None,
-                       max_yaw_rate=job.max_yaw_rate if job.controller == "corrected" else DEFAULT_MAX_YAW_RATE)
+    reads = registry.controller(job.controller).reads
+    template = replace(job, factors={}, gains=gains if "gains" in reads else None, step_s=None, method=None,
+                       anfsmc=job.anfsmc if "anfsmc" in reads else None,
+                       max_yaw_rate=job.max_yaw_rate if "max_yaw_rate" in reads else DEFAULT_MAX_YAW_RATE)
     return pickle.dumps((template, per_draw), protocol=4)
 
 
@@ -445,12 +397,30 @@ def _compiled_loop_of(key: bytes) -> tuple[CompiledLoop, dict]:
     return compile_loop(loop, vary=vary, ports=metrics_ports), loop.series
 
 
+def job_is_symbolic(job: BatchJob) -> bool:
+    """True if the job's controllers convert to symbolic, so the job runs compiled; False: per draw on
+    Drake's ``Simulator`` (:func:`run_batch_job`)."""
+    return _symbolic_of(loop_key(job))
+
+
+@lru_cache(maxsize=8)
+def _symbolic_of(key: bytes) -> bool:
+    from aurv_drake.loops.diagrams import controller_systems
+
+    job, _ = pickle.loads(key)
+    systems = controller_systems(_scenario_of(job), _controller_of(job))
+    return all(system.ToSymbolicMaybe() is not None for system in systems.values())
+
+
 def job_step_passes(job: BatchJob) -> np.ndarray:
     """The pass vector (:func:`~aurv_drake.fast.integration.stable_candidates`) of the job's draws.
 
     From the eigenvalues of every draw's closed-loop Jacobian at the initial
-    state; the AND over the chunks of a job is the pass vector of the job.
+    state; the AND over the chunks of a job is the pass vector of the job.  A job that runs per
+    draw (:func:`job_is_symbolic` False) has no fixed step: every candidate passes.
     """
+    if not job_is_symbolic(job):
+        return np.ones(len(step_candidates(job.sample_period_s)), dtype=bool)
     loop, series = compiled_job_loop(job)
     table = parameter_table(job, loop)
     x0 = np.array(np.broadcast_to(loop.initial_state[:, None], (loop.num_states, job.batch)))
@@ -502,6 +472,8 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
         ``failure_time`` [s], and the ``step_s`` [s] and ``stages`` (3: RK3,
         4: RK4) used, per draw.
     """
+    if not job_is_symbolic(job):
+        return _run_per_draw(job)
     loop, _ = compiled_job_loop(job)
     method, step = job_step(job)
     job = replace(job, method=method, step_s=step)
@@ -510,6 +482,35 @@ def run_batch_job(job: BatchJob) -> dict[str, np.ndarray]:
         return _run_block(job)
     results = [_run_block(part) for part in split_job(job, blocks)]
     return {name: np.concatenate([r[name] for r in results]) for name in results[0]}
+
+
+def _run_per_draw(job: BatchJob) -> dict[str, np.ndarray]:
+    """:func:`run_batch_job` of a job whose controllers do not convert to symbolic: each draw is one
+    mission on Drake's ``Simulator`` (the readable path of :func:`aurv_drake.simulation.simulate`, the
+    scenario's error-controlled integrator), its metrics from the sampled series
+    (:func:`metrics_from_series`).  A draw that diverges is flagged ``failed`` at the time detected,
+    its metrics NaN (``failure_time`` inf for a draw that completes, as in a batch).  ``step_s`` is the integrator's maximum step, ``stages`` 3 (RK3)."""
+    from aurv_drake.loops.diagrams import scenario_loop
+    from aurv_drake.simulation import SimulationDiverged, simulate
+
+    scenario = _scenario_of(job)
+    disturbances = {name: value for name, value in (("current", job.current), ("noise", job.noise))
+                    if value is not None}
+    rows = []
+    for i in range(job.batch):
+        parameters = InfanteParameters().scaled({name: float(np.asarray(v)[i]) for name, v in job.factors.items()})
+        loop = scenario_loop(scenario, _controller_of(job), parameters, export_series=True, **disturbances)
+        try:
+            run = simulate(scenario, fast=False, loop=loop)
+        except SimulationDiverged as error:
+            rows.append((dict.fromkeys(METRIC_NAMES, np.nan), True, np.nan if error.time is None else error.time))
+            continue
+        metrics = metrics_from_series(run.time, run.series, job.spec)
+        rows.append(({name: float(metrics.get(name, np.nan)) for name in METRIC_NAMES}, False, np.inf))
+    output = {name: np.array([row[0][name] for row in rows], dtype=float) for name in METRIC_NAMES}
+    return dict(output, failed=np.array([row[1] for row in rows], dtype=bool),
+                failure_time=np.array([row[2] for row in rows], dtype=float),
+                step_s=np.full(job.batch, float(scenario.integrator.max_step_s)), stages=np.full(job.batch, 3.0))
 
 
 def _run_block(job: BatchJob) -> dict[str, np.ndarray]:

@@ -65,6 +65,7 @@ __all__ = [
     "gain_controllers",
     "wrap_controller",
     "resolve_controller",
+    "controller_systems",
     "scenario_loop",
     "MakeDepthStepsDiagram",
     "MakeDepthSineDiagram",
@@ -161,6 +162,18 @@ def resolve_controller(spec: ControllerSpec, plane: str, name: str | None = None
     return system
 
 
+def controller_systems(scenario, spec: ControllerSpec) -> dict[str, object]:
+    """``{plane: system}``: the inner controllers ``spec`` gives for the planes ``scenario`` flies
+    (``scenario.plane``: ``"vertical"``, ``"horizontal"`` or ``"both"``), each checked and named
+    (:func:`resolve_controller`).  Pass the result as the ``controller`` of :func:`scenario_loop`."""
+    if spec is None:
+        from aurv_drake.design.gains import proposed_gains
+
+        spec = gain_controllers(proposed_gains())
+    planes = ("vertical", "horizontal") if scenario.plane == "both" else (scenario.plane,)
+    return {plane: resolve_controller(spec, plane) for plane in planes}
+
+
 # ---------------------------------------------------------------- builder
 class _Builder:
     """A DiagramBuilder with named systems and ``"system.port"`` connections."""
@@ -189,7 +202,14 @@ class _Builder:
             self.builder.ExportInput(self._port(dst, False), exported)
         for exported, src in outputs.items():
             self.builder.ExportOutput(self._port(src, True), exported)
-        diagram = self.builder.Build()
+        try:
+            diagram = self.builder.Build()
+        except RuntimeError as error:
+            if "already been built into a different Diagram" not in str(error):
+                raise
+            raise ValueError(f"{name}: a system instance is already part of another Diagram ({error}); a Drake system "
+                             "can be built into one Diagram only: pass a factory that makes a new system per call, "
+                             "e.g. lambda plane: MyController(plane)") from None
         diagram.set_name(name)
         return diagram
 

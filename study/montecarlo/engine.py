@@ -58,10 +58,10 @@ from typing import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from aurv_drake.fast.batch_pool import MAX_PIECE_DRAWS
 from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE
-from aurv_drake.fast.monte_carlo import (BatchJob, MetricSpec, concatenate_jobs, factors_from_unit, job_step,
-                                         job_step_passes, loop_key, run_batch_job, unit_draws)
+from aurv_drake.fast.monte_carlo import (BatchJob, MetricSpec, concatenate_jobs, factors_from_unit, job_is_symbolic,
+                                         job_step, job_step_passes, loop_key, run_batch_job, unit_draws)
+from aurv_drake.loops import registry
 from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS
 
 __all__ = ["DrawnJob", "ExplicitJob", "run_jobs", "executor", "plan_chunks", "chunk_identity", "MIN_CLUSTER_DRAWS",
@@ -155,7 +155,7 @@ class DrawnJob:
         if self.gains is not None:
             gains = {plane: np.asarray(K, dtype=float).reshape(-1) for plane, K in self.gains.items()}
         return BatchJob(self.scenario, self.controller, factors, self.spec, gains=gains, current=self.current,
-                        noise=self.noise, vary_gains=True if self.controller == "gains" else None,
+                        noise=self.noise, vary_gains=True if registry.controller(self.controller).batch_gains else None,
                         anfsmc=self.anfsmc, max_yaw_rate=self.max_yaw_rate)
 
     def extra_columns(self, start: int, stop: int) -> dict[str, np.ndarray]:
@@ -188,7 +188,7 @@ class ExplicitJob:
         gains = None if self.job.gains is None else {
             plane: (np.asarray(K)[:, cut] if np.ndim(K) == 2 else np.asarray(K)) for plane, K in self.job.gains.items()}
         vary = self.job.vary_gains
-        if vary is None and self.job.controller == "gains":
+        if vary is None and registry.controller(self.job.controller).batch_gains and self.job.gains:
             vary = any(np.ndim(K) == 2 and np.shape(K)[1] > 1 for K in self.job.gains.values())
         return replace(self.job, factors={k: np.asarray(v)[cut] for k, v in self.job.factors.items()}, gains=gains,
                        vary_gains=vary)
@@ -204,8 +204,9 @@ def plan_chunks(jobs: Sequence, chunk_size: int) -> list[tuple[int, int, int]]:
     keys = [job.key for job in jobs]
     if len(set(keys)) != len(keys):
         raise ValueError(f"job keys must be distinct, got {keys}")
-    return [(i, start, min(start + chunk_size, job.count))
-            for i, job in enumerate(jobs) for start in range(0, job.count, chunk_size)]
+    sizes = [chunk_size if job_is_symbolic(job.piece(0, 1)) else min(chunk_size, PER_DRAW_CHUNK) for job in jobs]
+    return [(i, start, min(start + size, job.count))
+            for i, (job, size) in enumerate(zip(jobs, sizes)) for start in range(0, job.count, size)]
 
 
 def _digest(*parts) -> str:
@@ -298,21 +299,17 @@ def chunk_result(parts: Sequence[tuple], method: str, step: float) -> list[dict[
     return results
 
 
-#: Rough CPU cost of a task per controller, (fixed [ms], per draw [ms]) on a 600 s mission (for ordering only):
-#: ANFSMC's 67-state loop costs ~7.6 s per batch plus 9.4 ms per draw, the state feedbacks ~0.7 s + 1.0 ms.
-_TASK_COST = {"gains": (700.0, 1.0), "corrected": (1000.0, 1.5), "anfsmc": (7600.0, 9.4)}
-#: At most this many draws of a controller in one task, whatever ``pack`` allows: the in-machine
-#: pool's piece cap (:data:`aurv_drake.fast.batch_pool.MAX_PIECE_DRAWS`).  Two levels of ANFSMC on the
-#: circle packed in one task of 2,000 draws kept one worker busy 19 s while the other had finished
-#: everything else (the study's Monte Carlo: 26.0 s, against 24.0 s with tasks of 1,000).
-_MAX_TASK_DRAWS = {"anfsmc": MAX_PIECE_DRAWS}
+#: Draws per chunk of a job that runs per draw on Drake's Simulator (its controller does not convert to
+#: symbolic, :func:`aurv_drake.fast.monte_carlo.job_is_symbolic`): ~2.7 s per 600 s mission, so a chunk of
+#: 10 is ~30 s of one worker, and progress and resuming stay fine-grained.
+PER_DRAW_CHUNK = 10
 
 
 def pack_tasks(jobs: Sequence, chunks: Sequence[tuple[int, int, int]], steps: Mapping[str, tuple],
                pack: int | None) -> list[list[tuple[int, int, int]]]:
     """Chunks grouped into tasks: chunks of one compiled loop and step share a task up to ``pack`` draws
-    (None: one chunk per task; at most :data:`_MAX_TASK_DRAWS` for an expensive controller); the most
-    expensive tasks first (:data:`_TASK_COST`), so that the longest ones do not start last."""
+    (None: one chunk per task; at most the registry's ``max_task_draws`` for an expensive controller); the
+    most expensive tasks first (the registry's ``task_cost_ms``), so that the longest ones do not start last."""
     groups: dict[tuple, list] = {}
     for chunk in chunks:
         job = jobs[chunk[0]]
@@ -321,7 +318,8 @@ def pack_tasks(jobs: Sequence, chunks: Sequence[tuple[int, int, int]], steps: Ma
     tasks = []
     for members in groups.values():
         task, draws = [], 0
-        limit = None if pack is None else min(pack, _MAX_TASK_DRAWS.get(jobs[members[0][0]].controller, pack))
+        cap = registry.controller(jobs[members[0][0]].controller).max_task_draws
+        limit = None if pack is None else min(pack, cap or pack)
         for chunk in members:
             size = chunk[2] - chunk[1]
             if task and (limit is None or draws + size > limit):
@@ -332,7 +330,7 @@ def pack_tasks(jobs: Sequence, chunks: Sequence[tuple[int, int, int]], steps: Ma
         tasks.append(task)
 
     def cost(task):
-        fixed, per_draw = _TASK_COST.get(jobs[task[0][0]].controller, _TASK_COST["gains"])
+        fixed, per_draw = registry.controller(jobs[task[0][0]].controller).task_cost_ms
         return fixed + per_draw * sum(stop - start for _, start, stop in task)
 
     return sorted(tasks, key=lambda task: -cost(task))

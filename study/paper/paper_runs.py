@@ -38,7 +38,8 @@ from aurv_drake.model import paper
 from aurv_drake.model.controllers import FinLimits, PLANE_STATE_NAMES
 
 __all__ = ["SCENARIO_CONTROLLERS", "SUBJECTS", "VERTEX_SCENARIOS", "DEPTH_APPROACH", "RunSetting",
-           "ControllerSetup", "our_variants", "study_scenarios", "controller_setups", "scenario_for", "run_setting",
+           "ControllerSetup", "our_variants", "study_scenarios", "controller_setups", "external_setup", "scenario_for",
+           "run_setting",
            "vertex_metrics"]
 
 #: Every controller of the scenarios, in the report's order.
@@ -110,6 +111,11 @@ class ControllerSetup:
     anfsmc: object = None
     #: Corrected laws only: r_max of the yaw-rate reference limit as flown [rad/s], else None.
     max_yaw_rate: float | None = None
+    #: An external controller only: its spec as :mod:`aurv_drake.loops.registry` resolves it in any
+    #: process (a file's absolute path), else None.
+    external: str | None = None
+    #: An external controller only: the values of its tunables as flown (``{}``: the factory's defaults).
+    values: Mapping[str, float] = dataclasses.field(default_factory=dict)
 
 
 @lru_cache(maxsize=256)
@@ -119,14 +125,40 @@ def _design(plane: str, multipliers: tuple[float, ...]) -> tuple[float, ...]:
     return tuple(float(v) for v in robust_gain(plane, multipliers))
 
 
+def external_setup(spec: str, overrides: Mapping[str, float], values: Mapping[str, float] | None = None
+                   ) -> ControllerSetup:
+    """An external controller (a spec of :mod:`aurv_drake.loops.registry`) as flown: its factory with
+    ``values`` of its tunables (default: the factory's own defaults) and the outer gains ``overrides``
+    (the study gives it the proposed controller's tuned ones, :func:`controller_setups`)."""
+    from aurv_drake.loops import registry
+
+    entry = registry.controller(spec)
+    values = {k: float(v) for k, v in (values or {}).items()}
+    return ControllerSetup(entry.name, entry.factory(values=values), dict(overrides), False, None,
+                           external=entry.spec, values=values)
+
+
 def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequence[str] = SCENARIO_CONTROLLERS
                       ) -> dict[str, ControllerSetup]:
-    """The tuned controllers of ``setting`` (see the module docstring)."""
+    """The tuned controllers of ``setting`` (see the module docstring).
+
+    A controller may also be an external spec (``file.py:callable``, :mod:`aurv_drake.loops.registry`):
+    it flies the proposed controller's tuned outer gains with its factory's defaults, keyed by the
+    registry's short name of the spec."""
+    from aurv_drake.loops import registry
     from aurv_drake.loops.diagrams import gain_controllers
     from study.paper.tuning import controller_and_overrides, tuned_parameters
 
     setups = {}
+    external = [name for name in controllers if name not in SCENARIO_CONTROLLERS and registry.is_spec(name)]
+    if external:
+        proposed = controller_setups(setting, frozen, ("proposed",))["proposed"]
+        for spec in external:
+            setup = external_setup(spec, proposed.overrides)
+            setups[setup.label] = setup
     for label in controllers:
+        if label in external:
+            continue
         anfsmc, max_yaw_rate = None, None
         tuned = tuned_parameters(setting.condition, label, setting.seed, frozen)
         overrides = {}
@@ -162,7 +194,8 @@ def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequenc
                                         None if gains is None else {p: [float(v) for v in k] for p, k in gains.items()},
                                         anfsmc=anfsmc if label == "anfsmc" else None,
                                         max_yaw_rate=max_yaw_rate if label == "proposed_corrected" else None)
-    return setups
+    order = [registry.controller(name).name if name in external else name for name in controllers]
+    return {name: setups[name] for name in order}
 
 
 def _flown_anfsmc_gains(spec: Mapping[str, object]):

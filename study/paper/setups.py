@@ -65,9 +65,15 @@ def _check_condition(condition: str) -> None:
 
 
 def _check_controllers(controllers: Sequence[str]) -> None:
-    unknown = [name for name in controllers if name not in CONTROLLERS]
+    from aurv_drake.loops import registry
+
+    unknown = [name for name in controllers if name not in CONTROLLERS and not registry.is_spec(name)]
     if unknown:
-        raise ValueError(f"controller must be one of {CONTROLLERS}, got {unknown[0]!r}")
+        raise ValueError(f"controller must be one of {CONTROLLERS} or an external spec 'file.py:callable', "
+                         f"got {unknown[0]!r}")
+    for name in controllers:
+        if name not in CONTROLLERS:
+            registry.controller(name)        # one-line ControllerSpecError if it does not resolve
 
 
 def tuned_weights(plane: str, condition: str, seed: int | None = None, frozen: Mapping | None = None):
@@ -146,7 +152,7 @@ def lqr_setup(condition: str, seed: int | None = None, frozen: Mapping | None = 
     'lqr'
     """
     from aurv_drake.loops.diagrams import gain_controllers
-    from aurv_drake.fast.monte_carlo import nominal_lqr_gain
+    from aurv_drake.design.gains import nominal_lqr_gain
     from study.paper.tuning import SEEDS
 
     _check_condition(condition)
@@ -157,6 +163,13 @@ def lqr_setup(condition: str, seed: int | None = None, frozen: Mapping | None = 
     gains = {plane: nominal_lqr_gain(plane, tuned_weights(plane, condition, seed, frozen)) for plane in _PLANES}
     return ControllerSetup("lqr", gain_controllers(gains), dict(proposed.overrides), False,
                            {plane: [float(k) for k in K] for plane, K in gains.items()})
+
+
+def _key(name: str) -> str:
+    """The key of a controller in a :class:`ConditionSetup`: its name, or the registry's short name of a spec."""
+    from aurv_drake.loops import registry
+
+    return name if name in CONTROLLERS or not registry.is_spec(name) else registry.controller(name).name
 
 
 @dataclass(frozen=True)
@@ -182,6 +195,7 @@ class ConditionSetup(MappingABC):
     weights: Mapping[str, object]
 
     def __getitem__(self, name: str) -> ControllerSetup:
+        name = _key(name)
         if name not in self.controllers:
             raise KeyError(f"no set-up for controller {name!r}; have {tuple(self.controllers)}")
         return self.controllers[name]
@@ -253,13 +267,13 @@ def condition_setup(condition: str, seed: int | None = None, frozen: Mapping | N
     seed = SEEDS[0] if seed is None else int(seed)
     frozen = _frozen(frozen)
     setting = RunSetting(condition=condition, fins=CONDITIONS[condition].fins, seed=seed)
-    ledger = [name for name in controllers if name in SCENARIO_CONTROLLERS]
+    ledger = [name for name in controllers if name in SCENARIO_CONTROLLERS or name not in CONTROLLERS]
     needed = ledger + (["proposed"] if "lqr" in controllers and "proposed" not in ledger else [])
     built = controller_setups(setting, frozen, needed) if needed else {}
     if "lqr" in controllers:
         built["lqr"] = lqr_setup(condition, seed, frozen, proposed=built["proposed"])
     weights = {plane: tuned_weights(plane, condition, seed, frozen) for plane in _PLANES}
-    return ConditionSetup(condition, seed, {name: built[name] for name in controllers}, weights)
+    return ConditionSetup(condition, seed, {_key(name): built[_key(name)] for name in controllers}, weights)
 
 
 def as_condition_setup(setup, condition: str | None = None) -> ConditionSetup:
@@ -331,6 +345,11 @@ def batch_controller(setup: ControllerSetup) -> dict:
     """
     from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE
 
+    if setup.external is not None:
+        if setup.values:
+            raise ValueError(f"controller {setup.label!r}: a Monte Carlo batch flies an external controller with "
+                             f"its factory's defaults, not the values {dict(setup.values)}")
+        return {"controller": setup.external, "gains": None, "anfsmc": None, "max_yaw_rate": DEFAULT_MAX_YAW_RATE}
     if setup.anfsmc is not None:
         return {"controller": "anfsmc", "gains": None, "anfsmc": setup.anfsmc, "max_yaw_rate": DEFAULT_MAX_YAW_RATE}
     if setup.gains is None:
@@ -368,8 +387,13 @@ def setup_record(setup: ControllerSetup) -> dict:
         record["max_yaw_rate_rad_s"] = float(setup.max_yaw_rate)
     if setup.anfsmc is not None:
         record["anfsmc_gains"] = dataclasses.asdict(setup.anfsmc)
+    if setup.external is not None:
+        record["spec"] = setup.external
+        record["values"] = {k: float(v) for k, v in setup.values.items()}
     if not record["ledger"]:
-        record["reason"] = LQR_REASON if setup.label == "lqr" else "not in the ledger"
+        record["reason"] = LQR_REASON if setup.label == "lqr" else (
+            "an external controller: its factory's values, the proposed controller's tuned outer gains"
+            if setup.external is not None else "not in the ledger")
     return record
 
 

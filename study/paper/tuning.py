@@ -178,7 +178,26 @@ def parameter_space(controller: str, plane: str) -> list[Parameter]:
         channel = [Parameter(name, lo, hi, float(np.clip(getattr(frozen, name), lo, hi)), "")
                    for name, (lo, hi) in SEARCH_BOX[plane].items()]
         return channel + _outer(plane)
-    raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    return _external_space(controller, plane) + _outer(plane)
+
+
+def _external_space(controller: str, plane: str) -> list[Parameter]:
+    """The declared tunables of an external controller (:mod:`aurv_drake.loops.registry`) that belong to
+    ``plane`` (or to both planes), searched on log scale like every other parameter."""
+    from aurv_drake.loops import registry
+
+    if not registry.is_spec(controller):
+        raise ValueError(f"controller must be one of {CONTROLLERS} or an external spec 'file.py:callable', "
+                         f"got {controller!r}")
+    space = []
+    for tunable in registry.controller(controller).tunables:
+        if tunable.plane not in (None, plane):
+            continue
+        if tunable.low <= 0:
+            raise ValueError(f"tunable {tunable.name!r} of {controller!r}: the tuning searches on a log scale, so "
+                             f"its bounds must be > 0, got ({tunable.low:g}, {tunable.high:g})")
+        space.append(Parameter(tunable.name, tunable.low, tunable.high, math.sqrt(tunable.low * tunable.high), ""))
+    return space
 
 
 def robust_gain(plane: str, multipliers: Sequence[float]) -> np.ndarray:
@@ -227,7 +246,10 @@ def controller_and_overrides(controller: str, plane: str, values: Mapping[str, f
         gains = dataclasses.replace(SEARCH_START[plane], **channel)
         both = AnfsmcGains(**{("pitch" if plane == "vertical" else "yaw"): gains})
         return anfsmc_controller_factory(both), overrides, False
-    raise ValueError(f"controller must be one of {CONTROLLERS}, got {controller!r}")
+    from aurv_drake.loops import registry
+
+    names = [p.name for p in _external_space(controller, plane)]
+    return registry.controller(controller).factory(values={n: float(values[n]) for n in names}), overrides, False
 
 
 def _training_scenario(name: str, fins: FinLimits, overrides: Mapping[str, float], corrected: bool):
