@@ -150,7 +150,7 @@ def test_bad_specs_give_one_line_errors(own_file):
         with pytest.raises(registry.ControllerSpecError, match=message) as error:
             registry.controller(spec)
         assert "\n" not in str(error.value)
-    with pytest.raises(ValueError, match="must have exactly inputs plane_state \\(3\\), reference \\(3\\)"):
+    with pytest.raises(ValueError, match=r"input port .plane_state. has size 2, expected 3 \(\[w, q, theta\]\)"):
         simulate(_short(DepthStepsScenario(), 10.0), f"{own_file}:wrong_ports")
 
 

@@ -34,6 +34,7 @@ from pydrake.systems.framework import DiagramBuilder, System_
 from pydrake.systems.primitives import ConstantVectorSource
 
 from aurv_drake.model.controllers import (
+    PLANE_STATE_NAMES,
     StateFeedback,
     fin_actuator,
     plane_state_selector,
@@ -148,16 +149,21 @@ def resolve_controller(spec: ControllerSpec, plane: str, name: str | None = None
     if not isinstance(system, System_[float]):
         raise TypeError(f"controller factory returned {type(system).__name__}, expected a Drake system")
     n = plane_state_size(plane)
-    try:
-        sizes = {port: system.GetInputPort(port).size() for port in ("plane_state", "reference")}
-        sizes["fin_command"] = system.GetOutputPort("fin_command").size()
-    except RuntimeError as error:
-        raise ValueError(f"controller {system.get_name()!r} violates the inner-loop interface: {error}") from None
+    who = f"controller {system.get_name() or type(system).__name__!r} for the {plane} plane"
     expected = {"plane_state": n, "reference": n, "fin_command": 1}
-    if sizes != expected or system.num_input_ports() != 2:
-        raise ValueError(f"controller {system.get_name()!r} for the {plane} plane must have exactly inputs "
-                         f"plane_state ({n}), reference ({n}) and output fin_command (1); got "
-                         f"{system.num_input_ports()} inputs, sizes {sizes}")
+    for port, size in expected.items():
+        kind = "output" if port == "fin_command" else "input"
+        has = system.HasOutputPort(port) if kind == "output" else system.HasInputPort(port)
+        if not has:
+            raise ValueError(f"{who} has no {kind} port {port!r} (size {size}); the interface is inputs "
+                             f"plane_state ({n}), reference ({n}) and output fin_command (1)")
+        actual = (system.GetOutputPort(port) if kind == "output" else system.GetInputPort(port)).size()
+        if actual != size:
+            raise ValueError(f"{who}: {kind} port {port!r} has size {actual}, expected {size} "
+                             f"({'[' + ', '.join(PLANE_STATE_NAMES[plane]) + ']' if size == n else 'the fin angle'})")
+    if system.num_input_ports() != 2:
+        names = [system.get_input_port(i).get_name() for i in range(system.num_input_ports())]
+        raise ValueError(f"{who} must have exactly the inputs plane_state and reference, got {names}")
     system.set_name(name or f"{plane}_controller")
     return system
 

@@ -261,8 +261,12 @@ def vertex_metrics(scenario, setup: ControllerSetup, fins: FinLimits) -> dict:
 
 def run_setting(setting: RunSetting, frozen: Mapping, scenarios: Mapping[str, object] | None = None,
                 controllers: Sequence[str] = SCENARIO_CONTROLLERS, *, vertices: bool = True,
-                keep_runs: bool = False):
+                keep_runs: bool = False, extra_setups: Mapping[str, ControllerSetup] | None = None):
     """Every scenario (default: :func:`study_scenarios`) with every controller under ``setting``.
+
+    ``extra_setups`` (``{label: ControllerSetup}``) fly after ``controllers`` (e.g. an external controller
+    tuned by :mod:`study.compare`).  The subjects and every external controller also fly the step
+    scenarios at the polytope vertices.
 
     Returns
     -------
@@ -274,7 +278,7 @@ def run_setting(setting: RunSetting, frozen: Mapping, scenarios: Mapping[str, ob
     from aurv_drake.simulation import SimulationError, simulate
 
     scenarios = scenarios or study_scenarios()
-    setups = controller_setups(setting, frozen, controllers)
+    setups = dict(controller_setups(setting, frozen, controllers), **(extra_setups or {}))
     metrics: dict = {}
     runs: dict = {}
     for name, scenario in scenarios.items():
@@ -288,7 +292,7 @@ def run_setting(setting: RunSetting, frozen: Mapping, scenarios: Mapping[str, ob
                     runs[name][label] = error
                 continue
             entry = dict(scenario_metrics(run), failed=False)
-            if vertices and name in VERTEX_SCENARIOS and label in SUBJECTS:
+            if vertices and name in VERTEX_SCENARIOS and (label in SUBJECTS or setup.external is not None):
                 entry.update(vertex_metrics(scenario, setup, setting.fins))
             metrics[name][label] = entry
             if keep_runs:

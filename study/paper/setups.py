@@ -389,10 +389,13 @@ def setup_record(setup: ControllerSetup) -> dict:
         record["anfsmc_gains"] = dataclasses.asdict(setup.anfsmc)
     if setup.external is not None:
         record["spec"] = setup.external
-        record["values"] = {k: float(v) for k, v in setup.values.items()}
+        record["values"] = {k: ({plane: float(x) for plane, x in v.items()} if isinstance(v, Mapping) else float(v))
+                            for k, v in setup.values.items()}
     if not record["ledger"]:
         record["reason"] = LQR_REASON if setup.label == "lqr" else (
-            "an external controller: its factory's values, the proposed controller's tuned outer gains"
+            ("an external controller tuned with the built-ins' budget and objective (study.compare --tune)"
+             if setup.values else "an external controller: its factory's defaults, the proposed controller's "
+                                  "tuned outer gains")
             if setup.external is not None else "not in the ledger")
     return record
 
