@@ -201,6 +201,16 @@ def _verdict_cell(verdict: str) -> str:
     return f'<td style="color:{colour};font-weight:600">{html.escape(verdict)}</td>'
 
 
+def _short_statement(statement: str, words: int = 22) -> str:
+    """The claim's first clause (at most ``words`` words) as HTML, the whole statement behind a disclosure."""
+    head = statement.split(" (")[0].split(": ")[0]
+    cut = head.split()
+    short = " ".join(cut[:words]) + (" ..." if len(cut) > words else "")
+    if short == statement:
+        return html.escape(statement)
+    return f"{html.escape(short)}<details><summary>whole claim</summary>{html.escape(statement)}</details>"
+
+
 def _figure(scenario_name: str, runs: Mapping[str, Mapping[str, object]], order: Sequence[str]) -> str:
     """SVG: the scenario's tracking error (top) and fin angle (bottom) of every controller, per condition."""
     import matplotlib
@@ -256,7 +266,7 @@ def _page(claims: Mapping, comparison: Mapping, runs: Mapping, names: Sequence[s
     for row in claims["claims"][conditions[0]]:
         cells = "".join(_verdict_cell(by_id[c][row["id"]]["verdicts"][s]) for c in conditions for s in subjects)
         rows.append(f'<tr id="{html.escape(row["id"])}"><td>{html.escape(row["figure"])}</td>'
-                    f"<td>{html.escape(row['statement'])}</td>{cells}</tr>")
+                    f'<td class="claim">{_short_statement(row["statement"])}</td>{cells}</tr>')
     setups = []
     for condition, records in claims["setups"].items():
         for label, record in records.items():
@@ -288,9 +298,9 @@ def _page(claims: Mapping, comparison: Mapping, runs: Mapping, names: Sequence[s
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><meta name="viewport" content="width=device-width, initial-scale=1">
 <title>aurv-drake: {html.escape(', '.join(names))} beside the paper's controllers</title>
-<style>body{{font-family:system-ui,sans-serif;max-width:1200px;margin:1em auto;padding:0 1em;line-height:1.4}}
+<style>body{{font-family:system-ui,sans-serif;max-width:1360px;margin:1em auto;padding:0 1em;line-height:1.4}}
 table{{border-collapse:collapse;font-size:13px;display:block;overflow-x:auto}}td,th{{border:1px solid #d0d7de;
-padding:3px 6px;vertical-align:top}}figure{{margin:1.5em 0}}figure>svg{{max-width:100%;height:auto}}</style>
+padding:3px 6px;vertical-align:top}}td.claim{{min-width:18em}}summary{{color:#57606a;font-size:12px}}figure{{margin:1.5em 0}}figure>svg{{max-width:100%;height:auto}}</style>
 </head><body>
 <h1>{html.escape(', '.join(names))} beside the paper's controllers</h1>
 {quick}<p>Every controller flew the paper's scenarios (Figs. 5-9 and our Fig. 9 variant) under both conditions

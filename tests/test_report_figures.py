@@ -130,12 +130,14 @@ def test_axis_labels_are_mathtext():
     assert all("δ" not in label and "ψ" not in label for label in labels)
 
 
-def test_every_anfsmc_figure_has_a_difference_panel_of_ours():
+def test_every_figure_has_a_difference_panel_of_ours():
+    # Figs. 6, 8, 9 (the paper compares them with ANFSMC) and Figs. 5, 7 (the curves of a and d overlap).
     from study.report.figures import FIGURES
     from study.report.panels import paper_caption
+    assert {f for f, spec in FIGURES.items() if spec.compares_anfsmc} == {"fig6", "fig8", "fig9"}
     for figure, spec in FIGURES.items():
         difference = [p for p in spec.panels if p.kind == "difference"]
-        assert len(difference) == (1 if spec.compares_anfsmc else 0), figure
+        assert len(difference) == 1, figure
         if difference:
             panel = difference[0]
             letters = [p.letter for p in spec.panels]

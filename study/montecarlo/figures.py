@@ -164,58 +164,101 @@ def _monte_carlo_figure(results: Mapping, percents: Sequence[float], mission: st
     return name
 
 
+#: Markers of a disturbance run's outcome (Fig. R6): filled dot = success, open dot = completed outside
+#: the success bounds (a failure), × at the top of the axes = aborted (a failure).
+OUTCOME_MARKERS = {"success": "●", "outside": "○", "aborted": "×"}
+
+
+def outcome_counts(outcomes: Mapping) -> dict:
+    """``{case: {"success": k, "failure": m}}`` of :func:`study.report.labels.disturbance_outcomes`."""
+    return {case: {"success": sum(o == "success" for o in runs.values()),
+                   "failure": sum(o != "success" for o in runs.values())} for case, runs in outcomes.items()}
+
+
 def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
-    """Metrics per disturbance case and controller (one dot per run, × for an aborted run) and the
-    cross-track error of the combined case.
+    """:func:`disturbance_plot` written to ``path`` (PNG); the per-case success/failure counts it shows
+    go into the PNG's text chunk ``outcomes`` (JSON of :func:`outcome_counts`)."""
+    import json
+
+    from study.report.labels import disturbance_outcomes
+
+    fig = disturbance_plot(section, runs)
+    metadata = {"outcomes": json.dumps(outcome_counts(disturbance_outcomes(section)), sort_keys=True)}
+    save_figure(fig, path, metadata=metadata)
+    pyplot().close(fig)
+    return path
+
+
+def disturbance_plot(section: Mapping, runs: Mapping):
+    """Metrics per disturbance case and controller and the cross-track error of the combined case (a
+    matplotlib Figure).  Each run's outcome (:func:`study.report.labels.run_outcome`) is its marker
+    (:data:`OUTCOME_MARKERS`: ● success, ○ completed outside the section's ``success_bounds``, × aborted),
+    and each case's tick label counts its successes; every marker and × carries the gid
+    ``outcome:<case>:<controller>:<outcome>`` (on the first axes only, once per run).
 
     Dots, not bars: the metrics span decades (log axes), and a bar's height on a log axis depends on
     where the axis starts; a dot's position does not.
     """
-    from study.report.labels import case_text
+    from study.report.labels import case_text, disturbance_outcomes
 
     plt = pyplot()
     cases = list(section["cases"])
     controllers = [c for c in CONTROLLERS if c in next(iter(section["cases"].values()))["controllers"]]
+    outcomes = disturbance_outcomes(section)
+    counts = outcome_counts(outcomes)
     fig, axes = plt.subplots(2, 2, figsize=(12.0, 6.8), dpi=DPI)
     width = 0.8 / max(1, len(controllers))
-    for ax, metric in zip(axes.flat[:3], ("cross_track_rms_after_transient_m", "depth_iae", "control_energy")):
+    for index, (ax, metric) in enumerate(zip(axes.flat[:3], ("cross_track_rms_after_transient_m", "depth_iae",
+                                                             "control_energy"))):
         for j, c in enumerate(controllers):
-            values = [section["cases"][case]["controllers"][c][metric] for case in cases]
+            colour = _style(c)["color"]
             x = np.arange(len(cases)) + (j - (len(controllers) - 1) / 2) * width
-            done = [(xi, v) for xi, v in zip(x, values) if v is not None]
-            if done:
-                ax.plot([d[0] for d in done], [d[1] for d in done], "o", color=_style(c)["color"],
-                        label=_style(c)["label"], markersize=6)
-            for xi, v in zip(x, values):
-                if v is None:  # aborted: a cross at the top of the axes
-                    ax.text(xi, 0.97, "×", ha="center", va="top", color=_style(c)["color"] or "red",
-                            fontsize=11, fontweight="bold", transform=ax.get_xaxis_transform())
+            for xi, case in zip(x, cases):
+                v = section["cases"][case]["controllers"][c][metric]
+                outcome = outcomes[case][c]
+                gid = f"outcome:{case}:{c}:{outcome}" if index == 0 else None
+                if outcome == "aborted" or v is None:   # aborted: a cross at the top of the axes
+                    text = ax.text(xi, 0.97, "×", ha="center", va="top", color=colour or "red",
+                                   fontsize=11, fontweight="bold", transform=ax.get_xaxis_transform())
+                    text.set_gid(gid)
+                    continue
+                (line,) = ax.plot([xi], [v], "o", color=colour, markersize=6,
+                                  markerfacecolor=colour if outcome == "success" else "white", markeredgewidth=1.2)
+                line.set_gid(gid)
         ax.margins(y=0.12)
         ax.set_yscale("log")
         log_axis(ax.yaxis)
         for k in range(1, len(cases)):
             ax.axvline(k - 0.5, color="0.85", linewidth=0.8)
         ax.set_xticks(range(len(cases)))
-        ax.set_xticklabels([case_text(c) for c in cases], rotation=12)
+        ax.set_xticklabels([f"{case_text(c)}\n{counts[c]['success']} of {len(outcomes[c])} succeed" for c in cases],
+                           rotation=0, fontsize=7.5)
         ax.set_xlim(-0.5, len(cases) - 0.5)
         ax.set_ylabel(METRIC_TEXT[metric])
         ax.grid(True, axis="y", linewidth=0.4, alpha=0.6)
     from matplotlib.lines import Line2D
     handles = [Line2D([], [], marker="o", linestyle="", color=_style(c)["color"], markersize=6) for c in controllers]
-    fig.legend(handles, [_style(c)["label"] for c in controllers], loc="lower center", ncol=len(controllers))
-    axes[0, 0].set_title("× (in the controller's colour) = run aborted: left the safety bounds")
+    fig.legend(handles, [_style(c)["label"] for c in controllers], loc="lower center", ncol=len(controllers),
+               bbox_to_anchor=(0.5, 0.035), frameon=False)
+    marks = [Line2D([], [], marker="o", linestyle="", color="0.3", markersize=6),
+             Line2D([], [], marker="o", linestyle="", color="0.3", markerfacecolor="white", markersize=6),
+             Line2D([], [], marker="x", linestyle="", color="0.3", markersize=6, markeredgewidth=2)]
+    fig.legend(marks, ["success", "failure: completed outside the success bounds",
+                       "failure: aborted (left the safety bounds)"], loc="lower center", ncol=3,
+               bbox_to_anchor=(0.5, 0.0), frameon=False)
+    bounds = str(section.get("success_bounds") or "").replace("<=", "≤")
+    axes[0, 0].set_title("outcome per run: ● success, ○ completed outside the bounds, × aborted")
     ax = axes[1, 1]
     for c in controllers:
         run = runs.get("combined", {}).get(c)
         if run is not None:
             ax.plot(run["time"], run["series"]["cross_track_error"], **_style(c))
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("cross-track error y_e [m]")
+    ax.set_ylabel("cross-track error $y_e$ [m]")
     ax.set_title("combined disturbances: cross-track error")
     ax.set_ylim(-10, 10)
     ax.grid(True, linewidth=0.4, alpha=0.6)
-    fig.suptitle("3D circle mission under disturbances (nominal vehicle)")
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
-    save_figure(fig, path)
-    plt.close(fig)
-    return path
+    fig.suptitle("3D circle mission under disturbances (nominal vehicle)"
+                 + (f"\nsuccess: the run completes with {bounds}" if bounds else ""))
+    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    return fig

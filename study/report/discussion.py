@@ -19,11 +19,11 @@ from typing import Mapping, Sequence
 
 from study.paper.claims import metric_label
 from study.report.base import CONTROLLER_TEXT
-from study.report.figures import FIGURES
+from study.report.figures import DIFFERENCE_BASELINE, DIFFERENCE_CONTROLLERS, FIGURES, metric_window, window_text
 from study.report.format import esc, labelled_value, num
 
-__all__ = ["PANEL_TEXT", "PANEL_METRICS", "panel_discussion", "metric_values_text", "claims_text",
-           "anfsmc_circle_offset"]
+__all__ = ["PANEL_TEXT", "PANEL_METRICS", "WINDOW_METRICS", "panel_discussion", "metric_values_text", "claims_text",
+           "window_claims", "difference_discussion", "anfsmc_circle_offset"]
 
 #: What each panel shows (figure id, panel letter) -> text.
 PANEL_TEXT = {
@@ -175,10 +175,89 @@ def anfsmc_circle_offset(results: Mapping, condition: str = "paper") -> dict | N
             "predicted": chi * math.tan(speed / radius / gain), "measured": abs(measured)}
 
 
+#: The metrics read in the after-transient window from the signal a difference panel plots.
+WINDOW_METRICS = {
+    "depth_error": ("iae_after_transient", "ise_after_transient", "rms_after_transient",
+                    "max_abs_error_after_transient"),
+    "heading_error": ("iae_after_transient", "ise_after_transient", "rms_after_transient",
+                      "max_abs_error_after_transient"),
+    "cross_track_error": ("iae_after_transient", "ise_after_transient", "rms_after_transient",
+                          "max_abs_error_after_transient", "cross_track_rms_after_transient_m",
+                          "max_cross_track_after_transient_m"),
+}
+
+
+def window_claims(claims: Sequence[Mapping], figure: str, signal: str) -> list[Mapping]:
+    """The claims with a check that compares a metric of ``signal`` in the after-transient window of
+    ``figure``'s scenario with ANFSMC (from results.json's check values, keys "Fig. 6 <metric> anfsmc")."""
+    number = FIGURES[figure].number
+    metrics = WINDOW_METRICS.get(signal, ())
+    found = []
+    for claim in claims:
+        keys = [key for check in claim.get("checks") or [] for key in (check.get("values") or {})]
+        if any(key == f"Fig. {number} {metric} {DIFFERENCE_BASELINE}" for key in keys for metric in metrics):
+            found.append(claim)
+    return found
+
+
+def difference_discussion(report, figure: str, letter: str, condition: str) -> str:
+    """The discussion of a difference panel (ours − ANFSMC): what is plotted, the window (shaded), its
+    integral as the difference of the IAE after the transient (results.json), and the claims decided in
+    that window with their verdicts (or that none compares the figure with ANFSMC)."""
+    spec = FIGURES[figure]
+    panel = next(p for p in spec.panels if p.letter == letter)
+    runs = report.get("scenarios", condition, spec.scenario, default={}) or {}
+    names = CONTROLLER_TEXT
+    settings = report.get("scenario_settings", spec.scenario, default={}) or {}
+    window = metric_window(spec.scenario, float(settings.get("duration_s") or math.inf))
+    transient = settings.get("transient_s")
+    what = {"depth_error": "|z − z<sub>D</sub>|", "heading_error": "|ψ − ψ<sub>D</sub>|",
+            "cross_track_error": "|y<sub>f/t</sub>|"}.get(panel.signal, esc(panel.signal))
+    drawn = [c for c in DIFFERENCE_CONTROLLERS if c in runs and not (runs[c] or {}).get("failed")]
+    sentences = [f"{what} of {' and of '.join(esc(names.get(c, c)) for c in drawn) or 'ours'} minus {what} of "
+                 f"{esc(names.get(DIFFERENCE_BASELINE, DIFFERENCE_BASELINE))}, against t; below zero ours has "
+                 f"the smaller error. Shaded: the window the after-transient metrics read, "
+                 f"{esc(window_text(window))}" + (f" (each step but its first {num(transient)} s, its transient)"
+                                                  if len(window) > 1 and transient is not None else "")
+                 + "; the curves are drawn there (and shortly before), which sets the y-scale."]
+    base = runs.get(DIFFERENCE_BASELINE) or {}
+    items = []
+    for controller in drawn:
+        ours, theirs = (runs[controller] or {}).get("iae_after_transient"), base.get("iae_after_transient")
+        if isinstance(ours, (int, float)) and isinstance(theirs, (int, float)):
+            label = metric_label(spec.scenario, "iae_after_transient")
+            unit = _strip_unit(label)[1]
+            items.append(f"{esc(names.get(controller, controller))} {labelled_value(ours, label)} − "
+                         f"{labelled_value(theirs, label)} = {labelled_value(ours - theirs, label)} {esc(unit)}")
+    if items:
+        in_degrees = panel.ylabel.endswith("[deg]")
+        sentences.append("The window's ∫Δ dt in the legend is the difference of the IAE after the transient "
+                         f"(results.json, {esc(condition)} condition"
+                         + ("; the legend gives it in deg·s" if in_degrees else "") + "): " + "; ".join(items) + ".")
+    claims = window_claims(report.get("claims", default=[]) or [], figure, panel.signal)
+    if claims:
+        decided = []
+        for claim in claims:
+            entry = (claim.get("conditions") or {}).get(condition) or claim
+            verdict = (entry.get("verdicts") or {}).get("proposed") or entry.get("verdict", "")
+            where = str(claim.get("figure", ""))
+            where = f"the claim on Figs. {where}" if "," in where else f"claim {where}"
+            decided.append(f'<a href="#claim-{esc(claim.get("id", ""))}">{esc(where)}</a> '
+                           f"(<b>{esc(verdict)}</b> for our gain)")
+        sentences.append("Decided in this window by a comparison with ANFSMC: " + ", ".join(decided) + ".")
+    else:
+        sentences.append(f"No claim compares Fig. {spec.number} with ANFSMC (the paper shows the proposed "
+                         "controller alone; the ledger's checks of this figure are thresholds on it, see "
+                         "panels a and d): the panel shows what the overlapping curves of panels a and d hide.")
+    return " ".join(sentences)
+
+
 def panel_discussion(report, figure: str, letter: str, condition: str) -> str:
     """The discussion of panel ``figure``+``letter`` under ``condition`` (HTML, 2-4 sentences)."""
 
     spec = FIGURES[figure]
+    if next((p.kind for p in spec.panels if p.letter == letter), "") == "difference":
+        return difference_discussion(report, figure, letter, condition)
     runs = report.get("scenarios", condition, spec.scenario, default={}) or {}
     controllers = [c for c in spec.controllers if c in runs]
     sentences = [PANEL_TEXT.get((figure, letter), "")]

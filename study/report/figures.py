@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 __all__ = ["draw_panels", "load_panels", "SCHEMA_VERSION", "PATH_ENTRY", "CONTROLLER_STYLES", "TimeSeries", "Panel",
            "FigureSpec", "FIGURES", "save_timeseries", "load_timeseries", "validate_timeseries", "resample",
            "timeseries_from_runs", "panel_figure", "figure_panels", "missing_signals", "figure_to_png", "figure_to_svg",
-           "ecdf_figure", "box_figure", "log_axis"]
+           "ecdf_figure", "box_figure", "log_axis", "metric_window", "window_text", "difference_iae"]
 
 
 #: Label, colour and line style of each controller in every figure.
@@ -55,7 +55,8 @@ class Panel:
     ``kind``: ``"time"`` (``signal`` against t, with ``reference`` drawn once
     if given), ``"xy"`` (plan view, y against x), ``"xyz"`` (3D) or ``"difference"``
     (|signal| of each of :data:`DIFFERENCE_CONTROLLERS` minus |signal| of :data:`DIFFERENCE_BASELINE`
-    against t, the scenario's after-transient window shaded; drawn only if both runs are present).
+    against t, the window of the scenario's after-transient metrics shaded, :func:`metric_window`: t >=
+    transient_s, or per step for Figs. 5, 7; on the page only if both runs are present).
     ``scale`` multiplies the stored SI value for display (e.g. rad -> deg).
     """
 
@@ -85,7 +86,8 @@ class FigureSpec:
     """A paper figure: its scenario, the controllers it compares and its panels.
 
     ``caption`` is the paper's caption with ``{p}`` for the uncertainty
-    percentage (filled from :mod:`aurv_drake.model.paper`).
+    percentage (filled from :mod:`aurv_drake.model.paper`).  ``compares_anfsmc``: the paper's text
+    compares this figure with ANFSMC (Figs. 6, 8, 9; Figs. 5 and 7 show the proposed controller alone).
     """
 
     number: int
@@ -111,16 +113,18 @@ _VERTICAL_PANELS = lambda a, b, c, d, focus=0.0: (  # noqa: E731
 #: The difference panels (ours): |e| of these controllers minus |e| of the baseline, on the former's time grid.
 DIFFERENCE_CONTROLLERS = ("proposed", "proposed_corrected")
 DIFFERENCE_BASELINE = "anfsmc"
-_DIFFERENCE_YLABEL = "$|e_{ours}| - |e_{ANFSMC}|$ [m]"
-_difference_panel = lambda letter, what, signal: Panel(  # noqa: E731
-    letter, f"{what}: difference to ANFSMC", "difference", _DIFFERENCE_YLABEL, signal, ours=True)
+_DIFFERENCE_YLABEL = "$|e_{{ours}}| - |e_{{ANFSMC}}|$ [{unit}]"
+_difference_panel = lambda letter, what, signal, scale=1.0, unit="m": Panel(  # noqa: E731
+    letter, f"{what}: difference to ANFSMC", "difference", _DIFFERENCE_YLABEL.format(unit=unit), signal,
+    scale=scale, ours=True)
 #: Seconds of the Fig. 6 start (the dive from the surface) left out of the y-scale of panels b and c.
 FIG6_FOCUS_S = 40.0
 
 #: The paper's Figs. 5-9 (captions and panel titles as printed).
 FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
     FigureSpec(5, "fig5_depth_steps", "Control of depth for ±{p}% uncertainty.",
-               _VERTICAL_PANELS("Tracking of Desired Depth", "Control Input", "Pitch Rate", "Error Signal"),
+               _VERTICAL_PANELS("Tracking of Desired Depth", "Control Input", "Pitch Rate", "Error Signal")
+               + (_difference_panel("e", "|depth error|", "depth_error"),),
                _ALL),
     FigureSpec(6, "fig6_depth_sine", "Path Following in Vertical Plane for ±{p}% Uncertainty.",
                _VERTICAL_PANELS("Tracking of Desired Sine Wave", "Control Input for a Sine wave",
@@ -132,6 +136,7 @@ FIGURES: dict[str, FigureSpec] = {spec.id: spec for spec in (
         Panel("b", "Control Input", "time", "rudder angle $\\delta_r$ [deg]", "rudder_angle", scale=_DEG),
         Panel("c", "Yaw Rate", "time", "yaw rate $r$ [deg/s]", "yaw_rate", scale=_DEG),
         Panel("d", "Error Signal", "time", "yaw error $\\psi - \\psi_D$ [deg]", "heading_error", scale=_DEG),
+        _difference_panel("e", "|yaw error|", "heading_error", _DEG, "deg"),
     ), _ALL),
     FigureSpec(8, "fig8_spline", "Path Following in Horizontal Plane for ±{p}% Uncertainty.", (
         Panel("a", "Tracking of Desired Spline Path", "xy"),
@@ -302,12 +307,35 @@ def _free_corner(axes):
     return INSET_TOP
 
 
-def _transient_s(scenario: str) -> float:
-    """The scenario's transient window [s] (the metrics "after the transient" start there); 0 if unknown."""
+def _scenario_spec(scenario: str):
     from aurv_drake.loops.scenarios import default_scenarios
 
-    scenario_spec = default_scenarios().get(scenario)
+    return default_scenarios().get(scenario)
+
+
+def _transient_s(scenario: str) -> float:
+    """The scenario's transient window [s] (the metrics "after the transient" start there); 0 if unknown."""
+    scenario_spec = _scenario_spec(scenario)
     return float(scenario_spec.transient_s) if scenario_spec is not None else 0.0
+
+
+def metric_window(scenario: str, end: float = math.inf) -> tuple[tuple[float, float], ...]:
+    """The window the scenario's after-transient metrics read (``iae_after_transient`` etc.), as the
+    intervals [t0, t1) of :func:`aurv_drake.loops.metrics.after_transient_intervals` cut at ``end``
+    (the end of the run drawn): t >= transient_s (Figs. 6, 8, 9), or per step [start + transient_s,
+    next start) (Figs. 5, 7).  Empty intervals are dropped; ``((0, end),)`` for an unknown scenario."""
+    from aurv_drake.loops.metrics import after_transient_intervals
+
+    scenario_spec = _scenario_spec(scenario)
+    intervals = after_transient_intervals(scenario_spec) if scenario_spec is not None else ((0.0, math.inf),)
+    return tuple((float(a), float(min(b, end))) for a, b in intervals if a < min(b, end))
+
+
+def window_text(window: Sequence[tuple[float, float]]) -> str:
+    """"t ≥ 200 s" (one interval to the end of the run), else "t in 60-200, 260-400, 460-600 s"."""
+    if len(window) == 1:
+        return f"t ≥ {window[0][0]:g} s"
+    return "t in " + ", ".join(f"{a:g}–{b:g}" for a, b in window) + " s"
 
 
 def _difference_series(runs, panel):
@@ -333,22 +361,48 @@ def _difference_series(runs, panel):
     return out
 
 
-def difference_iae(t, difference, after_s: float) -> float:
-    """∫ difference dt over t >= after_s (trapezoids): the IAE of ours minus the IAE of the baseline there."""
+def _as_window(after) -> tuple[tuple[float, float], ...]:
+    if isinstance(after, (int, float)):
+        return ((float(after), math.inf),)
+    return tuple((float(a), float(b)) for a, b in after)
+
+
+def difference_iae(t, difference, after) -> float:
+    """∫ difference dt over the window (trapezoids, :func:`aurv_drake.loops.metrics.integral`): the IAE
+    of ours minus the IAE of the baseline there.  ``after``: a time (the window t >= after) or the
+    intervals of :func:`metric_window`."""
+    from aurv_drake.loops.metrics import integral
+
     t, difference = np.asarray(t, dtype=float), np.asarray(difference, dtype=float)
-    keep = t >= after_s
-    t, difference = t[keep], difference[keep]
-    return float(np.sum(0.5 * (difference[1:] + difference[:-1]) * np.diff(t))) if t.size > 1 else 0.0
+    return float(integral(t, difference, _as_window(after))) if t.size > 1 else 0.0
 
 
-#: A difference panel's time axis starts at this fraction of the scenario's transient.
+def _in_window(t, window, lead: float = 0.0) -> np.ndarray:
+    """Samples in the union of [t0 - lead, t1) (the last interval closed: it ends with the run)."""
+    t = np.asarray(t, dtype=float)
+    keep = np.zeros(t.shape, dtype=bool)
+    for k, (a, b) in enumerate(window):
+        keep |= (t >= a - lead) & ((t <= b) if k == len(window) - 1 else (t < b))
+    return keep
+
+
+def _gapped(t, d, keep):
+    """``t[keep], d[keep]`` with a NaN where the kept samples jump (the line breaks between windows)."""
+    t, d = np.asarray(t, dtype=float)[keep], np.asarray(d, dtype=float)[keep]
+    index = np.flatnonzero(keep)
+    breaks = np.flatnonzero(np.diff(index) > 1) + 1
+    return np.insert(t, breaks, np.nan), np.insert(d, breaks, np.nan)
+
+
+#: A difference panel draws each window of the metrics from this fraction of the scenario's transient
+#: after the window's step start on (Figs. 6, 8, 9: from DIFFERENCE_FROM x transient_s).
 DIFFERENCE_FROM = 0.8
 
 
 def _difference_panel_draw(axes, runs, panel, scenario: str) -> None:
     """|e| of ours minus |e| of ANFSMC against t; below zero ours is closer.  The y-scale is set by the
-    after-transient window (shaded, where the metrics are taken); the number is the window's
-    ∫(|e_ours| - |e_ANFSMC|) dt of the proposed run (the IAE difference)."""
+    window the after-transient metrics read (:func:`metric_window`, shaded); the number is the window's
+    ∫(|e_ours| - |e_ANFSMC|) dt of each run (the difference of their IAE after the transient)."""
     try:
         differences = _difference_series(runs, panel)
     except KeyError:
@@ -364,29 +418,37 @@ def _difference_panel_draw(axes, runs, panel, scenario: str) -> None:
         return
     transient = _transient_s(scenario)
     end = max(float(t[-1]) for _, t, _ in differences if t.size)
-    if end > transient:
-        axes.axvspan(transient, end, color="0.85", alpha=0.5, linewidth=0,
-                     label=f"the metrics' window, t ≥ {transient:g} s (sets the y-scale)")
+    window = metric_window(scenario, end)
+    unit = panel.ylabel.rsplit("[", 1)[-1].rstrip("]") if panel.ylabel.endswith("]") else ""
+    for k, (a, b) in enumerate(window):
+        axes.axvspan(a, b, color="0.85", alpha=0.5, linewidth=0,
+                     label=f"the metrics' window, {window_text(window)} (sets the y-scale)".replace("t in ", "")
+                     if k == 0 else None)
     axes.axhline(0.0, color="0.3", linewidth=0.8)
-    window = []
+    inside = []
+    lead = (1.0 - DIFFERENCE_FROM) * transient
     for controller, t, d in sorted(differences, key=lambda item: -DIFFERENCE_CONTROLLERS.index(item[0])):
         style = _style(controller)
         style["label"] = f"{style['label']} − ANFSMC"
-        keep = t >= transient
+        keep = _in_window(t, window)
         if np.count_nonzero(keep) > 1:
-            window.append(d[keep])
-            style["label"] += (f": ∫Δ dt = {difference_iae(t, d, transient):+.3g} m·s, "
-                               f"mean Δ = {float(np.mean(d[keep])):+.3g} m for t ≥ {transient:g} s")
-        # Drawn from DIFFERENCE_FROM x the transient on: before it the curves leave the window's y-scale (and
-        # would only add clipped points to the page's SVG, which has a budget).
-        shown = t >= DIFFERENCE_FROM * transient
-        axes.plot(t[shown], d[shown], **style)
-    if window:
-        values = np.concatenate(window)
+            inside.append(d[keep])
+            # The integral over the metrics' own (uncut) intervals: the last one is open to the end of the
+            # run, as in results.json (cut at the run's end, its half-open end would drop the last step).
+            style["label"] += (f": ∫Δ dt = {difference_iae(t, d, metric_window(scenario)):+.3g} {unit}·s, "
+                               f"mean Δ = {float(np.mean(d[keep])):+.3g} {unit} "
+                               + (f"for {window_text(window)}" if len(window) == 1 else "in the window"))
+        # Drawn in the window and DIFFERENCE_FROM x the transient before each of its intervals: in the
+        # transients the curves leave the window's y-scale (and would only add clipped points to the
+        # page's SVG, which has a budget).
+        axes.plot(*_gapped(t, d, _in_window(t, window, lead)), **style)
+    if inside:
+        values = np.concatenate(inside)
         low, high = min(float(values.min()), 0.0), max(float(values.max()), 0.0)
         pad = 0.15 * max(high - low, 1e-9)
         axes.set_ylim(low - pad, high + pad)
-        axes.set_xlim(DIFFERENCE_FROM * transient, end)
+    if window:
+        axes.set_xlim(window[0][0] - lead, end)
     axes.text(0.99, 0.97, "below 0: ours has the smaller error", transform=axes.transAxes, fontsize=8,
               va="top", ha="right", color="0.3")
     axes.set_xlabel("time t [s]")

@@ -8,7 +8,7 @@ spelled out, never shown raw).
 
 from __future__ import annotations
 
-__all__ = ["LABELS", "label", "metric_text", "case_text"]
+__all__ = ["LABELS", "label", "metric_text", "case_text", "OUTCOMES", "run_outcome", "disturbance_outcomes"]
 
 #: results.json key -> label on the page.
 LABELS = {
@@ -88,3 +88,24 @@ def metric_text(key: str) -> str:
 def case_text(name: str) -> str:
     """A disturbance case's label."""
     return CASES.get(name, str(name).replace("_", " "))
+
+
+#: Outcome of a disturbance run (Fig. R6): key -> label.  A run succeeds if it completes and meets the
+#: section's ``success_bounds``; it fails if it aborts (leaves the safety bounds) or completes outside them.
+OUTCOMES = {"success": "success", "outside": "completed outside the success bounds",
+            "aborted": "aborted (left the safety bounds)"}
+
+
+def run_outcome(run) -> str:
+    """``"success"``, ``"outside"`` or ``"aborted"`` of a disturbance run of results.json (its ``success``
+    and ``completed`` flags; a run without ``completed`` counts as completed when it has a cross-track RMS)."""
+    completed = run.get("completed", run.get("cross_track_rms_after_transient_m") is not None)
+    if not completed:
+        return "aborted"
+    return "success" if run.get("success") else "outside"
+
+
+def disturbance_outcomes(section) -> dict:
+    """``{case: {controller: outcome}}`` of results.json ``robustness.disturbances`` (:func:`run_outcome`)."""
+    return {case: {controller: run_outcome(run) for controller, run in (entry.get("controllers") or {}).items()}
+            for case, entry in (section.get("cases") or {}).items()}

@@ -17,7 +17,7 @@ from study.report.base import (CONTROLLER_TEXT, ReportData, discussion_html, fig
 from study.report.discussion import anfsmc_circle_offset
 from study.report.figures import box_figure, ecdf_figure, figure_to_svg
 from study.report.format import esc, num
-from study.report.labels import LABELS, case_text, label, metric_text
+from study.report.labels import LABELS, case_text, disturbance_outcomes, label, metric_text
 
 __all__ = ["robustness_html", "sweep_facts", "anfsmc_offset_facts", "figure_items", "monte_carlo_samples_html",
            "auto_tables", "ROBUSTNESS_FIGURES", "SAME_IN_EVERY_DRAW", "PREDICTION_TOLERANCE"]
@@ -466,16 +466,32 @@ def _disturbance_discussion(disturbances: Mapping) -> str:
         if values:
             parts.append(f"{esc(metric_text(key))[:1].upper()}{esc(metric_text(key))[1:].rsplit(' [', 1)[0]}, "
                          f"{esc(case_text(name))}: " + ", ".join(values) + ".")
+    outcomes = disturbance_outcomes(disturbances)
     for name, case in cases.items():
         controllers = case.get("controllers") or {}
-        ok = [c for c, r in controllers.items() if r.get("success")]
-        aborted = [(c, r.get("failure_time_s")) for c, r in controllers.items() if not r.get("completed")]
-        text = f"{esc(case_text(name)).capitalize()}: " + (
-            "success for " + ", ".join(_cname(c) for c in ok) if ok else "no controller succeeds")
+        ok = [c for c in controllers if outcomes[name][c] == "success"]
+        outside = [c for c in controllers if outcomes[name][c] == "outside"]
+        aborted = [(c, r.get("failure_time_s")) for c, r in controllers.items() if outcomes[name][c] == "aborted"]
+        text = f"{esc(case_text(name)).capitalize()}: {len(ok)} of {len(controllers)} succeed" + (
+            " (" + ", ".join(_cname(c) for c in ok) + ")" if ok else "")
+        if outside:
+            text += "; completed outside the success bounds: " + ", ".join(_cname(c) for c in outside)
         if aborted:
             text += "; aborted: " + ", ".join(f"{_cname(c)} at {num(t)} s" for c, t in aborted)
         parts.append(text + ".")
     return " ".join(parts)
+
+
+def disturbance_outcome_caption(disturbances: Mapping) -> str:
+    """What Fig. R6's markers mean and the success criterion, from results.json (HTML)."""
+    bounds = str(disturbances.get("success_bounds") or "").replace("<=", "≤")
+    outcomes = disturbance_outcomes(disturbances)
+    runs = sum(len(v) for v in outcomes.values())
+    succeeded = sum(o == "success" for v in outcomes.values() for o in v.values())
+    return ("Outcome per run: ● success, the run completes"
+            + (f" with {esc(bounds)}" if bounds else "") + "; a failure is ○, a run that completes outside "
+            "these bounds, or ×, a run aborted on leaving the safety bounds. Under each case: how many of its "
+            f"controllers succeed ({num(succeeded)} of {num(runs)} runs in all).")
 
 
 def _figure_discussion(name: str, section: Mapping) -> str:
@@ -610,8 +626,11 @@ def _figures_html(report, section: Mapping) -> str:
             parts.append(missing_file_html(report, "robustness figure file", figures[key]))
             continue
         mime = "image/svg+xml" if path.suffix.lower() == ".svg" else "image/png"
+        outcome = (" " + disturbance_outcome_caption(section["disturbances"])
+                   if key == "disturbances" and isinstance((section.get("disturbances") or {}).get("cases"), Mapping)
+                   else "")
         caption = (f'<a class="figlink" href="#{esc(element_id)}"><b>Fig. {number}.</b></a> {esc(title)}. '
-                   f"{esc(_labelled(captions.get(key, '')))}" + discussion_html(_figure_discussion(key, section)))
+                   f"{esc(_labelled(captions.get(key, '')))}{outcome}" + discussion_html(_figure_discussion(key, section)))
         data = path.read_bytes()
         parts.append(png_figure(element_id, data, caption) if mime == "image/png"
                      else figure_html(element_id, data, mime, caption, "wide"))
