@@ -23,8 +23,8 @@ subject of :mod:`study.paper.claims`).  ``DIR`` gets
 * ``index.html``: one self-contained page with the verdict table and a figure per scenario.
 
 ``--quick`` shortens every mission but the step scenarios (Figs. 5, 7) to its transient plus 60 s, for a
-first look (the numbers are then not those of the report).  ``DIR`` follows the study's output rules (:mod:`study.atomic`): new, empty
-or written by this command; a failed or interrupted run leaves it as it was.
+first look (the numbers are then not those of the report).  ``DIR`` follows the study's output rules
+(:mod:`study.atomic`): new, empty or written by this command; a failed or interrupted run leaves it as it was.
 """
 
 from __future__ import annotations
@@ -72,19 +72,19 @@ def _tuned_setup(spec: str, condition: str, seed: int, log: Callable[[str], None
     from study.paper.tuning import search
 
     entry = registry.controller(spec)
-    records, factories, overrides, values = {}, {}, {}, {}
+    records, overrides, values = {}, {}, {}
     for plane in ("vertical", "horizontal"):
         record = search(spec, plane, CONDITIONS[condition].fins, seed)
         records[plane] = record
-        own = {t.name for t in entry.tunables if t.plane in (None, plane)}
+        own = {t.name for t in entry.tunables_of(plane)}
         plane_values = {k: float(v) for k, v in record["parameters"].items() if k in own}
         overrides.update({k: float(v) for k, v in record["parameters"].items() if k not in own})
-        factories[plane] = entry.factory(values=plane_values)
         values[plane] = plane_values
         log(f"tuned {entry.name} ({condition}, {plane}): J = {record['objective']:.4g} after "
             f"{record['evaluations']} evaluations, {plane_values or 'outer gains only'}")
-    return ControllerSetup(entry.name, factories, overrides, False, None, external=entry.spec,
-                           values=values), records
+    spec_values = {plane: own for plane, own in values.items() if own}
+    factory = entry.factory(values=spec_values) if spec_values else entry.factory()
+    return ControllerSetup(entry.name, factory, overrides, False, None, external=entry.spec, values=values), records
 
 
 def _check_interface(entry) -> None:
@@ -300,7 +300,8 @@ def _page(claims: Mapping, comparison: Mapping, runs: Mapping, names: Sequence[s
 <title>aurv-drake: {html.escape(', '.join(names))} beside the paper's controllers</title>
 <style>body{{font-family:system-ui,sans-serif;max-width:1360px;margin:1em auto;padding:0 1em;line-height:1.4}}
 table{{border-collapse:collapse;font-size:13px;display:block;overflow-x:auto}}td,th{{border:1px solid #d0d7de;
-padding:3px 6px;vertical-align:top}}td.claim{{min-width:18em}}summary{{color:#57606a;font-size:12px}}figure{{margin:1.5em 0}}figure>svg{{max-width:100%;height:auto}}</style>
+padding:3px 6px;vertical-align:top}}td.claim{{min-width:18em}}summary{{color:#57606a;font-size:12px}}
+figure{{margin:1.5em 0}}figure>svg{{max-width:100%;height:auto}}</style>
 </head><body>
 <h1>{html.escape(', '.join(names))} beside the paper's controllers</h1>
 {quick}<p>Every controller flew the paper's scenarios (Figs. 5-9 and our Fig. 9 variant) under both conditions

@@ -144,7 +144,7 @@ def test_parameter_spaces():
     slope = abs(trim_maps().rudder_per_rate)
     assert (r_max.lo * slope, r_max.hi * slope) == pytest.approx((0.04, 0.4), rel=1e-12)
     assert len(names("anfsmc", "vertical")) == 10 and names("anfsmc", "horizontal")[-1] == "heading_gain_per_s"
-    with pytest.raises(ValueError, match="controller must be one of"):
+    with pytest.raises(ValueError, match="unknown controller 'pid': built-ins are"):
         tuning.parameter_space("pid", "vertical")
 
 

@@ -122,6 +122,25 @@ def test_builtins_build_the_study_controllers_with_their_default_settings():
         registry.controller("gains").factory()
     with pytest.raises(registry.ControllerSpecError, match="does not read"):
         registry.controller("anfsmc").factory(gains=given)
+    # Tuned values: the Q multipliers designed into K, r_max, an ANFSMC channel (the tuning's factories).
+    from aurv_drake.design.gains import robust_gain
+    from aurv_drake.model.anfsmc import SEARCH_BOX, channel_from_values
+
+    ones = {"vertical": {"q_w": 1.0, "q_q": 2.0, "q_theta": 0.5}}
+    system = registry.controller("proposed").factory(values=ones)("vertical")
+    np.testing.assert_array_equal(system.CreateDefaultContext().get_numeric_parameter(0).CopyToVector(),
+                                  robust_gain("vertical", [1.0, 2.0, 0.5]))
+    with pytest.raises(KeyError, match="no state feedback gain for the horizontal plane"):
+        registry.controller("proposed").factory(values=ones)("horizontal")
+    corrected = registry.controller("proposed_corrected").factory(
+        values={"horizontal": {"q_v": 1.0, "q_r": 1.0, "max_yaw_rate_rad_s": 0.05}})("horizontal")
+    assert 0.05 in corrected.CreateDefaultContext().get_numeric_parameter(1).CopyToVector()
+    channel = {name: float(np.sqrt(lo * hi)) for name, (lo, hi) in SEARCH_BOX["horizontal"].items()}
+    yaw = registry.controller("anfsmc").factory(values={"horizontal": channel})("horizontal")
+    expected = channel_from_values("horizontal", channel).yaw
+    np.testing.assert_allclose(yaw.CreateDefaultContext().get_numeric_parameter(0).CopyToVector()[:1],
+                               [expected.surface_slope], rtol=0)
+    assert [t.name for t in registry.controller("proposed").tunables_of("horizontal")] == ["q_v", "q_r"]
     assert registry.controller("proposed_corrected").corrected_laws
     assert registry.controller("proposed_corrected").scenario(CircleScenario()).heading_rate_feedforward
     assert not registry.controller("anfsmc").external
@@ -162,10 +181,14 @@ def test_an_external_spec_resolves_to_an_absolute_spec_a_short_name_and_its_tuna
     assert entry.tunables == (registry.Tunable("scale", 0.5, 2.0),)
     assert registry.controller("aurv_drake.model.anfsmc:anfsmc_controller_factory").name == \
         "aurv_drake.model.anfsmc.anfsmc_controller_factory"
-    system = entry.factory(values={"scale": 2.0})("vertical")
-    assert system.scale == 2.0
+    factories = entry.factory(values={"scale": 2.0})          # a flat value applies to every plane declaring it
+    assert [factories[plane](plane).scale for plane in ("vertical", "horizontal")] == [2.0, 2.0]
+    factories = entry.factory(values={"horizontal": {"scale": 0.5}})      # per plane; the other keeps its default
+    assert [factories[plane](plane).scale for plane in ("vertical", "horizontal")] == [1.0, 0.5]
     with pytest.raises(registry.ControllerSpecError, match="has no tunable 'gain'"):
         entry.factory(values={"gain": 1.0})
+    with pytest.raises(registry.ControllerSpecError, match="no tunable 'gain' in the vertical plane"):
+        entry.factory(values={"vertical": {"gain": 1.0}})
     with pytest.raises(registry.ControllerSpecError, match="low < high"):
         registry.Tunable("k", 2.0, 1.0)
 

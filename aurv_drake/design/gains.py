@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from aurv_drake.model.parameters import InfanteParameters
 
-__all__ = ["paper_gains", "proposed_gains", "nominal_lqr_gain"]
+__all__ = ["paper_gains", "proposed_gains", "robust_gain", "nominal_lqr_gain"]
 
 
 def paper_gains() -> dict[str, np.ndarray]:
@@ -28,6 +30,33 @@ def proposed_gains(percent: float = 10.0, parameters: InfanteParameters | None =
     return {plane: np.asarray(design_robust_gain(polytope_vertices(plane, percent, parameters),
                                                  weights=default_weights(plane)).K, dtype=float)
             for plane in ("vertical", "horizontal")}
+
+
+@functools.lru_cache(maxsize=256)
+def _robust_gain(plane: str, multipliers: tuple[float, ...], percent: float) -> tuple[float, ...]:
+    from aurv_drake.design.linearization import polytope_vertices
+    from aurv_drake.design.synthesis import DesignWeights, default_weights, design_robust_gain
+
+    base = default_weights(plane)
+    weights = DesignWeights(state=tuple(float(q) * float(m) for q, m in zip(base.state, multipliers)),
+                            input=base.input, rationale="tuned multipliers of the default Q")
+    design = design_robust_gain(polytope_vertices(plane, percent), weights=weights)
+    return tuple(float(k) for k in np.asarray(design.K, dtype=float).reshape(-1))
+
+
+def robust_gain(plane: str, multipliers, percent: float | None = None) -> np.ndarray:
+    """The robust gain K of ``plane`` on the ±``percent`` polytope (default: the paper's 10 %), designed
+    with the default Q times ``multipliers`` (one per state of the plane) and the default R; cached.
+
+    Raises
+    ------
+    ValueError, RuntimeError
+        An infeasible or uncertified design (:func:`aurv_drake.design.synthesis.design_robust_gain`).
+    """
+    from aurv_drake.model import paper
+
+    percent = paper.UNCERTAINTY_PERCENT if percent is None else float(percent)
+    return np.array(_robust_gain(plane, tuple(float(m) for m in multipliers), percent))
 
 
 def nominal_lqr_gain(plane: str, weights=None, parameters: InfanteParameters | None = None,

@@ -149,43 +149,43 @@ __all__ = [
 PAPER_CORRECTIONS: tuple[dict[str, str], ...] = (
     {
         "item": "Sign of the Lyapunov inequality, eqs. (39) and (52)",
-        "paper": "-H^T P - P H + P G (R^-T + R^-1) G^T P <= 0, P >= 0",
-        "ours": "H_i^T P + P H_i - P (G_i R^-1 G_0^T + G_0 R^-1 G_i^T) P <= -eps I, P >= eps I",
-        "reason": "By (45)/(58) V_dot = -x^T[P G (R^-T+R^-1) G^T P - H^T P - P H] x, so V_dot < 0 needs "
-                  "the bracket positive definite, i.e. the printed matrix >= 0, not <= 0. The paper's own "
+        "paper": "−Hᵀ P − P H + P G (R⁻ᵀ + R⁻¹) Gᵀ P ≤ 0, P ≥ 0",
+        "ours": "H_iᵀ P + P H_i − P (G_i R⁻¹ G_0ᵀ + G_0 R⁻¹ G_iᵀ) P ≤ −ε I, P ≥ ε I",
+        "reason": "By (45)/(58) V̇ = −xᵀ[P G (R⁻ᵀ + R⁻¹) Gᵀ P − Hᵀ P − P H] x, so V̇ < 0 needs "
+                  "the bracket positive definite, i.e. the printed matrix ≥ 0, not ≤ 0. The paper's own "
                   "printed P satisfies the reversed sign (the printed matrix is positive definite at "
                   "every vertex).",
     },
     {
         "item": "Input matrix in the gain, eqs. (52)-(53)",
-        "paper": "K_TR = R^-1 G_TR(gamma)^T P, condition quadratic in G_TR(gamma)",
-        "ours": "K = R^-1 G_0^T P with the nominal G_0 = G_T; vertex closed loop H_i - G_i K",
-        "reason": "gamma is unknown, so a gain depending on G(gamma) is not implementable; the printed K "
-                  "of both planes equals R^-1 G_T^T P with the nominal G_T (to 1e-3). With G_0 fixed the "
+        "paper": "K_TR = R⁻¹ G_TR(γ)ᵀ P, condition quadratic in G_TR(γ)",
+        "ours": "K = R⁻¹ G_0ᵀ P with the nominal G_0 = G_T; vertex closed loop H_i − G_i K",
+        "reason": "γ is unknown, so a gain depending on G(γ) is not implementable; the printed K "
+                  "of both planes equals R⁻¹ G_Tᵀ P with the nominal G_T (to 1e-3). With G_0 fixed the "
                   "condition is affine in (H_i, G_i), so the vertex conditions imply it on the whole "
-                  "polytope; the printed form, concave in G(gamma), does not have that property.",
+                  "polytope; the printed form, concave in G(γ), does not have that property.",
     },
     {
         "item": "LMI form, eqs. (61)-(62)",
-        "paper": "[[-H^T P - P H, -P G], [G^T P, Y]] <= 0 with Y = (R^-T + R^-1)^-1",
-        "ours": "X = P^-1, rho = R^-1: H_i X + X H_i^T - rho (G_i G_0^T + G_0 G_i^T) <= -eps I "
+        "paper": "[[−Hᵀ P − P H, −P G], [Gᵀ P, Y]] ≤ 0 with Y = (R⁻ᵀ + R⁻¹)⁻¹",
+        "ours": "X = P⁻¹, ρ = R⁻¹: H_i X + X H_iᵀ − ρ (G_i G_0ᵀ + G_0 G_iᵀ) ≤ −ε I "
                 "(structured); Schur-complement guaranteed-cost LMI in (X, Y = K X) (optimal)",
-        "reason": "The printed block matrix is not symmetric (off-diagonal blocks -P G and G^T P), and "
-                  "P G Y^-1 G^T P is quadratic in P, so it is not an LMI in P; the change of variables "
-                  "X = P^-1 makes the conditions linear.",
+        "reason": "The printed block matrix is not symmetric (off-diagonal blocks −P G and Gᵀ P), and "
+                  "P G Y⁻¹ Gᵀ P is quadratic in P, so it is not an LMI in P; the change of variables "
+                  "X = P⁻¹ makes the conditions linear.",
     },
     {
         "item": "Strictness",
-        "paper": "P >= 0 and <= 0 (non-strict)",
-        "ours": "X >= eps I and vertex LMIs <= -eps I with explicit eps (default 1e-6)",
+        "paper": "P ≥ 0 and ≤ 0 (non-strict)",
+        "ours": "X ≥ ε I and vertex LMIs ≤ −ε I with explicit ε (default 1e-6)",
         "reason": "Asymptotic stability needs strict inequalities; a semidefinite program only enforces "
                   "non-strict ones, hence explicit margins.",
     },
     {
         "item": "Dimensions in Theorems 3-4 and Lemmas 1-2",
-        "paper": "R in R^{n x n}, K_T in R^{n x n}",
-        "ours": "R in R^{1 x 1}, K in R^{1 x n} (one fin per plane)",
-        "reason": "u is the scalar fin angle, G_T is n x 1; R must be m x m and K m x n with m = 1.",
+        "paper": "R ∈ ℝⁿˣⁿ, K_T ∈ ℝⁿˣⁿ",
+        "ours": "R ∈ ℝ¹ˣ¹, K ∈ ℝ¹ˣⁿ (one fin per plane)",
+        "reason": "u is the scalar fin angle, G_T is n × 1; R must be m × m and K m × n with m = 1.",
     },
     {
         "item": "'Necessary and sufficient' in Theorems 3-4",
@@ -198,16 +198,16 @@ PAPER_CORRECTIONS: tuple[dict[str, str], ...] = (
         "item": "Optimality and uniqueness of the design",
         "paper": "Q printed, but Q enters no condition of Section 4; (52) is a feasibility problem "
                  "solved with YALMIP",
-        "ours": "guaranteed-cost robust LQR: minimise tr Z, [[Z, I], [I, X]] >= 0, with stated Q, R",
+        "ours": "guaranteed-cost robust LQR: minimise tr Z, [[Z, I], [I, X]] ≥ 0, with stated Q, R",
         "reason": "A feasibility LMI has a set of solutions, so the printed P, R depend on the solver; a "
                   "strictly convex objective makes the design unique and solver independent, and with "
                   "one vertex it reduces to the Riccati LQR.",
     },
     {
         "item": "Horizontal-plane weights",
-        "paper": "Q = 119.9299 I, R = 1.5146e-10 (R/Q ~ 1.3e-12)",
-        "ours": "Bryson's rule: Q = diag(1/0.5^2, 1/0.5^2), R = 1/0.4^2",
-        "reason": "With the printed ratio the LQR gain is ~7e5 rad per m/s, absurd for a rudder that "
+        "paper": "Q = 119.9299 I, R = 1.5146e-10 (R/Q ≈ 1.3e-12)",
+        "ours": "Bryson's rule: Q = diag(1/0.5², 1/0.5²), R = 1/0.4²",
+        "reason": "With the printed ratio the LQR gain is ≈ 7e5 rad per m/s, absurd for a rudder that "
                   "saturates near 0.4 rad; Bryson's rule scales states of order 0.5 and the rudder "
                   "limit 0.4 rad to unit cost.",
     },

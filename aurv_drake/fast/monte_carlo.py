@@ -489,7 +489,8 @@ def _run_per_draw(job: BatchJob) -> dict[str, np.ndarray]:
     mission on Drake's ``Simulator`` (the readable path of :func:`aurv_drake.simulation.simulate`, the
     scenario's error-controlled integrator), its metrics from the sampled series
     (:func:`metrics_from_series`).  A draw that diverges is flagged ``failed`` at the time detected,
-    its metrics NaN (``failure_time`` inf for a draw that completes, as in a batch).  ``step_s`` is the integrator's maximum step, ``stages`` 3 (RK3)."""
+    its metrics NaN (``failure_time`` inf for a draw that completes, as in a batch).  ``step_s`` is the
+    integrator's maximum step, ``stages`` 3 (RK3)."""
     from aurv_drake.loops.diagrams import scenario_loop
     from aurv_drake.simulation import SimulationDiverged, simulate
 

@@ -72,12 +72,18 @@ class Tunable:
     name : the keyword.
     low, high : finite bounds, low < high.
     plane : the plane it belongs to (``"vertical"``, ``"horizontal"``) or None for both.
+    unit : for tables.
+    hand : the value of the first, hand-picked round (for the report; None: the box's geometric centre).
+    after_outer : in a tuning's search vector after the outer gains (the corrected laws' r_max).
     """
 
     name: str
     low: float
     high: float
     plane: str | None = None
+    unit: str = ""
+    hand: float | None = None
+    after_outer: bool = False
 
     def __post_init__(self):
         low, high = float(self.low), float(self.high)
@@ -139,7 +145,11 @@ class Controller:
         """True for a controller named by a spec (not a built-in)."""
         return self.name not in BUILTIN_NAMES
 
-    def factory(self, *, values: Mapping[str, float] | None = None, **settings) -> ControllerSpec:
+    def tunables_of(self, plane: str) -> tuple[Tunable, ...]:
+        """The tunables of ``plane`` (its own and those of both planes), in declaration order."""
+        return tuple(t for t in self.tunables if t.plane in (None, plane))
+
+    def factory(self, *, values: Mapping[str, object] | None = None, **settings) -> ControllerSpec:
         """The controller's ``factory(plane) -> System`` with these settings.
 
         Parameters
@@ -148,21 +158,40 @@ class Controller:
             is used; the batch engine sets the others as batch parameters).
         anfsmc : :class:`aurv_drake.model.anfsmc.AnfsmcGains` of ``"anfsmc"`` (None: its defaults).
         max_yaw_rate : r_max [rad/s] of ``"corrected"`` (None: no limit; not given: its default).
-        values : ``{tunable: value}`` for an external controller's factory keywords.
+        values : the tunables' values: ``{tunable: value}`` (each applies to the planes that declare it)
+            or ``{plane: {tunable: value}}``.  A plane with no values gets the controller's defaults
+            (a built-in's, or an external factory's keyword defaults); a built-in's tunables go all
+            together (``proposed``: the Q multipliers of the plane, designed into K by
+            :func:`aurv_drake.design.gains.robust_gain`).
 
         Settings the controller does not read raise, unless None.
         """
         unread = [name for name, value in settings.items() if value is not None and name not in self.reads]
         if unread:
             raise ControllerSpecError(f"controller {self.name!r} does not read {unread}; it reads {list(self.reads)}")
-        if values:
-            known = {t.name for t in self.tunables}
-            extra = sorted(set(values) - known)
+        return self.build(**{name: settings[name] for name in self.reads if name in settings},
+                          values=self._per_plane(values or {}))
+
+    def _per_plane(self, values: Mapping[str, object]) -> dict[str, dict[str, float]]:
+        """``values`` as ``{plane: {tunable: value}}`` (planes without values left out), checked."""
+        nested = bool(values) and all(isinstance(v, Mapping) for v in values.values())
+        per_plane = {}
+        for plane in ("vertical", "horizontal"):
+            given = values.get(plane, {}) if nested else values
+            known = {t.name for t in self.tunables_of(plane)}
+            own = {k: float(v) for k, v in given.items() if k in known}
+            if nested and set(given) - known:
+                raise ControllerSpecError(f"controller {self.name!r} has no tunable {sorted(set(given) - known)[0]!r} "
+                                          f"in the {plane} plane; it declares {sorted(known)}")
+            if own:
+                per_plane[plane] = own
+        if not nested:
+            every = {t.name for t in self.tunables}
+            extra = sorted(set(values) - every)
             if extra:
                 raise ControllerSpecError(f"controller {self.name!r} has no tunable {extra[0]!r}; "
-                                          f"it declares {sorted(known)}")
-        return self.build(**{name: settings[name] for name in self.reads if name in settings},
-                          values=dict(values or {}))
+                                          f"it declares {sorted(every)}")
+        return per_plane
 
     def scenario(self, scenario):
         """``scenario`` as this controller flies it (the corrected laws switch on the ψ̇_D feed-forward)."""
@@ -183,13 +212,30 @@ def _first_column(gains: Mapping[str, object]) -> dict[str, np.ndarray]:
             for plane, K in gains.items()}
 
 
+def _designed(values: Mapping[str, Mapping[str, float]]) -> dict[str, np.ndarray]:
+    """``{plane: K}``: the robust design with the Q multipliers ``q_<state>`` of each plane given."""
+    from aurv_drake.design.gains import robust_gain
+    from aurv_drake.model.controllers import PLANE_STATE_NAMES
+
+    return {plane: robust_gain(plane, [own[f"q_{s}"] for s in PLANE_STATE_NAMES[plane]])
+            for plane, own in values.items()}
+
+
+def _gains_of(name: str, gains, values, default):
+    if gains is not None and values:
+        raise ControllerSpecError(f"controller {name!r}: give gains or tuned values, not both")
+    if values:
+        return _designed(values)
+    if gains is None:
+        if default is None:
+            raise ControllerSpecError(f"controller {name!r} needs gains={{plane: K}}")
+        gains = default()
+    return _first_column(gains)
+
+
 def _state_feedback(default: Callable[[], Mapping[str, object]] | None, name: str):
     def build(gains=None, values=None):
-        if gains is None:
-            if default is None:
-                raise ControllerSpecError(f"controller {name!r} needs gains={{plane: K}}")
-            gains = default()
-        return gain_controllers(_first_column(gains))
+        return gain_controllers(_gains_of(name, gains, values, default))
 
     return build
 
@@ -216,33 +262,71 @@ def _corrected_laws(default: Callable[[], Mapping[str, object]] | None, name: st
     def build(gains=None, max_yaw_rate=_DEFAULT, values=None):
         from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE, corrected_controllers
 
-        if gains is None:
-            if default is None:
-                raise ControllerSpecError(f"controller {name!r} needs gains={{plane: K}}")
-            gains = default()
-        rate = DEFAULT_MAX_YAW_RATE if max_yaw_rate is _DEFAULT else max_yaw_rate
-        return corrected_controllers(_first_column(gains), max_yaw_rate=rate)
+        values = {plane: dict(own) for plane, own in (values or {}).items()}
+        tuned_rate = values.get("horizontal", {}).pop("max_yaw_rate_rad_s", None)
+        if tuned_rate is not None and max_yaw_rate is not _DEFAULT:
+            raise ControllerSpecError(f"controller {name!r}: give max_yaw_rate or its tuned value, not both")
+        rate = tuned_rate if tuned_rate is not None else (
+            DEFAULT_MAX_YAW_RATE if max_yaw_rate is _DEFAULT else max_yaw_rate)
+        return corrected_controllers(_gains_of(name, gains, {p: v for p, v in values.items() if v}, default),
+                                     max_yaw_rate=rate)
 
     return build
 
 
 def _anfsmc(anfsmc=None, values=None):
-    from aurv_drake.model.anfsmc import anfsmc_controller_factory
+    from aurv_drake.model.anfsmc import anfsmc_controller_factory, channel_from_values
 
-    return anfsmc_controller_factory(anfsmc)
+    if anfsmc is not None and values:
+        raise ControllerSpecError("controller 'anfsmc': give anfsmc gains or tuned values, not both")
+    if not values:
+        return anfsmc_controller_factory(anfsmc)
+    # One channel per plane, each with the tuned gains of its plane (the other channel is not flown).
+    factories = {plane: anfsmc_controller_factory(channel_from_values(plane, own)) for plane, own in values.items()}
+    return factories if len(factories) > 1 else next(iter(factories.values()))
+
+
+def _q_tunables() -> tuple[Tunable, ...]:
+    from aurv_drake.model.controllers import PLANE_STATE_NAMES
+
+    return tuple(Tunable(f"q_{state}", 1e-2, 1e2, plane, "× default Q", 1.0)
+                 for plane, states in PLANE_STATE_NAMES.items() for state in states)
+
+
+def _max_yaw_rate_tunable() -> Tunable:
+    """r_max of the corrected laws: the yaw rates whose steady rudder is 10 % and 100 % of the travel."""
+    from aurv_drake.model.controllers import FinLimits
+    from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE, yaw_rate_at_rudder_fraction
+
+    travel = FinLimits().max_angle_rad
+    return Tunable("max_yaw_rate_rad_s", yaw_rate_at_rudder_fraction(0.1, travel),
+                   yaw_rate_at_rudder_fraction(1.0, travel), "horizontal", "rad/s", DEFAULT_MAX_YAW_RATE,
+                   after_outer=True)
+
+
+def _anfsmc_tunables() -> tuple[Tunable, ...]:
+    from aurv_drake.model.anfsmc import SEARCH_BOX, AnfsmcGains
+
+    tunables = []
+    for plane, box in SEARCH_BOX.items():
+        frozen = AnfsmcGains().pitch if plane == "vertical" else AnfsmcGains().yaw
+        tunables += [Tunable(name, lo, hi, plane, "", float(np.clip(getattr(frozen, name), lo, hi)))
+                     for name, (lo, hi) in box.items()]
+    return tuple(tunables)
 
 
 #: The built-in controllers (module docstring), read-only.
 BUILTINS: Mapping[str, Controller] = MappingProxyType({c.name: c for c in (
     Controller("proposed", "proposed (robust state feedback)", _state_feedback(_proposed, "proposed"),
-               reads=("gains",), batch_gains=True),
+               reads=("gains",), tunables=_q_tunables(), batch_gains=True),
     Controller("paper_gain", "printed gain", _state_feedback(_printed, "paper_gain"), reads=("gains",),
                batch_gains=True),
     Controller("lqr", "nominal LQR", _state_feedback(_lqr, "lqr"), reads=("gains",), batch_gains=True),
     Controller("proposed_corrected", "corrected laws", _corrected_laws(_proposed, "proposed_corrected"),
-               reads=("gains", "max_yaw_rate"), corrected_laws=True, cost_per_draw=1.5, task_cost_ms=(1000.0, 1.5)),
-    Controller("anfsmc", "ANFSMC", _anfsmc, reads=("anfsmc",), cost_per_draw=12.0, task_cost_ms=(7600.0, 9.4),
-               max_task_draws=1000),
+               reads=("gains", "max_yaw_rate"), tunables=_q_tunables() + (_max_yaw_rate_tunable(),),
+               corrected_laws=True, cost_per_draw=1.5, task_cost_ms=(1000.0, 1.5)),
+    Controller("anfsmc", "ANFSMC", _anfsmc, reads=("anfsmc",), tunables=_anfsmc_tunables(), cost_per_draw=12.0,
+               task_cost_ms=(7600.0, 9.4), max_task_draws=1000),
     Controller("gains", "state feedback", _state_feedback(None, "gains"), reads=("gains",), batch_gains=True),
     Controller("corrected", "corrected laws", _corrected_laws(None, "corrected"), reads=("gains", "max_yaw_rate"),
                corrected_laws=True, cost_per_draw=1.5, task_cost_ms=(1000.0, 1.5)),
@@ -349,9 +433,12 @@ def _external(spec: str) -> Controller:
     def build(values=None):
         if not values:
             return obj
-        if isinstance(obj, Mapping):
-            return {plane: functools.partial(f, **values) for plane, f in obj.items()}
-        return functools.partial(obj, **values)
+
+        def of(plane):
+            factory = obj[plane] if isinstance(obj, Mapping) else obj
+            return functools.partial(factory, **values[plane]) if plane in values else factory
+
+        return {plane: of(plane) for plane in ("vertical", "horizontal")}
 
     label = str(getattr(obj, "label", short))
     return Controller(short, label, build, spec=canonical, tunables=tunables)

@@ -131,7 +131,7 @@ class IntegratorSettings(Validated):
                                            "converged for every controller: from 1e-5 to 1e-6 the ANFSMC "
                                            "metrics move by at most 0.4 %; at 1e-3 and 1e-4 its "
                                            "sliding-mode switching is resolved by the step size, and its fin "
-                                           "rates and reversals are integration artefacts (up to 10^3 times "
+                                           "rates and reversals are integration artefacts (up to 10³ times "
                                            "the converged value); the state feedback loops are within 1 % at 1e-3 but "
                                            "for the peak fin rate of the corrected laws on Fig. 8 (1.5 %)")
     max_step_s: float = spec_field(0.5, "s", lo=0.0, hi=10.0, lo_open=True, paper_value=NOT_STATED,

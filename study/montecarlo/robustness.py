@@ -58,6 +58,7 @@ import numpy as np
 
 from aurv_drake.design.linearization import UNCERTAIN_COEFFICIENTS, VERTEX_ORDER, linearize_plane, polytope_vertices
 from aurv_drake.fast.monte_carlo import BatchJob, unit_draws
+from aurv_drake.loops import registry
 from aurv_drake.model.parameters import HYDRODYNAMIC_COEFFICIENTS
 from aurv_drake.design.synthesis import (InfeasibleDesignError, UncertaintyCapWarning, default_weights,
                                          design_robust_gain, max_feasible_uncertainty)
@@ -186,7 +187,7 @@ def monte_carlo_jobs(setup, *, n: int, percents: Sequence[float], seed: int,
             for p in percents:
                 # One step for the state feedbacks of a mission at every level (compared on one integrator);
                 # corrected and ANFSMC: one per level.
-                group = f"{mission}/state_feedback" if kind == "gains" else None
+                group = f"{mission}/state_feedback" if registry.controller(kind).batch_gains else None
                 jobs.append(DrawnJob(f"{mission}/{controller}/p{float(p):g}", scenario, kind, spec, float(p), n, seed,
                                      step_group=group, **fields))
     return jobs

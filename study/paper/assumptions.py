@@ -68,7 +68,7 @@ def _extra_assumptions() -> list:
              ["max_yaw_rate_rad_s"] for condition in ("paper", "realistic")}
     records.extend([
         {"item": "proposed_corrected: yaw law (29)", "paper": "r_D = -K_ψ ψ_E (the proof of Theorem 2 drops ψ̇_D, eq. 32)",
-         "ours": "r_D = ψ̇_D - K_ψ ψ_E, ψ̇_D = ψ̇_t - d/dt atan(y_f/t / sqrt(χ² + x_f/t²)) from eqs. (20), (35)",
+         "ours": "r_D = ψ̇_D − K_ψ ψ_E, ψ̇_D = ψ̇_t − d/dt atan(y_f/t / √(χ² + x_f/t²)) from eqs. (20), (35)",
          "reason": "the backstepping step with ψ̇_E = r - ψ̇_D; the sideslip-rate term d/dt atan(v/u) is left out "
                    "(it needs v̇, which is feedthrough from the rudder: an algebraic loop)"},
         {"item": "proposed_corrected: trim feed-forward", "paper": "δ = -K x (eqs. 37, 50)",

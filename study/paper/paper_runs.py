@@ -116,13 +116,8 @@ class ControllerSetup:
     external: str | None = None
     #: An external controller only: the values of its tunables as flown (``{}``: the factory's defaults).
     values: Mapping[str, float] = dataclasses.field(default_factory=dict)
-
-
-@lru_cache(maxsize=256)
-def _design(plane: str, multipliers: tuple[float, ...]) -> tuple[float, ...]:
-    from study.paper.tuning import robust_gain
-
-    return tuple(float(v) for v in robust_gain(plane, multipliers))
+    #: Why a controller outside the ledger flies what it flies (its record's ``reason``), else None.
+    reason: str | None = None
 
 
 def external_setup(spec: str, overrides: Mapping[str, float], values: Mapping[str, float] | None = None
@@ -146,8 +141,7 @@ def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequenc
     it flies the proposed controller's tuned outer gains with its factory's defaults, keyed by the
     registry's short name of the spec."""
     from aurv_drake.loops import registry
-    from aurv_drake.loops.diagrams import gain_controllers
-    from study.paper.tuning import controller_and_overrides, tuned_parameters
+    from study.paper.tuning import tuned_parameters
 
     setups = {}
     external = [name for name in controllers if name not in SCENARIO_CONTROLLERS and registry.is_spec(name)]
@@ -159,53 +153,47 @@ def controller_setups(setting: RunSetting, frozen: Mapping, controllers: Sequenc
     for label in controllers:
         if label in external:
             continue
-        anfsmc, max_yaw_rate = None, None
+        if label not in SCENARIO_CONTROLLERS:
+            raise ValueError(f"unknown controller {label!r}; choose from {SCENARIO_CONTROLLERS} or an external spec")
+        entry = registry.controller(label)
         tuned = tuned_parameters(setting.condition, label, setting.seed, frozen)
         overrides = {}
         for plane, fields in _OUTER_FIELDS.items():
             for name in fields:
                 value = tuned[plane][name] * setting.gain_scale
                 overrides[name] = min(value, _MAX_APPROACH) if name == "approach_angle_rad" else value
-        gains = None
-        if label in ("proposed", "proposed_corrected"):
-            gains = {plane: np.asarray(_design(plane, tuple(tuned[plane][f"q_{s}"] for s in PLANE_STATE_NAMES[plane])))
-                     for plane in ("vertical", "horizontal")}
-            if label == "proposed":
-                spec = gain_controllers(gains)
-            else:
-                from aurv_drake.model.corrected import corrected_controllers
-
-                max_yaw_rate = float(tuned["horizontal"]["max_yaw_rate_rad_s"])
-                spec = corrected_controllers(gains, max_yaw_rate=max_yaw_rate)
-        elif label == "paper_gain":
-            gains = {"vertical": np.asarray(paper.VERTICAL["K"], dtype=float),
-                     "horizontal": np.asarray(paper.HORIZONTAL["K"], dtype=float)}
-            spec = gain_controllers(gains)
-        elif label == "anfsmc":
-            channels = {}
-            for plane, key in (("vertical", "pitch"), ("horizontal", "yaw")):
-                plane_spec, _, _ = controller_and_overrides("anfsmc", plane, tuned[plane])
-                channels[key] = plane_spec   # factory of a one-channel AnfsmcGains
-            spec = {"vertical": channels["pitch"], "horizontal": channels["yaw"]}
-            anfsmc = _flown_anfsmc_gains(spec)
-        else:
-            raise ValueError(f"unknown controller {label!r}; choose from {SCENARIO_CONTROLLERS}")
-        setups[label] = ControllerSetup(label, spec, overrides, label == "proposed_corrected",
-                                        None if gains is None else {p: [float(v) for v in k] for p, k in gains.items()},
-                                        anfsmc=anfsmc if label == "anfsmc" else None,
-                                        max_yaw_rate=max_yaw_rate if label == "proposed_corrected" else None)
+        values = {plane: {t.name: float(tuned[plane][t.name]) for t in entry.tunables_of(plane)}
+                  for plane in _OUTER_FIELDS}
+        values = {plane: own for plane, own in values.items() if own}
+        spec = entry.factory(values=values) if values else entry.factory()
+        setups[label] = ControllerSetup(label, spec, overrides, entry.corrected_laws, _flown_gains(entry, spec),
+                                        anfsmc=_flown_anfsmc_gains(spec) if "anfsmc" in entry.reads else None,
+                                        max_yaw_rate=values.get("horizontal", {}).get("max_yaw_rate_rad_s"))
     order = [registry.controller(name).name if name in external else name for name in controllers]
     return {name: setups[name] for name in order}
 
 
-def _flown_anfsmc_gains(spec: Mapping[str, object]):
+def _flown_gains(entry, spec) -> dict[str, list[float]] | None:
+    """``{plane: K}`` that a state feedback (a controller that reads ``gains``) flies, read from each built
+    system's gain parameter (numeric parameter 0); None for the others."""
+    from aurv_drake.loops.diagrams import resolve_controller
+
+    if "gains" not in entry.reads:
+        return None
+    return {plane: [float(k) for k in resolve_controller(spec, plane).CreateDefaultContext()
+                    .get_numeric_parameter(0).CopyToVector()] for plane in _OUTER_FIELDS}
+
+
+def _flown_anfsmc_gains(spec):
     """The :class:`~aurv_drake.model.anfsmc.AnfsmcGains` that the per-plane ANFSMC factories of ``spec`` fly, read
     from each built channel's gain parameter (numeric parameter 0, :data:`aurv_drake.model.anfsmc.GAIN_NAMES`)."""
     from aurv_drake.model.anfsmc import GAIN_NAMES, AnfsmcGains, ChannelGains
 
     channels = {}
+    from aurv_drake.loops.diagrams import resolve_controller
+
     for plane, key in (("vertical", "pitch"), ("horizontal", "yaw")):
-        values = spec[plane](plane).CreateDefaultContext().get_numeric_parameter(0).CopyToVector()
+        values = resolve_controller(spec, plane).CreateDefaultContext().get_numeric_parameter(0).CopyToVector()
         channels[key] = ChannelGains(**{name: float(v) for name, v in zip(GAIN_NAMES, values)})
     return AnfsmcGains(**channels)
 

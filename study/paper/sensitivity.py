@@ -44,6 +44,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
+from aurv_drake.loops import registry
+
 __all__ = ["GAIN_SCALES", "HEADLINE_CLASSES", "GridPoint", "grid_points", "run_grid", "claim_sensitivity",
            "headline_class", "headline", "sensitivity_section"]
 
@@ -171,7 +173,7 @@ def run_grid(points: Sequence[GridPoint], frozen: Mapping, reuse: Mapping[str, M
                 keys.append(key)
                 jobs.append((point, controller, frozen))
     # The slowest controller first keeps both workers busy to the end.
-    order = sorted(range(len(jobs)), key=lambda i: jobs[i][1] != "anfsmc")
+    order = sorted(range(len(jobs)), key=lambda i: -registry.controller(jobs[i][1]).cost_per_draw)
     if processes > 1 and len(jobs) > 1:
         from multiprocessing import get_context
 

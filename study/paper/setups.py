@@ -162,7 +162,7 @@ def lqr_setup(condition: str, seed: int | None = None, frozen: Mapping | None = 
         proposed = condition_setup(condition, seed, frozen, controllers=("proposed",))["proposed"]
     gains = {plane: nominal_lqr_gain(plane, tuned_weights(plane, condition, seed, frozen)) for plane in _PLANES}
     return ControllerSetup("lqr", gain_controllers(gains), dict(proposed.overrides), False,
-                           {plane: [float(k) for k in K] for plane, K in gains.items()})
+                           {plane: [float(k) for k in K] for plane, K in gains.items()}, reason=LQR_REASON)
 
 
 def _key(name: str) -> str:
@@ -392,7 +392,7 @@ def setup_record(setup: ControllerSetup) -> dict:
         record["values"] = {k: ({plane: float(x) for plane, x in v.items()} if isinstance(v, Mapping) else float(v))
                             for k, v in setup.values.items()}
     if not record["ledger"]:
-        record["reason"] = LQR_REASON if setup.label == "lqr" else (
+        record["reason"] = setup.reason or (
             ("an external controller tuned with the built-ins' budget and objective (study.compare --tune)"
              if setup.values else "an external controller: its factory's defaults, the proposed controller's "
                                   "tuned outer gains")

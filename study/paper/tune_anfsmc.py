@@ -46,7 +46,7 @@ samples.  A run that diverges, leaves the scenario's safety bounds or stalls
 the integrator scores :data:`FAILURE_COST`.
 
 Search, on the logarithms of the eight gains of
-:class:`~aurv_drake.model.anfsmc.ChannelGains` in the box :data:`SEARCH_BOX`
+:class:`~aurv_drake.model.anfsmc.ChannelGains` in the box :data:`aurv_drake.model.anfsmc.SEARCH_BOX`
 (ϑ_max is fixed at the fin limit: a correction beyond the fin's travel is
 meaningless):
 
@@ -89,7 +89,13 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from aurv_drake.model.anfsmc import AnfsmcGains, ChannelGains, anfsmc_controller_factory
+from aurv_drake.model.anfsmc import (
+    SEARCH_BOX,
+    SEARCH_START,
+    AnfsmcGains,
+    ChannelGains,
+    anfsmc_controller_factory,
+)
 
 from aurv_drake.model.controllers import FinLimits
 from aurv_drake.loops.diagrams import ControllerSpec, gain_controllers
@@ -136,23 +142,6 @@ CONTROL_WEIGHT = {"vertical": 1.0, "horizontal": 1.0}
 RATE_WEIGHT = {"vertical": 1.0, "horizontal": 1.0}
 #: Cost of a diverged run (far above any stable run's).
 FAILURE_COST = 1e3
-#: Searched gains and their box per plane (natural units of ChannelGains); searched on log scale.
-_COMMON_BOX = {
-    "surface_slope": (0.05, 5.0),
-    "surface_boundary": (0.005, 2.0),
-    "surface_rate_boundary": (0.005, 20.0),
-    "switching_gain": (0.005, 0.4),
-    "adaptation_rate": (1e-3, 10.0),
-    "reference_filter_time": (0.1, 20.0),
-    "surface_filter_time": (0.05, 5.0),
-}
-SEARCH_BOX = {"vertical": dict(_COMMON_BOX, reference_limit=(0.05, 1.0)),
-              "horizontal": dict(_COMMON_BOX, reference_limit=(0.01, 0.5))}
-#: Start of the search (a generic, untuned guess).
-SEARCH_START = {plane: ChannelGains(surface_slope=0.5, surface_boundary=0.1, surface_rate_boundary=0.1,
-                                    switching_gain=0.1, adaptation_rate=0.1, consequent_bound=0.4,
-                                    reference_filter_time=1.0, reference_limit=limit, surface_filter_time=0.5)
-                for plane, limit in (("vertical", 0.5), ("horizontal", 0.2))}
 #: Gains of the previous tuning revision (accuracy 1e-3, 0.5 s samples), a candidate of stage 1:
 #: the objective has several local minima, and a Nelder-Mead run from the best Sobol point of
 #: the current settings ends in a worse one (J = 0.7067 and 2.1444 against 0.7055 and 2.1314).

@@ -81,6 +81,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from aurv_drake.loops import registry
 from aurv_drake.model import paper
 from aurv_drake.model.controllers import FinLimits
 from aurv_drake.loops.scenarios import IntegratorSettings
@@ -144,15 +145,6 @@ class Parameter:
         return math.sqrt(self.lo * self.hi)
 
 
-def _max_yaw_rate() -> Parameter:
-    """r_max of the corrected laws: the yaw rates whose steady rudder is 10 % and 100 % of the travel."""
-    from aurv_drake.model.corrected import DEFAULT_MAX_YAW_RATE, yaw_rate_at_rudder_fraction
-
-    travel = FinLimits().max_angle_rad
-    return Parameter("max_yaw_rate_rad_s", yaw_rate_at_rudder_fraction(0.1, travel),
-                     yaw_rate_at_rudder_fraction(1.0, travel), DEFAULT_MAX_YAW_RATE, "rad/s")
-
-
 def _outer(plane: str) -> list[Parameter]:
     if plane == "vertical":
         return [Parameter("depth_gain_per_m", 0.05, 1.0, _DEFAULT_OUTER["depth_gain_per_m"], "1/m"),
@@ -161,55 +153,28 @@ def _outer(plane: str) -> list[Parameter]:
 
 
 def parameter_space(controller: str, plane: str) -> list[Parameter]:
-    """The parameters ``controller`` may tune in ``plane`` (see the module docstring)."""
-    from aurv_drake.model.anfsmc import AnfsmcGains
-    from aurv_drake.model.controllers import PLANE_STATE_NAMES
-    from study.paper.tune_anfsmc import SEARCH_BOX
+    """The parameters ``controller`` may tune in ``plane`` (see the module docstring): the tunables the
+    registry declares for it (:mod:`aurv_drake.loops.registry`, a built-in name or an external spec),
+    then the plane's outer gains, then the tunables declared ``after_outer`` (the corrected laws' r_max).
 
-    if controller in ("proposed", "proposed_corrected"):
-        weights = [Parameter(f"q_{state}", 1e-2, 1e2, 1.0, "× default Q") for state in PLANE_STATE_NAMES[plane]]
-        if controller == "proposed_corrected" and plane == "horizontal":
-            return weights + _outer(plane) + [_max_yaw_rate()]
-        return weights + _outer(plane)
-    if controller == "paper_gain":
-        return _outer(plane)
-    if controller == "anfsmc":
-        frozen = AnfsmcGains().pitch if plane == "vertical" else AnfsmcGains().yaw
-        channel = [Parameter(name, lo, hi, float(np.clip(getattr(frozen, name), lo, hi)), "")
-                   for name, (lo, hi) in SEARCH_BOX[plane].items()]
-        return channel + _outer(plane)
-    return _external_space(controller, plane) + _outer(plane)
-
-
-def _external_space(controller: str, plane: str) -> list[Parameter]:
-    """The declared tunables of an external controller (:mod:`aurv_drake.loops.registry`) that belong to
-    ``plane`` (or to both planes), searched on log scale like every other parameter."""
+    Raises
+    ------
+    ValueError
+        An unknown controller, or a tunable whose bounds are not > 0 (the search is on log scale).
+    """
     from aurv_drake.loops import registry
 
-    if not registry.is_spec(controller):
-        raise ValueError(f"controller must be one of {CONTROLLERS} or an external spec 'file.py:callable', "
-                         f"got {controller!r}")
-    space = []
-    for tunable in registry.controller(controller).tunables:
-        if tunable.plane not in (None, plane):
-            continue
+    tunables = registry.controller(controller).tunables_of(plane)
+    for tunable in tunables:
         if tunable.low <= 0:
             raise ValueError(f"tunable {tunable.name!r} of {controller!r}: the tuning searches on a log scale, so "
                              f"its bounds must be > 0, got ({tunable.low:g}, {tunable.high:g})")
-        space.append(Parameter(tunable.name, tunable.low, tunable.high, math.sqrt(tunable.low * tunable.high), ""))
-    return space
 
+    def parameters(after: bool) -> list[Parameter]:
+        return [Parameter(t.name, t.low, t.high, math.sqrt(t.low * t.high) if t.hand is None else t.hand, t.unit)
+                for t in tunables if t.after_outer == after]
 
-def robust_gain(plane: str, multipliers: Sequence[float]) -> np.ndarray:
-    """The robust gain K of ``plane`` (±10 % polytope) designed with the default Q times ``multipliers``."""
-    from aurv_drake.design.linearization import polytope_vertices
-    from aurv_drake.design.synthesis import DesignWeights, default_weights, design_robust_gain
-
-    base = default_weights(plane)
-    weights = DesignWeights(state=tuple(float(q) * float(m) for q, m in zip(base.state, multipliers)),
-                            input=base.input, rationale="tuned multipliers of the default Q (study.paper.tuning)")
-    design = design_robust_gain(polytope_vertices(plane, paper.UNCERTAINTY_PERCENT), weights=weights)
-    return np.asarray(design.K, dtype=float)
+    return parameters(False) + _outer(plane) + parameters(True)
 
 
 def controller_and_overrides(controller: str, plane: str, values: Mapping[str, float]):
@@ -217,39 +182,17 @@ def controller_and_overrides(controller: str, plane: str, values: Mapping[str, f
 
     Returns
     -------
-    (spec, overrides, corrected) : the controller spec for ``plane`` (a
-    factory ``plane -> Drake system``), ``{scenario field: value}`` of the outer
-    gains, and whether the scenario must use the corrected yaw law.
+    (spec, overrides, corrected) : the controller spec for ``plane`` (the registry's factory with the
+    plane's tuned values), ``{scenario field: value}`` of the outer gains, and whether the scenario must
+    use the corrected yaw law.
     """
-    from aurv_drake.loops.diagrams import gain_controllers
-
-    overrides = {p.name: float(values[p.name]) for p in _outer(plane)}
-    if controller in ("proposed", "proposed_corrected"):
-        from aurv_drake.model.controllers import PLANE_STATE_NAMES
-
-        K = robust_gain(plane, [values[f"q_{s}"] for s in PLANE_STATE_NAMES[plane]])
-        if controller == "proposed":
-            return gain_controllers({plane: K}), overrides, False
-        from aurv_drake.model.corrected import corrected_controllers
-
-        return corrected_controllers({plane: K}, max_yaw_rate=values.get("max_yaw_rate_rad_s")), overrides, True
-    if controller == "paper_gain":
-        K = paper.VERTICAL["K"] if plane == "vertical" else paper.HORIZONTAL["K"]
-        return gain_controllers({plane: np.asarray(K, dtype=float)}), overrides, False
-    if controller == "anfsmc":
-        from aurv_drake.model.anfsmc import AnfsmcGains, anfsmc_controller_factory
-        from study.paper.tune_anfsmc import SEARCH_BOX, SEARCH_START
-
-        frozen = AnfsmcGains().pitch if plane == "vertical" else AnfsmcGains().yaw
-        channel = {name: float(values[name]) for name in SEARCH_BOX[plane]}
-        channel["consequent_bound"] = max(frozen.consequent_bound, channel["switching_gain"])
-        gains = dataclasses.replace(SEARCH_START[plane], **channel)
-        both = AnfsmcGains(**{("pitch" if plane == "vertical" else "yaw"): gains})
-        return anfsmc_controller_factory(both), overrides, False
     from aurv_drake.loops import registry
 
-    names = [p.name for p in _external_space(controller, plane)]
-    return registry.controller(controller).factory(values={n: float(values[n]) for n in names}), overrides, False
+    entry = registry.controller(controller)
+    overrides = {p.name: float(values[p.name]) for p in _outer(plane)}
+    own = {t.name: float(values[t.name]) for t in entry.tunables_of(plane)}
+    spec = entry.factory(values={plane: own}) if own else entry.factory()
+    return spec, overrides, entry.corrected_laws
 
 
 def _training_scenario(name: str, fins: FinLimits, overrides: Mapping[str, float], corrected: bool):
@@ -445,7 +388,7 @@ def run_search(controllers: Sequence[str] = CONTROLLERS, conditions: Sequence[st
 
     jobs = [(c, p, k, s) for s in seeds for k in conditions for c in controllers for p in ("vertical", "horizontal")]
     # The slowest first (ANFSMC), so the two workers finish together.
-    jobs.sort(key=lambda job: job[0] != "anfsmc")
+    jobs.sort(key=lambda job: -registry.controller(job[0]).cost_per_draw)      # the dearest first
     import sys
 
     from study.progress import Progress
