@@ -270,3 +270,25 @@ def test_monte_carlo_cli_flies_an_external_controller(own_file, tmp_path):
                          text=True)
     assert bad.returncode == 2 and "has no callable 'nope'" in bad.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_a_float_only_job_is_cut_into_small_chunks_and_runs_alike_on_the_cluster(own_file, tmp_path):
+    """Per-draw jobs resume in chunks of PER_DRAW_CHUNK draws; compiled ones in the chunk size asked."""
+    from study.montecarlo.engine import PER_DRAW_CHUNK, DrawnJob, plan_chunks
+
+    scenario = _short(CircleScenario(), 120.0)
+    spec = MetricSpec(duration_s=120.0, transient_s=60.0)
+    slow = DrawnJob("c/slow", scenario, f"{own_file}:make_float", spec, 20.0, 25, 3)
+    fast = DrawnJob("c/fast", scenario, f"{own_file}:make", spec, 20.0, 25, 3)
+    chunks = plan_chunks([slow, fast], 1000)
+    n = PER_DRAW_CHUNK
+    assert [(i, a, b) for i, a, b in chunks if i == 0] == [(0, 0, n), (0, n, 2 * n), (0, 2 * n, 25)]
+    assert [(i, a, b) for i, a, b in chunks if i == 1] == [(1, 0, 25)]
+    runs = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"mc{workers}"
+        subprocess.run([sys.executable, "-m", "study.monte_carlo", "--controllers", f"{own_file}:make_float",
+                        "--draws", "12", "--duration", "120", "--workers", workers, "--min-cluster-draws", "1",
+                        "--out", str(out)], check=True, cwd=tmp_path, capture_output=True, text=True)
+        runs[workers] = json.loads((out / "summary.json").read_text())["cases"][0]["controllers"]["own.make_float"]
+    assert runs["1"] == runs["2"] and runs["1"]["n"] == 12

@@ -86,9 +86,11 @@ class DrawnJob:
     key : str
         Name of the job in the output directory (letters, digits, ``_.=+-``, ``/``).
     scenario : a scenario dataclass of :mod:`aurv_drake.loops.scenarios`
-    controller : {"gains", "corrected", "anfsmc"}
-        As :class:`~aurv_drake.fast.monte_carlo.BatchJob`; ``"gains"`` jobs make K
-        a batch parameter (one compiled loop for every state feedback).
+    controller : str
+        As :class:`~aurv_drake.fast.monte_carlo.BatchJob` (a name or spec of
+        :mod:`aurv_drake.loops.registry`); ``"gains"`` jobs make K a batch parameter (one compiled
+        loop for every state feedback); a controller that does not convert to symbolic runs per draw,
+        in chunks of at most :data:`PER_DRAW_CHUNK`.
     spec : MetricSpec
     percent : float
         Uncertainty level: factor ``1 + (percent / 100) u``, u ~ U(-1, 1).
