@@ -305,13 +305,17 @@ def _max_yaw_rate_tunable() -> Tunable:
 
 
 def _anfsmc_tunables() -> tuple[Tunable, ...]:
-    from aurv_drake.model.anfsmc import SEARCH_BOX, AnfsmcGains
+    from dataclasses import fields
 
+    from aurv_drake.model.anfsmc import SEARCH_BOX, AnfsmcGains, ChannelGains
+
+    units = {f.name: f.metadata["unit"] for f in fields(ChannelGains)}
+    units_of = {"vertical": dict(units, reference_limit="rad"), "horizontal": dict(units, reference_limit="rad/s")}
     tunables = []
     for plane, box in SEARCH_BOX.items():
         frozen = AnfsmcGains().pitch if plane == "vertical" else AnfsmcGains().yaw
-        tunables += [Tunable(name, lo, hi, plane, "", float(np.clip(getattr(frozen, name), lo, hi)))
-                     for name, (lo, hi) in box.items()]
+        tunables += [Tunable(name, lo, hi, plane, units_of[plane][name],
+                             float(np.clip(getattr(frozen, name), lo, hi))) for name, (lo, hi) in box.items()]
     return tuple(tunables)
 
 

@@ -201,7 +201,7 @@ class ChannelGains:
     surface_boundary: float = field(metadata=_meta(
         "rad/s", "φ_s: boundary-layer half width, σ_s = sat(s / φ_s)"))
     surface_rate_boundary: float = field(metadata=_meta(
-        "rad/s^2", "φ_d: normalisation of ṡ, σ_d = sat(ṡ / φ_d)"))
+        "rad/s²", "φ_d: normalisation of ṡ, σ_d = sat(ṡ / φ_d)"))
     switching_gain: float = field(metadata=_meta(
         "rad", "K: amplitude of the initial rule table ϑ(0) = -sgn(b) K sat(c_i + c_j)"))
     adaptation_rate: float = field(metadata=_meta(

@@ -48,7 +48,9 @@ def _extra_assumptions() -> list:
     for condition in ("paper", "realistic"):
         tuned = tuned_parameters(condition, "anfsmc", SEEDS[0], frozen)
         for plane, channel in (("vertical", "pitch"), ("horizontal", "yaw")):
-            values = ", ".join(f"{name} = {value:.4g}" for name, value in tuned[plane].items())
+            units = {p.name: p.unit for p in parameter_space("anfsmc", plane)}
+            values = ", ".join(f"{name} = {value:.4g} {units.get(name, '')}".rstrip()
+                               for name, value in tuned[plane].items())
             records.append({"item": f"ANFSMC {channel} gains and outer gains, condition '{condition}'",
                             "paper": "not printed", "ours": values,
                             "reason": "python -m study.paper.tuning (the same optimizer, budget, objective and training "
