@@ -105,7 +105,7 @@ def test_corrections_are_data():
     assert "default 1e-6" in strict["ours"]
     assert inspect.signature(design_robust_gain).parameters["margin"].default == 1e-6
     weights = by_item["Horizontal-plane weights"]
-    assert "119.9299" in weights["paper"] and "R = 1/0.4^2" in weights["ours"]
+    assert "119.9299" in weights["paper"] and "R = 1/0.4²" in weights["ours"]
     assert HORIZONTAL_WEIGHTS.state == (4.0, 4.0) and HORIZONTAL_WEIGHTS.input == pytest.approx(6.25, rel=1e-15)
     assert "K = R⁻¹ G_0ᵀ P" in by_item["Input matrix in the gain, eqs. (52)-(53)"]["ours"]
 
