@@ -348,7 +348,7 @@ def test_page_has_every_element(rendered):
                        "robustness-sweep", "robustness-disturbances", "robustness-figure-sweep"):
         assert f'id="{element_id}"' in page, element_id
     assert "SYNTHETIC TEST DATA" in page
-    assert "replay_fig9.html" in page
+    assert page.count('href="replay_fig9.html"') >= 3      # header, both navigations (Fig. 9 too): linked, written
     # The paper's numbers come from aurv_drake.model.paper: the printed gain is shown.
     assert "−0.3362" in page and "−8.9634" in page
     assert "reproduced" in page and "never" in page
@@ -472,6 +472,33 @@ def test_browser_figures_are_legible_and_discussed(rendered, inputs):
     broken["figures"][2]["images"][0]["min_font_px"] = 7.5
     problems = check(broken, json.loads(inputs.read_text()))
     assert len(problems) == 3 and "no number" in problems[0] and "100 px image" in problems[1] and "7.50 px" in problems[2]
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed (apt-get install -y chromium)")
+def test_browser_at_390_px_svg_text_is_legible_and_the_page_does_not_scroll_sideways(rendered, inputs):
+    """At a phone's 390 px (an iframe: headless Chromium's window is wider) an SVG figure keeps the width
+    it is drawn for and scrolls inside its <figure>: its text stays >= 9 px (shrunk, it was 4.5-6.5 px),
+    the page itself does not scroll sideways, and the checks of 1,400 px hold."""
+    from study.report.browser import check, measure
+    found = measure(rendered, 390)
+    assert found["width"] == 390 and found["scroll_width"] <= 390
+    svg = [i for f in found["figures"] for i in f["images"] if i["kind"] == "svg"]
+    assert len(svg) >= len(FIGURE_IDS) and min(i["min_font_px"] for i in svg) >= 9.0
+    assert all(f["left"] >= 0 and f["left"] + f["width"] <= 390.5 for f in found["figures"] if f["visible"])
+    assert check(found, json.loads(inputs.read_text())) == []
+
+
+def test_the_page_links_the_replay_the_render_writes_not_a_file_found_on_the_way(inputs, tmp_path):
+    """The render writes replay_fig9.html beside the notebook's run: the page links it because it is
+    written (``replay=True``), not because the file happens to be there already (it was a race)."""
+    from study.report.base import ReportData
+    out = tmp_path / "out"
+    out.mkdir()
+    assert ReportData.load(inputs, out_dir=out, strict=False).links_replay() is False
+    assert ReportData.load(inputs, out_dir=out, strict=False, replay=True).links_replay() is True
+    (out / "replay_fig9.html").write_text("<html></html>")
+    assert ReportData.load(inputs, out_dir=out, strict=False).links_replay() is True
 
 
 def test_numbers_of_a_discussion_are_matched_to_results_at_their_precision():

@@ -22,13 +22,26 @@ def _style(controller: str) -> dict:
             "linestyle": style.get("linestyle", "-")}
 
 
-def pyplot():
-    """matplotlib's pyplot (Agg) with the font sizes of the robustness figures."""
+#: Font sizes [pt] of the robustness figures (and of Fig. 8's divergence figure).
+FONT_SIZES = {"font.size": 8.5, "axes.titlesize": 8.5, "axes.labelsize": 8.5, "xtick.labelsize": 8.0,
+              "ytick.labelsize": 8.0, "legend.fontsize": 7.5}
+
+
+def style():
+    """The complete matplotlib settings of the robustness figures, as a context: matplotlib's defaults
+    (whatever the process set before) with :data:`FONT_SIZES`.  Each figure here is drawn and saved
+    inside it (matplotlib reads some settings only when saving, e.g. the tick spacing), so it depends on
+    its data alone, and nothing set inside leaks into the figures drawn after it in the same process
+    (or in a process forked from it, :func:`study.background.map_forked`)."""
+    import matplotlib.style
+
+    return matplotlib.style.context(FONT_SIZES, after_reset=True)
+
+
+def _pyplot():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    plt.rcParams.update({"font.size": 8.5, "axes.titlesize": 8.5, "axes.labelsize": 8.5, "xtick.labelsize": 8.0,
-                         "ytick.labelsize": 8.0, "legend.fontsize": 7.5})
     return plt
 
 
@@ -40,8 +53,13 @@ REDESIGNED_COLOUR = "#444444"
 
 
 def sweep_figure(sweep: Mapping, path: Path) -> Path:
-    """Cost bound, worst-vertex max real part and vertex IAE against p, both planes (PNG)."""
-    plt = pyplot()
+    """Cost bound, worst-vertex max real part and vertex IAE against p, both planes (PNG), in :func:`style`."""
+    with style():
+        return _sweep_figure(sweep, path)
+
+
+def _sweep_figure(sweep: Mapping, path: Path) -> Path:
+    plt = _pyplot()
     fig, axes = plt.subplots(2, 3, figsize=(12.0, 6.4), dpi=DPI)
     proposed = _style("proposed")["color"]
     printed = _style("paper_gain")["color"]
@@ -111,8 +129,14 @@ def monte_carlo_figures(draws: Mapping, percents: Sequence[float], out_dir: Path
 
 
 def _monte_carlo_figure(results: Mapping, percents: Sequence[float], mission: str, kind: str, out_dir: Path) -> str:
-    """One of :func:`monte_carlo_figures` (``kind`` ``"box"`` or ``"ecdf"``); its name."""
-    plt = pyplot()
+    """One of :func:`monte_carlo_figures` (``kind`` ``"box"`` or ``"ecdf"``), in :func:`style`; its name."""
+    with style():
+        return _draw_monte_carlo_figure(results, percents, mission, kind, out_dir)
+
+
+def _draw_monte_carlo_figure(results: Mapping, percents: Sequence[float], mission: str, kind: str,
+                             out_dir: Path) -> str:
+    plt = _pyplot()
     metrics = _mc_metrics(mission)
     controllers = [c for c in CONTROLLERS if (mission, float(percents[0]), c) in results]
     fig, axes = plt.subplots(len(percents), len(metrics), figsize=(4.2 * len(metrics), 3.2 * len(percents)),
@@ -182,10 +206,11 @@ def disturbance_figure(section: Mapping, runs: Mapping, path: Path) -> Path:
 
     from study.report.labels import disturbance_outcomes
 
-    fig = disturbance_plot(section, runs)
-    metadata = {"outcomes": json.dumps(outcome_counts(disturbance_outcomes(section)), sort_keys=True)}
-    save_figure(fig, path, metadata=metadata)
-    pyplot().close(fig)
+    with style():
+        fig = disturbance_plot(section, runs)
+        metadata = {"outcomes": json.dumps(outcome_counts(disturbance_outcomes(section)), sort_keys=True)}
+        save_figure(fig, path, metadata=metadata)
+    _pyplot().close(fig)
     return path
 
 
@@ -197,11 +222,17 @@ def disturbance_plot(section: Mapping, runs: Mapping):
     ``outcome:<case>:<controller>:<outcome>`` (on the first axes only, once per run).
 
     Dots, not bars: the metrics span decades (log axes), and a bar's height on a log axis depends on
-    where the axis starts; a dot's position does not.
+    where the axis starts; a dot's position does not.  Drawn in :func:`style` (save it in :func:`style`
+    too, as :func:`disturbance_figure` does).
     """
+    with style():
+        return _disturbance_plot(section, runs)
+
+
+def _disturbance_plot(section: Mapping, runs: Mapping):
     from study.report.labels import case_text, disturbance_outcomes
 
-    plt = pyplot()
+    plt = _pyplot()
     cases = list(section["cases"])
     controllers = [c for c in CONTROLLERS if c in next(iter(section["cases"].values()))["controllers"]]
     outcomes = disturbance_outcomes(section)

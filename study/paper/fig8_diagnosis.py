@@ -886,17 +886,30 @@ CONDITION_COLOURS = {"paper": "#1f5fa8", "realistic": "#c77d00"}
 
 
 def divergence_figure(entry: Mapping, path) -> Path:
-    """The traces of both conditions up to the abort (PNG or SVG by the suffix of ``path``).
+    """The traces of both conditions up to the abort (PNG or SVG by the suffix of ``path``), drawn and
+    saved in the robustness figures' style (:func:`study.montecarlo.figures.style`: a pure function of
+    ``entry``, no global matplotlib setting changed).
 
     Rows: heading error ψ_E (eq. 29), yaw rate r with the abort bound, sway v, rudder command (dashed)
     and fin angle (solid) with the fin limits and the stretches on a limit shaded, cross-track error
     y_f/t (eq. 35), and the unstable-mode coordinate z / (δ_max/λ_u) with the points of no return ±1.
     Each aborted run's abort is a dotted vertical line (× on r); its point of no return a ○ on z.
     """
-    from study.atomic import save_figure
-    from study.montecarlo.figures import DPI, pyplot
+    from study.montecarlo.figures import style
 
-    plt = pyplot()
+    with style():
+        return _divergence_figure(entry, path)
+
+
+def _divergence_figure(entry: Mapping, path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from study.atomic import save_figure
+    from study.montecarlo.figures import DPI
+
     conditions = entry["conditions"]
     aborts = [c["abort"]["time_s"] for c in conditions.values() if c.get("abort")]
     durations = [c["duration_s"] for c in conditions.values()]

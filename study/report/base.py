@@ -271,15 +271,23 @@ class ReportData:
     problems: list = field(default_factory=list)
     condition_series: dict = field(default_factory=dict)
     panel_svgs: dict = field(default_factory=dict)
+    #: True: the render writes :data:`REPLAY_FILE` beside the page (:func:`study.report.render.render_report`,
+    #: in a thread while the notebook runs, so the file may not be there yet); None: link it if it is there.
+    replay: bool | None = None
+
+    def links_replay(self) -> bool:
+        """Whether the page links :data:`REPLAY_FILE` (:attr:`replay`, else whether the file is there)."""
+        return bool(self.replay) if self.replay is not None else (self.out_dir / REPLAY_FILE).exists()
 
     @classmethod
     def load(cls, results_path, timeseries_path=None, out_dir=None, strict: bool = True,
-             panels=None) -> "ReportData":
+             panels=None, replay: bool | None = None) -> "ReportData":
         """Load results.json and the time series (default: ``timeseries.npz`` beside it,
         ``timeseries_<condition>.npz`` for the other conditions).
 
         ``panels``: a file of :func:`study.report.figures.draw_panels`, the figure panels already drawn
-        from these time series (used where its digests match the files loaded here).
+        from these time series (used where its digests match the files loaded here).  ``replay``:
+        :attr:`replay`.
 
         Raises
         ------
@@ -340,7 +348,7 @@ class ReportData:
             raise ReportError("the report is incomplete:\n  " + "\n  ".join(problems))
         drawn = load_panels(panels, {c: p for c, p in files.items() if c in series_by_condition}) if panels else {}
         return cls(results, results_path, series_by_condition.get(PRIMARY_CONDITION, {}), meta, out_dir, strict,
-                   problems, series_by_condition, drawn)
+                   problems, series_by_condition, drawn, replay)
 
     def panel_svg(self, figure: str, letter: str, condition: str, note: str = "") -> bytes:
         """The SVG of a panel of ``figure`` drawn from ``condition``'s time series (already drawn if in

@@ -71,7 +71,7 @@ _MEASURE_JS = r"""
   var closed = document.querySelectorAll("details");
   for (var d = 0; d < closed.length; d++) closed[d].open = true;
   var out = {width: document.documentElement.clientWidth, height: document.documentElement.scrollHeight,
-             figures: []};
+             scroll_width: document.documentElement.scrollWidth, figures: []};
   var figures = document.querySelectorAll("figure");
   for (var i = 0; i < figures.length; i++) {
     var f = figures[i], r = f.getBoundingClientRect();
@@ -103,9 +103,21 @@ _MEASURE_JS = r"""
   pre.id = "report-measurements";
   pre.textContent = JSON.stringify(out);
   document.body.appendChild(pre);
+  if (window.parent !== window) window.parent.postMessage(pre.textContent, "*");
 })();
 </script>
 """
+
+#: Narrowest window headless Chromium lays a page out in [px]; :func:`measure` shows a page narrower than
+#: this in an iframe of that width inside a wider page (a phone is 360-414 px wide).
+MIN_WINDOW = 500
+
+_FRAME_PAGE = """<!DOCTYPE html><html><head><meta charset="utf-8"></head><body style="margin:0">
+<iframe src="{src}" style="width:{width}px;height:900px;border:0;display:block"></iframe>
+<pre id="report-measurements"></pre>
+<script>window.addEventListener("message", function (e) {{
+  document.getElementById("report-measurements").textContent = e.data; }});</script>
+</body></html>"""
 
 
 def chromium(url: str, *extra: str, profile: str | Path | None = None, timeout: float = 180.0,
@@ -120,20 +132,28 @@ def chromium(url: str, *extra: str, profile: str | Path | None = None, timeout: 
 
 
 def measure(page: str | Path, width: int = 1400) -> dict:
-    """Figures of ``page`` as laid out at ``width`` px (see the module docstring).
+    """Figures of ``page`` as laid out at ``width`` px (see the module docstring); below
+    :data:`MIN_WINDOW`, in an iframe of that width.
 
     Returns
     -------
     dict
-        ``{"width", "height", "figures": [{"id", "top", "left", "width", "height", "discussion",
-        "caption", "images": [{"kind", "natural_width", "displayed_width", "min_font_px", ...}]}]}``.
+        ``{"width", "height", "scroll_width" (> width: the page scrolls sideways), "figures": [{"id", "top",
+        "left", "width", "height", "discussion", "caption", "images": [{"kind", "natural_width",
+        "displayed_width", "min_font_px", ...}]}]}``.
     """
     page = Path(page)
     text = page.read_text(encoding="utf-8")
     with tempfile.TemporaryDirectory(prefix="aurv-measure-") as scratch:
         copy = Path(scratch) / page.name
         copy.write_text(text.replace("</body>", _MEASURE_JS + "</body>", 1), encoding="utf-8")
-        result = chromium(copy.as_uri(), "--dump-dom", "--virtual-time-budget=10000", window=(width, 1000))
+        url, window = copy.as_uri(), width
+        if width < MIN_WINDOW:
+            frame = Path(scratch) / "frame.html"
+            frame.write_text(_FRAME_PAGE.format(src=copy.name, width=width), encoding="utf-8")
+            url, window = frame.as_uri(), MIN_WINDOW + 200
+        result = chromium(url, "--dump-dom", "--virtual-time-budget=10000", "--hide-scrollbars",
+                          window=(window, 1000))
     match = re.search(r'<pre id="report-measurements">(.*?)</pre>', result.stdout, re.S)
     if not match:
         raise RuntimeError("the measuring script left no result: " + result.stderr[-1000:])
@@ -279,7 +299,9 @@ def main(argv=None) -> int:
                            + (f", min text {i['min_font_px']:.1f} px" if i.get("min_font_px") else "")
                            for i in figure["images"])
         print(f"{figure['id']:40s} {images}  discussion: {'yes' if figure['discussion'] else 'NO'}")
-    print(f"page height {found['height']} px at {found['width']} px")
+    print(f"page height {found['height']} px at {found['width']} px"
+          + (f"; the page scrolls sideways ({found['scroll_width']} px wide)"
+             if found.get("scroll_width", 0) > found["width"] else ""))
     if args.shots and args.section:
         for element_id in args.section:
             print(section_screenshot(args.page, element_id, args.shots / f"section-{element_id}.png", args.width))

@@ -672,10 +672,14 @@ def draw_diagram(diagram, path, *, title: str | None = None, roots: Sequence[str
         fold_layout(graph)
     elif rows != 1:
         raise ValueError(f"rows must be 1 or 2, got {rows!r}")
-    figure = _draw_graph(graph, title)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with plt.rc_context({"svg.fonttype": "none", "svg.hashsalt": "aurv-drake"}):
+    import matplotlib.style
+
+    # Drawn and saved in matplotlib's defaults (whatever the process set before, e.g. another figure's
+    # font sizes) with the report's SVG settings: the file depends on the diagram alone.
+    with matplotlib.style.context({"svg.fonttype": "none", "svg.hashsalt": "aurv-drake"}, after_reset=True):
+        figure = _draw_graph(graph, title)
         figure.savefig(path, dpi=dpi, metadata={"Date": None} if path.suffix == ".svg" else None)
     plt.close(figure)
     return path

@@ -24,7 +24,8 @@ import numpy as np  # noqa: E402
 __all__ = ["draw_panels", "load_panels", "SCHEMA_VERSION", "PATH_ENTRY", "CONTROLLER_STYLES", "TimeSeries", "Panel",
            "FigureSpec", "FIGURES", "save_timeseries", "load_timeseries", "validate_timeseries", "resample",
            "timeseries_from_runs", "panel_figure", "figure_panels", "missing_signals", "figure_to_png", "figure_to_svg",
-           "ecdf_figure", "box_figure", "log_axis", "metric_window", "window_text", "difference_iae"]
+           "ecdf_figure", "box_figure", "report_style", "FONT_SIZES", "log_axis", "metric_window", "window_text",
+           "difference_iae"]
 
 
 #: Label, colour and line style of each controller in every figure.
@@ -179,11 +180,35 @@ def _style(controller: str) -> dict:
     return dict(style, linewidth=1.4)
 
 
+#: Time-series lines that differ from :func:`_style`: ANFSMC chatters, so thin and translucent, under the others.
+SERIES_STYLES = {"anfsmc": {"linewidth": 0.9, "alpha": 0.75}}
+
+
 #: Font sizes [pt] of the report's figures.  The panels are drawn at about the size they are shown
 #: (a half-width panel of the 1,400 px page is shown ~1.3 px per pt), so 8 pt is ~10 px on screen.
 #: Axis labels are 10 pt: their mathtext subscripts ($\delta_s$) are set at 70 %, 7 pt (~9 px).
 FONT_SIZES = {"font.size": 9.0, "axes.titlesize": 9.5, "axes.labelsize": 10.0, "xtick.labelsize": 8.5,
               "ytick.labelsize": 8.5, "legend.fontsize": 8.0}
+#: The SVG output settings of the report's figures: text kept as text (the page's fonts), ids from a fixed
+#: salt (not random).
+SVG_SETTINGS = {"svg.fonttype": "none", "svg.hashsalt": "aurv-drake"}
+
+
+def report_style():
+    """The complete matplotlib settings of the report's figures, as a context: matplotlib's defaults
+    (``rcdefaults``, whatever the process set before) with :data:`FONT_SIZES` and :data:`SVG_SETTINGS`.
+
+    Draw *and* save each figure inside it (:func:`panel_figure`, :func:`figure_to_svg` and the other
+    figure functions here do): matplotlib reads some settings only when the figure is saved (the tick
+    locators' spacing reads ``ytick.labelsize``, lazily created ticks their label size), so a figure
+    saved outside would depend on the process's global settings, e.g. those another figure set
+    (:func:`study.montecarlo.figures.pyplot`) or a forked worker inherited.  Nothing set inside leaks out.
+    """
+    import matplotlib.style
+
+    return matplotlib.style.context({**FONT_SIZES, **SVG_SETTINGS}, after_reset=True)
+
+
 #: Size of a half-width panel [in] (shown ~570 px wide on the 1,400 px page).
 PANEL_SIZE = (6.0, 3.9)
 #: Draw order of the controllers: the chattering ANFSMC first (underneath), ours last (on top).
@@ -231,9 +256,7 @@ def _time_panel(axes, runs, present, panel) -> None:
     for controller in _draw_order(present):
         run = runs[controller]
         if panel.signal in run:
-            style = _style(controller)
-            if controller == "anfsmc":      # chatters: thin and translucent, under the others
-                style.update(linewidth=0.9, alpha=0.75)
+            style = dict(_style(controller), **SERIES_STYLES.get(controller, {}))
             axes.plot(run["t"], panel.scale * np.asarray(run[panel.signal]), **style)
     axes.set_xlabel("time t [s]")
     axes.set_ylabel(panel.ylabel)
@@ -546,7 +569,7 @@ def panel_figure(series: Mapping, figure: str, letter: str, *, size=PANEL_SIZE, 
     present = [c for c in spec.controllers if c in runs]
     if not present:
         raise KeyError(f"no controller of {spec.controllers} in the {spec.scenario!r} series")
-    with plt.rc_context(FONT_SIZES):
+    with report_style():
         if panel.kind == "xyz":
             fig = plt.figure(figsize=(size[0], size[1] * 1.3), dpi=dpi)
             axes = fig.add_subplot(projection="3d")
@@ -591,9 +614,11 @@ def figure_panels(series: Mapping, figure: str, **kwargs) -> list[tuple[str, str
 
 
 def figure_to_png(fig, close: bool = True) -> bytes:
-    """PNG bytes of a matplotlib figure (metadata stripped, so bytes are reproducible)."""
+    """PNG bytes of a matplotlib figure (metadata stripped, so bytes are reproducible), saved in
+    :func:`report_style` (draw the figure in it too)."""
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", metadata={"Software": None})
+    with report_style():
+        fig.savefig(buffer, format="png", metadata={"Software": None})
     if close:
         plt.close(fig)
     return buffer.getvalue()
@@ -605,14 +630,14 @@ SVG_SIMPLIFY_PX = 1.0
 
 
 def figure_to_svg(fig, close: bool = True) -> str:
-    """SVG text of a matplotlib figure (text kept as text, no date), compact for the page.
+    """SVG text of a matplotlib figure (text kept as text, no date), compact for the page, saved in
+    :func:`report_style` (draw the figure in it too).
 
     Paths are simplified to :data:`SVG_SIMPLIFY_PX` and every coordinate is cut to one decimal
     (1/10 pt, below a screen pixel); the figure looks the same and weighs about 40 % less.
     """
     buffer = io.StringIO()
-    with plt.rc_context({"svg.fonttype": "none", "svg.hashsalt": "aurv-drake",
-                         "path.simplify_threshold": SVG_SIMPLIFY_PX}):
+    with report_style(), plt.rc_context({"path.simplify_threshold": SVG_SIMPLIFY_PX}):
         fig.savefig(buffer, format="svg", metadata={"Date": None})
     if close:
         plt.close(fig)
@@ -654,7 +679,7 @@ def log_axis(axis) -> None:
 def ecdf_figure(samples: Mapping[str, Sequence[float]], xlabel: str, title: str = "", *,
                 size=PANEL_SIZE, dpi: int = 110, log_x: bool = False):
     """Empirical CDF per controller of a Monte Carlo metric (non-finite draws dropped)."""
-    with plt.rc_context(FONT_SIZES):
+    with report_style():
         fig, axes = plt.subplots(figsize=size, dpi=dpi)
         for controller, values in _sample_groups(samples):
             x = np.sort(values)
@@ -678,7 +703,7 @@ def box_figure(samples: Mapping[str, Sequence[float]], ylabel: str, title: str =
                size=PANEL_SIZE, dpi: int = 110, log_y: bool = False):
     """Median (dot) and 5 %-95 % interval (bar) per controller of a Monte Carlo metric, with the draws."""
     groups = _sample_groups(samples)
-    with plt.rc_context(FONT_SIZES):
+    with report_style():
         fig, axes = plt.subplots(figsize=size, dpi=dpi)
         for k, (controller, values) in enumerate(groups, start=1):
             colour = _style(controller)["color"] or "#555555"

@@ -56,7 +56,7 @@ from study.report.robustness import PREDICTION_TOLERANCE, SAME_IN_EVERY_DRAW, an
 __all__ = ["findings", "key_findings", "bottom_line", "fmt", "claim_name"]
 
 _CONTROLLER = {"proposed": "our robust gain", "proposed_corrected": "the corrected laws",
-               "paper_gain": "the printed gain", "anfsmc": "ANFSMC"}
+               "paper_gain": "the printed gain", "anfsmc": "ANFSMC", "lqr": "the nominal LQR"}
 
 
 #: SI prefixes by power of ten (engineering notation: powers that are multiples of 3).
@@ -378,7 +378,7 @@ def _key_robustness(results: Mapping) -> list[dict]:
     for case in cases:
         if case.get("p_percent") != level:
             continue
-        short = [f"{_CONTROLLER.get(controller, 'the nominal LQR' if controller == 'lqr' else controller)} "
+        short = [f"{_CONTROLLER.get(controller, controller)} "
                  f"{fmt(100 * stats['success_fraction'], '%')}"
                  for controller, stats in (case.get("controllers") or {}).items()
                  if stats.get("success_fraction") is not None and stats["success_fraction"] < 1]
@@ -678,7 +678,7 @@ def _robustness(results: Mapping) -> list[dict]:
         if case.get("p_percent") != level:
             continue
         stats = case.get("controllers") or {}
-        shares = ", ".join(f"{_CONTROLLER.get(c, 'the nominal LQR' if c == 'lqr' else c)} "
+        shares = ", ".join(f"{_CONTROLLER.get(c, c)} "
                            f"{fmt(100 * s['success_fraction'], '%')}"
                            for c, s in stats.items() if s.get("success_fraction") is not None)
         parts.append(f"{label(case.get('mission', ''))}: {shares}")

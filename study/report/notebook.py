@@ -31,6 +31,7 @@ OUT_DIR = os.environ.get("AURV_REPORT_DIR", "")           # default: the directo
 STRICT = os.environ.get("AURV_STRICT", "1") != "0"        # 0: show what is missing instead of failing
 PANELS_PATH = ""      # figure panels drawn ahead (study.report.figures.draw_panels); "" draws them here
 RENDER_START = None
+REPLAY = None         # True: the render writes replay_fig9.html beside the page; None: link it if it is there
 
 # %%
 import sys
@@ -44,7 +45,7 @@ from IPython.display import HTML, display
 from study.report import render
 
 report = render.ReportData.load(RESULTS_PATH, TIMESERIES_PATH or None, OUT_DIR or None, strict=STRICT,
-                                panels=PANELS_PATH or None)
+                                panels=PANELS_PATH or None, replay=REPLAY)
 display(HTML(render.header_html(report)))
 display(HTML(render.findings_html(report)))
 

@@ -132,7 +132,7 @@ def scenario_figure_html(report: ReportData, figure: str) -> str:
                              for p in added) + " " if added else "")
                  + f"<b>Ours</b>, from the saved time series of the {esc(condition_title(report, PRIMARY_CONDITION))}"
                  f": {esc(compared)}.</p>")
-    if spec.number == 9 and (report.out_dir / REPLAY_FILE).exists():
+    if spec.number == 9 and report.links_replay():
         parts.append(f'<p>The 3D circle mission can be replayed interactively (Meshcat, a separate page): '
                      f'<a href="{REPLAY_FILE}">{REPLAY_FILE}</a>.</p>')
     parts.append(_figure_panels_html(report, figure, PRIMARY_CONDITION, ""))

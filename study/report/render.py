@@ -72,6 +72,9 @@ __all__ = ["REQUIRED_SECTIONS", "REPLAY_FILE", "NOTEBOOK", "ReportError", "Repor
 
 
 # ----------------------------------------------------------------------
+# On a narrow screen (<= 760 px) an SVG figure keeps the width it is drawn for (its text >= 9 px; shrunk to
+# a 390 px phone it was 4.5-6.5 px) and scrolls sideways inside its <figure>, the caption kept in view;
+# the page itself does not scroll sideways (python -m study.report.browser PAGE --width 390).
 _CSS = """
 body{font-family:system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;max-width:1180px;margin:0 auto;
 padding:12px 20px 60px;color:#1b1b1b;line-height:1.45;font-size:15px}
@@ -109,6 +112,8 @@ figure{margin:6px 0;flex:1 1 540px;max-width:100%}figure img{max-width:100%;heig
 figure.wide{flex-basis:100%}figure.wide img{width:100%}
 figure.diagram{flex-basis:100%}figure.diagram img{width:900px;max-width:100%;display:block;margin:0 auto}
 figcaption{font-size:.88em;color:#333;margin-top:2px}
+@media (max-width:760px){figure{overflow-x:auto;min-width:0}figure>figcaption{position:sticky;left:0}
+figure.diagram img[src^="data:image/svg"],figure img[src^="data:image/svg"],figure>svg{max-width:none}}
 .verdict{font-weight:600;overflow-wrap:anywhere}.verdict.ok{color:#1e7b34}.verdict.partly{color:#a66a00}
 .verdict.no{color:#b0281d}.verdict.none{color:#777}.verdict.tie{color:#3a5a9b}
 div.ledger-wrap{max-width:100%;overflow-x:auto;margin:.6em 0 1em}
@@ -180,14 +185,29 @@ def wrap_page(body: str, title: str = "aurv-drake reproduction report") -> str:
 
 
 # ----------------------------------------------------------------------
+#: What the Fig. 9 replay needs of the proposed controller's run.
+_REPLAY_SIGNALS = ("t", "x", "y", "depth", "pitch", "heading")
+
+
+def _replay_possible(report: ReportData) -> bool:
+    """Whether :func:`_write_replay` writes the replay: the proposed Fig. 9 run with :data:`_REPLAY_SIGNALS`
+    and a desired path (decided before the notebook runs, which links the page to it)."""
+    from study.report.figures import PATH_ENTRY
+
+    runs = report.series.get("fig9_circle_3d", {})
+    main_run = runs.get("proposed")
+    return bool(main_run) and all(k in main_run for k in _REPLAY_SIGNALS) and (PATH_ENTRY in runs
+                                                                                or "path_x" in main_run)
+
+
 def _write_replay(report: ReportData) -> Path | None:
-    """The Fig. 9 replay from the time series (None if the series lack it)."""
+    """The Fig. 9 replay from the time series (None if the series lack it, :func:`_replay_possible`)."""
     from study.report.figures import PATH_ENTRY
     from study.report.replay import write_replay
 
     runs = report.series.get("fig9_circle_3d", {})
     main_run = runs.get("proposed")
-    needed = ("t", "x", "y", "depth", "pitch", "heading")
+    needed = _REPLAY_SIGNALS
     if not main_run or not all(k in main_run for k in needed):
         if report.strict:
             raise ReportError(f"the Fig. 9 replay needs fig9_circle_3d/proposed/{{{', '.join(needed)}}}")
@@ -356,8 +376,10 @@ def _render(results_path, out_dir, timeseries_path, strict, replay, timeout, not
         replaying = replay_thread.submit(_write_replay, report)
         replay_thread.shutdown(wait=False)
     try:
+        # The page links the replay when this render writes it (not when the file happens to be there yet:
+        # it is written beside the notebook's run).
         page = _execute_and_export(report, results_path, timeseries_path, out_dir, strict, timeout, notebook_path,
-                                   panels, start, kernel)
+                                   panels, start, kernel, True if replay and _replay_possible(report) else None)
     except BaseException:
         if replaying is not None:
             wait([replaying])       # not left writing; the page's error is the one raised
@@ -368,7 +390,7 @@ def _render(results_path, out_dir, timeseries_path, strict, replay, timeout, not
 
 
 def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, timeout, notebook_path, panels,
-                        start, kernel) -> Path:
+                        start, kernel, links_replay=None) -> Path:
     """The rest of :func:`render_report`: execute the notebook, export and check the page, write it."""
     import jupytext
     import nbformat
@@ -378,7 +400,8 @@ def _execute_and_export(report, results_path, timeseries_path, out_dir, strict, 
     _inject_parameters(notebook, {"RESULTS_PATH": str(results_path), "TIMESERIES_PATH": str(timeseries_path),
                                   "OUT_DIR": str(out_dir), "STRICT": bool(strict), "REPO_ROOT": str(REPO),
                                   "PANELS_PATH": str(Path(panels).resolve()) if panels else "",
-                                  "RENDER_START": time.time() - (time.perf_counter() - start)})
+                                  "RENDER_START": time.time() - (time.perf_counter() - start),
+                                  "REPLAY": links_replay})
     notebook.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
     for index, cell in enumerate(notebook.cells):
         # nbformat gives new cells random ids, which end up in the page: number them instead, so two

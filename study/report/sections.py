@@ -60,7 +60,7 @@ def header_html(report: ReportData) -> str:
                      + ' (<a href="#claims">ledger</a>)')
     if facts:
         parts.append("<p>" + "; ".join(facts) + ".</p>")
-    if (report.out_dir / REPLAY_FILE).exists():
+    if report.links_replay():
         parts.append(f'<p>Interactive 3D replay of Fig. 9a: <a href="{REPLAY_FILE}">{REPLAY_FILE}</a> '
                      "(standalone Meshcat page beside this report).</p>")
     contents = [("findings", "Findings"), ("conditions", "Study conditions"), ("tuning", "Tuning"),
@@ -73,7 +73,7 @@ def header_html(report: ReportData) -> str:
                 ("robustness-results", "Figs. R1-R6"), ("anfsmc-offset", "Two results explained"),
                 ("assumptions", "Assumptions"), ("environment", "Environment")]
     links = " · ".join(f'<a href="#{i}">{esc(t)}</a>' for i, t in contents)
-    if (report.out_dir / REPLAY_FILE).exists():
+    if report.links_replay():
         links += f' · <a href="{REPLAY_FILE}">3D replay of Fig. 9 (separate page)</a>'
     parts.append(f'<nav id="contents"><b>Contents</b>: {links}</nav>')
     # The same contents, fixed at the top of the window while reading (no script: CSS position: fixed).
@@ -245,22 +245,23 @@ def _tuning_convergence_html(condition: str, by_controller: Mapping, per_dimensi
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from study.report.figures import figure_to_svg
+    from study.report.figures import figure_to_svg, report_style
 
-    fig, axes = plt.subplots(1, len(planes), figsize=(4.2 * len(planes), 3.0), squeeze=False)
-    for ax, plane in zip(axes[0], planes):
-        for controller in ordered_controllers(traces):
-            trace = traces[controller].get(plane)
-            if trace:
-                ax.step(range(1, len(trace) + 1), trace, where="post", label=controller)
-        ax.set_yscale("log")
-        ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())     # labels at the decades only
-        ax.set_xlabel("closed-loop evaluations")
-        ax.set_ylabel("best objective J so far")
-        ax.set_title(f"{plane} plane", fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].legend(fontsize=8)
-    fig.tight_layout()
+    with report_style():         # drawn and saved in the report's complete settings (figure_to_svg)
+        fig, axes = plt.subplots(1, len(planes), figsize=(4.2 * len(planes), 3.0), squeeze=False)
+        for ax, plane in zip(axes[0], planes):
+            for controller in ordered_controllers(traces):
+                trace = traces[controller].get(plane)
+                if trace:
+                    ax.step(range(1, len(trace) + 1), trace, where="post", label=controller)
+            ax.set_yscale("log")
+            ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())     # labels at the decades only
+            ax.set_xlabel("closed-loop evaluations")
+            ax.set_ylabel("best objective J so far")
+            ax.set_title(f"{plane} plane", fontsize=10)
+            ax.grid(True, which="both", alpha=0.3)
+        axes[0][0].legend(fontsize=8)
+        fig.tight_layout()
     svg = figure_to_svg(fig)
     return (f'<figure id="tuning-convergence-{esc(condition)}">{svg}<figcaption>Tuning under the '
             f"{esc(condition)} condition: the best objective after each closed-loop evaluation, per controller "
