@@ -39,6 +39,7 @@ def _on_bounds(frozen, seed) -> str:
 def _extra_assumptions() -> list:
     """The ANFSMC reconstruction, the corrected laws and the tuning (issues 5, 10)."""
     from aurv_drake.model.anfsmc import ANFSMC_ASSUMPTIONS
+    from study.paper.paper_runs import SCENARIO_CONTROLLERS
     from study.paper.tuning import EVALUATIONS_PER_DIMENSION, SEEDS, load_frozen, parameter_space, tuned_parameters
 
     # The library's ANFSMC defaults (first-round tuning) are not what the study runs: its gains
@@ -91,7 +92,7 @@ def _extra_assumptions() -> list:
     ])
     for condition in ("paper", "realistic"):
         parts = []
-        for controller in ("proposed", "proposed_corrected", "paper_gain", "anfsmc"):
+        for controller in SCENARIO_CONTROLLERS:
             tuned = tuned_parameters(condition, controller, SEEDS[0], frozen)
             parts.append(f"{controller}: K_p = {tuned['vertical']['depth_gain_per_m']:.3g} 1/m, "
                          f"θ_G = {tuned['vertical']['approach_angle_rad']:.3g} rad, "
