@@ -129,6 +129,32 @@ def test_page_draws_difference_panels_of_figs_5_and_7_in_the_primary_condition_o
     assert 'href="#claim-fig6a_sine_tracking"' in caption[:caption.index("</figure>")]
 
 
+def test_a_difference_panel_goes_to_the_first_condition_with_both_runs():
+    """Under the primary condition when both runs are there, else under the next condition that has them
+    (once per figure), else nowhere: e.g. Fig. 8, where ANFSMC aborts under both conditions (results.json)."""
+    from study.report.base import PRIMARY_CONDITION
+    from study.report.figures import DIFFERENCE_BASELINE, FIGURES
+    from study.report.panels import _difference_condition
+
+    spec = FIGURES["fig8"]
+    panel = next(p for p in spec.panels if p.kind == "difference")
+    both = {"proposed": {panel.signal: [0.0]}, DIFFERENCE_BASELINE: {panel.signal: [0.0]}}
+    ours_only = {"proposed": {panel.signal: [0.0]}}
+
+    class Report:
+        conditions = (PRIMARY_CONDITION, "realistic")
+
+        def __init__(self, primary, realistic):
+            self.series = {PRIMARY_CONDITION: {spec.scenario: primary}, "realistic": {spec.scenario: realistic}}
+
+        def series_for(self, condition):
+            return self.series[condition]
+
+    assert _difference_condition(Report(both, both), spec, panel) == PRIMARY_CONDITION
+    assert _difference_condition(Report(ours_only, both), spec, panel) == "realistic"
+    assert _difference_condition(Report(ours_only, ours_only), spec, panel) is None
+
+
 # ---------------------------------------------------------------------------------------------- Fig. R6
 def _expected_counts(section):
     return {case: {"success": sum(bool(r["success"]) for r in entry["controllers"].values()),

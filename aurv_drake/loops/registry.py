@@ -114,6 +114,7 @@ class Controller:
         :func:`aurv_drake.model.corrected.corrected_scenario`).
     batch_gains : its K may be a batch parameter of a Monte Carlo batch (one compiled loop for all draws'
         gains).
+    designed : its K is our LMI design (:func:`aurv_drake.design.gains.robust_gain`) of its Q multipliers.
     cost_per_draw : rough CPU cost of one draw relative to the state feedback (orders batch tasks only).
     task_cost_ms : rough CPU cost of a Monte Carlo task on a 600 s mission, (fixed, per draw) [ms], for
         ordering tasks only: ANFSMC's 67-state loop ~7.6 s per batch plus 9.4 ms per draw, the state
@@ -132,6 +133,7 @@ class Controller:
     tunables: tuple[Tunable, ...] = ()
     corrected_laws: bool = False
     batch_gains: bool = False
+    designed: bool = False
     cost_per_draw: float = 1.0
     task_cost_ms: tuple[float, float] = (700.0, 1.0)
     max_task_draws: int | None = None
@@ -322,13 +324,13 @@ def _anfsmc_tunables() -> tuple[Tunable, ...]:
 #: The built-in controllers (module docstring), read-only.
 BUILTINS: Mapping[str, Controller] = MappingProxyType({c.name: c for c in (
     Controller("proposed", "proposed (robust state feedback)", _state_feedback(_proposed, "proposed"),
-               reads=("gains",), tunables=_q_tunables(), batch_gains=True),
+               reads=("gains",), tunables=_q_tunables(), batch_gains=True, designed=True),
     Controller("paper_gain", "printed gain", _state_feedback(_printed, "paper_gain"), reads=("gains",),
                batch_gains=True),
     Controller("lqr", "nominal LQR", _state_feedback(_lqr, "lqr"), reads=("gains",), batch_gains=True),
     Controller("proposed_corrected", "corrected laws", _corrected_laws(_proposed, "proposed_corrected"),
                reads=("gains", "max_yaw_rate"), tunables=_q_tunables() + (_max_yaw_rate_tunable(),),
-               corrected_laws=True, cost_per_draw=1.5, task_cost_ms=(1000.0, 1.5)),
+               corrected_laws=True, designed=True, cost_per_draw=1.5, task_cost_ms=(1000.0, 1.5)),
     Controller("anfsmc", "ANFSMC", _anfsmc, reads=("anfsmc",), tunables=_anfsmc_tunables(), cost_per_draw=12.0,
                task_cost_ms=(7600.0, 9.4), max_task_draws=1000),
     Controller("gains", "state feedback", _state_feedback(None, "gains"), reads=("gains",), batch_gains=True),

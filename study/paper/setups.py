@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping as MappingABC
 from dataclasses import dataclass
+from types import MappingProxyType
 from typing import Iterator, Mapping, Sequence
 
 import numpy as np
@@ -172,6 +173,11 @@ def _key(name: str) -> str:
     return name if name in CONTROLLERS or not registry.is_spec(name) else registry.controller(name).name
 
 
+#: The set-ups outside the ledger, each built from the ledger's ``"proposed"`` of the same condition:
+#: ``{name: builder(condition, seed, frozen, proposed=...)}``.
+DERIVED_SETUPS = MappingProxyType({"lqr": lqr_setup})
+
+
 @dataclass(frozen=True)
 class ConditionSetup(MappingABC):
     """The controllers of one condition as a report run flies them: ``{controller: ControllerSetup}``.
@@ -268,10 +274,11 @@ def condition_setup(condition: str, seed: int | None = None, frozen: Mapping | N
     frozen = _frozen(frozen)
     setting = RunSetting(condition=condition, fins=CONDITIONS[condition].fins, seed=seed)
     ledger = [name for name in controllers if name in SCENARIO_CONTROLLERS or name not in CONTROLLERS]
-    needed = ledger + (["proposed"] if "lqr" in controllers and "proposed" not in ledger else [])
+    derived = [name for name in controllers if name in DERIVED_SETUPS]
+    needed = ledger + (["proposed"] if derived and "proposed" not in ledger else [])
     built = controller_setups(setting, frozen, needed) if needed else {}
-    if "lqr" in controllers:
-        built["lqr"] = lqr_setup(condition, seed, frozen, proposed=built["proposed"])
+    for name in derived:
+        built[name] = DERIVED_SETUPS[name](condition, seed, frozen, proposed=built["proposed"])
     weights = {plane: tuned_weights(plane, condition, seed, frozen) for plane in _PLANES}
     return ConditionSetup(condition, seed, {_key(name): built[_key(name)] for name in controllers}, weights)
 

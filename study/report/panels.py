@@ -71,6 +71,17 @@ def _metric_cell(scenario: str, metric: str, value) -> str:
     return num(value)
 
 
+def _difference_condition(report: ReportData, spec, panel) -> str | None:
+    """The condition whose difference panel ``panel`` of figure ``spec`` the page shows (None: no condition
+    has both runs)."""
+    ordered = [PRIMARY_CONDITION] + [c for c in report.conditions if c != PRIMARY_CONDITION]
+    for condition in ordered:
+        runs = ((report.series_for(condition) or {}).get(spec.scenario)) or {}
+        if all(panel.signal in (runs.get(c) or {}) for c in (DIFFERENCE_BASELINE, "proposed")):
+            return condition
+    return None
+
+
 def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix: str) -> str:
     spec = FIGURES[figure]
     series = report.series_for(condition)
@@ -87,12 +98,11 @@ def _figure_panels_html(report: ReportData, figure: str, condition: str, suffix:
         raise ReportError(f"Fig. {spec.number} ({condition}): missing time series {missing}")
     parts.append('<div class="panels">')
     note = "" if condition == PRIMARY_CONDITION else condition
-    runs = (series or {}).get(spec.scenario) or {}
     for panel in spec.panels:
-        # The difference panels (ours - ANFSMC) are drawn for the primary condition, where the paper's
-        # comparisons are read, and only when both runs exist (the page has a size budget).
-        if panel.kind == "difference" and (note or panel.signal not in (runs.get(DIFFERENCE_BASELINE) or {})
-                                           or panel.signal not in (runs.get("proposed") or {})):
+        # A difference panel (ours - ANFSMC) is drawn once per figure (the page has a size budget): under the
+        # primary condition, where the paper's comparisons are read, or, where a run of the two failed
+        # there (Fig. 8: ANFSMC aborts with the ideal fins), under the first condition with both runs.
+        if panel.kind == "difference" and _difference_condition(report, spec, panel) != condition:
             continue
         element_id = f"{spec.id}{panel.letter}{suffix}"
         title = (f'<a class="figlink" href="#{element_id}"><b>Fig. {spec.number}{panel.letter}.</b></a> '

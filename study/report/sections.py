@@ -9,6 +9,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from aurv_drake.loops import registry
 from aurv_drake.model import paper
 from study.paper.claims import metric_label
 from study.report.base import (PRIMARY_CONDITION, REPLAY_FILE, ReportData, compare_arrays, condition_names,
@@ -312,7 +313,8 @@ def controllers_html(report: ReportData) -> str:
                          _gain_html(gains.get("horizontal")) if entry.get("gains") is not None else "",
                          "<br>".join(f"{_parameter_name(k)} = {num(v)}" for k, v in outer.items()) or "no outer gain",
                          num(bool(entry.get("corrected_laws")))])
-            if controller == "proposed" and entry.get("gains"):
+            designed = controller in registry.BUILTINS and registry.BUILTINS[controller].designed
+            if designed and entry.get("gains"):
                 deltas = []
                 for plane in ("vertical", "horizontal"):
                     design = report.get("synthesis", plane, "drake", "K")
@@ -320,11 +322,11 @@ def controllers_html(report: ReportData) -> str:
                         difference = compare_arrays(np.ravel(design), np.ravel(gains[plane]), 0.0)
                         deltas.append(f"{plane} {num(difference.max_abs_difference)}")
                 if deltas:
-                    notes.append(f"{esc(condition)}: max |K<sub>run</sub> − K<sub>synthesis</sub>| = "
-                                 + ", ".join(deltas))
-    body = ("<p>The proposed controller's gains in the scenarios come from the LMI synthesis with the <i>tuned</i> "
-            "Q weights (see Tuning), so they differ from the default-weight design shown in the synthesis tables "
-            "above" + (" (" + "; ".join(notes) + ")" if notes else "") + ". The printed K is the paper's, "
+                    notes.append(f"{esc(condition)}, {controller_html(controller)}: max |K<sub>run</sub> − "
+                                 "K<sub>synthesis</sub>| = " + ", ".join(deltas))
+    body = ("<p>The gains of our robust gain and of the corrected laws in the scenarios come from the LMI synthesis "
+            "with their <i>tuned</i> Q weights (see Tuning), so they differ from the default-weight design shown in "
+            "the synthesis tables above" + (" (" + "; ".join(notes) + ")" if notes else "") + ". The printed K is the paper's, "
             "only its outer gains are tuned.</p>"
             + table_html(["condition", "controller", "K, vertical (w, q, θ)", "K, horizontal (v, r)", "outer gains",
                           "corrected laws"], rows, "controllers-table",
