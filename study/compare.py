@@ -339,8 +339,16 @@ def _spec(text: str) -> str:
 def parser() -> argparse.ArgumentParser:
     from study.progress import plain_text
 
-    p = argparse.ArgumentParser(prog="python -m study.compare", description=plain_text(__doc__.split("\n\n")[0]),
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="python -m study.compare",
+        description=plain_text("Your controller beside the paper's: it flies Figs. 5-9 (and our Fig. 9 variant) "
+                               "beside proposed, proposed_corrected, paper_gain and anfsmc under both study "
+                               "conditions, with the report's set-ups and metrics, and the paper's claims are "
+                               "checked with it in the proposed controller's place."),
+        epilog=plain_text("Writes OUT/comparison.json ([condition][scenario][controller] -> metrics, as in "
+                          "results.json), OUT/claims.json (set-ups, tuning, verdicts) and OUT/index.html. "
+                          "A controller is a factory make(plane) -> Drake system with inputs plane_state, "
+                          "reference and output fin_command; see examples/own_controller.py."))
     p.add_argument("--controller", action="append", type=_spec, required=True, metavar="SPEC",
                    help="your controller, path/to/file.py:factory or module:factory (repeat for more)")
     p.add_argument("--tune", action="store_true",
