@@ -179,8 +179,7 @@ def scenarios_section(config: RunConfig, results: Results) -> ScenariosResult:
     results.json; what each controller ran with goes to ``results.json`` ``controllers``.
     """
     from aurv_drake import simulation
-    from multiprocessing import get_context
-
+    from study.background import map_forked
     from study.report.figures import save_timeseries, timeseries_from_runs
     from study.paper.paper_runs import study_scenarios
 
@@ -188,11 +187,8 @@ def scenarios_section(config: RunConfig, results: Results) -> ScenariosResult:
     section, controllers = {}, {}
 
     conditions = ("paper", "realistic")
-    from aurv_drake.fast.batch_pool import init_worker
-
-    # One condition per core; ``with Pool`` terminates the workers on any exception (signals too).
-    with get_context("fork").Pool(2, initializer=init_worker, initargs=(os.getpid(),)) as pool:
-        outcomes = pool.map(_condition_runs, conditions)
+    # One condition per core (forked workers, killed on any exception here, a signal's included).
+    outcomes = map_forked(_condition_runs, conditions, 2)
     for condition, (metrics, runs, setups) in zip(conditions, outcomes):
         section[condition] = metrics
         controllers[condition] = {label: {"gains": setup.gains, "outer_gains": dict(setup.overrides),

@@ -374,22 +374,19 @@ def test_a_signal_during_the_render_stops_the_run_and_its_kernel(tmp_path, signu
 # ---------------------------------------------------------------- worker pools
 _POOL_SCRIPT = """
 import os, sys, time
-from multiprocessing import get_context
-from aurv_drake.fast.batch_pool import init_worker
+from study.background import map_forked
 
 def piece(_):
     os.write(1, f"{os.getpid()}\\n".encode())      # one write: the two workers' lines do not mix
     time.sleep(60)
 
-pool = get_context("fork").Pool(2, initializer=init_worker, initargs=(os.getpid(),))
-pool.map_async(piece, range(2), chunksize=1)
-time.sleep(60)
+map_forked(piece, range(2), 2)
 """
 
 
 @pytest.mark.parametrize("signum", [signal.SIGKILL, signal.SIGTERM])
 def test_pool_workers_do_not_outlive_a_killed_parent(signum):
-    """The Monte Carlo / sensitivity / scenario pools: workers die with their parent, even on SIGKILL."""
+    """The forked workers (batches, sensitivity, scenarios, figures): they die with their parent, even on SIGKILL."""
     token = uuid.uuid4().hex
     parent = subprocess.Popen([sys.executable, "-c", _POOL_SCRIPT], cwd=REPO, stdout=subprocess.PIPE, text=True,
                               env=dict(os.environ, AURV_TEST_TOKEN=token), start_new_session=True)
@@ -410,13 +407,13 @@ def _piece_of_a_minute(job):
 
 
 def test_an_interrupted_pool_does_not_wait_for_running_pieces(monkeypatch):
-    """run_batch_jobs on a pool, interrupted (here by its progress callback, as a signal's exception
+    """run_batch_jobs on forked workers, interrupted (here by its progress callback, as a signal's exception
     would) after its first piece: it returns at once, without waiting for the pieces its workers run,
     and every worker is gone (reaped)."""
     import multiprocessing
 
     from aurv_drake.fast import monte_carlo as mc
-    from aurv_drake.fast.batch_pool import run_batch_jobs
+    from study.montecarlo.batches import run_batch_jobs
     from aurv_drake.loops.scenarios import CircleScenario
 
     monkeypatch.setattr(mc, "run_batch_job", _piece_of_a_minute)

@@ -6,7 +6,7 @@ import io
 
 import numpy as np
 
-from aurv_drake.fast.batch_pool import run_batch_jobs
+from study.montecarlo.batches import run_batch_jobs
 from aurv_drake.fast.monte_carlo import BatchJob, MetricSpec, factors_from_unit, unit_draws
 from aurv_drake.loops.scenarios import CircleScenario
 from aurv_drake.design.gains import proposed_gains

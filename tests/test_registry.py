@@ -141,6 +141,9 @@ def test_builtins_build_the_study_controllers_with_their_default_settings():
     np.testing.assert_allclose(yaw.CreateDefaultContext().get_numeric_parameter(0).CopyToVector()[:1],
                                [expected.surface_slope], rtol=0)
     assert [t.name for t in registry.controller("proposed").tunables_of("horizontal")] == ["q_v", "q_r"]
+    from study.montecarlo.batches import MAX_PIECE_DRAWS
+
+    assert registry.controller("anfsmc").max_task_draws == MAX_PIECE_DRAWS      # a task holds one piece at most
     assert registry.controller("proposed_corrected").corrected_laws
     assert registry.controller("proposed_corrected").scenario(CircleScenario()).heading_rate_feedforward
     assert not registry.controller("anfsmc").external

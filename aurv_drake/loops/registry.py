@@ -120,7 +120,7 @@ class Controller:
         ordering tasks only: ANFSMC's 67-state loop ~7.6 s per batch plus 9.4 ms per draw, the state
         feedbacks ~0.7 s + 1.0 ms; an external controller counts as a state feedback.
     max_task_draws : at most this many draws of it in one Monte Carlo task (None: no cap); ANFSMC's is
-        the in-machine pool's piece cap (``aurv_drake.fast.batch_pool.MAX_PIECE_DRAWS``, tested): ANFSMC
+        the in-machine batches' piece cap (``study.montecarlo.batches.MAX_PIECE_DRAWS``, tested): ANFSMC
         packed 2,000 draws in one task kept one worker busy 19 s while the other had finished
         everything else (the study's Monte Carlo: 26.0 s, against 24.0 s with tasks of 1,000).
     """

@@ -30,9 +30,9 @@ if __package__ in (None, ""):  # run as a script: make the repository importable
 
 import numpy as np  # noqa: E402
 
-from aurv_drake.fast.batch_pool import run_batch_jobs  # noqa: E402
 from aurv_drake.fast.monte_carlo import BatchJob, factors_from_unit, unit_draws  # noqa: E402
 from aurv_drake.loops.scenarios import CircleScenario  # noqa: E402
+from study.montecarlo.batches import run_batch_jobs  # noqa: E402
 from study.progress import plain_text  # noqa: E402
 
 __all__ = ["time_monte_carlo_1000", "time_batch_paths", "time_engine", "scaling_efficiency", "main"]

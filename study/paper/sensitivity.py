@@ -174,25 +174,19 @@ def run_grid(points: Sequence[GridPoint], frozen: Mapping, reuse: Mapping[str, M
                 jobs.append((point, controller, frozen))
     # The slowest controller first keeps both workers busy to the end.
     order = sorted(range(len(jobs)), key=lambda i: -registry.controller(jobs[i][1]).cost_per_draw)
-    if processes > 1 and len(jobs) > 1:
-        from multiprocessing import get_context
+    from study.background import map_forked
 
-        import os
+    done = 0
 
-        from aurv_drake.fast.batch_pool import init_worker
+    def finished(k: int, metrics) -> None:
+        nonlocal done
+        known[keys[order[k]]] = metrics
+        done += 1
+        if progress:
+            progress(done, len(jobs))
 
-        # ``with Pool`` terminates the workers on any exception, a signal's included.
-        with get_context("fork").Pool(min(processes, len(jobs)), initializer=init_worker,
-                                      initargs=(os.getpid(),)) as pool:
-            for done, (i, metrics) in enumerate(zip(order, pool.imap(_run_job, [jobs[i] for i in order])), start=1):
-                known[keys[i]] = metrics
-                if progress:
-                    progress(done, len(jobs))
-    else:
-        for done, i in enumerate(order, start=1):
-            known[keys[i]] = _run_job(jobs[i])
-            if progress:
-                progress(done, len(jobs))
+    # Forked workers (dearest jobs dealt first); on any exception, a signal's included, they are killed.
+    map_forked(_run_job, [jobs[i] for i in order], processes, on_result=finished)
     results = []
     for point in points:
         merged: dict = {}

@@ -384,7 +384,7 @@ def _job(args):
 def run_search(controllers: Sequence[str] = CONTROLLERS, conditions: Sequence[str] = ("paper", "realistic"),
                seeds: Sequence[int] = SEEDS, processes: int = 2, path: Path = RESULTS_PATH) -> dict:
     """Run every search and write the frozen results (existing entries of other jobs are kept)."""
-    from multiprocessing import get_context
+    from study.background import map_forked
 
     jobs = [(c, p, k, s) for s in seeds for k in conditions for c in controllers for p in ("vertical", "horizontal")]
     # The slowest first (ANFSMC), so the two workers finish together.
@@ -395,14 +395,20 @@ def run_search(controllers: Sequence[str] = CONTROLLERS, conditions: Sequence[st
 
     frozen = load_frozen(path) if path.exists() else {}
     meter = Progress("tuning searches", len(jobs), stream=sys.stderr, indent="")
-    with get_context("fork").Pool(processes) as pool:
-        for done, ((seed, condition, controller, plane), result) in enumerate(pool.imap_unordered(_job, jobs), 1):
-            frozen.setdefault(seed, {}).setdefault(condition, {}).setdefault(controller, {})[plane] = result
-            print(json.dumps({"seed": seed, "condition": condition, "controller": controller, "plane": plane,
-                              "objective": result["objective"], "evaluations": result["evaluations"],
-                              "wall_time_s": result["wall_time_s"]}), flush=True)
-            _write(frozen, path)
-            meter.update(done)
+    done = 0
+
+    def finished(_: int, outcome) -> None:      # written as each search ends: an interrupted run keeps them
+        nonlocal done
+        (seed, condition, controller, plane), result = outcome
+        frozen.setdefault(seed, {}).setdefault(condition, {}).setdefault(controller, {})[plane] = result
+        print(json.dumps({"seed": seed, "condition": condition, "controller": controller, "plane": plane,
+                          "objective": result["objective"], "evaluations": result["evaluations"],
+                          "wall_time_s": result["wall_time_s"]}), flush=True)
+        _write(frozen, path)
+        done += 1
+        meter.update(done)
+
+    map_forked(_job, jobs, processes, on_result=finished)
     return frozen
 
 
