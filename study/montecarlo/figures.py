@@ -13,7 +13,7 @@ import numpy as np
 
 from study.atomic import save_figure
 from study.report.figures import CONTROLLER_STYLES, log_axis
-from study.montecarlo.names import CONTROLLERS, METRIC_TEXT, MISSIONS, REPORTED_METRICS
+from study.montecarlo.names import CONTROLLERS, METRIC_AXIS_LABELS, MISSIONS, REPORTED_METRICS
 
 
 def _style(controller: str) -> dict:
@@ -162,7 +162,7 @@ def _draw_monte_carlo_figure(results: Mapping, percents: Sequence[float], missio
                     ax.boxplot(data, whis=(5, 95), showfliers=False, widths=0.25)
                     ax.set_xticks(range(1, len(present) + 1))
                     ax.set_xticklabels([f"{_SHORT.get(c, c)}\n({v.size})" for c, v in present])
-                    ax.set_ylabel(("log10 " if positive else "") + METRIC_TEXT[metric])
+                    ax.set_ylabel(("log10 " if positive else "") + METRIC_AXIS_LABELS[metric])
             else:
                 for c, v in groups:
                     if v.size:
@@ -171,7 +171,7 @@ def _draw_monte_carlo_figure(results: Mapping, percents: Sequence[float], missio
                 ax.set_xscale("log")
                 log_axis(ax.xaxis)
                 ax.set_ylim(0, 1.02)
-                ax.set_xlabel(METRIC_TEXT[metric])
+                ax.set_xlabel(METRIC_AXIS_LABELS[metric])
                 ax.set_ylabel("fraction of all draws ≤ x")
                 if row == 0 and col == 0:
                     ax.legend(loc="lower right")
@@ -265,7 +265,7 @@ def _disturbance_plot(section: Mapping, runs: Mapping):
         ax.set_xticklabels([f"{case_text(c)}\n{counts[c]['success']} of {len(outcomes[c])} succeed" for c in cases],
                            rotation=0, fontsize=7.5)
         ax.set_xlim(-0.5, len(cases) - 0.5)
-        ax.set_ylabel(METRIC_TEXT[metric])
+        ax.set_ylabel(METRIC_AXIS_LABELS[metric])
         ax.grid(True, axis="y", linewidth=0.4, alpha=0.6)
     from matplotlib.lines import Line2D
     handles = [Line2D([], [], marker="o", linestyle="", color=_style(c)["color"], markersize=6) for c in controllers]

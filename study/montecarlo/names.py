@@ -14,3 +14,10 @@ METRIC_TEXT = {
     "control_energy": "control energy ∫(δs² + δr²) dt [rad² s]",
     "heading_iae": "heading IAE ∫|ψ - ψ_D| dt [rad s]",
 }
+#: The same typeset for the figures' axes (matplotlib mathtext).
+METRIC_AXIS_LABELS = {
+    "cross_track_rms_after_transient_m": "cross-track RMS after the transient [m]",
+    "depth_iae": r"depth IAE $\int|z - z_D|\,dt$ [m s]",
+    "control_energy": r"control energy $\int(\delta_s^2 + \delta_r^2)\,dt$ [rad$^2$ s]",
+    "heading_iae": r"heading IAE $\int|\psi - \psi_D|\,dt$ [rad s]",
+}
