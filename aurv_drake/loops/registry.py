@@ -161,10 +161,10 @@ class Controller:
         anfsmc : :class:`aurv_drake.model.anfsmc.AnfsmcGains` of ``"anfsmc"`` (None: its defaults).
         max_yaw_rate : r_max [rad/s] of ``"corrected"`` (None: no limit; not given: its default).
         values : the tunables' values: ``{tunable: value}`` (each applies to the planes that declare it)
-            or ``{plane: {tunable: value}}``.  A plane with no values gets the controller's defaults
-            (a built-in's, or an external factory's keyword defaults); a built-in's tunables go all
-            together (``proposed``: the Q multipliers of the plane, designed into K by
-            :func:`aurv_drake.design.gains.robust_gain`).
+            or ``{plane: {tunable: value}}``.  An external factory keeps its keyword defaults in a plane
+            without values; a built-in given the values of one plane builds that plane only (asking it for
+            the other raises), and takes all of a plane's tunables together (``proposed``: the Q
+            multipliers of the plane, designed into K by :func:`aurv_drake.design.gains.robust_gain`).
 
         Settings the controller does not read raise, unless None.
         """
