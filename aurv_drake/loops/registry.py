@@ -444,7 +444,8 @@ def _external(spec: str) -> Controller:
             factory = obj[plane] if isinstance(obj, Mapping) else obj
             return functools.partial(factory, **values[plane]) if plane in values else factory
 
-        return {plane: of(plane) for plane in ("vertical", "horizontal")}
+        planes = [p for p in ("vertical", "horizontal") if not isinstance(obj, Mapping) or p in obj]
+        return {plane: of(plane) for plane in planes}
 
     label = str(getattr(obj, "label", short))
     return Controller(short, label, build, spec=canonical, tunables=tunables)
