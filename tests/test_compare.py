@@ -99,8 +99,7 @@ def test_the_external_runs_are_a_direct_simulate_of_the_same_set_up(full, own_fi
     direct = scenario_metrics(simulate(scenario, setup.spec))
     flown = comparison["realistic"]["fig9_circle_3d"]["own.make"]
     for metric in ("cross_track_rms_after_transient_m", "control_energy", "depth_iae"):
-        if metric in direct:
-            assert flown[metric] == pytest.approx(direct[metric], rel=1e-12)
+        assert flown[metric] == pytest.approx(direct[metric], rel=1e-12), metric
 
 
 def test_the_page_is_self_contained_with_a_verdict_table_and_a_figure_per_scenario(full):

@@ -124,7 +124,7 @@ def test_builtins_build_the_study_controllers_with_their_default_settings():
         registry.controller("anfsmc").factory(gains=given)
     # Tuned values: the Q multipliers designed into K, r_max, an ANFSMC channel (the tuning's factories).
     from aurv_drake.design.gains import robust_gain
-    from aurv_drake.model.anfsmc import SEARCH_BOX, channel_from_values
+    from aurv_drake.model.anfsmc_search import SEARCH_BOX, channel_from_values
 
     ones = {"vertical": {"q_w": 1.0, "q_q": 2.0, "q_theta": 0.5}}
     system = registry.controller("proposed").factory(values=ones)("vertical")

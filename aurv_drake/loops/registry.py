@@ -277,7 +277,8 @@ def _corrected_laws(default: Callable[[], Mapping[str, object]] | None, name: st
 
 
 def _anfsmc(anfsmc=None, values=None):
-    from aurv_drake.model.anfsmc import anfsmc_controller_factory, channel_from_values
+    from aurv_drake.model.anfsmc import anfsmc_controller_factory
+    from aurv_drake.model.anfsmc_search import channel_from_values
 
     if anfsmc is not None and values:
         raise ControllerSpecError("controller 'anfsmc': give anfsmc gains or tuned values, not both")
@@ -309,7 +310,8 @@ def _max_yaw_rate_tunable() -> Tunable:
 def _anfsmc_tunables() -> tuple[Tunable, ...]:
     from dataclasses import fields
 
-    from aurv_drake.model.anfsmc import SEARCH_BOX, AnfsmcGains, ChannelGains
+    from aurv_drake.model.anfsmc import AnfsmcGains, ChannelGains
+    from aurv_drake.model.anfsmc_search import SEARCH_BOX
 
     units = {f.name: f.metadata["unit"] for f in fields(ChannelGains)}
     units_of = {"vertical": dict(units, reference_limit="rad"), "horizontal": dict(units, reference_limit="rad/s")}
@@ -431,7 +433,9 @@ def _tunables_of(obj, spec: str) -> tuple[Tunable, ...]:
     return tuple(tunables)
 
 
+@functools.lru_cache(maxsize=64)
 def _external(spec: str) -> Controller:
+    """The :class:`Controller` of an external spec (cached: the batch engine asks for it per piece)."""
     obj = load_callable(spec)
     canonical, short, _, _ = _canonical(spec)
     tunables = _tunables_of(obj, spec)
@@ -466,6 +470,6 @@ def controller(name_or_spec: str) -> Controller:
     if name_or_spec in BUILTINS:
         return BUILTINS[name_or_spec]
     if is_spec(name_or_spec):
-        return _external(name_or_spec)
+        return _external(_canonical(name_or_spec)[0])     # cached by the absolute spec, not by the cwd
     raise ControllerSpecError(f"unknown controller {name_or_spec!r}: built-ins are {', '.join(BUILTIN_NAMES)}; "
                               "or give 'package.module:callable' or 'path/to/file.py:callable'")

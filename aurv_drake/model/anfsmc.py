@@ -128,10 +128,9 @@ leaves the sliding surface little room.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field, fields
-from typing import Callable, Mapping
+from typing import Callable
 
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
@@ -160,9 +159,6 @@ __all__ = [
     "AnfsmcChannel_",
     "AnfsmcChannel",
     "anfsmc_controller_factory",
-    "SEARCH_BOX",
-    "SEARCH_START",
-    "channel_from_values",
 ]
 
 #: Centres of the five membership functions on a normalised input.
@@ -248,26 +244,6 @@ TUNED_YAW = ChannelGains(
     adaptation_rate=0.005877108240343345, consequent_bound=0.4, reference_filter_time=0.6279767528278055,
     reference_limit=0.109567656362434, surface_filter_time=1.3046269836811224)
 
-
-#: Searched gains and their box per plane (natural units of ChannelGains), searched on log scale by
-#: the equal-effort tuning (``study.paper.tuning``, ``study.paper.tune_anfsmc``); the registry's
-#: tunables of ``"anfsmc"`` (:mod:`aurv_drake.loops.registry`).
-_COMMON_BOX = {
-    "surface_slope": (0.05, 5.0),
-    "surface_boundary": (0.005, 2.0),
-    "surface_rate_boundary": (0.005, 20.0),
-    "switching_gain": (0.005, 0.4),
-    "adaptation_rate": (1e-3, 10.0),
-    "reference_filter_time": (0.1, 20.0),
-    "surface_filter_time": (0.05, 5.0),
-}
-SEARCH_BOX = {"vertical": dict(_COMMON_BOX, reference_limit=(0.05, 1.0)),
-              "horizontal": dict(_COMMON_BOX, reference_limit=(0.01, 0.5))}
-#: Start of the search (a generic, untuned guess).
-SEARCH_START = {plane: ChannelGains(surface_slope=0.5, surface_boundary=0.1, surface_rate_boundary=0.1,
-                                    switching_gain=0.1, adaptation_rate=0.1, consequent_bound=0.4,
-                                    reference_filter_time=1.0, reference_limit=limit, surface_filter_time=0.5)
-                for plane, limit in (("vertical", 0.5), ("horizontal", 0.2))}
 
 def _format_gains(g: "ChannelGains") -> str:
     return (f"λ = {g.surface_slope:.4g} 1/s, φ_s = {g.surface_boundary:.4g} rad/s, "
@@ -599,13 +575,3 @@ def anfsmc_controller_factory(gains: AnfsmcGains | None = None, parameters: Infa
 
     return factory
 
-
-def channel_from_values(plane: str, values: Mapping[str, float]) -> AnfsmcGains:
-    """The :class:`AnfsmcGains` whose ``plane`` channel has the searched gains ``values`` (the keys of
-    :data:`SEARCH_BOX`) on :data:`SEARCH_START`, ϑ_max = max(the tuned ϑ_max, K) (the consequent bound
-    must hold the switching gain); the other channel keeps its tuned defaults."""
-    frozen = AnfsmcGains().pitch if plane == "vertical" else AnfsmcGains().yaw
-    channel = {name: float(values[name]) for name in SEARCH_BOX[plane]}
-    channel["consequent_bound"] = max(frozen.consequent_bound, channel["switching_gain"])
-    gains = dataclasses.replace(SEARCH_START[plane], **channel)
-    return AnfsmcGains(**{("pitch" if plane == "vertical" else "yaw"): gains})

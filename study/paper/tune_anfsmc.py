@@ -46,7 +46,7 @@ samples.  A run that diverges, leaves the scenario's safety bounds or stalls
 the integrator scores :data:`FAILURE_COST`.
 
 Search, on the logarithms of the eight gains of
-:class:`~aurv_drake.model.anfsmc.ChannelGains` in the box :data:`aurv_drake.model.anfsmc.SEARCH_BOX`
+:class:`~aurv_drake.model.anfsmc.ChannelGains` in the box :data:`aurv_drake.model.anfsmc_search.SEARCH_BOX`
 (ϑ_max is fixed at the fin limit: a correction beyond the fin's travel is
 meaningless):
 
@@ -89,13 +89,8 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from aurv_drake.model.anfsmc import (
-    SEARCH_BOX,
-    SEARCH_START,
-    AnfsmcGains,
-    ChannelGains,
-    anfsmc_controller_factory,
-)
+from aurv_drake.model.anfsmc import AnfsmcGains, ChannelGains, anfsmc_controller_factory
+from aurv_drake.model.anfsmc_search import SEARCH_BOX, SEARCH_START
 
 from aurv_drake.model.controllers import FinLimits
 from aurv_drake.loops.diagrams import ControllerSpec, gain_controllers
