@@ -643,3 +643,23 @@ def test_design_path_runs_on_the_named_stack(monkeypatch):
         calls.clear()
         design = design_robust_gain([(H, G)], weights=VERTICAL_WEIGHTS, backend=backend)
         assert calls == [backend] and design.backend == backend
+
+
+def test_proposed_gains_are_the_design_and_cached_as_fresh_arrays():
+    """proposed_gains() is design_robust_gain on each plane's ±10 % polytope with the default weights,
+    bit for bit; a repeat call is served from the cache with new arrays, so a caller who changes the
+    returned K changes nobody else's."""
+    from aurv_drake.design.gains import proposed_gains
+    from aurv_drake.design.linearization import polytope_vertices
+
+    first = proposed_gains()
+    for plane in ("vertical", "horizontal"):
+        design = synthesis.design_robust_gain(polytope_vertices(plane, 10.0), weights=synthesis.default_weights(plane))
+        assert first[plane].shape == np.shape(design.K)
+        np.testing.assert_array_equal(first[plane], np.asarray(design.K, dtype=float))
+    expected = {plane: K.copy() for plane, K in first.items()}
+    first["vertical"][:] = 0.0
+    second = proposed_gains()
+    for plane in ("vertical", "horizontal"):
+        np.testing.assert_array_equal(second[plane], expected[plane])
+        assert second[plane] is not first[plane]

@@ -22,14 +22,20 @@ def paper_gains() -> dict[str, np.ndarray]:
 def proposed_gains(percent: float = 10.0, parameters: InfanteParameters | None = None) -> dict[str, np.ndarray]:
     """The proposed robust gains: ``aurv_drake.design.synthesis.design_robust_gain`` on the
     ±``percent`` polytope of each plane (``aurv_drake.design.linearization.polytope_vertices``),
-    with the synthesis module's default weights.  About 40 ms (two small SDPs).
+    with the synthesis module's default weights.  About 40 ms (two small SDPs) the first time for
+    given arguments, then cached (new arrays on every call).
     """
+    return {plane: np.array(_proposed_gain(plane, float(percent), parameters))
+            for plane in ("vertical", "horizontal")}
+
+
+@functools.lru_cache(maxsize=64)
+def _proposed_gain(plane: str, percent: float, parameters: InfanteParameters | None) -> tuple[float, ...]:
     from aurv_drake.design.linearization import polytope_vertices
     from aurv_drake.design.synthesis import default_weights, design_robust_gain
 
-    return {plane: np.asarray(design_robust_gain(polytope_vertices(plane, percent, parameters),
-                                                 weights=default_weights(plane)).K, dtype=float)
-            for plane in ("vertical", "horizontal")}
+    design = design_robust_gain(polytope_vertices(plane, percent, parameters), weights=default_weights(plane))
+    return tuple(float(k) for k in np.asarray(design.K, dtype=float).reshape(-1))
 
 
 @functools.lru_cache(maxsize=256)
