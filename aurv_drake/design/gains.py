@@ -25,34 +25,30 @@ def proposed_gains(percent: float = 10.0, parameters: InfanteParameters | None =
     with the synthesis module's default weights.  About 40 ms (two small SDPs) the first time for
     given arguments, then cached (new arrays on every call).
     """
-    return {plane: np.array(_proposed_gain(plane, float(percent), parameters))
+    from aurv_drake.model.controllers import PLANE_STATE_NAMES
+
+    return {plane: robust_gain(plane, [1.0] * len(PLANE_STATE_NAMES[plane]), percent, parameters)
             for plane in ("vertical", "horizontal")}
 
 
-@functools.lru_cache(maxsize=64)
-def _proposed_gain(plane: str, percent: float, parameters: InfanteParameters | None) -> tuple[float, ...]:
-    from aurv_drake.design.linearization import polytope_vertices
-    from aurv_drake.design.synthesis import default_weights, design_robust_gain
-
-    design = design_robust_gain(polytope_vertices(plane, percent, parameters), weights=default_weights(plane))
-    return tuple(float(k) for k in np.asarray(design.K, dtype=float).reshape(-1))
-
-
 @functools.lru_cache(maxsize=256)
-def _robust_gain(plane: str, multipliers: tuple[float, ...], percent: float) -> tuple[float, ...]:
+def _robust_gain(plane: str, multipliers: tuple[float, ...], percent: float,
+                 parameters: InfanteParameters | None) -> tuple[float, ...]:
     from aurv_drake.design.linearization import polytope_vertices
     from aurv_drake.design.synthesis import DesignWeights, default_weights, design_robust_gain
 
     base = default_weights(plane)
     weights = DesignWeights(state=tuple(float(q) * float(m) for q, m in zip(base.state, multipliers)),
                             input=base.input, rationale="tuned multipliers of the default Q")
-    design = design_robust_gain(polytope_vertices(plane, percent), weights=weights)
+    design = design_robust_gain(polytope_vertices(plane, percent, parameters), weights=weights)
     return tuple(float(k) for k in np.asarray(design.K, dtype=float).reshape(-1))
 
 
-def robust_gain(plane: str, multipliers, percent: float | None = None) -> np.ndarray:
-    """The robust gain K of ``plane`` on the ±``percent`` polytope (default: the paper's 10 %), designed
-    with the default Q times ``multipliers`` (one per state of the plane) and the default R; cached.
+def robust_gain(plane: str, multipliers, percent: float | None = None,
+                parameters: InfanteParameters | None = None) -> np.ndarray:
+    """The robust gain K of ``plane`` on the ±``percent`` polytope (default: the paper's 10 %) of
+    ``parameters`` (default: nominal), designed with the default Q times ``multipliers`` (one per state
+    of the plane) and the default R; cached (new arrays on every call).
 
     Raises
     ------
@@ -62,7 +58,7 @@ def robust_gain(plane: str, multipliers, percent: float | None = None) -> np.nda
     from aurv_drake.model import paper
 
     percent = paper.UNCERTAINTY_PERCENT if percent is None else float(percent)
-    return np.array(_robust_gain(plane, tuple(float(m) for m in multipliers), percent))
+    return np.array(_robust_gain(plane, tuple(float(m) for m in multipliers), percent, parameters))
 
 
 def nominal_lqr_gain(plane: str, weights=None, parameters: InfanteParameters | None = None,
